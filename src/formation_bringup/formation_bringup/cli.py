@@ -1,0 +1,43 @@
+"""``formation``: the project's one user-facing command.
+
+Each subcommand lives in its own module with ``add_parser(subparsers)`` and ``run(args)``;
+this file only wires them together, so ``formation --help`` lists everything.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+# modules in formation_bringup.commands, one per subcommand, in --help order
+SUBCOMMANDS: tuple[str, ...] = ("info",)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="formation",
+        description="Affine formation maneuver stack for fixed-wing UAV swarms (ROS 2 Jazzy).",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for module in SUBCOMMANDS:
+        mod = importlib.import_module(f"formation_bringup.commands.{module}")
+        mod.add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        return 130
+    except ValueError as exc:  # formation_core errors are ValueErrors naming the field
+        print(f"formation {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,107 @@
+"""Controller gains and potential-field parameters (eqs. 13-15, 19-21).
+
+Defaults and where each value comes from are tabulated in
+``docs/algorithm.md``; scenario files override any field by name under
+``controller:``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, fields, replace
+from typing import Any
+
+
+@dataclass(frozen=True)
+class ControllerGains:
+    """All tunable constants of the proposed law and of the affine baseline.
+
+    Attributes (units in brackets):
+        kp_leader: C2 of eq. 21, leader position feedback [1/s^2].
+        kv_leader: C3 of eq. 21, leader velocity feedback [1/s].
+        kp_follower: k_p of Zhao's double-integrator stress law [1/s^2].
+        kv_follower: k_v of Zhao's double-integrator stress law [1/s].
+        c1: C1 of eq. 15/20, velocity consensus with sensed neighbours [1/s].
+        c_vl: weight of the velocity-matching term towards the virtual leader
+            (eq. 15 has it with unit weight) [1/s].
+        apf_a: amplitude ``a`` of the log-barrier potential of eq. 13 [m^2/s^2].
+        lambda_ij: spring constant of the inter-agent potential (eq. 15).
+        lambda_io: spring constant of the obstacle potential (eqs. 14-15).
+        lambda_iv: spring constant of the virtual-leader potential (eq. 15).
+        d_agent: inter-agent potential range d_sen (eq. 13): repulsive inside,
+            zero force outside [m].
+        d_react: obstacle reaction distance d_react (Algorithm 1) [m].
+        d_vl: desired distance d_0 from the virtual leader: no force inside,
+            attraction outside [m].
+        sensing_range: R of eq. 6, the range within which other agents are
+            sensed for the APF and consensus terms [m].
+        tangential: share of the obstacle force turned along the obstacle
+            boundary, in the direction of flight (escapes the head-on local
+            minimum of a pure repulsion; 0 disables) [-].
+        vl_s_min: lowest maneuver speed scale the virtual leader applies [-].
+        vl_force_ref: APF force at which the speed scale is halfway between
+            1 and ``vl_s_min`` [m/s^2].
+        vl_rate: largest change of the speed scale per second [1/s].
+        vl_join_time: time over which the virtual leader blends from the
+            leaders' initial centroid onto the planned centroid [s].
+    """
+
+    kp_leader: float = 0.6
+    kv_leader: float = 1.6
+    kp_follower: float = 0.6
+    kv_follower: float = 1.6
+    c1: float = 0.05
+    c_vl: float = 0.02
+    apf_a: float = 1.5
+    lambda_ij: float = 4.0
+    lambda_io: float = 6.0
+    lambda_iv: float = 0.2
+    d_agent: float = 6.0
+    d_react: float = 30.0
+    d_vl: float = 60.0
+    sensing_range: float = 30.0
+    tangential: float = 0.5
+    vl_s_min: float = 0.6
+    vl_force_ref: float = 4.0
+    vl_rate: float = 0.3
+    vl_join_time: float = 5.0
+
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        """Field names accepted under ``controller:`` in a scenario file."""
+        return tuple(f.name for f in fields(cls))
+
+    def with_overrides(self, overrides: Mapping[str, Any], where: str = "controller") -> ControllerGains:
+        """Return a copy with ``overrides`` applied, validating names and values.
+
+        Raises:
+            formation_core.errors.ScenarioError: unknown name, non-number,
+                NaN/inf, or a value outside its physical range.
+        """
+        from formation_core.errors import ScenarioError
+
+        known = set(self.names())
+        clean: dict[str, float] = {}
+        for key, value in overrides.items():
+            field_path = f"{where}.{key}"
+            if key not in known:
+                raise ScenarioError(field_path, f"unknown gain; known gains: {', '.join(sorted(known))}")
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ScenarioError(field_path, f"must be a number, got {value!r}")
+            value = float(value)
+            if not math.isfinite(value):
+                raise ScenarioError(field_path, f"must be finite, got {value!r}")
+            if value < 0.0:
+                raise ScenarioError(field_path, f"must be >= 0, got {value!r}")
+            clean[key] = value
+        result = replace(self, **clean)
+        if not 0.0 < result.vl_s_min <= 1.0:
+            raise ScenarioError(f"{where}.vl_s_min", f"must be in (0, 1], got {result.vl_s_min!r}")
+        for positive in ("d_agent", "d_react", "d_vl", "vl_force_ref"):
+            if getattr(result, positive) <= 0.0:
+                raise ScenarioError(f"{where}.{positive}", "must be > 0")
+        return result
+
+    def as_dict(self) -> dict[str, float]:
+        return asdict(self)

@@ -1,0 +1,5 @@
+# All obstacles known to the obstacle server, active or scheduled. Latched (reliable,
+# transient-local) on /formation/obstacles so late joiners get the current set.
+
+std_msgs/Header header       # stamp: time of this snapshot; frame_id: world frame
+Obstacle[] obstacles
