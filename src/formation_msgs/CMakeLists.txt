@@ -16,6 +16,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/AttitudeSetpoint.msg"
   "msg/FormationMetrics.msg"
   "msg/NominalFormation.msg"
+  "msg/ManeuverPlan.msg"
   "srv/AddObstacle.srv"
   "srv/RemoveObstacle.srv"
   "srv/ListObstacles.srv"

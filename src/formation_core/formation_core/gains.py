@@ -22,6 +22,9 @@ class ControllerGains:
         kv_leader: C3 of eq. 21, leader velocity feedback [1/s].
         kp_follower: k_p of Zhao's double-integrator stress law [1/s^2].
         kv_follower: k_v of Zhao's double-integrator stress law [1/s].
+        k_ff: weight of the neighbours' accelerations in Zhao's law (1 = the law as published) [-].
+        ff_filter: first-order filter gain beta of that feed-forward per step (1 = unfiltered;
+            <= 0.5 keeps the one-step-delayed Jacobi sweep stable, see control.py) [-].
         c1: C1 of eq. 15/20, velocity consensus with sensed neighbours [1/s].
         c_vl: weight of the velocity-matching term towards the virtual leader
             (eq. 15 has it with unit weight) [1/s].
@@ -36,9 +39,13 @@ class ControllerGains:
             attraction outside [m].
         sensing_range: R of eq. 6, the range within which other agents are
             sensed for the APF and consensus terms [m].
+        k_damp: gain of the damping of closing speed between agents inside
+            ``d_agent`` (proximity-weighted part of eq. 15's f_i^v) [1/s].
         tangential: share of the obstacle force turned along the obstacle
             boundary, in the direction of flight (escapes the head-on local
             minimum of a pure repulsion; 0 disables) [-].
+        steer_horizon: look-ahead of the predictive obstacle steering (0 disables) [s].
+        steer_margin: clearance the predictive steering keeps from obstacles [m].
         vl_s_min: lowest maneuver speed scale the virtual leader applies [-].
         vl_force_ref: APF force at which the speed scale is halfway between
             1 and ``vl_s_min`` [m/s^2].
@@ -51,6 +58,8 @@ class ControllerGains:
     kv_leader: float = 1.6
     kp_follower: float = 0.6
     kv_follower: float = 1.6
+    k_ff: float = 1.0
+    ff_filter: float = 0.5
     c1: float = 0.05
     c_vl: float = 0.02
     apf_a: float = 1.5
@@ -61,7 +70,10 @@ class ControllerGains:
     d_react: float = 30.0
     d_vl: float = 60.0
     sensing_range: float = 30.0
+    k_damp: float = 2.0
     tangential: float = 0.5
+    steer_horizon: float = 3.0
+    steer_margin: float = 3.0
     vl_s_min: float = 0.6
     vl_force_ref: float = 4.0
     vl_rate: float = 0.3

@@ -23,8 +23,9 @@ class FlightRecord:
         t: (K,) sample times [s].
         p: (K, N, d) agent positions [m], world frame.
         v: (K, N, d) agent velocities [m/s].
-        u: (K, N, d) commanded (saturated) accelerations [m/s^2]; row k is the
-            acceleration applied over [t[k], t[k+1]] (last row repeats).
+        u: (K, N, d) effective accelerations [m/s^2]: row k is the RK4 mean slope of the
+            velocity over [t[k], t[k+1]] (eqs. 16-17), the acceleration the agent reports
+            with its next state (last row repeats; zero for crashed agents).
         p_star: (K, N, d) planned positions p_i*(t) = A(t) r_i + b(t) (eq. 22).
         v_star: (K, N, d) planned velocities.
         crashed: (K, N) bool, True from the step an agent collided (it then

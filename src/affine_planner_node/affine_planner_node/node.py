@@ -1,0 +1,270 @@
+"""``affine_planner``: the formation's plan, in its own process.
+
+At start-up it loads the formation and maneuver, computes the stress matrix and checks
+Lemmas 1-3 once — refusing to start, with the failing lemma named, when the formation is
+infeasible — and latches the plan (reliable, transient-local):
+
+* ``/formation/nominal`` — nominal configuration, graph, leaders and stress matrix (eqs. 7-11);
+* ``/formation/maneuver`` — the keyframes of A(t), b(t).
+
+For every virtual-leader sample (maneuver time tau_k, speed scale s_k) it broadcasts
+``/formation/affine``: A(tau_k), b(tau_k) and their time derivatives scaled by s_k (eq. 22),
+which the leaders track, and ``/formation/metrics`` for the step. When agents crash or are
+dropped it re-plans over the survivors (formation_core.replan: new stress, promoted leaders)
+and re-latches the plan. ``/formation/set_maneuver`` replaces the maneuver at run time.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+import rclpy
+from formation_core.affine import check_formation
+from formation_core.errors import FormationError, InfeasibleFormation
+from formation_core.maneuver import Keyframe, Maneuver
+from formation_core.obstacles import ObstacleField
+from formation_core.replan import replan
+from formation_core.scenario import load_scenario
+from formation_ros.convert import (
+    BadMessage,
+    affine_to_msg,
+    agent_state_from_msg,
+    keyframes_from_msgs,
+    nominal_to_msg,
+    obstacles_from_msg,
+    to_time,
+    virtual_leader_from_msg,
+)
+from formation_ros.inbox import StepInbox
+from formation_ros.params import declare, reject_changes
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from formation_msgs.msg import (
+    AffineKeyframe,
+    AffineTransform,
+    AgentState,
+    FormationMetrics,
+    ManeuverPlan,
+    NominalFormation,
+    ObstacleArray,
+    VirtualLeaderState,
+)
+from formation_msgs.srv import SetManeuver
+from formation_ros import names, qos
+
+
+class AffinePlannerNode(Node):
+    def __init__(self) -> None:
+        super().__init__(names.PLANNER_NODE)
+        scenario_path = declare(self, "scenario", "", "scenario YAML file (formation, leaders, maneuver)")
+        self.method = declare(self, "method", "proposed", "control law the agents run", choices=("proposed", "affine"))
+        self.mode = declare(self, "mode", "lockstep", "time mode", choices=("lockstep", "realtime"))
+        reject_changes(self)
+        if not scenario_path:
+            raise FormationError("parameter scenario: a scenario file is required")
+        self.scenario = load_scenario(scenario_path)
+        sc = self.scenario
+        report = check_formation(sc.nominal, sc.edges, sc.leaders)  # raises InfeasibleFormation, lemma named
+        self.n, self.dim = sc.nominal.shape
+        self.stress = report.stress
+        self.leaders = list(sc.leaders)
+        self.edges = list(sc.edges)
+        self.alive = np.ones(self.n, dtype=bool)
+        self.maneuver = Maneuver(sc.keyframes)
+        self.revision = 0
+        self.obstacles = ObstacleField(sc.obstacles)
+        self.states = StepInbox()
+        self.collisions = 0
+        self.samples = 0
+        self.accurate = 0
+        self.last_tau = 0.0
+        self.realtime = self.mode == "realtime"
+        stream_in = qos.stream_subscription(self.realtime)
+
+        self.pub_nominal = self.create_publisher(NominalFormation, names.NOMINAL, qos.LATCHED)
+        self.pub_maneuver = self.create_publisher(ManeuverPlan, names.MANEUVER, qos.LATCHED)
+        self.pub_affine = self.create_publisher(AffineTransform, names.AFFINE, qos.STREAM)
+        self.pub_metrics = self.create_publisher(FormationMetrics, names.METRICS, qos.STREAM)
+        self._affine_msg = AffineTransform()
+        self.create_subscription(VirtualLeaderState, names.VIRTUAL_LEADER, self.on_virtual_leader, stream_in)
+        self.create_subscription(ObstacleArray, names.OBSTACLES, self.on_obstacles, qos.LATCHED)
+        for j in range(1, self.n + 1):
+            self.create_subscription(AgentState, names.agent_state(j), self.on_state, stream_in)
+        self.create_service(SetManeuver, names.SET_MANEUVER, self.on_set_maneuver)
+        self.publish_plan()
+        self.publish_maneuver()
+        self.get_logger().info(
+            f"plan '{sc.name}': {self.n} agents, leaders {[i + 1 for i in self.leaders]}, "
+            f"Lemma 1 rank {report.lemma1_rank}, Lemma 2 rank {report.lemma2_rank} "
+            f"(min nontrivial eigenvalue {report.lemma2_min_nontrivial_eigenvalue:.3g}), "
+            f"Lemma 3 cond(Omega_ff) {report.lemma3_condition_number:.3g}"
+        )
+
+    # ------------------------------------------------------------------ latched plan
+    def publish_plan(self) -> None:
+        msg = nominal_to_msg(
+            NominalFormation(),
+            scenario=self.scenario.name,
+            method=self.method,
+            agent_ids=range(1, self.n + 1),
+            nominal=self.scenario.nominal,
+            edges=self.edges,
+            leaders=self.leaders,
+            stress=self.stress,
+            agent_radius=self.scenario.agent_radius,
+            tracking_tolerance=self.scenario.tracking_tolerance,
+            dt=self.scenario.dt,
+            t=self.last_tau,
+        )
+        self.pub_nominal.publish(msg)
+
+    def publish_maneuver(self) -> None:
+        msg = ManeuverPlan()
+        msg.header.stamp = to_time(self.last_tau)
+        msg.header.frame_id = "map"
+        msg.revision = self.revision
+        msg.dimension = self.dim
+        frames = []
+        for kf in self.maneuver.keyframes:
+            frame = AffineKeyframe()
+            frame.t = float(kf.t)
+            frame.a = np.asarray(kf.A, dtype=float).ravel().tolist()
+            frame.b = np.asarray(kf.b, dtype=float).tolist()
+            frames.append(frame)
+        msg.keyframes = frames
+        self.pub_maneuver.publish(msg)
+
+    # ------------------------------------------------------------------ inputs
+    def on_obstacles(self, msg: ObstacleArray) -> None:
+        try:
+            self.obstacles = ObstacleField(obstacles_from_msg(msg))
+        except BadMessage as exc:
+            self.get_logger().warning(f"dropped obstacles message: {exc}")
+
+    def on_state(self, msg: AgentState) -> None:
+        try:
+            sample = agent_state_from_msg(msg, self.dim, self.n)
+        except BadMessage as exc:
+            self.get_logger().warning(f"dropped state message: {exc}", throttle_duration_sec=5.0)
+            return
+        self.states.put(sample.step, sample.agent_id, sample, 0.0)
+        if sample.crashed and self.alive[sample.agent_id - 1]:
+            self.lose([sample.agent_id - 1], "crashed")
+
+    def lose(self, indices: list[int], why: str) -> None:
+        """Re-plan over the survivors (new stress, promoted leaders) and re-latch the plan."""
+        alive = self.alive.copy()
+        alive[indices] = False
+        try:
+            new = replan(self.scenario.nominal, self.scenario.edges, self.leaders, alive)
+        except InfeasibleFormation as exc:
+            self.get_logger().error(f"uav{[i + 1 for i in indices]} {why}: survivors cannot be re-planned: {exc}")
+            self.alive = alive
+            return
+        self.alive, self.stress, self.leaders, self.edges = alive, new.stress, new.leaders, new.edges
+        promoted = f", promoted uav{[i + 1 for i in new.promoted]} to leader" if new.promoted else ""
+        self.get_logger().warning(
+            f"uav{[i + 1 for i in indices]} {why}: re-planned over {int(alive.sum())} agents, "
+            f"leaders {[i + 1 for i in self.leaders]}{promoted}"
+        )
+        self.publish_plan()
+
+    def on_virtual_leader(self, msg: VirtualLeaderState) -> None:
+        try:
+            vl = virtual_leader_from_msg(msg, self.dim)
+        except BadMessage as exc:
+            self.get_logger().warning(f"dropped virtual-leader message: {exc}")
+            return
+        listed = {int(a) - 1 for a in msg.agents}
+        silent = [i for i in range(self.n) if self.alive[i] and i not in listed]
+        if silent and not self.realtime:
+            self.lose(silent, "stopped reporting")
+        sample = self.maneuver.time_warped(vl.tau, vl.speed_scale)
+        self.last_tau = vl.tau
+        affine_to_msg(self._affine_msg, step=vl.step, t=vl.t, tau=vl.tau, speed_scale=vl.speed_scale, sample=sample)
+        self.pub_affine.publish(self._affine_msg)
+        self.publish_metrics(vl.step, vl.t, sample, sorted(listed))
+
+    def publish_metrics(self, step: int, t: float, sample, listed: list[int]) -> None:
+        """Per-step formation quality from the states of this step (informational)."""
+        bucket = self.states.at(step)
+        got = [bucket[i + 1] for i in listed if (i + 1) in bucket and not bucket[i + 1].crashed]
+        self.states.forget_before(step)
+        if not got:
+            return
+        rows = np.array([s.agent_id - 1 for s in got])
+        p = np.array([s.p for s in got])
+        p_star = self.scenario.nominal[rows] @ sample.A.T + sample.b
+        err = np.linalg.norm(p - p_star, axis=1)
+        self.samples += err.size
+        self.accurate += int(np.sum(err <= self.scenario.tracking_tolerance))
+        msg = FormationMetrics()
+        msg.header.stamp = to_time(t)
+        msg.header.frame_id = "map"
+        msg.step = int(step)
+        msg.tracking_error_rms = float(np.sqrt(np.mean(err**2)))
+        msg.tracking_error_max = float(err.max())
+        msg.track_accuracy_pct = 100.0 * self.accurate / max(self.samples, 1)
+        if len(got) > 1:
+            dist = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2) + np.diag(np.full(len(got), np.inf))
+            msg.min_interagent_distance = float(dist.min())
+        else:
+            msg.min_interagent_distance = math.inf
+        clearance = self.obstacles.clearance(p[:, :2], t) - self.scenario.agent_radius
+        msg.min_obstacle_clearance = float(np.min(clearance)) if clearance.size else math.inf
+        msg.collisions = int((~self.alive).sum())
+        msg.agents_alive = len(got)
+        self.pub_metrics.publish(msg)
+
+    # ------------------------------------------------------------------ services
+    def on_set_maneuver(self, request: SetManeuver.Request, response: SetManeuver.Response) -> SetManeuver.Response:
+        """Replace the maneuver; it starts from the current A, b so the targets do not jump."""
+        try:
+            offset = self.last_tau if request.relative else 0.0
+            frames = keyframes_from_msgs(request.keyframes, self.dim, offset)
+            if not frames:
+                raise BadMessage("keyframes", "at least one keyframe is required")
+            if frames[0].t <= self.last_tau:
+                raise BadMessage("keyframes[0].t", f"must be after the current maneuver time {self.last_tau:.3f} s")
+            now = self.maneuver.evaluate(self.last_tau)
+            maneuver = Maneuver([Keyframe(t=self.last_tau, A=now.A, b=now.b), *frames])
+        except (BadMessage, FormationError) as exc:
+            response.success = False
+            response.message = str(exc)
+            return response
+        self.maneuver = maneuver
+        self.revision += 1
+        self.publish_maneuver()
+        response.success = True
+        response.message = f"maneuver revision {self.revision}: {len(frames)} keyframes from t = {self.last_tau:.2f} s"
+        self.get_logger().info(response.message)
+        return response
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    try:
+        node = AffinePlannerNode()
+    except InfeasibleFormation as exc:
+        print(f"affine_planner: refusing to start: infeasible formation ({exc})", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    except (FormationError, ValueError) as exc:
+        print(f"affine_planner: error: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

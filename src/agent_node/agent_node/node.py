@@ -1,0 +1,302 @@
+"""``agent``: one UAV of the formation, in its own process, namespace ``/uav<id>``.
+
+A thin shell around :class:`formation_core.agent.LocalAgent`: it turns neighbour, obstacle,
+virtual-leader and (for leaders) affine messages into the core's inputs, steps the core, and
+publishes the agent's :class:`formation_msgs.msg.AgentState` and commanded acceleration.
+
+Time modes (docs/architecture.md):
+
+* ``lockstep`` — step k runs once the virtual leader's sample for k has arrived (it lists the
+  agents that reported state k), the states of all those agents for k and, for a leader, the
+  affine sample for k. The agent then publishes its state k + 1. While it waits it re-sends
+  its current state every ``resend_period`` s, so a dropped message costs a resend, never a
+  deadlock. Deterministic: the run equals the batch simulator to rounding.
+* ``realtime`` — a wall-clock timer at 1/dt steps with the freshest data; a neighbour whose
+  last message is older than ``neighbour_timeout`` s is dropped until it speaks again.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+import rclpy
+from formation_core.agent import LocalAgent, NeighbourSample
+from formation_core.control import FormationLaw
+from formation_core.errors import FormationError
+from formation_core.obstacles import ObstacleField
+from formation_core.scenario import load_scenario
+from formation_ros.convert import (
+    BadMessage,
+    affine_from_msg,
+    agent_state_from_msg,
+    agent_state_to_msg,
+    nominal_from_msg,
+    obstacles_from_msg,
+    to_time,
+    virtual_leader_from_msg,
+)
+from formation_ros.inbox import StepInbox
+from formation_ros.params import declare, reject_changes
+from formation_ros.plan import law_from_plan
+from geometry_msgs.msg import Vector3Stamped
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from formation_msgs.msg import AffineTransform, AgentState, NominalFormation, ObstacleArray, VirtualLeaderState
+from formation_ros import names, qos
+
+
+class AgentNode(Node):
+    """One UAV: subscribes to what a real UAV would hear, publishes its own state."""
+
+    def __init__(self) -> None:
+        super().__init__(names.AGENT_NODE)
+        self.agent_id = declare(self, "agent_id", 1, "1-based id of this UAV (namespace /uav<id>)", min_value=1)
+        scenario_path = declare(self, "scenario", "", "scenario YAML file: initial state, limits, gains, dt")
+        self.method = declare(
+            self,
+            "method",
+            "proposed",
+            "control law: proposed (eq. 19) or affine (baseline)",
+            choices=("proposed", "affine"),
+        )
+        self.mode = declare(self, "mode", "lockstep", "time mode", choices=("lockstep", "realtime"))
+        self.plant = declare(
+            self,
+            "plant",
+            "ideal",
+            "ideal: integrate the double integrator with RK4; external: state from /uav<id>/vehicle_state",
+            choices=("ideal", "external"),
+        )
+        self.role_param = declare(
+            self,
+            "role",
+            "auto",
+            "auto: from the planner's leaders; leader/follower: expected role (checked)",
+            choices=("auto", "leader", "follower"),
+        )
+        self.neighbour_timeout = declare(
+            self, "neighbour_timeout", 1.0, "real time: drop a neighbour silent for this long [s]", min_value=0.0
+        )
+        self.resend_period = declare(
+            self, "resend_period", 0.25, "lockstep: re-send the current state while waiting [s]", min_value=0.01
+        )
+        reject_changes(self)
+        # Steady-clock timers: they must fire while sim time (/clock) stands still waiting for a step.
+        self.wall = RosClock(clock_type=ClockType.STEADY_TIME)
+        if not scenario_path:
+            raise FormationError("parameter scenario: a scenario file is required")
+        self.scenario = load_scenario(scenario_path)
+        n = self.scenario.num_agents
+        if self.agent_id > n:
+            raise FormationError(f"parameter agent_id: {self.agent_id} > number of agents {n} in {scenario_path}")
+        self.index = self.agent_id - 1
+        self.dim = self.scenario.dim
+        self.dt = self.scenario.dt
+        self.core = LocalAgent(
+            self.index,
+            self.scenario.nominal,
+            self.scenario.p0[self.index],
+            self.scenario.v0[self.index],
+            self.scenario.agent_radius,
+        )
+        self.is_leader = self.index in self.scenario.leaders
+        self.law: FormationLaw | None = None
+        self.obstacles = ObstacleField(self.scenario.obstacles)
+        self.step_k = 0
+        self.dropped: dict[str, int] = {}
+        self.states = StepInbox()
+        self.vl_inbox = StepInbox()
+        self.affine_inbox = StepInbox()
+        self.realtime = self.mode == "realtime"
+        stream_in = qos.stream_subscription(self.realtime)
+
+        self.pub_state = self.create_publisher(AgentState, names.agent_state(self.agent_id), qos.STREAM)
+        self.pub_cmd = self.create_publisher(Vector3Stamped, names.agent_command(self.agent_id), qos.STREAM)
+        self._state_msg = AgentState()
+        self._cmd_msg = Vector3Stamped()
+        self.create_subscription(NominalFormation, names.NOMINAL, self.on_nominal, qos.LATCHED)
+        self.create_subscription(ObstacleArray, names.OBSTACLES, self.on_obstacles, qos.LATCHED)
+        self.create_subscription(VirtualLeaderState, names.VIRTUAL_LEADER, self.on_virtual_leader, stream_in)
+        self.create_subscription(AffineTransform, names.AFFINE, self.on_affine, stream_in)
+        for j in range(1, n + 1):
+            if j != self.agent_id:
+                self.create_subscription(AgentState, names.agent_state(j), self.on_state, stream_in)
+        if self.realtime:
+            self.create_timer(self.dt, self.realtime_tick, clock=self.wall)
+        else:
+            self.create_timer(self.resend_period, self.publish_state, clock=self.wall)
+        self.publish_state()
+        self.get_logger().info(
+            f"uav{self.agent_id}: {'leader' if self.is_leader else 'follower'}, {self.method}, {self.mode}, "
+            f"{n} agents, dt={self.dt}"
+        )
+
+    # ------------------------------------------------------------------ inputs
+    def _drop(self, what: str, exc: Exception) -> None:
+        self.dropped[what] = self.dropped.get(what, 0) + 1
+        self.get_logger().warning(
+            f"dropped {what} message ({self.dropped[what]} so far): {exc}", throttle_duration_sec=5.0
+        )
+
+    def on_nominal(self, msg: NominalFormation) -> None:
+        try:
+            plan = nominal_from_msg(msg)
+            law = law_from_plan(plan, self.scenario, msg.method or self.method)
+        except (BadMessage, FormationError) as exc:
+            self._drop("nominal", exc)
+            return
+        self.law = law
+        self.is_leader = bool(law.leader_mask[self.index])
+        if self.role_param != "auto" and (self.role_param == "leader") != self.is_leader:
+            self.get_logger().warning(
+                f"parameter role={self.role_param} but the planner made uav{self.agent_id} a "
+                f"{'leader' if self.is_leader else 'follower'}: following the planner (Lemma 3 needs its leaders)"
+            )
+        self.try_advance()
+
+    def on_obstacles(self, msg: ObstacleArray) -> None:
+        try:
+            self.obstacles = ObstacleField(obstacles_from_msg(msg))
+        except BadMessage as exc:
+            self._drop("obstacles", exc)
+
+    def on_virtual_leader(self, msg: VirtualLeaderState) -> None:
+        try:
+            sample = virtual_leader_from_msg(msg, self.dim)
+        except BadMessage as exc:
+            self._drop("virtual_leader", exc)
+            return
+        self.vl_inbox.put(sample.step, "vl", (sample, [int(a) for a in msg.agents]), time.monotonic())
+        self.try_advance()
+
+    def on_affine(self, msg: AffineTransform) -> None:
+        if not self.is_leader:
+            return
+        try:
+            sample = affine_from_msg(msg, self.dim)
+        except BadMessage as exc:
+            self._drop("affine", exc)
+            return
+        self.affine_inbox.put(sample.step, "affine", sample, time.monotonic())
+        self.try_advance()
+
+    def on_state(self, msg: AgentState) -> None:
+        try:
+            sample = agent_state_from_msg(msg, self.dim, self.scenario.num_agents)
+        except BadMessage as exc:
+            self._drop("state", exc)
+            return
+        self.states.put(sample.step, sample.agent_id, sample, time.monotonic())
+        if not self.realtime and sample.step == self.step_k:
+            self.try_advance()
+
+    # ------------------------------------------------------------------ stepping
+    def _neighbours(self, samples) -> dict[int, NeighbourSample]:
+        return {
+            s.agent_id - 1: NeighbourSample(p=s.p, v=s.v, a=s.a, crashed=s.crashed)
+            for s in samples
+            if s.agent_id != self.agent_id
+        }
+
+    def try_advance(self) -> None:
+        """Lockstep: run step k as soon as everything it needs for k has arrived."""
+        if self.realtime or self.law is None or self.step_k >= self.scenario.steps:
+            return
+        k = self.step_k
+        entry = self.vl_inbox.get(k, "vl")
+        if entry is None:
+            return
+        vl, listed = entry
+        expected = [a for a in listed if a != self.agent_id]
+        if not self.states.have_all(k, expected):
+            return
+        affine = self.affine_inbox.get(k, "affine") if self.is_leader else None
+        if self.is_leader and affine is None:
+            return
+        bucket = self.states.at(k)
+        others = self._neighbours(bucket[a] for a in expected)
+        self.core.step(self.law, others, affine, vl.p, vl.v, vl.a, self.obstacles, k * self.dt, self.dt)
+        self.step_k = k + 1
+        self.states.forget_before(self.step_k)
+        self.vl_inbox.forget_before(self.step_k)
+        self.affine_inbox.forget_before(self.step_k)
+        self.publish_state()
+
+    def realtime_tick(self) -> None:
+        """Real time: one step with the freshest data (neighbours older than the timeout are dropped)."""
+        if self.law is None or not self.vl_inbox.latest:
+            self.publish_state()
+            return
+        now = time.monotonic()
+        _, vl_arrival, (vl, _) = self.vl_inbox.latest["vl"]
+        fresh = self.states.fresh(now, self.neighbour_timeout)
+        others = self._neighbours(fresh.values())
+        affine = None
+        stale = now - vl_arrival > self.neighbour_timeout
+        if self.is_leader:
+            latest = self.affine_inbox.latest.get("affine")
+            if latest is None:
+                self.publish_state()
+                return
+            affine = latest[2]
+            stale = stale or now - latest[1] > self.neighbour_timeout
+        t = vl.t + (now - vl_arrival)
+        self.core.step(self.law, others, affine, vl.p, vl.v, vl.a, self.obstacles, t, self.dt)
+        self.step_k += 1
+        self.publish_state(degraded=stale)
+
+    # ------------------------------------------------------------------ outputs
+    def publish_state(self, degraded: bool = False) -> None:
+        c = self.core
+        if c.crashed:
+            status = AgentState.STATUS_CRASHED
+        elif degraded:
+            status = AgentState.STATUS_DEGRADED
+        else:
+            status = AgentState.STATUS_OK
+        t = self.step_k * self.dt
+        agent_state_to_msg(
+            self._state_msg,
+            agent_id=self.agent_id,
+            role=AgentState.ROLE_LEADER if self.is_leader else AgentState.ROLE_FOLLOWER,
+            status=status,
+            step=self.step_k,
+            t=t,
+            p=c.p,
+            v=c.v,
+            a=c.a,
+            apf_force=c.apf_force,
+        )
+        self.pub_state.publish(self._state_msg)
+        self._cmd_msg.header.stamp = to_time(t)
+        self._cmd_msg.header.frame_id = "map"
+        u = np.concatenate((c.u, np.zeros(3 - self.dim)))
+        self._cmd_msg.vector.x, self._cmd_msg.vector.y, self._cmd_msg.vector.z = (float(x) for x in u)
+        self.pub_cmd.publish(self._cmd_msg)
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    try:
+        node = AgentNode()
+    except (FormationError, ValueError) as exc:
+        print(f"agent: error: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,197 @@
+"""``formation launch``: fly a scenario as separate ROS 2 processes and report it.
+
+Starts the affine planner, the virtual leader, the obstacle server and one process per agent,
+each in its own OS process; streams their logs with a ``[name]`` prefix; watches the flight
+through its own subscriber node; stops everything cleanly when the scenario ends or on Ctrl-C
+(SIGINT, then SIGTERM and SIGKILL after a grace period); and writes the same ``metrics.json``,
+trajectory and figures as ``formation simulate``, computed from what the nodes published.
+
+Every run gets its own ROS domain (``--domain``, default: derived from the process id) with
+loopback-only discovery and UDP transport, so parallel runs never see each other and a killed
+process leaves no shared-memory segment behind.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import sys
+import time
+from pathlib import Path
+
+from formation_core.scenario import load_scenario
+
+from formation_bringup.processes import ProcessGroup, ProcessSpec
+from formation_bringup.report import write_outputs
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("launch", help="fly a scenario as separate ROS 2 processes (one per UAV) and report it")
+    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep", help="time mode (default lockstep)")
+    p.add_argument("--method", choices=("proposed", "affine"), default=None, help="control law (default: scenario's)")
+    p.add_argument("--out", default=None, help="output directory (default runs/<scenario>-<method>-<mode>)")
+    p.add_argument("--domain", type=int, default=None, help="ROS_DOMAIN_ID of the run (default: a free-ish one)")
+    p.add_argument("--timeout", type=float, default=None, help="wall-clock limit of the run [s]")
+    p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    p.add_argument("--verbose", action="store_true", help="echo every node's log lines (default: warnings and up)")
+    p.add_argument(
+        "--kill",
+        action="append",
+        default=[],
+        metavar="NAME@SECONDS",
+        help="kill process NAME (e.g. uav5) with SIGKILL that many wall seconds after the flight starts (testing)",
+    )
+    p.set_defaults(func=run)
+
+
+def run_environment(domain: int) -> dict[str, str]:
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(domain)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
+    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def node_specs(scenario_path: str, n: int, method: str, mode: str) -> list[ProcessSpec]:
+    """The processes of one swarm: planner, virtual leader, obstacle server, one per agent."""
+    py = sys.executable
+    sim_time = "true" if mode == "lockstep" else "false"
+    common = ["-p", f"scenario:={scenario_path}", "-p", f"use_sim_time:={sim_time}"]
+    mm = ["-p", f"method:={method}", "-p", f"mode:={mode}"]
+    specs = [
+        ProcessSpec("planner", [py, "-m", "affine_planner_node.node", "--ros-args", *common, *mm]),
+        ProcessSpec("virtual_leader", [py, "-m", "virtual_leader_node.node", "--ros-args", *common, *mm]),
+        ProcessSpec("obstacles", [py, "-m", "obstacle_server.node", "--ros-args", *common]),
+    ]
+    for i in range(1, n + 1):
+        specs.append(
+            ProcessSpec(
+                f"uav{i}",
+                [
+                    py,
+                    "-m",
+                    "agent_node.node",
+                    "--ros-args",
+                    "-r",
+                    f"__ns:=/uav{i}",
+                    *common,
+                    *mm,
+                    "-p",
+                    f"agent_id:={i}",
+                ],
+            )
+        )
+    return specs
+
+
+def _parse_kills(kills: list[str]) -> list[tuple[str, float]]:
+    out = []
+    for item in kills:
+        name, _, when = item.partition("@")
+        try:
+            out.append((name, float(when)))
+        except ValueError:
+            raise ValueError(f"--kill: expected NAME@SECONDS, got {item!r}") from None
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    import rclpy
+    from tqdm import tqdm
+
+    from formation_bringup.monitor import FlightMonitor
+
+    scenario_path = str(Path(args.scenario).resolve())
+    scenario = load_scenario(scenario_path)
+    method = args.method or scenario.method_default
+    kills = _parse_kills(args.kill)
+    domain = args.domain if args.domain is not None else 1 + (os.getpid() + random.randrange(100)) % 100
+    env = run_environment(domain)
+    os.environ.update(
+        {k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTDDS_BUILTIN_TRANSPORTS")}
+    )
+    out_dir = Path(args.out or f"runs/{scenario.name}-{method}-{args.mode}")
+    realtime = args.mode == "realtime"
+    timeout = (
+        args.timeout
+        if args.timeout is not None
+        else (scenario.duration * 3 + 120 if realtime else 600 + 2 * scenario.steps)
+    )
+
+    def echo(line: str) -> bool:
+        return args.verbose or any(tag in line for tag in ("WARN", "ERROR", "FATAL", "error", "Traceback"))
+
+    print(
+        f"formation launch: {scenario.name} ({scenario.num_agents} agents, {method}, {args.mode}) "
+        f"on ROS_DOMAIN_ID={domain}",
+        file=sys.stderr,
+    )
+    rclpy.init()
+    monitor = FlightMonitor(scenario.num_agents, scenario.dim, realtime)
+    group = ProcessGroup(env, echo=echo)
+    group.start_all(node_specs(scenario_path, scenario.num_agents, method, args.mode))
+    bar = tqdm(
+        total=scenario.steps, desc=f"{scenario.name} [{args.mode}]", unit="step", file=sys.stderr, mininterval=1.0
+    )
+    status = 0
+    started = time.monotonic()
+    flight_started: float | None = None
+    try:
+        while True:
+            monitor.spin_for(0.05)
+            for name, code in group.poll():
+                print(f"formation launch: process {name} exited with status {code}", file=sys.stderr)
+                if name == "planner" and code != 0:
+                    status = 2
+            if status:
+                break
+            done_steps = max(monitor.log.vl) if monitor.log.vl else -1
+            if done_steps >= 0 and flight_started is None:
+                flight_started = time.monotonic()
+            bar.n = max(done_steps, 0)
+            bar.refresh() if done_steps % 50 == 0 else None
+            if flight_started is not None:
+                for name, when in list(kills):
+                    if time.monotonic() - flight_started >= when:
+                        print(f"formation launch: killing {name} (--kill)", file=sys.stderr)
+                        group.signal(name, 9)
+                        kills.remove((name, when))
+            if realtime:
+                if monitor.log.vl and monitor.log.vl[max(monitor.log.vl)].t >= scenario.duration:
+                    break
+            elif monitor.lockstep_done(scenario.steps) and scenario.steps in monitor.log.affine:
+                break
+            if not group.running():
+                print("formation launch: every process has exited", file=sys.stderr)
+                status = status or 1
+                break
+            if time.monotonic() - started > timeout:
+                print(f"formation launch: wall-clock limit {timeout:.0f} s reached", file=sys.stderr)
+                status = 1
+                break
+    except KeyboardInterrupt:
+        print("formation launch: interrupted, stopping the swarm", file=sys.stderr)
+        status = 130
+    finally:
+        bar.close()
+        wall = time.monotonic() - (flight_started or started)
+        codes = group.stop()
+        monitor.destroy_node()
+        rclpy.try_shutdown()
+    abnormal = {name: code for name, code in codes.items() if code not in (0, -2, 130)}
+    if abnormal:
+        print(f"formation launch: processes that did not exit cleanly: {abnormal}", file=sys.stderr)
+    if status == 2:
+        return 2
+    monitor.log.meta.update({"wall_time_s": wall, "mode": args.mode, "domain": domain})
+    try:
+        record = monitor.log.record()
+    except ValueError as exc:
+        print(f"formation launch: no report: {exc}", file=sys.stderr)
+        return status or 1
+    write_outputs(record, out_dir, figures=not args.no_figures, extra={"mode": args.mode, "processes": len(codes)})
+    return status

@@ -1,0 +1,142 @@
+"""``formation simulate``: fly one scenario with the batch simulator and write its outputs.
+
+Outputs in ``--out DIR`` (default ``runs/<scenario-name>-<method>``):
+
+* ``metrics.json``: :func:`formation_core.metrics.compute_metrics` plus ``scenario``,
+  ``method`` and ``agents`` (written by ``metrics_json``);
+* ``trajectory.npz``: the whole FlightRecord (``formation_core.record_io``);
+* ``<figure>.png``: the figures of ``formation_core.figures`` (paper Figs. 7-10), unless
+  ``--no-figures``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+METHOD_CHOICES = ("proposed", "affine")
+
+# (metric key, label, format) of the short table printed after a run
+SUMMARY_ROWS: tuple[tuple[str, str, str], ...] = (
+    ("track_accuracy_pct", "track accuracy [%]", "{:.2f}"),
+    ("rms_tracking_error_m", "RMS tracking error [m]", "{:.3f}"),
+    ("max_tracking_error_m", "max tracking error [m]", "{:.3f}"),
+    ("min_interagent_distance_m", "min inter-agent distance [m]", "{:.3f}"),
+    ("min_obstacle_clearance_m", "min obstacle clearance [m]", "{:.3f}"),
+    ("collisions", "collisions", "{:d}"),
+    ("steps", "steps", "{:d}"),
+    ("sim_time_s", "simulated time [s]", "{:.2f}"),
+    ("wall_time_s", "wall time [s]", "{:.3f}"),
+)
+
+
+@dataclass(frozen=True)
+class RunOutput:
+    """What :func:`run_scenario` produced."""
+
+    record: Any
+    metrics: dict[str, Any]
+    out_dir: str
+    files: dict[str, str]
+
+
+def plain_doc(doc: str | None) -> str:
+    """A module docstring without its reST markup, for --help."""
+    return (doc or "").replace("``", "").replace(":func:", "").replace("`", "")
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "simulate",
+        help="fly a scenario with the batch simulator; write metrics, trajectory and figures",
+        description=plain_doc(__doc__),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("scenario", metavar="SCENARIO", help="scenario YAML file (docs/scenarios.md)")
+    p.add_argument(
+        "--method", choices=METHOD_CHOICES, default=None, help="control law (default: the scenario's method_default)"
+    )
+    p.add_argument("--out", metavar="DIR", default=None, help="output directory (default runs/<scenario>-<method>)")
+    p.add_argument("--no-figures", action="store_true", help="do not write the PNG figures")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def progress_bar(total: int, desc: str, quiet: bool, unit: str = "step") -> Any:
+    """tqdm bar on stderr; redrawn at most every 0.1 s on a terminal, every 5 s in logs."""
+    from tqdm import tqdm
+
+    tty = hasattr(sys.stderr, "isatty") and sys.stderr.isatty()
+    return tqdm(
+        total=total,
+        desc=desc,
+        unit=unit,
+        file=sys.stderr,
+        disable=quiet,
+        mininterval=0.1 if tty else 5.0,
+        dynamic_ncols=tty,
+        leave=True,
+    )
+
+
+def run_scenario(scenario: Any, method: str, out_dir: str, *, figures: bool = True, quiet: bool = False) -> RunOutput:
+    """Simulate ``scenario`` with ``method`` and write metrics.json, trajectory.npz and figures to ``out_dir``."""
+    from formation_core.metrics import compute_metrics, metrics_json
+    from formation_core.record_io import save_trajectory
+    from formation_core.simulator import simulate
+
+    os.makedirs(out_dir, exist_ok=True)
+    with progress_bar(int(scenario.steps), f"{scenario.name} [{method}]", quiet) as bar:
+        record = simulate(scenario, method=method, progress=bar.update)
+    metrics = dict(compute_metrics(record))
+    metrics.update(scenario=scenario.name, method=method, agents=int(record.num_agents))
+    files = {
+        "metrics": os.path.join(out_dir, "metrics.json"),
+        "trajectory": os.path.join(out_dir, "trajectory.npz"),
+    }
+    with open(files["metrics"], "w", encoding="utf-8") as handle:
+        handle.write(metrics_json(metrics) + "\n")
+    save_trajectory(record, files["trajectory"])
+    if figures:
+        from formation_core.figures import write_figures
+
+        files.update(write_figures(record, out_dir))
+    return RunOutput(record=record, metrics=metrics, out_dir=out_dir, files=files)
+
+
+def format_metrics(metrics: Mapping[str, Any]) -> str:
+    """Aligned ``label  value`` lines of :data:`SUMMARY_ROWS` (``-`` for undefined values)."""
+    width = max(len(label) for _, label, _ in SUMMARY_ROWS)
+    lines = []
+    for key, label, fmt in SUMMARY_ROWS:
+        value = metrics.get(key)
+        text = "-" if value is None else fmt.format(value)
+        lines.append(f"  {label:<{width}}  {text}")
+    return "\n".join(lines)
+
+
+def default_out_dir(scenario_name: str, suffix: str) -> str:
+    """``runs/<scenario-name>-<suffix>`` (path separators in the name replaced by ``_``)."""
+    safe = scenario_name.replace(os.sep, "_").replace("/", "_") or "scenario"
+    return os.path.join("runs", f"{safe}-{suffix}")
+
+
+def resolve_method(scenario: Any, method: str | None) -> str:
+    return method if method is not None else scenario.method_default
+
+
+def run(args: argparse.Namespace) -> int:
+    from formation_core.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    method = resolve_method(scenario, args.method)
+    out_dir = args.out if args.out is not None else default_out_dir(scenario.name, method)
+    result = run_scenario(scenario, method, out_dir, figures=not args.no_figures, quiet=args.quiet)
+    print(f"scenario {scenario.name}, method {method}, {result.metrics['agents']} agents")
+    print(format_metrics(result.metrics))
+    print(f"wrote {out_dir}/ ({', '.join(sorted(os.path.basename(p) for p in result.files.values()))})")
+    return 0

@@ -1,0 +1,78 @@
+"""The launcher's own node: listens to everything the swarm publishes and logs the flight.
+
+It only subscribes (never publishes), so it does not change the run it watches.
+"""
+
+from __future__ import annotations
+
+import rclpy
+from formation_ros.convert import (
+    BadMessage,
+    affine_from_msg,
+    agent_state_from_msg,
+    nominal_from_msg,
+    obstacles_from_msg,
+    virtual_leader_from_msg,
+)
+from formation_ros.flight_log import FlightLog
+from rclpy.node import Node
+
+from formation_msgs.msg import AffineTransform, AgentState, NominalFormation, ObstacleArray, VirtualLeaderState
+from formation_ros import names, qos
+
+
+class FlightMonitor(Node):
+    """Feeds a :class:`formation_ros.flight_log.FlightLog` from the swarm's topics."""
+
+    def __init__(self, num_agents: int, dim: int, realtime: bool) -> None:
+        super().__init__("formation_monitor")
+        self.n = num_agents
+        self.dim = dim
+        self.log = FlightLog(realtime=realtime)
+        self.bad = 0
+        self.vl_agents: dict[int, list[int]] = {}
+        stream_in = qos.stream_subscription(realtime)
+        self.create_subscription(NominalFormation, names.NOMINAL, self._on_nominal, qos.LATCHED)
+        self.create_subscription(ObstacleArray, names.OBSTACLES, self._on_obstacles, qos.LATCHED)
+        self.create_subscription(VirtualLeaderState, names.VIRTUAL_LEADER, self._on_vl, stream_in)
+        self.create_subscription(AffineTransform, names.AFFINE, self._on_affine, stream_in)
+        for j in range(1, num_agents + 1):
+            self.create_subscription(AgentState, names.agent_state(j), self._on_state, stream_in)
+
+    def _guard(self, fn, msg) -> None:
+        try:
+            fn(msg)
+        except BadMessage as exc:
+            self.bad += 1
+            self.get_logger().warning(f"ignored malformed message: {exc}", throttle_duration_sec=5.0)
+
+    def _on_nominal(self, msg: NominalFormation) -> None:
+        self._guard(lambda m: self.log.add_plan(nominal_from_msg(m)), msg)
+
+    def _on_obstacles(self, msg: ObstacleArray) -> None:
+        self._guard(lambda m: self.log.add_obstacles(obstacles_from_msg(m)), msg)
+
+    def _on_vl(self, msg: VirtualLeaderState) -> None:
+        def add(m: VirtualLeaderState) -> None:
+            sample = virtual_leader_from_msg(m, self.dim)
+            self.vl_agents.setdefault(sample.step, [int(a) for a in m.agents])
+            self.log.add_virtual_leader(sample)
+
+        self._guard(add, msg)
+
+    def _on_affine(self, msg: AffineTransform) -> None:
+        self._guard(lambda m: self.log.add_affine(affine_from_msg(m, self.dim)), msg)
+
+    def _on_state(self, msg: AgentState) -> None:
+        self._guard(lambda m: self.log.add_state(agent_state_from_msg(m, self.dim, self.n)), msg)
+
+    def lockstep_done(self, steps: int) -> bool:
+        """True once every agent the virtual leader counted at the last step reported it."""
+        listed = self.vl_agents.get(steps)
+        if listed is None:
+            return False
+        got = self.log.states.get(steps, {})
+        return all(a in got for a in listed)
+
+    def spin_for(self, seconds: float) -> None:
+        rclpy.spin_once(self, timeout_sec=seconds)

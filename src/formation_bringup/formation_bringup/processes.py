@@ -1,0 +1,127 @@
+"""Start, watch and stop a group of OS processes (the project's stand-in for ros2 launch).
+
+Each process runs in its own session (process group), its output is streamed line by line with
+a ``[name]`` prefix, a process that dies is reported with its exit status, and stopping escalates
+SIGINT -> SIGTERM -> SIGKILL per group after a grace period, so no stray process survives.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import TextIO
+
+
+@dataclass
+class ProcessSpec:
+    """One process to start: a name for its log prefix, its argv and extra environment."""
+
+    name: str
+    argv: list[str]
+    env: dict[str, str] = field(default_factory=dict)
+
+
+@dataclass
+class Managed:
+    spec: ProcessSpec
+    proc: subprocess.Popen
+    reader: threading.Thread
+    reported: bool = False
+
+
+class ProcessGroup:
+    """The processes of one run.
+
+    Args:
+        env: base environment of every process.
+        log: where prefixed output goes (None: discard).
+        quiet_patterns: substrings of lines not to echo (still counted).
+    """
+
+    def __init__(self, env: dict[str, str], log: TextIO | None = sys.stderr, echo: Callable[[str], bool] | None = None):
+        self.env = env
+        self.log = log
+        self.echo = echo or (lambda line: True)
+        self.procs: list[Managed] = []
+        self._lock = threading.Lock()
+        self.deaths: list[tuple[str, int]] = []
+
+    def _pump(self, name: str, stream) -> None:
+        for raw in iter(stream.readline, b""):
+            line = raw.decode(errors="replace").rstrip()
+            if self.log is not None and self.echo(line):
+                with self._lock:
+                    print(f"[{name}] {line}", file=self.log, flush=True)
+        stream.close()
+
+    def start(self, spec: ProcessSpec) -> Managed:
+        env = dict(self.env)
+        env.update(spec.env)
+        proc = subprocess.Popen(
+            spec.argv,
+            env=env,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+        reader = threading.Thread(target=self._pump, args=(spec.name, proc.stdout), daemon=True)
+        reader.start()
+        managed = Managed(spec, proc, reader)
+        self.procs.append(managed)
+        return managed
+
+    def start_all(self, specs: Sequence[ProcessSpec]) -> None:
+        for spec in specs:
+            self.start(spec)
+
+    def poll(self) -> list[tuple[str, int]]:
+        """Newly exited processes as (name, exit status); each reported once."""
+        out = []
+        for m in self.procs:
+            code = m.proc.poll()
+            if code is not None and not m.reported:
+                m.reported = True
+                out.append((m.spec.name, code))
+                self.deaths.append((m.spec.name, code))
+        return out
+
+    def running(self) -> list[str]:
+        return [m.spec.name for m in self.procs if m.proc.poll() is None]
+
+    def find(self, name: str) -> Managed:
+        for m in self.procs:
+            if m.spec.name == name:
+                return m
+        raise KeyError(name)
+
+    def signal(self, name: str, sig: int) -> None:
+        m = self.find(name)
+        if m.proc.poll() is None:
+            os.killpg(m.proc.pid, sig)
+
+    def stop(self, grace: float = 5.0, term_grace: float = 3.0) -> dict[str, int]:
+        """SIGINT every group, then SIGTERM, then SIGKILL; returns each process's exit status."""
+        for sig, wait in ((signal.SIGINT, grace), (signal.SIGTERM, term_grace), (signal.SIGKILL, 5.0)):
+            alive = [m for m in self.procs if m.proc.poll() is None]
+            if not alive:
+                break
+            for m in alive:
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(m.proc.pid, sig)
+            deadline = time.monotonic() + wait
+            while time.monotonic() < deadline and any(m.proc.poll() is None for m in alive):
+                time.sleep(0.05)
+        for m in self.procs:
+            with contextlib.suppress(ProcessLookupError, PermissionError):  # strays of an exited process
+                os.killpg(m.proc.pid, signal.SIGKILL)
+            m.proc.wait()
+            m.reader.join(timeout=2.0)
+        return {m.spec.name: m.proc.returncode for m in self.procs}

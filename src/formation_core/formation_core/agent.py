@@ -1,0 +1,131 @@
+"""One UAV's onboard controller, as an agent node runs it (ROS-free).
+
+It holds the agent's own state and, once per step, assembles what the agent knows — held
+neighbour samples, obstacles, the virtual leader and, for a leader, the affine sample — into the
+arrays of :mod:`formation_core.control`, checks collisions exactly as the batch simulator does,
+and runs one RK4 local-planning step (Algorithm 1). The batch simulator and this class call
+the same functions with the same inputs, which is what makes a lockstep run reproduce a batch
+run to rounding.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from formation_core.control import FormationLaw, Reference, WorldSample, step_agents
+from formation_core.metrics import detect_collisions
+from formation_core.obstacles import ObstacleField
+
+
+@dataclass(frozen=True)
+class NeighbourSample:
+    """What agent i holds of agent j for one step (0-based index j)."""
+
+    p: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    crashed: bool
+
+
+class LocalAgent:
+    """The controller of agent ``index`` (0-based) in a formation of ``n`` agents.
+
+    Attributes:
+        p, v: own position and velocity at the current step.
+        a: effective acceleration over the previous step (what it reports).
+        u: saturated command at the start of the previous step.
+        apf_force: |f_i^p| at the start of the previous step.
+        crashed: True once it collided (it then stops and no longer tracks).
+    """
+
+    def __init__(self, index: int, nominal: np.ndarray, p0: np.ndarray, v0: np.ndarray, agent_radius: float) -> None:
+        self.index = int(index)
+        self.nominal = np.asarray(nominal, dtype=float)
+        self.n, self.dim = self.nominal.shape
+        self.agent_radius = float(agent_radius)
+        self.p = np.array(p0, dtype=float)
+        self.v = np.array(v0, dtype=float)
+        self.a = np.zeros(self.dim)
+        self.u = np.zeros(self.dim)
+        self.apf_force = 0.0
+        self.ff = np.zeros(self.dim)
+        self.crashed = False
+
+    def world(self, others: Mapping[int, NeighbourSample]) -> WorldSample:
+        """Held samples of everyone as arrays; agents without a sample are not alive."""
+        p = np.zeros((self.n, self.dim))
+        v = np.zeros((self.n, self.dim))
+        a = np.zeros((self.n, self.dim))
+        alive = np.zeros(self.n, dtype=bool)
+        for j, s in others.items():
+            if j == self.index:
+                continue
+            p[j], v[j], a[j], alive[j] = s.p, s.v, s.a, not s.crashed
+        p[self.index], v[self.index], a[self.index] = self.p, self.v, self.a
+        alive[self.index] = not self.crashed
+        return WorldSample(p=p, v=v, a=a, alive=alive)
+
+    def crash(self) -> None:
+        self.crashed = True
+        self.v = np.zeros(self.dim)
+        self.a = np.zeros(self.dim)
+        self.u = np.zeros(self.dim)
+        self.apf_force = 0.0
+
+    def step(
+        self,
+        law: FormationLaw,
+        others: Mapping[int, NeighbourSample],
+        affine,
+        vl_p: np.ndarray,
+        vl_v: np.ndarray,
+        vl_a: np.ndarray,
+        obstacles: ObstacleField,
+        t: float,
+        dt: float,
+    ) -> None:
+        """Advance one step from the samples of step k (time t) to step k + 1.
+
+        Args:
+            others: held samples of the other agents for step k, by 0-based index.
+            affine: affine sample (A, b, dA, db, ddA, ddb) of step k; required for leaders.
+
+        Every agent colliding at t — this one or others — is crashed first, exactly as the batch
+        simulator does, so the others stop sensing it within the same step.
+        """
+        if self.crashed:
+            return
+        world = self.world(others)
+        hit = self.collided(world, obstacles, t)
+        if self.index in hit:
+            self.crash()
+            return
+        alive = world.alive.copy()
+        alive[hit] = False
+        world = WorldSample(p=world.p, v=world.v, a=world.a, alive=alive)
+        r = self.nominal[self.index]
+        p_star = np.zeros((self.n, self.dim))
+        v_star = np.zeros((self.n, self.dim))
+        a_star = np.zeros((self.n, self.dim))
+        if law.leader_mask[self.index]:
+            if affine is None:
+                raise ValueError("affine: a leader needs the affine sample of the step")
+            p_star[self.index] = affine.A @ r + affine.b
+            v_star[self.index] = affine.dA @ r + affine.db
+            a_star[self.index] = affine.ddA @ r + affine.ddb
+        ref = Reference(p_star, v_star, a_star, vl_p, vl_v, vl_a, tuple(obstacles.active_at(t)))
+        res = step_agents(law, np.array([self.index]), world, ref, dt, self.ff[None, :])
+        self.p, self.v, self.a, self.ff = res.p[0], res.v[0], res.a_eff[0], res.ff[0]
+        self.u, self.apf_force = res.u[0], float(res.apf_force[0])
+
+    def collided(self, world: WorldSample, obstacles: ObstacleField, t: float) -> list[int]:
+        """Indices of every agent the sample at ``t`` shows colliding (same test as the batch run)."""
+        out: set[int] = set()
+        for kind, i, j in detect_collisions(world.p, world.alive, obstacles, t, self.agent_radius):
+            out.add(int(i))
+            if kind == "agent":
+                out.add(int(j))
+        return sorted(out)

@@ -1,0 +1,297 @@
+"""The distributed control law of one or many agents (eqs. 15, 19-21, 23) and its RK4 step (16-18).
+
+Everything here is written from one agent's point of view: an agent knows its own state, the
+*held* samples of the other agents (position, velocity, effective acceleration, as last
+received), the obstacles it was told about, the virtual-leader sample and, for leaders only,
+the affine maneuver sample. The functions are vectorised over a set of "self" agents, so the
+batch simulator evaluates all agents at once and an agent node evaluates itself, through the
+very same code.
+
+Proposed method (eq. 19: ``u_i = f_i^p + f_i^v + f_i^d``):
+
+* ``f_i^p`` — potential-field forces (eqs. 13-15, see :mod:`formation_core.potentials`);
+* ``f_i^v = -C1 sum_{j in N_i} (v_i - v_j) - c_vl (v_i - v_vl)`` — velocity consensus with
+  the sensed neighbours N_i (eq. 6) and the virtual leader. The paper prints it with a plus
+  sign, which pumps energy in; the minus sign makes it damp (and is what the Lyapunov
+  derivative of eq. 31 needs);
+* ``f_i^d`` — navigational feedback. Leaders: ``a_i* + C2 (p_i* - p_i) + C3 (v_i* - v_i)``
+  (eq. 21 with u_d = a_i*, the maneuver's acceleration). Followers: Zhao's double-integrator
+  stress law ``-(1/gamma_i) sum_j w_ij [kp (p_i - p_j) + kv (v_i - v_j) - a_j]`` — the paper's
+  eq. 23 ``-(1/gamma_i) sum_j Omega_ij (pdot_id - pdot_jd)`` vanishes identically under its own
+  assumption pdot_1d = ... = pdot_Nd, so we use the law it cites (Zhao, IEEE TAC 2018).
+
+Affine baseline: ``f_i^d`` alone (no potentials, no consensus, no virtual leader).
+
+Both are saturated (eq. 18): ``|u_i| <= u_max``, and after each RK4 step
+``v_min <= |v_i| <= v_max`` (a fixed-wing aircraft cannot hover).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from formation_core.gains import ControllerGains
+from formation_core.integrate import rk4_step_with_slope, saturate_norm, saturate_speed
+from formation_core.potentials import (
+    approach_damping,
+    interagent_forces,
+    obstacle_forces,
+    predictive_steering,
+    virtual_leader_forces,
+)
+
+METHODS = ("proposed", "affine")
+
+#: Above this many candidate pairs the sensed-neighbour search uses KD-trees.
+_BRUTE_FORCE_PAIRS = 4096
+
+
+@dataclass(frozen=True)
+class FormationLaw:
+    """What every agent knows of the formation as a whole (sent by the planner).
+
+    Attributes:
+        method: "proposed" (eq. 19) or "affine" (baseline).
+        gains: controller gains and potential parameters.
+        stress: (N, N) stress matrix Omega (eq. 10).
+        leader_mask: (N,) True for leaders.
+        u_max, v_min, v_max: limits of eq. 18.
+        agent_radius: collision radius [m] (obstacle clearance is measured from it).
+    """
+
+    method: str
+    gains: ControllerGains
+    stress: np.ndarray
+    leader_mask: np.ndarray
+    u_max: float
+    v_min: float
+    v_max: float
+    agent_radius: float
+    _offdiag: np.ndarray = field(init=False, repr=False, compare=False)
+    _diag: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"method: must be one of {METHODS}, got {self.method!r}")
+        stress = np.asarray(self.stress, dtype=float)
+        offdiag = stress.copy()
+        np.fill_diagonal(offdiag, 0.0)
+        object.__setattr__(self, "stress", stress)
+        object.__setattr__(self, "leader_mask", np.asarray(self.leader_mask, dtype=bool))
+        object.__setattr__(self, "_offdiag", offdiag)
+        object.__setattr__(self, "_diag", np.diag(stress).copy())
+
+    @property
+    def proposed(self) -> bool:
+        return self.method == "proposed"
+
+
+@dataclass(frozen=True)
+class WorldSample:
+    """Held samples of every agent at the start of a step (what a node last received).
+
+    ``a`` is the effective acceleration each agent reported for its previous step; ``alive``
+    is False for agents that crashed, timed out or never reported.
+    """
+
+    p: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    alive: np.ndarray
+
+
+@dataclass(frozen=True)
+class Reference:
+    """External references at the start of a step, extrapolated over it to second order.
+
+    ``p_star``, ``v_star``, ``a_star``: (N, d) affine targets (eq. 22); only the rows of
+    leaders are read. ``vl_*``: virtual-leader sample (eq. 12). ``obstacles``: active
+    obstacles (objects with ``signed_distance`` and ``closest_points``).
+    """
+
+    p_star: np.ndarray
+    v_star: np.ndarray
+    a_star: np.ndarray
+    vl_p: np.ndarray
+    vl_v: np.ndarray
+    vl_a: np.ndarray
+    obstacles: tuple = ()
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """Outcome of one RK4 step of the agents in ``idx``."""
+
+    p: np.ndarray
+    v: np.ndarray
+    a_eff: np.ndarray  # RK4 mean slope of the velocity (eqs. 16-17) [m/s^2]
+    u: np.ndarray  # saturated command at the start of the step [m/s^2]
+    apf_force: np.ndarray  # |f_i^p| at the start of the step [m/s^2]
+    ff: np.ndarray  # filtered feed-forward of Zhao's law used over the step [m/s^2]
+
+
+def sensed_pairs(
+    p_self: np.ndarray, idx: np.ndarray, p_world: np.ndarray, alive: np.ndarray, radius: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs (row in p_self, index in p_world) closer than ``radius``: the neighbour sets N_i (eq. 6).
+
+    The agent itself and agents that are not alive are excluded.
+    """
+    m, n = p_self.shape[0], p_world.shape[0]
+    if m * n <= _BRUTE_FORCE_PAIRS:
+        dist = np.linalg.norm(p_self[:, None, :] - p_world[None, :, :], axis=2)
+        mask = (dist < radius) & alive[None, :]
+        mask[np.arange(m), idx] = False
+        pi, pj = np.nonzero(mask)
+        return pi, pj
+    alive_idx = np.flatnonzero(alive)
+    tree_world = cKDTree(p_world[alive_idx])
+    tree_self = cKDTree(p_self)
+    coo = tree_self.sparse_distance_matrix(tree_world, radius, output_type="coo_matrix")
+    pi, pj = coo.row.astype(np.intp), alive_idx[coo.col]
+    keep = (pj != idx[pi]) & (coo.data < radius)
+    return pi[keep], pj[keep]
+
+
+def zhao_feed_forward(law: FormationLaw, followers: np.ndarray, a_world: np.ndarray) -> np.ndarray:
+    """``-(k_ff / gamma_i) sum_{j != i} Omega_ij a_j``: Zhao's feed-forward of the neighbours' accelerations."""
+    off = law._offdiag[followers]
+    return -law.gains.k_ff * (off @ a_world) / law._diag[followers][:, None]
+
+
+def filtered_feed_forward(law: FormationLaw, idx: np.ndarray, a_world: np.ndarray, ff_prev: np.ndarray) -> np.ndarray:
+    """Zhao's feed-forward through a first-order filter, ``ff += beta (target - ff)`` per step.
+
+    The neighbours' accelerations are one step old, so each follower effectively runs one
+    Jacobi sweep of Omega_ff a_f = -Omega_fl a_l per step. For Zhao's example the sweep's
+    spectral radius is 0.93 and its most negative eigenvalue, amplified by the velocity
+    feedback (1 + kv dt), exceeds 1 in magnitude: unfiltered, the followers' commands
+    alternate sign every step at saturation. The filter maps the sweep's eigenvalues lambda to
+    1 - beta + beta lambda, inside the unit circle for beta = ff_filter <= 0.5 (1 = unfiltered).
+    """
+    out = np.zeros((idx.shape[0], a_world.shape[1]))
+    fol = ~law.leader_mask[idx]
+    if np.any(fol):
+        target = zhao_feed_forward(law, idx[fol], a_world)
+        beta = law.gains.ff_filter
+        out[fol] = ff_prev[fol] + beta * (target - ff_prev[fol])
+    return out
+
+
+def accelerations(
+    law: FormationLaw,
+    idx: np.ndarray,
+    p: np.ndarray,
+    v: np.ndarray,
+    world: WorldSample,
+    ref: Reference,
+    tau: float,
+    ff: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Saturated control ``u_i`` (eq. 19/20) of the agents ``idx`` at state (p, v), time t_k + tau.
+
+    Args:
+        idx: (M,) global indices of the agents being evaluated.
+        p, v: (M, d) their current (RK4 stage) position and velocity.
+        world: held samples of all agents (rows ``idx`` are ignored in favour of p, v).
+        ref: references sampled at t_k; extrapolated by ``tau`` to second order.
+        ff: (M, d) feed-forward of the neighbours' accelerations in Zhao's law for these agents
+            (see :func:`zhao_feed_forward`); None computes it unfiltered from ``world.a``.
+    Returns:
+        (u (M, d), |f_i^p| (M,)).
+    """
+    g = law.gains
+    # The neighbours are known only by their last sample; dead-reckon it over the step at the
+    # sample's velocity (holding positions still would make every agent see itself pull ahead
+    # of its neighbours by v * tau, a bias of order v dt). Their accelerations are deliberately
+    # not extrapolated: they already enter Zhao's law as a feed-forward, and feeding them a
+    # second time closes a loop a_i(k) <- a_j(k-1) whose gain exceeds 1 (docs/algorithm.md).
+    world_p = world.p + world.v * tau
+    world_v = world.v
+    is_leader = law.leader_mask[idx]
+    u = np.zeros_like(p, dtype=float)
+
+    # Navigational feedback of the leaders (eq. 21), references extrapolated over the step.
+    if np.any(is_leader):
+        li = idx[is_leader]
+        a_ref = ref.a_star[li]
+        v_ref = ref.v_star[li] + a_ref * tau
+        p_ref = ref.p_star[li] + ref.v_star[li] * tau + 0.5 * a_ref * tau * tau
+        u[is_leader] = a_ref + g.kp_leader * (p_ref - p[is_leader]) + g.kv_leader * (v_ref - v[is_leader])
+
+    # Zhao's double-integrator stress law for the followers.
+    is_follower = ~is_leader
+    if np.any(is_follower):
+        fi = idx[is_follower]
+        off = law._offdiag[fi]
+        diag = law._diag[fi][:, None]
+        e_p = diag * p[is_follower] + off @ world_p
+        e_v = diag * v[is_follower] + off @ world_v
+        feed = zhao_feed_forward(law, fi, world.a) if ff is None else ff[is_follower]
+        u[is_follower] = feed - (g.kp_follower * e_p + g.kv_follower * e_v) / diag
+
+    if not law.proposed:
+        return saturate_norm(u, law.u_max), np.zeros(idx.shape[0])
+
+    vl_a = ref.vl_a
+    vl_v = ref.vl_v + vl_a * tau
+    vl_p = ref.vl_p + ref.vl_v * tau + 0.5 * vl_a * tau * tau
+    radius = max(g.sensing_range, g.d_agent)
+    pi, pj = sensed_pairs(p, idx, world_p, world.alive, radius)
+    # Separation: potentials of eqs. 13-14 and the proximity-weighted approach damping.
+    f_safe = interagent_forces(p, world_p, pi, pj, g.d_agent, g.apf_a, g.lambda_ij)
+    f_safe += obstacle_forces(p, v, ref.obstacles, law.agent_radius, g.d_react, g.apf_a, g.lambda_io, g.tangential)
+    f_safe += predictive_steering(p, v, ref.obstacles, law.agent_radius, g.steer_horizon, g.steer_margin)
+    f_safe += approach_damping(p, v, world_p, world_v, pi, pj, g.d_agent, g.k_damp)
+    f_vl = virtual_leader_forces(p, vl_p, g.d_vl, g.apf_a, g.lambda_iv)
+    apf = np.linalg.norm(f_safe + f_vl, axis=1)
+    # Velocity consensus with the sensed neighbours and the virtual leader (eq. 15's f_i^v,
+    # sign corrected so that it damps).
+    in_range = np.linalg.norm(p[pi] - world_p[pj], axis=1) < g.sensing_range
+    rel = np.zeros_like(v, dtype=float)
+    np.add.at(rel, pi[in_range], v[pi[in_range]] - world_v[pj[in_range]])
+    f_rest = u + f_vl - g.c1 * rel - g.c_vl * (v - vl_v[None, :])
+    # Prioritised saturation (eq. 18): separation gets the acceleration budget first, the
+    # tracking and consensus terms share what is left, so |u| <= u_max never clips safety.
+    u_safe = saturate_norm(f_safe, law.u_max)
+    budget = np.maximum(law.u_max - np.linalg.norm(u_safe, axis=1), 0.0)
+    return u_safe + saturate_norm(f_rest, budget), apf
+
+
+def step_agents(
+    law: FormationLaw,
+    idx: np.ndarray,
+    world: WorldSample,
+    ref: Reference,
+    dt: float,
+    ff_prev: np.ndarray | None = None,
+) -> StepResult:
+    """One local-planning step of the agents ``idx`` (Algorithm 1): RK4 over [t_k, t_k + dt].
+
+    The agent's own state evolves through the four RK4 stages (eqs. 16-17); the neighbours are
+    dead-reckoned from their samples (the only thing a distributed agent can know) and the
+    references are extrapolated. The velocity is then held within [v_min, v_max] (eq. 18).
+
+    Args:
+        ff_prev: (M, d) the agents' filtered feed-forward of the previous step (zeros if None).
+    """
+    idx = np.asarray(idx, dtype=np.intp)
+    p0 = world.p[idx]
+    v0 = world.v[idx]
+    if ff_prev is None:
+        ff_prev = np.zeros_like(p0)
+    ff = filtered_feed_forward(law, idx, world.a, ff_prev)
+    u0, apf0 = accelerations(law, idx, p0, v0, world, ref, 0.0, ff)
+
+    def rhs(tau: float, x: np.ndarray) -> np.ndarray:
+        if tau == 0.0 and np.array_equal(x[0], p0) and np.array_equal(x[1], v0):
+            return np.stack((x[1], u0))
+        u, _ = accelerations(law, idx, x[0], x[1], world, ref, tau, ff)
+        return np.stack((x[1], u))
+
+    x1, slope = rk4_step_with_slope(rhs, 0.0, np.stack((p0, v0)), dt)
+    v1 = saturate_speed(x1[1], law.v_min, law.v_max)
+    return StepResult(p=x1[0], v=v1, a_eff=slope[1], u=u0, apf_force=apf0, ff=ff)

@@ -1,0 +1,233 @@
+"""Artificial potential fields between agents, obstacles and the virtual leader (eqs. 13-15).
+
+The paper's pairwise potential (eq. 13) is ``U(d) = a ln d + b / (c d^2)`` inside the sensing
+distance and constant outside. Its minimum lies at ``d* = sqrt(2 b / (a c))`` — 2.31 m for the
+printed a = 1.5, b = 2, c = 0.5 — not at the desired distance the text names, and the constant
+branch ``a ln r + b / (c r^2)`` joins it with a kink unless ``r = d*``. We keep the family and
+place its minimum where the text wants it, at the range ``d0`` where it switches off::
+
+    phi(d; d0) = a [ln d + d0^2 / (2 d^2)] - a [ln d0 + 1/2]      (d < d0),   0 otherwise
+    phi'(d; d0) = a (d^2 - d0^2) / d^3
+
+i.e. ``b / c = a d0^2 / 2``. ``phi`` is C1 everywhere, zero with zero slope at ``d0``, and grows
+without bound as ``d -> 0`` (the ``U_0`` of Theorem 1). Used
+
+* between agents (eq. 13, ``d0 = d_agent``): purely repulsive, so it never fights the affine
+  shape while agents keep their distance;
+* against obstacles (eq. 14, ``d0 = d_react``) on the clearance to the nearest boundary point
+  (Algorithm 1's ``p_io``), with an optional tangential share that turns the push along the
+  boundary in the direction of flight: a fixed-wing aircraft cannot stop in front of an
+  obstacle (v >= v_min), so a pure head-on repulsion is a local minimum it cannot sit in;
+* towards the virtual leader (eq. 15, ``d0 = d_vl``) mirrored: zero inside ``d_vl`` and
+  attractive outside, so it only gathers stragglers and leaves the formation shape alone.
+
+All functions are vectorised over agents; none loops in Python over agents.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+#: Distances are floored here before dividing [m]; a real collision is detected long before.
+D_FLOOR = 0.05
+
+
+def barrier_slope(d: np.ndarray, d0: float, a: float) -> np.ndarray:
+    """phi'(d; d0) for ``d < d0`` and 0 otherwise (<= 0: a repulsion along +grad d)."""
+    d = np.maximum(np.asarray(d, dtype=float), D_FLOOR)
+    slope = a * (d * d - d0 * d0) / (d * d * d)
+    return np.where(d < d0, slope, 0.0)
+
+
+def barrier_value(d: np.ndarray, d0: float, a: float) -> np.ndarray:
+    """phi(d; d0): the potential itself (for Lyapunov-style diagnostics and tests)."""
+    d = np.maximum(np.asarray(d, dtype=float), D_FLOOR)
+    val = a * (np.log(d) + d0 * d0 / (2.0 * d * d)) - a * (np.log(d0) + 0.5)
+    return np.where(d < d0, val, 0.0)
+
+
+def attraction_slope(d: np.ndarray, d0: float, a: float) -> np.ndarray:
+    """psi'(d; d0) of the virtual-leader potential: 0 inside ``d0``, a (d^2 - d0^2)/d^3 outside."""
+    d = np.maximum(np.asarray(d, dtype=float), D_FLOOR)
+    slope = a * (d * d - d0 * d0) / (d * d * d)
+    return np.where(d > d0, slope, 0.0)
+
+
+def interagent_forces(
+    p_self: np.ndarray,
+    p_other: np.ndarray,
+    pair_i: np.ndarray,
+    pair_j: np.ndarray,
+    d_agent: float,
+    a: float,
+    lam: float,
+) -> np.ndarray:
+    """Sum over sensed pairs of ``-lam grad_i phi(|p_i - p_j|; d_agent)`` (eqs. 13, 15).
+
+    Args:
+        p_self: (M, d) positions of the agents the forces act on.
+        p_other: (N, d) held positions of the others.
+        pair_i, pair_j: index arrays into ``p_self`` and ``p_other`` of the sensed pairs
+            (self pairs must already be excluded).
+    Returns:
+        (M, d) forces [m/s^2].
+    """
+    out = np.zeros_like(p_self, dtype=float)
+    if pair_i.size == 0 or lam == 0.0:
+        return out
+    diff = p_self[pair_i] - p_other[pair_j]
+    dist = np.linalg.norm(diff, axis=1)
+    slope = barrier_slope(dist, d_agent, a)
+    safe = np.maximum(dist, D_FLOOR)
+    contrib = (-lam * slope / safe)[:, None] * diff
+    np.add.at(out, pair_i, contrib)
+    return out
+
+
+def approach_damping(
+    p_self: np.ndarray,
+    v_self: np.ndarray,
+    p_other: np.ndarray,
+    v_other: np.ndarray,
+    pair_i: np.ndarray,
+    pair_j: np.ndarray,
+    d_agent: float,
+    k_damp: float,
+) -> np.ndarray:
+    """Damping of the closing speed of pairs inside ``d_agent``: ``k (1 - d/d_agent) min(0, v_ij.n) (-n)``.
+
+    The potential alone answers distance, not speed: two aircraft closing at 15 m/s need the
+    push long before the barrier grows. This term acts only while a pair approaches, along the
+    line joining them, fading in linearly from ``d_agent``; it is the part of eq. 15's velocity
+    consensus f_i^v that matters for separation, weighted by proximity.
+    """
+    out = np.zeros_like(p_self, dtype=float)
+    if pair_i.size == 0 or k_damp == 0.0:
+        return out
+    diff = p_self[pair_i] - p_other[pair_j]
+    dist = np.maximum(np.linalg.norm(diff, axis=1), D_FLOOR)
+    n_hat = diff / dist[:, None]
+    closing = np.einsum("ij,ij->i", v_self[pair_i] - v_other[pair_j], n_hat)
+    weight = np.clip(1.0 - dist / d_agent, 0.0, 1.0)
+    contrib = (-k_damp * weight * np.minimum(closing, 0.0))[:, None] * n_hat
+    np.add.at(out, pair_i, contrib)
+    return out
+
+
+def obstacle_forces(
+    p_self: np.ndarray,
+    v_self: np.ndarray,
+    obstacles: Sequence,
+    agent_radius: float,
+    d_react: float,
+    a: float,
+    lam: float,
+    tangential: float,
+) -> np.ndarray:
+    """Repulsion from the nearest boundary point of every active obstacle (eq. 14, Algorithm 1).
+
+    The clearance ``delta = signed_distance - agent_radius`` enters the barrier; inside an
+    obstacle the push points out through the nearest boundary point. The tangential share
+    ``tangential * |f| * max(0, -v_hat . n)`` turns along the boundary on the side the agent
+    already flies towards, and vanishes when flying parallel to or away from the obstacle.
+    Only the horizontal components (first two axes) are affected.
+
+    Args:
+        obstacles: objects with ``closest_points(points)`` and ``signed_distance(points)``
+            (formation_core.obstacles), already filtered to the active ones.
+    """
+    out = np.zeros_like(p_self, dtype=float)
+    if not obstacles or lam == 0.0:
+        return out
+    xy = p_self[:, :2]
+    vxy = v_self[:, :2]
+    speed = np.linalg.norm(vxy, axis=1)
+    v_hat = vxy / np.maximum(speed, 1e-9)[:, None]
+    for obstacle in obstacles:
+        sd = np.asarray(obstacle.signed_distance(xy), dtype=float)
+        near = sd - agent_radius < d_react
+        if not np.any(near):
+            continue
+        closest = np.asarray(obstacle.closest_points(xy[near]), dtype=float)
+        away = xy[near] - closest
+        norm = np.linalg.norm(away, axis=1)
+        n_hat = away / np.maximum(norm, 1e-12)[:, None]
+        n_hat = np.where((sd[near] < 0.0)[:, None], -n_hat, n_hat)  # inside: push out
+        delta = sd[near] - agent_radius
+        magnitude = -lam * barrier_slope(delta, d_react, a)  # >= 0
+        force = magnitude[:, None] * n_hat
+        if tangential > 0.0:
+            t_hat = np.stack((-n_hat[:, 1], n_hat[:, 0]), axis=1)
+            side = np.sign(np.einsum("ij,ij->i", t_hat, v_hat[near]))
+            side = np.where(side == 0.0, 1.0, side)
+            approach = np.maximum(0.0, -np.einsum("ij,ij->i", n_hat, v_hat[near]))
+            force = force + (tangential * magnitude * approach * side)[:, None] * t_hat
+        out[near, :2] += force
+    return out
+
+
+def predictive_steering(
+    p_self: np.ndarray,
+    v_self: np.ndarray,
+    obstacles: Sequence,
+    agent_radius: float,
+    horizon: float,
+    margin: float,
+    samples: int = 12,
+) -> np.ndarray:
+    """Turn away from obstacles the straight-line path would hit within ``horizon`` seconds.
+
+    A fixed-wing aircraft cannot stop, so an obstacle ahead must be dodged sideways early: the
+    potential of eq. 14 only answers distance, and pointed straight back at an aircraft flying
+    head-on it merely brakes it towards stall. This term predicts the path ``p + v tau`` for
+    ``tau`` in (0, horizon], finds the first sample whose clearance (signed distance minus
+    ``agent_radius``) is below ``margin``, and commands the lateral acceleration that moves
+    that point clear in the time left, ``2 (margin - clearance) / tau^2``, perpendicular to the
+    velocity and away from the obstacle's nearest point. Horizontal plane only.
+    """
+    out = np.zeros_like(p_self, dtype=float)
+    if not obstacles or horizon <= 0.0:
+        return out
+    xy = p_self[:, :2]
+    vxy = v_self[:, :2]
+    speed = np.linalg.norm(vxy, axis=1)
+    moving = speed > 1e-6
+    if not np.any(moving):
+        return out
+    v_hat = np.where(moving[:, None], vxy / np.maximum(speed, 1e-9)[:, None], 0.0)
+    normal = np.stack((-v_hat[:, 1], v_hat[:, 0]), axis=1)  # left of the flight direction
+    taus = horizon * np.arange(1, samples + 1) / samples
+    m = xy.shape[0]
+    for obstacle in obstacles:
+        need = np.zeros(m)
+        side = np.zeros(m)
+        found = np.zeros(m, dtype=bool)
+        for tau in taus:
+            future = xy + vxy * tau
+            clearance = np.asarray(obstacle.signed_distance(future), dtype=float) - agent_radius
+            hit = (~found) & moving & (clearance < margin)
+            if not np.any(hit):
+                continue
+            closest = np.asarray(obstacle.closest_points(future[hit]), dtype=float)
+            lateral = np.einsum("ij,ij->i", future[hit] - closest, normal[hit])
+            inside = clearance[hit] < -agent_radius
+            # Away from the nearest boundary point; from inside an obstacle, towards it.
+            direction = np.where(inside, -np.sign(lateral), np.sign(lateral))
+            direction = np.where(direction == 0.0, 1.0, direction)
+            need[hit] = 2.0 * (margin - clearance[hit]) / (tau * tau)
+            side[hit] = direction
+            found |= hit
+        out[found, :2] += (need[found] * side[found])[:, None] * normal[found]
+    return out
+
+
+def virtual_leader_forces(p_self: np.ndarray, p_vl: np.ndarray, d_vl: float, a: float, lam: float) -> np.ndarray:
+    """``-lam grad_i psi(|p_i - p_vl|; d_vl)``: attraction towards the virtual leader beyond d_vl (eq. 15)."""
+    if lam == 0.0:
+        return np.zeros_like(p_self, dtype=float)
+    diff = p_self - p_vl[None, :]
+    dist = np.linalg.norm(diff, axis=1)
+    slope = attraction_slope(dist, d_vl, a)
+    return (-lam * slope / np.maximum(dist, D_FLOOR))[:, None] * diff

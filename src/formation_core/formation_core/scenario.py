@@ -1,0 +1,854 @@
+"""Scenario files: load, validate and convert to numpy (schema in ``docs/scenarios.md``).
+
+``load_scenario`` accepts a YAML path or an already-parsed mapping and returns
+a frozen :class:`Scenario` whose arrays are ready for the simulator, with
+0-based agent indices (files use 1-based ids, as the paper does).  Every
+problem is reported as a :class:`~formation_core.errors.ScenarioError` whose
+``field`` is the dotted path of the culprit (``"formation.edges[3]"``,
+``"initial.positions.random_box.min"``); unknown keys get a "did you mean"
+suggestion.  The stress matrix is *not* computed here: callers run
+``formation_core.affine.check_formation`` on ``nominal``/``edges``/``leaders``.
+"""
+
+from __future__ import annotations
+
+import copy
+import importlib
+import inspect
+import math
+import os
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, fields, replace
+from difflib import get_close_matches
+from typing import Any
+
+import numpy as np
+import yaml
+from scipy.spatial import cKDTree
+
+from formation_core.errors import ScenarioError
+from formation_core.gains import ControllerGains
+from formation_core.obstacles import Obstacle, ObstacleField, obstacle_from_spec
+
+__all__ = ["MAX_STEPS", "Scenario", "load_scenario", "scenario_to_mapping"]
+
+MAX_STEPS = 10**7
+"""Largest number of integration steps ``duration / dt`` a scenario may ask for."""
+
+DEFAULT_DT = 0.1
+DEFAULT_LIMITS = {"v_min": 15.0, "v_max": 80.0, "u_max": 20.0}
+DEFAULT_AGENT_RADIUS = 1.0
+DEFAULT_TRACKING_TOLERANCE = 10.0
+METHODS = ("proposed", "affine")
+PRESETS = {"phase1": "phase1_keyframes"}
+
+_TOP_KEYS = (
+    "name",
+    "description",
+    "dt",
+    "duration",
+    "formation",
+    "initial",
+    "maneuver",
+    "obstacles",
+    "limits",
+    "agent_radius",
+    "tracking_tolerance",
+    "controller",
+    "virtual_leader",
+    "method_default",
+)
+_REQUIRED_TOP = ("name", "duration", "formation", "initial", "maneuver")
+_SAMPLE_BATCH = 256
+_MAX_TRIES_PER_AGENT = 10_000
+
+
+# =========================================================================== dataclass
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A validated scenario (numpy arrays, 0-based agent indices).
+
+    Attributes:
+        name, description: free text.
+        dt: integration step [s]; duration: simulated time [s];
+            steps: ``duration / dt`` (an integer).
+        nominal: (N, d) nominal configuration r [m].
+        edges: 0-based undirected edges ``(i, j)`` with ``i < j``, file order.
+        leaders: 0-based leader indices, file order.
+        p0, v0: (N, d) initial positions [m] and velocities [m/s].
+        keyframes: ``formation_core.maneuver.Keyframe`` objects when that
+            module exists, else dicts ``{"t": float, "A": (d, d), "b": (d,)}``.
+        obstacles: obstacle objects (``formation_core.obstacles``).
+        v_min, v_max [m/s], u_max [m/s^2]: actuator limits.
+        agent_radius: collision radius of one agent [m].
+        tracking_tolerance: e_xmax of the paper [m].
+        gains: controller gains with the file's overrides applied.
+        virtual_leader: whether the proposed method uses the virtual leader.
+        method_default: ``"proposed"`` or ``"affine"``.
+        source: the file it was read from (None for a mapping).
+        raw: the validated mapping with every default filled in; feeding it
+            back to :func:`load_scenario` reproduces this scenario exactly.
+    """
+
+    name: str
+    dt: float
+    duration: float
+    steps: int
+    nominal: np.ndarray
+    edges: list[tuple[int, int]]
+    leaders: list[int]
+    p0: np.ndarray
+    v0: np.ndarray
+    keyframes: list[Any]
+    obstacles: list[Obstacle]
+    v_min: float
+    v_max: float
+    u_max: float
+    agent_radius: float
+    tracking_tolerance: float
+    gains: ControllerGains
+    description: str = ""
+    virtual_leader: bool = True
+    method_default: str = "proposed"
+    source: str | None = None
+    raw: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    @property
+    def num_agents(self) -> int:
+        return int(self.nominal.shape[0])
+
+    @property
+    def dim(self) -> int:
+        return int(self.nominal.shape[1])
+
+    @property
+    def followers(self) -> list[int]:
+        """0-based indices of the agents that are not leaders."""
+        lead = set(self.leaders)
+        return [i for i in range(self.num_agents) if i not in lead]
+
+    def obstacle_field(self) -> ObstacleField:
+        return ObstacleField(self.obstacles)
+
+    def with_changes(self, **changes: Any) -> Scenario:
+        """Copy with some fields replaced, re-validated as a whole.
+
+        Values are given in code form (arrays, 0-based indices, obstacle
+        objects, ControllerGains).  ``steps`` follows ``duration``/``dt``;
+        ``raw`` is regenerated (explicit positions and keyframes).
+
+        Raises:
+            ScenarioError: unknown field, a derived field, or an invalid result
+                (the field path is the file path, e.g. ``initial.positions[2]``).
+        """
+        names = [f.name for f in fields(self)]
+        for key in changes:
+            if key in ("steps", "raw"):
+                raise ScenarioError(key, "is derived; change duration/dt or the other fields instead")
+            if key not in names:
+                raise ScenarioError(key, f"unknown Scenario field{_suggest(key, names)}")
+        candidate = replace(self, **changes)
+        mapping = scenario_to_mapping(candidate)
+        rebuilt = load_scenario(mapping)
+        return replace(rebuilt, source=candidate.source)
+
+
+# =========================================================================== YAML reading
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """SafeLoader that rejects duplicate keys and reads ``1e-3`` as a float (YAML 1.2 style)."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: set[Any] = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            try:
+                duplicate = key in seen
+            except TypeError:  # unhashable key: let the base class complain
+                break
+            if duplicate:
+                raise yaml.constructor.ConstructorError(
+                    "while constructing a mapping", node.start_mark, f"duplicate key {key!r}", key_node.start_mark
+                )
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+_StrictLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(
+        r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+        |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+        |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+        |[-+]?\.(?:inf|Inf|INF)
+        |\.(?:nan|NaN|NAN))$""",
+        re.X,
+    ),
+    list("-+0123456789."),
+)
+
+
+def _read_yaml(path: str) -> Any:
+    try:
+        with open(path, encoding="utf-8") as handle:
+            text = handle.read()
+    except OSError as exc:
+        raise ScenarioError(path, f"cannot read scenario file: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(path, f"not UTF-8 text: {exc.reason} at byte {exc.start}") from None
+    try:
+        return yaml.load(text, Loader=_StrictLoader)  # _StrictLoader derives from SafeLoader
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        line = mark.line + 1 if mark is not None else "?"
+        column = f" (column {mark.column + 1})" if mark is not None else ""
+        problem = exc.problem or exc.context or "malformed YAML"
+        raise ScenarioError(path, f"YAML syntax error at line {line}: {problem}{column}") from None
+    except yaml.YAMLError as exc:
+        raise ScenarioError(path, f"YAML syntax error at line ?: {exc}") from None
+
+
+# =========================================================================== primitive checks
+
+
+def _suggest(key: Any, allowed: Sequence[str]) -> str:
+    """``"; did you mean 'x'?"`` for the closest allowed name (case-insensitive), or ``""``."""
+    by_lower = {name.lower(): name for name in allowed}
+    hint = get_close_matches(str(key).lower(), list(by_lower), n=1, cutoff=0.6)
+    return f"; did you mean {by_lower[hint[0]]!r}?" if hint else ""
+
+
+def _mapping(value: Any, where: str) -> Mapping[str, Any]:
+    if not isinstance(value, Mapping):
+        raise ScenarioError(where, f"must be a mapping, got {_describe(value)}")
+    return value
+
+
+def _check_keys(m: Mapping[str, Any], where: str, allowed: Sequence[str], required: Sequence[str] = ()) -> None:
+    for key in m:
+        if not isinstance(key, str) or key not in allowed:
+            path = f"{where}.{key}" if where else str(key)
+            raise ScenarioError(path, f"unknown key{_suggest(key, allowed)} (allowed: {', '.join(allowed)})")
+    for key in required:
+        if key not in m:
+            raise ScenarioError(f"{where}.{key}" if where else key, "is required")
+
+
+def _describe(value: Any) -> str:
+    text = repr(value)
+    if len(text) > 60:
+        text = text[:57] + "..."
+    return f"{type(value).__name__} {text}"
+
+
+def _num(value: Any, where: str, *, gt: float | None = None, ge: float | None = None) -> float:
+    """A finite float, optionally > gt or >= ge."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ScenarioError(where, f"must be a number, got {_describe(value)}")
+    out = float(value)
+    if math.isnan(out):
+        raise ScenarioError(where, "must be a number, got NaN")
+    if not math.isfinite(out):
+        raise ScenarioError(where, f"must be finite, got {out}")
+    if gt is not None and not out > gt:
+        raise ScenarioError(where, f"must be > {gt:g}, got {out:g}")
+    if ge is not None and not out >= ge:
+        raise ScenarioError(where, f"must be >= {ge:g}, got {out:g}")
+    return out
+
+
+def _int(value: Any, where: str, *, ge: int | None = None) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ScenarioError(where, f"must be an integer, got {_describe(value)}")
+    out = int(value)
+    if ge is not None and out < ge:
+        raise ScenarioError(where, f"must be >= {ge}, got {out}")
+    return out
+
+
+def _str(value: Any, where: str, *, nonempty: bool = True) -> str:
+    if not isinstance(value, str):
+        raise ScenarioError(where, f"must be a string, got {_describe(value)}")
+    if nonempty and not value.strip():
+        raise ScenarioError(where, "must not be empty")
+    return value
+
+
+def _bool(value: Any, where: str) -> bool:
+    if not isinstance(value, bool):
+        raise ScenarioError(where, f"must be true or false, got {_describe(value)}")
+    return value
+
+
+def _list(value: Any, where: str, *, nonempty: bool = False) -> Sequence[Any]:
+    if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, (Sequence, np.ndarray)):
+        raise ScenarioError(where, f"must be a list, got {_describe(value)}")
+    if nonempty and len(value) == 0:
+        raise ScenarioError(where, "must not be empty")
+    return value
+
+
+def _vector(value: Any, where: str, length: int | None = None) -> np.ndarray:
+    items = _list(value, where)
+    if length is not None and len(items) != length:
+        raise ScenarioError(where, f"must have {length} components, got {len(items)}")
+    return np.array([_num(x, f"{where}[{k}]") for k, x in enumerate(items)], dtype=float)
+
+
+def _rows(
+    value: Any, where: str, *, count: int | None = None, dim: int | None = None, what: str = "rows"
+) -> np.ndarray:
+    items = _list(value, where, nonempty=True)
+    if count is not None and len(items) != count:
+        raise ScenarioError(where, f"expected {count} {what} (one per agent in formation.nominal), got {len(items)}")
+    first = dim
+    out = []
+    for k, row in enumerate(items):
+        vec = _vector(row, f"{where}[{k}]")
+        if first is None:
+            if len(vec) not in (2, 3):
+                raise ScenarioError(f"{where}[{k}]", f"must be [x, y] or [x, y, z], got {len(vec)} components")
+            first = len(vec)
+        elif len(vec) != first:
+            why = f"d = {dim} as in formation.nominal" if dim is not None else "like the rows before it"
+            raise ScenarioError(f"{where}[{k}]", f"must have {first} components ({why}), got {len(vec)}")
+        out.append(vec)
+    return np.array(out, dtype=float)
+
+
+def _seed(m: Mapping[str, Any], where: str) -> int:
+    return _int(m.get("seed", 0), f"{where}.seed", ge=0)
+
+
+def _frozen(arr: np.ndarray) -> np.ndarray:
+    arr = np.array(arr, dtype=float)
+    arr.setflags(write=False)
+    return arr
+
+
+# =========================================================================== sections
+
+
+def _parse_time(data: Mapping[str, Any]) -> tuple[float, float, int]:
+    dt = _num(data.get("dt", DEFAULT_DT), "dt", gt=0.0)
+    duration = _num(data["duration"], "duration", gt=0.0)
+    ratio = duration / dt
+    steps = round(ratio)
+    if abs(ratio - steps) > 1e-6 * max(1.0, ratio):
+        raise ScenarioError("duration", f"must be a whole number of dt = {dt:g} s steps, got {ratio:.6g} steps")
+    if steps < 1:
+        raise ScenarioError("duration", f"must be at least one step dt = {dt:g} s, got {duration:g}")
+    if steps > MAX_STEPS:
+        raise ScenarioError("duration", f"duration / dt = {steps} steps exceeds the limit of {MAX_STEPS}")
+    return dt, duration, int(steps)
+
+
+def _parse_limits(data: Mapping[str, Any]) -> dict[str, float]:
+    limits = _mapping(data.get("limits", {}), "limits")
+    _check_keys(limits, "limits", tuple(DEFAULT_LIMITS))
+    out = {key: _num(limits.get(key, default), f"limits.{key}", gt=0.0) for key, default in DEFAULT_LIMITS.items()}
+    if out["v_min"] > out["v_max"]:
+        raise ScenarioError("limits.v_min", f"must be <= limits.v_max = {out['v_max']:g}, got {out['v_min']:g}")
+    return out
+
+
+def _agent_id(value: Any, where: str, n: int) -> int:
+    """1-based id in the file -> 0-based index."""
+    ident = _int(value, where)
+    if not 1 <= ident <= n:
+        raise ScenarioError(where, f"agent id {ident} out of range 1..{n} (formation.nominal has {n} agents)")
+    return ident - 1
+
+
+def _zero_based_hint(ids: list[tuple[str, Any]], n: int) -> None:
+    """Detect a 0-based id list (uses 0, never n) and say so plainly."""
+    values = [v for _, v in ids if isinstance(v, (int, np.integer)) and not isinstance(v, bool)]
+    if 0 in values:
+        where = next(w for w, v in ids if v == 0 and not isinstance(v, bool))
+        looks = f"; the list never uses {n}, so it looks 0-based: add 1 to every id" if n not in values else ""
+        raise ScenarioError(where, f"agent ids are 1-based (1..{n}) in scenario files, got 0{looks}")
+
+
+def _parse_formation(data: Mapping[str, Any]) -> tuple[np.ndarray, list[tuple[int, int]], list[int]]:
+    form = _mapping(data["formation"], "formation")
+    _check_keys(form, "formation", ("nominal", "edges", "leaders"), required=("nominal", "edges", "leaders"))
+    nominal = _rows(form["nominal"], "formation.nominal", what="positions")
+    n, d = nominal.shape
+    if n < d + 1:
+        raise ScenarioError("formation.nominal", f"needs at least d + 1 = {d + 1} agents in {d}-D, got {n}")
+    first_at: dict[tuple[float, ...], int] = {}
+    for i, row in enumerate(nominal):
+        key = tuple(row.tolist())
+        if key in first_at:
+            raise ScenarioError(
+                f"formation.nominal[{i}]", f"agent {i + 1} coincides with agent {first_at[key] + 1} at {list(key)}"
+            )
+        first_at[key] = i
+
+    raw_edges = _list(form["edges"], "formation.edges", nonempty=True)
+    pairs: list[tuple[str, Any]] = []
+    for k, edge in enumerate(raw_edges):
+        where = f"formation.edges[{k}]"
+        items = _list(edge, where)
+        if len(items) != 2:
+            raise ScenarioError(where, f"must be a pair [i, j] of agent ids, got {len(items)} items")
+        pairs += [(where, items[0]), (where, items[1])]
+    _zero_based_hint(pairs, n)
+    edges: list[tuple[int, int]] = []
+    seen: dict[tuple[int, int], int] = {}
+    for k, edge in enumerate(raw_edges):
+        where = f"formation.edges[{k}]"
+        i, j = _agent_id(edge[0], where, n), _agent_id(edge[1], where, n)
+        if i == j:
+            raise ScenarioError(where, f"self-loop [{i + 1}, {j + 1}]: an edge joins two different agents")
+        key = (min(i, j), max(i, j))
+        if key in seen:
+            raise ScenarioError(where, f"duplicate of formation.edges[{seen[key]}] (edges are undirected)")
+        seen[key] = k
+        edges.append(key)
+    used = {i for e in edges for i in e}
+    missing = [i + 1 for i in range(n) if i not in used]
+    if missing:
+        raise ScenarioError("formation.edges", f"agent(s) {missing} appear in no edge")
+    components = _components(n, edges)
+    if len(components) > 1:
+        shown = "; ".join(str([i + 1 for i in c]) for c in components)
+        raise ScenarioError("formation.edges", f"graph is disconnected: components {shown}")
+
+    raw_leaders = _list(form["leaders"], "formation.leaders", nonempty=True)
+    _zero_based_hint([(f"formation.leaders[{k}]", v) for k, v in enumerate(raw_leaders)], n)
+    leaders: list[int] = []
+    for k, value in enumerate(raw_leaders):
+        where = f"formation.leaders[{k}]"
+        idx = _agent_id(value, where, n)
+        if idx in leaders:
+            raise ScenarioError(where, f"duplicate leader id {idx + 1}")
+        leaders.append(idx)
+    if len(leaders) < d + 1:
+        raise ScenarioError(
+            "formation.leaders",
+            f"needs at least d + 1 = {d + 1} leaders in {d}-D (affine localizability), got {len(leaders)}",
+        )
+    return nominal, edges, leaders
+
+
+def _components(n: int, edges: list[tuple[int, int]]) -> list[list[int]]:
+    parent = list(range(n))
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for i, j in edges:
+        parent[root(i)] = root(j)
+    groups: dict[int, list[int]] = {}
+    for i in range(n):
+        groups.setdefault(root(i), []).append(i)
+    return sorted(groups.values())
+
+
+def _parse_obstacles(data: Mapping[str, Any]) -> list[Obstacle]:
+    specs = data.get("obstacles")
+    if specs is None:
+        return []
+    items = _list(specs, "obstacles")
+    out: list[Obstacle] = []
+    first_at: dict[str, int] = {}
+    for k, spec in enumerate(items):
+        obstacle = obstacle_from_spec(spec, f"obstacles[{k}]", default_id=f"obs{k}")
+        if obstacle.id in first_at:
+            raise ScenarioError(
+                f"obstacles[{k}].id", f"duplicate id {obstacle.id!r} (also obstacles[{first_at[obstacle.id]}])"
+            )
+        first_at[obstacle.id] = k
+        out.append(obstacle)
+    return out
+
+
+def _check_positions(p0: np.ndarray, where: str, field_: ObstacleField, radius: float) -> None:
+    """Explicit initial positions: no agent in (or within radius of) an obstacle, none closer than 2 r."""
+    dist = field_.distances(p0, 0.0)
+    if dist.size:
+        hit_agent, hit_obs = np.nonzero(dist < radius)
+        if hit_agent.size:
+            i, k = int(hit_agent[0]), int(hit_obs[0])
+            raise ScenarioError(
+                f"{where}[{i}]",
+                f"agent {i + 1} at {p0[i].tolist()} is inside or within agent_radius = {radius:g} m of obstacle "
+                f"{field_.obstacles[k].id!r} active at t = 0 (signed distance {dist[i, k]:.3g} m)",
+            )
+    pairs = cKDTree(p0).query_pairs(2.0 * radius, output_type="ndarray")
+    if pairs.size:
+        gaps = np.linalg.norm(p0[pairs[:, 0]] - p0[pairs[:, 1]], axis=1)
+        close = np.flatnonzero(gaps < 2.0 * radius)
+        if close.size:
+            k = close[np.lexsort((pairs[close, 0], pairs[close, 1]))[0]]
+            i, j = sorted((int(pairs[k, 0]), int(pairs[k, 1])))
+            raise ScenarioError(
+                f"{where}[{j}]",
+                f"agent {j + 1} is {gaps[k]:.3g} m from agent {i + 1} (< 2 * agent_radius = {2.0 * radius:g} m)",
+            )
+
+
+def _sample_box(
+    lo: np.ndarray, hi: np.ndarray, n: int, seed: int, min_sep: float, field_: ObstacleField, radius: float, where: str
+) -> np.ndarray:
+    """Rejection sampling: uniform in [lo, hi], >= min_sep apart, clear of obstacles active at t = 0."""
+    rng = np.random.default_rng(seed)
+    d = lo.size
+    out = np.empty((n, d))
+    count = 0
+    failures = 0
+    while count < n:
+        batch = rng.uniform(lo, hi, size=(_SAMPLE_BATCH, d))
+        clear = field_.clearance(batch, 0.0) >= radius if len(field_) else np.ones(_SAMPLE_BATCH, dtype=bool)
+        for cand, ok in zip(batch, clear, strict=True):
+            if ok and (count == 0 or np.min(np.linalg.norm(out[:count] - cand, axis=1)) >= min_sep):
+                out[count] = cand
+                count += 1
+                failures = 0
+                if count == n:
+                    break
+            else:
+                failures += 1
+                if failures >= _MAX_TRIES_PER_AGENT:
+                    raise ScenarioError(
+                        where,
+                        f"could not place agent {count + 1} of {n} after {_MAX_TRIES_PER_AGENT} tries "
+                        f"(min_separation = {min_sep:g} m, clear of obstacles by agent_radius = {radius:g} m): "
+                        "enlarge the box or reduce min_separation",
+                    )
+    return out
+
+
+def _parse_positions(
+    initial: Mapping[str, Any], n: int, d: int, field_: ObstacleField, radius: float
+) -> tuple[np.ndarray, Any]:
+    where = "initial.positions"
+    spec = initial["positions"]
+    if isinstance(spec, Mapping):
+        _check_keys(spec, where, ("random_box",), required=("random_box",))
+        box_where = f"{where}.random_box"
+        box = _mapping(spec["random_box"], box_where)
+        _check_keys(box, box_where, ("min", "max", "seed", "min_separation"), required=("min", "max"))
+        lo = _vector(box["min"], f"{box_where}.min", d)
+        hi = _vector(box["max"], f"{box_where}.max", d)
+        for k in range(d):
+            if lo[k] > hi[k]:
+                raise ScenarioError(f"{box_where}.min", f"min[{k}] = {lo[k]:g} exceeds max[{k}] = {hi[k]:g}")
+        seed = _seed(box, box_where)
+        min_sep = _num(box.get("min_separation", 3.0 * radius), f"{box_where}.min_separation")
+        if min_sep < 2.0 * radius:
+            raise ScenarioError(
+                f"{box_where}.min_separation",
+                f"must be >= 2 * agent_radius = {2.0 * radius:g} m (agents would collide at t = 0), got {min_sep:g}",
+            )
+        p0 = _sample_box(lo, hi, n, seed, min_sep, field_, radius, box_where)
+        raw = {"random_box": {"min": lo.tolist(), "max": hi.tolist(), "seed": seed, "min_separation": min_sep}}
+        return p0, raw
+    p0 = _rows(spec, where, count=n, dim=d, what="positions")
+    _check_positions(p0, where, field_, radius)
+    return p0, p0.tolist()
+
+
+def _parse_velocities(initial: Mapping[str, Any], n: int, d: int, v_min: float) -> tuple[np.ndarray, Any]:
+    where = "initial.velocities"
+    spec = initial.get("velocities")
+    if spec is None:
+        v0 = np.zeros((n, d))
+        v0[:, 0] = v_min
+        return v0, v0.tolist()
+    if not isinstance(spec, Mapping):
+        v0 = _rows(spec, where, count=n, dim=d, what="velocities")
+        return v0, v0.tolist()
+    heading_keys = ("speed", "heading_range", "seed")
+    normal_keys = ("mean", "std", "seed")
+    if "speed" in spec or "heading_range" in spec:
+        _check_keys(spec, where, heading_keys, required=("speed",))
+        speed = _num(spec["speed"], f"{where}.speed", ge=0.0)
+        rng_lohi = _vector(spec.get("heading_range", [0.0, 0.0]), f"{where}.heading_range", 2)
+        if rng_lohi[0] > rng_lohi[1]:
+            raise ScenarioError(f"{where}.heading_range", f"lo = {rng_lohi[0]:g} exceeds hi = {rng_lohi[1]:g}")
+        seed = _seed(spec, where)
+        heading = np.random.default_rng(seed).uniform(rng_lohi[0], rng_lohi[1], size=n)
+        v0 = np.zeros((n, d))
+        v0[:, 0] = speed * np.cos(heading)
+        v0[:, 1] = speed * np.sin(heading)
+        return v0, {"speed": speed, "heading_range": rng_lohi.tolist(), "seed": seed}
+    if "mean" in spec or "std" in spec:
+        _check_keys(spec, where, normal_keys, required=("mean",))
+        mean = _vector(spec["mean"], f"{where}.mean", d)
+        std = _num(spec.get("std", 1.0), f"{where}.std", ge=0.0)
+        seed = _seed(spec, where)
+        v0 = mean + std * np.random.default_rng(seed).standard_normal((n, d))
+        return v0, {"mean": mean.tolist(), "std": std, "seed": seed}
+    for key in spec:
+        if key not in heading_keys + normal_keys:
+            raise ScenarioError(f"{where}.{key}", f"unknown key{_suggest(key, heading_keys + normal_keys)}")
+    raise ScenarioError(where, "needs either {speed, heading_range, seed} or {mean, std, seed}, or an explicit list")
+
+
+# --------------------------------------------------------------------------- maneuver
+
+
+def _maneuver_module() -> Any | None:
+    try:
+        return importlib.import_module("formation_core.maneuver")
+    except ModuleNotFoundError as exc:
+        if exc.name == "formation_core.maneuver":
+            return None
+        raise
+
+
+def _kf_parts(kf: Any) -> tuple[Any, Any, Any]:
+    """(t, A, b) of a Keyframe object or a keyframe dict."""
+    if isinstance(kf, Mapping):
+        return kf.get("t"), kf.get("A"), kf.get("b")
+    return kf.t, kf.A, kf.b
+
+
+def _parse_keyframe(item: Any, where: str, d: int) -> tuple[float, np.ndarray, np.ndarray]:
+    kf = _mapping(item, where)
+    _check_keys(kf, where, ("t", "A", "b"), required=("t",))
+    t = _num(kf["t"], f"{where}.t", ge=0.0)
+    if kf.get("A") is None:
+        A = np.eye(d)
+    else:
+        rows = _list(kf["A"], f"{where}.A")
+        if len(rows) != d:
+            raise ScenarioError(f"{where}.A", f"must be a {d}x{d} matrix, got {len(rows)} rows")
+        A = np.array([_vector(r, f"{where}.A[{k}]", d) for k, r in enumerate(rows)])
+        rank = int(np.linalg.matrix_rank(A))
+        if rank < d:
+            raise ScenarioError(f"{where}.A", f"is singular (rank {rank} < {d}): the formation would collapse")
+    b = np.zeros(d) if kf.get("b") is None else _vector(kf["b"], f"{where}.b", d)
+    return t, A, b
+
+
+def _preset_keyframes(spec: Mapping[str, Any], nominal: np.ndarray, duration: float) -> tuple[list[Any], Any]:
+    name = _str(spec["preset"], "maneuver.preset")
+    if name not in PRESETS:
+        raise ScenarioError("maneuver.preset", f"unknown preset {name!r}{_suggest(name, list(PRESETS))}")
+    module = _maneuver_module()
+    func = getattr(module, PRESETS[name], None) if module is not None else None
+    if func is None:
+        raise ScenarioError(
+            "maneuver.preset", f"preset {name!r} needs formation_core.maneuver.{PRESETS[name]}, which is not available"
+        )
+    params = {k: v for k, v in spec.items() if k != "preset"}
+    try:
+        signature = inspect.signature(func)
+    except (TypeError, ValueError):
+        signature = None
+    if signature is not None:
+        accepted = list(signature.parameters)
+        var_kw = any(p.kind is inspect.Parameter.VAR_KEYWORD for p in signature.parameters.values())
+        if not var_kw:
+            for key in params:
+                if key not in accepted:
+                    raise ScenarioError(
+                        f"maneuver.{key}",
+                        f"unknown parameter of preset {name!r}{_suggest(key, accepted)}"
+                        f" (accepted: {', '.join(accepted)})",
+                    )
+        context = {"nominal": np.array(nominal), "dim": nominal.shape[1], "duration": duration}
+        for key, value in context.items():
+            if key in signature.parameters and key not in params:
+                params[key] = value
+    try:
+        result = func(**params)
+    except ScenarioError as exc:
+        prefix = f"{name}."
+        if exc.field.startswith(prefix):  # e.g. "phase1.scale" -> "maneuver.scale"
+            message = str(exc).split(": ", 1)[1]
+            raise ScenarioError(f"maneuver.{exc.field[len(prefix) :]}", message) from None
+        raise
+    except (TypeError, ValueError) as exc:
+        raise ScenarioError("maneuver", f"preset {name!r} rejected its parameters: {exc}") from None
+    keyframes = list(getattr(result, "keyframes", result))
+    raw = {k: v for k, v in spec.items()}
+    return keyframes, raw
+
+
+def _parse_maneuver(data: Mapping[str, Any], nominal: np.ndarray, duration: float) -> tuple[list[Any], Any]:
+    d = nominal.shape[1]
+    spec = data["maneuver"]
+    if isinstance(spec, Mapping):
+        if "preset" not in spec:
+            raise ScenarioError("maneuver", "must be a list of keyframes {t, A, b} or a mapping with 'preset'")
+        found, raw = _preset_keyframes(spec, nominal, duration)
+        parts = []
+        for k, kf in enumerate(found):
+            t, A, b = _kf_parts(kf)
+            parts.append(
+                _parse_keyframe(
+                    {"t": float(t), "A": np.asarray(A, float).tolist(), "b": np.asarray(b, float).tolist()},
+                    f"maneuver (preset {spec['preset']!r}) keyframe[{k}]",
+                    d,
+                )
+            )
+    else:
+        items = _list(spec, "maneuver", nonempty=True)
+        parts = [_parse_keyframe(item, f"maneuver[{k}]", d) for k, item in enumerate(items)]
+        raw = [{"t": t, "A": A.tolist(), "b": b.tolist()} for t, A, b in parts]
+    for k in range(1, len(parts)):
+        if parts[k][0] <= parts[k - 1][0]:
+            raise ScenarioError(
+                f"maneuver[{k}].t",
+                f"keyframe times must increase strictly, got {parts[k][0]:g} after {parts[k - 1][0]:g}",
+            )
+    return _make_keyframes(parts), raw
+
+
+def _make_keyframes(parts: list[tuple[float, np.ndarray, np.ndarray]]) -> list[Any]:
+    module = _maneuver_module()
+    if module is not None and hasattr(module, "Keyframe"):
+        keyframes = [module.Keyframe(t, _frozen(A), _frozen(b)) for t, A, b in parts]
+        if hasattr(module, "Maneuver"):
+            module.Maneuver(keyframes)  # validates the sequence; raises ScenarioError itself
+        return keyframes
+    return [{"t": t, "A": _frozen(A), "b": _frozen(b)} for t, A, b in parts]
+
+
+# =========================================================================== public API
+
+
+def load_scenario(path_or_mapping: str | os.PathLike[str] | Mapping[str, Any]) -> Scenario:
+    """Read and validate a scenario (YAML file path or parsed mapping).
+
+    Raises:
+        ScenarioError: ``field`` is the dotted path of the first problem found,
+            or the file name for unreadable / malformed YAML.
+    """
+    if isinstance(path_or_mapping, Mapping):
+        source = None
+        data: Any = copy.deepcopy(dict(path_or_mapping))
+    elif isinstance(path_or_mapping, (str, os.PathLike)):
+        source = os.fspath(path_or_mapping)
+        data = _read_yaml(source)
+        if data is None:
+            raise ScenarioError(source, "file is empty; expected a mapping with name, duration, formation, ...")
+        if not isinstance(data, Mapping):
+            raise ScenarioError(source, f"top level must be a mapping of scenario fields, got {_describe(data)}")
+    else:
+        raise ScenarioError("<scenario>", f"expected a file path or a mapping, got {_describe(path_or_mapping)}")
+
+    _check_keys(data, "", _TOP_KEYS, required=_REQUIRED_TOP)
+    name = _str(data["name"], "name")
+    description = _str(data.get("description", ""), "description", nonempty=False)
+    dt, duration, steps = _parse_time(data)
+    limits = _parse_limits(data)
+    radius = _num(data.get("agent_radius", DEFAULT_AGENT_RADIUS), "agent_radius", gt=0.0)
+    tolerance = _num(data.get("tracking_tolerance", DEFAULT_TRACKING_TOLERANCE), "tracking_tolerance", gt=0.0)
+
+    nominal, edges, leaders = _parse_formation(data)
+    n, d = nominal.shape
+    obstacles = _parse_obstacles(data)
+    field_ = ObstacleField(obstacles)
+
+    initial = _mapping(data["initial"], "initial")
+    _check_keys(initial, "initial", ("positions", "velocities"), required=("positions",))
+    p0, raw_positions = _parse_positions(initial, n, d, field_, radius)
+    v0, raw_velocities = _parse_velocities(initial, n, d, limits["v_min"])
+
+    keyframes, raw_maneuver = _parse_maneuver(data, nominal, duration)
+
+    controller = _mapping({} if data.get("controller") is None else data["controller"], "controller")
+    gains = ControllerGains().with_overrides(controller, where="controller")
+
+    vl = _mapping({} if data.get("virtual_leader") is None else data["virtual_leader"], "virtual_leader")
+    _check_keys(vl, "virtual_leader", ("enabled",))
+    vl_enabled = _bool(vl.get("enabled", True), "virtual_leader.enabled")
+    method = _str(data.get("method_default", "proposed"), "method_default")
+    if method not in METHODS:
+        raise ScenarioError(
+            "method_default", f"must be one of {', '.join(METHODS)}{_suggest(method, METHODS)}, got {method!r}"
+        )
+
+    raw = {
+        "name": name,
+        "description": description,
+        "dt": dt,
+        "duration": duration,
+        "formation": {
+            "nominal": nominal.tolist(),
+            "edges": [[i + 1, j + 1] for i, j in edges],
+            "leaders": [i + 1 for i in leaders],
+        },
+        "initial": {"positions": raw_positions, "velocities": raw_velocities},
+        "maneuver": raw_maneuver,
+        "obstacles": [o.to_spec() for o in obstacles],
+        "limits": dict(limits),
+        "agent_radius": radius,
+        "tracking_tolerance": tolerance,
+        "controller": gains.as_dict(),
+        "virtual_leader": {"enabled": vl_enabled},
+        "method_default": method,
+    }
+    return Scenario(
+        name=name,
+        dt=dt,
+        duration=duration,
+        steps=steps,
+        nominal=_frozen(nominal),
+        edges=edges,
+        leaders=leaders,
+        p0=_frozen(p0),
+        v0=_frozen(v0),
+        keyframes=keyframes,
+        obstacles=obstacles,
+        v_min=limits["v_min"],
+        v_max=limits["v_max"],
+        u_max=limits["u_max"],
+        agent_radius=radius,
+        tracking_tolerance=tolerance,
+        gains=gains,
+        description=description,
+        virtual_leader=vl_enabled,
+        method_default=method,
+        source=source,
+        raw=raw,
+    )
+
+
+def scenario_to_mapping(scenario: Scenario) -> dict[str, Any]:
+    """Plain-Python mapping of ``scenario`` (explicit positions, velocities and keyframes).
+
+    ``yaml.safe_dump`` of the result, read back by :func:`load_scenario`,
+    reproduces every array bit for bit.  Ids are written 1-based.
+    """
+
+    def floats(arr: Any) -> Any:
+        return np.asarray(arr, dtype=float).tolist()
+
+    keyframes = []
+    for kf in scenario.keyframes:
+        t, A, b = _kf_parts(kf)
+        keyframes.append({"t": float(t), "A": floats(A), "b": floats(b)})
+    gains = scenario.gains
+    return {
+        "name": scenario.name,
+        "description": scenario.description,
+        "dt": float(scenario.dt),
+        "duration": float(scenario.duration),
+        "formation": {
+            "nominal": floats(scenario.nominal),
+            "edges": [[int(i) + 1, int(j) + 1] for i, j in scenario.edges],
+            "leaders": [int(i) + 1 for i in scenario.leaders],
+        },
+        "initial": {"positions": floats(scenario.p0), "velocities": floats(scenario.v0)},
+        "maneuver": keyframes,
+        "obstacles": [o.to_spec() for o in scenario.obstacles],
+        "limits": {"v_min": float(scenario.v_min), "v_max": float(scenario.v_max), "u_max": float(scenario.u_max)},
+        "agent_radius": float(scenario.agent_radius),
+        "tracking_tolerance": float(scenario.tracking_tolerance),
+        "controller": gains.as_dict() if isinstance(gains, ControllerGains) else dict(gains),
+        "virtual_leader": {"enabled": bool(scenario.virtual_leader)},
+        "method_default": scenario.method_default,
+    }

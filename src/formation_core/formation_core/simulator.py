@@ -1,0 +1,189 @@
+"""Single-process batch simulator: every agent, the virtual leader and the planner in one loop.
+
+It executes exactly the tick protocol of the distributed lockstep system (docs/architecture.md),
+with the same core functions, so the two can be compared sample by sample:
+
+1. tick k, time t_k: every live agent's held sample S_k = (p_k, v_k, a_{k-1}, |f^p|_{k-1});
+2. the virtual leader reads the forces in S_k, sets the speed scale s_k and publishes
+   (tau_k, s_k, p_vl, v_vl, a_vl) (eq. 12);
+3. the planner publishes A(tau_k), b(tau_k) and their derivatives scaled by s_k (eq. 22);
+4. collisions at t_k are detected; a colliding agent is crashed (it stops, no longer tracks,
+   and the others stop sensing it);
+5. every live agent runs one RK4 local-planning step from S_k (Algorithm 1) to S_{k+1}.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from formation_core.affine import check_formation
+from formation_core.control import FormationLaw, Reference, WorldSample, step_agents
+from formation_core.errors import InfeasibleFormation
+from formation_core.maneuver import Maneuver
+from formation_core.metrics import detect_collisions
+from formation_core.obstacles import ObstacleField
+from formation_core.replan import replan
+from formation_core.result import FlightRecord
+from formation_core.virtual_leader import VirtualLeader
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Everything the planner derives once from a scenario (stress matrix, law, maneuver)."""
+
+    law: FormationLaw
+    maneuver: Maneuver
+    nominal: np.ndarray
+    leaders: list[int]
+
+
+def build_law(scenario, stress: np.ndarray, leaders: list[int], method: str) -> FormationLaw:
+    """The control law every agent runs: the planner's stress and leaders, the scenario's gains
+    and limits. Agent nodes build theirs from the planner's message through this same function."""
+    n = scenario.nominal.shape[0]
+    mask = np.zeros(n, dtype=bool)
+    mask[list(leaders)] = True
+    gains = scenario.gains
+    if not scenario.virtual_leader:  # no virtual leader: no attraction to it, no velocity matching
+        gains = dataclasses.replace(gains, lambda_iv=0.0, c_vl=0.0)
+    return FormationLaw(
+        method=method,
+        gains=gains,
+        stress=stress,
+        leader_mask=mask,
+        u_max=scenario.u_max,
+        v_min=scenario.v_min,
+        v_max=scenario.v_max,
+        agent_radius=scenario.agent_radius,
+    )
+
+
+def make_plan(scenario, method: str) -> Plan:
+    """Check the formation (Lemmas 1-3) and build the control law of ``method``.
+
+    Raises:
+        formation_core.errors.InfeasibleFormation: the failing lemma named.
+    """
+    report = check_formation(scenario.nominal, scenario.edges, scenario.leaders)
+    law = build_law(scenario, report.stress, scenario.leaders, method)
+    return Plan(
+        law=law, maneuver=Maneuver(scenario.keyframes), nominal=scenario.nominal, leaders=list(scenario.leaders)
+    )
+
+
+def affine_targets(nominal: np.ndarray, sample) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """p*, v*, a* of every agent from an affine sample (eq. 22 and its time derivatives)."""
+    return nominal @ sample.A.T + sample.b, nominal @ sample.dA.T + sample.db, nominal @ sample.ddA.T + sample.ddb
+
+
+def _replanned(scenario, law: FormationLaw, alive: np.ndarray, leaders: list[int]) -> tuple[FormationLaw, list[int]]:
+    """The survivors' law after losses (formation_core.replan); the old one if none exists."""
+    try:
+        new = replan(scenario.nominal, scenario.edges, leaders, alive)
+    except InfeasibleFormation:
+        return law, leaders
+    return build_law(scenario, new.stress, new.leaders, law.method), new.leaders
+
+
+def simulate(
+    scenario,
+    method: str = "proposed",
+    progress: Callable[[int], None] | None = None,
+) -> FlightRecord:
+    """Fly ``scenario`` with ``method`` ("proposed" or "affine") and return the full record.
+
+    Args:
+        progress: called with the number of steps done since the last call (e.g. tqdm.update).
+    """
+    plan = make_plan(scenario, method)
+    law = plan.law
+    leaders = list(plan.leaders)
+    nominal = plan.nominal
+    n, d = nominal.shape
+    steps = int(scenario.steps)
+    dt = float(scenario.dt)
+    field = ObstacleField(scenario.obstacles)
+    vl = VirtualLeader(
+        plan.maneuver,
+        nominal,
+        scenario.gains,
+        start_centroid=scenario.p0[plan.leaders].mean(axis=0),
+        adaptive=law.proposed and scenario.virtual_leader,
+    )
+
+    p = np.array(scenario.p0, dtype=float)
+    v = np.array(scenario.v0, dtype=float)
+    a = np.zeros_like(p)
+    force = np.zeros(n)
+    ff = np.zeros_like(p)
+    alive = np.ones(n, dtype=bool)
+
+    k_total = steps + 1
+    rec_t = np.arange(k_total) * dt
+    rec_p = np.empty((k_total, n, d))
+    rec_v = np.empty((k_total, n, d))
+    rec_u = np.zeros((k_total, n, d))
+    rec_ps = np.empty((k_total, n, d))
+    rec_vs = np.empty((k_total, n, d))
+    rec_crashed = np.zeros((k_total, n), dtype=bool)
+    rec_vl_p = np.empty((k_total, d))
+    rec_vl_v = np.empty((k_total, d))
+    rec_scale = np.empty(k_total)
+
+    wall0 = time.perf_counter()
+    for k in range(k_total):
+        t = rec_t[k]
+        vls = vl.tick(t, dt, force[alive])
+        p_star, v_star, a_star = affine_targets(nominal, plan.maneuver.time_warped(vls.tau, vls.speed_scale))
+
+        rec_p[k], rec_v[k], rec_ps[k], rec_vs[k] = p, v, p_star, v_star
+        lost = False
+        for kind, i, j in detect_collisions(p, alive, field, t, scenario.agent_radius):
+            hit = [i, j] if kind == "agent" else [i]
+            alive[hit] = False
+            v[hit] = 0.0
+            a[hit] = 0.0
+            lost = True
+        rec_crashed[k] = ~alive
+        if lost:
+            law, leaders = _replanned(scenario, law, alive, leaders)
+        rec_vl_p[k], rec_vl_v[k], rec_scale[k] = vls.p, vls.v, vls.speed_scale
+        if k == steps:
+            break
+
+        idx = np.flatnonzero(alive)
+        if idx.size:
+            world = WorldSample(p=p.copy(), v=v.copy(), a=a.copy(), alive=alive.copy())
+            ref = Reference(p_star, v_star, a_star, vls.p, vls.v, vls.a, tuple(field.active_at(t)))
+            res = step_agents(law, idx, world, ref, dt, ff[idx])
+            p[idx], v[idx], a[idx], force[idx], ff[idx] = res.p, res.v, res.a_eff, res.apf_force, res.ff
+            rec_u[k, idx] = res.a_eff
+        if progress is not None:
+            progress(1)
+    rec_u[-1] = rec_u[-2] if k_total > 1 else rec_u[-1]
+    wall = time.perf_counter() - wall0
+
+    return FlightRecord(
+        t=rec_t,
+        p=rec_p,
+        v=rec_v,
+        u=rec_u,
+        p_star=rec_ps,
+        v_star=rec_vs,
+        crashed=rec_crashed,
+        leaders=list(plan.leaders),
+        vl_p=rec_vl_p,
+        vl_v=rec_vl_v,
+        speed_scale=rec_scale,
+        obstacles=list(scenario.obstacles),
+        nominal=nominal.copy(),
+        edges=list(scenario.edges),
+        agent_radius=float(scenario.agent_radius),
+        tracking_tolerance=float(scenario.tracking_tolerance),
+        meta={"scenario": scenario.name, "method": method, "agents": n, "wall_time_s": wall},
+    )

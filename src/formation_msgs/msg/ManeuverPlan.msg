@@ -1,0 +1,8 @@
+# The maneuver as keyframes of A(t), b(t) (eq. 22), latched (reliable, transient-local) by
+# affine_planner_node on /formation/maneuver. The virtual leader moves along its centroid;
+# a SetManeuver call publishes a new revision.
+
+std_msgs/Header header       # stamp: time the maneuver was (re)set
+uint32 revision              # 0 for the scenario's maneuver, +1 per accepted SetManeuver
+uint8 dimension              # d (2 or 3)
+AffineKeyframe[] keyframes   # strictly increasing maneuver times

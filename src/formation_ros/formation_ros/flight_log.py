@@ -1,0 +1,147 @@
+"""Rebuild a :class:`formation_core.result.FlightRecord` from what the nodes published.
+
+Used by ``formation launch`` (live, from its own subscriptions) and ``formation analyze`` (from
+a bag), so a distributed run reports with the very metrics and figures of a batch run.
+
+Alignment: every virtual-leader sample is one step k (time t_k, maneuver time tau_k). In
+lockstep, agent i's state for step k is the AgentState with ``step == k``; in real time, the
+latest AgentState received before the virtual-leader sample. The planned positions come from
+the affine sample of step k and the nominal configuration of the plan.
+
+Crash semantics match the batch simulator: an agent that collides at sample k reports
+``STATUS_CRASHED`` from step k + 1 on, so ``crashed[k]`` is read from the state of step k + 1.
+An agent whose states stop (killed process, lost link) is counted as lost from its first
+missing step, and its last position is held.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from formation_core.result import FlightRecord
+
+from formation_ros.convert import AffineMsgSample, AgentSample, NominalPlan, VirtualLeaderMsgSample
+
+
+@dataclass
+class FlightLog:
+    """Accumulates messages; ``record()`` aligns them on the virtual leader's steps."""
+
+    realtime: bool = False
+    plan: NominalPlan | None = None
+    obstacles: list = field(default_factory=list)
+    vl: dict[int, VirtualLeaderMsgSample] = field(default_factory=dict)
+    affine: dict[int, AffineMsgSample] = field(default_factory=dict)
+    states: dict[int, dict[int, AgentSample]] = field(default_factory=dict)  # step -> id -> sample
+    latest: dict[int, AgentSample] = field(default_factory=dict)
+    rt_states: dict[int, dict[int, AgentSample]] = field(default_factory=dict)  # vl step -> id -> latest
+    meta: dict = field(default_factory=dict)
+
+    def add_plan(self, plan: NominalPlan) -> None:
+        if self.plan is None:
+            self.plan = plan  # the first (start-up) plan defines nominal, edges and leaders
+
+    def add_obstacles(self, obstacles: list) -> None:
+        known = {o.id for o in self.obstacles}
+        for o in obstacles:  # keep every obstacle ever seen (sudden ones included)
+            if o.id not in known:
+                self.obstacles.append(o)
+                known.add(o.id)
+            else:
+                self.obstacles = [o if old.id == o.id else old for old in self.obstacles]
+
+    def add_state(self, sample: AgentSample) -> None:
+        self.states.setdefault(sample.step, {}).setdefault(sample.agent_id, sample)
+        self.latest[sample.agent_id] = sample
+
+    def add_virtual_leader(self, sample: VirtualLeaderMsgSample) -> None:
+        if sample.step in self.vl:
+            return
+        self.vl[sample.step] = sample
+        if self.realtime:
+            self.rt_states[sample.step] = dict(self.latest)
+
+    def add_affine(self, sample: AffineMsgSample) -> None:
+        self.affine.setdefault(sample.step, sample)
+
+    @property
+    def last_complete_step(self) -> int:
+        """Largest k such that steps 0..k all have a virtual-leader and an affine sample."""
+        k = -1
+        while (k + 1) in self.vl and (k + 1) in self.affine:
+            k += 1
+        return k
+
+    def states_at(self, k: int) -> dict[int, AgentSample]:
+        return self.rt_states.get(k, {}) if self.realtime else self.states.get(k, {})
+
+    def record(self, agent_radius: float | None = None, tracking_tolerance: float | None = None) -> FlightRecord:
+        """The flight as a FlightRecord over steps 0..last_complete_step."""
+        if self.plan is None:
+            raise ValueError("nominal: no NominalFormation received: cannot align the flight")
+        plan = self.plan
+        n, d = plan.nominal.shape
+        steps = self.last_complete_step
+        if steps < 0:
+            raise ValueError("virtual_leader: no complete step (virtual-leader + affine sample) received")
+        K = steps + 1
+        t = np.array([self.vl[k].t for k in range(K)])
+        p = np.full((K, n, d), np.nan)
+        v = np.zeros((K, n, d))
+        u = np.zeros((K, n, d))
+        lost = np.zeros((K, n), dtype=bool)
+        status_crashed = np.zeros((K + 1, n), dtype=bool)
+        for k in range(K + 1):
+            bucket = self.states_at(k) if k < K else self.states.get(k, {}) if not self.realtime else {}
+            for agent_id, s in bucket.items():
+                i = agent_id - 1
+                if k < K:
+                    p[k, i], v[k, i] = s.p, s.v
+                if k > 0:
+                    u[k - 1, i] = s.a  # effective acceleration over [t_{k-1}, t_k]
+                status_crashed[k, i] = s.crashed
+        if K > 1:
+            u[K - 1] = u[K - 2]  # as the batch simulator: the last row repeats
+        for k in range(K):
+            missing = np.isnan(p[k, :, 0])
+            if k > 0:
+                p[k, missing] = p[k - 1, missing]
+                v[k, missing] = 0.0
+            lost[k] = missing if k == 0 else (missing | lost[k - 1])
+        if np.isnan(p).any():
+            first = np.argwhere(np.isnan(p[:, :, 0]))[0]
+            raise ValueError(f"states: no state at all from uav{first[1] + 1} at step {first[0]}")
+        crashed = np.zeros((K, n), dtype=bool)
+        for k in range(K):
+            nxt = status_crashed[k + 1] if k + 1 <= K else status_crashed[k]
+            crashed[k] = nxt | status_crashed[k] | lost[k]
+            if k > 0:
+                crashed[k] |= crashed[k - 1]
+        if not self.realtime and K > 1:
+            crashed[K - 1] = crashed[K - 2] | status_crashed[K - 1]
+        p_star = np.empty((K, n, d))
+        v_star = np.empty((K, n, d))
+        for k in range(K):
+            a = self.affine[k]
+            p_star[k] = plan.nominal @ a.A.T + a.b
+            v_star[k] = plan.nominal @ a.dA.T + a.db
+        return FlightRecord(
+            t=t,
+            p=p,
+            v=v,
+            u=u,
+            p_star=p_star,
+            v_star=v_star,
+            crashed=crashed,
+            leaders=list(plan.leaders),
+            vl_p=np.array([self.vl[k].p for k in range(K)]),
+            vl_v=np.array([self.vl[k].v for k in range(K)]),
+            speed_scale=np.array([self.vl[k].speed_scale for k in range(K)]),
+            obstacles=list(self.obstacles),
+            nominal=plan.nominal.copy(),
+            edges=list(plan.edges),
+            agent_radius=float(plan.agent_radius if agent_radius is None else agent_radius),
+            tracking_tolerance=float(plan.tracking_tolerance if tracking_tolerance is None else tracking_tolerance),
+            meta={"scenario": plan.scenario, "method": plan.method, "agents": n, **self.meta},
+        )

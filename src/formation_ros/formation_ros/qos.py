@@ -1,0 +1,55 @@
+"""QoS profiles of the formation stack, each chosen on purpose (docs/architecture.md, "QoS").
+
+* ``LATCHED`` — configuration (nominal formation, stress, obstacles, markers): reliable +
+  transient-local, depth 1, so a node that starts late or restarts gets the current value
+  at once, as ROS 1 latched topics did.
+* ``STREAM`` — per-step data published by agents, the virtual leader and the planner:
+  reliable, transient-local, keep-last 100. Reliable so that lockstep runs lose no step on
+  loopback; transient-local with a 100-step history so that a subscriber matched a little late
+  (discovery of ten processes takes seconds) still gets the first steps — the launcher's
+  recorder needs every step. A lockstep run nevertheless never *waits* on one message:
+  publishers re-send the current sample while a step is pending and receivers de-duplicate by
+  step number, so a message dropped on a lossy link only costs one resend period.
+* ``STREAM_FRESHEST`` — what real-time subscribers use for the same topics: best effort,
+  keep-last 1. Compatible with the reliable publishers; on a lossy radio link the freshest
+  sample wins and a stale retransmission is never waited for.
+* ``CLOCK`` — ``/clock`` in lockstep mode: reliable keep-last 1 (each tick supersedes the
+  last; a best-effort subscriber such as rclpy's TimeSource still matches).
+"""
+
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+LATCHED = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
+STREAM = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
+STREAM_FRESHEST = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+CLOCK = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+
+def stream_subscription(realtime: bool) -> QoSProfile:
+    """QoS a subscriber of per-step data uses in the given time mode."""
+    return STREAM_FRESHEST if realtime else STREAM

@@ -1,0 +1,20 @@
+from setuptools import find_packages, setup
+
+package_name = "formation_ros"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="Formation swarm maintainers",
+    maintainer_email="maintainers@formation-swarm.org",
+    description="Topic names, QoS profiles and message conversion of the formation stack.",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+)

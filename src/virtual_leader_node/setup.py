@@ -1,0 +1,21 @@
+from setuptools import find_packages, setup
+
+package_name = "virtual_leader_node"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="Formation swarm maintainers",
+    maintainer_email="maintainers@formation-swarm.org",
+    description="Virtual leader (eq. 12): the maneuver clock; owns /clock in lockstep.",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={"console_scripts": ["virtual_leader = virtual_leader_node.node:main"]},
+)

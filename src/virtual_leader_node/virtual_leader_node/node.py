@@ -1,0 +1,211 @@
+"""``virtual_leader``: the maneuver clock and the virtual leader (eq. 12), one process.
+
+A thin shell around :class:`formation_core.virtual_leader.VirtualLeader`. It reads the
+maneuver from the planner's latched ``/formation/maneuver``, the agents' states (for their
+potential-field forces) and publishes :class:`formation_msgs.msg.VirtualLeaderState`.
+
+In ``lockstep`` mode it is also the system's clock: it publishes the sample for step k — and
+``/clock = k dt`` — only once every expected agent has reported its state for step k. An agent
+that stays silent longer than ``agent_timeout`` (``startup_timeout`` for step 0) is dropped
+from the expected set and the swarm goes on without it; the sample lists the agents it counted,
+so the agents know whose states to wait for. In ``realtime`` mode a wall-clock timer ticks at
+1/dt with the freshest forces.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+import rclpy
+from formation_core.errors import FormationError
+from formation_core.maneuver import Maneuver
+from formation_core.scenario import load_scenario
+from formation_core.virtual_leader import VirtualLeader
+from formation_ros.convert import BadMessage, agent_state_from_msg, keyframes_from_msgs, to_time, virtual_leader_to_msg
+from formation_ros.inbox import StepInbox
+from formation_ros.params import declare, reject_changes
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
+from formation_msgs.msg import AgentState, ManeuverPlan, VirtualLeaderState
+from formation_ros import names, qos
+
+
+class VirtualLeaderNode(Node):
+    def __init__(self) -> None:
+        super().__init__(names.VIRTUAL_LEADER_NODE)
+        scenario_path = declare(self, "scenario", "", "scenario YAML file (gains, dt, duration, agents)")
+        self.method = declare(
+            self,
+            "method",
+            "proposed",
+            "proposed: adaptive speed scale; affine: never slows",
+            choices=("proposed", "affine"),
+        )
+        self.mode = declare(self, "mode", "lockstep", "time mode", choices=("lockstep", "realtime"))
+        self.startup_timeout = declare(
+            self, "startup_timeout", 120.0, "lockstep: wait this long for every agent's first state [s]", min_value=0.1
+        )
+        self.agent_timeout = declare(
+            self, "agent_timeout", 3.0, "lockstep: drop an agent silent for this long during a step [s]", min_value=0.01
+        )
+        self.resend_period = declare(
+            self, "resend_period", 0.25, "lockstep: re-send the current sample while waiting [s]", min_value=0.01
+        )
+        self.neighbour_timeout = declare(
+            self, "neighbour_timeout", 1.0, "real time: ignore an agent's force when older than this [s]", min_value=0.0
+        )
+        reject_changes(self)
+        # Steady-clock timers: they must fire while sim time (/clock) stands still waiting for a step.
+        self.wall = RosClock(clock_type=ClockType.STEADY_TIME)
+        if not scenario_path:
+            raise FormationError("parameter scenario: a scenario file is required")
+        self.scenario = load_scenario(scenario_path)
+        self.dt = self.scenario.dt
+        self.dim = self.scenario.dim
+        n = self.scenario.num_agents
+        self.expected: set[int] = set(range(1, n + 1))
+        self.lost: list[int] = []
+        self.realtime = self.mode == "realtime"
+        self.core: VirtualLeader | None = None
+        self.maneuver: Maneuver | None = None
+        self.revision = -1
+        self.step_k = 0
+        self.waiting_since = time.monotonic()
+        self.states = StepInbox()
+        self.dropped = 0
+        self._msg = VirtualLeaderState()
+        self._clock = Clock()
+        self.pub = self.create_publisher(VirtualLeaderState, names.VIRTUAL_LEADER, qos.STREAM)
+        self.pub_clock = self.create_publisher(Clock, names.CLOCK, qos.CLOCK) if not self.realtime else None
+        self.create_subscription(ManeuverPlan, names.MANEUVER, self.on_maneuver, qos.LATCHED)
+        stream_in = qos.stream_subscription(self.realtime)
+        for j in range(1, n + 1):
+            self.create_subscription(AgentState, names.agent_state(j), self.on_state, stream_in)
+        if self.realtime:
+            self.create_timer(self.dt, self.realtime_tick, clock=self.wall)
+        else:
+            self.create_timer(self.resend_period, self.watchdog, clock=self.wall)
+        self.get_logger().info(f"virtual leader: {self.method}, {self.mode}, {n} agents, {self.scenario.steps} steps")
+
+    # ------------------------------------------------------------------ inputs
+    def on_maneuver(self, msg: ManeuverPlan) -> None:
+        try:
+            maneuver = Maneuver(keyframes_from_msgs(msg.keyframes, self.dim))
+        except (BadMessage, FormationError) as exc:
+            self.get_logger().error(f"ignoring maneuver revision {msg.revision}: {exc}")
+            return
+        self.maneuver = maneuver
+        self.revision = msg.revision
+        if self.core is not None:
+            self.core.maneuver = maneuver
+        self.try_tick()
+
+    def on_state(self, msg: AgentState) -> None:
+        try:
+            sample = agent_state_from_msg(msg, self.dim, self.scenario.num_agents)
+        except BadMessage as exc:
+            self.dropped += 1
+            self.get_logger().warning(
+                f"dropped state message ({self.dropped} so far): {exc}", throttle_duration_sec=5.0
+            )
+            return
+        self.states.put(sample.step, sample.agent_id, sample, time.monotonic())
+        if not self.realtime and sample.step == self.step_k:
+            self.try_tick()
+
+    # ------------------------------------------------------------------ ticking
+    def _ensure_core(self, samples) -> bool:
+        if self.core is not None:
+            return True
+        if self.maneuver is None:
+            return False
+        leaders = [s.p for s in samples if s.role == AgentState.ROLE_LEADER]
+        start = np.mean(leaders, axis=0) if leaders else None
+        adaptive = self.method == "proposed" and self.scenario.virtual_leader
+        self.core = VirtualLeader(self.maneuver, self.scenario.nominal, self.scenario.gains, start, adaptive=adaptive)
+        return True
+
+    def _publish(self, sample, step: int, agents: list[int]) -> None:
+        virtual_leader_to_msg(self._msg, step=step, sample=sample)
+        self._msg.agents = agents
+        self.pub.publish(self._msg)
+        if self.pub_clock is not None:
+            self._clock.clock = to_time(sample.t)
+            self.pub_clock.publish(self._clock)
+
+    def try_tick(self) -> None:
+        """Lockstep: publish the sample of step k once every expected agent reported state k."""
+        if self.realtime or self.step_k > self.scenario.steps:
+            return
+        k = self.step_k
+        if not self.states.have_all(k, self.expected):
+            return
+        bucket = self.states.at(k)
+        samples = [bucket[a] for a in sorted(self.expected)]
+        if not self._ensure_core(samples):
+            return
+        forces = [s.apf_force for s in samples if not s.crashed]
+        self.last_sample = self.core.tick(k * self.dt, self.dt, np.asarray(forces, dtype=float))
+        self.last_agents = sorted(self.expected)
+        self._publish(self.last_sample, k, self.last_agents)
+        self.step_k = k + 1
+        self.waiting_since = time.monotonic()
+        self.states.forget_before(k)
+
+    def watchdog(self) -> None:
+        """Lockstep: re-send the last sample, and drop agents that stay silent past the timeout."""
+        if self.step_k > 0 and self.step_k <= self.scenario.steps + 1:
+            self._publish(self.last_sample, self.step_k - 1, self.last_agents)
+        if self.step_k > self.scenario.steps:
+            return
+        limit = self.startup_timeout if self.step_k == 0 else self.agent_timeout
+        if time.monotonic() - self.waiting_since < limit:
+            return
+        missing = self.states.missing(self.step_k, sorted(self.expected))
+        if missing:
+            for a in missing:
+                self.expected.discard(a)
+                self.lost.append(a)
+            self.get_logger().warning(
+                f"step {self.step_k}: no state from uav{', uav'.join(map(str, missing))} for {limit:.1f} s: "
+                f"dropped; flying on with {len(self.expected)} agents"
+            )
+            self.try_tick()
+
+    def realtime_tick(self) -> None:
+        now = time.monotonic()
+        fresh = self.states.fresh(now, self.neighbour_timeout)
+        if not self._ensure_core(fresh.values()) or (self.step_k == 0 and not fresh):
+            return
+        forces = [s.apf_force for s in fresh.values() if not s.crashed]
+        sample = self.core.tick(self.step_k * self.dt, self.dt, np.asarray(forces, dtype=float))
+        self._publish(sample, self.step_k, sorted(fresh))
+        self.step_k += 1
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    try:
+        node = VirtualLeaderNode()
+    except (FormationError, ValueError) as exc:
+        print(f"virtual_leader: error: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
