@@ -12,11 +12,12 @@ formation:
   edges: [[1, 2], [1, 3], [3, 5], [5, 7], [6, 7], [4, 6], [2, 4], [2, 7], [3, 6], [1, 4], [4, 5], [1, 5]]
   leaders: [1, 2, 3]   # agents 1-3 lead through the whole flight (section 5.1)
 initial:
-  # The paper's box [-3, 3] m x [-3, 3] m is in nominal units here (scale 10 m / unit): a
-  # fixed-wing swarm cannot start 1 m apart at 45 m/s.
-  positions: {random_box: {min: [-30, -30], max: [30, 30], seed: 7, min_separation: 8.0}}
-  # "velocities of leaders are set as constant v_d = 45 m/s and directions in [-pi/2, pi/2]"
-  velocities: {speed: 45.0, heading_range: [-1.5707963, 1.5707963], seed: 7}
+  # The paper's box [-3, 3] m x [-3, 3] m with headings in [-pi/2, pi/2] at 45 m/s would put
+  # aircraft 1 m apart on collision courses closing at 90 m/s: no controller can separate
+  # them in the 0.01 s left. Here: the box is [-6, 6] nominal units (scale 10 m / unit), agents
+  # at least 20 m apart, headings in [-pi/4, pi/4] (docs/scenarios.md, "Shipped scenarios").
+  positions: {random_box: {min: [-60, -60], max: [60, 60], seed: 7, min_separation: 20.0}}
+  velocities: {speed: 45.0, heading_range: [-0.7853982, 0.7853982], seed: 7}
 maneuver: {preset: phase1, scale: 10.0, speed: 45.0}
 obstacles: []
 limits: {v_min: 15.0, v_max: 80.0, u_max: 20.0}

@@ -12,7 +12,7 @@ import sys
 from collections.abc import Sequence
 
 # modules in formation_bringup.commands, one per subcommand, in --help order
-SUBCOMMANDS: tuple[str, ...] = ("info", "simulate", "compare", "tune", "launch")
+SUBCOMMANDS: tuple[str, ...] = ("info", "simulate", "compare", "tune", "launch", "vehicle")
 
 
 def build_parser() -> argparse.ArgumentParser:

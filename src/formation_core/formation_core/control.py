@@ -39,6 +39,7 @@ from formation_core.potentials import (
     approach_damping,
     interagent_forces,
     obstacle_forces,
+    predictive_separation,
     predictive_steering,
     virtual_leader_forces,
 )
@@ -241,23 +242,37 @@ def accelerations(
     vl_p = ref.vl_p + ref.vl_v * tau + 0.5 * vl_a * tau * tau
     radius = max(g.sensing_range, g.d_agent)
     pi, pj = sensed_pairs(p, idx, world_p, world.alive, radius)
-    # Separation: potentials of eqs. 13-14 and the proximity-weighted approach damping.
-    f_safe = interagent_forces(p, world_p, pi, pj, g.d_agent, g.apf_a, g.lambda_ij)
-    f_safe += obstacle_forces(p, v, ref.obstacles, law.agent_radius, g.d_react, g.apf_a, g.lambda_io, g.tangential)
-    f_safe += predictive_steering(p, v, ref.obstacles, law.agent_radius, g.steer_horizon, g.steer_margin)
-    f_safe += approach_damping(p, v, world_p, world_v, pi, pj, g.d_agent, g.k_damp)
+    # Separation: the potentials of eqs. 13-14, then the predictive obstacle steering and the
+    # proximity-weighted approach damping (which are not potentials: they do not count in
+    # |f_i^p|, the force the virtual leader slows down for).
+    f_pot = interagent_forces(p, world_p, pi, pj, g.d_agent, g.apf_a, g.lambda_ij)
+    intent = v + g.intent_time * u  # where the agent is going plus where its target pulls it
+    f_pot += obstacle_forces(
+        p, v, ref.obstacles, law.agent_radius, g.d_react, g.apf_a, g.lambda_io, g.tangential, intent
+    )
     f_vl = virtual_leader_forces(p, vl_p, g.d_vl, g.apf_a, g.lambda_iv)
-    apf = np.linalg.norm(f_safe + f_vl, axis=1)
+    apf = np.linalg.norm(f_pot + f_vl, axis=1)
+    f_safe = f_pot + predictive_steering(
+        p, v, ref.obstacles, law.agent_radius, g.steer_horizon, g.steer_margin, centre=vl_p
+    )
+    f_safe += approach_damping(p, v, world_p, world_v, pi, pj, g.d_agent, g.k_damp)
+    f_safe += predictive_separation(p, v, world_p, world_v, pi, pj, g.separation_horizon, g.separation_distance)
     # Velocity consensus with the sensed neighbours and the virtual leader (eq. 15's f_i^v,
     # sign corrected so that it damps).
     in_range = np.linalg.norm(p[pi] - world_p[pj], axis=1) < g.sensing_range
     rel = np.zeros_like(v, dtype=float)
     np.add.at(rel, pi[in_range], v[pi[in_range]] - world_v[pj[in_range]])
     f_rest = u + f_vl - g.c1 * rel - g.c_vl * (v - vl_v[None, :])
-    # Prioritised saturation (eq. 18): separation gets the acceleration budget first, the
-    # tracking and consensus terms share what is left, so |u| <= u_max never clips safety.
+    # Prioritised saturation (eq. 18): separation gets the acceleration budget first, and the
+    # tracking and consensus terms share what is left without pushing against it (their
+    # component opposite the separation command is removed), so |u| <= u_max never clips
+    # safety and a target behind an obstacle cannot cancel the avoidance.
     u_safe = saturate_norm(f_safe, law.u_max)
-    budget = np.maximum(law.u_max - np.linalg.norm(u_safe, axis=1), 0.0)
+    safe_norm = np.linalg.norm(u_safe, axis=1)
+    s_hat = u_safe / np.maximum(safe_norm, 1e-12)[:, None]
+    against = np.minimum(np.einsum("ij,ij->i", f_rest, s_hat), 0.0)
+    f_rest = f_rest - against[:, None] * s_hat
+    budget = np.maximum(law.u_max - safe_norm, 0.0)
     return u_safe + saturate_norm(f_rest, budget), apf
 
 

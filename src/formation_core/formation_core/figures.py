@@ -11,7 +11,8 @@ Figures (``FIGURES``, written by :func:`write_figures` as ``<name>.png``):
 * ``paths``: agent trajectories (leaders red, followers blue), planned paths p_i*(t) of
   eq. 22 dashed, the virtual leader (eq. 12) dotted, formation snapshots (graph edges at six
   evenly spaced times, edges to crashed agents left out), obstacles grey (sudden ones
-  hatched, activity window in the legend) -- Fig. 7a, 8b, 10a;
+  hatched, activity window in the legend; tiny ones also marked by a square) -- Fig. 7a, 8b,
+  10a; drawn to scale unless the flight is more than 5 times longer than wide;
 * ``velocities``: speed |v_i|, v_x and v_y per agent -- Fig. 8c, 10c-f;
 * ``velocity_error``: |v_i - v_i*| per agent and their total -- Fig. 8d, 8f, 9b;
 * ``tracking_error``: |p_i - p_i*| per agent with the tolerance e_xmax -- Fig. 8e, 9d, 10b;
@@ -62,6 +63,8 @@ VL_COLOR = "darkred"
 OBSTACLE_COLOR = "0.6"
 _CHUNK_ELEMENTS = 2_000_000
 _LEGEND_MAX_AGENTS = 12
+MAX_ASPECT_STRETCH = 5.0  # paths drawn to scale unless one extent exceeds the other this many times
+SMALL_OBSTACLE = 0.01  # obstacles smaller than this share of the plot also get a square marker
 METHOD_COLORS = {"affine": "tab:orange", "proposed": "tab:green"}
 
 
@@ -369,13 +372,31 @@ def paths_figure(record: FlightRecord, data: FigureData | None = None) -> Figure
         ax.annotate(f"t={d['t'][k]:.4g} s", centre, xytext=(0, 10), textcoords="offset points", fontsize=7, ha="center")
     if d["crash_xy"].size:
         ax.plot(d["crash_xy"][:, 0], d["crash_xy"][:, 1], "kx", ms=8, mew=2, label="crash", zorder=7)
-    ax.set_aspect("equal", adjustable="datalim")
+    span = _xy_span(d, record)
+    for k, obstacle in enumerate(record.obstacles):  # keep obstacles too small to see at this scale findable
+        poly = d[f"obstacle{k}"]
+        if np.ptp(poly, axis=0).max() < SMALL_OBSTACLE * span.max():
+            mfc = "none" if _is_sudden(obstacle) else "0.45"
+            ax.plot(*poly.mean(axis=0), marker="s", ms=7, mec="0.35", mfc=mfc, ls="none", zorder=7)
+    to_scale = span.min() >= MAX_ASPECT_STRETCH**-1 * span.max()
+    if to_scale:
+        ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.set_title(_title(record, "Trajectories and formation snapshots (Fig. 7a, 8b, 10a)"))
+    what = "Trajectories and formation snapshots (Fig. 7a, 8b, 10a)"
+    ax.set_title(_title(record, what if to_scale else what + ", x and y not to scale"))
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize="x-small", loc="best")
     return fig
+
+
+def _xy_span(d: FigureData, record: FlightRecord) -> np.ndarray:
+    """(2,) extent in x and y of everything the paths figure draws (at least 1 m)."""
+    pts = [d["p_xy"].reshape(-1, 2), d["p_star_xy"].reshape(-1, 2), d["vl_xy"]]
+    pts += [d[f"obstacle{k}"] for k in range(len(record.obstacles))]
+    allp = np.vstack(pts)
+    allp = allp[np.all(np.isfinite(allp), axis=1)]
+    return np.maximum(np.ptp(allp, axis=0), 1.0) if allp.size else np.ones(2)
 
 
 def _title(record: FlightRecord, what: str) -> str:

@@ -44,8 +44,12 @@ class ControllerGains:
         tangential: share of the obstacle force turned along the obstacle
             boundary, in the direction of flight (escapes the head-on local
             minimum of a pure repulsion; 0 disables) [-].
+        intent_time: weight of the tracking pull in the direction the tangential obstacle force
+            turns to (intent = v + intent_time * u_track; 0 = velocity only) [s].
         steer_horizon: look-ahead of the predictive obstacle steering (0 disables) [s].
         steer_margin: clearance the predictive steering keeps from obstacles [m].
+        separation_horizon: look-ahead of the predictive inter-agent separation (0 disables) [s].
+        separation_distance: miss distance the predictive separation keeps between agents [m].
         vl_s_min: lowest maneuver speed scale the virtual leader applies [-].
         vl_force_ref: APF force at which the speed scale is halfway between
             1 and ``vl_s_min`` [m/s^2].
@@ -54,28 +58,31 @@ class ControllerGains:
             leaders' initial centroid onto the planned centroid [s].
     """
 
-    kp_leader: float = 0.6
+    kp_leader: float = 1.4
     kv_leader: float = 1.6
-    kp_follower: float = 0.6
-    kv_follower: float = 1.6
+    kp_follower: float = 1.0
+    kv_follower: float = 3.5
     k_ff: float = 1.0
-    ff_filter: float = 0.5
-    c1: float = 0.05
-    c_vl: float = 0.02
+    ff_filter: float = 0.4
+    c1: float = 0.012
+    c_vl: float = 0.094
     apf_a: float = 1.5
     lambda_ij: float = 4.0
-    lambda_io: float = 6.0
+    lambda_io: float = 1.4
     lambda_iv: float = 0.2
-    d_agent: float = 6.0
-    d_react: float = 30.0
+    d_agent: float = 5.8
+    d_react: float = 8.5
     d_vl: float = 60.0
-    sensing_range: float = 30.0
-    k_damp: float = 2.0
-    tangential: float = 0.5
-    steer_horizon: float = 3.0
-    steer_margin: float = 3.0
-    vl_s_min: float = 0.6
-    vl_force_ref: float = 4.0
+    sensing_range: float = 60.0
+    k_damp: float = 3.8
+    tangential: float = 0.33
+    intent_time: float = 0.1
+    steer_horizon: float = 3.7
+    steer_margin: float = 2.2
+    separation_horizon: float = 1.7
+    separation_distance: float = 6.6
+    vl_s_min: float = 0.925
+    vl_force_ref: float = 14.0
     vl_rate: float = 0.3
     vl_join_time: float = 5.0
 

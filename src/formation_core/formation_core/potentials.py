@@ -116,6 +116,48 @@ def approach_damping(
     return out
 
 
+def predictive_separation(
+    p_self: np.ndarray,
+    v_self: np.ndarray,
+    p_other: np.ndarray,
+    v_other: np.ndarray,
+    pair_i: np.ndarray,
+    pair_j: np.ndarray,
+    horizon: float,
+    safe_distance: float,
+) -> np.ndarray:
+    """Reciprocal avoidance of predicted close approaches between agents.
+
+    For each sensed pair the time and distance of closest approach at the current velocities
+    are ``t_ca = -(p_ij . v_ij) / |v_ij|^2`` and ``d_ca = |p_ij + v_ij t_ca|``. When
+    ``0 < t_ca < horizon`` and ``d_ca < safe_distance`` agent i takes its half of the lateral
+    acceleration that opens the miss distance to ``safe_distance`` in the time left,
+    ``(safe_distance - d_ca) / t_ca^2``, along the miss vector (both agents run the same rule,
+    so together they open it fully). Aircraft closing at tens of m/s need this: a potential
+    that grows inside a few metres acts too late for them. Exact head-on pairs miss to the left.
+    """
+    out = np.zeros_like(p_self, dtype=float)
+    if pair_i.size == 0 or horizon <= 0.0:
+        return out
+    rel_p = p_self[pair_i] - p_other[pair_j]
+    rel_v = v_self[pair_i] - v_other[pair_j]
+    vv = np.einsum("ij,ij->i", rel_v, rel_v)
+    t_ca = -np.einsum("ij,ij->i", rel_p, rel_v) / np.maximum(vv, 1e-12)
+    miss = rel_p + rel_v * t_ca[:, None]
+    d_ca = np.linalg.norm(miss, axis=1)
+    act = (vv > 1e-12) & (t_ca > 0.0) & (t_ca < horizon) & (d_ca < safe_distance)
+    if not np.any(act):
+        return out
+    miss, d_ca, t_ca, rel_v = miss[act], d_ca[act], t_ca[act], rel_v[act]
+    left = np.zeros_like(miss)
+    left[:, 0], left[:, 1] = -rel_v[:, 1], rel_v[:, 0]
+    left /= np.maximum(np.linalg.norm(left, axis=1), 1e-12)[:, None]
+    direction = np.where((d_ca > 1e-6)[:, None], miss / np.maximum(d_ca, 1e-12)[:, None], left)
+    contrib = ((safe_distance - d_ca) / np.maximum(t_ca, 0.05) ** 2)[:, None] * direction
+    np.add.at(out, pair_i[act], contrib)
+    return out
+
+
 def obstacle_forces(
     p_self: np.ndarray,
     v_self: np.ndarray,
@@ -125,6 +167,7 @@ def obstacle_forces(
     a: float,
     lam: float,
     tangential: float,
+    intent: np.ndarray | None = None,
 ) -> np.ndarray:
     """Repulsion from the nearest boundary point of every active obstacle (eq. 14, Algorithm 1).
 
@@ -132,7 +175,10 @@ def obstacle_forces(
     obstacle the push points out through the nearest boundary point. The tangential share
     ``tangential * |f| * max(0, -v_hat . n)`` turns along the boundary on the side the agent
     already flies towards, and vanishes when flying parallel to or away from the obstacle.
-    Only the horizontal components (first two axes) are affected.
+    ``intent`` (default: the velocity) is the motion the agent wants: passing the velocity plus
+    the tracking term's pull makes an agent pinned against a wall by its own target (the APF
+    local minimum of section 3.2) slide along the wall, the way it already moves, until it
+    rounds the end. Only the horizontal components (first two axes) are affected.
 
     Args:
         obstacles: objects with ``closest_points(points)`` and ``signed_distance(points)``
@@ -142,9 +188,9 @@ def obstacle_forces(
     if not obstacles or lam == 0.0:
         return out
     xy = p_self[:, :2]
-    vxy = v_self[:, :2]
-    speed = np.linalg.norm(vxy, axis=1)
-    v_hat = vxy / np.maximum(speed, 1e-9)[:, None]
+    want = (v_self if intent is None else intent)[:, :2]
+    speed = np.linalg.norm(want, axis=1)
+    v_hat = want / np.maximum(speed, 1e-9)[:, None]
     for obstacle in obstacles:
         sd = np.asarray(obstacle.signed_distance(xy), dtype=float)
         near = sd - agent_radius < d_react
@@ -176,6 +222,8 @@ def predictive_steering(
     horizon: float,
     margin: float,
     samples: int = 12,
+    centre: np.ndarray | None = None,
+    shift: float = 6.0,
 ) -> np.ndarray:
     """Turn away from obstacles the straight-line path would hit within ``horizon`` seconds.
 
@@ -185,7 +233,10 @@ def predictive_steering(
     ``tau`` in (0, horizon], finds the first sample whose clearance (signed distance minus
     ``agent_radius``) is below ``margin``, and commands the lateral acceleration that moves
     that point clear in the time left, ``2 (margin - clearance) / tau^2``, perpendicular to the
-    velocity and away from the obstacle's nearest point. Horizontal plane only.
+    velocity. The side is the one whose path shifted sideways by ``shift`` metres keeps the
+    larger clearance over the horizon — a stable, geometric choice; a near tie goes outwards,
+    away from ``centre`` (the virtual leader, the formation's centre), into the free space
+    outside the formation instead of across the neighbours' paths. Horizontal plane only.
     """
     out = np.zeros_like(p_self, dtype=float)
     if not obstacles or horizon <= 0.0:
@@ -200,26 +251,30 @@ def predictive_steering(
     normal = np.stack((-v_hat[:, 1], v_hat[:, 0]), axis=1)  # left of the flight direction
     taus = horizon * np.arange(1, samples + 1) / samples
     m = xy.shape[0]
+    # Path samples (S, M, 2): straight ahead, and shifted left / right.
+    ahead = xy[None, :, :] + taus[:, None, None] * vxy[None, :, :]
+    outward = np.zeros(m)
+    if centre is not None:
+        outward = -np.sign(np.einsum("ij,ij->i", centre[None, :2] - xy, normal))
     for obstacle in obstacles:
-        need = np.zeros(m)
-        side = np.zeros(m)
-        found = np.zeros(m, dtype=bool)
-        for tau in taus:
-            future = xy + vxy * tau
-            clearance = np.asarray(obstacle.signed_distance(future), dtype=float) - agent_radius
-            hit = (~found) & moving & (clearance < margin)
-            if not np.any(hit):
-                continue
-            closest = np.asarray(obstacle.closest_points(future[hit]), dtype=float)
-            lateral = np.einsum("ij,ij->i", future[hit] - closest, normal[hit])
-            inside = clearance[hit] < -agent_radius
-            # Away from the nearest boundary point; from inside an obstacle, towards it.
-            direction = np.where(inside, -np.sign(lateral), np.sign(lateral))
-            direction = np.where(direction == 0.0, 1.0, direction)
-            need[hit] = 2.0 * (margin - clearance[hit]) / (tau * tau)
-            side[hit] = direction
-            found |= hit
-        out[found, :2] += (need[found] * side[found])[:, None] * normal[found]
+        flat = ahead.reshape(-1, 2)
+        clear = (np.asarray(obstacle.signed_distance(flat), dtype=float) - agent_radius).reshape(samples, m)
+        threatened = moving & (clear.min(axis=0) < margin)
+        if not np.any(threatened):
+            continue
+        cols = np.flatnonzero(threatened)
+        first = np.argmax(clear[:, cols] < margin, axis=0)
+        tau = taus[first]
+        need = 2.0 * (margin - clear[first, cols]) / (tau * tau)
+        best = {}
+        for sign in (1.0, -1.0):
+            moved = ahead[:, cols, :] + sign * shift * normal[None, cols, :]
+            c = np.asarray(obstacle.signed_distance(moved.reshape(-1, 2)), dtype=float).reshape(samples, cols.size)
+            best[sign] = c.min(axis=0)
+        diff = best[1.0] - best[-1.0]
+        side = np.where(np.abs(diff) > 0.25 * shift, np.sign(diff), outward[cols])
+        side = np.where(side == 0.0, 1.0, side)
+        out[cols, :2] += (need * side)[:, None] * normal[cols]
     return out
 
 

@@ -1,0 +1,149 @@
+"""The control law (formation_core.control) against analytic facts of eqs. 19-23 and Zhao's law."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from formation_core.affine import stress_matrix, zhao_example
+from formation_core.control import (
+    FormationLaw,
+    Reference,
+    WorldSample,
+    accelerations,
+    sensed_pairs,
+    step_agents,
+)
+from formation_core.gains import ControllerGains
+from formation_core.obstacles import Circle
+
+
+def _law(method: str = "affine", **gains) -> tuple[FormationLaw, np.ndarray]:
+    nominal, edges, leaders = zhao_example()
+    mask = np.zeros(7, dtype=bool)
+    mask[leaders] = True
+    g = dataclasses.replace(ControllerGains(), **gains)
+    stress = stress_matrix(nominal, edges)
+    law = FormationLaw(method, g, stress, mask, u_max=1e9, v_min=0.0, v_max=1e9, agent_radius=1.0)
+    return law, nominal
+
+
+def _affine_state(nominal: np.ndarray, rng: np.random.Generator):
+    A = rng.normal(size=(2, 2)) + 3 * np.eye(2)
+    dA, ddA = rng.normal(size=(2, 2)), rng.normal(size=(2, 2))
+    b, db, ddb = rng.normal(size=2) * 50, rng.normal(size=2) * 10, rng.normal(size=2)
+    return nominal @ A.T + b, nominal @ dA.T + db, nominal @ ddA.T + ddb
+
+
+def test_at_the_affine_image_every_agent_commands_the_maneuver_acceleration() -> None:
+    """p = p*, v = v*, neighbours' a = a*: leaders (eq. 21) and followers (Zhao) give u = a*."""
+    rng = np.random.default_rng(1)
+    law, nominal = _law("affine")
+    p, v, a = _affine_state(nominal, rng)
+    world = WorldSample(p, v, a, np.ones(7, dtype=bool))
+    ref = Reference(p, v, a, p.mean(0), v.mean(0), a.mean(0), ())
+    u, apf = accelerations(law, np.arange(7), p, v, world, ref, 0.0)
+    np.testing.assert_allclose(u, a, atol=1e-9)
+    np.testing.assert_array_equal(apf, 0.0)
+
+
+def test_followers_are_pulled_back_to_the_affine_image() -> None:
+    rng = np.random.default_rng(2)
+    law, nominal = _law("affine")
+    p, v, a = _affine_state(nominal, rng)
+    world = WorldSample(p, v, np.zeros_like(a), np.ones(7, dtype=bool))
+    ref = Reference(p, v, np.zeros_like(a), p.mean(0), v.mean(0), np.zeros(2), ())
+    shifted = p.copy()
+    shifted[5] += [4.0, -2.0]
+    world2 = WorldSample(shifted, v, np.zeros_like(a), np.ones(7, dtype=bool))
+    u, _ = accelerations(law, np.array([5]), shifted[[5]], v[[5]], world2, ref, 0.0)
+    # Zhao: u_5 = -(kp / gamma_5) * gamma_5 * delta_5 (neighbours unchanged) = -kp * delta.
+    np.testing.assert_allclose(u[0], -law.gains.kp_follower * np.array([4.0, -2.0]), atol=1e-9)
+    del world
+
+
+def test_saturation_bounds_the_command_and_keeps_safety_first() -> None:
+    law, nominal = _law("proposed", lambda_iv=0.0)
+    law = dataclasses.replace(law, u_max=5.0)
+    p = nominal * 10.0
+    v = np.tile([45.0, 0.0], (7, 1))
+    target = p + np.array([0.0, 500.0])  # far target: tracking saturates
+    world = WorldSample(p, v, np.zeros_like(p), np.ones(7, dtype=bool))
+    wall = Circle(center=(p[0, 0] + 40.0, p[0, 1] + 1.0), radius=3.0, id="w")
+    ref = Reference(target, v, np.zeros_like(p), p.mean(0), v[0], np.zeros(2), (wall,))
+    u, _ = accelerations(law, np.arange(7), p, v, world, ref, 0.0)
+    assert np.all(np.linalg.norm(u, axis=1) <= 5.0 + 1e-9)
+    # Agent 1 (index 0) heads for the circle: its dodge (away from the circle's centre, -y)
+    # survives although its target pulls it 500 m towards +y.
+    assert u[0, 1] < 0.0
+
+
+def test_sensed_pairs_brute_force_equals_kd_tree() -> None:
+    rng = np.random.default_rng(3)
+    world = rng.uniform(0, 200, size=(300, 2))
+    alive = rng.random(300) > 0.1
+    idx = np.arange(0, 300, 3)
+    brute = sensed_pairs(world[idx[:10]], idx[:10], world[:300], alive, 25.0)
+    tree = sensed_pairs(world[idx], idx, world, alive, 25.0)
+    got_tree = {(int(idx[i]), int(j)) for i, j in zip(*tree, strict=True)}
+    got_brute = {(int(idx[:10][i]), int(j)) for i, j in zip(*brute, strict=True)}
+    assert got_brute == {pair for pair in got_tree if pair[0] in set(idx[:10].tolist())}
+    d = np.linalg.norm(world[idx][:, None] - world[None], axis=2)
+    expect = {(int(idx[i]), int(j)) for i, j in zip(*np.nonzero((d < 25.0) & alive[None]), strict=True)}
+    expect = {(i, j) for i, j in expect if i != j}
+    assert got_tree == expect
+
+
+def test_rk4_step_of_a_leader_matches_the_closed_form_double_integrator() -> None:
+    """No potentials, constant reference acceleration: the tracking error obeys
+    e'' = -kp e - kv e' exactly; RK4 over one step equals the matrix exponential to O(dt^5)."""
+    from scipy.linalg import expm
+
+    law, nominal = _law("affine", kp_leader=2.0, kv_leader=3.0)
+    p_star = nominal * 10.0
+    v_star = np.tile([40.0, 5.0], (7, 1))
+    a_star = np.tile([1.0, -0.5], (7, 1))
+    p = p_star + np.array([3.0, -1.0])
+    v = v_star + np.array([0.5, 0.25])
+    world = WorldSample(p, v, np.zeros_like(p), np.ones(7, dtype=bool))
+    ref = Reference(p_star, v_star, a_star, p.mean(0), v.mean(0), np.zeros(2), ())
+    dt = 0.05
+    res = step_agents(law, np.array([0]), world, ref, dt)
+    M = np.array([[0.0, 1.0], [-2.0, -3.0]])
+    e0 = np.array([[3.0, -1.0], [0.5, 0.25]])  # rows: position error, velocity error (x, y columns)
+    e1 = expm(M * dt) @ e0
+    p_ref = p_star[0] + v_star[0] * dt + 0.5 * a_star[0] * dt**2
+    v_ref = v_star[0] + a_star[0] * dt
+    np.testing.assert_allclose(res.p[0] - p_ref, e1[0], atol=1e-7)
+    np.testing.assert_allclose(res.v[0] - v_ref, e1[1], atol=1e-6)
+
+
+def test_speed_limits_of_eq_18_hold_after_every_step() -> None:
+    law, nominal = _law("affine")
+    law = dataclasses.replace(law, v_min=15.0, v_max=50.0, u_max=20.0)
+    p = nominal * 10.0
+    v = np.tile([16.0, 0.0], (7, 1))
+    world = WorldSample(p, v, np.zeros_like(p), np.ones(7, dtype=bool))
+    behind = p - [400.0, 0.0]  # target far behind: the law wants to brake hard
+    ref = Reference(behind, v * 0, np.zeros_like(p), p.mean(0), v[0], np.zeros(2), ())
+    res = step_agents(law, np.arange(7), world, ref, 0.5)
+    speed = np.linalg.norm(res.v, axis=1)
+    assert np.all(speed >= 15.0 - 1e-9) and np.all(speed <= 50.0 + 1e-9)
+
+
+@pytest.mark.parametrize("method", ["proposed", "affine"])
+def test_one_agent_at_a_time_equals_all_agents_at_once(method: str) -> None:
+    """The node's view (one self agent) and the batch view (all agents) give the same step."""
+    rng = np.random.default_rng(5)
+    law, nominal = _law(method)
+    p, v, a = _affine_state(nominal * 10.0, rng)
+    p = p + rng.normal(size=p.shape) * 3.0
+    world = WorldSample(p, v, a, np.ones(7, dtype=bool))
+    ref = Reference(p, v, a, p.mean(0), v.mean(0), a.mean(0), (Circle(center=(p[2, 0] + 30, p[2, 1]), radius=4.0),))
+    ff = rng.normal(size=p.shape)
+    together = step_agents(law, np.arange(7), world, ref, 0.1, ff)
+    for i in range(7):
+        alone = step_agents(law, np.array([i]), world, ref, 0.1, ff[[i]])
+        np.testing.assert_allclose(alone.p[0], together.p[i], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(alone.v[0], together.v[i], rtol=0, atol=1e-9)
