@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 import rclpy
-from formation_core.agent import LocalAgent, NeighbourSample
+from formation_core.agent import LocalAgent, NeighbourSample, advance_affine, advance_point
 from formation_core.control import FormationLaw
 from formation_core.errors import FormationError
 from formation_core.obstacles import ObstacleField
@@ -108,6 +108,8 @@ class AgentNode(Node):
         self.law: FormationLaw | None = None
         self.obstacles = ObstacleField(self.scenario.obstacles)
         self.step_k = 0
+        self.last_stamp = 0.0
+        self.started = False
         self.dropped: dict[str, int] = {}
         self.states = StepInbox()
         self.vl_inbox = StepInbox()
@@ -196,12 +198,16 @@ class AgentNode(Node):
             self.try_advance()
 
     # ------------------------------------------------------------------ stepping
-    def _neighbours(self, samples) -> dict[int, NeighbourSample]:
-        return {
-            s.agent_id - 1: NeighbourSample(p=s.p, v=s.v, a=s.a, crashed=s.crashed)
-            for s in samples
-            if s.agent_id != self.agent_id
-        }
+    def _neighbours(self, samples, at: float | None = None) -> dict[int, NeighbourSample]:
+        """Neighbour samples for the core; in real time dead-reckoned to this agent's time ``at``
+        (their stamps differ by up to a period: 4.5 m at 45 m/s)."""
+        out = {}
+        for s in samples:
+            if s.agent_id == self.agent_id:
+                continue
+            p, v = (s.p, s.v) if at is None or s.crashed else advance_point(s.p, s.v, s.a, at - s.t)
+            out[s.agent_id - 1] = NeighbourSample(p=p, v=v, a=s.a, crashed=s.crashed)
+        return out
 
     def try_advance(self) -> None:
         """Lockstep: run step k as soon as everything it needs for k has arrived."""
@@ -228,14 +234,27 @@ class AgentNode(Node):
         self.publish_state()
 
     def realtime_tick(self) -> None:
-        """Real time: one step with the freshest data (neighbours older than the timeout are dropped)."""
+        """Real time: integrate from this aircraft's own state time to now with the freshest data.
+
+        Scenario time is the virtual leader's latest stamp plus its age. The step covers the
+        time actually elapsed since the last state (a late timer never makes the aircraft fall
+        behind), with the leader's affine sample and the virtual leader aged to the state's
+        time; neighbours older than ``neighbour_timeout`` are dropped.
+        """
         if self.law is None or not self.vl_inbox.latest:
             self.publish_state()
             return
         now = time.monotonic()
         _, vl_arrival, (vl, _) = self.vl_inbox.latest["vl"]
+        t_now = vl.t + (now - vl_arrival)
+        if not self.started:
+            self.started = True
+            self.last_stamp = max(self.last_stamp, vl.t)
+        h = min(t_now - self.last_stamp, 3.0 * self.dt)
+        if h < 0.2 * self.dt:
+            return
         fresh = self.states.fresh(now, self.neighbour_timeout)
-        others = self._neighbours(fresh.values())
+        others = self._neighbours(fresh.values(), at=self.last_stamp)
         affine = None
         stale = now - vl_arrival > self.neighbour_timeout
         if self.is_leader:
@@ -243,15 +262,16 @@ class AgentNode(Node):
             if latest is None:
                 self.publish_state()
                 return
-            affine = latest[2]
+            affine = advance_affine(latest[2], self.last_stamp - latest[2].t)
             stale = stale or now - latest[1] > self.neighbour_timeout
-        t = vl.t + (now - vl_arrival)
-        self.core.step(self.law, others, affine, vl.p, vl.v, vl.a, self.obstacles, t, self.dt)
+        vl_p, vl_v = advance_point(vl.p, vl.v, vl.a, self.last_stamp - vl.t)
+        self.core.step(self.law, others, affine, vl_p, vl_v, vl.a, self.obstacles, self.last_stamp, h)
         self.step_k += 1
-        self.publish_state(degraded=stale)
+        self.publish_state(degraded=stale, t=self.last_stamp + h)
 
     # ------------------------------------------------------------------ outputs
-    def publish_state(self, degraded: bool = False) -> None:
+    def publish_state(self, degraded: bool = False, t: float | None = None) -> None:
+        """Publish the current state, stamped with its scenario time (k dt in lockstep)."""
         c = self.core
         if c.crashed:
             status = AgentState.STATUS_CRASHED
@@ -259,7 +279,9 @@ class AgentNode(Node):
             status = AgentState.STATUS_DEGRADED
         else:
             status = AgentState.STATUS_OK
-        t = self.step_k * self.dt
+        if t is None:
+            t = self.step_k * self.dt if not self.realtime else self.last_stamp
+        self.last_stamp = t
         agent_state_to_msg(
             self._state_msg,
             agent_id=self.agent_id,

@@ -31,7 +31,9 @@ class FlightMonitor(Node):
         self.log = FlightLog(realtime=realtime)
         self.bad = 0
         self.vl_agents: dict[int, list[int]] = {}
-        stream_in = qos.stream_subscription(realtime)
+        # The recorder wants every message, in either time mode: reliable, with the publishers'
+        # transient-local history (qos.STREAM), never the freshest-only real-time profile.
+        stream_in = qos.STREAM
         self.create_subscription(NominalFormation, names.NOMINAL, self._on_nominal, qos.LATCHED)
         self.create_subscription(ObstacleArray, names.OBSTACLES, self._on_obstacles, qos.LATCHED)
         self.create_subscription(VirtualLeaderState, names.VIRTUAL_LEADER, self._on_vl, stream_in)

@@ -30,6 +30,29 @@ class NeighbourSample:
     crashed: bool
 
 
+def advance_affine(sample, age: float):
+    """An affine sample (A, b and derivatives) Taylor-advanced by ``age`` seconds (second order).
+
+    A real-time leader receives the planner's sample some milliseconds after its stamp; it
+    integrates from its own state time, so it first ages the reference to that time."""
+    from formation_core.maneuver import AffineSample
+
+    h = float(age)
+    return AffineSample(
+        A=sample.A + sample.dA * h + 0.5 * sample.ddA * h * h,
+        b=sample.b + sample.db * h + 0.5 * sample.ddb * h * h,
+        dA=sample.dA + sample.ddA * h,
+        db=sample.db + sample.ddb * h,
+        ddA=sample.ddA,
+        ddb=sample.ddb,
+    )
+
+
+def advance_point(p: np.ndarray, v: np.ndarray, a: np.ndarray, age: float) -> tuple[np.ndarray, np.ndarray]:
+    """Position and velocity of a sample dead-reckoned ``age`` seconds at constant acceleration."""
+    return p + v * age + 0.5 * a * age * age, v + a * age
+
+
 class LocalAgent:
     """The controller of agent ``index`` (0-based) in a formation of ``n`` agents.
 
@@ -53,16 +76,26 @@ class LocalAgent:
         self.apf_force = 0.0
         self.ff = np.zeros(self.dim)
         self.crashed = False
+        self.last_seen: dict[int, NeighbourSample] = {}
 
     def world(self, others: Mapping[int, NeighbourSample]) -> WorldSample:
-        """Held samples of everyone as arrays; agents without a sample are not alive."""
+        """Held samples of everyone as arrays.
+
+        Agents without a sample this step are not alive (not sensed, not avoided); their last
+        known sample stays in the arrays, frozen, until the planner's re-plan removes them from
+        the stress matrix — a silent neighbour never jumps to the origin.
+        """
         p = np.zeros((self.n, self.dim))
         v = np.zeros((self.n, self.dim))
         a = np.zeros((self.n, self.dim))
         alive = np.zeros(self.n, dtype=bool)
+        for j, s in self.last_seen.items():
+            if j not in others:
+                p[j] = s.p
         for j, s in others.items():
             if j == self.index:
                 continue
+            self.last_seen[j] = s
             p[j], v[j], a[j], alive[j] = s.p, s.v, s.a, not s.crashed
         p[self.index], v[self.index], a[self.index] = self.p, self.v, self.a
         alive[self.index] = not self.crashed

@@ -4,9 +4,9 @@ Used by ``formation launch`` (live, from its own subscriptions) and ``formation 
 a bag), so a distributed run reports with the very metrics and figures of a batch run.
 
 Alignment: every virtual-leader sample is one step k (time t_k, maneuver time tau_k). In
-lockstep, agent i's state for step k is the AgentState with ``step == k``; in real time, the
-latest AgentState received before the virtual-leader sample. The planned positions come from
-the affine sample of step k and the nominal configuration of the plan.
+lockstep, agent i's state for step k is the AgentState with ``step == k``; in real time, its
+states interpolated (by their own scenario-time stamps) to t_k. The planned positions come
+from the affine sample of step k and the nominal configuration of the plan.
 
 Crash semantics match the batch simulator: an agent that collides at sample k reports
 ``STATUS_CRASHED`` from step k + 1 on, so ``crashed[k]`` is read from the state of step k + 1.
@@ -16,7 +16,7 @@ missing step, and its last position is held.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from formation_core.result import FlightRecord
@@ -35,8 +35,9 @@ class FlightLog:
     affine: dict[int, AffineMsgSample] = field(default_factory=dict)
     states: dict[int, dict[int, AgentSample]] = field(default_factory=dict)  # step -> id -> sample
     latest: dict[int, AgentSample] = field(default_factory=dict)
-    rt_states: dict[int, dict[int, AgentSample]] = field(default_factory=dict)  # vl step -> id -> latest
+    series: dict[int, list[AgentSample]] = field(default_factory=dict)  # real time: id -> samples by time
     meta: dict = field(default_factory=dict)
+    extrapolate: float = 0.25  # real time: largest gap [s] bridged past an agent's newest sample
 
     def add_plan(self, plan: NominalPlan) -> None:
         if self.plan is None:
@@ -54,13 +55,13 @@ class FlightLog:
     def add_state(self, sample: AgentSample) -> None:
         self.states.setdefault(sample.step, {}).setdefault(sample.agent_id, sample)
         self.latest[sample.agent_id] = sample
+        if self.realtime:
+            series = self.series.setdefault(sample.agent_id, [])
+            if not series or sample.t > series[-1].t:
+                series.append(sample)
 
     def add_virtual_leader(self, sample: VirtualLeaderMsgSample) -> None:
-        if sample.step in self.vl:
-            return
-        self.vl[sample.step] = sample
-        if self.realtime:
-            self.rt_states[sample.step] = dict(self.latest)
+        self.vl.setdefault(sample.step, sample)
 
     def add_affine(self, sample: AffineMsgSample) -> None:
         self.affine.setdefault(sample.step, sample)
@@ -73,8 +74,51 @@ class FlightLog:
             k += 1
         return k
 
+    def steps(self) -> list[int]:
+        """The steps the record covers: 0..last_complete_step in lockstep; in real time (where a
+        best-effort link may drop a sample) every step with both a virtual-leader and an
+        affine sample."""
+        if self.realtime:
+            return sorted(set(self.vl) & set(self.affine))
+        return list(range(self.last_complete_step + 1))
+
     def states_at(self, k: int) -> dict[int, AgentSample]:
-        return self.rt_states.get(k, {}) if self.realtime else self.states.get(k, {})
+        """Lockstep: the states of step k. Real time: each agent's state interpolated linearly
+        (by its own time stamp) to the virtual leader's time t_k; agents without a sample on
+        both sides of t_k are missing."""
+        if not self.realtime:
+            return self.states.get(k, {})
+        if k not in self.vl:
+            return {}
+        t = self.vl[k].t
+        out = {}
+        for agent_id, series in self.series.items():
+            times = np.array([s.t for s in series])
+            j = int(np.searchsorted(times, t))
+            if j < len(series) and times[j] == t:
+                s0 = s1 = series[j]
+                w = 1.0
+            elif 0 < j < len(series):
+                s0, s1 = series[j - 1], series[j]
+                w = (t - s0.t) / (s1.t - s0.t)
+            elif j == len(series) and t - times[-1] <= self.extrapolate:
+                last = series[-1]  # dead-reckon the newest sample a little
+                out[agent_id] = replace(last, step=k, t=t, p=last.p + last.v * (t - last.t))
+                continue
+            else:
+                continue
+            out[agent_id] = AgentSample(
+                agent_id=agent_id,
+                role=s1.role,
+                status=s0.status if w < 1.0 else s1.status,
+                step=k,
+                t=t,
+                p=(1 - w) * s0.p + w * s1.p,
+                v=(1 - w) * s0.v + w * s1.v,
+                a=s1.a,
+                apf_force=s1.apf_force,
+            )
+        return out
 
     def record(self, agent_radius: float | None = None, tracking_tolerance: float | None = None) -> FlightRecord:
         """The flight as a FlightRecord over steps 0..last_complete_step."""
@@ -82,18 +126,19 @@ class FlightLog:
             raise ValueError("nominal: no NominalFormation received: cannot align the flight")
         plan = self.plan
         n, d = plan.nominal.shape
-        steps = self.last_complete_step
-        if steps < 0:
+        index = self.steps()
+        if not index:
             raise ValueError("virtual_leader: no complete step (virtual-leader + affine sample) received")
-        K = steps + 1
-        t = np.array([self.vl[k].t for k in range(K)])
+        K = len(index)
+        t = np.array([self.vl[k].t for k in index])
         p = np.full((K, n, d), np.nan)
         v = np.zeros((K, n, d))
         u = np.zeros((K, n, d))
         lost = np.zeros((K, n), dtype=bool)
         status_crashed = np.zeros((K + 1, n), dtype=bool)
         for k in range(K + 1):
-            bucket = self.states_at(k) if k < K else self.states.get(k, {}) if not self.realtime else {}
+            step = index[k] if k < K else index[-1] + 1
+            bucket = self.states_at(step) if k < K or not self.realtime else {}
             for agent_id, s in bucket.items():
                 i = agent_id - 1
                 if k < K:
@@ -122,8 +167,8 @@ class FlightLog:
             crashed[K - 1] = crashed[K - 2] | status_crashed[K - 1]
         p_star = np.empty((K, n, d))
         v_star = np.empty((K, n, d))
-        for k in range(K):
-            a = self.affine[k]
+        for k, step in enumerate(index):
+            a = self.affine[step]
             p_star[k] = plan.nominal @ a.A.T + a.b
             v_star[k] = plan.nominal @ a.dA.T + a.db
         return FlightRecord(
@@ -135,9 +180,9 @@ class FlightLog:
             v_star=v_star,
             crashed=crashed,
             leaders=list(plan.leaders),
-            vl_p=np.array([self.vl[k].p for k in range(K)]),
-            vl_v=np.array([self.vl[k].v for k in range(K)]),
-            speed_scale=np.array([self.vl[k].speed_scale for k in range(K)]),
+            vl_p=np.array([self.vl[k].p for k in index]),
+            vl_v=np.array([self.vl[k].v for k in index]),
+            speed_scale=np.array([self.vl[k].speed_scale for k in index]),
             obstacles=list(self.obstacles),
             nominal=plan.nominal.copy(),
             edges=list(plan.edges),

@@ -60,6 +60,10 @@ class VirtualLeaderNode(Node):
         self.neighbour_timeout = declare(
             self, "neighbour_timeout", 1.0, "real time: ignore an agent's force when older than this [s]", min_value=0.0
         )
+        self.max_rate = declare(
+            self, "max_rate", 0.0, "lockstep: at most this many steps per wall second (0 = as fast as possible)",
+            min_value=0.0,
+        )
         reject_changes(self)
         # Steady-clock timers: they must fire while sim time (/clock) stands still waiting for a step.
         self.wall = RosClock(clock_type=ClockType.STEADY_TIME)
@@ -91,6 +95,9 @@ class VirtualLeaderNode(Node):
             self.create_timer(self.dt, self.realtime_tick, clock=self.wall)
         else:
             self.create_timer(self.resend_period, self.watchdog, clock=self.wall)
+            if self.max_rate > 0.0:
+                self.create_timer(1.0 / self.max_rate, self.try_tick, clock=self.wall)
+        self.last_tick = 0.0
         self.get_logger().info(f"virtual leader: {self.method}, {self.mode}, {n} agents, {self.scenario.steps} steps")
 
     # ------------------------------------------------------------------ inputs
@@ -144,6 +151,8 @@ class VirtualLeaderNode(Node):
         if self.realtime or self.step_k > self.scenario.steps:
             return
         k = self.step_k
+        if self.max_rate > 0.0 and time.monotonic() - self.last_tick < 0.999 / self.max_rate:
+            return  # the rate timer calls again
         if not self.states.have_all(k, self.expected):
             return
         bucket = self.states.at(k)
@@ -155,7 +164,7 @@ class VirtualLeaderNode(Node):
         self.last_agents = sorted(self.expected)
         self._publish(self.last_sample, k, self.last_agents)
         self.step_k = k + 1
-        self.waiting_since = time.monotonic()
+        self.waiting_since = self.last_tick = time.monotonic()
         self.states.forget_before(k)
 
     def watchdog(self) -> None:
@@ -179,9 +188,15 @@ class VirtualLeaderNode(Node):
             self.try_tick()
 
     def realtime_tick(self) -> None:
+        """Real time: tick at 1/dt with the freshest forces. The clock starts (t = 0) once every
+        agent is heard (or ``startup_timeout`` has passed), so no aircraft starts late."""
         now = time.monotonic()
         fresh = self.states.fresh(now, self.neighbour_timeout)
-        if not self._ensure_core(fresh.values()) or (self.step_k == 0 and not fresh):
+        if self.step_k == 0:
+            everyone = all(a in fresh for a in self.expected)
+            if not fresh or not (everyone or now - self.waiting_since > self.startup_timeout):
+                return
+        if not self._ensure_core(fresh.values()):
             return
         forces = [s.apf_force for s in fresh.values() if not s.crashed]
         sample = self.core.tick(self.step_k * self.dt, self.dt, np.asarray(forces, dtype=float))

@@ -34,6 +34,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default=None, help="output directory (default runs/<scenario>-<method>-<mode>)")
     p.add_argument("--domain", type=int, default=None, help="ROS_DOMAIN_ID of the run (default: a free-ish one)")
     p.add_argument("--timeout", type=float, default=None, help="wall-clock limit of the run [s]")
+    p.add_argument(
+        "--max-rate", type=float, default=0.0, help="lockstep: cap the steps per wall second (0 = as fast as possible)"
+    )
+    p.add_argument("--record", metavar="BAG", default=None, help="also record the flight into this rosbag2 (MCAP) bag")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--verbose", action="store_true", help="echo every node's log lines (default: warnings and up)")
     p.add_argument(
@@ -56,7 +60,7 @@ def run_environment(domain: int) -> dict[str, str]:
     return env
 
 
-def node_specs(scenario_path: str, n: int, method: str, mode: str) -> list[ProcessSpec]:
+def node_specs(scenario_path: str, n: int, method: str, mode: str, max_rate: float = 0.0) -> list[ProcessSpec]:
     """The processes of one swarm: planner, virtual leader, obstacle server, one per agent."""
     py = sys.executable
     sim_time = "true" if mode == "lockstep" else "false"
@@ -64,7 +68,10 @@ def node_specs(scenario_path: str, n: int, method: str, mode: str) -> list[Proce
     mm = ["-p", f"method:={method}", "-p", f"mode:={mode}"]
     specs = [
         ProcessSpec("planner", [py, "-m", "affine_planner_node.node", "--ros-args", *common, *mm]),
-        ProcessSpec("virtual_leader", [py, "-m", "virtual_leader_node.node", "--ros-args", *common, *mm]),
+        ProcessSpec(
+            "virtual_leader",
+            [py, "-m", "virtual_leader_node.node", "--ros-args", *common, *mm, "-p", f"max_rate:={float(max_rate)}"],
+        ),
         ProcessSpec("obstacles", [py, "-m", "obstacle_server.node", "--ros-args", *common]),
     ]
     for i in range(1, n + 1):
@@ -133,7 +140,10 @@ def run(args: argparse.Namespace) -> int:
     rclpy.init()
     monitor = FlightMonitor(scenario.num_agents, scenario.dim, realtime)
     group = ProcessGroup(env, echo=echo)
-    group.start_all(node_specs(scenario_path, scenario.num_agents, method, args.mode))
+    specs = node_specs(scenario_path, scenario.num_agents, method, args.mode, args.max_rate)
+    if args.record:  # formation record (issue 6): started first, so it is subscribed before the flight
+        start_recorder(group, args.record, scenario, method, args.mode, processes=len(specs) + 1)
+    group.start_all(specs)
     bar = tqdm(
         total=scenario.steps, desc=f"{scenario.name} [{args.mode}]", unit="step", file=sys.stderr, mininterval=1.0
     )
@@ -152,8 +162,8 @@ def run(args: argparse.Namespace) -> int:
             done_steps = max(monitor.log.vl) if monitor.log.vl else -1
             if done_steps >= 0 and flight_started is None:
                 flight_started = time.monotonic()
-            bar.n = max(done_steps, 0)
-            bar.refresh() if done_steps % 50 == 0 else None
+            if done_steps > bar.n:
+                bar.update(done_steps - bar.n)
             if flight_started is not None:
                 for name, when in list(kills):
                     if time.monotonic() - flight_started >= when:
@@ -179,6 +189,8 @@ def run(args: argparse.Namespace) -> int:
     finally:
         bar.close()
         wall = time.monotonic() - (flight_started or started)
+        if args.record and status == 0:
+            recorder_grace(monitor)
         codes = group.stop()
         monitor.destroy_node()
         rclpy.try_shutdown()
@@ -195,3 +207,36 @@ def run(args: argparse.Namespace) -> int:
         return status or 1
     write_outputs(record, out_dir, figures=not args.no_figures, extra={"mode": args.mode, "processes": len(codes)})
     return status
+
+
+# ----------------------------------------------------------------------------- --record (issue 6)
+RECORDER_READY_TIMEOUT = 20.0  # [s] the recorder imports rosbags and rclpy, opens the bag, makes its node
+RECORDER_GRACE = 1.0  # [s] after the last step, for the recorder to receive what the monitor already has
+
+
+def start_recorder(group: ProcessGroup, bag: str, scenario, method: str, mode: str, processes: int) -> None:
+    """Start ``formation_bringup.recorder`` as the run's first process and wait until it listens."""
+    from formation_bringup.bag_reader import RECORDING_MARKER
+
+    path = Path(bag)
+    if path.exists():
+        raise ValueError(f"--record: {path} exists already; the recorder never overwrites a bag")
+    meta = {"mode": mode, "processes": processes, "scenario": scenario.name, "method": method}
+    meta.update({"duration": scenario.duration, "dt": scenario.dt})
+    argv = [sys.executable, "-m", "formation_bringup.recorder", "-o", str(path)]
+    for key, value in meta.items():
+        argv += ["--meta", f"{key}={value}"]
+    group.start(ProcessSpec("recorder", argv))
+    deadline = time.monotonic() + RECORDER_READY_TIMEOUT
+    while not (path / RECORDING_MARKER).exists():
+        if group.find("recorder").proc.poll() is not None or time.monotonic() > deadline:
+            group.stop()
+            raise ValueError(f"--record: the recorder did not start (see its output above); no flight for {path}")
+        time.sleep(0.05)
+
+
+def recorder_grace(monitor, seconds: float = RECORDER_GRACE) -> None:
+    """Keep the swarm up a moment so the recorder also gets the last step before everyone stops."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        monitor.spin_for(0.05)
