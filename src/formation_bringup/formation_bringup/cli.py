@@ -12,7 +12,19 @@ import sys
 from collections.abc import Sequence
 
 # modules in formation_bringup.commands, one per subcommand, in --help order
-SUBCOMMANDS: tuple[str, ...] = ("info", "simulate", "compare", "tune", "launch", "vehicle")
+SUBCOMMANDS: tuple[str, ...] = (
+    "info",
+    "simulate",
+    "compare",
+    "tune",
+    "launch",
+    "vehicle",
+    "record",
+    "analyze",
+    "plot",
+    "animate",
+    "play",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -22,8 +22,8 @@ a partial last row is pinned by the column triples. Every weight is an integer, 
 (scaled by a power of two) and ``Omega r`` are exact in floating point when the spacing is.
 
 Rings (:func:`ring_formation`): the groups are every four cyclically consecutive points (and,
-for conditioning, four points at stride ``n // 4``); the dependency of four consecutive points
-determines the fourth from the three before it, so the open chain already pins everything.
+for conditioning, pairs of adjacent points across the ring); the dependency of four consecutive
+points determines the fourth from the three before it, so the open chain already pins everything.
 
 The graph of a generated formation is the support of its stress (every pair inside a group),
 so Omega vanishes off the graph by construction (eq. 10).
@@ -54,6 +54,7 @@ import scipy.sparse as sp
 
 __all__ = [
     "grid_formation",
+    "grid_layout",
     "large_scenario",
     "load_generated",
     "obstacle_field",
@@ -65,6 +66,8 @@ __all__ = [
 
 #: Entries of the scaled stress below this magnitude are dropped (as :func:`affine.stress_matrix` does).
 ZERO_TOL = 1e-12
+#: Weight of the consecutive-quadruple groups of :func:`ring_formation` (relative to the others).
+CHAIN_WEIGHT = 0.1
 
 
 # --------------------------------------------------------------------------- stress assembly
@@ -216,11 +219,13 @@ def _dependency(points: np.ndarray) -> np.ndarray:
 def ring_formation(n: int, radius: float = 100.0) -> dict[str, Any]:
     """``n`` agents evenly spaced on a circle of ``radius`` metres, with a directly built stress.
 
-    Groups: every four cyclically consecutive agents and every four agents at stride
-    ``n // 4`` (when that is >= 2), each with its barycentric affine dependency. Leaders: the
-    agents nearest to 0, 120 and 240 degrees. The nontrivial spectrum of a ring stress shrinks
-    quickly with n (consecutive points are nearly collinear): fine for tens to a few hundred
-    agents; use :func:`grid_formation` for thousands.
+    Groups, each with its barycentric affine dependency (unit-norm weights): every four
+    cyclically consecutive agents (they pin every agent to the three before it, hence rank
+    N - 3; weighted :data:`CHAIN_WEIGHT` because nearly collinear quadruples are badly
+    conditioned) and, for n >= 8, the "two adjacent pairs" ``(k, k+1, k+m, k+m+1)`` for
+    m = n // 4, n // 3, n // 2, which keep the nontrivial spectrum wide (smallest / mean
+    nontrivial eigenvalue about 0.03 at n = 50, 1e-3 at 200, 2e-4 at 500). Leaders: the agents
+    nearest to 0, 120 and 240 degrees. Use :func:`grid_formation` for thousands of agents.
 
     Returns:
         As :func:`grid_formation`.
@@ -233,11 +238,19 @@ def ring_formation(n: int, radius: float = 100.0) -> dict[str, Any]:
     ang = 2.0 * np.pi * np.arange(n) / n
     nominal = radius * np.column_stack((np.cos(ang), np.sin(ang)))
     base = np.arange(n)
-    strides = [1] if n < 8 else [1, n // 4]
-    groups = np.vstack([(base[:, None] + s * np.arange(4)[None, :]) % n for s in strides])
-    groups = np.unique(np.sort(groups, axis=1), axis=0)  # n = 4 (and small strides) repeat groups
-    weights = _dependency(nominal[groups])
-    omega = stress_from_groups(n, groups, weights)
+    chain = (base[:, None] + np.arange(4)[None, :]) % n
+    chain = np.unique(np.sort(chain, axis=1), axis=0)  # n = 4 repeats one group
+    w_chain = _dependency(nominal[chain])
+    w_chain *= CHAIN_WEIGHT / np.linalg.norm(w_chain, axis=1, keepdims=True)
+    groups, weights = [chain], [w_chain]
+    if n >= 8:
+        pairs = np.vstack([(base[:, None] + np.array([0, 1, m, m + 1])[None, :]) % n for m in {n // 4, n // 3, n // 2}])
+        pairs = np.unique(np.sort(pairs, axis=1), axis=0)
+        pairs = pairs[np.all(np.diff(pairs, axis=1) > 0, axis=1)]  # four distinct agents
+        w_pairs = _dependency(nominal[pairs])
+        groups.append(pairs)
+        weights.append(w_pairs / np.linalg.norm(w_pairs, axis=1, keepdims=True))
+    omega = stress_from_groups(n, np.vstack(groups), np.vstack(weights))
     leaders = sorted({int(round(n * f)) % n for f in (0.0, 1.0 / 3.0, 2.0 / 3.0)})
     return _formation(nominal, omega, leaders)
 

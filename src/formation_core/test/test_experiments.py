@@ -38,9 +38,8 @@ def test_contrast_classic_affine_flies_into_the_sudden_obstacle(contrast) -> Non
     sc, runs = contrast
     rec = runs["affine"]
     sudden = next(o for o in sc.obstacles if o.id == "sudden")
-    clearance = np.array(
-        [sudden.signed_distance(rec.p[k, :, :2]).min() if sudden.active(rec.t[k]) else np.inf for k in range(len(rec.t))]
-    )
+    active = [k for k in range(len(rec.t)) if sudden.active(rec.t[k])]
+    clearance = np.array([sudden.signed_distance(rec.p[k, :, :2]).min() for k in active])
     assert clearance.min() < sc.agent_radius  # an agent's disc overlaps the inserted obstacle
     assert compute_metrics(rec)["collisions"] >= 1
 
@@ -82,7 +81,7 @@ def test_obstacle_free_maneuvers_converge_after_each_keyframe(method: str) -> No
     err = np.linalg.norm(rec.p - rec.p_star, axis=2).max(axis=1)
     size = max(np.ptp(rec.p_star[k], axis=0).max() for k in range(len(rec.t)))
     for f in frames[1::2]:  # the end of every hold
-        k = int(round(f["t"] / sc.dt))
+        k = round(f["t"] / sc.dt)
         assert err[k] < 0.01 * size, f"t = {f['t']} s: error {err[k]:.3f} m >= 1 % of {size:.1f} m"
 
 
