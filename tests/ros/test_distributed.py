@@ -1,0 +1,223 @@
+"""The distributed system as separate OS processes (issue 4): lockstep equals the batch simulator,
+the topic graph is what docs/architecture.md says, a sudden obstacle injected through the service
+is avoided, a killed follower is dropped while the others fly on, and real time tracks like the
+batch run. Every test runs `formation launch` in its own ROS domain."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENARIOS = ROOT / "scenarios"
+
+pytestmark = pytest.mark.ros
+
+
+def _domain(offset: int) -> int:
+    return 1 + (os.getpid() + 17 * offset) % 100
+
+
+def _launch(scenario: Path, out: Path, domain: int, *extra: str, timeout: float = 300.0) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, "-m", "formation_bringup.cli", "launch", str(scenario), "--out", str(out)]
+    cmd += ["--domain", str(domain), "--no-figures", *extra]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+
+
+def _write(tmp_path: Path, name: str, mapping: dict) -> Path:
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(mapping, sort_keys=False))
+    return path
+
+
+def _contrast_mapping(**changes) -> dict:
+    mapping = yaml.safe_load((SCENARIOS / "contrast.yaml").read_text())
+    mapping.update(changes)
+    return mapping
+
+
+def _shm_entries() -> set[str]:
+    try:
+        return {p for p in os.listdir("/dev/shm") if "fastrtps" in p or "fastdds" in p}
+    except FileNotFoundError:
+        return set()
+
+
+def test_lockstep_processes_reproduce_the_batch_simulator(tmp_path: Path) -> None:
+    from formation_core.record_io import load_trajectory
+    from formation_core.scenario import load_scenario
+    from formation_core.simulator import simulate
+
+    # Contrast set-up, 6 s, with the sudden obstacle moved onto agent 5's path at t = 4 s so
+    # the run includes an avoidance.
+    mapping = _contrast_mapping(
+        name="lockstep_check",
+        duration=6.0,
+        obstacles=[{"id": "sudden", "circle": {"center": [180.0, -10.0], "radius": 3.0}, "appear_at": 1.0}],
+    )
+    path = _write(tmp_path, "lockstep_check", mapping)
+    shm_before = _shm_entries()
+    run = _launch(path, tmp_path / "run", _domain(1))
+    assert run.returncode == 0, run.stderr[-3000:]
+    record = load_trajectory(tmp_path / "run" / "trajectory.npz")
+    batch = simulate(load_scenario(path), "proposed")
+    assert record.p.shape == batch.p.shape
+    np.testing.assert_allclose(record.p, batch.p, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(record.p_star, batch.p_star, rtol=0, atol=1e-6)
+    assert np.abs(record.p - batch.p).max() < 1e-6
+    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert metrics["processes"] == 10  # planner, virtual leader, obstacle server, 7 agents
+    assert metrics["steps"] == 60 and metrics["collisions"] == 0
+    assert not (_shm_entries() - shm_before), "a stopped run left DDS shared-memory segments behind"
+
+
+def _graph_and_injection(domain: int, stop: threading.Event, found: dict) -> None:
+    """Runs in the test process next to the swarm: checks the graph, injects an obstacle."""
+    import rclpy
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+
+    from formation_msgs.msg import AgentState, Obstacle
+    from formation_msgs.srv import AddObstacle
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = rclpy.create_node("graph_checker", context=ctx)
+    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    latest: dict[int, AgentState] = {}
+    node.create_subscription(AgentState, "/uav4/state", lambda m: latest.__setitem__(4, m), 10)
+    client = node.create_client(AddObstacle, "/formation/add_obstacle")
+    try:
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline and not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
+            topics = dict(node.get_topic_names_and_types())
+            if 4 in latest and latest[4].step > 20 and "/formation/virtual_leader" in topics:
+                break
+        found["topics"] = {k: v for k, v in node.get_topic_names_and_types()}
+        found["nodes"] = set(node.get_node_names_and_namespaces())
+        qos = {}
+        for topic in ("/formation/nominal", "/formation/obstacles", "/formation/maneuver", "/uav1/state"):
+            infos = node.get_publishers_info_by_topic(topic)
+            qos[topic] = [(i.qos_profile.reliability, i.qos_profile.durability) for i in infos]
+        found["qos"] = qos
+        found["reliable"], found["transient"] = ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL
+        # Inject a sudden obstacle 2.5 s (sim time) ahead of uav4 on its path.
+        s = latest[4]
+        ahead = np.array([s.position.x, s.position.y]) + 2.5 * np.array([s.velocity.x, s.velocity.y])
+        req = AddObstacle.Request()
+        req.obstacle = Obstacle(
+            id="injected",
+            shape=Obstacle.SHAPE_CIRCLE,
+            geometry=[float(ahead[0]), float(ahead[1]), 3.0],
+            appear_at=-float("inf"),
+            vanish_at=float("inf"),
+        )
+        assert client.wait_for_service(timeout_sec=20.0)
+        future = client.call_async(req)
+        while not future.done():
+            executor.spin_once(timeout_sec=0.1)
+        found["add"] = future.result()
+        found["injected_at_step"] = int(s.step)
+        found["center"] = ahead
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+
+
+def test_graph_sudden_obstacle_and_killed_follower(tmp_path: Path) -> None:
+    from formation_core.record_io import load_trajectory
+
+    # 30 s straight flight at 40 m/s in the nominal shape, capped at 20 steps per wall second so
+    # the test has time to look at the graph and drop an obstacle in; uav6 is killed after 5 s.
+    mapping = _contrast_mapping(
+        name="injection",
+        duration=30.0,
+        maneuver=[
+            {"t": 0.0, "A": [[10, 0], [0, 10]], "b": [0, 0]},
+            {"t": 30.0, "A": [[10, 0], [0, 10]], "b": [1200, 0]},
+        ],
+        initial={
+            "positions": (10.0 * np.array(_contrast_mapping()["formation"]["nominal"])).tolist(),
+            "velocities": [[40.0, 0.0]] * 7,
+        },
+        obstacles=[],
+    )
+    path = _write(tmp_path, "injection", mapping)
+    domain = _domain(2)
+    stop = threading.Event()
+    found: dict = {}
+    checker = threading.Thread(target=_graph_and_injection, args=(domain, stop, found))
+    checker.start()
+    try:
+        run = _launch(path, tmp_path / "run", domain, "--max-rate", "20", "--kill", "uav6@5", timeout=300)
+    finally:
+        stop.set()
+        checker.join(timeout=60)
+    assert run.returncode == 0, run.stderr[-3000:]
+
+    # The graph: names and types of docs/architecture.md, QoS on purpose.
+    topics = found["topics"]
+    expected = {
+        "/formation/nominal": "formation_msgs/msg/NominalFormation",
+        "/formation/maneuver": "formation_msgs/msg/ManeuverPlan",
+        "/formation/affine": "formation_msgs/msg/AffineTransform",
+        "/formation/virtual_leader": "formation_msgs/msg/VirtualLeaderState",
+        "/formation/obstacles": "formation_msgs/msg/ObstacleArray",
+        "/formation/markers": "visualization_msgs/msg/MarkerArray",
+        "/formation/metrics": "formation_msgs/msg/FormationMetrics",
+        "/clock": "rosgraph_msgs/msg/Clock",
+        **{f"/uav{i}/state": "formation_msgs/msg/AgentState" for i in range(1, 8)},
+        **{f"/uav{i}/cmd_accel": "geometry_msgs/msg/Vector3Stamped" for i in range(1, 8)},
+    }
+    for topic, typ in expected.items():
+        assert topic in topics and typ in topics[topic], f"{topic}: {topics.get(topic)}"
+    for latched in ("/formation/nominal", "/formation/obstacles", "/formation/maneuver"):
+        assert found["qos"][latched] == [(found["reliable"], found["transient"])], latched
+    assert all(rel == found["reliable"] for rel, _ in found["qos"]["/uav1/state"])
+    names = found["nodes"]
+    assert {("affine_planner", "/"), ("virtual_leader", "/"), ("obstacle_server", "/")} <= names
+    assert {("agent", f"/uav{i}") for i in range(1, 8)} <= names
+
+    # The sudden obstacle was accepted, reached the swarm, and uav4 flew around it.
+    assert found["add"].success, found["add"].message
+    record = load_trajectory(tmp_path / "run" / "trajectory.npz")
+    injected = next(o for o in record.obstacles if o.id == "injected")
+    k0 = found["injected_at_step"]
+    clearance = injected.signed_distance(record.p[k0:, 3, :2])
+    assert clearance.min() > record.agent_radius, "uav4 hit the injected obstacle"
+    deviation = np.abs(record.p[k0:, 3, 1] - record.p_star[k0:, 3, 1]).max()
+    assert deviation > 1.0, "uav4 did not change its path for the obstacle"
+
+    # uav6 was killed: dropped (lost) while the six others flew to the end of the scenario.
+    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert metrics["steps"] == 300
+    assert record.crashed[-1, 5]
+    assert not record.crashed[-1, [0, 1, 2, 3, 4, 6]].any()
+    assert metrics["collisions"] == 0
+    final_error = np.linalg.norm(record.p[-1] - record.p_star[-1], axis=1)[[0, 1, 2, 3, 4, 6]]
+    assert final_error.max() < record.tracking_tolerance
+    assert "uav6 exited with status -9" in run.stderr
+
+
+def test_realtime_contrast_tracks_like_the_batch_run(tmp_path: Path) -> None:
+    from formation_core.metrics import compute_metrics
+    from formation_core.scenario import load_scenario
+    from formation_core.simulator import simulate
+
+    run = _launch(SCENARIOS / "contrast.yaml", tmp_path / "run", _domain(3), "--mode", "realtime", timeout=400)
+    assert run.returncode == 0, run.stderr[-3000:]
+    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    batch = compute_metrics(simulate(load_scenario(SCENARIOS / "contrast.yaml"), "proposed"))
+    assert metrics["collisions"] == 0
+    assert abs(metrics["track_accuracy_pct"] - batch["track_accuracy_pct"]) <= 3.0
+    assert metrics["sim_time_s"] >= 39.0
