@@ -24,6 +24,7 @@ SUBCOMMANDS: tuple[str, ...] = (
     "plot",
     "animate",
     "play",
+    "introspect",
 )
 
 

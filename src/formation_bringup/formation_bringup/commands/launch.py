@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import os
 import random
+import signal
 import sys
 import time
 from pathlib import Path
@@ -95,6 +96,10 @@ def node_specs(scenario_path: str, n: int, method: str, mode: str, max_rate: flo
     return specs
 
 
+def _interrupt(signum: int, frame) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
 def _parse_kills(kills: list[str]) -> list[tuple[str, float]]:
     out = []
     for item in kills:
@@ -108,6 +113,7 @@ def _parse_kills(kills: list[str]) -> list[tuple[str, float]]:
 
 def run(args: argparse.Namespace) -> int:
     import rclpy
+    import rclpy.signals
     from tqdm import tqdm
 
     from formation_bringup.monitor import FlightMonitor
@@ -137,7 +143,13 @@ def run(args: argparse.Namespace) -> int:
         f"on ROS_DOMAIN_ID={domain}",
         file=sys.stderr,
     )
-    rclpy.init()
+    # No rclpy signal handler: Ctrl-C must reach this loop as KeyboardInterrupt, so the swarm is
+    # stopped in order (SIGINT to every process group, then SIGTERM, then SIGKILL).
+    rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    # SIGINT may arrive ignored (a background job of a script); SIGTERM (a supervisor, CI) stops
+    # the swarm the same way.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, _interrupt)
     monitor = FlightMonitor(scenario.num_agents, scenario.dim, realtime)
     group = ProcessGroup(env, echo=echo)
     specs = node_specs(scenario_path, scenario.num_agents, method, args.mode, args.max_rate)

@@ -1,0 +1,74 @@
+"""``formation analyze``: the report of a recorded flight, from its bag alone.
+
+    formation analyze BAG [--out DIR] [--no-figures] [--mode lockstep|realtime] [--until T]
+
+Reads the bag with rosbags (a bag whose recorder was killed is read as far as it was written),
+decodes each message with the generated rclpy class, feeds a
+:class:`formation_ros.flight_log.FlightLog` exactly as ``formation launch``'s monitor does and
+writes the same ``metrics.json``, ``trajectory.npz`` and figures through
+:func:`formation_bringup.report.write_outputs`. The planner's latched ``/formation/nominal``
+carries nominal, graph, stress, agent radius and tolerance: no scenario file is needed.
+
+The time mode comes from ``--mode``, else the bag's metadata (``formation launch --record``
+stores ``mode`` and ``processes``), else the presence of ``/clock`` (lockstep only), else the
+message order. ``wall_time_s`` is the logged time between the first and last virtual-leader
+sample, the span the launcher measures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import sys
+from pathlib import Path
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("analyze", help="metrics and figures of a flight recorded in a rosbag2 bag")
+    p.add_argument("bag", help="bag directory (or its .mcap / .db3 file)")
+    p.add_argument("--out", default=None, help="output directory (default runs/<bag name>-analysis)")
+    p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    p.add_argument(
+        "--mode", choices=("lockstep", "realtime"), default=None, help="time mode of the run (default: from the bag)"
+    )
+    p.add_argument(
+        "--until",
+        type=float,
+        default=None,
+        metavar="T",
+        help="ignore samples after flight time T [s] (default: a real-time bag's recorded scenario duration)",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def extra_from_bag(custom: dict[str, str], mode: str) -> dict:
+    """The launcher's extra metrics keys, as far as the bag knows them."""
+    extra: dict = {"mode": mode}
+    if "processes" in custom:
+        with contextlib.suppress(ValueError):
+            extra["processes"] = int(custom["processes"])
+    return extra
+
+
+def run(args: argparse.Namespace) -> int:
+    from formation_bringup.bag_reader import BagError, flight_log_from_bag
+    from formation_bringup.report import write_outputs
+
+    bag = Path(args.bag)
+    try:
+        log, info = flight_log_from_bag(bag, mode=args.mode, until=args.until, progress=not args.no_progress)
+        record = log.record()
+    except BagError as exc:
+        print(f"formation analyze: error: {exc}", file=sys.stderr)
+        return 2
+    print(
+        f"formation analyze: {bag}: {info.message_count} messages, mode {info.mode} ({info.mode_source})"
+        + (f", {info.bad_messages} malformed messages ignored" if info.bad_messages else "")
+        + (", incomplete bag (recorder killed?)" if info.salvaged else ""),
+        file=sys.stderr,
+    )
+    name = bag.name if bag.is_dir() else bag.stem
+    out_dir = Path(args.out or f"runs/{name}-analysis")
+    write_outputs(record, out_dir, figures=not args.no_figures, extra=extra_from_bag(info.custom, info.mode))
+    return 0
