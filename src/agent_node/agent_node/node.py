@@ -128,6 +128,13 @@ class AgentNode(Node):
         for j in range(1, n + 1):
             if j != self.agent_id:
                 self.create_subscription(AgentState, names.agent_state(j), self.on_state, stream_in)
+        self.vehicle: tuple[float, object] | None = None  # (arrival, AgentSample) for plant: external
+        if self.plant == "external":
+            if not self.realtime:
+                raise FormationError("parameter plant: external needs mode realtime (a real vehicle cannot wait)")
+            self.create_subscription(
+                AgentState, names.vehicle_state(self.agent_id), self.on_vehicle_state, qos.STREAM_FRESHEST
+            )
         if self.realtime:
             self.create_timer(self.dt, self.realtime_tick, clock=self.wall)
         else:
@@ -186,6 +193,18 @@ class AgentNode(Node):
             return
         self.affine_inbox.put(sample.step, "affine", sample, time.monotonic())
         self.try_advance()
+
+    def on_vehicle_state(self, msg: AgentState) -> None:
+        """plant: external — the aircraft's measured state (from the MAVLink bridge)."""
+        try:
+            sample = agent_state_from_msg(msg, self.dim, self.scenario.num_agents)
+        except BadMessage as exc:
+            self._drop("vehicle_state", exc)
+            return
+        if sample.agent_id != self.agent_id:
+            self._drop("vehicle_state", BadMessage("agent_id", f"{sample.agent_id} is not this agent"))
+            return
+        self.vehicle = (time.monotonic(), sample)
 
     def on_state(self, msg: AgentState) -> None:
         try:
@@ -250,9 +269,18 @@ class AgentNode(Node):
         if not self.started:
             self.started = True
             self.last_stamp = max(self.last_stamp, vl.t)
-        h = min(t_now - self.last_stamp, 3.0 * self.dt)
-        if h < 0.2 * self.dt:
-            return
+        if self.plant == "external":
+            if self.vehicle is None or now - self.vehicle[0] > self.neighbour_timeout:
+                self.publish_state(degraded=True)  # no telemetry: keep the last command, say so
+                return
+            # The aircraft's measured state replaces the integrated one, dead-reckoned to now.
+            arrival, meas = self.vehicle
+            self.core.p, self.core.v = advance_point(meas.p, meas.v, meas.a, now - arrival)
+            self.last_stamp, h = t_now, self.dt  # plan one step ahead from the measured state
+        else:
+            h = min(t_now - self.last_stamp, 3.0 * self.dt)
+            if h < 0.2 * self.dt:
+                return
         fresh = self.states.fresh(now, self.neighbour_timeout)
         others = self._neighbours(fresh.values(), at=self.last_stamp)
         affine = None
