@@ -1,5 +1,7 @@
 #!/usr/bin/env bash
-# The main job: set the workspace up, then run the default scenario and print its report.
+# The main job: set the workspace up, then fly the default scenario (scenarios/phase3.yaml) as
+# separate ROS 2 processes in lockstep and print its metrics table (outputs in
+# runs/phase3-proposed-lockstep/: metrics.json, trajectory.npz, figures).
 # Extra arguments replace the default job's arguments.
 set -euo pipefail
 WS="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
@@ -8,4 +10,4 @@ bash "$WS/setup.sh"
 source "$WS/activate.sh"
 cd "$WS/.."
 if [ $# -gt 0 ]; then exec formation "$@"; fi
-exec formation info
+exec formation launch scenarios/phase3.yaml --mode lockstep

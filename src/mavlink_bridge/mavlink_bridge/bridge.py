@@ -1,0 +1,296 @@
+"""The bridge's logic without ROS: commanded acceleration -> attitude setpoint, telemetry -> state, start-up.
+
+Per control tick (:func:`compute_setpoint`), at the vehicle's current ``(V, gamma, chi, h)``
+from telemetry:
+
+1. feedback linearisation (corrected eq. 4): ``(phi, n, T) = accel_to_controls(u, ...)``, so
+   that the point-mass model (eqs. 1-2) accelerates at ``u`` (eq. 3 / eq. 5);
+2. the airframe's limits (:func:`formation_core.flight.saturate_controls`: bank, structural
+   and stall load factor, thrust), then the bridge's own (bank, load factor, pitch, throttle);
+   the thrust is re-solved for the drag at the final load factor;
+3. the wire encoding of :mod:`mavlink_bridge.frames`: roll ``-phi``, pitch ``gamma + alpha(n)``,
+   yaw ``pi/2 - chi``, thrust ``T / T_max``.
+
+:class:`StateEstimator` turns LOCAL_POSITION_NED / GLOBAL_POSITION_INT into world-frame
+position, velocity and acceleration (finite difference of successive velocity samples).
+:class:`Startup` runs the GUIDED request and the arming, each waiting for its COMMAND_ACK
+with a timeout and retrying, without ever blocking its caller.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from formation_core.flight import (
+    Airframe,
+    Controls,
+    G,
+    accel_to_controls,
+    drag,
+    path_frame,
+    saturate_controls,
+    velocity_to_path,
+)
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from mavlink_bridge import frames
+from mavlink_bridge.link import GUIDED, MavlinkLink, Message
+
+LogFn = Callable[[str], None]
+
+#: ArduPlane's default pitch limits LIM_PITCH_MAX = 20 deg, LIM_PITCH_MIN = -25 deg [rad].
+PITCH_MAX_DEFAULT = math.radians(20.0)
+PITCH_MIN_DEFAULT = math.radians(-25.0)
+#: Below this airspeed the path frame of eq. 4 is ill-conditioned: no setpoint is computed [m/s].
+V_MIN_CONTROL = 1.0
+
+
+@dataclass(frozen=True)
+class Limits:
+    """The bridge's control limits (on top of the airframe's), SI units and radians."""
+
+    bank_max: float
+    n_min: float
+    n_max: float
+    pitch_min: float
+    pitch_max: float
+    throttle_min: float = 0.0
+    throttle_max: float = 1.0
+
+    @classmethod
+    def from_airframe(cls, af: Airframe) -> Limits:
+        return cls(af.bank_max, af.n_min, af.n_max, PITCH_MIN_DEFAULT, PITCH_MAX_DEFAULT)
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first inconsistent limit."""
+        if not 0.0 < self.bank_max < math.pi / 2:
+            raise ValueError(f"bank_max: must be in (0, pi/2) rad, got {self.bank_max}")
+        if not self.n_min < self.n_max:
+            raise ValueError(f"load_factor_min ({self.n_min}) must be < load_factor_max ({self.n_max})")
+        if not -math.pi / 2 < self.pitch_min < self.pitch_max < math.pi / 2:
+            raise ValueError(
+                f"pitch limits must satisfy -pi/2 < min < max < pi/2, got {self.pitch_min}, {self.pitch_max}"
+            )
+        if not 0.0 <= self.throttle_min < self.throttle_max <= 1.0:
+            raise ValueError(
+                f"throttle limits must satisfy 0 <= min < max <= 1, got {self.throttle_min}, {self.throttle_max}"
+            )
+
+
+@dataclass(frozen=True)
+class SetpointResult:
+    """One control tick: the controls that will be flown, their wire encoding and what was clipped."""
+
+    u: np.ndarray  # commanded acceleration (x, y, h) [m/s^2]
+    V: float
+    gamma: float
+    chi: float
+    h: float
+    controls: Controls  # final (phi of eq. 2, n, T [N]) after every limit
+    command: frames.AttitudeCommand
+    saturated: bool
+    clipped: tuple[str, ...]  # names of the limits that were active
+
+
+def compute_setpoint(
+    u: np.ndarray, V: float, gamma: float, chi: float, h: float, airframe: Airframe, limits: Limits
+) -> SetpointResult:
+    """Commanded acceleration ``u`` at state (V, gamma, chi, h) -> limited controls and SET_ATTITUDE_TARGET fields."""
+    af = airframe
+    u = np.asarray(u, dtype=float).reshape(3)
+    raw = accel_to_controls(u, V, gamma, chi, af, h)
+    sat, report = saturate_controls(raw, af, V=V, h=h)
+    clipped = [name for name in ("bank", "load", "stall", "thrust") if bool(np.any(getattr(report, name)))]
+    phi = float(sat.phi)
+    if abs(phi) > limits.bank_max:
+        phi = math.copysign(limits.bank_max, phi)
+        clipped.append("bridge_bank")
+    n = float(sat.n)
+    if not limits.n_min <= n <= limits.n_max:
+        n = min(limits.n_max, max(limits.n_min, n))
+        clipped.append("bridge_load")
+    pitch = frames.pitch_for_load_factor(n, V, gamma, h, af)
+    if not limits.pitch_min <= pitch <= limits.pitch_max:
+        pitch = min(limits.pitch_max, max(limits.pitch_min, pitch))
+        n = frames.load_factor_for_pitch(pitch, V, gamma, h, af)
+        clipped.append("pitch")
+    # thrust for the along-track acceleration with the drag at the load factor actually flown
+    e_v = path_frame(gamma, chi)[0]
+    thrust = af.mass * (float(u @ e_v) + G * math.sin(gamma)) + float(drag(V, h, n, af))
+    throttle_raw = thrust / af.thrust_max
+    throttle = min(limits.throttle_max, max(limits.throttle_min, throttle_raw))
+    if throttle != throttle_raw and "thrust" not in clipped:
+        clipped.append("throttle")
+    controls = Controls(phi=phi, n=n, thrust=throttle * af.thrust_max)
+    roll = frames.bank_to_roll(phi)
+    yaw = frames.heading_to_yaw(chi)
+    command = frames.AttitudeCommand(
+        q=frames.euler_to_quaternion(roll, pitch, yaw), roll=roll, pitch=pitch, yaw=yaw, thrust=throttle
+    )
+    return SetpointResult(
+        u=u,
+        V=V,
+        gamma=gamma,
+        chi=chi,
+        h=h,
+        controls=controls,
+        command=command,
+        saturated=bool(clipped),
+        clipped=tuple(clipped),
+    )
+
+
+def altitude_hold_accel(
+    h: float, vh: float, h_ref: float, kp: float = 0.04, kd: float = 0.4, u_max: float = 2.0
+) -> float:
+    """Vertical acceleration of a PD altitude hold (for 2-D scenarios, which command u_h = 0) [m/s^2]."""
+    return float(min(u_max, max(-u_max, kp * (h_ref - h) - kd * vh)))
+
+
+# --------------------------------------------------------------------------- telemetry -> state
+
+
+@dataclass(frozen=True)
+class VehicleSample:
+    """One telemetry sample in the world frame (x east, y north, z up)."""
+
+    seq: int  # count of samples so far
+    time_boot_ms: int
+    received: float  # monotonic arrival time [s]
+    p: np.ndarray
+    v: np.ndarray
+    a: np.ndarray  # finite difference of the last two velocity samples (0 for the first)
+
+    @property
+    def h(self) -> float:
+        return float(self.p[2])
+
+    def path(self) -> tuple[float, float, float] | None:
+        """(V, gamma, chi) of the velocity (eq. 1 inverted), or None when too slow / vertical."""
+        if float(np.linalg.norm(self.v)) < V_MIN_CONTROL or math.hypot(self.v[0], self.v[1]) < 1e-3:
+            return None
+        V, gamma, chi = velocity_to_path(self.v)
+        return float(V), float(gamma), float(chi)
+
+
+class StateEstimator:
+    """LOCAL_POSITION_NED (+ GLOBAL_POSITION_INT altitude) -> :class:`VehicleSample`."""
+
+    def __init__(self) -> None:
+        self.alt: float | None = None
+        self.last: VehicleSample | None = None
+
+    def update(self, msg: Message, now: float) -> VehicleSample | None:
+        """Feed one accepted message; returns a new sample for each LOCAL_POSITION_NED."""
+        mtype = msg.get_type()
+        if mtype == "GLOBAL_POSITION_INT":
+            self.alt = float(msg.alt) / 1000.0
+            return None
+        if mtype != "LOCAL_POSITION_NED":
+            return None
+        ned_p = np.array((msg.x, msg.y, msg.z), dtype=float)
+        ned_v = np.array((msg.vx, msg.vy, msg.vz), dtype=float)
+        if not (np.all(np.isfinite(ned_p)) and np.all(np.isfinite(ned_v))):
+            return None
+        p = frames.ned_to_enu(ned_p)
+        if self.alt is not None:
+            p[2] = self.alt  # AMSL: the world z and the ISA altitude
+        v = frames.ned_to_enu(ned_v)
+        a = np.zeros(3)
+        t_ms = int(msg.time_boot_ms)
+        last = self.last
+        if last is not None:
+            dt = (t_ms - last.time_boot_ms) / 1000.0
+            if dt <= 0.0:
+                return None  # duplicate (e.g. answered to a request) or out of order
+            a = (v - last.v) / dt if dt < 1.0 else np.zeros(3)
+        sample = VehicleSample(seq=0 if last is None else last.seq + 1, time_boot_ms=t_ms, received=now, p=p, v=v, a=a)
+        self.last = sample
+        return sample
+
+
+# --------------------------------------------------------------------------- start-up
+
+
+class Startup:
+    """GUIDED, then arm, each confirmed by COMMAND_ACK within ``ack_timeout`` s; re-sent until it is.
+
+    Call :meth:`tick` often (from the I/O loop); it never blocks.  States: ``wait_heartbeat``,
+    ``set_mode``, ``arm``, ``active``.  A lost link (no HEARTBEAT for ``link_timeout`` s) starts
+    over; a vehicle that leaves GUIDED later (a pilot took over) is reported, not overridden.
+    """
+
+    def __init__(self, link: MavlinkLink, *, ack_timeout: float = 2.0, link_timeout: float = 3.0, log: LogFn) -> None:
+        self.link = link
+        self.ack_timeout = ack_timeout
+        self.link_timeout = link_timeout
+        self.log = log
+        self.state = "wait_heartbeat"
+        self.deadline = 0.0
+        self.attempts = 0
+        self.active_since = math.inf
+        self._warned_mode = False
+
+    @property
+    def active(self) -> bool:
+        return self.state == "active"
+
+    def _send(self, now: float) -> None:
+        self.attempts += 1
+        self.deadline = now + self.ack_timeout
+        if self.state == "set_mode":
+            self.link.request_mode(GUIDED)
+            self.log(f"requesting GUIDED (attempt {self.attempts})")
+        else:
+            self.link.request_arm(True)
+            self.log(f"arming (attempt {self.attempts})")
+
+    def _enter(self, state: str, now: float) -> None:
+        self.state = state
+        self.attempts = 0
+        if state in ("set_mode", "arm"):
+            self._send(now)
+        elif state == "active":
+            self.active_since = now
+            self.log("vehicle acknowledged GUIDED and arming: streaming attitude setpoints")
+
+    def tick(self, now: float) -> None:
+        hb = self.link.get("HEARTBEAT")
+        if not self.link.connected(self.link_timeout):
+            if self.state != "wait_heartbeat":
+                self.log(f"vehicle heartbeat lost for {self.link_timeout:g} s: waiting for it")
+                self.state = "wait_heartbeat"
+            return
+        guided = hb is not None and hb.custom_mode == GUIDED
+        armed = hb is not None and bool(hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        if self.state == "wait_heartbeat":
+            self.log(f"vehicle heartbeat: system {self.link.vehicle_sysid}, mode {hb.custom_mode}, armed {armed}")
+            self._enter("set_mode", now)
+            return
+        if self.state in ("set_mode", "arm"):
+            command = mavlink.MAV_CMD_DO_SET_MODE if self.state == "set_mode" else mavlink.MAV_CMD_COMPONENT_ARM_DISARM
+            result = self.link.take_ack(command)
+            if result == mavlink.MAV_RESULT_ACCEPTED:
+                self.log(f"{'GUIDED' if self.state == 'set_mode' else 'arming'} acknowledged")
+                self._enter("arm" if self.state == "set_mode" else "active", now)
+                return
+            if result is not None:
+                self.log(f"{self.state}: vehicle answered MAV_RESULT {result}; retrying in {self.ack_timeout:g} s")
+            elif now >= self.deadline:
+                self.log(f"{self.state}: no COMMAND_ACK within {self.ack_timeout:g} s; retrying")
+            else:
+                return
+            self._send(now)
+            return
+        if self.state == "active":
+            if self.link.latest["HEARTBEAT"][1] < self.active_since:
+                return  # the heartbeat predates the ACKs: judge the next one
+            if not (guided and armed):
+                if not self._warned_mode:
+                    self._warned_mode = True
+                    self.log(f"vehicle left GUIDED/armed (mode {hb.custom_mode}, armed {armed}): not overriding")
+            else:
+                self._warned_mode = False

@@ -1,0 +1,303 @@
+"""``bridge``: one UAV's MAVLink bridge, namespace ``/uav<id>`` (plant: external).
+
+Subscribes the agent's commanded acceleration ``/uav<id>/cmd_accel`` (u = (u_x, u_y, u_h),
+world frame x east, y north, z up), turns it into bank / load factor / thrust by feedback
+linearisation (corrected eq. 4) at the vehicle's current (V, gamma, chi) from telemetry, limits
+it, and sends SET_ATTITUDE_TARGET at ``rate`` Hz (:mod:`mavlink_bridge.bridge`); publishes the
+same as ``/uav<id>/attitude_setpoint`` (formation_msgs/AttitudeSetpoint) and the vehicle's
+measured state as ``/uav<id>/vehicle_state`` (formation_msgs/AgentState).
+
+The MAVLink I/O (receive, 1 Hz heartbeat, GUIDED + arm start-up with COMMAND_ACK) runs in a
+background thread around :class:`mavlink_bridge.link.MavlinkLink`; the ROS timer only reads
+its latest sample and sends one datagram, so the executor never blocks.  When ``cmd_accel``
+is older than ``setpoint_timeout`` the bridge stops sending setpoints and the vehicle's own
+failsafe (hold heading and altitude) takes over.
+
+AttitudeSetpoint.bank_angle is the MAVLink roll, positive right wing down as the message
+says; in this x-east / y-north frame that is ``-phi`` of eq. 2 (see mavlink_bridge.frames).
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+
+import numpy as np
+import rclpy
+from formation_core.errors import FormationError
+from formation_core.flight import Airframe, default_airframe
+from formation_ros.convert import agent_state_to_msg, to_time
+from formation_ros.params import declare, reject_changes
+from geometry_msgs.msg import Vector3Stamped
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from formation_msgs.msg import AgentState, AttitudeSetpoint
+from formation_ros import names, qos
+from mavlink_bridge.bridge import (
+    PITCH_MAX_DEFAULT,
+    PITCH_MIN_DEFAULT,
+    Limits,
+    SetpointResult,
+    Startup,
+    StateEstimator,
+    VehicleSample,
+    altitude_hold_accel,
+    compute_setpoint,
+)
+from mavlink_bridge.link import GUIDED, MavlinkLink, load_signing_key
+
+#: Telemetry older than this makes the vehicle state DEGRADED and stops the setpoints [s].
+TELEMETRY_TIMEOUT = 0.5
+
+
+class BridgeNode(Node):
+    """cmd_accel -> SET_ATTITUDE_TARGET; telemetry -> vehicle_state."""
+
+    def __init__(self) -> None:
+        super().__init__(names.BRIDGE_NODE)
+        self.agent_id = declare(self, "agent_id", 1, "1-based id of this UAV (namespace /uav<id>)", min_value=1)
+        sysid = declare(
+            self,
+            "sysid",
+            0,
+            "MAVLink system id of the vehicle and this companion; 0 = agent_id",
+            min_value=0,
+            max_value=255,
+        )
+        self.sysid = sysid or self.agent_id
+        if self.sysid > 255:
+            raise ValueError(f"parameter sysid: agent_id {self.agent_id} > 255; set sysid explicitly")
+        connection = declare(
+            self, "connection", "", "MAVLink URL: udpout:HOST:PORT or udpin:HOST:PORT; '' = udpout:127.0.0.1:<14550+id>"
+        )
+        self.connection = connection or f"udpout:127.0.0.1:{14550 + self.agent_id}"
+        self.rate = declare(
+            self, "rate", 50.0, "SET_ATTITUDE_TARGET / AttitudeSetpoint rate [Hz]", min_value=1.0, max_value=500.0
+        )
+        airframe_path = declare(self, "airframe", "", "airframe YAML; '' = formation_core's default airframe")
+        self.airframe: Airframe = Airframe.from_yaml(airframe_path) if airframe_path else default_airframe()
+        af = self.airframe
+        self.limits = Limits(
+            bank_max=declare(
+                self,
+                "bank_max",
+                af.bank_max,
+                "bank limit [rad] (<= the airframe's)",
+                min_value=0.01,
+                max_value=af.bank_max,
+            ),
+            n_max=declare(
+                self, "load_factor_max", af.n_max, "load factor upper limit [-]", min_value=0.0, max_value=af.n_max
+            ),
+            n_min=declare(
+                self, "load_factor_min", af.n_min, "load factor lower limit [-]", min_value=af.n_min, max_value=1.0
+            ),
+            pitch_max=declare(
+                self, "pitch_max", PITCH_MAX_DEFAULT, "pitch limit, nose up [rad]", min_value=0.0, max_value=1.5
+            ),
+            pitch_min=declare(
+                self, "pitch_min", PITCH_MIN_DEFAULT, "pitch limit, nose down [rad]", min_value=-1.5, max_value=0.0
+            ),
+            throttle_max=declare(
+                self, "throttle_max", 1.0, "throttle upper limit [0..1]", min_value=0.0, max_value=1.0
+            ),
+            throttle_min=declare(
+                self, "throttle_min", 0.0, "throttle lower limit [0..1]", min_value=0.0, max_value=1.0
+            ),
+        )
+        self.limits.validate()
+        key_path = declare(self, "signing_key", "", "MAVLink 2 signing key file (32 bytes or 64 hex); '' = no signing")
+        self.setpoint_timeout = declare(
+            self,
+            "setpoint_timeout",
+            0.5,
+            "cmd_accel older than this: stop sending setpoints (vehicle failsafe) [s]",
+            min_value=0.01,
+        )
+        self.ack_timeout = declare(self, "ack_timeout", 2.0, "wait this long for each COMMAND_ACK [s]", min_value=0.1)
+        self.vertical = declare(
+            self,
+            "vertical",
+            "command",
+            "command: fly u_h; hold: hold the start altitude (2-D scenarios)",
+            choices=("command", "hold"),
+        )
+        self.accel_source = declare(
+            self,
+            "acceleration_source",
+            "telemetry",
+            "vehicle_state.acceleration: telemetry (difference of velocity samples) or command (last cmd_accel)",
+            choices=("telemetry", "command"),
+        )
+        role = declare(self, "role", "follower", "role written into vehicle_state", choices=("follower", "leader"))
+        self.role = AgentState.ROLE_LEADER if role == "leader" else AgentState.ROLE_FOLLOWER
+        reject_changes(self)
+
+        key = load_signing_key(key_path) if key_path else None
+        self.link = MavlinkLink(
+            self.connection,
+            sysid=self.sysid,
+            vehicle_sysid=self.sysid,
+            key=key,
+            link_id=self.agent_id & 0xFF,
+            log=self._mav_log,
+        )
+        self.startup = Startup(self.link, ack_timeout=self.ack_timeout, log=self._mav_log)
+        self.estimator = StateEstimator()
+        self._lock = threading.Lock()
+        self._sample: VehicleSample | None = None
+        self._published_seq = -1
+        self._cmd: tuple[np.ndarray, float] | None = None
+        self._h_ref: float | None = None
+        self.sent = 0
+
+        self.pub_setpoint = self.create_publisher(AttitudeSetpoint, names.attitude_setpoint(self.agent_id), qos.STREAM)
+        self.pub_state = self.create_publisher(AgentState, names.vehicle_state(self.agent_id), qos.STREAM)
+        self.create_subscription(
+            Vector3Stamped, names.agent_command(self.agent_id), self.on_command, qos.STREAM_FRESHEST
+        )
+        self._sp_msg = AttitudeSetpoint()
+        self._state_msg = AgentState()
+        self.create_timer(1.0 / self.rate, self.tick)
+        self.get_logger().info(
+            f"uav{self.agent_id}: MAVLink {self.connection} as system {self.sysid} component "
+            f"{mavlink.MAV_COMP_ID_ONBOARD_COMPUTER}, {self.rate:g} Hz, signing {'on' if key else 'off'}, "
+            f"airframe {af.name}, vertical {self.vertical}"
+        )
+        self._running = True
+        self._thread = threading.Thread(target=self._io_loop, name=f"mavlink-uav{self.agent_id}", daemon=True)
+        self._thread.start()
+
+    # ------------------------------------------------------------------ MAVLink thread
+    def _mav_log(self, text: str) -> None:
+        self.get_logger().info(text)
+
+    def _io_loop(self) -> None:
+        while self._running:
+            try:
+                for msg in self.link.poll(0.01):
+                    sample = self.estimator.update(msg, time.monotonic())
+                    if sample is not None:
+                        with self._lock:
+                            self._sample = sample
+                self.startup.tick(time.monotonic())
+            except Exception as exc:  # never let the I/O thread die
+                self.get_logger().error(f"MAVLink I/O: {type(exc).__name__}: {exc}", throttle_duration_sec=5.0)
+                time.sleep(0.05)
+
+    # ------------------------------------------------------------------ ROS side
+    def on_command(self, msg: Vector3Stamped) -> None:
+        u = np.array((msg.vector.x, msg.vector.y, msg.vector.z), dtype=float)
+        if not np.all(np.isfinite(u)) or float(np.max(np.abs(u))) > 1e3:
+            self.get_logger().warning(
+                f"dropped cmd_accel {u.tolist()}: not finite or absurd", throttle_duration_sec=5.0
+            )
+            return
+        with self._lock:
+            self._cmd = (u, time.monotonic())
+
+    def _status(self, sample: VehicleSample | None, now: float) -> int:
+        hb = self.link.get("HEARTBEAT")
+        if hb is not None and hb.system_status == mavlink.MAV_STATE_EMERGENCY:
+            return AgentState.STATUS_CRASHED
+        fresh = sample is not None and now - sample.received <= TELEMETRY_TIMEOUT
+        guided = hb is not None and hb.custom_mode == GUIDED and bool(hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        ok = fresh and guided and hb.system_status != mavlink.MAV_STATE_CRITICAL
+        return AgentState.STATUS_OK if ok else AgentState.STATUS_DEGRADED
+
+    def tick(self) -> None:
+        now = time.monotonic()
+        with self._lock:
+            sample, cmd = self._sample, self._cmd
+        if sample is None:
+            return
+        stamp = self.get_clock().now().nanoseconds * 1e-9
+        if sample.seq != self._published_seq:
+            self._published_seq = sample.seq
+            a = sample.a if self.accel_source == "telemetry" or cmd is None else cmd[0]
+            agent_state_to_msg(
+                self._state_msg,
+                agent_id=self.agent_id,
+                role=self.role,
+                status=self._status(sample, now),
+                step=sample.seq,
+                t=stamp,
+                p=sample.p,
+                v=sample.v,
+                a=a,
+                apf_force=0.0,
+            )
+            self.pub_state.publish(self._state_msg)
+        if cmd is None or now - cmd[1] > self.setpoint_timeout or now - sample.received > TELEMETRY_TIMEOUT:
+            return  # no fresh command or telemetry: let the vehicle's failsafe hold
+        path = sample.path()
+        if path is None:
+            self.get_logger().warning("vehicle too slow for eq. 4: no setpoint", throttle_duration_sec=5.0)
+            return
+        u = cmd[0].copy()
+        if self.vertical == "hold":
+            if self._h_ref is None:
+                self._h_ref = sample.h
+            u[2] = altitude_hold_accel(sample.h, float(sample.v[2]), self._h_ref)
+        try:
+            result = compute_setpoint(u, *path, sample.h, self.airframe, self.limits)
+        except (FormationError, ValueError) as exc:
+            self.get_logger().warning(f"no setpoint: {exc}", throttle_duration_sec=5.0)
+            return
+        if self.link.send_attitude_target(result.command.q, result.command.thrust):
+            self.sent += 1
+        self._publish_setpoint(result, stamp)
+
+    def _publish_setpoint(self, r: SetpointResult, stamp: float) -> None:
+        m = self._sp_msg
+        m.header.stamp = to_time(stamp)
+        m.header.frame_id = "map"
+        m.agent_id = self.agent_id
+        m.bank_angle = float(r.command.roll)
+        m.load_factor = float(r.controls.n)
+        m.pitch = float(r.command.pitch)
+        m.thrust = float(r.controls.thrust)
+        m.thrust_normalized = float(r.command.thrust)
+        m.heading = float(r.chi)
+        m.flight_path_angle = float(r.gamma)
+        m.airspeed = float(r.V)
+        m.commanded_acceleration.x, m.commanded_acceleration.y, m.commanded_acceleration.z = (float(c) for c in r.u)
+        m.saturated = bool(r.saturated)
+        self.pub_setpoint.publish(m)
+
+    def destroy_node(self) -> None:
+        self._running = False
+        if self._thread.is_alive():
+            self._thread.join(timeout=1.0)
+        summary = f"MAVLink link: sent {self.sent} setpoints; {self.link.stats.summary()}"
+        if self.context.ok():
+            self.get_logger().info(summary)
+        else:  # after a signal the context is gone: rosout cannot take it any more
+            print(f"[{names.BRIDGE_NODE} uav{self.agent_id}] {summary}", file=sys.stderr, flush=True)
+        self.link.close()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    try:
+        node = BridgeNode()
+    except (FormationError, ValueError, OSError) as exc:
+        print(f"bridge: error: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

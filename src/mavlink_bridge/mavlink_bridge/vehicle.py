@@ -1,0 +1,568 @@
+"""``formation vehicle`` / ``python -m mavlink_bridge.vehicle``: a point-mass fixed-wing that speaks MAVLink 2.
+
+The aircraft is :class:`mavlink_bridge.vehicle_model.VehicleModel` (eqs. 1-2, RK4 at
+``--physics-rate``, drag polar, ISA).  On the wire it looks like ArduPilot Plane:
+HEARTBEAT as MAV_TYPE_FIXED_WING / MAV_AUTOPILOT_ARDUPILOTMEGA (component 1) with the custom
+mode and the armed flag; COMMAND_LONG MAV_CMD_DO_SET_MODE (custom modes, GUIDED = 15) and
+MAV_CMD_COMPONENT_ARM_DISARM answered with COMMAND_ACK; SET_ATTITUDE_TARGET (attitude +
+thrust) flown in GUIDED; ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT (flat earth around
+``--home``), VFR_HUD at ``--rate``; SYS_STATUS, HEARTBEAT and its counters (NAMED_VALUE_INT)
+at 1 Hz; STATUSTEXT and a stdout line for every event (mode, arming, failsafe, crash, drops).
+
+Peers: it listens on one UDP port (``--listen udp:HOST:PORT``; port 0 picks a free one, the
+first stdout line names it) and answers every peer that talks to it — a bridge and a GCS
+(MAVSDK, MAVProxy) on the same port both get telemetry, each command's ACK goes to its
+sender — plus fixed ``--out udpout:HOST:PORT`` destinations.  Garbage, truncated frames,
+unsigned or wrongly signed frames (``--signing-key``) and messages from systems outside
+``--accept-sysid`` are dropped and counted (:class:`mavlink_bridge.link.MavCodec`).
+
+Positions: model altitude ``h`` is AMSL (it drives the ISA density) and is the world frame's
+``z``; LOCAL_POSITION_NED is relative to home (``z = -(h - home_alt)``),
+GLOBAL_POSITION_INT.alt is ``h`` and relative_alt is ``h - home_alt``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import math
+import select
+import signal
+import socket
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from formation_core.flight import Airframe, default_airframe
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from mavlink_bridge import frames
+from mavlink_bridge.link import MavCodec, load_signing_key, parse_url, source_of, target_of
+from mavlink_bridge.vehicle_model import CRUISE, GUIDED, MODES, VehicleModel
+
+#: A peer silent for this long stops getting telemetry [s].
+PEER_TIMEOUT = 10.0
+#: Counters reported as NAMED_VALUE_INT (names of at most 10 characters).
+COUNTER_NAMES = {
+    "setpoints": "setpoints",
+    "ignored": "ignored",
+    "garbage": "garbage",
+    "bad_crc": "bad_crc",
+    "truncated": "truncated",
+    "unsigned": "unsigned",
+    "bad_signature": "bad_sig",
+    "unknown": "unknown",
+    "foreign": "foreign",
+    "invalid": "invalid",
+    "error": "error",
+    "failsafe": "failsafe",
+}
+STREAMED = ("ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "VFR_HUD")
+FORCE_DISARM = 21196
+
+
+# --------------------------------------------------------------------------- command line
+
+
+def _fields(text: str, count: int, what: str) -> list[str]:
+    parts = [p.strip() for p in text.split(",")]
+    if len(parts) != count:
+        raise argparse.ArgumentTypeError(f"{what}: expected {count} comma-separated numbers, got {text!r}")
+    return parts
+
+
+def parse_initial(text: str) -> np.ndarray:
+    """``x,y,h,V,chi`` (m, m, m, m/s, rad; ``chi`` may end in ``deg``) -> state ``[x, y, h, V, 0, chi]``."""
+    parts = _fields(text, 5, "--initial x,y,h,V,chi")
+    chi_text = parts[4]
+    try:
+        x, y, h, V = (float(p) for p in parts[:4])
+        chi = math.radians(float(chi_text[:-3])) if chi_text.endswith("deg") else float(chi_text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--initial: not numbers: {text!r}") from None
+    values = (x, y, h, V, chi)
+    if not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"--initial: must be finite, got {text!r}")
+    if V <= 0.0:
+        raise argparse.ArgumentTypeError(f"--initial: airspeed V must be > 0, got {V}")
+    return np.array((x, y, h, V, 0.0, chi))
+
+
+def parse_home(text: str) -> tuple[float, float, float]:
+    """``lat,lon,alt`` (deg, deg, m AMSL of the world origin)."""
+    parts = _fields(text, 3, "--home lat,lon,alt")
+    try:
+        lat, lon, alt = (float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--home: not numbers: {text!r}") from None
+    if not (-89.0 <= lat <= 89.0 and -180.0 <= lon <= 180.0 and math.isfinite(alt)):
+        raise argparse.ArgumentTypeError(f"--home: latitude/longitude out of range: {text!r}")
+    return lat, lon, alt
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value) or value <= 0.0:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return value
+
+
+def _mode(text: str) -> int:
+    names = {v: k for k, v in MODES.items()}
+    key = text.strip().upper()
+    if key in names:
+        return names[key]
+    if key.isdigit() and int(key) in MODES:
+        return int(key)
+    raise argparse.ArgumentTypeError(f"unknown mode {text!r}; known: {', '.join(MODES.values())}")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The vehicle's options (shared by ``formation vehicle`` and ``python -m mavlink_bridge.vehicle``)."""
+    parser.add_argument(
+        "--listen",
+        default=None,
+        metavar="udp:HOST:PORT",
+        help="UDP address to listen on (default udp:127.0.0.1:<14550 + sysid>, the bridge's default); port 0 = free",
+    )
+    parser.add_argument(
+        "--out",
+        action="append",
+        default=[],
+        metavar="udpout:HOST:PORT",
+        help="also stream telemetry to this address (repeatable), e.g. a GCS listening with udpin",
+    )
+    parser.add_argument("--sysid", type=int, default=1, help="MAVLink system id (default 1); component is 1")
+    parser.add_argument(
+        "--accept-sysid",
+        type=int,
+        action="append",
+        default=[],
+        metavar="N",
+        help="accept commands/setpoints only from these system ids (repeatable; default: any)",
+    )
+    parser.add_argument("--airframe", type=Path, default=None, help="airframe YAML (default formation_core's default)")
+    parser.add_argument(
+        "--initial",
+        type=parse_initial,
+        default=parse_initial("0,0,300,40,0"),
+        metavar="x,y,h,V,chi",
+        help="initial state: position (x east, y north, h up) [m], airspeed [m/s], heading chi from +x "
+        "towards +y [rad, or e.g. 90deg] (default 0,0,300,40,0)",
+    )
+    parser.add_argument("--rate", type=_positive, default=50.0, help="telemetry rate [Hz] (default 50)")
+    parser.add_argument("--physics-rate", type=_positive, default=100.0, help="RK4 integration rate [Hz] (default 100)")
+    parser.add_argument(
+        "--setpoint-timeout",
+        type=_positive,
+        default=0.5,
+        help="GUIDED: setpoints older than this engage the failsafe hold [s] (default 0.5)",
+    )
+    parser.add_argument(
+        "--signing-key", type=Path, default=None, help="MAVLink 2 signing key file (32 raw bytes or 64 hex digits)"
+    )
+    parser.add_argument(
+        "--home",
+        type=parse_home,
+        default=parse_home("-35.363262,149.165237,0"),
+        metavar="lat,lon,alt",
+        help="geodetic position of the world origin (default -35.363262,149.165237,0)",
+    )
+    parser.add_argument("--ground-alt", type=float, default=0.0, help="ground altitude [m]: below it the flight ends")
+    parser.add_argument("--mode", type=_mode, default=CRUISE, help="initial mode (default CRUISE: hold)")
+    parser.add_argument("--armed", action="store_true", help="start armed (default: disarmed, no thrust)")
+    parser.add_argument(
+        "--duration", type=float, default=0.0, help="exit after this many seconds (0 = run until killed)"
+    )
+    return parser
+
+
+def build_parser(prog: str = "python -m mavlink_bridge.vehicle") -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog=prog, description="Point-mass fixed-wing MAVLink 2 vehicle (paper eqs. 1-2), ArduPilot Plane style."
+    )
+    return add_arguments(parser)
+
+
+# --------------------------------------------------------------------------- the server
+
+
+class VehicleServer:
+    """UDP MAVLink 2 front end of one :class:`VehicleModel`."""
+
+    def __init__(self, args: argparse.Namespace, out=None) -> None:
+        self.out = out or sys.stdout
+        self.sysid = int(args.sysid)
+        if not 1 <= self.sysid <= 255:
+            raise ValueError(f"--sysid: must be in 1..255, got {self.sysid}")
+        airframe = Airframe.from_yaml(args.airframe) if args.airframe else default_airframe()
+        key = load_signing_key(args.signing_key) if args.signing_key else None
+        self.model = VehicleModel(
+            airframe,
+            args.initial,
+            setpoint_timeout=args.setpoint_timeout,
+            ground_alt=args.ground_alt,
+            armed=args.armed,
+            mode=args.mode,
+        )
+        self.codec = MavCodec(self.sysid, mavlink.MAV_COMP_ID_AUTOPILOT1, key=key, link_id=0, log=self.log)
+        self.mav = self.codec.mav
+        self.accept = set(args.accept_sysid)
+        self.home = args.home
+        self.rate = float(args.rate)
+        self.dt = 1.0 / float(args.physics_rate)
+        self.duration = float(args.duration)
+        listen = args.listen or f"udp:127.0.0.1:{14550 + self.sysid}"
+        mode, host, port = parse_url(listen)
+        if mode != "udpin":
+            raise ValueError(f"--listen {listen!r}: must be udp:HOST:PORT (the vehicle listens); use --out to send")
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.sock.bind((host, port))
+        self.sock.setblocking(False)
+        self.outs = []
+        for url in args.out:
+            omode, ohost, oport = parse_url(url)
+            if omode != "udpout":
+                raise ValueError(f"--out {url!r}: must be udpout:HOST:PORT")
+            self.outs.append((ohost, oport))
+        self.peers: dict[tuple[str, int], float] = {}
+        self.t0 = time.monotonic()
+        self.counters = {"setpoints": 0, "ignored": 0}
+        self.periods = {name: 1.0 / self.rate for name in STREAMED}
+        self.next_due = dict.fromkeys(STREAMED, 0.0)
+        self._last_stats = ""
+        self._last_ignored_log = -math.inf
+        self.running = True
+
+    # ---------------------------------------------------------------- logging
+    @property
+    def address(self) -> str:
+        host, port = self.sock.getsockname()
+        return f"udp:{host}:{port}"
+
+    def log(self, text: str) -> None:
+        t = time.monotonic() - self.t0
+        print(f"[vehicle {self.sysid}] t={t:8.3f} {text}", file=self.out, flush=True)
+
+    def stats(self) -> dict[str, int]:
+        s = self.codec.stats.counts
+        return {**self.counters, **s, "failsafe": int(self.model.failsafe)}
+
+    def stats_line(self) -> str:
+        return "stats: " + " ".join(f"{k}={v}" for k, v in self.stats().items())
+
+    # ---------------------------------------------------------------- sending
+    def time_boot_ms(self) -> int:
+        return int((time.monotonic() - self.t0) * 1000.0) & 0xFFFFFFFF
+
+    def destinations(self, now: float) -> list[tuple[str, int]]:
+        for addr in [a for a, seen in self.peers.items() if now - seen > PEER_TIMEOUT]:
+            del self.peers[addr]
+        dests = list(self.peers)
+        dests.extend(a for a in self.outs if a not in self.peers)
+        return dests
+
+    def send(self, msg: Any, to: Sequence[tuple[str, int]] | None = None) -> None:
+        buf = self.codec.encode(msg)
+        for addr in self.destinations(time.monotonic()) if to is None else to:
+            try:
+                self.sock.sendto(buf, addr)
+            except OSError as exc:
+                self.log(f"send to {addr[0]}:{addr[1]} failed: {exc}")
+
+    def statustext(self, severity: int, text: str) -> None:
+        """STATUSTEXT (50 characters): the text before its first " (" detail, else truncated."""
+        short = text.split(" (", 1)[0][:50]
+        self.send(self.mav.statustext_encode(severity, short.encode("ascii", "replace")))
+
+    def heartbeat(self) -> Any:
+        m = self.model
+        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if m.mode != 0:
+            base |= mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
+        if m.mode == GUIDED:
+            base |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+        if m.armed:
+            base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        if m.crashed is not None:
+            status = mavlink.MAV_STATE_EMERGENCY
+        elif m.failsafe:
+            status = mavlink.MAV_STATE_CRITICAL
+        elif m.armed:
+            status = mavlink.MAV_STATE_ACTIVE
+        else:
+            status = mavlink.MAV_STATE_STANDBY
+        return self.mav.heartbeat_encode(
+            mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, base, m.mode, status
+        )
+
+    def telemetry(self, name: str) -> Any:
+        m = self.model
+        x, y, h, V, gamma, chi = (float(s) for s in m.state)
+        v = m.velocity_world()
+        vn, ve, vd = (float(c) for c in frames.enu_to_ned(v))
+        # stamped with the model time of the state (not the send time), so that consumers can
+        # difference successive samples; the model runs in real time from boot
+        t_ms = round(m.t * 1000.0) & 0xFFFFFFFF
+        if name == "ATTITUDE":
+            return self.mav.attitude_encode(t_ms, *m.attitude())
+        if name == "LOCAL_POSITION_NED":
+            return self.mav.local_position_ned_encode(t_ms, y, x, -(h - self.home[2]), vn, ve, vd)
+        if name == "GLOBAL_POSITION_INT":
+            lat, lon = frames.local_to_geodetic(y, x, self.home[0], self.home[1])
+            hdg = round(math.degrees(frames.heading_to_yaw(chi))) % 360
+            return self.mav.global_position_int_encode(
+                t_ms,
+                round(lat * 1e7),
+                round(lon * 1e7),
+                round(h * 1000.0),
+                round((h - self.home[2]) * 1000.0),
+                _int16(vn * 100.0),
+                _int16(ve * 100.0),
+                _int16(vd * 100.0),
+                hdg * 100,
+            )
+        if name == "VFR_HUD":
+            heading = round(math.degrees(frames.heading_to_yaw(chi))) % 360
+            throttle = round(100.0 * float(m.controls.thrust) / m.af.thrust_max)
+            return self.mav.vfr_hud_encode(V, V * math.cos(gamma), heading, throttle, h, V * math.sin(gamma))
+        raise KeyError(name)
+
+    def send_counters(self) -> None:
+        t_ms = self.time_boot_ms()
+        for key, value in self.stats().items():
+            name = COUNTER_NAMES.get(key, key)[:10]
+            self.send(self.mav.named_value_int_encode(t_ms, name.encode("ascii"), int(value) & 0x7FFFFFFF))
+
+    def send_sys_status(self) -> None:
+        self.send(self.mav.sys_status_encode(0, 0, 0, 0, 65535, -1, -1, 0, 0, 0, 0, 0, 0))
+
+    def autopilot_version(self) -> Any:
+        caps = mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+        return self.mav.autopilot_version_encode(
+            caps, (4 << 24) | (5 << 16) | 255, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, self.sysid
+        )
+
+    # ---------------------------------------------------------------- receiving
+    def receive(self, now: float) -> None:
+        for _ in range(1000):
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError as exc:
+                self.log(f"receive failed: {exc}")
+                return
+            for msg in self.codec.decode_datagram(data):
+                try:
+                    self.handle(msg, addr, now)
+                except Exception as exc:  # a bug guard: one bad message must not stop the vehicle
+                    self.codec.drop("error", f"{msg.get_type()}: {type(exc).__name__}: {exc}")
+
+    def handle(self, msg: Any, addr: tuple[str, int], now: float) -> None:
+        sysid, compid = source_of(msg)
+        mtype = msg.get_type()
+        if sysid == self.sysid and compid == mavlink.MAV_COMP_ID_AUTOPILOT1:
+            return  # our own frame looped back (e.g. by a router)
+        if self.accept and sysid not in self.accept:
+            self.codec.drop("foreign", f"{mtype} from system {sysid} (accepting {sorted(self.accept)})")
+            return
+        target = target_of(msg)
+        if target not in (None, 0, self.sysid):
+            self.codec.drop("foreign", f"{mtype} from system {sysid} addressed to system {target}")
+            return
+        if addr not in self.peers and addr not in self.outs:
+            self.peers[addr] = now
+            self.log(f"new peer {addr[0]}:{addr[1]} (system {sysid}, component {compid})")
+            self.send(self.heartbeat(), to=[addr])  # answer at once, not at the next 1 Hz tick
+        self.peers[addr] = now
+        if mtype == "SET_ATTITUDE_TARGET":
+            self.on_setpoint(msg, now)
+        elif mtype == "COMMAND_LONG":
+            if msg.target_component in (0, mavlink.MAV_COMP_ID_AUTOPILOT1):
+                self.on_command(msg, addr, sysid, compid)
+        elif mtype == "COMMAND_INT":
+            if msg.target_component in (0, mavlink.MAV_COMP_ID_AUTOPILOT1):
+                self.ack(msg.command, mavlink.MAV_RESULT_UNSUPPORTED, addr, sysid, compid)
+        elif mtype == "SET_MODE":
+            ok = self.model.set_mode(int(msg.custom_mode))
+            result = mavlink.MAV_RESULT_ACCEPTED if ok else mavlink.MAV_RESULT_FAILED
+            self.ack(mavlink.MAV_CMD_DO_SET_MODE, result, addr, sysid, compid)
+
+    def on_setpoint(self, msg: Any, now: float) -> None:
+        mask = int(msg.type_mask)
+        if mask & mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE:
+            self.codec.drop("invalid", "SET_ATTITUDE_TARGET ignores the attitude: this vehicle flies attitude only")
+            return
+        throttle = None if mask & mavlink.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE else float(msg.thrust)
+        try:
+            accepted = self.model.set_setpoint(tuple(float(c) for c in msg.q), throttle, now)
+        except ValueError as exc:
+            self.codec.drop("invalid", f"SET_ATTITUDE_TARGET: {exc}")
+            return
+        if accepted:
+            self.counters["setpoints"] += 1
+            return
+        self.counters["ignored"] += 1
+        if now - self._last_ignored_log >= 5.0:
+            self._last_ignored_log = now
+            self.log(f"setpoint ignored: mode {self.model.mode_name}, not GUIDED ({self.counters['ignored']} so far)")
+
+    def ack(self, command: int, result: int, addr: tuple[str, int], sysid: int, compid: int) -> None:
+        self.send(self.mav.command_ack_encode(command, result, 0, 0, sysid, compid), to=[addr])
+
+    def on_command(self, msg: Any, addr: tuple[str, int], sysid: int, compid: int) -> None:
+        cmd = int(msg.command)
+        result = mavlink.MAV_RESULT_UNSUPPORTED
+        if cmd == mavlink.MAV_CMD_DO_SET_MODE:
+            if not int(msg.param1) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+                result = mavlink.MAV_RESULT_DENIED
+            elif self.model.set_mode(int(msg.param2)):
+                result = mavlink.MAV_RESULT_ACCEPTED
+            else:
+                result = mavlink.MAV_RESULT_FAILED
+                self.log(f"mode {msg.param2:g} refused: unknown custom mode")
+        elif cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+            if msg.param1 == 1.0:
+                self.model.set_armed(True)
+                result = mavlink.MAV_RESULT_ACCEPTED
+            elif msg.param1 == 0.0 and (not self.model.armed or round(msg.param2) == FORCE_DISARM):
+                self.model.set_armed(False)
+                result = mavlink.MAV_RESULT_ACCEPTED
+            elif msg.param1 == 0.0:
+                result = mavlink.MAV_RESULT_DENIED
+                self.statustext(mavlink.MAV_SEVERITY_WARNING, "disarm refused in flight (param2=21196 forces)")
+            else:
+                result = mavlink.MAV_RESULT_DENIED
+        elif cmd in (mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, mavlink.MAV_CMD_REQUEST_MESSAGE):
+            result = self.on_request(cmd, msg, addr)
+        elif cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            result = self.on_interval(int(msg.param1), float(msg.param2))
+        self.ack(cmd, result, addr, sysid, compid)
+
+    def on_request(self, cmd: int, msg: Any, addr: tuple[str, int]) -> int:
+        wanted = mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION if cmd != mavlink.MAV_CMD_REQUEST_MESSAGE else int(msg.param1)
+        cls = mavlink.mavlink_map.get(wanted)
+        name = cls.msgname if cls is not None else ""
+        if name == "AUTOPILOT_VERSION":
+            self.send(self.autopilot_version(), to=[addr])
+        elif name == "HEARTBEAT":
+            self.send(self.heartbeat(), to=[addr])
+        elif name in STREAMED:
+            self.send(self.telemetry(name), to=[addr])
+        elif name == "NAMED_VALUE_INT":
+            self.send_counters()
+        else:
+            return mavlink.MAV_RESULT_UNSUPPORTED
+        return mavlink.MAV_RESULT_ACCEPTED
+
+    def on_interval(self, msgid: int, interval_us: float) -> int:
+        cls = mavlink.mavlink_map.get(msgid)
+        name = cls.msgname if cls is not None else ""
+        if name not in STREAMED:
+            return mavlink.MAV_RESULT_UNSUPPORTED
+        if interval_us < 0:
+            self.periods[name] = math.inf
+        elif interval_us == 0:
+            self.periods[name] = 1.0 / self.rate
+        else:
+            self.periods[name] = max(interval_us * 1e-6, 0.005)
+        self.next_due[name] = time.monotonic()
+        return mavlink.MAV_RESULT_ACCEPTED
+
+    # ---------------------------------------------------------------- main loop
+    def report(self, events: list[str]) -> None:
+        for text in events:
+            if text.startswith("CRASH"):
+                severity = mavlink.MAV_SEVERITY_CRITICAL
+            elif text.startswith("FAILSAFE"):
+                severity = mavlink.MAV_SEVERITY_WARNING
+            else:
+                severity = mavlink.MAV_SEVERITY_INFO
+            self.log(text)
+            self.statustext(severity, text)
+
+    def run(self) -> int:
+        m = self.model
+        x, y, h, V, _, chi = m.state
+        self.log(
+            f"listening on {self.address} (MAVLink 2, fixed wing, ArduPilot Plane modes, "
+            f"signing {'on' if self.codec.signing else 'off'}); airframe {m.af.name}; "
+            f"initial x={x:.1f} y={y:.1f} h={h:.1f} V={V:.1f} chi={math.degrees(chi):.1f}deg; mode {m.mode_name}, "
+            f"{'armed' if m.armed else 'disarmed'}"
+        )
+        start = time.monotonic()
+        next_physics = start
+        next_slow = start
+        lagged = 0
+        while self.running:
+            now = time.monotonic()
+            if self.duration > 0 and now - start >= self.duration:
+                self.log(f"duration {self.duration:g} s reached")
+                break
+            wake = min(next_physics, next_slow, *self.next_due.values())
+            with contextlib.suppress(InterruptedError, OSError, ValueError):
+                select.select([self.sock], [], [], max(0.0, min(wake - now, 0.05)))
+            now = time.monotonic()
+            self.receive(now)
+            steps = 0
+            while next_physics <= now and steps < 50:
+                self.report(m.step(self.dt, next_physics))
+                next_physics += self.dt
+                steps += 1
+            if next_physics <= now:  # more than 50 steps behind: drop the backlog rather than spiral
+                lagged += 1
+                self.log(f"physics lagging behind real time ({lagged} times); skipping {now - next_physics:.3f} s")
+                next_physics = now + self.dt
+            for name in STREAMED:
+                if now >= self.next_due[name]:
+                    self.send(self.telemetry(name))
+                    period = self.periods[name]
+                    self.next_due[name] = max(self.next_due[name] + period, now) if math.isfinite(period) else math.inf
+            if now >= next_slow:
+                next_slow = now + 1.0
+                self.send(self.heartbeat())
+                self.send_sys_status()
+                self.send_counters()
+                line = self.stats_line()
+                if line != self._last_stats:
+                    self._last_stats = line
+                    self.log(line)
+        self.log("exit; " + self.stats_line())
+        self.sock.close()
+        return 0
+
+    def stop(self, *_: Any) -> None:
+        self.running = False
+
+
+def _int16(value: float) -> int:
+    return int(max(-32768, min(32767, round(value))))
+
+
+# --------------------------------------------------------------------------- entry points
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run a vehicle from parsed :func:`add_arguments` options until killed or ``--duration`` ends."""
+    try:
+        server = VehicleServer(args)
+    except (ValueError, OSError) as exc:
+        print(f"vehicle: error: {exc}", file=sys.stderr)
+        return 2
+    signal.signal(signal.SIGTERM, server.stop)
+    signal.signal(signal.SIGINT, server.stop)
+    return server.run()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return run(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

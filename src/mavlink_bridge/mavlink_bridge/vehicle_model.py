@@ -1,0 +1,263 @@
+"""The simulated fixed-wing behind ``formation vehicle``: point-mass model (eqs. 1-2) plus a tiny autopilot.
+
+ROS-free and MAVLink-free (:mod:`mavlink_bridge.vehicle` puts it on the wire).  The state is
+the model's ``[x, y, h, V, gamma, chi]`` (:mod:`formation_core.flight`), integrated with RK4
+(:func:`formation_core.integrate.rk4_step`); drag from the drag polar and the ISA density.
+
+Autopilot, in the spirit of ArduPilot Plane:
+
+* **GUIDED with a fresh attitude setpoint** (younger than ``setpoint_timeout``): bank
+  ``phi = -roll``, load factor from the pitch attitude through the lift curve
+  (``alpha = pitch - gamma``, re-evaluated at every RK4 stage: a pitch-attitude hold) and
+  thrust ``= throttle * T_max``, see :func:`mavlink_bridge.frames.decode_attitude`; clipped to
+  the airframe's bank, structural, stall and thrust limits.
+* **hold** (any other mode, GUIDED before its first setpoint, and the **failsafe** when
+  setpoints stop for longer than the timeout): wings level (heading held), the altitude and
+  speed captured when the hold began, through a flight-path-angle loop on the load factor and
+  a speed loop on the thrust.  When the thrust cannot hold the speed (disarmed: no thrust)
+  the climb command is capped by the steepest sustainable flight-path angle, so the aircraft
+  trades height for speed instead of stalling (a minimal TECS).
+* disarmed: no thrust.  Hitting the ground (``h < ground_alt``) or leaving the model's
+  envelope (V <= 0, |gamma| >= 90 deg, ISA range) ends the flight: the state freezes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from formation_core.errors import FormationError
+from formation_core.flight import (
+    ICHI,
+    IGAMMA,
+    IH,
+    IV,
+    Airframe,
+    Controls,
+    G,
+    angle_of_attack,
+    drag,
+    point_mass_derivatives,
+    saturate_controls,
+    stall_speed,
+)
+from formation_core.integrate import rk4_step
+
+from mavlink_bridge import frames
+
+# ArduPilot Plane custom modes (PLANE_MODE_* in the ardupilotmega dialect) this vehicle knows.
+MODES: dict[int, str] = {
+    0: "MANUAL",
+    1: "CIRCLE",
+    2: "STABILIZE",
+    5: "FBWA",
+    6: "FBWB",
+    7: "CRUISE",
+    10: "AUTO",
+    11: "RTL",
+    12: "LOITER",
+    15: "GUIDED",
+}
+GUIDED = 15
+CRUISE = 7
+
+# hold-law gains
+K_ALT = 0.2  # altitude error -> flight-path angle [1/s] (hdot = K_ALT * dh)
+K_GAMMA = 1.0  # flight-path angle loop [1/s]
+K_SPEED = 0.5  # speed loop [1/s]
+GAMMA_HOLD_MAX = math.radians(10.0)  # climb / descent angle limit of the hold [rad]
+
+
+@dataclass
+class Setpoint:
+    """The last accepted attitude setpoint (SET_ATTITUDE_TARGET)."""
+
+    q: tuple[float, float, float, float]
+    throttle: float | None  # None: the sender ignored thrust (type_mask), keep the hold's
+    received: float  # monotonic time of arrival [s]
+
+
+@dataclass
+class HoldTarget:
+    """What the hold law keeps: altitude [m], speed [m/s]; the heading is kept by flying wings level."""
+
+    h: float
+    V: float
+    chi: float
+
+
+class VehicleModel:
+    """Point-mass fixed-wing with a GUIDED attitude interface and a heading/altitude hold.
+
+    Args:
+        airframe: aircraft data (:class:`formation_core.flight.Airframe`).
+        state: initial ``[x, y, h, V, gamma, chi]`` (world frame, radians).
+        setpoint_timeout: GUIDED setpoints older than this engage the failsafe hold [s].
+        ground_alt: altitude of the ground [m]; below it the flight ends.
+        armed: start armed.
+        mode: initial custom mode (:data:`MODES`).
+    """
+
+    def __init__(
+        self,
+        airframe: Airframe,
+        state: np.ndarray,
+        *,
+        setpoint_timeout: float = 0.5,
+        ground_alt: float = 0.0,
+        armed: bool = False,
+        mode: int = CRUISE,
+    ) -> None:
+        self.af = airframe
+        self.state = np.asarray(state, dtype=float).copy()
+        if self.state.shape != (6,):
+            raise ValueError(f"state: must be [x, y, h, V, gamma, chi], got shape {self.state.shape}")
+        self.setpoint_timeout = float(setpoint_timeout)
+        self.ground_alt = float(ground_alt)
+        self.armed = bool(armed)
+        self.mode = int(mode)
+        self.t = 0.0
+        self.setpoint: Setpoint | None = None
+        self.failsafe = False
+        self.crashed: str | None = None
+        self.hold = self._capture_hold()
+        self.controls = Controls(phi=0.0, n=1.0, thrust=0.0)
+        self.saturated = False
+        self.rates = np.zeros(6)
+        self.v_min = 1.3 * float(stall_speed(airframe, self.state[IH]))
+        self.events: list[str] = []
+
+    # ---------------------------------------------------------------- inputs
+    def set_mode(self, mode: int) -> bool:
+        """Switch custom mode; False for a mode this vehicle does not know."""
+        if mode not in MODES:
+            return False
+        if mode != self.mode:
+            self.mode = mode
+            self.setpoint = None
+            self.failsafe = False
+            self.hold = self._capture_hold()
+            self.events.append(f"mode {MODES[mode]}")
+        return True
+
+    def set_armed(self, armed: bool) -> None:
+        if armed != self.armed:
+            self.armed = armed
+            self.events.append("armed" if armed else "disarmed")
+
+    def set_setpoint(self, q: tuple[float, float, float, float], throttle: float | None, now: float) -> bool:
+        """Accept an attitude setpoint (GUIDED only); False if ignored (other mode) or invalid."""
+        if self.mode != GUIDED:
+            return False
+        frames.quaternion_to_euler(q)  # raises ValueError on a bad quaternion
+        if throttle is not None and not math.isfinite(throttle):
+            raise ValueError(f"thrust: must be finite, got {throttle!r}")
+        self.setpoint = Setpoint(q=tuple(float(c) for c in q), throttle=throttle, received=now)
+        if self.failsafe:
+            self.failsafe = False
+            self.events.append("setpoints resumed: failsafe cleared")
+        return True
+
+    # ---------------------------------------------------------------- status
+    @property
+    def mode_name(self) -> str:
+        return MODES.get(self.mode, str(self.mode))
+
+    def setpoint_fresh(self, now: float) -> bool:
+        return self.setpoint is not None and now - self.setpoint.received <= self.setpoint_timeout
+
+    def guided_active(self, now: float) -> bool:
+        """Flying the GUIDED attitude setpoint (not the hold)."""
+        return self.mode == GUIDED and self.setpoint_fresh(now) and self.crashed is None
+
+    def attitude(self) -> tuple[float, float, float, float, float, float]:
+        """(roll, pitch, yaw, rollspeed, pitchspeed, yawspeed) as MAVLink ATTITUDE reports them (NED/FRD)."""
+        _, _, h, V, gamma, chi = (float(s) for s in self.state)
+        phi, n = float(self.controls.phi), float(self.controls.n)
+        alpha = float(angle_of_attack(V, h, n, self.af)) if V > 0 else 0.0
+        roll = frames.bank_to_roll(phi)
+        pitch = gamma + alpha
+        yaw = frames.heading_to_yaw(chi)
+        # Attitude follows the controls instantly in a point-mass model: rates from the path rates.
+        return roll, pitch, yaw, 0.0, float(self.rates[IGAMMA]), -float(self.rates[ICHI])
+
+    def velocity_world(self) -> np.ndarray:
+        _, _, _, V, gamma, chi = self.state
+        return np.array((V * math.cos(gamma) * math.cos(chi), V * math.cos(gamma) * math.sin(chi), V * math.sin(gamma)))
+
+    # ---------------------------------------------------------------- control laws
+    def _capture_hold(self) -> HoldTarget:
+        return HoldTarget(h=float(self.state[IH]), V=float(self.state[IV]), chi=float(self.state[ICHI]))
+
+    def hold_controls(self, x: np.ndarray) -> Controls:
+        """Wings level, altitude and speed of :attr:`hold` (see the module docstring); saturated."""
+        h, V, gamma = float(x[IH]), float(x[IV]), float(x[IGAMMA])
+        af = self.af
+        t_avail = af.thrust_max if self.armed else 0.0
+        v_target = max(self.hold.V, self.v_min)
+        gamma_alt = max(-GAMMA_HOLD_MAX, min(GAMMA_HOLD_MAX, K_ALT * (self.hold.h - h) / max(V, 1.0)))
+        # steepest flight path that the available thrust sustains at this speed, less what it takes to regain speed
+        sustain = (t_avail - float(drag(V, h, 1.0, af))) / af.weight + K_SPEED * (V - v_target) / G
+        gamma_cmd = min(gamma_alt, math.asin(max(-0.5, min(0.5, sustain))))
+        n = math.cos(gamma) + V / G * K_GAMMA * (gamma_cmd - gamma)
+        thrust = af.weight * math.sin(gamma) + float(drag(V, h, n, af)) + af.mass * K_SPEED * (v_target - V)
+        controls, _ = saturate_controls(Controls(0.0, n, min(thrust, t_avail)), af, V=V, h=h)
+        return Controls(float(controls.phi), float(controls.n), float(controls.thrust))
+
+    def guided_controls(self, x: np.ndarray) -> Controls:
+        """The setpoint decoded at state ``x`` (pitch-attitude hold), clipped to the airframe; no thrust if disarmed."""
+        sp = self.setpoint
+        assert sp is not None
+        h, V, gamma = float(x[IH]), float(x[IV]), float(x[IGAMMA])
+        throttle = sp.throttle
+        if throttle is None:  # thrust ignored by the sender: the hold's thrust
+            throttle = self.hold_controls(x).thrust / self.af.thrust_max
+        c = frames.decode_attitude(sp.q, throttle, V, gamma, h, self.af)
+        if not self.armed:
+            c = Controls(c.phi, c.n, 0.0)
+        clipped, report = saturate_controls(c, self.af, V=V, h=h)
+        self.saturated = report.any
+        return Controls(float(clipped.phi), float(clipped.n), float(clipped.thrust))
+
+    # ---------------------------------------------------------------- integration
+    def step(self, dt: float, now: float) -> list[str]:
+        """Advance the model by ``dt`` s (RK4) at wall-clock ``now``; returns the events to report."""
+        if self.crashed is not None:
+            return self._take_events()
+        if self.mode == GUIDED and self.setpoint is not None and not self.setpoint_fresh(now) and not self.failsafe:
+            self.failsafe = True
+            self.hold = self._capture_hold()
+            age = now - self.setpoint.received
+            self.events.append(
+                f"FAILSAFE: setpoint timeout, holding alt {self.hold.h:.0f} m (no setpoint for {age:.2f} s > "
+                f"{self.setpoint_timeout:.2f} s; heading chi {math.degrees(self.hold.chi):.1f} deg, "
+                f"speed {self.hold.V:.1f} m/s, wings level)"
+            )
+        law = self.guided_controls if self.guided_active(now) else self.hold_controls
+        if law is self.hold_controls:
+            self.saturated = False
+
+        def rhs(_t: float, x: np.ndarray) -> np.ndarray:
+            return point_mass_derivatives(x, law(x), self.af)
+
+        try:
+            new = rk4_step(rhs, self.t, self.state, dt)
+            new[ICHI] = frames.wrap_pi(new[ICHI])
+            # what the aircraft is doing at the new state (reported attitude and rates)
+            controls = law(new)
+            rates = point_mass_derivatives(new, controls, self.af)
+        except (FormationError, ValueError) as exc:
+            self.crashed = f"left the flight envelope ({exc})"
+            self.events.append(f"CRASH: {self.crashed}")
+            return self._take_events()
+        self.state, self.controls, self.rates = new, controls, rates
+        self.t += dt
+        if new[IH] < self.ground_alt:
+            self.crashed = f"hit the ground (x={new[0]:.1f} y={new[1]:.1f} m, V={new[IV]:.1f} m/s)"
+            self.events.append(f"CRASH: {self.crashed}")
+        return self._take_events()
+
+    def _take_events(self) -> list[str]:
+        events, self.events = self.events, []
+        return events

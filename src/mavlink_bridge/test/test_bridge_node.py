@@ -1,0 +1,159 @@
+"""The ROS bridge node against the vehicle, both as subprocesses: cmd_accel in, attitude setpoints and state out.
+
+The bridge must request GUIDED and arm (the vehicle logs both), publish AttitudeSetpoint for
+the commanded acceleration, publish the vehicle's state on vehicle_state in the world frame,
+and the vehicle must then accelerate at the command (feedback linearisation, eqs. 3-4).  When
+the commands stop, the bridge stops the setpoints and the vehicle's failsafe takes over.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy", reason="needs the sourced ROS workspace (source ros2_ws/activate.sh)")
+
+from geometry_msgs.msg import Vector3Stamped  # noqa: E402
+from mavlink_bridge.process import LoggedProcess, VehicleProcess  # noqa: E402
+
+from formation_msgs.msg import AgentState, AttitudeSetpoint  # noqa: E402
+from formation_ros import names, qos  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+AGENT = 42  # an id no other test uses: its topics cannot collide with theirs
+
+
+@pytest.fixture(scope="module")
+def ros_env():
+    """Isolated discovery for this test and its children (kept if the session already chose)."""
+    with pytest.MonkeyPatch.context() as mp:
+        for key, value in (
+            ("ROS_DOMAIN_ID", str(100 + os.getpid() % 100)),
+            ("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"),
+            ("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4"),
+        ):
+            mp.setenv(key, os.environ.get(key, value))
+        mp.setenv("PYTHONUNBUFFERED", "1")
+        mp.setenv("RCUTILS_LOGGING_BUFFERED_STREAM", "0")
+        yield dict(os.environ)
+
+
+def bridge_cmd(port: int, *params: str) -> list[str]:
+    args = [sys.executable, "-m", "mavlink_bridge.node", "--ros-args", "-r", f"__ns:=/uav{AGENT}"]
+    for p in (f"agent_id:={AGENT}", f"connection:=udpout:127.0.0.1:{port}", *params):
+        args += ["-p", p]
+    return args
+
+
+class Probe:
+    """Test-side ROS node: publishes cmd_accel, records attitude setpoints and vehicle states."""
+
+    def __init__(self) -> None:
+        self.node = rclpy.create_node("mavlink_bridge_probe")
+        self.pub = self.node.create_publisher(Vector3Stamped, names.agent_command(AGENT), qos.STREAM)
+        self.setpoints: list[tuple[float, AttitudeSetpoint]] = []
+        self.states: list[tuple[float, AgentState]] = []
+        self.node.create_subscription(
+            AttitudeSetpoint,
+            names.attitude_setpoint(AGENT),
+            lambda m: self.setpoints.append((time.monotonic(), m)),
+            qos.STREAM,
+        )
+        self.node.create_subscription(
+            AgentState, names.vehicle_state(AGENT), lambda m: self.states.append((time.monotonic(), m)), qos.STREAM
+        )
+
+    def spin(self, seconds: float, u: np.ndarray | None = None, rate: float = 20.0) -> None:
+        end = time.monotonic() + seconds
+        next_pub = 0.0
+        while time.monotonic() < end:
+            if u is not None and time.monotonic() >= next_pub:
+                msg = Vector3Stamped()
+                msg.header.frame_id = "map"
+                msg.vector.x, msg.vector.y, msg.vector.z = (float(c) for c in u)
+                self.pub.publish(msg)
+                next_pub = time.monotonic() + 1.0 / rate
+            rclpy.spin_once(self.node, timeout_sec=0.01)
+
+    def spin_until(self, predicate, timeout: float, u: np.ndarray | None = None) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            self.spin(0.05, u)
+            if predicate():
+                return True
+        return False
+
+
+def test_bridge_flies_the_vehicle(ros_env, tmp_path):
+    key = tmp_path / "uav.key"
+    key.write_bytes(bytes(range(100, 132)))  # both ends sign: the bridge's signing_key parameter is exercised
+    args = ["--sysid", str(AGENT), "--initial", "0,0,1200,40,90deg", "--signing-key", str(key)]
+    vehicle = VehicleProcess(args, duration=60, env=ros_env)
+    with vehicle:
+        params = ("setpoint_timeout:=0.3", "rate:=50.0", f"signing_key:={key}")
+        bridge = LoggedProcess(bridge_cmd(vehicle.port, *params), env=ros_env)
+        rclpy.init()
+        try:
+            with bridge:
+                probe = Probe()
+                vehicle.wait_for(r"mode GUIDED", 15.0)
+                vehicle.wait_for(r"\barmed\b", 5.0)
+                assert probe.spin_until(lambda: len(probe.states) >= 5, 10.0), bridge.output
+                _, s = probe.states[-1]
+                assert s.agent_id == AGENT and s.header.frame_id == "map"
+                assert s.position.z == pytest.approx(1200.0, abs=60.0)
+                v = np.array((s.velocity.x, s.velocity.y, s.velocity.z))
+                assert abs(v[0]) < 3.0 and v[1] == pytest.approx(40.0, abs=3.0), v  # heading north (+y)
+
+                # command a left turn with a gentle climb: u = west + up
+                u = np.array((-1.5, 0.0, 0.4))
+                t_cmd = time.monotonic()
+                probe.spin(3.5, u)
+                sps = [m for t, m in probe.setpoints if t > t_cmd + 0.5]
+                assert len(sps) > 50, f"{len(sps)} attitude setpoints in 3 s; bridge log:\n{bridge.output}"
+                last = sps[-1]
+                np.testing.assert_allclose(
+                    (last.commanded_acceleration.x, last.commanded_acceleration.y, last.commanded_acceleration.z), u
+                )
+                assert last.agent_id == AGENT and not last.saturated
+                assert last.bank_angle < 0.0, "a left turn is a negative (left wing down) roll"
+                assert 0.0 < last.thrust_normalized < 1.0 and last.load_factor > 1.0
+                assert last.airspeed == pytest.approx(40.0, abs=5.0)
+                # the vehicle accelerates at u (measured from its telemetry), within the loop's latency
+                accel = np.array(
+                    [(m.acceleration.x, m.acceleration.y, m.acceleration.z) for t, m in probe.states if t > t_cmd + 1.5]
+                )
+                assert len(accel) > 40
+                mean = accel.mean(axis=0)
+                assert np.max(np.abs(mean - u)) < 0.15, f"mean acceleration {mean} vs commanded {u}"
+                assert all(m.status == AgentState.STATUS_OK for t, m in probe.states if t > t_cmd + 1.5)
+
+                # commands stop: the bridge stops the setpoints, the vehicle's failsafe takes over
+                n_sp = len(probe.setpoints)
+                t_stop = time.monotonic()
+                probe.spin(1.5)
+                late = [t for t, _ in probe.setpoints[n_sp:] if t > t_stop + 0.5]
+                assert not late, "setpoints continued after setpoint_timeout"
+                vehicle.wait_for("FAILSAFE: setpoint timeout", 3.0)
+                assert probe.spin_until(lambda: probe.states[-1][1].status == AgentState.STATUS_DEGRADED, 3.0), (
+                    "vehicle_state not DEGRADED during the vehicle failsafe"
+                )
+                probe.node.destroy_node()
+        finally:
+            rclpy.try_shutdown()
+    assert "Traceback" not in bridge.output, bridge.output
+    assert "GUIDED acknowledged" in bridge.output and "arming acknowledged" in bridge.output
+    assert "signing on" in bridge.output and "signing on" in vehicle.output
+    assert vehicle.stats()["unsigned"] == 0 and vehicle.stats()["bad_signature"] == 0
+
+
+def test_bridge_rejects_bad_parameters(ros_env):
+    with LoggedProcess(bridge_cmd(14999, "connection:=tcp:127.0.0.1:5760"), env=ros_env) as bad:
+        bad.proc.wait(20)
+        assert bad.proc.returncode == 2
+        bad.wait_for(r"bridge: error: connection 'tcp:127.0.0.1:5760'", 5.0)
