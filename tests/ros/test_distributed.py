@@ -94,14 +94,14 @@ def _graph_and_injection(domain: int, stop: threading.Event, found: dict) -> Non
     executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
     latest: dict[int, AgentState] = {}
-    node.create_subscription(AgentState, "/uav4/state", lambda m: latest.__setitem__(4, m), 10)
+    node.create_subscription(AgentState, "/uav1/state", lambda m: latest.__setitem__(1, m), 10)
     client = node.create_client(AddObstacle, "/formation/add_obstacle")
     try:
         deadline = time.monotonic() + 60.0
         while time.monotonic() < deadline and not stop.is_set():
             executor.spin_once(timeout_sec=0.1)
             topics = dict(node.get_topic_names_and_types())
-            if 4 in latest and latest[4].step > 20 and "/formation/virtual_leader" in topics:
+            if 1 in latest and latest[1].step > 20 and "/formation/virtual_leader" in topics:
                 break
         found["topics"] = {k: v for k, v in node.get_topic_names_and_types()}
         found["nodes"] = set(node.get_node_names_and_namespaces())
@@ -111,9 +111,10 @@ def _graph_and_injection(domain: int, stop: threading.Event, found: dict) -> Non
             qos[topic] = [(i.qos_profile.reliability, i.qos_profile.durability) for i in infos]
         found["qos"] = qos
         found["reliable"], found["transient"] = ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL
-        # Inject a sudden obstacle 2.5 s (sim time) ahead of uav4 on its path.
-        s = latest[4]
-        ahead = np.array([s.position.x, s.position.y]) + 2.5 * np.array([s.velocity.x, s.velocity.y])
+        # Inject a sudden obstacle 4 s (sim time; 2 s of wall time at 20 steps/s) ahead of uav1,
+        # the only agent on its row (y = 0) of the formation, on its path.
+        s = latest[1]
+        ahead = np.array([s.position.x, s.position.y]) + 4.0 * np.array([s.velocity.x, s.velocity.y])
         req = AddObstacle.Request()
         req.obstacle = Obstacle(
             id="injected",
@@ -188,22 +189,22 @@ def test_graph_sudden_obstacle_and_killed_follower(tmp_path: Path) -> None:
     assert {("affine_planner", "/"), ("virtual_leader", "/"), ("obstacle_server", "/")} <= names
     assert {("agent", f"/uav{i}") for i in range(1, 8)} <= names
 
-    # The sudden obstacle was accepted, reached the swarm, and uav4 flew around it.
+    # The sudden obstacle was accepted, reached the swarm, and uav1 flew around it.
     assert found["add"].success, found["add"].message
     record = load_trajectory(tmp_path / "run" / "trajectory.npz")
+    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert metrics["collisions"] == 0
     injected = next(o for o in record.obstacles if o.id == "injected")
     k0 = found["injected_at_step"]
-    clearance = injected.signed_distance(record.p[k0:, 3, :2])
-    assert clearance.min() > record.agent_radius, "uav4 hit the injected obstacle"
-    deviation = np.abs(record.p[k0:, 3, 1] - record.p_star[k0:, 3, 1]).max()
-    assert deviation > 1.0, "uav4 did not change its path for the obstacle"
+    clearance = injected.signed_distance(record.p[k0:, 0, :2])
+    assert clearance.min() > record.agent_radius, "uav1 hit the injected obstacle"
+    deviation = np.abs(record.p[k0:, 0, 1] - record.p_star[k0:, 0, 1]).max()
+    assert deviation > 1.0, "uav1 did not change its path for the obstacle"
 
     # uav6 was killed: dropped (lost) while the six others flew to the end of the scenario.
-    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
     assert metrics["steps"] == 300
     assert record.crashed[-1, 5]
     assert not record.crashed[-1, [0, 1, 2, 3, 4, 6]].any()
-    assert metrics["collisions"] == 0
     final_error = np.linalg.norm(record.p[-1] - record.p_star[-1], axis=1)[[0, 1, 2, 3, 4, 6]]
     assert final_error.max() < record.tracking_tolerance
     assert "uav6 exited with status -9" in run.stderr
