@@ -26,6 +26,9 @@ class StepInbox:
         bucket = self.by_step.setdefault(step, {})
         if source in bucket:
             self.duplicates += 1
+            prev = self.latest.get(source)
+            if prev is not None and prev[0] == step:  # a re-send: the source is alive, keep it fresh
+                self.latest[source] = (step, arrival, prev[2])
             return False
         bucket[source] = item
         prev = self.latest.get(source)

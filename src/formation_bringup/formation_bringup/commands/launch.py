@@ -14,6 +14,7 @@ process leaves no shared-memory segment behind.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import random
 import signal
@@ -35,6 +36,19 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default=None, help="output directory (default runs/<scenario>-<method>-<mode>)")
     p.add_argument("--domain", type=int, default=None, help="ROS_DOMAIN_ID of the run (default: a free-ish one)")
     p.add_argument("--timeout", type=float, default=None, help="wall-clock limit of the run [s]")
+    p.add_argument(
+        "--plant",
+        choices=("ideal", "mavlink"),
+        default="ideal",
+        help="ideal: each agent integrates its double integrator; mavlink: one simulated fixed-wing MAVLink "
+        "vehicle and one bridge per agent fly the commands (real time)",
+    )
+    p.add_argument(
+        "--airframe",
+        default=None,
+        help="--plant mavlink: airframe YAML of the vehicles and bridges (default scenarios/airframes/agile.yaml)",
+    )
+    p.add_argument("--signing-key", default=None, help="--plant mavlink: MAVLink 2 signing key file for every link")
     p.add_argument(
         "--max-rate", type=float, default=0.0, help="lockstep: cap the steps per wall second (0 = as fast as possible)"
     )
@@ -61,7 +75,9 @@ def run_environment(domain: int) -> dict[str, str]:
     return env
 
 
-def node_specs(scenario_path: str, n: int, method: str, mode: str, max_rate: float = 0.0) -> list[ProcessSpec]:
+def node_specs(
+    scenario_path: str, n: int, method: str, mode: str, max_rate: float = 0.0, plant: str = "ideal"
+) -> list[ProcessSpec]:
     """The processes of one swarm: planner, virtual leader, obstacle server, one per agent."""
     py = sys.executable
     sim_time = "true" if mode == "lockstep" else "false"
@@ -75,24 +91,43 @@ def node_specs(scenario_path: str, n: int, method: str, mode: str, max_rate: flo
         ),
         ProcessSpec("obstacles", [py, "-m", "obstacle_server.node", "--ros-args", *common]),
     ]
+    agent_plant = "external" if plant == "mavlink" else "ideal"
     for i in range(1, n + 1):
-        specs.append(
-            ProcessSpec(
-                f"uav{i}",
-                [
-                    py,
-                    "-m",
-                    "agent_node.node",
-                    "--ros-args",
-                    "-r",
-                    f"__ns:=/uav{i}",
-                    *common,
-                    *mm,
-                    "-p",
-                    f"agent_id:={i}",
-                ],
-            )
-        )
+        agent = [py, "-m", "agent_node.node", "--ros-args", "-r", f"__ns:=/uav{i}", *common, *mm]
+        agent += ["-p", f"agent_id:={i}", "-p", f"plant:={agent_plant}"]
+        specs.append(ProcessSpec(f"uav{i}", agent))
+    return specs
+
+
+def repo_root() -> Path:
+    """The checkout (``FORMATION_ROOT`` from ros2_ws/activate.sh, else the working directory)."""
+    return Path(os.environ.get("FORMATION_ROOT", os.getcwd()))
+
+
+def mavlink_specs(scenario, domain: int, airframe: str, signing_key: str | None) -> list[ProcessSpec]:
+    """One simulated fixed-wing vehicle and one MAVLink bridge per agent (issue 5).
+
+    Each vehicle listens on its own loopback UDP port (20000 + 100 (domain mod 100) + id, so
+    parallel runs do not collide), starts at the scenario's initial position and velocity at
+    300 m, and its bridge holds that altitude (the scenarios are planar).
+    """
+    py = sys.executable
+    base = 20000 + 100 * (domain % 100)
+    specs = []
+    for i in range(1, scenario.num_agents + 1):
+        x, y = (float(c) for c in scenario.p0[i - 1][:2])
+        vx, vy = (float(c) for c in scenario.v0[i - 1][:2])
+        speed, chi = math.hypot(vx, vy), math.atan2(vy, vx)
+        port = base + i
+        vehicle = [py, "-m", "mavlink_bridge.vehicle", "--sysid", str(i), "--listen", f"udp:127.0.0.1:{port}"]
+        vehicle += [f"--initial={x},{y},300,{speed},{chi}", "--airframe", airframe]
+        bridge = [py, "-m", "mavlink_bridge.node", "--ros-args", "-r", f"__ns:=/uav{i}", "-p", f"agent_id:={i}"]
+        bridge += ["-p", f"connection:=udpout:127.0.0.1:{port}", "-p", f"airframe:={airframe}", "-p", "vertical:=hold"]
+        if signing_key:
+            vehicle += ["--signing-key", signing_key]
+            bridge += ["-p", f"signing_key:={signing_key}"]
+        specs.append(ProcessSpec(f"vehicle{i}", vehicle))
+        specs.append(ProcessSpec(f"bridge{i}", bridge))
     return specs
 
 
@@ -121,6 +156,9 @@ def run(args: argparse.Namespace) -> int:
     scenario_path = str(Path(args.scenario).resolve())
     scenario = load_scenario(scenario_path)
     method = args.method or scenario.method_default
+    if args.plant == "mavlink" and args.mode != "realtime":
+        print("formation launch: --plant mavlink flies in real time (vehicles cannot wait)", file=sys.stderr)
+        args.mode = "realtime"
     kills = _parse_kills(args.kill)
     domain = args.domain if args.domain is not None else 1 + (os.getpid() + random.randrange(100)) % 100
     env = run_environment(domain)
@@ -136,7 +174,7 @@ def run(args: argparse.Namespace) -> int:
     )
 
     def echo(line: str) -> bool:
-        return args.verbose or any(tag in line for tag in ("WARN", "ERROR", "FATAL", "error", "Traceback"))
+        return args.verbose or any(tag in line for tag in ("[WARN]", "[ERROR]", "[FATAL]", "Traceback", "Error", "error:"))
 
     print(
         f"formation launch: {scenario.name} ({scenario.num_agents} agents, {method}, {args.mode}) "
@@ -152,9 +190,14 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, _interrupt)
     monitor = FlightMonitor(scenario.num_agents, scenario.dim, realtime)
     group = ProcessGroup(env, echo=echo)
-    specs = node_specs(scenario_path, scenario.num_agents, method, args.mode, args.max_rate)
+    specs = node_specs(scenario_path, scenario.num_agents, method, args.mode, args.max_rate, args.plant)
+    if args.plant == "mavlink":
+        airframe = str(Path(args.airframe or repo_root() / "scenarios" / "airframes" / "agile.yaml").resolve())
+        key = str(Path(args.signing_key).resolve()) if args.signing_key else None
+        specs = mavlink_specs(scenario, domain, airframe, key) + specs
     if args.record:  # formation record (issue 6): started first, so it is subscribed before the flight
-        start_recorder(group, args.record, scenario, method, args.mode, processes=len(specs) + 1)
+        report = {"mode": args.mode, "processes": len(specs) + 1, "plant": getattr(args, "plant", None)}
+        start_recorder(group, args.record, scenario, method, args.mode, report)
     group.start_all(specs)
     bar = tqdm(
         total=scenario.steps, desc=f"{scenario.name} [{args.mode}]", unit="step", file=sys.stderr, mininterval=1.0
@@ -168,6 +211,9 @@ def run(args: argparse.Namespace) -> int:
             for name, code in group.poll():
                 print(f"formation launch: process {name} exited with status {code}", file=sys.stderr)
                 if name == "planner" and code != 0:
+                    status = 2
+                elif code not in (0, -9) and flight_started is None:
+                    print(f"formation launch: {name} failed to start: stopping", file=sys.stderr)
                     status = 2
             if status:
                 break
@@ -217,8 +263,32 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"formation launch: no report: {exc}", file=sys.stderr)
         return status or 1
-    write_outputs(record, out_dir, figures=not args.no_figures, extra={"mode": args.mode, "processes": len(codes)})
+    extra = {"mode": args.mode, "processes": len(codes), "plant": args.plant}
+    if args.plant == "mavlink":
+        extra.update(_ideal_comparison(scenario, method, record))
+    write_outputs(record, out_dir, figures=not args.no_figures, extra=extra)
+    if args.plant == "mavlink":
+        print(
+            f"formation launch: through MAVLink {extra['track_accuracy_pct_mavlink']:.2f} % vs ideal plant "
+            f"{extra['ideal_track_accuracy_pct']:.2f} % (gap {extra['accuracy_gap_pts']:.2f} points), "
+            f"{extra['collisions_mavlink']} collision(s)"
+        )
     return status
+
+
+def _ideal_comparison(scenario, method: str, record) -> dict:
+    """The same scenario with the ideal plant (batch simulator), for the MAVLink report."""
+    from formation_core.metrics import compute_metrics
+    from formation_core.simulator import simulate
+
+    flown = compute_metrics(record)
+    ideal = compute_metrics(simulate(scenario, method))
+    return {
+        "track_accuracy_pct_mavlink": flown["track_accuracy_pct"],
+        "collisions_mavlink": flown["collisions"],
+        "ideal_track_accuracy_pct": ideal["track_accuracy_pct"],
+        "accuracy_gap_pts": ideal["track_accuracy_pct"] - flown["track_accuracy_pct"],
+    }
 
 
 # ----------------------------------------------------------------------------- --record (issue 6)
@@ -226,15 +296,19 @@ RECORDER_READY_TIMEOUT = 20.0  # [s] the recorder imports rosbags and rclpy, ope
 RECORDER_GRACE = 1.0  # [s] after the last step, for the recorder to receive what the monitor already has
 
 
-def start_recorder(group: ProcessGroup, bag: str, scenario, method: str, mode: str, processes: int) -> None:
-    """Start ``formation_bringup.recorder`` as the run's first process and wait until it listens."""
+def start_recorder(group: ProcessGroup, bag: str, scenario, method: str, mode: str, report: dict) -> None:
+    """Start ``formation_bringup.recorder`` as the run's first process and wait until it listens.
+
+    ``report``: the metrics.json keys this launch adds that are known before the flight; stored in
+    the bag as ``report.<key>`` so that ``formation analyze`` writes them too.
+    """
     from formation_bringup.bag_reader import RECORDING_MARKER
 
     path = Path(bag)
     if path.exists():
         raise ValueError(f"--record: {path} exists already; the recorder never overwrites a bag")
-    meta = {"mode": mode, "processes": processes, "scenario": scenario.name, "method": method}
-    meta.update({"duration": scenario.duration, "dt": scenario.dt})
+    meta = {"mode": mode, "scenario": scenario.name, "method": method, "duration": scenario.duration, "dt": scenario.dt}
+    meta.update({f"report.{k}": v for k, v in report.items() if v is not None})
     argv = [sys.executable, "-m", "formation_bringup.recorder", "-o", str(path)]
     for key, value in meta.items():
         argv += ["--meta", f"{key}={value}"]
