@@ -460,6 +460,8 @@ def _salvage_mcap(path: Path) -> _Salvage:
         return False
 
     complete = records(data, 8, False)
+    if not complete:
+        notes.insert(0, "MCAP not closed: no summary or footer")
     topics: dict[int, BagTopic] = {}
     counts: dict[int, int] = {}
     for cid, _, _ in messages:
@@ -520,7 +522,7 @@ def _salvage_sqlite3(path: Path) -> _Salvage:
             conn.close()
     for tid, _, _ in messages:
         topics[tid].count += 1
-    return _Salvage("sqlite3", path, topics, messages, complete)
+    return _Salvage("sqlite3", path, topics, messages, complete, "" if complete else "database not closed: no metadata")
 
 
 def _salvage(path: Path) -> _Salvage:
@@ -573,7 +575,7 @@ def open_bag(path: str | os.PathLike[str], warn: Callable[[str], None] | None = 
     if warn is not None:
         warn(
             f"{path}: not a complete bag ({reason}); read {len(s.messages)} messages from what was written "
-            f"({s.note or 'no damage found'}). 'formation record --repair {path}' fixes it in place."
+            f"({s.note or 'all records whole'}). 'formation record --repair {path}' fixes it in place."
         )
     return _bag_from_salvage(path, s, _marker_custom(bag_dir))
 

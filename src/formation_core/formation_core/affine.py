@@ -25,6 +25,7 @@ and ``"lemma3"``.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from collections.abc import Sequence
@@ -33,6 +34,8 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg
+import scipy.sparse
+import scipy.sparse.linalg
 
 from formation_core.errors import InfeasibleFormation
 
@@ -57,6 +60,13 @@ PSD_TOL = 1e-7
 COND_LIMIT = 1e12
 #: Number of leader subsets up to which :func:`select_leaders` searches exhaustively.
 EXHAUSTIVE_LIMIT = 5000
+#: Above this many agents the coincident-point test of the nominal configuration uses a KD-tree
+#: (the dense pairwise distances, N^2 of them, are only computed when it finds a suspect pair).
+KD_NOMINAL_MIN_AGENTS = 256
+#: Relative tolerance of the iterative eigenvalue estimates of the sparse check (ARPACK).
+SPARSE_EIG_TOL = 1e-8
+#: Up to this many agents a sparse stress is checked through the dense path (exact eigenvalues).
+DENSE_CHECK_MAX_AGENTS = 300
 
 _SHAPE_WORD = {2: "collinear", 3: "coplanar"}
 
@@ -75,7 +85,8 @@ class FormationReport:
             when every agent is a leader).
         followers: follower indices, ascending.
         leaders: leader indices, in the order given.
-        stress: the (N, N) stress matrix that was checked.
+        stress: the (N, N) stress matrix that was checked (CSR when a
+            ``scipy.sparse`` stress was given to :func:`check_formation`).
     """
 
     lemma1_rank: int
@@ -108,6 +119,12 @@ def _as_nominal(nominal: Any) -> np.ndarray:
     if bad.size:
         raise _input_error(f"nominal[{bad[0]}]: must be finite, got {r[bad[0]].tolist()}")
     extent = float(np.ptp(r, axis=0).max()) if r.shape[0] > 1 else 0.0
+    if r.shape[0] > KD_NOMINAL_MIN_AGENTS and extent > 0.0:
+        from scipy.spatial import cKDTree
+
+        nearest, _ = cKDTree(r).query(r, k=2)
+        if float(nearest[:, 1].min()) > 2e-9 * extent:  # clearly no coincident pair
+            return r
     if r.shape[0] > 1:
         dist = np.linalg.norm(r[:, None, :] - r[None, :, :], axis=2)
         dist[np.tril_indices(r.shape[0])] = np.inf
@@ -451,7 +468,11 @@ def check_formation(nominal: Any, edges: Any, leaders: Any, stress: Any = None) 
             affinely span R^d).
         stress: optional (N, N) stress matrix to check instead of computing
             one with :func:`stress_matrix`; it must vanish off the graph and
-            satisfy Omega [r, 1] = 0 (eqs. 9-10).
+            satisfy Omega [r, 1] = 0 (eqs. 9-10). A ``scipy.sparse`` matrix
+            (e.g. from :mod:`formation_core.generators`) is checked without
+            ever forming an N x N array (:func:`_check_sparse`: O(nnz) tests
+            and a sparse factorisation, fine for thousands of agents); the
+            report's ``stress`` is then that matrix in CSR form.
 
     Raises:
         InfeasibleFormation: the first failed condition (``"input"``,
@@ -463,6 +484,8 @@ def check_formation(nominal: Any, edges: Any, leaders: Any, stress: Any = None) 
     n, d = r.shape
     edge_list = _as_edges(edges, n)
     lead = _as_leaders(leaders, n)
+    if stress is not None and scipy.sparse.issparse(stress):
+        return _check_sparse(r, edge_list, lead, stress)
     if stress is None:
         rank1 = _check_lemma1(r)
         omega = stress_matrix(r, edge_list)
@@ -516,6 +539,143 @@ def _check_stress_fits(omega: np.ndarray, r: np.ndarray, edges: list[tuple[int, 
     residual = np.abs(omega @ rbar).max() / (scale * np.abs(rbar).max())
     if residual > 1e-8:
         raise _input_error(f"stress: Omega [r, 1] != 0 (relative residual {residual:.3g}); not an equilibrium stress")
+
+
+def _as_sparse_stress(stress: Any, n: int) -> scipy.sparse.csr_matrix:
+    """A sparse stress as symmetric CSR, with the checks of :func:`_as_stress`."""
+    omega = scipy.sparse.csr_matrix(stress, dtype=float)
+    if omega.shape != (n, n):
+        raise _input_error(f"stress: shape {omega.shape} does not match N = {n} agents")
+    if not np.isfinite(omega.data).all():
+        raise _input_error("stress: must be finite (contains NaN or inf)")
+    scale = float(np.abs(omega.data).max()) if omega.nnz else 0.0
+    asym = abs(omega - omega.T)
+    if asym.nnz and float(asym.max()) > 1e-9 * max(scale, 1e-300):
+        raise _input_error("stress: must be symmetric")
+    out = (0.5 * (omega + omega.T)).tocsr()
+    out.sort_indices()
+    return out
+
+
+def _check_sparse(r: np.ndarray, edges: list[tuple[int, int]], lead: list[int], stress: Any) -> FormationReport:
+    """:func:`check_formation` for a ``scipy.sparse`` stress, without N x N arrays.
+
+    Same conditions and tolerances as the dense path, established differently:
+
+    * support and equilibrium (eqs. 9-10): Omega vanishes off the graph, Omega [r, 1] = 0;
+    * Lemmas 2 and 3 together: with Omega [r, 1] = 0 and a set L' of d + 1 affinely
+      independent leaders, Omega is PSD of rank N - d - 1 if and only if the block
+      Omega_F'F' of the other agents is positive definite (write any x as [r, 1] c + y with
+      y_L' = 0: x^T Omega x = y_F'^T Omega_F'F' y_F'). That is decided by a sparse LU
+      factorisation with symmetric, diagonal pivoting (SuperLU): all pivots positive;
+      Omega_ff of the followers is a principal block of it, hence nonsingular too;
+    * the report's numbers: the smallest nontrivial eigenvalue of Omega is 1 / the largest
+      eigenvalue of its pseudo-inverse, applied through that factorisation; the condition
+      number of Omega_ff is lambda_max / lambda_min (ARPACK to a relative
+      :data:`SPARSE_EIG_TOL`, shift-invert for lambda_min).
+
+    Up to :data:`DENSE_CHECK_MAX_AGENTS` agents the dense checks run instead (on a dense copy).
+    """
+    n, d = r.shape
+    omega = _as_sparse_stress(stress, n)
+    if n <= DENSE_CHECK_MAX_AGENTS:  # small: the dense checks, exact eigenvalues
+        report = check_formation(r, edges, lead, stress=omega.toarray())
+        return dataclasses.replace(report, stress=omega)
+    rank1 = _check_lemma1(r)
+    scale = float(np.abs(omega.data).max()) if omega.nnz else 0.0
+    if scale > 0.0:
+        rows = np.array([i for i, _ in edges] + [j for _, j in edges], dtype=np.intp)
+        cols = np.array([j for _, j in edges] + [i for i, _ in edges], dtype=np.intp)
+        allowed = scipy.sparse.csr_matrix((np.ones(rows.size), (rows, cols)), shape=(n, n))
+        allowed = (allowed + scipy.sparse.identity(n, format="csr")).astype(bool)
+        off = abs(omega - omega.multiply(allowed)).tocoo()
+        if off.nnz and float(off.data.max()) > 1e-9 * scale:
+            k = int(np.argmax(off.data))
+            i, j = int(off.row[k]), int(off.col[k])
+            raise _input_error(f"stress[{i}][{j}] = {omega[i, j]:.3g} but ({i}, {j}) is not an edge (eq. 10)")
+        rbar = np.hstack([r - r.mean(axis=0), np.ones((n, 1))])
+        residual = np.abs(omega @ rbar).max() / (scale * np.abs(rbar).max())
+        if residual > 1e-8:
+            raise _input_error(
+                f"stress: Omega [r, 1] != 0 (relative residual {residual:.3g}); not an equilibrium stress"
+            )
+    need = n - d - 1
+    reason = _describe_leaders(r, lead)
+    diag_scale = float(np.abs(omega.diagonal()).max()) if n else 0.0
+    # d + 1 affinely independent leaders (greedy, in the order given); without them Lemma 3
+    # fails anyway, and Lemma 2 is then decided on any affinely independent agents.
+    basis_set: list[int] = []
+    for i in [*lead, *range(n)]:
+        if i not in basis_set and _affine_rank(r[[*basis_set, i]]) == len(basis_set) + 1:
+            basis_set.append(i)
+        if len(basis_set) == d + 1:
+            break
+    rest = np.setdiff1d(np.arange(n), basis_set)
+    block = omega[rest][:, rest].tocsc()
+
+    def lemma2_fail(detail: str) -> InfeasibleFormation:
+        return InfeasibleFormation(
+            "lemma2",
+            f"stress is not PSD of rank N - d - 1 = {need} ({detail}); Lemma 2 needs a PSD stress of that rank",
+        )
+
+    if diag_scale == 0.0:
+        raise lemma2_fail("Omega = 0")
+    try:
+        lu = scipy.sparse.linalg.splu(
+            block, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True}
+        )
+    except RuntimeError as exc:  # exactly singular
+        raise lemma2_fail(f"the block off {d + 1} affinely independent agents is singular: {exc}") from None
+    pivots = lu.U.diagonal()
+    if not np.array_equal(lu.perm_r, lu.perm_c):
+        raise lemma2_fail("the sparse factorisation had to pivot off the diagonal: not positive definite")
+    if pivots.min() <= 0.0:
+        raise lemma2_fail(f"a negative or zero pivot {pivots.min():.3g} in the block off the affine basis")
+    q, _ = np.linalg.qr(np.hstack([r - r.mean(axis=0), np.ones((n, 1))]))
+
+    def project(x: np.ndarray) -> np.ndarray:
+        return x - q @ (q.T @ x)
+
+    def pseudo_inverse(b: np.ndarray) -> np.ndarray:
+        b = project(np.asarray(b, dtype=float).ravel())
+        x = np.zeros(n)
+        x[rest] = lu.solve(b[rest])
+        return project(x)
+
+    op = scipy.sparse.linalg.LinearOperator((n, n), matvec=pseudo_inverse, dtype=float)
+    top = scipy.sparse.linalg.eigsh(op, k=1, which="LA", tol=SPARSE_EIG_TOL, return_eigenvectors=False)
+    min_eig = 1.0 / float(top[0])
+    if min_eig <= PSD_TOL * diag_scale:
+        raise InfeasibleFormation(
+            "lemma2",
+            f"stress has smallest nontrivial eigenvalue {min_eig:.3g}; Lemma 2 needs a PSD stress of rank "
+            f"N - d - 1 = {need}",
+        )
+    if reason is not None:
+        raise InfeasibleFormation("lemma3", reason)
+    followers = followers_of(n, lead)
+    cond = 1.0
+    if followers:
+        ff = omega[followers][:, followers].tocsc()
+        ff_lu = lu if sorted(followers) == rest.tolist() else scipy.sparse.linalg.splu(ff)
+        inv = scipy.sparse.linalg.LinearOperator((len(followers),) * 2, matvec=ff_lu.solve, dtype=float)
+        small = scipy.sparse.linalg.eigsh(inv, k=1, which="LA", tol=SPARSE_EIG_TOL, return_eigenvectors=False)
+        large = scipy.sparse.linalg.eigsh(ff, k=1, which="LA", tol=SPARSE_EIG_TOL, return_eigenvectors=False)
+        cond = float(large[0]) * float(small[0])
+    if not cond < COND_LIMIT:
+        raise InfeasibleFormation(
+            "lemma3", f"Omega_ff for leaders {lead} is numerically singular (condition number {cond:.3g})"
+        )
+    return FormationReport(
+        lemma1_rank=rank1,
+        lemma2_min_nontrivial_eigenvalue=min_eig,
+        lemma2_rank=need,
+        lemma3_condition_number=cond,
+        followers=tuple(followers),
+        leaders=tuple(lead),
+        stress=omega,
+    )
 
 
 # --------------------------------------------------------------------------- targets and leaders

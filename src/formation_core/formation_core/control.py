@@ -31,15 +31,19 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.sparse
 from scipy.spatial import cKDTree
 
 from formation_core.gains import ControllerGains
 from formation_core.integrate import rk4_step_with_slope, saturate_norm, saturate_speed
 from formation_core.potentials import (
+    D_FLOOR,
+    _row_norm,
+    _scatter_rows,
+    _separation,
     approach_damping,
     interagent_forces,
     obstacle_forces,
-    predictive_separation,
     predictive_steering,
     virtual_leader_forces,
 )
@@ -48,6 +52,11 @@ METHODS = ("proposed", "affine")
 
 #: Above this many candidate pairs the sensed-neighbour search uses KD-trees.
 _BRUTE_FORCE_PAIRS = 4096
+#: Above this many agents the stress products use a CSR copy of Omega (O(edges) per product
+#: instead of O(N^2)); below it they stay dense, bit for bit as before.
+_SPARSE_MIN_AGENTS = 256
+#: Row blocks of the stress kept per law (the followers' rows, by index set).
+_ROW_CACHE_SIZE = 4
 
 
 @dataclass(frozen=True)
@@ -57,7 +66,10 @@ class FormationLaw:
     Attributes:
         method: "proposed" (eq. 19) or "affine" (baseline).
         gains: controller gains and potential parameters.
-        stress: (N, N) stress matrix Omega (eq. 10).
+        stress: (N, N) stress matrix Omega (eq. 10): a numpy array, or a ``scipy.sparse``
+            matrix (kept sparse: a large generated formation never needs the dense N x N).
+            The products of the control law use a CSR copy above ``_SPARSE_MIN_AGENTS``
+            agents and a dense one below, whatever the input format.
         leader_mask: (N,) True for leaders.
         u_max, v_min, v_max: limits of eq. 18.
         agent_radius: collision radius [m] (obstacle clearance is measured from it).
@@ -73,17 +85,47 @@ class FormationLaw:
     agent_radius: float
     _offdiag: np.ndarray = field(init=False, repr=False, compare=False)
     _diag: np.ndarray = field(init=False, repr=False, compare=False)
+    _rows: dict = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ValueError(f"method: must be one of {METHODS}, got {self.method!r}")
-        stress = np.asarray(self.stress, dtype=float)
-        offdiag = stress.copy()
-        np.fill_diagonal(offdiag, 0.0)
+        if scipy.sparse.issparse(self.stress):
+            stress = scipy.sparse.csr_matrix(self.stress, dtype=float)
+            diag = stress.diagonal().copy()
+            if stress.shape[0] > _SPARSE_MIN_AGENTS:
+                offdiag = (stress - scipy.sparse.diags(diag)).tocsr()
+                offdiag.eliminate_zeros()
+            else:
+                offdiag = stress.toarray()
+                np.fill_diagonal(offdiag, 0.0)
+        else:
+            stress = np.asarray(self.stress, dtype=float)
+            diag = np.diag(stress).copy()
+            offdiag = stress.copy()
+            np.fill_diagonal(offdiag, 0.0)
+            if stress.shape[0] > _SPARSE_MIN_AGENTS:
+                offdiag = scipy.sparse.csr_matrix(offdiag)
         object.__setattr__(self, "stress", stress)
         object.__setattr__(self, "leader_mask", np.asarray(self.leader_mask, dtype=bool))
         object.__setattr__(self, "_offdiag", offdiag)
-        object.__setattr__(self, "_diag", np.diag(stress).copy())
+        object.__setattr__(self, "_diag", diag)
+        object.__setattr__(self, "_rows", {})
+
+    def offdiag_rows(self, rows: np.ndarray):
+        """Rows ``rows`` of Omega without its diagonal (dense or CSR), cached per index set.
+
+        The batch simulator asks for the same followers' rows several times per step; slicing
+        an N x N matrix each time costs more than the product itself.
+        """
+        key = np.asarray(rows, dtype=np.intp).tobytes()
+        block = self._rows.get(key)
+        if block is None:
+            block = self._offdiag[rows]
+            if len(self._rows) >= _ROW_CACHE_SIZE:
+                self._rows.pop(next(iter(self._rows)))
+            self._rows[key] = block
+        return block
 
     @property
     def proposed(self) -> bool:
@@ -151,15 +193,16 @@ def sensed_pairs(
     alive_idx = np.flatnonzero(alive)
     tree_world = cKDTree(p_world[alive_idx])
     tree_self = cKDTree(p_self)
-    coo = tree_self.sparse_distance_matrix(tree_world, radius, output_type="coo_matrix")
-    pi, pj = coo.row.astype(np.intp), alive_idx[coo.col]
-    keep = (pj != idx[pi]) & (coo.data < radius)
+    # "ndarray" lists the pairs in the same order as "coo_matrix", without building a matrix.
+    found = tree_self.sparse_distance_matrix(tree_world, radius, output_type="ndarray")
+    pi, pj = found["i"].astype(np.intp), alive_idx[found["j"]]
+    keep = (pj != idx[pi]) & (found["v"] < radius)
     return pi[keep], pj[keep]
 
 
 def zhao_feed_forward(law: FormationLaw, followers: np.ndarray, a_world: np.ndarray) -> np.ndarray:
     """``-(k_ff / gamma_i) sum_{j != i} Omega_ij a_j``: Zhao's feed-forward of the neighbours' accelerations."""
-    off = law._offdiag[followers]
+    off = law.offdiag_rows(followers)
     return -law.gains.k_ff * (off @ a_world) / law._diag[followers][:, None]
 
 
@@ -227,7 +270,7 @@ def accelerations(
     is_follower = ~is_leader
     if np.any(is_follower):
         fi = idx[is_follower]
-        off = law._offdiag[fi]
+        off = law.offdiag_rows(fi)
         diag = law._diag[fi][:, None]
         e_p = diag * p[is_follower] + off @ world_p
         e_v = diag * v[is_follower] + off @ world_v
@@ -242,10 +285,18 @@ def accelerations(
     vl_p = ref.vl_p + ref.vl_v * tau + 0.5 * vl_a * tau * tau
     radius = max(g.sensing_range, g.d_agent)
     pi, pj = sensed_pairs(p, idx, world_p, world.alive, radius)
+    # The pairs' geometry once for every pair term (the same arithmetic as each term's own).
+    # The barrier and the approach damping vanish beyond d_agent, so they get only the close
+    # pairs: dropping exact-zero contributions leaves every sum unchanged bit for bit.
+    rel_p = np.take(p, pi, axis=0) - np.take(world_p, pj, axis=0)  # np.take: a faster p[pi]
+    rel_v = np.take(v, pi, axis=0) - np.take(world_v, pj, axis=0)
+    dist = _row_norm(rel_p)
+    close = np.flatnonzero(np.maximum(dist, D_FLOOR) < g.d_agent)
+    ci, cj = pi[close], pj[close]
     # Separation: the potentials of eqs. 13-14, then the predictive obstacle steering and the
     # proximity-weighted approach damping (which are not potentials: they do not count in
     # |f_i^p|, the force the virtual leader slows down for).
-    f_pot = interagent_forces(p, world_p, pi, pj, g.d_agent, g.apf_a, g.lambda_ij)
+    f_pot = interagent_forces(p, world_p, ci, cj, g.d_agent, g.apf_a, g.lambda_ij)
     intent = v + g.intent_time * u  # where the agent is going plus where its target pulls it
     f_pot += obstacle_forces(
         p, v, ref.obstacles, law.agent_radius, g.d_react, g.apf_a, g.lambda_io, g.tangential, intent
@@ -255,13 +306,15 @@ def accelerations(
     f_safe = f_pot + predictive_steering(
         p, v, ref.obstacles, law.agent_radius, g.steer_horizon, g.steer_margin, centre=vl_p
     )
-    f_safe += approach_damping(p, v, world_p, world_v, pi, pj, g.d_agent, g.k_damp)
-    f_safe += predictive_separation(p, v, world_p, world_v, pi, pj, g.separation_horizon, g.separation_distance)
+    f_safe += approach_damping(p, v, world_p, world_v, ci, cj, g.d_agent, g.k_damp)
+    if pi.size == 0 or g.separation_horizon <= 0.0:  # as predictive_separation, on the shared geometry
+        f_safe += np.zeros_like(p, dtype=float)
+    else:
+        f_safe += _separation(rel_p, rel_v, pi, p.shape[0], g.separation_horizon, g.separation_distance)
     # Velocity consensus with the sensed neighbours and the virtual leader (eq. 15's f_i^v,
     # sign corrected so that it damps).
-    in_range = np.linalg.norm(p[pi] - world_p[pj], axis=1) < g.sensing_range
-    rel = np.zeros_like(v, dtype=float)
-    np.add.at(rel, pi[in_range], v[pi[in_range]] - world_v[pj[in_range]])
+    in_range = dist < g.sensing_range
+    rel = _scatter_rows(pi[in_range], rel_v[in_range], p.shape[0])
     f_rest = u + f_vl - g.c1 * rel - g.c_vl * (v - vl_v[None, :])
     # Prioritised saturation (eq. 18): separation gets the acceleration budget first, and the
     # tracking and consensus terms share what is left without pushing against it (their

@@ -52,6 +52,8 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
+from formation_core.gains import ControllerGains
+
 __all__ = [
     "grid_formation",
     "grid_layout",
@@ -251,7 +253,7 @@ def ring_formation(n: int, radius: float = 100.0) -> dict[str, Any]:
         groups.append(pairs)
         weights.append(w_pairs / np.linalg.norm(w_pairs, axis=1, keepdims=True))
     omega = stress_from_groups(n, np.vstack(groups), np.vstack(weights))
-    leaders = sorted({int(round(n * f)) % n for f in (0.0, 1.0 / 3.0, 2.0 / 3.0)})
+    leaders = sorted({round(n * f) % n for f in (0.0, 1.0 / 3.0, 2.0 / 3.0)})
     return _formation(nominal, omega, leaders)
 
 
@@ -334,6 +336,7 @@ def large_scenario(
     duration: float = 20.0,
     dt: float = 0.1,
     n_obstacles: int | None = None,
+    placement: str = "flank",
     jitter: float = 0.0,
     seed: int = 0,
     name: str | None = None,
@@ -344,17 +347,26 @@ def large_scenario(
     The formation starts on its nominal configuration (plus a uniform ``jitter`` in
     [-jitter, jitter] m per coordinate) flying ``speed`` m/s along +x, and the maneuver is the
     pure translation ``A = I``, ``b(t) = b0 + (speed t, 0)`` (nominal coordinates are metres).
-    Obstacles (:func:`obstacle_field`) fill the corridor the formation sweeps after its first
-    quarter of the flight; none is within ``controller.d_react`` of the start. The virtual
-    leader's dead zone ``d_vl`` is widened to the formation's extent so that its attraction
-    only gathers stragglers.
+    The virtual leader starts on the planned centroid (``vl_join_time = 0``) and its dead zone
+    ``d_vl`` is widened to the formation's extent so that its attraction only gathers stragglers.
+
+    Obstacles (:func:`obstacle_field`, alternating circles and rectangles) are placed
+
+    * ``placement="flank"`` (default): beside the corridor the formation sweeps, their nearest
+      point 0.5-0.9 ``d_react`` (the default gains') beyond the path of the outermost agents,
+      so the obstacle terms act on the outer agents, but no agent has to pass one
+      (collision-free flights, for benchmarks and tests; a collision in a large swarm would
+      make the simulator re-plan the survivors by SDP);
+    * ``placement="path"``: inside the swept corridor after its first quarter (the formation
+      must squeeze past them; collisions are possible for a dense formation).
 
     Args:
         n: number of agents (>= 4).
         shape: "grid" (:func:`grid_formation`, any n) or "ring" (:func:`ring_formation`).
         spacing: grid spacing [m]; radius: ring radius [m] (default: spacing * n / (2 pi)).
         speed: cruise speed [m/s]; duration, dt: simulated time and step [s].
-        n_obstacles: default ``max(1, round(sqrt(n) / 2))``; 0 for none.
+        n_obstacles: default ``max(2, round(sqrt(n) / 2))``; 0 for none.
+        placement: "flank" or "path" (see above).
         jitter: initial position offsets [m]; seed: seeds the jitter and the obstacles.
         name: scenario name (default ``f"{shape}{n}"``).
 
@@ -369,29 +381,46 @@ def large_scenario(
         form = ring_formation(n, radius if radius is not None else max(spacing * n / (2.0 * math.pi), spacing))
     else:
         raise ValueError(f"large_scenario: shape must be 'grid' or 'ring', got {shape!r}")
+    if placement not in ("flank", "path"):
+        raise ValueError(f"large_scenario: placement must be 'flank' or 'path', got {placement!r}")
     speed = _check_positive(speed, "large_scenario: speed")
     duration = _check_positive(duration, "large_scenario: duration")
     nominal = np.asarray(form["nominal"], dtype=float)
-    half_extent = float(np.abs(nominal).max())
     rng = np.random.default_rng(seed)
     b0 = np.array([-0.5 * speed * duration, 0.0])
     p0 = nominal + b0 + (rng.uniform(-jitter, jitter, size=nominal.shape) if jitter > 0.0 else 0.0)
     v0 = np.tile([speed, 0.0], (n, 1))
-    d_react = 30.0
-    count = max(1, round(math.sqrt(n) / 2.0)) if n_obstacles is None else int(n_obstacles)
-    # The corridor the formation sweeps after a quarter of the flight, clear of the start.
-    x_lo = b0[0] + half_extent + max(0.25 * speed * duration, 2.0 * d_react)
-    x_hi = b0[0] + speed * duration + half_extent
-    region = (x_lo, -half_extent, max(x_hi, x_lo + 4.0 * spacing), half_extent)
-    size = (0.5 * spacing, min(1.5 * spacing, 0.25 * (region[3] - region[1])))
-    obstacles = obstacle_field(count, region, seed=seed, size=size, gap=2.0 * spacing) if count else []
-    b_mid, b_end = b0 + [0.5 * speed * duration, 0.0], b0 + [speed * duration, 0.0]
+    d_react = ControllerGains().d_react
+    count = max(2, round(math.sqrt(n) / 2.0)) if n_obstacles is None else int(n_obstacles)
+    x_front, half_y = float(nominal[:, 0].max()) + b0[0], float(np.abs(nominal[:, 1]).max()) + abs(jitter)
+    x_lo = x_front + max(0.25 * speed * duration, 2.0 * d_react)
+    x_hi = max(b0[0] + speed * duration + float(nominal[:, 0].max()), x_lo + 8.0 * spacing)
+    obstacles: list[dict[str, Any]] = []
+    if count and placement == "path":
+        region = (x_lo, -half_y, x_hi, half_y)
+        size = (0.5 * spacing, min(1.5 * spacing, 0.25 * (region[3] - region[1])))
+        obstacles = obstacle_field(count, region, seed=seed, size=size, gap=2.0 * spacing)
+    elif count:
+        # Evenly spaced slots along the corridor, alternating sides; the nearest point of each
+        # obstacle is 0.5-0.9 d_react beyond the outermost path (plus the agent radius).
+        slots = np.linspace(x_lo, x_hi, count + 1)
+        for k in range(count):
+            side = 1.0 if k % 2 == 0 else -1.0
+            half = float(rng.uniform(5.0, 10.0))
+            cx = float(rng.uniform(slots[k] + half, max(slots[k + 1] - half, slots[k] + half)))
+            near = half_y + 1.0 + float(rng.uniform(0.5, 0.9)) * d_react
+            if k % 4 < 2:
+                cy = side * (near + half)
+                obstacles.append({"id": f"obs{k}", "circle": {"center": [cx, cy], "radius": half}})
+            else:
+                y0 = near if side > 0 else -near - 2.0 * half
+                obstacles.append({"id": f"obs{k}", "rect": [cx - half, y0, 2.0 * half, 2.0 * half]})
     eye = [[1.0, 0.0], [0.0, 1.0]]
     return {
         "name": name or f"{shape}{n}",
         "description": (
             f"generated by formation_core.generators.large_scenario: {n}-agent {shape} translating at "
-            f"{speed:g} m/s past {len(obstacles)} random obstacles (seed {seed})"
+            f"{speed:g} m/s past {len(obstacles)} random obstacles ({placement}, seed {seed})"
         ),
         "dt": float(dt),
         "duration": float(duration),
@@ -399,14 +428,16 @@ def large_scenario(
         "initial": {"positions": p0.tolist(), "velocities": v0.tolist()},
         "maneuver": [
             {"t": 0.0, "A": eye, "b": b0.tolist()},
-            {"t": 0.5 * duration, "A": eye, "b": b_mid.tolist()},
-            {"t": float(duration), "A": eye, "b": b_end.tolist()},
+            {"t": 0.5 * duration, "A": eye, "b": (b0 + np.array([0.5 * speed * duration, 0.0])).tolist()},
+            {"t": float(duration), "A": eye, "b": (b0 + np.array([speed * duration, 0.0])).tolist()},
         ],
         "obstacles": obstacles,
         "limits": {"v_min": 15.0, "v_max": 80.0, "u_max": 20.0},
         "agent_radius": 1.0,
         "tracking_tolerance": 10.0,
-        "controller": {"d_react": d_react, "d_vl": float(math.hypot(*np.ptp(nominal, axis=0)) / 2.0 + 30.0)},
+        # The virtual leader starts on the planned centroid (the leaders are corners, whose
+        # centroid is not the formation's), and its dead zone covers the formation.
+        "controller": {"d_vl": float(math.hypot(*np.ptp(nominal, axis=0)) / 2.0 + 30.0), "vl_join_time": 0.0},
         "virtual_leader": {"enabled": True},
         "method_default": method_default,
         "stress": form["stress"],

@@ -33,6 +33,58 @@ import numpy as np
 #: Distances are floored here before dividing [m]; a real collision is detected long before.
 D_FLOOR = 0.05
 
+#: From this many agents on, obstacle queries are restricted to the agents a bounding disc of
+#: the obstacle cannot rule out (exact: the others get no force either way).
+_PREFILTER_MIN_AGENTS = 64
+
+
+def _row_norm(x: np.ndarray) -> np.ndarray:
+    """``np.linalg.norm(x, axis=1)``, bit for bit (sqrt of x0^2 + x1^2), faster for d = 2."""
+    if x.ndim == 2 and x.shape[1] == 2:
+        return np.sqrt(x[:, 0] * x[:, 0] + x[:, 1] * x[:, 1])
+    return np.linalg.norm(x, axis=1)
+
+
+def _scatter_rows(index: np.ndarray, values: np.ndarray, m: int) -> np.ndarray:
+    """``out[index[k]] += values[k]`` into fresh zeros (m, d), in the order k (np.add.at, bitwise).
+
+    ``np.bincount`` accumulates its weights sequentially in input order, exactly as
+    ``np.add.at`` does, so the sums are identical bit for bit, several times faster.
+    """
+    out = np.empty((m, values.shape[1]))
+    for c in range(values.shape[1]):
+        out[:, c] = np.bincount(index, weights=values[:, c], minlength=m)
+    return out
+
+
+def _bounding_disc(obstacle) -> tuple[np.ndarray, float] | None:
+    """(centre, radius) of a disc containing a circle or rectangle obstacle; None for others."""
+    from formation_core.obstacles import Circle, Rectangle
+
+    if isinstance(obstacle, Circle):
+        return np.asarray(obstacle.center, dtype=float), float(obstacle.radius)
+    if isinstance(obstacle, Rectangle):
+        half = 0.5 * np.array([obstacle.width, obstacle.height], dtype=float)
+        return np.array([obstacle.x, obstacle.y], dtype=float) + half, float(np.hypot(half[0], half[1]))
+    return None
+
+
+def _candidates(obstacle, xy: np.ndarray, reach: np.ndarray | float) -> np.ndarray:
+    """Rows of ``xy`` whose signed distance to ``obstacle`` may be below ``reach`` (ascending).
+
+    Outside its bounding disc (centre c, radius R) an obstacle is at least ``|x - c| - R``
+    away, so rows farther than ``reach`` from the disc (with a rounding slack) are dropped.
+    All rows for few agents or obstacles without a bounding disc (polygons).
+    """
+    m = xy.shape[0]
+    disc = _bounding_disc(obstacle) if m >= _PREFILTER_MIN_AGENTS else None
+    if disc is None:
+        return np.arange(m)
+    centre, radius = disc
+    gap = np.hypot(xy[:, 0] - centre[0], xy[:, 1] - centre[1]) - radius
+    slack = 1e-6 * (1.0 + np.abs(gap) + radius)
+    return np.flatnonzero(gap - slack < reach)
+
 
 def barrier_slope(d: np.ndarray, d0: float, a: float) -> np.ndarray:
     """phi'(d; d0) for ``d < d0`` and 0 otherwise (<= 0: a repulsion along +grad d)."""
@@ -77,13 +129,12 @@ def interagent_forces(
     out = np.zeros_like(p_self, dtype=float)
     if pair_i.size == 0 or lam == 0.0:
         return out
-    diff = p_self[pair_i] - p_other[pair_j]
-    dist = np.linalg.norm(diff, axis=1)
+    diff = np.take(p_self, pair_i, axis=0) - np.take(p_other, pair_j, axis=0)
+    dist = _row_norm(diff)
     slope = barrier_slope(dist, d_agent, a)
     safe = np.maximum(dist, D_FLOOR)
     contrib = (-lam * slope / safe)[:, None] * diff
-    np.add.at(out, pair_i, contrib)
-    return out
+    return _scatter_rows(pair_i, contrib, out.shape[0])
 
 
 def approach_damping(
@@ -106,14 +157,13 @@ def approach_damping(
     out = np.zeros_like(p_self, dtype=float)
     if pair_i.size == 0 or k_damp == 0.0:
         return out
-    diff = p_self[pair_i] - p_other[pair_j]
-    dist = np.maximum(np.linalg.norm(diff, axis=1), D_FLOOR)
+    diff = np.take(p_self, pair_i, axis=0) - np.take(p_other, pair_j, axis=0)
+    dist = np.maximum(_row_norm(diff), D_FLOOR)
     n_hat = diff / dist[:, None]
-    closing = np.einsum("ij,ij->i", v_self[pair_i] - v_other[pair_j], n_hat)
+    closing = np.einsum("ij,ij->i", np.take(v_self, pair_i, axis=0) - np.take(v_other, pair_j, axis=0), n_hat)
     weight = np.clip(1.0 - dist / d_agent, 0.0, 1.0)
     contrib = (-k_damp * weight * np.minimum(closing, 0.0))[:, None] * n_hat
-    np.add.at(out, pair_i, contrib)
-    return out
+    return _scatter_rows(pair_i, contrib, out.shape[0])
 
 
 def predictive_separation(
@@ -139,23 +189,34 @@ def predictive_separation(
     out = np.zeros_like(p_self, dtype=float)
     if pair_i.size == 0 or horizon <= 0.0:
         return out
-    rel_p = p_self[pair_i] - p_other[pair_j]
-    rel_v = v_self[pair_i] - v_other[pair_j]
+    rel_p = np.take(p_self, pair_i, axis=0) - np.take(p_other, pair_j, axis=0)
+    rel_v = np.take(v_self, pair_i, axis=0) - np.take(v_other, pair_j, axis=0)
+    return _separation(rel_p, rel_v, pair_i, out.shape[0], horizon, safe_distance)
+
+
+def _separation(
+    rel_p: np.ndarray, rel_v: np.ndarray, pair_i: np.ndarray, m: int, horizon: float, safe_distance: float
+) -> np.ndarray:
+    """:func:`predictive_separation` from the pairs' relative positions and velocities."""
     vv = np.einsum("ij,ij->i", rel_v, rel_v)
     t_ca = -np.einsum("ij,ij->i", rel_p, rel_v) / np.maximum(vv, 1e-12)
+    # Only approaching pairs (t_ca > 0) can act: the rest never reach the miss distance test.
+    cand = np.flatnonzero((vv > 1e-12) & (t_ca > 0.0) & (t_ca < horizon))
+    if cand.size == 0:
+        return np.zeros((m, rel_p.shape[1]))
+    rel_p, rel_v, t_ca, pair_i = rel_p[cand], rel_v[cand], t_ca[cand], pair_i[cand]
     miss = rel_p + rel_v * t_ca[:, None]
-    d_ca = np.linalg.norm(miss, axis=1)
-    act = (vv > 1e-12) & (t_ca > 0.0) & (t_ca < horizon) & (d_ca < safe_distance)
+    d_ca = _row_norm(miss)
+    act = d_ca < safe_distance
     if not np.any(act):
-        return out
+        return np.zeros((m, rel_p.shape[1]))
     miss, d_ca, t_ca, rel_v = miss[act], d_ca[act], t_ca[act], rel_v[act]
     left = np.zeros_like(miss)
     left[:, 0], left[:, 1] = -rel_v[:, 1], rel_v[:, 0]
     left /= np.maximum(np.linalg.norm(left, axis=1), 1e-12)[:, None]
     direction = np.where((d_ca > 1e-6)[:, None], miss / np.maximum(d_ca, 1e-12)[:, None], left)
     contrib = ((safe_distance - d_ca) / np.maximum(t_ca, 0.05) ** 2)[:, None] * direction
-    np.add.at(out, pair_i[act], contrib)
-    return out
+    return _scatter_rows(pair_i[act], contrib, m)
 
 
 def obstacle_forces(
@@ -192,16 +253,20 @@ def obstacle_forces(
     speed = np.linalg.norm(want, axis=1)
     v_hat = want / np.maximum(speed, 1e-9)[:, None]
     for obstacle in obstacles:
-        sd = np.asarray(obstacle.signed_distance(xy), dtype=float)
-        near = sd - agent_radius < d_react
-        if not np.any(near):
+        rows = _candidates(obstacle, xy, agent_radius + d_react)
+        if rows.size == 0:
             continue
+        sd = np.asarray(obstacle.signed_distance(xy[rows]), dtype=float)
+        close = sd - agent_radius < d_react
+        if not np.any(close):
+            continue
+        near, sd = rows[close], sd[close]
         closest = np.asarray(obstacle.closest_points(xy[near]), dtype=float)
         away = xy[near] - closest
         norm = np.linalg.norm(away, axis=1)
         n_hat = away / np.maximum(norm, 1e-12)[:, None]
-        n_hat = np.where((sd[near] < 0.0)[:, None], -n_hat, n_hat)  # inside: push out
-        delta = sd[near] - agent_radius
+        n_hat = np.where((sd < 0.0)[:, None], -n_hat, n_hat)  # inside: push out
+        delta = sd - agent_radius
         magnitude = -lam * barrier_slope(delta, d_react, a)  # >= 0
         force = magnitude[:, None] * n_hat
         if tangential > 0.0:
@@ -251,24 +316,29 @@ def predictive_steering(
     normal = np.stack((-v_hat[:, 1], v_hat[:, 0]), axis=1)  # left of the flight direction
     taus = horizon * np.arange(1, samples + 1) / samples
     m = xy.shape[0]
-    # Path samples (S, M, 2): straight ahead, and shifted left / right.
-    ahead = xy[None, :, :] + taus[:, None, None] * vxy[None, :, :]
     outward = np.zeros(m)
     if centre is not None:
         outward = -np.sign(np.einsum("ij,ij->i", centre[None, :2] - xy, normal))
+    reach = agent_radius + margin + speed * horizon  # no path sample gets farther than this
     for obstacle in obstacles:
-        flat = ahead.reshape(-1, 2)
-        clear = (np.asarray(obstacle.signed_distance(flat), dtype=float) - agent_radius).reshape(samples, m)
-        threatened = moving & (clear.min(axis=0) < margin)
+        rows = _candidates(obstacle, xy, reach)
+        if rows.size == 0:
+            continue
+        # Path samples (S, rows, 2) straight ahead.
+        ahead = xy[None, rows, :] + taus[:, None, None] * vxy[None, rows, :]
+        clear = np.asarray(obstacle.signed_distance(ahead.reshape(-1, 2)), dtype=float) - agent_radius
+        clear = clear.reshape(samples, rows.size)
+        threatened = moving[rows] & (clear.min(axis=0) < margin)
         if not np.any(threatened):
             continue
-        cols = np.flatnonzero(threatened)
-        first = np.argmax(clear[:, cols] < margin, axis=0)
+        cols = rows[threatened]
+        clear, ahead = clear[:, threatened], ahead[:, threatened, :]
+        first = np.argmax(clear < margin, axis=0)
         tau = taus[first]
-        need = 2.0 * (margin - clear[first, cols]) / (tau * tau)
+        need = 2.0 * (margin - clear[first, np.arange(cols.size)]) / (tau * tau)
         best = {}
         for sign in (1.0, -1.0):
-            moved = ahead[:, cols, :] + sign * shift * normal[None, cols, :]
+            moved = ahead + sign * shift * normal[None, cols, :]
             c = np.asarray(obstacle.signed_distance(moved.reshape(-1, 2)), dtype=float).reshape(samples, cols.size)
             best[sign] = c.min(axis=0)
         diff = best[1.0] - best[-1.0]

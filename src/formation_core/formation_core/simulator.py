@@ -63,13 +63,19 @@ def build_law(scenario, stress: np.ndarray, leaders: list[int], method: str) -> 
     )
 
 
-def make_plan(scenario, method: str) -> Plan:
+def make_plan(scenario, method: str, stress=None) -> Plan:
     """Check the formation (Lemmas 1-3) and build the control law of ``method``.
+
+    Args:
+        stress: optional precomputed (N, N) stress matrix (numpy or ``scipy.sparse``, e.g.
+            from :mod:`formation_core.generators`). It is checked instead of computing one with
+            :func:`~formation_core.affine.stress_matrix` (whose SDP is hopeless for thousands of
+            agents); None (default) computes it, exactly as before.
 
     Raises:
         formation_core.errors.InfeasibleFormation: the failing lemma named.
     """
-    report = check_formation(scenario.nominal, scenario.edges, scenario.leaders)
+    report = check_formation(scenario.nominal, scenario.edges, scenario.leaders, stress=stress)
     law = build_law(scenario, report.stress, scenario.leaders, method)
     return Plan(
         law=law, maneuver=Maneuver(scenario.keyframes), nominal=scenario.nominal, leaders=list(scenario.leaders)
@@ -94,13 +100,16 @@ def simulate(
     scenario,
     method: str = "proposed",
     progress: Callable[[int], None] | None = None,
+    stress=None,
 ) -> FlightRecord:
     """Fly ``scenario`` with ``method`` ("proposed" or "affine") and return the full record.
 
     Args:
         progress: called with the number of steps done since the last call (e.g. tqdm.update).
+        stress: optional precomputed stress matrix, see :func:`make_plan`. Re-planning after
+            losses still computes the survivors' stress itself (formation_core.replan).
     """
-    plan = make_plan(scenario, method)
+    plan = make_plan(scenario, method, stress)
     law = plan.law
     leaders = list(plan.leaders)
     nominal = plan.nominal

@@ -12,7 +12,8 @@ carries nominal, graph, stress, agent radius and tolerance: no scenario file is 
 The time mode comes from ``--mode``, else the bag's metadata (``formation launch --record``
 stores ``mode`` and ``processes``), else the presence of ``/clock`` (lockstep only), else the
 message order. ``wall_time_s`` is the logged time between the first and last virtual-leader
-sample, the span the launcher measures.
+sample, the span the launcher measures. The launcher's other metrics.json keys known before the
+flight (``mode``, ``processes``, ``plant``) come from the bag's ``report.*`` custom data.
 """
 
 from __future__ import annotations
@@ -42,12 +43,22 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def extra_from_bag(custom: dict[str, str], mode: str) -> dict:
-    """The launcher's extra metrics keys, as far as the bag knows them."""
-    extra: dict = {"mode": mode}
-    if "processes" in custom:
+def _value(text: str):
+    for cast in (int, float):
         with contextlib.suppress(ValueError):
-            extra["processes"] = int(custom["processes"])
+            return cast(text)
+    return text
+
+
+def extra_from_bag(custom: dict[str, str], mode: str) -> dict:
+    """The launcher's extra metrics keys, as far as the bag knows them.
+
+    ``formation launch --record`` stores the keys it adds to metrics.json that are known before
+    the flight (mode, processes, plant, ...) as ``report.<key>`` custom data.
+    """
+    extra: dict = {"mode": mode}
+    extra.update({k[len("report.") :]: _value(v) for k, v in custom.items() if k.startswith("report.")})
+    extra["mode"] = mode
     return extra
 
 

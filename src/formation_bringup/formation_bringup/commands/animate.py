@@ -119,9 +119,15 @@ def build_animation(record, stride: int = 1, fps: float = 10.0, trail: float = 3
         ax.set_ylim(y0, y1)
         half = None
     else:
-        both = np.concatenate([p, p_star], axis=1)
-        extent = np.nanmax(np.nanmax(both, axis=1) - np.nanmin(both, axis=1), axis=0)
-        half = 0.5 * float(max(extent.max(), 1.0)) * 1.4 + 5.0
+        # window: the formation's usual size (90th percentile over time of the live agents' spread,
+        # planned places included), so a wreck left behind does not zoom the camera out
+        spans = []
+        for k in range(K):
+            alive = ~crashed[k]
+            if alive.any():
+                pts = np.concatenate([p[k, alive], p_star[k, alive]])
+                spans.append(float(np.nanmax(np.ptp(pts, axis=0))))
+        half = 0.5 * float(np.percentile(spans, 90) if spans else 1.0) * 1.3 + 10.0
 
     def update(k: int):
         alive = ~crashed[k]
@@ -138,7 +144,7 @@ def build_animation(record, stride: int = 1, fps: float = 10.0, trail: float = 3
             patch.set_visible(bool(obstacle.active(t[k])))
         clock.set_text(f"t = {t[k]:6.2f} s   step {k}/{K - 1}   alive {int(alive.sum())}/{n}")
         if half is not None:
-            cx, cy = np.nanmean(p[k], axis=0)
+            cx, cy = np.nanmean(p[k][alive] if alive.any() else p[k], axis=0)
             ax.set_xlim(cx - half, cx + half)
             ax.set_ylim(cy - half, cy + half)
         return [agents, wrecks, planned, graph, leader_vl, clock, *trails]

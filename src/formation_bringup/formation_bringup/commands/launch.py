@@ -174,7 +174,8 @@ def run(args: argparse.Namespace) -> int:
     )
 
     def echo(line: str) -> bool:
-        return args.verbose or any(tag in line for tag in ("[WARN]", "[ERROR]", "[FATAL]", "Traceback", "Error", "error:"))
+        tags = ("[WARN]", "[ERROR]", "[FATAL]", "Traceback", "Error", "error:")
+        return args.verbose or any(tag in line for tag in tags)
 
     print(
         f"formation launch: {scenario.name} ({scenario.num_agents} agents, {method}, {args.mode}) "
