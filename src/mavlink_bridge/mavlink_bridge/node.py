@@ -132,6 +132,15 @@ class BridgeNode(Node):
             "vehicle_state.acceleration: telemetry (difference of velocity samples) or command (last cmd_accel)",
             choices=("telemetry", "command"),
         )
+        self.arm_on_mission = declare(
+            self,
+            "arm_on_mission",
+            False,
+            "request GUIDED and arm only once the agent commands its first flight step (cmd_accel stamp > 0): "
+            "with a vehicle frozen until armed, the aircraft leave their start points when the swarm's clock starts",
+            read_only=True,
+        )
+        self._mission = not self.arm_on_mission
         role = declare(self, "role", "follower", "role written into vehicle_state", choices=("follower", "leader"))
         self.role = AgentState.ROLE_LEADER if role == "leader" else AgentState.ROLE_FOLLOWER
         reject_changes(self)
@@ -183,7 +192,8 @@ class BridgeNode(Node):
                     if sample is not None:
                         with self._lock:
                             self._sample = sample
-                self.startup.tick(time.monotonic())
+                if self._mission:
+                    self.startup.tick(time.monotonic())
             except Exception as exc:  # never let the I/O thread die
                 self.get_logger().error(f"MAVLink I/O: {type(exc).__name__}: {exc}", throttle_duration_sec=5.0)
                 time.sleep(0.05)
@@ -198,6 +208,8 @@ class BridgeNode(Node):
             return
         with self._lock:
             self._cmd = (u, time.monotonic())
+            if not self._mission and (msg.header.stamp.sec > 0 or msg.header.stamp.nanosec > 0):
+                self._mission = True  # the swarm's clock runs: arm and fly
 
     def _status(self, sample: VehicleSample | None, now: float) -> int:
         hb = self.link.get("HEARTBEAT")

@@ -175,6 +175,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--mode", type=_mode, default=CRUISE, help="initial mode (default CRUISE: hold)")
     parser.add_argument("--armed", action="store_true", help="start armed (default: disarmed, no thrust)")
     parser.add_argument(
+        "--freeze-until-armed",
+        action="store_true",
+        help="hold the initial state (no physics) until the first arming, as a SITL waiting at its start point",
+    )
+    parser.add_argument(
         "--duration", type=float, default=0.0, help="exit after this many seconds (0 = run until killed)"
     )
     return parser
@@ -214,6 +219,7 @@ class VehicleServer:
         self.home = args.home
         self.rate = float(args.rate)
         self.dt = 1.0 / float(args.physics_rate)
+        self.frozen = bool(getattr(args, "freeze_until_armed", False))
         self.duration = float(args.duration)
         listen = args.listen or f"udp:127.0.0.1:{14550 + self.sysid}"
         mode, host, port = parse_url(listen)
@@ -511,7 +517,10 @@ class VehicleServer:
             self.receive(now)
             steps = 0
             while next_physics <= now and steps < 50:
-                self.report(m.step(self.dt, next_physics))
+                if m.armed:
+                    self.frozen = False
+                if not self.frozen:
+                    self.report(m.step(self.dt, next_physics))
                 next_physics += self.dt
                 steps += 1
             if next_physics <= now:  # more than 50 steps behind: drop the backlog rather than spiral

@@ -108,8 +108,10 @@ def mavlink_specs(scenario, domain: int, airframe: str, signing_key: str | None)
     """One simulated fixed-wing vehicle and one MAVLink bridge per agent (issue 5).
 
     Each vehicle listens on its own loopback UDP port (20000 + 100 (domain mod 100) + id, so
-    parallel runs do not collide), starts at the scenario's initial position and velocity at
-    300 m, and its bridge holds that altitude (the scenarios are planar).
+    parallel runs do not collide), waits frozen at the scenario's initial position and velocity at
+    300 m until armed, and its bridge arms it when the agent commands its first flight step (so
+    the aircraft leave their start points when the swarm's clock starts) and holds the altitude
+    (the scenarios are planar).
     """
     py = sys.executable
     base = 20000 + 100 * (domain % 100)
@@ -120,9 +122,10 @@ def mavlink_specs(scenario, domain: int, airframe: str, signing_key: str | None)
         speed, chi = math.hypot(vx, vy), math.atan2(vy, vx)
         port = base + i
         vehicle = [py, "-m", "mavlink_bridge.vehicle", "--sysid", str(i), "--listen", f"udp:127.0.0.1:{port}"]
-        vehicle += [f"--initial={x},{y},300,{speed},{chi}", "--airframe", airframe]
+        vehicle += [f"--initial={x},{y},300,{speed},{chi}", "--airframe", airframe, "--freeze-until-armed"]
         bridge = [py, "-m", "mavlink_bridge.node", "--ros-args", "-r", f"__ns:=/uav{i}", "-p", f"agent_id:={i}"]
         bridge += ["-p", f"connection:=udpout:127.0.0.1:{port}", "-p", f"airframe:={airframe}", "-p", "vertical:=hold"]
+        bridge += ["-p", "arm_on_mission:=true"]
         if signing_key:
             vehicle += ["--signing-key", signing_key]
             bridge += ["-p", f"signing_key:={signing_key}"]
