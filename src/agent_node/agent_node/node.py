@@ -49,6 +49,9 @@ from rclpy.node import Node
 from formation_msgs.msg import AffineTransform, AgentState, NominalFormation, ObstacleArray, VirtualLeaderState
 from formation_ros import names, qos
 
+#: plant: external — without telemetry for this long the agent stops commanding [s].
+VEHICLE_TIMEOUT = 3.0
+
 
 class AgentNode(Node):
     """One UAV: subscribes to what a real UAV would hear, publishes its own state."""
@@ -269,10 +272,12 @@ class AgentNode(Node):
         if not self.started:
             self.started = True
             self.last_stamp = max(self.last_stamp, vl.t)
+        stale = now - vl_arrival > self.neighbour_timeout
         if self.plant == "external":
-            if self.vehicle is None or now - self.vehicle[0] > self.neighbour_timeout:
+            if self.vehicle is None or now - self.vehicle[0] > VEHICLE_TIMEOUT:
                 self.publish_state(degraded=True)  # no telemetry: keep the last command, say so
                 return
+            stale = stale or now - self.vehicle[0] > self.neighbour_timeout
             # The aircraft's measured state replaces the integrated one, dead-reckoned to now.
             arrival, meas = self.vehicle
             self.core.p, self.core.v = advance_point(meas.p, meas.v, meas.a, now - arrival)
@@ -284,7 +289,6 @@ class AgentNode(Node):
         fresh = self.states.fresh(now, self.neighbour_timeout)
         others = self._neighbours(fresh.values(), at=self.last_stamp)
         affine = None
-        stale = now - vl_arrival > self.neighbour_timeout
         if self.is_leader:
             latest = self.affine_inbox.latest.get("affine")
             if latest is None:

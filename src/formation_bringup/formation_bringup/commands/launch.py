@@ -123,9 +123,10 @@ def mavlink_specs(scenario, domain: int, airframe: str, signing_key: str | None)
         port = base + i
         vehicle = [py, "-m", "mavlink_bridge.vehicle", "--sysid", str(i), "--listen", f"udp:127.0.0.1:{port}"]
         vehicle += [f"--initial={x},{y},300,{speed},{chi}", "--airframe", airframe, "--freeze-until-armed"]
+        vehicle += ["--rate", "20", "--physics-rate", "50"]  # 3 processes per aircraft share two cores
         bridge = [py, "-m", "mavlink_bridge.node", "--ros-args", "-r", f"__ns:=/uav{i}", "-p", f"agent_id:={i}"]
         bridge += ["-p", f"connection:=udpout:127.0.0.1:{port}", "-p", f"airframe:={airframe}", "-p", "vertical:=hold"]
-        bridge += ["-p", "arm_on_mission:=true"]
+        bridge += ["-p", "arm_on_mission:=true", "-p", "rate:=20.0"]
         if signing_key:
             vehicle += ["--signing-key", signing_key]
             bridge += ["-p", f"signing_key:={signing_key}"]
