@@ -263,10 +263,13 @@ class AgentNode(Node):
         behind), with the leader's affine sample and the virtual leader aged to the state's
         time; neighbours older than ``neighbour_timeout`` are dropped.
         """
-        if self.law is None or not self.vl_inbox.latest:
-            self.publish_state()
-            return
         now = time.monotonic()
+        if self.law is None or not self.vl_inbox.latest:
+            # Ready to fly: the virtual leader starts the clock once every agent is heard, so an
+            # agent of an external plant only speaks once its aircraft's telemetry arrives.
+            if self.plant != "external" or (self.vehicle is not None and now - self.vehicle[0] < VEHICLE_TIMEOUT):
+                self.publish_state()
+            return
         _, vl_arrival, (vl, _) = self.vl_inbox.latest["vl"]
         t_now = vl.t + (now - vl_arrival)
         if not self.started:
@@ -275,6 +278,7 @@ class AgentNode(Node):
         stale = now - vl_arrival > self.neighbour_timeout
         if self.plant == "external":
             if self.vehicle is None or now - self.vehicle[0] > VEHICLE_TIMEOUT:
+                self.get_logger().warning("no vehicle telemetry: not commanding", throttle_duration_sec=2.0)
                 self.publish_state(degraded=True)  # no telemetry: keep the last command, say so
                 return
             stale = stale or now - self.vehicle[0] > self.neighbour_timeout

@@ -521,6 +521,8 @@ class VehicleServer:
                     self.frozen = False
                 if not self.frozen:
                     self.report(m.step(self.dt, next_physics))
+                else:
+                    m.t += self.dt  # frozen in place, but the clock (telemetry stamps) runs on
                 next_physics += self.dt
                 steps += 1
             if next_physics <= now:  # more than 50 steps behind: drop the backlog rather than spiral
