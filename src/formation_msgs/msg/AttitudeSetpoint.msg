@@ -4,7 +4,8 @@
 
 std_msgs/Header header       # stamp: time of the command; frame_id: world frame
 uint32 agent_id              # 1-based id
-float64 bank_angle           # phi [rad], positive right wing down
+float64 bank_angle           # roll sent to the autopilot [rad], positive right wing down (= -phi of eq. 2, whose
+                             # phi > 0 turns left in this frame: chi grows from +x towards +y)
 float64 load_factor          # n = L / (m g) [-]
 float64 pitch                # pitch angle realising n through the lift model [rad]
 float64 thrust               # T [N] along the velocity
