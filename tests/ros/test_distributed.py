@@ -45,11 +45,18 @@ def _contrast_mapping(**changes) -> dict:
     return mapping
 
 
-def _shm_entries() -> set[str]:
+def _environ(pid: str) -> bytes:
     try:
-        return {p for p in os.listdir("/dev/shm") if "fastrtps" in p or "fastdds" in p}
-    except FileNotFoundError:
-        return set()
+        return Path(f"/proc/{pid}/environ").read_bytes()
+    except OSError:
+        return b""
+
+
+def _cmdline(pid: str) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return b""
 
 
 def test_lockstep_processes_reproduce_the_batch_simulator(tmp_path: Path) -> None:
@@ -57,16 +64,10 @@ def test_lockstep_processes_reproduce_the_batch_simulator(tmp_path: Path) -> Non
     from formation_core.scenario import load_scenario
     from formation_core.simulator import simulate
 
-    # Contrast set-up, 6 s, with the sudden obstacle moved onto agent 5's path at t = 4 s so
-    # the run includes an avoidance.
-    mapping = _contrast_mapping(
-        name="lockstep_check",
-        duration=6.0,
-        obstacles=[{"id": "sudden", "circle": {"center": [180.0, -10.0], "radius": 3.0}, "appear_at": 1.0}],
-    )
-    path = _write(tmp_path, "lockstep_check", mapping)
-    shm_before = _shm_entries()
-    run = _launch(path, tmp_path / "run", _domain(1))
+    # phase3.yaml itself (issue 4's acceptance run): random start, three obstacles, 400 steps.
+    path = SCENARIOS / "phase3.yaml"
+    domain = _domain(1)
+    run = _launch(path, tmp_path / "run", domain)
     assert run.returncode == 0, run.stderr[-3000:]
     record = load_trajectory(tmp_path / "run" / "trajectory.npz")
     batch = simulate(load_scenario(path), "proposed")
@@ -76,8 +77,26 @@ def test_lockstep_processes_reproduce_the_batch_simulator(tmp_path: Path) -> Non
     assert np.abs(record.p - batch.p).max() < 1e-6
     metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
     assert metrics["processes"] == 10  # planner, virtual leader, obstacle server, 7 agents
-    assert metrics["steps"] == 60 and metrics["collisions"] == 0
-    assert not (_shm_entries() - shm_before), "a stopped run left DDS shared-memory segments behind"
+    assert metrics["steps"] == 400 and metrics["collisions"] == 0
+    # Nothing left behind: no process of this run survives it, and the run never used DDS shared
+    # memory (UDP transport only), so no /dev/shm segment can be left either.
+    leftovers = [
+        pid
+        for pid in os.listdir("/proc")
+        if pid.isdigit() and f"ROS_DOMAIN_ID={domain}".encode() in _environ(pid) and b"agent_node" in _cmdline(pid)
+    ]
+    assert not leftovers, f"processes of the run still alive: {leftovers}"
+    from formation_bringup.commands.launch import run_environment
+
+    saved = os.environ.get("FASTDDS_BUILTIN_TRANSPORTS")
+    os.environ["FASTDDS_BUILTIN_TRANSPORTS"] = "SHM"  # even a user's shared-memory setting is overridden
+    try:
+        assert run_environment(domain)["FASTDDS_BUILTIN_TRANSPORTS"] == "UDPv4"
+    finally:
+        if saved is None:
+            os.environ.pop("FASTDDS_BUILTIN_TRANSPORTS", None)
+        else:
+            os.environ["FASTDDS_BUILTIN_TRANSPORTS"] = saved
 
 
 def _graph_and_injection(domain: int, stop: threading.Event, found: dict) -> None:
