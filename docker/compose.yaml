@@ -33,7 +33,7 @@ services:
     command: ["python", "-m", "affine_planner_node.node", "--ros-args", "-p", "scenario:=/formation/${SCENARIO:-scenarios/contrast.yaml}", "-p", "use_sim_time:=false", "-p", "method:=${METHOD:-proposed}", "-p", "mode:=realtime"]
   virtual_leader:
     <<: *formation
-    command: ["python", "-m", "virtual_leader_node.node", "--ros-args", "-p", "scenario:=/formation/${SCENARIO:-scenarios/contrast.yaml}", "-p", "use_sim_time:=false", "-p", "method:=${METHOD:-proposed}", "-p", "mode:=realtime", "-p", "max_rate:=0.0"]
+    command: ["python", "-m", "virtual_leader_node.node", "--ros-args", "-p", "scenario:=/formation/${SCENARIO:-scenarios/contrast.yaml}", "-p", "use_sim_time:=false", "-p", "method:=${METHOD:-proposed}", "-p", "mode:=realtime", "-p", "max_rate:=0.0", "-p", "wait_for_subscribers:=8"]
   obstacles:
     <<: *formation
     command: ["python", "-m", "obstacle_server.node", "--ros-args", "-p", "scenario:=/formation/${SCENARIO:-scenarios/contrast.yaml}", "-p", "use_sim_time:=false"]

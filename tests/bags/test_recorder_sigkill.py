@@ -57,8 +57,12 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path):
             stderr=subprocess.STDOUT,
             text=True,
         )
+        noise = []  # DDS may log transport warnings before the publisher's own first line
         line = publisher.stdout.readline()
-        assert line.startswith("STREAMING"), line + publisher.stdout.read()
+        while line and not line.startswith("STREAMING"):
+            noise.append(line)
+            line = publisher.stdout.readline()
+        assert line.startswith("STREAMING"), "".join(noise) + publisher.stdout.read()
         time.sleep(KILL_AFTER)
         for storage, rec in recorders.items():
             assert rec.poll() is None, f"the {storage} recorder died by itself"

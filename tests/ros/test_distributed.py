@@ -130,16 +130,19 @@ def _graph_and_injection(domain: int, stop: threading.Event, found: dict) -> Non
             qos[topic] = [(i.qos_profile.reliability, i.qos_profile.durability) for i in infos]
         found["qos"] = qos
         found["reliable"], found["transient"] = ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL
-        # Inject a sudden obstacle 4 s (sim time; 2 s of wall time at 20 steps/s) ahead of uav1,
-        # the only agent on its row (y = 0) of the formation, on its path.
+        # Drop a sudden obstacle onto uav1's path: uav1 is the only agent on its row (y = 0) and
+        # flies p1*(t) = (20 + 40 t, 0). The obstacle sits where uav1 will be 6 s (sim time) from
+        # now and appears 2.5 s from now — scheduled in sim time, so a loaded machine (a slower
+        # lockstep) cannot make it arrive too late.
         s = latest[1]
-        ahead = np.array([s.position.x, s.position.y]) + 4.0 * np.array([s.velocity.x, s.velocity.y])
+        t_now = s.header.stamp.sec + s.header.stamp.nanosec * 1e-9
+        ahead = np.array([20.0 + 40.0 * (t_now + 6.0), 0.0])
         req = AddObstacle.Request()
         req.obstacle = Obstacle(
             id="injected",
             shape=Obstacle.SHAPE_CIRCLE,
             geometry=[float(ahead[0]), float(ahead[1]), 3.0],
-            appear_at=-float("inf"),
+            appear_at=t_now + 2.5,
             vanish_at=float("inf"),
         )
         assert client.wait_for_service(timeout_sec=20.0)

@@ -64,6 +64,14 @@ class VirtualLeaderNode(Node):
             self, "max_rate", 0.0, "lockstep: at most this many steps per wall second (0 = as fast as possible)",
             min_value=0.0,
         )
+        self.wait_for_subscribers = declare(
+            self,
+            "wait_for_subscribers",
+            0,
+            "do not start the clock before this many subscriptions match /formation/virtual_leader (the "
+            "launcher counts its agents, the planner and its recorders, so nobody misses the first steps)",
+            min_value=0,
+        )
         reject_changes(self)
         # Steady-clock timers: they must fire while sim time (/clock) stands still waiting for a step.
         self.wall = RosClock(clock_type=ClockType.STEADY_TIME)
@@ -151,6 +159,8 @@ class VirtualLeaderNode(Node):
         if self.realtime or self.step_k > self.scenario.steps:
             return
         k = self.step_k
+        if k == 0 and self.pub.get_subscription_count() < self.wait_for_subscribers:
+            return  # the watchdog calls again
         if self.max_rate > 0.0 and time.monotonic() - self.last_tick < 0.999 / self.max_rate:
             return  # the rate timer calls again
         if not self.states.have_all(k, self.expected):
@@ -175,6 +185,8 @@ class VirtualLeaderNode(Node):
             return
         limit = self.startup_timeout if self.step_k == 0 else self.agent_timeout
         if time.monotonic() - self.waiting_since < limit:
+            if self.step_k == 0:
+                self.try_tick()  # start as soon as every subscriber has matched
             return
         missing = self.states.missing(self.step_k, sorted(self.expected))
         if missing:
@@ -193,6 +205,8 @@ class VirtualLeaderNode(Node):
         now = time.monotonic()
         fresh = self.states.fresh(now, self.neighbour_timeout)
         if self.step_k == 0:
+            if self.pub.get_subscription_count() < self.wait_for_subscribers:
+                return
             everyone = all(a in fresh for a in self.expected)
             if not fresh or not (everyone or now - self.waiting_since > self.startup_timeout):
                 return

@@ -76,9 +76,18 @@ def run_environment(domain: int) -> dict[str, str]:
 
 
 def node_specs(
-    scenario_path: str, n: int, method: str, mode: str, max_rate: float = 0.0, plant: str = "ideal"
+    scenario_path: str,
+    n: int,
+    method: str,
+    mode: str,
+    max_rate: float = 0.0,
+    plant: str = "ideal",
+    observers: int = 0,
 ) -> list[ProcessSpec]:
-    """The processes of one swarm: planner, virtual leader, obstacle server, one per agent."""
+    """The processes of one swarm: planner, virtual leader, obstacle server, one per agent.
+
+    ``observers`` counts the other subscribers of the virtual leader the clock must wait for
+    (the launcher's monitor, a recorder) besides the agents and the planner."""
     py = sys.executable
     sim_time = "true" if mode == "lockstep" else "false"
     common = ["-p", f"scenario:={scenario_path}", "-p", f"use_sim_time:={sim_time}"]
@@ -87,7 +96,10 @@ def node_specs(
         ProcessSpec("planner", [py, "-m", "affine_planner_node.node", "--ros-args", *common, *mm]),
         ProcessSpec(
             "virtual_leader",
-            [py, "-m", "virtual_leader_node.node", "--ros-args", *common, *mm, "-p", f"max_rate:={float(max_rate)}"],
+            [
+                *(py, "-m", "virtual_leader_node.node", "--ros-args", *common, *mm),
+                *("-p", f"max_rate:={float(max_rate)}", "-p", f"wait_for_subscribers:={n + 1 + observers}"),
+            ],
         ),
         ProcessSpec("obstacles", [py, "-m", "obstacle_server.node", "--ros-args", *common]),
     ]
@@ -195,7 +207,8 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, _interrupt)
     monitor = FlightMonitor(scenario.num_agents, scenario.dim, realtime)
     group = ProcessGroup(env, echo=echo)
-    specs = node_specs(scenario_path, scenario.num_agents, method, args.mode, args.max_rate, args.plant)
+    observers = 1 + (1 if args.record else 0)  # the monitor (and the recorder) must see step 0
+    specs = node_specs(scenario_path, scenario.num_agents, method, args.mode, args.max_rate, args.plant, observers)
     if args.plant == "mavlink":
         airframe = str(Path(args.airframe or repo_root() / "scenarios" / "airframes" / "agile.yaml").resolve())
         key = str(Path(args.signing_key).resolve()) if args.signing_key else None
