@@ -259,7 +259,7 @@ def accelerations(
     u = np.zeros_like(p, dtype=float)
 
     # Navigational feedback of the leaders (eq. 21), references extrapolated over the step.
-    if np.any(is_leader):
+    if is_leader.any():
         li = idx[is_leader]
         a_ref = ref.a_star[li]
         v_ref = ref.v_star[li] + a_ref * tau
@@ -268,7 +268,7 @@ def accelerations(
 
     # Zhao's double-integrator stress law for the followers.
     is_follower = ~is_leader
-    if np.any(is_follower):
+    if is_follower.any():
         fi = idx[is_follower]
         off = law.offdiag_rows(fi)
         diag = law._diag[fi][:, None]
@@ -291,7 +291,7 @@ def accelerations(
     rel_p = np.take(p, pi, axis=0) - np.take(world_p, pj, axis=0)  # np.take: a faster p[pi]
     rel_v = np.take(v, pi, axis=0) - np.take(world_v, pj, axis=0)
     dist = _row_norm(rel_p)
-    close = np.flatnonzero(np.maximum(dist, D_FLOOR) < g.d_agent)
+    close = (np.maximum(dist, D_FLOOR) < g.d_agent).nonzero()[0]
     ci, cj = pi[close], pj[close]
     # Separation: the potentials of eqs. 13-14, then the predictive obstacle steering and the
     # proximity-weighted approach damping (which are not potentials: they do not count in
@@ -302,7 +302,7 @@ def accelerations(
         p, v, ref.obstacles, law.agent_radius, g.d_react, g.apf_a, g.lambda_io, g.tangential, intent
     )
     f_vl = virtual_leader_forces(p, vl_p, g.d_vl, g.apf_a, g.lambda_iv)
-    apf = np.linalg.norm(f_pot + f_vl, axis=1)
+    apf = _row_norm(f_pot + f_vl)
     f_safe = f_pot + predictive_steering(
         p, v, ref.obstacles, law.agent_radius, g.steer_horizon, g.steer_margin, centre=vl_p
     )
@@ -321,7 +321,7 @@ def accelerations(
     # component opposite the separation command is removed), so |u| <= u_max never clips
     # safety and a target behind an obstacle cannot cancel the avoidance.
     u_safe = saturate_norm(f_safe, law.u_max)
-    safe_norm = np.linalg.norm(u_safe, axis=1)
+    safe_norm = _row_norm(u_safe)
     s_hat = u_safe / np.maximum(safe_norm, 1e-12)[:, None]
     against = np.minimum(np.einsum("ij,ij->i", f_rest, s_hat), 0.0)
     f_rest = f_rest - against[:, None] * s_hat

@@ -96,6 +96,7 @@ def stress_from_groups(n: int, groups: np.ndarray, weights: np.ndarray) -> sp.cs
     vals = (weights[:, :, None] * weights[:, None, :]).ravel()
     omega = sp.coo_matrix((vals, (rows, cols)), shape=(n, n)).tocsr()
     omega.sum_duplicates()
+    omega = 0.5 * (omega + omega.T)  # the duplicate sums may round differently above and below
     scale = float(omega.diagonal().max())
     omega = omega * (1.0 / scale) if scale != 0.0 else omega
     omega.data[np.abs(omega.data) < ZERO_TOL] = 0.0

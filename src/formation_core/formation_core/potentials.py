@@ -30,12 +30,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from formation_core.obstacles import Circle, Rectangle
+
 #: Distances are floored here before dividing [m]; a real collision is detected long before.
 D_FLOOR = 0.05
-
-#: From this many agents on, obstacle queries are restricted to the agents a bounding disc of
-#: the obstacle cannot rule out (exact: the others get no force either way).
-_PREFILTER_MIN_AGENTS = 64
 
 
 def _row_norm(x: np.ndarray) -> np.ndarray:
@@ -59,8 +57,6 @@ def _scatter_rows(index: np.ndarray, values: np.ndarray, m: int) -> np.ndarray:
 
 def _bounding_disc(obstacle) -> tuple[np.ndarray, float] | None:
     """(centre, radius) of a disc containing a circle or rectangle obstacle; None for others."""
-    from formation_core.obstacles import Circle, Rectangle
-
     if isinstance(obstacle, Circle):
         return np.asarray(obstacle.center, dtype=float), float(obstacle.radius)
     if isinstance(obstacle, Rectangle):
@@ -69,21 +65,43 @@ def _bounding_disc(obstacle) -> tuple[np.ndarray, float] | None:
     return None
 
 
-def _candidates(obstacle, xy: np.ndarray, reach: np.ndarray | float) -> np.ndarray:
-    """Rows of ``xy`` whose signed distance to ``obstacle`` may be below ``reach`` (ascending).
+_DISC_CACHE: dict[tuple[int, ...], tuple[tuple, list[int], np.ndarray, np.ndarray]] = {}
+
+
+def _discs(obstacles: Sequence) -> tuple[list[int], np.ndarray, np.ndarray]:
+    """Indices of the obstacles with a bounding disc, their centres (K, 2) and radii (K,), cached."""
+    key = tuple(id(o) for o in obstacles)
+    hit = _DISC_CACHE.get(key)
+    if hit is not None and all(a is b for a, b in zip(hit[0], obstacles, strict=True)):
+        return hit[1], hit[2], hit[3]
+    discs = [_bounding_disc(o) for o in obstacles]
+    known = [k for k, disc in enumerate(discs) if disc is not None]
+    centre = np.array([discs[k][0] for k in known]).reshape(-1, 2)
+    radius = np.array([discs[k][1] for k in known], dtype=float)
+    if len(_DISC_CACHE) > 64:
+        _DISC_CACHE.clear()
+    _DISC_CACHE[key] = (tuple(obstacles), known, centre, radius)
+    return known, centre, radius
+
+
+def _candidates(obstacles: Sequence, xy: np.ndarray, reach: np.ndarray | float) -> list[np.ndarray]:
+    """Per obstacle, the rows of ``xy`` whose signed distance to it may be below ``reach``.
 
     Outside its bounding disc (centre c, radius R) an obstacle is at least ``|x - c| - R``
-    away, so rows farther than ``reach`` from the disc (with a rounding slack) are dropped.
-    All rows for few agents or obstacles without a bounding disc (polygons).
+    away, so rows farther than ``reach`` from the disc (with a rounding slack) are dropped:
+    exact, since the dropped rows get no force either way, and the obstacle queries are
+    elementwise. All rows for obstacles without a bounding disc (polygons). Ascending rows.
     """
     m = xy.shape[0]
-    disc = _bounding_disc(obstacle) if m >= _PREFILTER_MIN_AGENTS else None
-    if disc is None:
-        return np.arange(m)
-    centre, radius = disc
-    gap = np.hypot(xy[:, 0] - centre[0], xy[:, 1] - centre[1]) - radius
-    slack = 1e-6 * (1.0 + np.abs(gap) + radius)
-    return np.flatnonzero(gap - slack < reach)
+    known, centre, radius = _discs(obstacles)
+    out = [np.arange(m)] * len(obstacles)
+    if known:
+        gap = np.hypot(xy[:, 0, None] - centre[None, :, 0], xy[:, 1, None] - centre[None, :, 1]) - radius
+        slack = 1e-6 * (1.0 + np.abs(gap) + radius)
+        keep = gap - slack < np.reshape(reach, (-1, 1))
+        for col, k in enumerate(known):
+            out[k] = keep[:, col].nonzero()[0]
+    return out
 
 
 def barrier_slope(d: np.ndarray, d0: float, a: float) -> np.ndarray:
@@ -201,19 +219,19 @@ def _separation(
     vv = np.einsum("ij,ij->i", rel_v, rel_v)
     t_ca = -np.einsum("ij,ij->i", rel_p, rel_v) / np.maximum(vv, 1e-12)
     # Only approaching pairs (t_ca > 0) can act: the rest never reach the miss distance test.
-    cand = np.flatnonzero((vv > 1e-12) & (t_ca > 0.0) & (t_ca < horizon))
+    cand = ((vv > 1e-12) & (t_ca > 0.0) & (t_ca < horizon)).nonzero()[0]
     if cand.size == 0:
         return np.zeros((m, rel_p.shape[1]))
     rel_p, rel_v, t_ca, pair_i = rel_p[cand], rel_v[cand], t_ca[cand], pair_i[cand]
     miss = rel_p + rel_v * t_ca[:, None]
     d_ca = _row_norm(miss)
     act = d_ca < safe_distance
-    if not np.any(act):
+    if not act.any():
         return np.zeros((m, rel_p.shape[1]))
     miss, d_ca, t_ca, rel_v = miss[act], d_ca[act], t_ca[act], rel_v[act]
     left = np.zeros_like(miss)
     left[:, 0], left[:, 1] = -rel_v[:, 1], rel_v[:, 0]
-    left /= np.maximum(np.linalg.norm(left, axis=1), 1e-12)[:, None]
+    left /= np.maximum(_row_norm(left), 1e-12)[:, None]
     direction = np.where((d_ca > 1e-6)[:, None], miss / np.maximum(d_ca, 1e-12)[:, None], left)
     contrib = ((safe_distance - d_ca) / np.maximum(t_ca, 0.05) ** 2)[:, None] * direction
     return _scatter_rows(pair_i[act], contrib, m)
@@ -250,20 +268,19 @@ def obstacle_forces(
         return out
     xy = p_self[:, :2]
     want = (v_self if intent is None else intent)[:, :2]
-    speed = np.linalg.norm(want, axis=1)
+    speed = _row_norm(want)
     v_hat = want / np.maximum(speed, 1e-9)[:, None]
-    for obstacle in obstacles:
-        rows = _candidates(obstacle, xy, agent_radius + d_react)
+    for obstacle, rows in zip(obstacles, _candidates(obstacles, xy, agent_radius + d_react), strict=True):
         if rows.size == 0:
             continue
         sd = np.asarray(obstacle.signed_distance(xy[rows]), dtype=float)
         close = sd - agent_radius < d_react
-        if not np.any(close):
+        if not close.any():
             continue
         near, sd = rows[close], sd[close]
         closest = np.asarray(obstacle.closest_points(xy[near]), dtype=float)
         away = xy[near] - closest
-        norm = np.linalg.norm(away, axis=1)
+        norm = _row_norm(away)
         n_hat = away / np.maximum(norm, 1e-12)[:, None]
         n_hat = np.where((sd < 0.0)[:, None], -n_hat, n_hat)  # inside: push out
         delta = sd - agent_radius
@@ -308,9 +325,9 @@ def predictive_steering(
         return out
     xy = p_self[:, :2]
     vxy = v_self[:, :2]
-    speed = np.linalg.norm(vxy, axis=1)
+    speed = _row_norm(vxy)
     moving = speed > 1e-6
-    if not np.any(moving):
+    if not moving.any():
         return out
     v_hat = np.where(moving[:, None], vxy / np.maximum(speed, 1e-9)[:, None], 0.0)
     normal = np.stack((-v_hat[:, 1], v_hat[:, 0]), axis=1)  # left of the flight direction
@@ -320,8 +337,7 @@ def predictive_steering(
     if centre is not None:
         outward = -np.sign(np.einsum("ij,ij->i", centre[None, :2] - xy, normal))
     reach = agent_radius + margin + speed * horizon  # no path sample gets farther than this
-    for obstacle in obstacles:
-        rows = _candidates(obstacle, xy, reach)
+    for obstacle, rows in zip(obstacles, _candidates(obstacles, xy, reach), strict=True):
         if rows.size == 0:
             continue
         # Path samples (S, rows, 2) straight ahead.
@@ -329,7 +345,7 @@ def predictive_steering(
         clear = np.asarray(obstacle.signed_distance(ahead.reshape(-1, 2)), dtype=float) - agent_radius
         clear = clear.reshape(samples, rows.size)
         threatened = moving[rows] & (clear.min(axis=0) < margin)
-        if not np.any(threatened):
+        if not threatened.any():
             continue
         cols = rows[threatened]
         clear, ahead = clear[:, threatened], ahead[:, threatened, :]
@@ -353,6 +369,6 @@ def virtual_leader_forces(p_self: np.ndarray, p_vl: np.ndarray, d_vl: float, a: 
     if lam == 0.0:
         return np.zeros_like(p_self, dtype=float)
     diff = p_self - p_vl[None, :]
-    dist = np.linalg.norm(diff, axis=1)
+    dist = _row_norm(diff)
     slope = attraction_slope(dist, d_vl, a)
     return (-lam * slope / np.maximum(dist, D_FLOOR))[:, None] * diff

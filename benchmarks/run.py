@@ -1,0 +1,865 @@
+"""Measure the formation stack and regenerate docs/benchmarks.md (issue 8).
+
+One command::
+
+    python benchmarks/run.py            # full run (several minutes)
+    python benchmarks/run.py --quick    # fewer repeats, steps and agents: about 3 minutes
+
+It measures, on the machine it runs on:
+
+1. batch simulator wall time of every shipped scenario (scenarios/*.yaml) with both methods,
+   interleaved, median over repeats; the proposed / affine ratio of the same run (the paper's
+   Table 1: 450 s / 40 s = 11.25 in MATLAB) and the real-time factor (simulated / wall time);
+2. the batch step cost against swarm size (generated grids, formation_core.generators), median
+   per-step wall and CPU time after warm-up, a log-log plot (docs/benchmarks_scaling.png) and
+   the least-squares growth exponent between N = 200 and 5000;
+3. distributed lockstep throughput (steps/s) with ``formation launch`` (one OS process per
+   agent) and the memory of every agent process (VmRSS / VmHWM from /proc);
+4. real-time mode (10 Hz): deadline misses and state-to-command latency, measured from
+   outside by a subscriber process on the run's ROS domain.
+
+Raw numbers go to benchmarks/results/latest.json. Timings on a shared machine are noisy:
+every figure is a median, CPU time (time.process_time) is reported next to wall time, and the
+load average is recorded before and after.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import math
+import os
+import platform
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+RESULTS = ROOT / "benchmarks" / "results"
+PAPER_PROPOSED_S, PAPER_AFFINE_S = 450.0, 40.0
+
+# --------------------------------------------------------------------------- helpers
+
+
+def log(msg: str) -> None:
+    print(f"[bench {time.strftime('%H:%M:%S')}] {msg}", file=sys.stderr, flush=True)
+
+
+def median(values) -> float:
+    return float(np.median(np.asarray(values, dtype=float))) if len(values) else math.nan
+
+
+def percentile(values, q: float) -> float:
+    return float(np.percentile(np.asarray(values, dtype=float), q)) if len(values) else math.nan
+
+
+def loadavg() -> list[float]:
+    try:
+        return [float(x) for x in Path("/proc/loadavg").read_text().split()[:3]]
+    except OSError:
+        return []
+
+
+def machine() -> dict:
+    cpu = "unknown"
+    cores_listed = 0
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name") and cpu == "unknown":
+                cpu = line.split(":", 1)[1].strip()
+            if line.startswith("processor"):
+                cores_listed += 1
+    except OSError:
+        pass
+    try:
+        mem_kb = int(
+            next(x for x in Path("/proc/meminfo").read_text().splitlines() if x.startswith("MemTotal")).split()[1]
+        )
+    except (OSError, StopIteration, ValueError):
+        mem_kb = 0
+    import numpy
+    import scipy
+
+    try:
+        commit = subprocess.run(
+            ["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
+        ).stdout.strip()
+        dirty = bool(
+            subprocess.run(
+                ["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=no"],
+                capture_output=True,
+                text=True,
+                check=False,
+            ).stdout.strip()
+        )
+    except OSError:
+        commit, dirty = "", False
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count() or cores_listed,
+        "memory_gb": round(mem_kb / 1024**2, 1),
+        "kernel": platform.release(),
+        "python": platform.python_version(),
+        "numpy": numpy.__version__,
+        "scipy": scipy.__version__,
+        "ros_distro": os.environ.get("ROS_DISTRO", "jazzy (pip wheels)"),
+        "rmw": os.environ.get("RMW_IMPLEMENTATION", ""),
+        "date": dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
+        "commit": commit + ("+dirty" if dirty else ""),
+    }
+
+
+# --------------------------------------------------------------------------- 1. batch scenarios
+
+
+def bench_batch(repeats: int) -> dict:
+    from formation_core.scenario import load_scenario
+    from formation_core.simulator import simulate
+
+    out = {}
+    for path in sorted((ROOT / "scenarios").glob("*.yaml")):
+        scenario = load_scenario(path)
+        simulate(scenario, "affine")  # warm-up (imports, caches)
+        runs = {"proposed": [], "affine": []}
+        for _ in range(repeats):
+            for method in runs:  # interleaved: both methods see the same machine load
+                wall0, cpu0 = time.perf_counter(), time.process_time()
+                record = simulate(scenario, method)
+                runs[method].append(
+                    (time.perf_counter() - wall0, time.process_time() - cpu0, record.meta["wall_time_s"])
+                )
+        entry = {"agents": scenario.num_agents, "steps": scenario.steps, "sim_time_s": scenario.duration}
+        for method, samples in runs.items():
+            wall = median([s[0] for s in samples])
+            entry[method] = {
+                "wall_s": wall,
+                "cpu_s": median([s[1] for s in samples]),
+                "loop_s": median([s[2] for s in samples]),
+                "wall_all_s": [s[0] for s in samples],
+                "rtf": scenario.duration / wall,
+            }
+        entry["ratio_wall"] = entry["proposed"]["wall_s"] / entry["affine"]["wall_s"]
+        entry["ratio_cpu"] = entry["proposed"]["cpu_s"] / entry["affine"]["cpu_s"]
+        out[path.stem] = entry
+        log(
+            f"batch {path.stem}: proposed {entry['proposed']['wall_s']:.3f} s, "
+            f"affine {entry['affine']['wall_s']:.3f} s,"
+            f" ratio {entry['ratio_wall']:.2f}, RTF {entry['proposed']['rtf']:.0f}"
+        )
+    return out
+
+
+# --------------------------------------------------------------------------- 2. scaling
+
+
+def neighbours_per_agent(scenario) -> float:
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(scenario.p0)
+    counts = tree.query_ball_point(
+        scenario.p0, max(scenario.gains.sensing_range, scenario.gains.d_agent), return_length=True
+    )
+    return float(np.mean(counts) - 1.0)
+
+
+def bench_scaling(sizes: list[int], steps: dict[int, int], warmup: int, methods: tuple[str, ...]) -> dict:
+    from formation_core.generators import large_scenario, load_generated
+    from formation_core.simulator import simulate
+
+    out: dict = {"sizes": sizes, "warmup_steps": warmup, "runs": {}}
+    for n in sizes:
+        k = steps[n]
+        t0 = time.perf_counter()
+        mapping = large_scenario(n, duration=round((k + warmup) * 0.1, 6), jitter=1.0, seed=1)
+        scenario, stress = load_generated(mapping)
+        t_load = time.perf_counter() - t0
+        entry = {"steps": k, "obstacles": len(scenario.obstacles), "edges": len(scenario.edges), "load_s": t_load}
+        entry["neighbours"] = neighbours_per_agent(scenario)
+        for method in methods:
+            walls: list[float] = []
+            cpus: list[float] = []
+
+            def progress(_k: int, walls=walls, cpus=cpus) -> None:
+                walls.append(time.perf_counter())
+                cpus.append(time.process_time())
+
+            t1 = time.perf_counter()
+            record = simulate(scenario, method, progress=progress, stress=stress)
+            total = time.perf_counter() - t1
+            dw, dc = np.diff(walls)[warmup - 1 :], np.diff(cpus)[warmup - 1 :]
+            entry[method] = {
+                "step_wall_ms": 1e3 * median(dw),
+                "step_cpu_ms": 1e3 * median(dc),
+                "step_wall_p90_ms": 1e3 * percentile(dw, 90),
+                "plan_s": total - record.meta["wall_time_s"],
+                "collisions": int(record.crashed[-1].sum()),
+            }
+            log(
+                f"scaling N={n} {method}: {entry[method]['step_wall_ms']:.2f} ms/step wall, "
+                f"{entry[method]['step_cpu_ms']:.2f} ms cpu (plan {entry[method]['plan_s']:.2f} s)"
+            )
+        out["runs"][str(n)] = entry
+    for method in methods:
+        for kind in ("wall", "cpu"):
+            pts = [(n, out["runs"][str(n)][method][f"step_{kind}_ms"]) for n in sizes if 200 <= n <= 5000]
+            if len(pts) >= 2:
+                x, y = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
+                slope = float(np.polyfit(x, y, 1)[0])
+                out.setdefault("exponent", {}).setdefault(method, {})[kind] = slope
+    return out
+
+
+def plot_scaling(scaling: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sizes = scaling["sizes"]
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    styles = {"proposed": "o-", "affine": "s--"}
+    for method in ("proposed", "affine"):
+        if method not in scaling["runs"][str(sizes[0])]:
+            continue
+        wall = [scaling["runs"][str(n)][method]["step_wall_ms"] for n in sizes]
+        cpu = [scaling["runs"][str(n)][method]["step_cpu_ms"] for n in sizes]
+        exp = scaling.get("exponent", {}).get(method, {}).get("cpu", math.nan)
+        ax.loglog(sizes, wall, styles[method], label=f"{method}: wall")
+        ax.loglog(sizes, cpu, styles[method], alpha=0.45, label=f"{method}: CPU (exponent {exp:.2f}, N=200-5000)")
+    ref_n = np.array([sizes[0], sizes[-1]], dtype=float)
+    base = scaling["runs"][str(sizes[-1])]["proposed"]["step_cpu_ms"]
+    ax.loglog(ref_n, base * ref_n / ref_n[-1], ":", color="grey", label="slope 1 (linear)")
+    ax.axhline(50.0, color="tab:red", lw=0.8, ls="-.", label="target: 50 ms at N = 1000")
+    ax.set_xlabel("agents N")
+    ax.set_ylabel("batch simulator time per step [ms]")
+    ax.set_title("Batch step cost vs swarm size (median after warm-up)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+# --------------------------------------------------------------------------- ROS runs
+
+
+def formation_cmd() -> list[str]:
+    exe = shutil.which("formation")
+    return [exe] if exe else [sys.executable, "-m", "formation_bringup.cli"]
+
+
+def ros_env(domain: int) -> dict[str, str]:
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(domain)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
+    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def agent_processes(marker: str) -> dict[int, str]:
+    """PIDs of agent_node processes whose command line mentions ``marker`` (the run's scenario file)."""
+    found = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmd = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        if "agent_node.node" in cmd and marker in cmd:
+            name = next((p.split("/uav")[1] for p in cmd.split() if p.startswith("__ns:=/uav")), "?")
+            found[int(entry.name)] = f"uav{name}"
+    return found
+
+
+def proc_memory(pid: int) -> dict[str, int] | None:
+    try:
+        text = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return None
+    out = {}
+    for line in text.splitlines():
+        key, _, value = line.partition(":")
+        if key in ("VmRSS", "VmHWM"):
+            out[key] = int(value.split()[0])  # kB
+    return out
+
+
+def stop_group(proc: subprocess.Popen, what: str, grace: float = 30.0) -> None:
+    """Wait up to ``grace`` s for ``proc`` (its own session); then SIGINT, SIGTERM, SIGKILL its group."""
+    try:
+        proc.wait(timeout=grace)
+        return
+    except subprocess.TimeoutExpired:
+        pass
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+        log(f"{what} (pid {proc.pid}) still running: sending {signal.Signals(sig).name} to its process group")
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            return
+        try:
+            proc.wait(timeout=15.0)
+            return
+        except subprocess.TimeoutExpired:
+            continue
+
+
+def run_launch(
+    scenario_path: Path, out_dir: Path, domain: int, mode: str, timeout: float, observe: int = 0, observe_s: float = 0.0
+) -> dict:
+    """Run ``formation launch`` as a subprocess, sampling the agents' memory; optionally observe topics."""
+    env = ros_env(domain)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    observer = None
+    obs_file = out_dir / "observer.json"
+    obs_log = out_dir / "observer.log"
+    if observe:
+        observer = subprocess.Popen(
+            [
+                sys.executable,
+                str(Path(__file__).resolve()),
+                "--observe",
+                str(observe),
+                "--domain",
+                str(domain),
+                "--observe-out",
+                str(obs_file),
+                "--observe-seconds",
+                str(observe_s),
+            ],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=obs_log.open("wb"),
+            start_new_session=True,
+        )
+        time.sleep(1.0)
+    cmd = [
+        *formation_cmd(),
+        "launch",
+        str(scenario_path),
+        "--mode",
+        mode,
+        "--out",
+        str(out_dir / "run"),
+        "--no-figures",
+        "--domain",
+        str(domain),
+        "--timeout",
+        str(timeout),
+    ]
+    t0 = time.perf_counter()
+    launch_log = out_dir / "launch.log"
+    # A file, not a pipe: a swarm that logs a lot must never block on a full pipe buffer.
+    with launch_log.open("wb") as sink:
+        proc = subprocess.Popen(cmd, env=env, stdout=sink, stderr=subprocess.STDOUT, start_new_session=True)
+    memory: dict[int, dict] = {}
+    names: dict[int, str] = {}
+    marker = str(scenario_path)
+    deadline = t0 + timeout + 60.0
+    while proc.poll() is None:
+        for pid, name in agent_processes(marker).items():
+            names[pid] = name
+            mem = proc_memory(pid)
+            if mem:
+                prev = memory.get(pid, {"VmHWM": 0})
+                memory[pid] = {"VmRSS": mem.get("VmRSS", 0), "VmHWM": max(mem.get("VmHWM", 0), prev["VmHWM"])}
+        if time.perf_counter() > deadline:
+            stop_group(proc, "formation launch", grace=0.0)
+            break
+        time.sleep(0.5)
+    stop_group(proc, "formation launch", grace=120.0)
+    output = launch_log.read_text(errors="replace")
+    elapsed = time.perf_counter() - t0
+    result: dict = {"returncode": proc.returncode, "elapsed_s": elapsed, "command": " ".join(cmd)}
+    metrics_path = out_dir / "run" / "metrics.json"
+    if metrics_path.exists():
+        result["metrics"] = json.loads(metrics_path.read_text())
+    else:
+        result["log_tail"] = output[-3000:]
+    if memory:
+        hwm = [m["VmHWM"] / 1024 for m in memory.values()]
+        rss = [m["VmRSS"] / 1024 for m in memory.values()]
+        result["memory_mb"] = {
+            "processes": len(memory),
+            "hwm_median": median(hwm),
+            "hwm_max": max(hwm),
+            "rss_median": median(rss),
+            "rss_total": float(sum(rss)),
+        }
+    if observer is not None:
+        if observer.poll() is None:
+            observer.send_signal(signal.SIGINT)
+        stop_group(observer, "observer", grace=30.0)
+        if obs_file.exists():
+            result["observed"] = json.loads(obs_file.read_text())
+        else:
+            result["observer_error"] = obs_log.read_text(errors="replace")[-2000:]
+    return result
+
+
+def write_generated(n: int, duration: float, directory: Path, name: str) -> Path:
+    from formation_core.generators import large_scenario, to_yaml
+
+    return to_yaml(large_scenario(n, duration=duration, jitter=1.0, seed=1, name=name), directory / f"{name}.yaml")
+
+
+def bench_lockstep(sizes: list[int], duration: float, base_domain: int, workdir: Path) -> dict:
+    out = {}
+    for k, n in enumerate(sizes):
+        path = write_generated(n, duration, workdir, f"lockstep{n}")
+        log(f"lockstep N={n}: formation launch ({duration:g} s simulated) ...")
+        res = run_launch(
+            path, workdir / f"lockstep{n}", base_domain + k, "lockstep", timeout=120 + 20 * duration * n / 7
+        )
+        m = res.get("metrics", {})
+        if m.get("wall_time_s"):
+            res["steps_per_s"] = m["steps"] / m["wall_time_s"]
+            res["rtf"] = m["sim_time_s"] / m["wall_time_s"]
+        log(f"lockstep N={n}: {res.get('steps_per_s', math.nan):.1f} steps/s, memory {res.get('memory_mb')}")
+        out[str(n)] = res
+    return out
+
+
+def analyse_observed(obs: dict, n: int, dt_s: float, skip_s: float = 2.0) -> dict:
+    """Deadline misses and state-to-command latency from the observer's receive times.
+
+    The window is the flight: from ``skip_s`` after the last agent's first step (its state's
+    step counter leaves 0) to 0.5 s before the first agent's last step.
+    """
+    state_raw = {int(k): np.asarray(v, dtype=float).reshape(-1, 2) for k, v in obs["state"].items()}
+    state = {k: v[:, 0] for k, v in state_raw.items()}
+    cmd = {int(k): np.asarray(v) for k, v in obs["cmd"].items()}
+    first, last = [], []
+    for v in state_raw.values():
+        stepping = np.flatnonzero(v[:, 1] >= 1)
+        if stepping.size == 0:
+            return {"error": "an agent never stepped"}
+        first.append(v[stepping[0], 0])
+        moved = np.flatnonzero(np.diff(v[:, 1]) > 0)
+        last.append(v[moved[-1] + 1, 0] if moved.size else v[stepping[0], 0])
+    t_start = max(first) + skip_s
+    t_end = min(last) - 0.5
+    if t_end <= t_start:
+        return {"error": f"flight window too short ({t_end - t_start:.2f} s)"}
+    intervals, ages, freshest = [], [], []
+    for i, times in cmd.items():
+        sel = times[(times >= t_start) & (times <= t_end)]
+        intervals.extend(np.diff(sel).tolist())
+        for t in sel:
+            per = []
+            for j, st in state.items():
+                if j == i or st.size == 0:
+                    continue
+                pos = np.searchsorted(st, t, side="right") - 1
+                if pos >= 0:
+                    per.append(t - st[pos])
+            if per:
+                ages.extend(per)
+                freshest.append(min(per))
+    intervals_a = np.asarray(intervals)
+    misses = int(np.count_nonzero(intervals_a > 1.5 * dt_s))
+    return {
+        "window_s": float(t_end - t_start),
+        "commands": int(intervals_a.size + len(cmd)),
+        "interval_median_ms": 1e3 * median(intervals_a),
+        "interval_p99_ms": 1e3 * percentile(intervals_a, 99),
+        "interval_max_ms": 1e3 * float(intervals_a.max()) if intervals_a.size else math.nan,
+        "misses": misses,
+        "miss_pct": 100.0 * misses / max(intervals_a.size, 1),
+        "age_median_ms": 1e3 * median(ages),
+        "age_p99_ms": 1e3 * percentile(ages, 99),
+        "freshest_median_ms": 1e3 * median(freshest),
+        "freshest_p99_ms": 1e3 * percentile(freshest, 99),
+    }
+
+
+def bench_realtime(sizes: list[int], duration: float, base_domain: int, workdir: Path) -> dict:
+    out = {}
+    for k, n in enumerate(sizes):
+        path = write_generated(n, duration, workdir, f"realtime{n}")
+        log(f"realtime N={n}: formation launch --mode realtime ({duration:g} s) with an observer ...")
+        res = run_launch(
+            path,
+            workdir / f"realtime{n}",
+            base_domain + k,
+            "realtime",
+            timeout=duration * 3 + 60 + 3 * n,
+            observe=n,
+            observe_s=duration * 3 + 120 + 3 * n,
+        )
+        if "observed" in res:
+            res["analysis"] = analyse_observed(res.pop("observed"), n, 0.1)
+        log(f"realtime N={n}: {res.get('analysis')}")
+        out[str(n)] = res
+    return out
+
+
+def observe_main(n: int, domain: int, out_file: Path, seconds: float) -> int:
+    """Subscriber process: receive times of every /uav<i>/state and /uav<i>/cmd_accel message."""
+    import rclpy
+    from geometry_msgs.msg import Vector3Stamped
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    from formation_msgs.msg import AgentState
+    from formation_ros import names
+
+    qos = QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=50,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
+    rclpy.init(domain_id=domain)
+    node = rclpy.create_node("benchmark_observer")
+    rec: dict[str, dict[int, list[float]]] = {"state": {}, "cmd": {}}
+    for i in range(1, n + 1):
+        rec["state"][i], rec["cmd"][i] = [], []
+        node.create_subscription(
+            AgentState, names.agent_state(i), lambda m, i=i: rec["state"][i].append((time.monotonic(), m.step)), qos
+        )
+        node.create_subscription(
+            Vector3Stamped, names.agent_command(i), lambda _m, i=i: rec["cmd"][i].append(time.monotonic()), qos
+        )
+    stop = time.monotonic() + seconds
+    try:
+        while rclpy.ok() and time.monotonic() < stop:
+            rclpy.spin_once(node, timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    out_file.write_text(json.dumps(rec))
+    sys.stderr.flush()
+    os._exit(0)  # do not wait for the DDS teardown of 2 N subscriptions (it can hang on a loaded machine)
+
+
+# --------------------------------------------------------------------------- report
+
+
+def fmt(x, digits=2) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "-"
+    return f"{x:,.{digits}f}"
+
+
+def header(*cols: str) -> str:
+    """A markdown table header row and its separator."""
+    return "| " + " | ".join(cols) + " |\n" + "|---" * len(cols) + "|"
+
+
+def row(*cells) -> str:
+    return "| " + " | ".join(str(c) for c in cells) + " |"
+
+
+def verdict(ok: bool | None) -> str:
+    return "n/a" if ok is None else ("**met**" if ok else "**not met**")
+
+
+def write_report(res: dict, path: Path, argv: list[str]) -> None:
+    m = res["machine"]
+    lines = []
+    add = lines.append
+    cmd = "python benchmarks/run.py" + (" --quick" if res["quick"] else "")
+    add("# Benchmarks")
+    add("")
+    add(f"Generated by `{cmd}` (`{' '.join(argv) or 'no arguments'}`) on {m['date']}; do not edit by hand,")
+    add("re-run the command. Raw numbers: `benchmarks/results/latest.json`. Every timing is a median; the")
+    add("machine is shared (other jobs run concurrently), so CPU time (`time.process_time`) is given next to")
+    add("wall time, and the load average is recorded.")
+    add("")
+    add("## How to run")
+    add("")
+    add("```sh")
+    add("cd /work/main && source ros2_ws/activate.sh")
+    add("python benchmarks/run.py --quick      # about 3 minutes: 3 repeats, 10 steps per size, N <= 20 for ROS")
+    add("python benchmarks/run.py              # full: 7 repeats, 40 steps per size, real time also at N = 50")
+    add("python benchmarks/run.py --sections batch,scaling   # only some sections (batch, scaling, lockstep, realtime)")
+    add("```")
+    add("")
+    add("It rewrites this file, `docs/benchmarks_scaling.png` and `benchmarks/results/latest.json`. The ROS")
+    add("sections start `formation launch` on ROS domains 180+ (`--domain` moves them) with loopback-only")
+    add("discovery, so they do not disturb other runs on the machine. No unit test asserts a timing: the")
+    add("targets below live in this report only.")
+    add("")
+    add("## Machine")
+    add("")
+    add("| | |")
+    add("|---|---|")
+    add(f"| CPU | {m['cpu']} |")
+    add(f"| cores | {m['cores']} |")
+    add(f"| memory | {m['memory_gb']} GB |")
+    add(f"| kernel | {m['kernel']} |")
+    add(f"| Python / numpy / scipy | {m['python']} / {m['numpy']} / {m['scipy']} |")
+    add(f"| ROS 2 | {m['ros_distro']}, {m['rmw']} |")
+    add(f"| commit | {m['commit']} |")
+    add(f"| load average (1, 5, 15 min) before / after | {res['load_before']} / {res['load_after']} |")
+    add(f"| total benchmark time | {res['elapsed_s']:.0f} s |")
+    add("")
+    targets = []
+    if "batch" in res:
+        b = res["batch"]
+        add("## 1. Batch simulator, shipped scenarios")
+        add("")
+        add(f"Command: `{cmd}` (section `batch`); each scenario is flown {res['repeats']} times per method,")
+        add("the two methods interleaved; wall = the whole `simulate()` call (planning included), loop = the")
+        add("stepping loop only (`record.meta['wall_time_s']`); RTF = simulated time / wall time.")
+        add("")
+        add(
+            header(
+                "scenario",
+                "N",
+                "steps",
+                "proposed wall [s]",
+                "affine wall [s]",
+                "proposed / affine (wall)",
+                "(CPU)",
+                "RTF proposed",
+                "RTF affine",
+            )
+        )
+        for name, e in b.items():
+            add(
+                f"| {name} | {e['agents']} | {e['steps']} | {fmt(e['proposed']['wall_s'], 3)} | "
+                f"{fmt(e['affine']['wall_s'], 3)} | {fmt(e['ratio_wall'])} | {fmt(e['ratio_cpu'])} | "
+                f"{fmt(e['proposed']['rtf'], 0)} | {fmt(e['affine']['rtf'], 0)} |"
+            )
+        add(
+            f"| paper, Table 1 (MATLAB R2020a) | 7 | - | {PAPER_PROPOSED_S:.0f} | {PAPER_AFFINE_S:.0f} | "
+            f"{PAPER_PROPOSED_S / PAPER_AFFINE_S:.2f} | - | - | - |"
+        )
+        add("")
+        if "phase3" in b:
+            p3 = b["phase3"]
+            targets.append(
+                (
+                    "phase3.yaml batch >= 1000x faster than real time",
+                    f"RTF {p3['proposed']['rtf']:.0f} (proposed), {p3['affine']['rtf']:.0f} (affine)",
+                    p3["proposed"]["rtf"] >= 1000,
+                )
+            )
+            targets.append(
+                (
+                    "phase3.yaml proposed <= 3x affine, same run",
+                    f"{p3['ratio_wall']:.2f} (wall), {p3['ratio_cpu']:.2f} (CPU)",
+                    p3["ratio_wall"] <= 3.0,
+                )
+            )
+    if "scaling" in res:
+        s = res["scaling"]
+        add("## 2. Batch step cost vs swarm size")
+        add("")
+        add(f"Command: `{cmd}` (section `scaling`). Scenario: `formation_core.generators.large_scenario(N, jitter=1,")
+        add("seed=1)`: a grid at 10 m spacing translating at 30 m/s with obstacles on its flanks, stress built")
+        add("directly (no SDP) and passed as `simulate(..., stress=)`. Per-step times from the `progress` callback,")
+        add(f"median over the steps after {s['warmup_steps']} warm-up steps. *Neighbours* = mean number of agents")
+        add("within the sensing range (60 m) at t = 0: the pair terms of the proposed law cost O(N x neighbours).")
+        add("CPU time counts every thread of the process: up to N = 256 the stress products are dense BLAS")
+        add("calls, which OpenBLAS may spread over both cores (CPU > wall); above, they are CSR products.")
+        add("")
+        add("![step cost vs N](benchmarks_scaling.png)")
+        add("")
+        add(
+            header(
+                "N",
+                "neighbours",
+                "steps timed",
+                "proposed wall [ms/step]",
+                "proposed CPU",
+                "affine wall",
+                "affine CPU",
+                "load + plan [s]",
+            )
+        )
+        for n in s["sizes"]:
+            e = s["runs"][str(n)]
+            pr, af = e.get("proposed", {}), e.get("affine", {})
+            add(
+                row(
+                    n,
+                    f"{e['neighbours']:.0f}",
+                    e["steps"],
+                    fmt(pr.get("step_wall_ms")),
+                    fmt(pr.get("step_cpu_ms")),
+                    fmt(af.get("step_wall_ms")),
+                    fmt(af.get("step_cpu_ms")),
+                    fmt(e["load_s"] + pr.get("plan_s", 0.0)),
+                )
+            )
+        add("")
+        exp = s.get("exponent", {})
+        add(
+            "Least-squares growth exponent of the step time on log-log axes, N = 200 ... 5000: "
+            + ", ".join(f"{meth} {fmt(v.get('wall'))} (wall) / {fmt(v.get('cpu'))} (CPU)" for meth, v in exp.items())
+            + "."
+        )
+        add("")
+        if "1000" in s["runs"] and "proposed" in s["runs"]["1000"]:
+            e = s["runs"]["1000"]["proposed"]
+            targets.append(
+                (
+                    "N = 1000: <= 50 ms per step",
+                    f"{e['step_wall_ms']:.1f} ms wall, {e['step_cpu_ms']:.1f} ms CPU",
+                    e["step_wall_ms"] <= 50.0,
+                )
+            )
+        if "proposed" in exp:
+            targets.append(
+                (
+                    "growth exponent < 1.3 (N = 200 ... 5000)",
+                    f"{exp['proposed']['wall']:.2f} (wall), {exp['proposed']['cpu']:.2f} (CPU)",
+                    exp["proposed"]["wall"] < 1.3,
+                )
+            )
+    if "lockstep" in res:
+        add("## 3. Distributed lockstep throughput and memory")
+        add("")
+        add(f"Command: `{cmd}` (section `lockstep`), which runs, per N, `formation launch <generated.yaml>")
+        add("--mode lockstep --no-figures --domain D` on a `large_scenario(N)` written to a temporary YAML (the")
+        add("planner computes its own stress from the file). One OS process per agent plus planner, virtual")
+        add("leader and obstacle server. Steps/s = `steps / wall_time_s` of the run's `metrics.json`. Memory:")
+        add("VmHWM (peak) and VmRSS (last sample) of every `agent_node.node` process of the run, from")
+        add("`/proc/<pid>/status`, sampled every 0.5 s.")
+        add("")
+        add(
+            header(
+                "N",
+                "processes",
+                "steps",
+                "wall [s]",
+                "steps/s",
+                "RTF",
+                "agent VmHWM median / max [MB]",
+                "agents' VmRSS total [MB]",
+                "launch total [s]",
+            )
+        )
+        for n, e in res["lockstep"].items():
+            mt, mem = e.get("metrics", {}), e.get("memory_mb", {})
+            add(
+                f"| {n} | {mt.get('processes', '-')} | {mt.get('steps', '-')} | {fmt(mt.get('wall_time_s'))} | "
+                f"{fmt(e.get('steps_per_s'), 1)} | {fmt(e.get('rtf'), 1)} | {fmt(mem.get('hwm_median'), 0)} / "
+                f"{fmt(mem.get('hwm_max'), 0)} | {fmt(mem.get('rss_total'), 0)} | {fmt(e['elapsed_s'], 0)} |"
+            )
+        add("")
+    if "realtime" in res:
+        add("## 4. Real-time mode: deadline misses and state-to-command latency (10 Hz)")
+        add("")
+        add(f"Command: `{cmd}` (section `realtime`): `formation launch <generated.yaml> --mode realtime --domain D`")
+        add("with a separate subscriber process (`benchmarks/run.py --observe N --domain D`) on the same domain,")
+        add("reliable/volatile QoS, recording the receive time (monotonic clock) of every `/uav<i>/state` and")
+        add("`/uav<i>/cmd_accel` message. The first 2 s after the last agent's first command and the last 0.5 s")
+        add("are dropped. *Interval*: time between consecutive commands of one agent (nominal 100 ms); a")
+        add("*miss* is an interval > 1.5 dt = 150 ms. *Information age*: for each command of agent i and each")
+        add("other agent j, receive time of the command minus receive time of j's newest state before it - the")
+        add("age of the neighbour data the command could at best have used (an upper bound of the true")
+        add("state-to-command latency by the observer's own delivery delay, which it cannot separate);")
+        add("*freshest* is the youngest neighbour state per command. Agents tick unsynchronised, so ages are")
+        add("spread over one period even with zero processing delay: median ~ dt/2 is the ideal.")
+        add("")
+        add(
+            header(
+                "N",
+                "window [s]",
+                "commands",
+                "interval median / p99 / max [ms]",
+                "misses",
+                "information age median / p99 [ms]",
+                "freshest median / p99 [ms]",
+            )
+        )
+        for n, e in res["realtime"].items():
+            a = e.get("analysis")
+            if not a or "error" in a:
+                add(f"| {n} | failed: {a or e.get('observer_error', e.get('log_tail', ''))[-200:]!r} | | | | | |")
+                continue
+            add(
+                row(
+                    n,
+                    fmt(a["window_s"], 1),
+                    a["commands"],
+                    " / ".join(fmt(a[k], 0) for k in ("interval_median_ms", "interval_p99_ms", "interval_max_ms")),
+                    f"{a['misses']} ({fmt(a['miss_pct'], 1)} %)",
+                    f"{fmt(a['age_median_ms'], 0)} / {fmt(a['age_p99_ms'], 0)}",
+                    f"{fmt(a['freshest_median_ms'], 1)} / {fmt(a['freshest_p99_ms'], 1)}",
+                )
+            )
+        add("")
+    add("## Targets (issue 8)")
+    add("")
+    add("| target | measured | |")
+    add("|---|---|---|")
+    for name, value, ok in targets:
+        add(f"| {name} | {value} | {verdict(ok)} |")
+    add("")
+    add("## Other commands")
+    add("")
+    add("* `python benchmarks/check_identical.py --save before.npz` on the old code, then `--check before.npz`")
+    add("  on the new: every shipped scenario (both methods) and a generated 200-agent run must give bitwise")
+    add("  identical trajectories and metrics (tolerance 1e-12) - run it after any optimisation of the core.")
+    add("* `python -m cProfile -s tottime benchmarks/profile_step.py 1000 20` profiles a generated N = 1000 run.")
+    add("")
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+# --------------------------------------------------------------------------- main
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repeats, steps and agents (about 3 minutes)")
+    ap.add_argument(
+        "--sections",
+        default="batch,scaling,lockstep,realtime",
+        help="comma-separated subset of batch,scaling,lockstep,realtime",
+    )
+    ap.add_argument("--out", type=Path, default=DOCS / "benchmarks.md", help="report to write")
+    ap.add_argument("--domain", type=int, default=None, help="first ROS_DOMAIN_ID of the ROS runs (default 180)")
+    # internal: the observer subprocess of the real-time section
+    ap.add_argument("--observe", type=int, default=0, help=argparse.SUPPRESS)
+    ap.add_argument("--observe-out", type=Path, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--observe-seconds", type=float, default=300.0, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.observe:
+        return observe_main(args.observe, args.domain, args.observe_out, args.observe_seconds)
+
+    sections = {s.strip() for s in args.sections.split(",") if s.strip()}
+    quick = args.quick
+    t_start = time.perf_counter()
+    res: dict = {"quick": quick, "machine": machine(), "load_before": loadavg(), "repeats": 3 if quick else 7}
+    log(f"machine: {res['machine']}")
+    if "batch" in sections:
+        res["batch"] = bench_batch(res["repeats"])
+    if "scaling" in sections:
+        sizes = [7, 50, 200, 1000, 5000]
+        steps = {n: (10 if quick else 40) for n in sizes}
+        steps[5000] = 6 if quick else 20
+        res["scaling"] = bench_scaling(sizes, steps, warmup=2, methods=("proposed", "affine"))
+        plot_scaling(res["scaling"], DOCS / "benchmarks_scaling.png")
+    base = args.domain if args.domain is not None else 180
+    with tempfile.TemporaryDirectory(prefix="formation-bench-") as tmp:
+        work = Path(tmp)
+        if "lockstep" in sections:
+            res["lockstep"] = bench_lockstep([7, 20], 5.0 if quick else 15.0, base, work)
+        if "realtime" in sections:
+            res["realtime"] = bench_realtime([7, 20] if quick else [7, 20, 50], 8.0 if quick else 20.0, base + 10, work)
+    res["load_after"] = loadavg()
+    res["elapsed_s"] = time.perf_counter() - t_start
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    (RESULTS / "latest.json").write_text(json.dumps(res, indent=1, default=float) + "\n")
+    write_report(res, args.out, sys.argv[1:] if argv is None else argv)
+    log(f"wrote {args.out} and {RESULTS / 'latest.json'} in {res['elapsed_s']:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
