@@ -20,7 +20,6 @@ import math
 import sys
 
 import numpy as np
-import rclpy
 from formation_core.affine import check_formation
 from formation_core.errors import FormationError, InfeasibleFormation
 from formation_core.maneuver import Keyframe, Maneuver
@@ -39,7 +38,7 @@ from formation_ros.convert import (
 )
 from formation_ros.inbox import StepInbox
 from formation_ros.params import declare, reject_changes
-from rclpy.executors import ExternalShutdownException
+from formation_ros.run import spin_node
 from rclpy.node import Node
 
 from formation_msgs.msg import (
@@ -245,25 +244,7 @@ class AffinePlannerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    try:
-        node = AffinePlannerNode()
-    except InfeasibleFormation as exc:
-        print(f"affine_planner: refusing to start: infeasible formation ({exc})", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    except (FormationError, ValueError) as exc:
-        print(f"affine_planner: error: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return spin_node(AffinePlannerNode, "affine_planner", args)
 
 
 if __name__ == "__main__":

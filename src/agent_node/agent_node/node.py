@@ -21,7 +21,6 @@ import sys
 import time
 
 import numpy as np
-import rclpy
 from formation_core.agent import LocalAgent, NeighbourSample, advance_affine, advance_point
 from formation_core.control import FormationLaw
 from formation_core.errors import FormationError
@@ -40,10 +39,10 @@ from formation_ros.convert import (
 from formation_ros.inbox import StepInbox
 from formation_ros.params import declare, reject_changes
 from formation_ros.plan import law_from_plan
+from formation_ros.run import spin_node
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from formation_msgs.msg import AffineTransform, AgentState, NominalFormation, ObstacleArray, VirtualLeaderState
@@ -339,21 +338,7 @@ class AgentNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    try:
-        node = AgentNode()
-    except (FormationError, ValueError) as exc:
-        print(f"agent: error: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return spin_node(AgentNode, "agent", args)
 
 
 if __name__ == "__main__":

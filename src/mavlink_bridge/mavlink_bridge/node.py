@@ -24,14 +24,13 @@ import threading
 import time
 
 import numpy as np
-import rclpy
 from formation_core.errors import FormationError
 from formation_core.flight import Airframe, default_airframe
 from formation_ros.convert import agent_state_to_msg, to_time
 from formation_ros.params import declare, reject_changes
+from formation_ros.run import spin_node
 from geometry_msgs.msg import Vector3Stamped
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from formation_msgs.msg import AgentState, AttitudeSetpoint
@@ -294,21 +293,7 @@ class BridgeNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    try:
-        node = BridgeNode()
-    except (FormationError, ValueError, OSError) as exc:
-        print(f"bridge: error: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return spin_node(BridgeNode, "bridge", args)
 
 
 if __name__ == "__main__":

@@ -44,7 +44,6 @@ import math
 import sys
 import time
 
-import rclpy
 from builtin_interfaces.msg import Time
 from formation_core.errors import FormationError
 from formation_core.obstacles import Circle, Rectangle
@@ -59,10 +58,9 @@ from formation_ros.convert import (
     obstacles_to_msg,
 )
 from formation_ros.params import declare, reject_changes
+from formation_ros.run import spin_node
 from geometry_msgs.msg import Point
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
@@ -379,25 +377,7 @@ class ObstacleServer(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    try:
-        node = ObstacleServer()
-    except (FormationError, ValueError, ParameterException) as exc:
-        hint = " (write floating-point parameters with a decimal point, e.g. 5.0)" if "DOUBLE" in str(exc) else ""
-        print(f"obstacle_server: error: {exc}{hint}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    except KeyboardInterrupt:
-        rclpy.try_shutdown()
-        return 0
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return spin_node(ObstacleServer, "obstacle_server", args)
 
 
 if __name__ == "__main__":

@@ -18,7 +18,6 @@ import sys
 import time
 
 import numpy as np
-import rclpy
 from formation_core.errors import FormationError
 from formation_core.maneuver import Maneuver
 from formation_core.scenario import load_scenario
@@ -26,9 +25,9 @@ from formation_core.virtual_leader import VirtualLeader
 from formation_ros.convert import BadMessage, agent_state_from_msg, keyframes_from_msgs, to_time, virtual_leader_to_msg
 from formation_ros.inbox import StepInbox
 from formation_ros.params import declare, reject_changes
+from formation_ros.run import spin_node
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
@@ -61,7 +60,10 @@ class VirtualLeaderNode(Node):
             self, "neighbour_timeout", 1.0, "real time: ignore an agent's force when older than this [s]", min_value=0.0
         )
         self.max_rate = declare(
-            self, "max_rate", 0.0, "lockstep: at most this many steps per wall second (0 = as fast as possible)",
+            self,
+            "max_rate",
+            0.0,
+            "lockstep: at most this many steps per wall second (0 = as fast as possible)",
             min_value=0.0,
         )
         self.wait_for_subscribers = declare(
@@ -219,21 +221,7 @@ class VirtualLeaderNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    try:
-        node = VirtualLeaderNode()
-    except (FormationError, ValueError) as exc:
-        print(f"virtual_leader: error: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return spin_node(VirtualLeaderNode, "virtual_leader", args)
 
 
 if __name__ == "__main__":
