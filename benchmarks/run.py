@@ -440,14 +440,19 @@ def analyse_observed(obs: dict, n: int, dt_s: float, skip_s: float = 2.0) -> dic
     state_raw = {int(k): np.asarray(v, dtype=float).reshape(-1, 2) for k, v in obs["state"].items()}
     state = {k: v[:, 0] for k, v in state_raw.items()}
     cmd = {int(k): np.asarray(v) for k, v in obs["cmd"].items()}
-    first, last = [], []
-    for v in state_raw.values():
+    first, last, idle = [], [], []
+    for k, v in state_raw.items():
         stepping = np.flatnonzero(v[:, 1] >= 1)
         if stepping.size == 0:
-            return {"error": "an agent never stepped"}
+            idle.append(k)
+            continue
         first.append(v[stepping[0], 0])
         moved = np.flatnonzero(np.diff(v[:, 1]) > 0)
         last.append(v[moved[-1] + 1, 0] if moved.size else v[stepping[0], 0])
+    if not first:
+        return {"error": "no agent ever stepped"}
+    for k in idle:  # agents that never stepped (never got the plan, or starved): left out, counted
+        cmd.pop(k, None)
     t_start = max(first) + skip_s
     t_end = min(last) - 0.5
     if t_end <= t_start:
@@ -481,6 +486,7 @@ def analyse_observed(obs: dict, n: int, dt_s: float, skip_s: float = 2.0) -> dic
         "age_p99_ms": 1e3 * percentile(ages, 99),
         "freshest_median_ms": 1e3 * median(freshest),
         "freshest_p99_ms": 1e3 * percentile(freshest, 99),
+        "agents_never_stepped": len(idle),
     }
 
 
@@ -780,7 +786,11 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
         for n, e in res["realtime"].items():
             a = e.get("analysis")
             if not a or "error" in a:
-                add(f"| {n} | failed: {a or e.get('observer_error', e.get('log_tail', ''))[-200:]!r} | | | | | |")
+                why = (a or {}).get("error") or e.get("observer_error", "")[-200:] or "no observation"
+                if e.get("returncode"):
+                    why += f"; formation launch exited with status {e['returncode']} after {e['elapsed_s']:.0f} s"
+                    why += " without completing the flight (2 cores for N + 3 processes)"
+                add(f"| {n} | failed: {why} | | | | | |")
                 continue
             add(
                 row(
@@ -824,6 +834,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--out", type=Path, default=DOCS / "benchmarks.md", help="report to write")
     ap.add_argument("--domain", type=int, default=None, help="first ROS_DOMAIN_ID of the ROS runs (default 180)")
+    ap.add_argument("--from-json", type=Path, default=None, help="only re-render the report from saved results")
     # internal: the observer subprocess of the real-time section
     ap.add_argument("--observe", type=int, default=0, help=argparse.SUPPRESS)
     ap.add_argument("--observe-out", type=Path, default=None, help=argparse.SUPPRESS)
@@ -832,6 +843,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.observe:
         return observe_main(args.observe, args.domain, args.observe_out, args.observe_seconds)
 
+    if args.from_json:
+        res = json.loads(args.from_json.read_text())
+        write_report(res, args.out, res.get("argv", []))
+        log(f"wrote {args.out} from {args.from_json}")
+        return 0
     sections = {s.strip() for s in args.sections.split(",") if s.strip()}
     quick = args.quick
     t_start = time.perf_counter()
@@ -853,6 +869,7 @@ def main(argv: list[str] | None = None) -> int:
         if "realtime" in sections:
             res["realtime"] = bench_realtime([7, 20] if quick else [7, 20, 50], 8.0 if quick else 20.0, base + 10, work)
     res["load_after"] = loadavg()
+    res["argv"] = sys.argv[1:] if argv is None else argv
     res["elapsed_s"] = time.perf_counter() - t_start
     RESULTS.mkdir(parents=True, exist_ok=True)
     (RESULTS / "latest.json").write_text(json.dumps(res, indent=1, default=float) + "\n")

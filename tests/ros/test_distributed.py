@@ -99,6 +99,20 @@ def test_lockstep_processes_reproduce_the_batch_simulator(tmp_path: Path) -> Non
             os.environ["FASTDDS_BUILTIN_TRANSPORTS"] = saved
 
 
+EXPECTED_TOPICS = {
+    "/formation/nominal": "formation_msgs/msg/NominalFormation",
+    "/formation/maneuver": "formation_msgs/msg/ManeuverPlan",
+    "/formation/affine": "formation_msgs/msg/AffineTransform",
+    "/formation/virtual_leader": "formation_msgs/msg/VirtualLeaderState",
+    "/formation/obstacles": "formation_msgs/msg/ObstacleArray",
+    "/formation/markers": "visualization_msgs/msg/MarkerArray",
+    "/formation/metrics": "formation_msgs/msg/FormationMetrics",
+    "/clock": "rosgraph_msgs/msg/Clock",
+    **{f"/uav{i}/state": "formation_msgs/msg/AgentState" for i in range(1, 8)},
+    **{f"/uav{i}/cmd_accel": "geometry_msgs/msg/Vector3Stamped" for i in range(1, 8)},
+}
+
+
 def _graph_and_injection(domain: int, stop: threading.Event, found: dict) -> None:
     """Runs in the test process next to the swarm: checks the graph, injects an obstacle."""
     import rclpy
@@ -120,8 +134,10 @@ def _graph_and_injection(domain: int, stop: threading.Event, found: dict) -> Non
         while time.monotonic() < deadline and not stop.is_set():
             executor.spin_once(timeout_sec=0.1)
             topics = dict(node.get_topic_names_and_types())
-            if 1 in latest and latest[1].step > 20 and "/formation/virtual_leader" in topics:
-                break
+            names = {n for n, _ in node.get_node_names_and_namespaces()}
+            discovered = all(t in topics for t in EXPECTED_TOPICS) and len(names) >= 10
+            if 1 in latest and latest[1].step > 20 and discovered:
+                break  # discovery of 10+ processes can take seconds on a loaded machine: wait for all
         found["topics"] = {k: v for k, v in node.get_topic_names_and_types()}
         found["nodes"] = set(node.get_node_names_and_namespaces())
         qos = {}
@@ -190,19 +206,7 @@ def test_graph_sudden_obstacle_and_killed_follower(tmp_path: Path) -> None:
 
     # The graph: names and types of docs/architecture.md, QoS on purpose.
     topics = found["topics"]
-    expected = {
-        "/formation/nominal": "formation_msgs/msg/NominalFormation",
-        "/formation/maneuver": "formation_msgs/msg/ManeuverPlan",
-        "/formation/affine": "formation_msgs/msg/AffineTransform",
-        "/formation/virtual_leader": "formation_msgs/msg/VirtualLeaderState",
-        "/formation/obstacles": "formation_msgs/msg/ObstacleArray",
-        "/formation/markers": "visualization_msgs/msg/MarkerArray",
-        "/formation/metrics": "formation_msgs/msg/FormationMetrics",
-        "/clock": "rosgraph_msgs/msg/Clock",
-        **{f"/uav{i}/state": "formation_msgs/msg/AgentState" for i in range(1, 8)},
-        **{f"/uav{i}/cmd_accel": "geometry_msgs/msg/Vector3Stamped" for i in range(1, 8)},
-    }
-    for topic, typ in expected.items():
+    for topic, typ in EXPECTED_TOPICS.items():
         assert topic in topics and typ in topics[topic], f"{topic}: {topics.get(topic)}"
     for latched in ("/formation/nominal", "/formation/obstacles", "/formation/maneuver"):
         assert found["qos"][latched] == [(found["reliable"], found["transient"])], latched
