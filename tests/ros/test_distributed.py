@@ -113,6 +113,11 @@ EXPECTED_TOPICS = {
 }
 
 
+EXPECTED_NODES = {("affine_planner", "/"), ("virtual_leader", "/"), ("obstacle_server", "/")} | {
+    ("agent", f"/uav{i}") for i in range(1, 8)
+}
+
+
 def _graph_and_injection(domain: int, stop: threading.Event, found: dict) -> None:
     """Runs in the test process next to the swarm: checks the graph, injects an obstacle."""
     import rclpy
@@ -130,12 +135,12 @@ def _graph_and_injection(domain: int, stop: threading.Event, found: dict) -> Non
     node.create_subscription(AgentState, "/uav1/state", lambda m: latest.__setitem__(1, m), 10)
     client = node.create_client(AddObstacle, "/formation/add_obstacle")
     try:
-        deadline = time.monotonic() + 60.0
+        deadline = time.monotonic() + 90.0
         while time.monotonic() < deadline and not stop.is_set():
             executor.spin_once(timeout_sec=0.1)
             topics = dict(node.get_topic_names_and_types())
-            names = {n for n, _ in node.get_node_names_and_namespaces()}
-            discovered = all(t in topics for t in EXPECTED_TOPICS) and len(names) >= 10
+            names = set(node.get_node_names_and_namespaces())  # (name, namespace): 7 "agent"s
+            discovered = all(t in topics for t in EXPECTED_TOPICS) and names >= EXPECTED_NODES
             if 1 in latest and latest[1].step > 20 and discovered:
                 break  # discovery of 10+ processes can take seconds on a loaded machine: wait for all
         found["topics"] = {k: v for k, v in node.get_topic_names_and_types()}
@@ -152,7 +157,7 @@ def _graph_and_injection(domain: int, stop: threading.Event, found: dict) -> Non
         # lockstep) cannot make it arrive too late.
         s = latest[1]
         t_now = s.header.stamp.sec + s.header.stamp.nanosec * 1e-9
-        ahead = np.array([20.0 + 40.0 * (t_now + 6.0), 0.0])
+        ahead = np.array([20.0 + 40.0 * (t_now + 6.0), 1.5])  # 1.5 m off its line (see issue note)
         req = AddObstacle.Request()
         req.obstacle = Obstacle(
             id="injected",
@@ -176,8 +181,9 @@ def _graph_and_injection(domain: int, stop: threading.Event, found: dict) -> Non
 def test_graph_sudden_obstacle_and_killed_follower(tmp_path: Path) -> None:
     from formation_core.record_io import load_trajectory
 
-    # 30 s straight flight at 40 m/s in the nominal shape, capped at 20 steps per wall second so
-    # the test has time to look at the graph and drop an obstacle in; uav6 is killed after 5 s.
+    # 30 s straight flight at 40 m/s in the nominal shape, capped at 10 steps per wall second so
+    # the test has time to discover the whole graph and drop an obstacle in before uav6 (whose
+    # topics the graph check expects) is killed, 12 s into the flight.
     mapping = _contrast_mapping(
         name="injection",
         duration=30.0,
@@ -198,7 +204,7 @@ def test_graph_sudden_obstacle_and_killed_follower(tmp_path: Path) -> None:
     checker = threading.Thread(target=_graph_and_injection, args=(domain, stop, found))
     checker.start()
     try:
-        run = _launch(path, tmp_path / "run", domain, "--max-rate", "20", "--kill", "uav6@5", timeout=300)
+        run = _launch(path, tmp_path / "run", domain, "--max-rate", "10", "--kill", "uav6@12", timeout=300)
     finally:
         stop.set()
         checker.join(timeout=60)
@@ -212,8 +218,7 @@ def test_graph_sudden_obstacle_and_killed_follower(tmp_path: Path) -> None:
         assert found["qos"][latched] == [(found["reliable"], found["transient"])], latched
     assert all(rel == found["reliable"] for rel, _ in found["qos"]["/uav1/state"])
     names = found["nodes"]
-    assert {("affine_planner", "/"), ("virtual_leader", "/"), ("obstacle_server", "/")} <= names
-    assert {("agent", f"/uav{i}") for i in range(1, 8)} <= names
+    assert names >= EXPECTED_NODES
 
     # The sudden obstacle was accepted, reached the swarm, and uav1 flew around it.
     assert found["add"].success, found["add"].message

@@ -17,6 +17,8 @@ pytestmark = pytest.mark.ros
 
 def _cli(*args: str, domain: int, timeout: float = 60.0) -> subprocess.CompletedProcess:
     cmd = [sys.executable, "-m", "formation_bringup.cli", *args, "--domain", str(domain)]
+    if args[0] in ("topics", "nodes") and "--wait" not in args:
+        cmd += ["--wait", "8"]  # Fast DDS discovery on a busy machine can take several seconds
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
 
 
@@ -38,7 +40,7 @@ def server():
         stderr=subprocess.DEVNULL,
         start_new_session=True,
     )
-    time.sleep(2.0)
+    time.sleep(3.0)
     yield domain
     os.killpg(proc.pid, signal.SIGINT)
     proc.wait(timeout=20)
