@@ -49,7 +49,7 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path):
             recorders[storage] = start_recorder(bag, env, "--storage", storage)
         publisher = subprocess.Popen(
             [
-                *(sys.executable, str(PUBLISHER), "--manifest", str(manifest), "--count", "250", "--rate", "50"),
+                *(sys.executable, str(PUBLISHER), "--manifest", str(manifest), "--count", "600", "--rate", "50"),
                 *("--wait-subscribers", "--subscribers", "2", "--linger", "0.2"),
             ],
             env=env,
