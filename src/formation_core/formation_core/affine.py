@@ -507,6 +507,11 @@ def check_formation(nominal: Any, edges: Any, leaders: Any, stress: Any = None) 
         raise InfeasibleFormation("lemma3", reason)
     followers = followers_of(n, lead)
     cond = _ff_condition(omega, followers)
+    return _report(rank1, min_eig, rank2, cond, followers, lead, omega)
+
+
+def _report(rank1, min_eig, rank2, cond, followers, lead, omega) -> FormationReport:
+    """The FormationReport of a passed check, after the last Lemma 3 test (Omega_ff conditioning)."""
     if not cond < COND_LIMIT:
         raise InfeasibleFormation(
             "lemma3", f"Omega_ff for leaders {lead} is numerically singular (condition number {cond:.3g})"
@@ -663,19 +668,7 @@ def _check_sparse(r: np.ndarray, edges: list[tuple[int, int]], lead: list[int], 
         small = scipy.sparse.linalg.eigsh(inv, k=1, which="LA", tol=SPARSE_EIG_TOL, return_eigenvectors=False)
         large = scipy.sparse.linalg.eigsh(ff, k=1, which="LA", tol=SPARSE_EIG_TOL, return_eigenvectors=False)
         cond = float(large[0]) * float(small[0])
-    if not cond < COND_LIMIT:
-        raise InfeasibleFormation(
-            "lemma3", f"Omega_ff for leaders {lead} is numerically singular (condition number {cond:.3g})"
-        )
-    return FormationReport(
-        lemma1_rank=rank1,
-        lemma2_min_nontrivial_eigenvalue=min_eig,
-        lemma2_rank=need,
-        lemma3_condition_number=cond,
-        followers=tuple(followers),
-        leaders=tuple(lead),
-        stress=omega,
-    )
+    return _report(rank1, min_eig, need, cond, followers, lead, omega)
 
 
 # --------------------------------------------------------------------------- targets and leaders
