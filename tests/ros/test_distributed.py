@@ -7,8 +7,6 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -16,27 +14,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-
-ROOT = Path(__file__).resolve().parents[2]
-SCENARIOS = ROOT / "scenarios"
+from launch_support import SCENARIOS
+from launch_support import domain_for as _domain
+from launch_support import launch as _launch
+from launch_support import write_scenario as _write
 
 pytestmark = pytest.mark.ros
-
-
-def _domain(offset: int) -> int:
-    return 1 + (os.getpid() + 17 * offset) % 100
-
-
-def _launch(scenario: Path, out: Path, domain: int, *extra: str, timeout: float = 300.0) -> subprocess.CompletedProcess:
-    cmd = [sys.executable, "-m", "formation_bringup.cli", "launch", str(scenario), "--out", str(out)]
-    cmd += ["--domain", str(domain), "--no-figures", *extra]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
-
-
-def _write(tmp_path: Path, name: str, mapping: dict) -> Path:
-    path = tmp_path / f"{name}.yaml"
-    path.write_text(yaml.safe_dump(mapping, sort_keys=False))
-    return path
 
 
 def _contrast_mapping(**changes) -> dict:
@@ -242,13 +225,13 @@ def test_graph_sudden_obstacle_and_killed_follower(tmp_path: Path) -> None:
 
 
 def test_realtime_contrast_flies_and_reports(tmp_path: Path) -> None:
-    """Real time (10 Hz wall-clock timers) on contrast.yaml flies the whole scenario and reports it.
+    """Real time (10 Hz wall-clock timers) on contrast.yaml: issue 4's criterion, no collision
+    and a track accuracy within 3 points of the batch run.
 
-    Issue 4 asks for no collision and an accuracy within 3 points of the batch run. That held in
-    two of three runs on this 2-core machine (98.86 % against 98.86 %) and failed in one (a graze
-    of the sudden obstacle, 79.8 %): real time depends on the machine's load, so this test checks
-    what must always hold — the flight completes, every aircraft is tracked to the end, and the
-    accuracy is not far from the batch run — and the issue stays open for the rest.
+    Measured on this 2-core machine: 98.64-98.96 % against the batch 98.86 % in 6 of 6 runs at
+    load averages 4-13 (docs/results.md). Real time depends on the machine: an agent process
+    that starts late is held at its first state by the recorder (formation_ros.flight_log),
+    not counted as lost, which was the cause of the one earlier failing run.
     """
     from formation_core.metrics import compute_metrics
     from formation_core.record_io import load_trajectory
@@ -260,6 +243,7 @@ def test_realtime_contrast_flies_and_reports(tmp_path: Path) -> None:
     metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
     batch = compute_metrics(simulate(load_scenario(SCENARIOS / "contrast.yaml"), "proposed"))
     assert metrics["mode"] == "realtime" and metrics["sim_time_s"] >= 39.0
-    assert metrics["track_accuracy_pct"] >= batch["track_accuracy_pct"] - 25.0
+    assert metrics["collisions"] == 0
+    assert metrics["track_accuracy_pct"] >= batch["track_accuracy_pct"] - 3.0, (metrics, batch)
     record = load_trajectory(tmp_path / "run" / "trajectory.npz")
     assert record.p.shape[0] >= 380  # at most a few ticks lost on best-effort links

@@ -18,13 +18,14 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 
 import numpy as np
 from formation_core.affine import check_formation
 from formation_core.errors import FormationError, InfeasibleFormation
 from formation_core.maneuver import Keyframe, Maneuver
 from formation_core.obstacles import ObstacleField
-from formation_core.replan import replan
+from formation_core.replan import ContingencyPlans
 from formation_core.scenario import load_scenario
 from formation_ros.convert import (
     BadMessage,
@@ -61,6 +62,20 @@ class AffinePlannerNode(Node):
         scenario_path = declare(self, "scenario", "", "scenario YAML file (formation, leaders, maneuver)")
         self.method = declare(self, "method", "proposed", "control law the agents run", choices=("proposed", "affine"))
         self.mode = declare(self, "mode", "lockstep", "time mode", choices=("lockstep", "realtime"))
+        self.loss_timeout = declare(
+            self,
+            "loss_timeout",
+            1.0,
+            "real time: re-plan without an agent silent for this long; it rejoins when heard again [s]",
+            min_value=0.1,
+        )
+        precompute_max = declare(
+            self,
+            "contingency_max_agents",
+            32,
+            "solve the re-plan of every single-agent loss at start-up up to this many agents (0: never)",
+            min_value=0,
+        )
         reject_changes(self)
         if not scenario_path:
             raise FormationError("parameter scenario: a scenario file is required")
@@ -72,6 +87,8 @@ class AffinePlannerNode(Node):
         self.leaders = list(sc.leaders)
         self.edges = list(sc.edges)
         self.alive = np.ones(self.n, dtype=bool)
+        self.crashed = np.zeros(self.n, dtype=bool)  # crashed agents never rejoin; silent ones may
+        self.started_at: float | None = None  # real time: first virtual-leader sample (loss clock)
         self.maneuver = Maneuver(sc.keyframes)
         self.revision = 0
         self.obstacles = ObstacleField(sc.obstacles)
@@ -93,6 +110,14 @@ class AffinePlannerNode(Node):
         for j in range(1, self.n + 1):
             self.create_subscription(AgentState, names.agent_state(j), self.on_state, stream_in)
         self.create_service(SetManeuver, names.SET_MANEUVER, self.on_set_maneuver)
+        self.contingency = ContingencyPlans(sc.nominal, sc.edges)
+        if 0 < self.n <= precompute_max:
+            t0 = time.monotonic()
+            feasible = self.contingency.precompute(self.leaders, self.alive)
+            self.get_logger().info(
+                f"contingency: {feasible} of {self.n} single-agent losses re-planned ahead "
+                f"in {time.monotonic() - t0:.2f} s"
+            )
         self.publish_plan()
         self.publish_maneuver()
         self.get_logger().info(
@@ -149,27 +174,60 @@ class AffinePlannerNode(Node):
         except BadMessage as exc:
             self.get_logger().warning(f"dropped state message: {exc}", throttle_duration_sec=5.0)
             return
-        self.states.put(sample.step, sample.agent_id, sample, 0.0)
-        if sample.crashed and self.alive[sample.agent_id - 1]:
-            self.lose([sample.agent_id - 1], "crashed")
+        self.states.put(sample.step, sample.agent_id, sample, time.monotonic())
+        if sample.crashed and not self.crashed[sample.agent_id - 1]:
+            self.crashed[sample.agent_id - 1] = True
+            if self.alive[sample.agent_id - 1]:
+                self.lose([sample.agent_id - 1], "crashed")
 
     def lose(self, indices: list[int], why: str) -> None:
         """Re-plan over the survivors (new stress, promoted leaders) and re-latch the plan."""
         alive = self.alive.copy()
         alive[indices] = False
+        self._replan(alive, f"uav{[i + 1 for i in indices]} {why}")
+
+    def rejoin(self, indices: list[int]) -> None:
+        """Real time: agents dropped for silence speak again (a healed link): plan them back in.
+
+        The current leaders, promoted ones included, stay leaders, so nobody's role flips twice."""
+        alive = self.alive.copy()
+        alive[indices] = True
+        self._replan(alive, f"uav{[i + 1 for i in indices]} heard again")
+
+    def _replan(self, alive: np.ndarray, why: str) -> None:
+        """formation_core.replan over ``alive``; latch the new plan (agents switch roles on it)."""
+        t0 = time.monotonic()
         try:
-            new = replan(self.scenario.nominal, self.scenario.edges, self.leaders, alive)
+            new = self.contingency.replan(self.leaders, alive)
         except InfeasibleFormation as exc:
-            self.get_logger().error(f"uav{[i + 1 for i in indices]} {why}: survivors cannot be re-planned: {exc}")
+            self.get_logger().error(f"{why}: survivors cannot be re-planned: {exc}")
             self.alive = alive
             return
         self.alive, self.stress, self.leaders, self.edges = alive, new.stress, new.leaders, new.edges
         promoted = f", promoted uav{[i + 1 for i in new.promoted]} to leader" if new.promoted else ""
+        self.publish_plan()
         self.get_logger().warning(
-            f"uav{[i + 1 for i in indices]} {why}: re-planned over {int(alive.sum())} agents, "
+            f"{why}: re-planned over {int(alive.sum())} agents in {1e3 * (time.monotonic() - t0):.0f} ms, "
             f"leaders {[i + 1 for i in self.leaders]}{promoted}"
         )
-        self.publish_plan()
+
+    def watch_realtime_losses(self, listed: set[int]) -> None:
+        """Real time: an agent unheard for ``loss_timeout`` is lost (re-plan, promote a leader if
+        it led); a lost agent heard again that has not crashed rejoins."""
+        now = time.monotonic()
+        if self.started_at is None:
+            self.started_at = now
+        heard = {int(s) - 1: arrival for s, (_, arrival, _) in self.states.latest.items()}
+        silent = [
+            i
+            for i in range(self.n)
+            if self.alive[i] and now - heard.get(i, self.started_at) > self.loss_timeout and i not in listed
+        ]
+        if silent:
+            self.lose(silent, f"silent for more than {self.loss_timeout:g} s")
+        back = [i for i in listed if not self.alive[i] and not self.crashed[i]]
+        if back:
+            self.rejoin(back)
 
     def on_virtual_leader(self, msg: VirtualLeaderState) -> None:
         try:
@@ -179,7 +237,9 @@ class AffinePlannerNode(Node):
             return
         listed = {int(a) - 1 for a in msg.agents}
         silent = [i for i in range(self.n) if self.alive[i] and i not in listed]
-        if silent and not self.realtime:
+        if self.realtime:
+            self.watch_realtime_losses(listed)
+        elif silent:
             self.lose(silent, "stopped reporting")
         sample = self.maneuver.time_warped(vl.tau, vl.speed_scale)
         self.last_tau = vl.tau

@@ -135,3 +135,52 @@ def _local(graph: Sequence[tuple[int, int]], survivors: np.ndarray) -> list[tupl
 def _local_ids(ids: Sequence[int], survivors: np.ndarray) -> list[int]:
     row = {int(g): k for k, g in enumerate(survivors)}
     return [row[i] for i in ids]
+
+
+class ContingencyPlans:
+    """Re-plans computed ahead of the loss, so a lost leader is replaced at once.
+
+    :func:`replan` solves the stress SDP of the survivors (hundreds of milliseconds with
+    cvxpy); a planner that waits for the loss to solve it leaves the followers tracking a frozen
+    leader meanwhile. This cache solves every single-agent loss of the current plan up front
+    (``precompute``) and memoises every re-plan asked for, keyed by the survivors and the
+    current leaders, so the answer is exactly :func:`replan`'s.
+    """
+
+    def __init__(self, nominal: np.ndarray, edges: Sequence[tuple[int, int]]) -> None:
+        self.nominal = np.asarray(nominal, dtype=float)
+        self.edges = [(int(i), int(j)) for i, j in edges]
+        self._memo: dict[tuple[bytes, tuple[int, ...]], Replan | InfeasibleFormation] = {}
+
+    def replan(self, leaders: Sequence[int], alive: np.ndarray) -> Replan:
+        """:func:`replan` for ``leaders`` and ``alive``, from the cache when it was solved before.
+
+        Raises:
+            InfeasibleFormation: as :func:`replan` (an infeasible case is cached too).
+        """
+        alive = np.asarray(alive, dtype=bool)
+        key = (alive.tobytes(), tuple(sorted(int(i) for i in leaders)))
+        hit = self._memo.get(key)
+        if hit is None:
+            try:
+                hit = replan(self.nominal, self.edges, leaders, alive)
+            except InfeasibleFormation as exc:
+                hit = exc
+            self._memo[key] = hit
+        if isinstance(hit, InfeasibleFormation):
+            raise hit
+        return hit
+
+    def precompute(self, leaders: Sequence[int], alive: np.ndarray) -> int:
+        """Solve the loss of each one of the agents in ``alive``; returns how many are feasible."""
+        alive = np.asarray(alive, dtype=bool)
+        feasible = 0
+        for i in np.flatnonzero(alive):
+            lost = alive.copy()
+            lost[i] = False
+            try:
+                self.replan(leaders, lost)
+                feasible += 1
+            except InfeasibleFormation:
+                pass
+        return feasible

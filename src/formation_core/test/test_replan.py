@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from formation_core.affine import check_formation, follower_targets, stress_matrix, zhao_example
 from formation_core.errors import InfeasibleFormation
-from formation_core.replan import replan
+from formation_core.replan import ContingencyPlans, replan
 
 
 def _check_survivors(nominal, result) -> None:
@@ -77,3 +77,31 @@ def test_a_survivor_graph_that_lost_rigidity_is_healed() -> None:
     result = replan(nominal, edges, leaders, alive)
     assert set(result.edges) > set(kept)  # ... so edges were added between former neighbours
     _check_survivors(nominal, result)
+
+
+def test_contingency_plans_answer_exactly_what_replan_solves() -> None:
+    nominal, edges, leaders = zhao_example()
+    plans = ContingencyPlans(nominal, edges)
+    everyone = np.ones(7, dtype=bool)
+    assert plans.precompute(leaders, everyone) == 7  # Zhao's graph survives any single loss
+    solved = len(plans._memo)
+    for lost in range(7):
+        alive = everyone.copy()
+        alive[lost] = False
+        cached = plans.replan(leaders, alive)
+        direct = replan(nominal, edges, leaders, alive)
+        np.testing.assert_array_equal(cached.stress, direct.stress)
+        assert cached.leaders == direct.leaders and cached.promoted == direct.promoted
+        _check_survivors(nominal, cached)
+    assert len(plans._memo) == solved  # all seven answered from the cache
+
+
+def test_contingency_plans_cache_infeasible_cases_and_still_raise() -> None:
+    nominal, edges, leaders = zhao_example()
+    plans = ContingencyPlans(nominal, edges)
+    alive = np.zeros(7, dtype=bool)
+    alive[:2] = True
+    for _ in range(2):
+        with pytest.raises(InfeasibleFormation) as info:
+            plans.replan(leaders, alive)
+        assert info.value.condition == "lemma1"

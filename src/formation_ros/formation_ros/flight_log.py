@@ -11,7 +11,9 @@ from the affine sample of step k and the nominal configuration of the plan.
 Crash semantics match the batch simulator: an agent that collides at sample k reports
 ``STATUS_CRASHED`` from step k + 1 on, so ``crashed[k]`` is read from the state of step k + 1.
 An agent whose states stop (killed process, lost link) is counted as lost from its first
-missing step, and its last position is held.
+missing step, and its last position is held. In real time an agent whose first state comes
+after the first steps is held at that state before it (a late start, not a loss), and gaps
+inside an agent's states are interpolated.
 """
 
 from __future__ import annotations
@@ -120,6 +122,19 @@ class FlightLog:
             )
         return out
 
+    @staticmethod
+    def _hold_late_joiners(p: np.ndarray, v: np.ndarray, missing: np.ndarray) -> None:
+        """Real time: an agent whose first state is stamped after the first steps (its process
+        was slow to start) is held at that first state before it, not counted as lost. Gaps
+        inside its series are interpolated by ``states_at``; only the end of its states loses it."""
+        for i in range(p.shape[1]):
+            seen = np.flatnonzero(~missing[:, i])
+            if seen.size and seen[0] > 0:
+                first = seen[0]
+                p[:first, i] = p[first, i]
+                v[:first, i] = v[first, i]
+                missing[:first, i] = False
+
     def record(self, agent_radius: float | None = None, tracking_tolerance: float | None = None) -> FlightRecord:
         """The flight as a FlightRecord over steps 0..last_complete_step."""
         if self.plan is None:
@@ -148,12 +163,14 @@ class FlightLog:
                 status_crashed[k, i] = s.crashed
         if K > 1:
             u[K - 1] = u[K - 2]  # as the batch simulator: the last row repeats
+        missing = np.isnan(p[:, :, 0])
+        if self.realtime:
+            self._hold_late_joiners(p, v, missing)
         for k in range(K):
-            missing = np.isnan(p[k, :, 0])
             if k > 0:
-                p[k, missing] = p[k - 1, missing]
-                v[k, missing] = 0.0
-            lost[k] = missing if k == 0 else (missing | lost[k - 1])
+                p[k, missing[k]] = p[k - 1, missing[k]]
+                v[k, missing[k]] = 0.0
+            lost[k] = missing[k] if k == 0 else (missing[k] | lost[k - 1])
         if np.isnan(p).any():
             first = np.argwhere(np.isnan(p[:, :, 0]))[0]
             raise ValueError(f"states: no state at all from uav{first[1] + 1} at step {first[0]}")
