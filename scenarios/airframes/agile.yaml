@@ -4,7 +4,12 @@
 #   thrust_max 300 N (T/W 1.2, an aerobatic electric airframe) so the along-track
 #     acceleration the shipped scenarios ask for (a few m/s^2 at 45 m/s) is there;
 #   bank_max 70 deg and n_max 4.5 (aerobatic category limit 6.0 derated) so the lateral
-#     acceleration reaches g tan(70 deg) = 27 m/s^2 >= the scenarios' u_max = 20 m/s^2.
+#     acceleration reaches g tan(70 deg) = 27 m/s^2 >= the scenarios' u_max = 20 m/s^2;
+#   thrust_min -150 N: a reversible propeller (reversible ESC, as on 3D aerobatic electric
+#     models and ArduPlane's reverse-thrust landings; MAVLink carries it as a negative
+#     normalised thrust). Without it the aircraft can only coast: drag alone decelerates a
+#     45 m/s aircraft at 2.3 m/s^2, and phase3 flown with that limit scores 33 % even on the
+#     ideal plant (docs/results.md); with it, (57 + 150) N / 25 kg = 8.3 m/s^2.
 # The default airframe (45 deg bank, 100 N) tops out near 10 m/s^2 lateral and 1 m/s^2
 # along track at 50 m/s: flown with it the swarm saturates and cannot dodge in time.
 
@@ -54,6 +59,9 @@ alpha_max: 0.2094
 # 70 N (30 N to spare, i.e. a 6 m/s climb at 50 m/s); at 30 m/s the excess
 # thrust gives an 8.8 m/s climb.  About 4-5 kW shaft power at 50 m/s.
 thrust_max: 300.0
+
+# [N] Reverse thrust of the reversible propeller (half the forward static thrust).
+thrust_min: -150.0
 
 # [rad] Bank limit, 45 deg: the default roll limit of the ArduPlane autopilot;
 # a level turn at the limit needs n = 1.41.

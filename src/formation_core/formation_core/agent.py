@@ -76,6 +76,10 @@ class LocalAgent:
         self.apf_force = 0.0
         self.ff = np.zeros(self.dim)
         self.crashed = False
+        #: Emulate crashes from the samples (the ideal plant). An agent flying a real or
+        #: simulated aircraft (plant: external) sets this False: its aircraft reports its own
+        #: crash, and a near miss seen in delayed samples must not ground an aircraft that flies on.
+        self.simulate_crashes = True
         self.last_seen: dict[int, NeighbourSample] = {}
 
     def world(self, others: Mapping[int, NeighbourSample]) -> WorldSample:
@@ -132,13 +136,14 @@ class LocalAgent:
         if self.crashed:
             return
         world = self.world(others)
-        hit = self.collided(world, obstacles, t)
-        if self.index in hit:
-            self.crash()
-            return
-        alive = world.alive.copy()
-        alive[hit] = False
-        world = WorldSample(p=world.p, v=world.v, a=world.a, alive=alive)
+        if self.simulate_crashes:
+            hit = self.collided(world, obstacles, t)
+            if self.index in hit:
+                self.crash()
+                return
+            alive = world.alive.copy()
+            alive[hit] = False
+            world = WorldSample(p=world.p, v=world.v, a=world.a, alive=alive)
         r = self.nominal[self.index]
         p_star = np.zeros((self.n, self.dim))
         v_star = np.zeros((self.n, self.dim))

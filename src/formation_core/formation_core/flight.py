@@ -70,6 +70,10 @@ Branch = Literal["upright", "positive_load"]
 # --------------------------------------------------------------------------- airframe
 
 
+#: Airframe fields a YAML file may leave out (their dataclass defaults apply).
+OPTIONAL_FIELDS = frozenset({"thrust_min"})
+
+
 @dataclass(frozen=True)
 class Airframe:
     """Mass, aerodynamic and limit data of one fixed-wing aircraft (SI units, radians).
@@ -83,10 +87,14 @@ class Airframe:
         cl0: lift coefficient at zero angle of attack [-].
         alpha_max: stall angle of attack (symmetric about the zero-lift
             direction: CL in [cl0 - cl_alpha alpha_max, cl0 + cl_alpha alpha_max]) [rad].
-        thrust_max: maximum thrust [N] (thrust is limited to [0, thrust_max]).
+        thrust_max: maximum thrust [N] (thrust is limited to [thrust_min, thrust_max]).
         bank_max: bank-angle limit |phi| <= bank_max [rad].
         n_max: positive limit load factor [-] (>= 1, so level flight is possible).
         n_min: negative limit load factor [-] (< n_max, <= 1).
+        thrust_min: most negative thrust [N]: 0 (default) for a fixed propeller, < 0 for a
+            reversible one (reverse thrust, which MAVLink's SET_ATTITUDE_TARGET carries as a
+            negative normalised thrust "for vehicles capable of reverse thrust"); at most
+            thrust_max in magnitude. Optional in YAML files.
         name: free-text label for logs.
 
     Raises:
@@ -105,6 +113,7 @@ class Airframe:
     bank_max: float
     n_max: float
     n_min: float
+    thrust_min: float = 0.0
     name: str = "unnamed"
 
     def __post_init__(self) -> None:
@@ -112,7 +121,7 @@ class Airframe:
 
     @classmethod
     def numeric_fields(cls) -> tuple[str, ...]:
-        """Names of the numeric fields (all required in a YAML file)."""
+        """Names of the numeric fields (required in a YAML file, but for :data:`OPTIONAL_FIELDS`)."""
         return tuple(f.name for f in fields(cls) if f.name != "name")
 
     def _validate(self, where: str) -> None:
@@ -136,6 +145,8 @@ class Airframe:
             raise ScenarioError(f"{where}.n_max", f"must be >= 1 (level flight needs n = 1), got {self.n_max!r}")
         if self.n_min >= self.n_max or self.n_min > 1.0:
             raise ScenarioError(f"{where}.n_min", f"must be <= 1 and < n_max, got {self.n_min!r}")
+        if not -self.thrust_max <= self.thrust_min <= 0.0:
+            raise ScenarioError(f"{where}.thrust_min", f"must be in [-thrust_max, 0] N, got {self.thrust_min!r}")
         if self.cl_max <= 0.0:
             raise ScenarioError(
                 f"{where}.cl0", f"cl0 + cl_alpha * alpha_max must be > 0 (got CL_max = {self.cl_max!r})"
@@ -177,6 +188,8 @@ class Airframe:
                 raise ScenarioError(f"{where}.{key}", f"unknown airframe field; known: {', '.join(required)}{suffix}")
         values: dict[str, Any] = {}
         for key in required:
+            if key not in data and key in OPTIONAL_FIELDS:
+                continue
             if key not in data:
                 raise ScenarioError(f"{where}.{key}", f"missing required airframe field{suffix}")
             value = data[key]
@@ -560,7 +573,7 @@ class SaturationReport:
         load: n was clipped to [n_min, n_max] (structural limit).
         stall: n was clipped to the aerodynamic limit q S CL_max/min / (m g)
             (only when an airspeed was given).
-        thrust: thrust was clipped to [0, thrust_max].
+        thrust: thrust was clipped to [thrust_min, thrust_max].
     """
 
     bank: BoolArray
@@ -586,7 +599,7 @@ def saturate_controls(
     Bank to [-bank_max, bank_max], load factor to [n_min, n_max] and, when the
     airspeed ``V`` is given, also to the stall range
     ``[q S CL_min, q S CL_max] / (m g)`` at altitude ``h``; thrust to
-    [0, thrust_max].  Components are clipped independently: the thrust is not
+    [thrust_min, thrust_max].  Components are clipped independently: the thrust is not
     re-solved for the drag change of a clipped ``n`` (the caller can re-run
     :func:`accel_to_controls` with a saturated ``u`` instead).
 
@@ -606,7 +619,7 @@ def saturate_controls(
         n_lo = np.minimum(np.maximum(af.n_min, qS * af.cl_min / af.weight), n_hi)
         n_c = np.clip(n, n_lo, n_hi)
         stall = n_c != n_struct
-    thrust_c = np.clip(T, 0.0, af.thrust_max)
+    thrust_c = np.clip(T, af.thrust_min, af.thrust_max)
     report = SaturationReport(
         bank=np.asarray(phi_c != phi),
         load=np.asarray((n_struct != n) & ~stall),

@@ -107,6 +107,8 @@ def test_airframe_yaml_round_trip_and_field_errors(tmp_path: Path) -> None:
         "n_max: 0.5": "airframe.n_max",
         "cd0: fast": "airframe.cd0",
         "wingspan: 3.5": "airframe.wingspan",
+        "thrust_min: 10.0": "airframe.thrust_min",  # reverse thrust is negative
+        "thrust_min: -1000.0": "airframe.thrust_min",  # more than thrust_max in reverse
     }
     for line, field in cases.items():
         key = line.split(":")[0]
@@ -117,6 +119,10 @@ def test_airframe_yaml_round_trip_and_field_errors(tmp_path: Path) -> None:
             Airframe.from_yaml(bad)
         assert err.value.field == field
         assert str(bad) in str(err.value)
+    # thrust_min is optional (a fixed propeller: no reverse thrust).
+    optional = tmp_path / "optional.yaml"
+    optional.write_text("\n".join(f"{k}: {getattr(AF, k)}" for k in Airframe.numeric_fields() if k != "thrust_min"))
+    assert Airframe.from_yaml(optional).thrust_min == 0.0
     missing = tmp_path / "missing.yaml"
     missing.write_text("mass: 25\n")
     with pytest.raises(ScenarioError, match="missing"):

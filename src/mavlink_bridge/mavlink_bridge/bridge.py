@@ -62,7 +62,7 @@ class Limits:
 
     @classmethod
     def from_airframe(cls, af: Airframe) -> Limits:
-        return cls(af.bank_max, af.n_min, af.n_max, PITCH_MIN_DEFAULT, PITCH_MAX_DEFAULT)
+        return cls(af.bank_max, af.n_min, af.n_max, PITCH_MIN_DEFAULT, PITCH_MAX_DEFAULT, frames.throttle_floor(af))
 
     def validate(self) -> None:
         """Raise ValueError naming the first inconsistent limit."""
@@ -74,9 +74,10 @@ class Limits:
             raise ValueError(
                 f"pitch limits must satisfy -pi/2 < min < max < pi/2, got {self.pitch_min}, {self.pitch_max}"
             )
-        if not 0.0 <= self.throttle_min < self.throttle_max <= 1.0:
+        if not -1.0 <= self.throttle_min < self.throttle_max <= 1.0:
             raise ValueError(
-                f"throttle limits must satisfy 0 <= min < max <= 1, got {self.throttle_min}, {self.throttle_max}"
+                f"throttle limits must satisfy -1 <= min < max <= 1 (min < 0: reverse thrust), "
+                f"got {self.throttle_min}, {self.throttle_max}"
             )
 
 

@@ -134,14 +134,20 @@ def load_factor_for_pitch(theta: float, V: float, gamma: float, h: float, airfra
     return float(cl * qS / airframe.weight)
 
 
+def throttle_floor(airframe: Airframe) -> float:
+    """Lowest normalised thrust: 0, or ``thrust_min / thrust_max`` < 0 for a reversible propeller."""
+    return float(airframe.thrust_min / airframe.thrust_max)
+
+
 def normalize_thrust(thrust: float, airframe: Airframe) -> float:
-    """``T / T_max`` clipped to [0, 1] (SET_ATTITUDE_TARGET.thrust)."""
-    return float(min(1.0, max(0.0, thrust / airframe.thrust_max)))
+    """``T / T_max`` clipped to [throttle_floor, 1] (SET_ATTITUDE_TARGET.thrust: 0..1, or -1..1
+    "for vehicles capable of reverse thrust")."""
+    return float(min(1.0, max(throttle_floor(airframe), thrust / airframe.thrust_max)))
 
 
 def denormalize_thrust(throttle: float, airframe: Airframe) -> float:
-    """Thrust [N] of a normalised throttle (clipped to [0, 1] first)."""
-    return float(min(1.0, max(0.0, throttle)) * airframe.thrust_max)
+    """Thrust [N] of a normalised throttle (clipped to [throttle_floor, 1] first)."""
+    return float(min(1.0, max(throttle_floor(airframe), throttle)) * airframe.thrust_max)
 
 
 # --------------------------------------------------------------------------- the wire encoding

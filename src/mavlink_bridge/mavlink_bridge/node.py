@@ -35,6 +35,7 @@ from rclpy.node import Node
 
 from formation_msgs.msg import AgentState, AttitudeSetpoint
 from formation_ros import names, qos
+from mavlink_bridge import frames
 from mavlink_bridge.bridge import (
     PITCH_MAX_DEFAULT,
     PITCH_MIN_DEFAULT,
@@ -104,7 +105,12 @@ class BridgeNode(Node):
                 self, "throttle_max", 1.0, "throttle upper limit [0..1]", min_value=0.0, max_value=1.0
             ),
             throttle_min=declare(
-                self, "throttle_min", 0.0, "throttle lower limit [0..1]", min_value=0.0, max_value=1.0
+                self,
+                "throttle_min",
+                frames.throttle_floor(af),
+                "throttle lower limit [-1..1] (< 0: reverse thrust; default: the airframe's thrust_min / thrust_max)",
+                min_value=frames.throttle_floor(af),
+                max_value=1.0,
             ),
         )
         self.limits.validate()

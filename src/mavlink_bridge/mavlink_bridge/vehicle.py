@@ -61,6 +61,13 @@ COUNTER_NAMES = {
     "failsafe": "failsafe",
 }
 STREAMED = ("ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "VFR_HUD")
+#: The COMMAND_LONG parameters each executed command reads: NaN or inf there is refused (MAV_RESULT_DENIED).
+COMMAND_PARAMS = {
+    mavlink.MAV_CMD_DO_SET_MODE: ("param1", "param2"),
+    mavlink.MAV_CMD_COMPONENT_ARM_DISARM: ("param1", "param2"),
+    mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: ("param1", "param2"),
+    mavlink.MAV_CMD_REQUEST_MESSAGE: ("param1",),
+}
 FORCE_DISARM = 21196
 
 
@@ -334,7 +341,7 @@ class VehicleServer:
             )
         if name == "VFR_HUD":
             heading = round(math.degrees(frames.heading_to_yaw(chi))) % 360
-            throttle = round(100.0 * float(m.controls.thrust) / m.af.thrust_max)
+            throttle = max(0, round(100.0 * float(m.controls.thrust) / m.af.thrust_max))  # uint16: reverse reads 0
             return self.mav.vfr_hud_encode(V, V * math.cos(gamma), heading, throttle, h, V * math.sin(gamma))
         raise KeyError(name)
 
@@ -423,6 +430,11 @@ class VehicleServer:
 
     def on_command(self, msg: Any, addr: tuple[str, int], sysid: int, compid: int) -> None:
         cmd = int(msg.command)
+        bad = [name for name in COMMAND_PARAMS.get(cmd, ()) if not math.isfinite(getattr(msg, name))]
+        if bad:
+            self.codec.drop("invalid", f"COMMAND_LONG {cmd}: {', '.join(bad)} not finite")
+            self.ack(cmd, mavlink.MAV_RESULT_DENIED, addr, sysid, compid)
+            return
         result = mavlink.MAV_RESULT_UNSUPPORTED
         if cmd == mavlink.MAV_CMD_DO_SET_MODE:
             if not int(msg.param1) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:

@@ -202,7 +202,8 @@ class VehicleModel:
         gamma_cmd = min(gamma_alt, math.asin(max(-0.5, min(0.5, sustain))))
         n = math.cos(gamma) + V / G * K_GAMMA * (gamma_cmd - gamma)
         thrust = af.weight * math.sin(gamma) + float(drag(V, h, n, af)) + af.mass * K_SPEED * (v_target - V)
-        controls, _ = saturate_controls(Controls(0.0, n, min(thrust, t_avail)), af, V=V, h=h)
+        t_floor = af.thrust_min if self.armed else 0.0  # a reversible propeller brakes too
+        controls, _ = saturate_controls(Controls(0.0, n, min(max(thrust, t_floor), t_avail)), af, V=V, h=h)
         return Controls(float(controls.phi), float(controls.n), float(controls.thrust))
 
     def guided_controls(self, x: np.ndarray) -> Controls:

@@ -167,3 +167,26 @@ def test_altitude_hold_for_planar_scenarios():
     assert altitude_hold_accel(90.0, 0.0, 100.0) > 0.0 > altitude_hold_accel(110.0, 0.0, 100.0)
     assert altitude_hold_accel(0.0, 0.0, 1000.0) == 2.0  # clipped
     assert altitude_hold_accel(100.0, 3.0, 100.0) < 0.0  # damps the climb
+
+
+def test_reverse_thrust_realises_braking_beyond_drag_and_a_fixed_propeller_does_not():
+    """A reversible propeller (airframe thrust_min < 0, negative normalised thrust on the wire)
+    realises an along-track deceleration drag alone cannot; a fixed propeller coasts at -D/m."""
+    import dataclasses
+
+    reversible = dataclasses.replace(AF, thrust_min=-0.5 * AF.thrust_max)
+    state = np.array((0.0, 0.0, 300.0, 45.0, 0.0, 0.4))
+    e_v = path_frame(0.0, 0.4)[0]
+    u = -4.0 * e_v  # brake at 4 m/s^2, level
+    for airframe, realised in ((reversible, True), (AF, False)):
+        limits = Limits.from_airframe(airframe)
+        result = compute_setpoint(u, 45.0, 0.0, 0.4, 300.0, airframe, limits)
+        msg_thrust = result.command.thrust
+        vehicle = VehicleModel(airframe, state, armed=True, mode=GUIDED)
+        assert vehicle.set_setpoint(result.command.q, msg_thrust, now=0.0)
+        flown = vehicle.guided_controls(state)
+        d = point_mass_derivatives(state, flown, airframe)
+        if realised:
+            assert msg_thrust < 0.0 and d[3] == pytest.approx(-4.0, abs=1e-9)
+        else:
+            assert msg_thrust == 0.0 and -4.0 < d[3] < -1.0  # drag only
