@@ -17,4 +17,5 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export FASTDDS_BUILTIN_TRANSPORTS=UDPv4
 echo "[test] pytest (ROS_DOMAIN_ID=$ROS_DOMAIN_ID)"
 mapfile -t PKG_TESTS < <(find src -mindepth 2 -maxdepth 2 -type d -name test | sort)
+export HYPOTHESIS_PROFILE="${HYPOTHESIS_PROFILE:-ci}"  # bounded, derandomized property tests (tests/property)
 exec python -m pytest -p no:cacheprovider --timeout=600 "${PKG_TESTS[@]}" tests "$@"

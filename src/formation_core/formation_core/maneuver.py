@@ -292,6 +292,7 @@ class Maneuver:
                 )
         self._frames = tuple(frames)
         self._d = d
+        self._last_warped: tuple[tuple[float, float, float], AffineSample] | None = None
         self._t = np.array([f.t for f in frames])
         self._y = np.array([np.concatenate([f.A.ravel(), f.b]) for f in frames])
         rest = np.zeros(d * d + d, dtype=bool)
@@ -300,8 +301,11 @@ class Maneuver:
             self._m = np.zeros_like(self._y)
             self._coef = np.zeros((0, 6, self._y.shape[1]))
         else:
-            self._m = _knot_slopes(self._t, self._y, rest)
-            self._coef = _quintic_coefficients(np.diff(self._t), self._y, self._m)
+            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                self._m = _knot_slopes(self._t, self._y, rest)
+                self._coef = _quintic_coefficients(np.diff(self._t), self._y, self._m)
+            if not (np.isfinite(self._m).all() and np.isfinite(self._coef).all()):
+                raise ScenarioError("maneuver", "keyframe times or values so large that the interpolation overflows")
             self._check_segments()
 
     @staticmethod
@@ -398,11 +402,26 @@ class Maneuver:
         ddA, ddb = split(d2)
         return AffineSample(A=A, b=b, dA=dA, db=db, ddA=ddA, ddb=ddb)
 
+    def _channels_at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`_channels` of the single time ``t``, each (d^2 + d,): the same arithmetic on
+        scalars instead of one-row arrays (the batch simulator evaluates one time per tick)."""
+        knots, channels = self._t, self._y.shape[1]
+        if t < knots[0]:
+            return self._y[0].copy(), np.zeros(channels), np.zeros(channels)
+        if t >= knots[-1]:
+            return self._y[-1] + (t - knots[-1]) * self._m[-1], self._m[-1].copy(), np.zeros(channels)
+        seg = min(max(int(np.searchsorted(knots, t, side="right")) - 1, 0), len(knots) - 2)
+        h = knots[seg + 1] - knots[seg]
+        s = (t - knots[seg]) / h
+        c0, c1, c2, c3, c4, c5 = self._coef[seg]
+        val = c0 + s * (c1 + s * (c2 + s * (c3 + s * (c4 + s * c5))))
+        d1 = (c1 + s * (2 * c2 + s * (3 * c3 + s * (4 * c4 + s * 5 * c5)))) / h
+        d2 = (2 * c2 + s * (6 * c3 + s * (12 * c4 + s * 20 * c5))) / (h * h)
+        return val, d1, d2
+
     def evaluate(self, t: float) -> AffineSample:
         """A, b and their first two derivatives at time ``t`` [s] (shapes (d, d), (d,))."""
-        ts = np.array([_real(t, "t")])
-        val, d1, d2 = self._channels(ts)
-        return self._sample(val[0], d1[0], d2[0])
+        return self._sample(*self._channels_at(_real(t, "t")))
 
     def evaluate_many(self, ts: Any) -> AffineSample:
         """Vectorised :meth:`evaluate`: fields of shape (K, d, d) and (K, d) for K times."""
@@ -419,11 +438,18 @@ class Maneuver:
         The virtual leader slows the maneuver by scaling its clock; by the
         chain rule dA/dt = A'(tau) tau_rate and
         d2A/dt2 = A''(tau) tau_rate^2 + A'(tau) tau_acc (the same for b).
+
+        The last sample is kept and returned again for the same arguments (the virtual leader and
+        the planner both ask for each tick's); its arrays are read-only.
         """
         rate = _real(tau_rate, "tau_rate")
         acc = _real(tau_acc, "tau_acc")
+        key = (_real(tau, "t"), rate, acc)
+        last = self._last_warped
+        if last is not None and last[0] == key:
+            return last[1]
         base = self.evaluate(tau)
-        return AffineSample(
+        sample = AffineSample(
             A=base.A,
             b=base.b,
             dA=base.dA * rate,
@@ -431,6 +457,12 @@ class Maneuver:
             ddA=base.ddA * rate**2 + base.dA * acc,
             ddb=base.ddb * rate**2 + base.db * acc,
         )
+        # The virtual leader and the planner ask for the same tick's sample in turn: the last one
+        # is kept, read-only so that it cannot be changed behind the next caller's back.
+        for arr in (sample.A, sample.b, sample.dA, sample.db, sample.ddA, sample.ddb):
+            arr.flags.writeable = False
+        self._last_warped = (key, sample)
+        return sample
 
     def _nominal(self, nominal: Any) -> np.ndarray:
         r = _array(nominal, "nominal", f"(N, {self._d})")

@@ -18,6 +18,7 @@ import inspect
 import math
 import os
 import re
+import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from difflib import get_close_matches
@@ -62,6 +63,7 @@ _TOP_KEYS = (
 _REQUIRED_TOP = ("name", "duration", "formation", "initial", "maneuver")
 _SAMPLE_BATCH = 256
 _MAX_TRIES_PER_AGENT = 10_000
+_FLOAT_MAX = sys.float_info.max  # a Python float: int > float compares exactly, never overflows
 
 
 # =========================================================================== dataclass
@@ -202,6 +204,10 @@ def _read_yaml(path: str) -> Any:
         raise ScenarioError(path, f"not UTF-8 text: {exc.reason} at byte {exc.start}") from None
     try:
         return yaml.load(text, Loader=_StrictLoader)  # _StrictLoader derives from SafeLoader
+    except RecursionError:
+        raise ScenarioError(path, "YAML nested too deeply") from None
+    except ValueError as exc:  # e.g. an integer literal beyond Python's int_max_str_digits
+        raise ScenarioError(path, f"unreadable value: {exc}") from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line = mark.line + 1 if mark is not None else "?"
@@ -236,6 +242,26 @@ def _check_keys(m: Mapping[str, Any], where: str, allowed: Sequence[str], requir
     for key in required:
         if key not in m:
             raise ScenarioError(f"{where}.{key}" if where else key, "is required")
+
+
+def _reject_huge_integers(value: Any, where: str, seen: set[int] | None = None) -> None:
+    """An integer beyond the float range (a 400-digit literal) would overflow ``float()``: name it.
+
+    Containers are visited once each (YAML aliases share them), so the walk is linear in the file.
+    """
+    seen = set() if seen is None else seen
+    if isinstance(value, (Mapping, list, tuple)):
+        if id(value) in seen:
+            return
+        seen.add(id(value))
+        if isinstance(value, Mapping):
+            items = [(f"{where}.{key}" if where else str(key), item) for key, item in value.items()]
+        else:
+            items = [(f"{where}[{k}]", item) for k, item in enumerate(value)]
+        for path, item in items:
+            _reject_huge_integers(item, path, seen)
+    elif isinstance(value, int) and not isinstance(value, bool) and abs(value) > _FLOAT_MAX:
+        raise ScenarioError(where, f"must be finite, got an integer of {value.bit_length()} bits (beyond float range)")
 
 
 def _describe(value: Any) -> str:
@@ -337,6 +363,8 @@ def _parse_time(data: Mapping[str, Any]) -> tuple[float, float, int]:
     dt = _num(data.get("dt", DEFAULT_DT), "dt", gt=0.0)
     duration = _num(data["duration"], "duration", gt=0.0)
     ratio = duration / dt
+    if not math.isfinite(ratio):  # e.g. dt = 5e-324: round() would overflow
+        raise ScenarioError("duration", f"duration / dt = {ratio:g} steps exceeds the limit of {MAX_STEPS}")
     steps = round(ratio)
     if abs(ratio - steps) > 1e-6 * max(1.0, ratio):
         raise ScenarioError("duration", f"must be a whole number of dt = {dt:g} s steps, got {ratio:.6g} steps")
@@ -483,7 +511,11 @@ def _check_positions(p0: np.ndarray, where: str, field_: ObstacleField, radius: 
                 f"agent {i + 1} at {p0[i].tolist()} is inside or within agent_radius = {radius:g} m of obstacle "
                 f"{field_.obstacles[k].id!r} active at t = 0 (signed distance {dist[i, k]:.3g} m)",
             )
-    pairs = cKDTree(p0).query_pairs(2.0 * radius, output_type="ndarray")
+    try:
+        pairs = cKDTree(p0).query_pairs(2.0 * radius, output_type="ndarray")
+    except ValueError:  # squared distances overflow (|coordinates| above about 1e154 m)
+        i = int(np.argmax(np.abs(p0).max(axis=1)))
+        raise ScenarioError(f"{where}[{i}]", f"coordinates {p0[i].tolist()} too large: distances overflow") from None
     if pairs.size:
         gaps = np.linalg.norm(p0[pairs[:, 0]] - p0[pairs[:, 1]], axis=1)
         close = np.flatnonzero(gaps < 2.0 * radius)
@@ -542,6 +574,8 @@ def _parse_positions(
         for k in range(d):
             if lo[k] > hi[k]:
                 raise ScenarioError(f"{box_where}.min", f"min[{k}] = {lo[k]:g} exceeds max[{k}] = {hi[k]:g}")
+            if not math.isfinite(float(hi[k]) - float(lo[k])):
+                raise ScenarioError(f"{box_where}.max", f"max[{k}] - min[{k}] overflows ({hi[k]:g} - {lo[k]:g})")
         seed = _seed(box, box_where)
         min_sep = _num(box.get("min_separation", 3.0 * radius), f"{box_where}.min_separation")
         if min_sep < 2.0 * radius:
@@ -575,6 +609,8 @@ def _parse_velocities(initial: Mapping[str, Any], n: int, d: int, v_min: float) 
         rng_lohi = _vector(spec.get("heading_range", [0.0, 0.0]), f"{where}.heading_range", 2)
         if rng_lohi[0] > rng_lohi[1]:
             raise ScenarioError(f"{where}.heading_range", f"lo = {rng_lohi[0]:g} exceeds hi = {rng_lohi[1]:g}")
+        if not math.isfinite(float(rng_lohi[1]) - float(rng_lohi[0])):
+            raise ScenarioError(f"{where}.heading_range", f"hi - lo overflows ({rng_lohi[1]:g} - {rng_lohi[0]:g})")
         seed = _seed(spec, where)
         heading = np.random.default_rng(seed).uniform(rng_lohi[0], rng_lohi[1], size=n)
         v0 = np.zeros((n, d))
@@ -586,7 +622,10 @@ def _parse_velocities(initial: Mapping[str, Any], n: int, d: int, v_min: float) 
         mean = _vector(spec["mean"], f"{where}.mean", d)
         std = _num(spec.get("std", 1.0), f"{where}.std", ge=0.0)
         seed = _seed(spec, where)
-        v0 = mean + std * np.random.default_rng(seed).standard_normal((n, d))
+        with np.errstate(over="ignore", invalid="ignore"):
+            v0 = mean + std * np.random.default_rng(seed).standard_normal((n, d))
+        if not np.all(np.isfinite(v0)):
+            raise ScenarioError(f"{where}.std", f"mean + std * N(0, 1) overflows (mean {mean.tolist()}, std {std:g})")
         return v0, {"mean": mean.tolist(), "std": std, "seed": seed}
     for key in spec:
         if key not in heading_keys + normal_keys:
@@ -668,7 +707,8 @@ def _preset_keyframes(spec: Mapping[str, Any], nominal: np.ndarray, duration: fl
         if exc.field.startswith(prefix):  # e.g. "phase1.scale" -> "maneuver.scale"
             message = str(exc).split(": ", 1)[1]
             raise ScenarioError(f"maneuver.{exc.field[len(prefix) :]}", message) from None
-        raise
+        # e.g. "keyframe.b: must be finite" when a huge speed overflows: name the section and the preset
+        raise ScenarioError("maneuver", f"preset {name!r} with these parameters fails: {exc}") from None
     except (TypeError, ValueError) as exc:
         raise ScenarioError("maneuver", f"preset {name!r} rejected its parameters: {exc}") from None
     keyframes = list(getattr(result, "keyframes", result))
@@ -728,7 +768,10 @@ def load_scenario(path_or_mapping: str | os.PathLike[str] | Mapping[str, Any]) -
     """
     if isinstance(path_or_mapping, Mapping):
         source = None
-        data: Any = copy.deepcopy(dict(path_or_mapping))
+        try:
+            data: Any = copy.deepcopy(dict(path_or_mapping))
+        except RecursionError:
+            raise ScenarioError("<scenario>", "mapping nested too deeply") from None
     elif isinstance(path_or_mapping, (str, os.PathLike)):
         source = os.fspath(path_or_mapping)
         data = _read_yaml(source)
@@ -740,6 +783,7 @@ def load_scenario(path_or_mapping: str | os.PathLike[str] | Mapping[str, Any]) -
         raise ScenarioError("<scenario>", f"expected a file path or a mapping, got {_describe(path_or_mapping)}")
 
     _check_keys(data, "", _TOP_KEYS, required=_REQUIRED_TOP)
+    _reject_huge_integers(data, "")
     name = _str(data["name"], "name")
     description = _str(data.get("description", ""), "description", nonempty=False)
     dt, duration, steps = _parse_time(data)

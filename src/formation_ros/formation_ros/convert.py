@@ -31,6 +31,8 @@ MAX_ABS_POSITION = 1.0e7
 #: Largest speed / acceleration accepted from the network [m/s], [m/s^2].
 MAX_ABS_VELOCITY = 1.0e4
 MAX_ABS_ACCELERATION = 1.0e4
+#: Most vertices accepted in a polygon obstacle (its simplicity check is quadratic in them).
+MAX_POLYGON_VERTICES = 1000
 
 
 class BadMessage(ValueError):
@@ -52,6 +54,23 @@ def to_time(t: float) -> Time:
 
 def from_time(stamp: Time) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
+
+
+def _stamp(stamp: Time) -> float:
+    """A received header stamp in seconds; BadMessage when ``nanosec`` is not below 1e9 (not normalised)."""
+    if not 0 <= stamp.nanosec < 1_000_000_000:
+        raise BadMessage("header.stamp.nanosec", f"must be in [0, 1e9), got {stamp.nanosec}")
+    return from_time(stamp)
+
+
+def _clock(tau: float, scale: float) -> tuple[float, float]:
+    """Validated maneuver_time (finite, >= 0: the virtual leader's clock starts at 0) and speed_scale (0, 1]."""
+    tau, scale = float(tau), float(scale)
+    if not (math.isfinite(tau) and tau >= 0.0):
+        raise BadMessage("maneuver_time", f"must be finite and >= 0, got {tau}")
+    if not (math.isfinite(scale) and 0.0 < scale <= 1.0):
+        raise BadMessage("speed_scale", f"must be in (0, 1], got {scale}")
+    return tau, scale
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -150,7 +169,7 @@ def agent_state_from_msg(msg: AgentState, dim: int, max_id: int | None = None) -
         role=int(msg.role),
         status=int(msg.status),
         step=int(msg.step),
-        t=from_time(msg.header.stamp),
+        t=_stamp(msg.header.stamp),
         p=p,
         v=v,
         a=a,
@@ -204,11 +223,12 @@ def affine_from_msg(msg: AffineTransform, dim: int) -> AffineMsgSample:
     A = _array("a", msg.a, d2, MAX_ABS_POSITION).reshape(dim, dim)
     if abs(np.linalg.det(A)) < 1e-12:
         raise BadMessage("a", "A is singular: it would collapse the formation")
+    tau, scale = _clock(msg.maneuver_time, msg.speed_scale)
     return AffineMsgSample(
         step=int(msg.step),
-        t=from_time(msg.header.stamp),
-        tau=float(msg.maneuver_time),
-        speed_scale=float(msg.speed_scale),
+        t=_stamp(msg.header.stamp),
+        tau=tau,
+        speed_scale=scale,
         A=A,
         b=_array("b", msg.b, dim, MAX_ABS_POSITION),
         dA=_array("a_dot", msg.a_dot, d2, MAX_ABS_VELOCITY).reshape(dim, dim),
@@ -261,14 +281,16 @@ class VirtualLeaderMsgSample:
     a: np.ndarray
 
 
-def virtual_leader_from_msg(msg: VirtualLeaderState, dim: int) -> VirtualLeaderMsgSample:
-    scale = float(msg.speed_scale)
-    if not (math.isfinite(scale) and 0.0 < scale <= 1.0):
-        raise BadMessage("speed_scale", f"must be in (0, 1], got {scale}")
+def virtual_leader_from_msg(msg: VirtualLeaderState, dim: int, max_id: int | None = None) -> VirtualLeaderMsgSample:
+    """Validate a virtual-leader sample; ``agents`` must hold distinct ids in 1..max_id (nodes read it as is)."""
+    tau, scale = _clock(msg.maneuver_time, msg.speed_scale)
+    agents = [int(a) for a in msg.agents]
+    if len(set(agents)) != len(agents) or any(a < 1 or (max_id is not None and a > max_id) for a in agents):
+        raise BadMessage("agents", f"must be distinct agent ids in 1..{max_id or 'N'}, got {agents}")
     return VirtualLeaderMsgSample(
         step=int(msg.step),
-        t=from_time(msg.header.stamp),
-        tau=float(msg.maneuver_time),
+        t=_stamp(msg.header.stamp),
+        tau=tau,
         speed_scale=scale,
         p=_check("position", _vec(msg.position, dim), MAX_ABS_POSITION),
         v=_check("velocity", _vec(msg.velocity, dim), MAX_ABS_VELOCITY),
@@ -328,6 +350,10 @@ def obstacle_from_msg(msg: Obstacle, where: str = "obstacle"):
                 raise BadMessage(f"{where}.geometry", f"a rectangle needs [x, y, w, h], got {len(geometry)} values")
             return Rectangle(x=geometry[0], y=geometry[1], width=geometry[2], height=geometry[3], **common)
         if msg.shape == Obstacle.SHAPE_POLYGON:
+            if len(geometry) > 2 * MAX_POLYGON_VERTICES:
+                raise BadMessage(
+                    f"{where}.geometry", f"at most {MAX_POLYGON_VERTICES} vertices, got {len(geometry)} values"
+                )
             if len(geometry) < 6 or len(geometry) % 2:
                 raise BadMessage(f"{where}.geometry", f"a polygon needs >= 3 (x, y) pairs, got {len(geometry)} values")
             return Polygon(vertices=tuple(zip(geometry[0::2], geometry[1::2], strict=True)), **common)
@@ -344,7 +370,14 @@ def obstacles_to_msg(msg: ObstacleArray, obstacles: Sequence, t: float) -> Obsta
 
 
 def obstacles_from_msg(msg: ObstacleArray) -> list:
-    return [obstacle_from_msg(o, f"obstacles[{k}]") for k, o in enumerate(msg.obstacles)]
+    """All obstacles of the array; BadMessage also for a repeated non-empty id (ObstacleField refuses those)."""
+    out, first = [], {}
+    for k, o in enumerate(msg.obstacles):
+        if o.id and o.id in first:
+            raise BadMessage(f"obstacles[{k}].id", f"duplicate id {o.id!r} (also obstacles[{first[o.id]}])")
+        first.setdefault(o.id, k)
+        out.append(obstacle_from_msg(o, f"obstacles[{k}]"))
+    return out
 
 
 # ----------------------------------------------------------------------------- nominal formation
