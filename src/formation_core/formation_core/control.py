@@ -28,6 +28,7 @@ Both are saturated (eq. 18): ``|u_i| <= u_max``, and after each RK4 step
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,16 +36,26 @@ import scipy.sparse
 from scipy.spatial import cKDTree
 
 from formation_core.gains import ControllerGains
-from formation_core.integrate import rk4_step_with_slope, saturate_norm, saturate_speed
+from formation_core.integrate import (
+    _all_finite,
+    _saturate_rows,
+    _speed_within,
+    rk4_step_with_slope,
+    saturate_norm,
+    saturate_speed,
+)
 from formation_core.potentials import (
     D_FLOOR,
+    _damping,
+    _disc_margins,
+    _discs,
+    _interagent,
+    _obstacle_forces,
     _row_norm,
+    _rows_within,
     _scatter_rows,
     _separation,
-    approach_damping,
-    interagent_forces,
-    obstacle_forces,
-    predictive_steering,
+    _steering,
     virtual_leader_forces,
 )
 
@@ -225,6 +236,210 @@ def filtered_feed_forward(law: FormationLaw, idx: np.ndarray, a_world: np.ndarra
     return out
 
 
+class _Frame:
+    """What one step of the agents ``idx`` shares between its four RK4 stages.
+
+    Everything here depends on the step's inputs only (law, held samples, references, filtered
+    feed-forward), not on the stage state: the index sets of leaders and followers, the rows of
+    the stress, the neighbours' fixed velocity term of Zhao's law, the references' constant
+    parts. :func:`_accelerations` then evaluates a stage with exactly the arithmetic of
+    :func:`accelerations`, so the results are the same bit for bit.
+    """
+
+    __slots__ = (
+        "a_ref",
+        "alive",
+        "diag",
+        "discs",
+        "feed",
+        "frows",
+        "g",
+        "half_a",
+        "half_vl_a",
+        "idx",
+        "law",
+        "lrows",
+        "m",
+        "obstacle_push",
+        "obstacles",
+        "off",
+        "off_wv",
+        "others",
+        "p_star",
+        "radius",
+        "steer",
+        "v_star",
+        "vl_a",
+        "vl_p",
+        "vl_v",
+        "world_p",
+        "world_v",
+    )
+
+
+def _frame(law: FormationLaw, idx: np.ndarray, world: WorldSample, ref: Reference, ff: np.ndarray | None) -> _Frame:
+    g = law.gains
+    f = _Frame()
+    f.law, f.g, f.idx, f.m = law, g, idx, idx.shape[0]
+    f.world_p, f.world_v, f.alive = world.p, world.v, world.alive
+    is_leader = law.leader_mask[idx]
+    lrows = is_leader.nonzero()[0]
+    frows = (~is_leader).nonzero()[0]
+    # Rows as slices when they are a contiguous run (a view instead of a gather: same values).
+    f.lrows, f.frows = _as_slice(lrows), _as_slice(frows)
+    if lrows.size:
+        li = idx[lrows]
+        f.a_ref = ref.a_star[li]
+        f.v_star = ref.v_star[li]
+        f.p_star = ref.p_star[li]
+        f.half_a = 0.5 * f.a_ref
+    if frows.size:
+        fi = idx[frows]
+        f.off = law.offdiag_rows(fi)
+        f.diag = law._diag[fi][:, None]
+        f.off_wv = f.off @ world.v
+        f.feed = zhao_feed_forward(law, fi, world.a) if ff is None else ff[frows]
+    if law.proposed:
+        f.vl_a = ref.vl_a
+        f.vl_v = ref.vl_v
+        f.vl_p = ref.vl_p
+        f.half_vl_a = 0.5 * ref.vl_a
+        f.obstacles = ref.obstacles
+        f.radius = max(g.sensing_range, g.d_agent)
+        if f.m * world.p.shape[0] <= _BRUTE_FORCE_PAIRS:
+            # The candidates of sensed_pairs' brute-force search: alive and not the agent itself.
+            others = np.broadcast_to(world.alive, (f.m, world.p.shape[0])).copy()
+            others[np.arange(f.m), idx] = False
+            f.others = others
+        else:
+            f.others = None
+        f.obstacle_push = bool(ref.obstacles) and g.lambda_io != 0.0
+        f.steer = bool(ref.obstacles) and g.steer_horizon > 0.0
+        f.discs = _discs(ref.obstacles) if ref.obstacles else None
+    return f
+
+
+def _as_slice(rows: np.ndarray):
+    """``rows`` (ascending indices) as a slice when they form one contiguous run, else unchanged."""
+    if rows.size and rows[-1] - rows[0] == rows.size - 1:
+        return slice(int(rows[0]), int(rows[-1]) + 1)
+    return rows
+
+
+def _has_rows(rows) -> bool:
+    return isinstance(rows, slice) or rows.size > 0
+
+
+def _accelerations(f: _Frame, p: np.ndarray, v: np.ndarray, tau: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`accelerations` of the frame's agents at stage state (p, v), time t_k + tau."""
+    law, g = f.law, f.g
+    # The neighbours are known only by their last sample; dead-reckon it over the step at the
+    # sample's velocity (holding positions still would make every agent see itself pull ahead
+    # of its neighbours by v * tau, a bias of order v dt). Their accelerations are deliberately
+    # not extrapolated: they already enter Zhao's law as a feed-forward, and feeding them a
+    # second time closes a loop a_i(k) <- a_j(k-1) whose gain exceeds 1 (docs/algorithm.md).
+    world_p = f.world_p + f.world_v * tau
+    world_v = f.world_v
+    u = np.empty_like(p, dtype=float)
+
+    # Navigational feedback of the leaders (eq. 21), references extrapolated over the step.
+    lrows = f.lrows
+    if _has_rows(lrows):
+        a_ref = f.a_ref
+        v_ref = f.v_star + a_ref * tau
+        p_ref = f.p_star + f.v_star * tau + f.half_a * tau * tau
+        u[lrows] = a_ref + g.kp_leader * (p_ref - p[lrows]) + g.kv_leader * (v_ref - v[lrows])
+
+    # Zhao's double-integrator stress law for the followers.
+    frows = f.frows
+    if _has_rows(frows):
+        diag = f.diag
+        e_p = diag * p[frows] + f.off @ world_p
+        e_v = diag * v[frows] + f.off_wv
+        u[frows] = f.feed - (g.kp_follower * e_p + g.kv_follower * e_v) / diag
+
+    if not law.proposed:
+        return _saturate_rows(u, law.u_max), np.zeros(f.m)
+
+    vl_a = f.vl_a
+    vl_v = f.vl_v + vl_a * tau
+    vl_p = f.vl_p + f.vl_v * tau + f.half_vl_a * tau * tau
+    m = f.m
+    others = f.others
+    # The sensed pairs N_i (eq. 6) and their geometry once for every pair term (the same
+    # arithmetic as each term's own). The barrier and the approach damping vanish beyond
+    # d_agent, so they get only the close pairs: dropping exact-zero contributions leaves every
+    # sum unchanged bit for bit.
+    if others is not None and p.shape[1] == 2:
+        # As sensed_pairs' brute-force search, keeping the differences it computes (its norm
+        # over the last axis of length 2 is one addition, x0^2 + x1^2, in any order).
+        grid = p[:, None, :] - world_p[None, :, :]
+        norms = np.sqrt(np.add.reduce(grid * grid, axis=2))
+        mask = (norms < f.radius) & others
+        pi, pj = mask.nonzero()
+        rel_p = grid[pi, pj]
+        dist = norms[pi, pj]
+    else:
+        pi, pj = sensed_pairs(p, f.idx, world_p, f.alive, f.radius)
+        rel_p = np.take(p, pi, axis=0) - np.take(world_p, pj, axis=0)  # np.take: a faster p[pi]
+        dist = _row_norm(rel_p)
+    rel_v = np.take(v, pi, axis=0) - np.take(world_v, pj, axis=0)
+    close = (np.maximum(dist, D_FLOOR) < g.d_agent).nonzero()[0]
+    # Separation: the potentials of eqs. 13-14, then the predictive obstacle steering and the
+    # proximity-weighted approach damping (which are not potentials: they do not count in
+    # |f_i^p|, the force the virtual leader slows down for).
+    if close.size and g.lambda_ij != 0.0:
+        f_pot = _interagent(rel_p[close], dist[close], pi[close], m, g.d_agent, g.apf_a, g.lambda_ij)
+    else:
+        f_pot = np.zeros_like(p, dtype=float)
+    obstacles = f.obstacles
+    if obstacles:
+        xy = p[:, :2]
+        known, gap = _disc_margins(obstacles, xy, f.discs)
+    if f.obstacle_push:
+        intent = v + g.intent_time * u  # where the agent is going plus where its target pulls it
+        rows = _rows_within(len(obstacles), known, gap, law.agent_radius + g.d_react, m)
+        f_pot += _obstacle_forces(
+            p, v, obstacles, rows, law.agent_radius, g.d_react, g.apf_a, g.lambda_io, g.tangential, intent
+        )
+    f_vl = virtual_leader_forces(p, vl_p, g.d_vl, g.apf_a, g.lambda_iv)
+    apf = _row_norm(f_pot + f_vl)
+    if f.steer:
+        speed = _row_norm(v[:, :2])
+        f_safe = f_pot + _steering(
+            p, v, speed, obstacles, known, gap, law.agent_radius, g.steer_horizon, g.steer_margin, centre=vl_p
+        )
+    else:
+        f_safe = f_pot + 0.0  # as adding the zero steering: a new array, the same values
+    if close.size and g.k_damp != 0.0:
+        f_safe += _damping(rel_p[close], dist[close], rel_v[close], pi[close], m, g.d_agent, g.k_damp)
+    if pi.size and g.separation_horizon > 0.0:
+        f_safe += _separation(rel_p, rel_v, pi, m, g.separation_horizon, g.separation_distance)
+    # Velocity consensus with the sensed neighbours and the virtual leader (eq. 15's f_i^v,
+    # sign corrected so that it damps).
+    in_range = dist < g.sensing_range
+    if not in_range.all():  # (radius > sensing_range: some pairs are only avoided, not matched)
+        pi, rel_v = pi[in_range], rel_v[in_range]
+    rel = _scatter_rows(pi, rel_v, m)
+    f_rest = u + f_vl - g.c1 * rel - g.c_vl * (v - vl_v[None, :])
+    # Prioritised saturation (eq. 18): separation gets the acceleration budget first, and the
+    # tracking and consensus terms share what is left without pushing against it (their
+    # component opposite the separation command is removed), so |u| <= u_max never clips
+    # safety and a target behind an obstacle cannot cancel the avoidance.
+    u_safe = _saturate_rows(f_safe, law.u_max)
+    safe_norm = _row_norm(u_safe)
+    s_hat = u_safe / np.maximum(safe_norm, 1e-12)[:, None]
+    against = np.minimum(np.einsum("ij,ij->i", f_rest, s_hat), 0.0)
+    f_rest = f_rest - against[:, None] * s_hat
+    budget = np.maximum(law.u_max - safe_norm, 0.0)
+    return u_safe + _saturate_rows(f_rest, budget), apf
+
+
+def _limits_ok(law: FormationLaw) -> bool:
+    """The law's limits pass the checks of saturate_norm / saturate_speed (else those raise)."""
+    return law.u_max >= 0.0 and 0.0 <= law.v_min <= law.v_max and math.isfinite(law.v_min)
+
+
 def accelerations(
     law: FormationLaw,
     idx: np.ndarray,
@@ -246,87 +461,20 @@ def accelerations(
             (see :func:`zhao_feed_forward`); None computes it unfiltered from ``world.a``.
     Returns:
         (u (M, d), |f_i^p| (M,)).
+
+    Raises:
+        formation_core.errors.FormationError: a non-finite command (NaN or inf in the inputs)
+            or invalid limits (as :func:`~formation_core.integrate.saturate_norm`).
     """
-    g = law.gains
-    # The neighbours are known only by their last sample; dead-reckon it over the step at the
-    # sample's velocity (holding positions still would make every agent see itself pull ahead
-    # of its neighbours by v * tau, a bias of order v dt). Their accelerations are deliberately
-    # not extrapolated: they already enter Zhao's law as a feed-forward, and feeding them a
-    # second time closes a loop a_i(k) <- a_j(k-1) whose gain exceeds 1 (docs/algorithm.md).
-    world_p = world.p + world.v * tau
-    world_v = world.v
-    is_leader = law.leader_mask[idx]
-    u = np.zeros_like(p, dtype=float)
-
-    # Navigational feedback of the leaders (eq. 21), references extrapolated over the step.
-    if is_leader.any():
-        li = idx[is_leader]
-        a_ref = ref.a_star[li]
-        v_ref = ref.v_star[li] + a_ref * tau
-        p_ref = ref.p_star[li] + ref.v_star[li] * tau + 0.5 * a_ref * tau * tau
-        u[is_leader] = a_ref + g.kp_leader * (p_ref - p[is_leader]) + g.kv_leader * (v_ref - v[is_leader])
-
-    # Zhao's double-integrator stress law for the followers.
-    is_follower = ~is_leader
-    if is_follower.any():
-        fi = idx[is_follower]
-        off = law.offdiag_rows(fi)
-        diag = law._diag[fi][:, None]
-        e_p = diag * p[is_follower] + off @ world_p
-        e_v = diag * v[is_follower] + off @ world_v
-        feed = zhao_feed_forward(law, fi, world.a) if ff is None else ff[is_follower]
-        u[is_follower] = feed - (g.kp_follower * e_p + g.kv_follower * e_v) / diag
-
-    if not law.proposed:
-        return saturate_norm(u, law.u_max), np.zeros(idx.shape[0])
-
-    vl_a = ref.vl_a
-    vl_v = ref.vl_v + vl_a * tau
-    vl_p = ref.vl_p + ref.vl_v * tau + 0.5 * vl_a * tau * tau
-    radius = max(g.sensing_range, g.d_agent)
-    pi, pj = sensed_pairs(p, idx, world_p, world.alive, radius)
-    # The pairs' geometry once for every pair term (the same arithmetic as each term's own).
-    # The barrier and the approach damping vanish beyond d_agent, so they get only the close
-    # pairs: dropping exact-zero contributions leaves every sum unchanged bit for bit.
-    rel_p = np.take(p, pi, axis=0) - np.take(world_p, pj, axis=0)  # np.take: a faster p[pi]
-    rel_v = np.take(v, pi, axis=0) - np.take(world_v, pj, axis=0)
-    dist = _row_norm(rel_p)
-    close = (np.maximum(dist, D_FLOOR) < g.d_agent).nonzero()[0]
-    ci, cj = pi[close], pj[close]
-    # Separation: the potentials of eqs. 13-14, then the predictive obstacle steering and the
-    # proximity-weighted approach damping (which are not potentials: they do not count in
-    # |f_i^p|, the force the virtual leader slows down for).
-    f_pot = interagent_forces(p, world_p, ci, cj, g.d_agent, g.apf_a, g.lambda_ij)
-    intent = v + g.intent_time * u  # where the agent is going plus where its target pulls it
-    f_pot += obstacle_forces(
-        p, v, ref.obstacles, law.agent_radius, g.d_react, g.apf_a, g.lambda_io, g.tangential, intent
-    )
-    f_vl = virtual_leader_forces(p, vl_p, g.d_vl, g.apf_a, g.lambda_iv)
-    apf = _row_norm(f_pot + f_vl)
-    f_safe = f_pot + predictive_steering(
-        p, v, ref.obstacles, law.agent_radius, g.steer_horizon, g.steer_margin, centre=vl_p
-    )
-    f_safe += approach_damping(p, v, world_p, world_v, ci, cj, g.d_agent, g.k_damp)
-    if pi.size == 0 or g.separation_horizon <= 0.0:  # as predictive_separation, on the shared geometry
-        f_safe += np.zeros_like(p, dtype=float)
-    else:
-        f_safe += _separation(rel_p, rel_v, pi, p.shape[0], g.separation_horizon, g.separation_distance)
-    # Velocity consensus with the sensed neighbours and the virtual leader (eq. 15's f_i^v,
-    # sign corrected so that it damps).
-    in_range = dist < g.sensing_range
-    rel = _scatter_rows(pi[in_range], rel_v[in_range], p.shape[0])
-    f_rest = u + f_vl - g.c1 * rel - g.c_vl * (v - vl_v[None, :])
-    # Prioritised saturation (eq. 18): separation gets the acceleration budget first, and the
-    # tracking and consensus terms share what is left without pushing against it (their
-    # component opposite the separation command is removed), so |u| <= u_max never clips
-    # safety and a target behind an obstacle cannot cancel the avoidance.
-    u_safe = saturate_norm(f_safe, law.u_max)
-    safe_norm = _row_norm(u_safe)
-    s_hat = u_safe / np.maximum(safe_norm, 1e-12)[:, None]
-    against = np.minimum(np.einsum("ij,ij->i", f_rest, s_hat), 0.0)
-    f_rest = f_rest - against[:, None] * s_hat
-    budget = np.maximum(law.u_max - safe_norm, 0.0)
-    return u_safe + saturate_norm(f_rest, budget), apf
+    idx = np.asarray(idx, dtype=np.intp)
+    p = np.asarray(p, dtype=float)
+    v = np.asarray(v, dtype=float)
+    if not _limits_ok(law):
+        saturate_norm(np.zeros((1, p.shape[1])), law.u_max)  # raises the limit's error
+    u, apf = _accelerations(_frame(law, idx, world, ref, ff), p, v, float(tau))
+    if not _all_finite(u):
+        saturate_norm(u, law.u_max)  # raises naming the non-finite command
+    return u, apf
 
 
 def step_agents(
@@ -345,6 +493,11 @@ def step_agents(
 
     Args:
         ff_prev: (M, d) the agents' filtered feed-forward of the previous step (zeros if None).
+
+    The stages are :func:`~formation_core.integrate.rk4_step_with_slope`'s arithmetic on the
+    stacked state (p, v), computed once per step what the stages share (:class:`_Frame`); an
+    unusual input (non-finite state or command, invalid limits) goes through the checked
+    functions instead, which raise FormationError exactly as before.
     """
     idx = np.asarray(idx, dtype=np.intp)
     p0 = world.p[idx]
@@ -352,6 +505,47 @@ def step_agents(
     if ff_prev is None:
         ff_prev = np.zeros_like(p0)
     ff = filtered_feed_forward(law, idx, world.a, ff_prev)
+    h = float(dt)
+    x = _pair(p0, v0)
+    if _limits_ok(law) and math.isfinite(h) and _all_finite(x):
+        frame = _frame(law, idx, world, ref, ff)
+        u0, apf0 = _accelerations(frame, p0, v0, 0.0)
+        k1 = _pair(v0, u0)
+        x2 = x + 0.5 * h * k1
+        k2 = _pair(x2[1], _accelerations(frame, x2[0], x2[1], 0.5 * h)[0])
+        x3 = x + 0.5 * h * k2
+        k3 = _pair(x3[1], _accelerations(frame, x3[0], x3[1], 0.5 * h)[0])
+        x4 = x + h * k3
+        k4 = _pair(x4[1], _accelerations(frame, x4[0], x4[1], h)[0])
+        slope = (k1 + 2.0 * k2 + 2.0 * k3 + k4) / 6.0
+        x1 = x + h * slope
+        if _all_finite(x1) and _all_finite(apf0):
+            v1 = x1[1]
+            if not _speed_within(v1, law.v_min, law.v_max):
+                v1 = saturate_speed(v1, law.v_min, law.v_max)
+            return StepResult(p=x1[0], v=v1, a_eff=slope[1], u=u0, apf_force=apf0, ff=ff)
+    return _step_agents_checked(law, idx, world, ref, h, ff, p0, v0)
+
+
+def _pair(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.stack((a, b))`` of two float arrays of one shape (a copy of each, faster)."""
+    out = np.empty((2, *a.shape))
+    out[0] = a
+    out[1] = b
+    return out
+
+
+def _step_agents_checked(
+    law: FormationLaw,
+    idx: np.ndarray,
+    world: WorldSample,
+    ref: Reference,
+    dt: float,
+    ff: np.ndarray,
+    p0: np.ndarray,
+    v0: np.ndarray,
+) -> StepResult:
+    """:func:`step_agents` through the checked functions (they raise on what the fast path refused)."""
     u0, apf0 = accelerations(law, idx, p0, v0, world, ref, 0.0, ff)
 
     def rhs(tau: float, x: np.ndarray) -> np.ndarray:

@@ -23,6 +23,7 @@ right-hand side builder, :func:`double_integrator_rhs`.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -185,6 +186,44 @@ def saturate_norm(u: ArrayLike, u_max: ArrayLike) -> FloatArray:
     with np.errstate(divide="ignore", invalid="ignore"):
         scale = np.where(over, u_max_b / np.where(over, norm, 1.0), 1.0)
     return np.where(over, u * scale, u)
+
+
+def _row_norms(x: np.ndarray) -> np.ndarray:
+    """``np.linalg.norm(x, axis=-1)`` of a 2-D array, bit for bit (sqrt(x0^2 + x1^2) for d = 2)."""
+    if x.shape[1] == 2:
+        return np.sqrt(np.add.reduce(x * x, axis=1))  # one addition per row: x0^2 + x1^2 exactly
+    return np.linalg.norm(x, axis=-1)
+
+
+def _all_finite(x: np.ndarray) -> bool:
+    """True when every entry of the float array ``x`` is finite (one reduction: a NaN or inf
+    makes the sum non-finite; a finite sum that overflowed is settled by the exact test)."""
+    total = float(np.add.reduce(x, axis=None))
+    return math.isfinite(total) or bool(np.isfinite(x).all())
+
+
+def _saturate_rows(u: np.ndarray, u_max) -> np.ndarray:
+    """:func:`saturate_norm` of a finite 2-D float array, bit for bit, without the input checks.
+
+    ``u_max`` is a float >= 0 or one value >= 0 per row (the caller guarantees both). Rows within
+    the bound are returned unchanged; the others are scaled by ``u_max / |u|`` exactly as
+    :func:`saturate_norm` does. The result may be ``u`` itself when no row is over the bound.
+    """
+    norm = _row_norms(u)
+    over = norm > u_max
+    if not np.logical_or.reduce(over):  # over.any(), without the method's Python wrapper
+        return u
+    out = u.copy()
+    limit = u_max[over] if isinstance(u_max, np.ndarray) else u_max
+    out[over] = u[over] * (limit / norm[over])[:, None]
+    return out
+
+
+def _speed_within(v: np.ndarray, v_min: float, v_max: float) -> bool:
+    """True when every row of the finite 2-D array ``v`` already satisfies v_min <= |v| <= v_max
+    and is not stalled: then :func:`saturate_speed` returns it unchanged (default zero_tol)."""
+    norm = _row_norms(v)
+    return not ((norm < v_min) | (norm > v_max) | (norm <= 1e-9)).any()
 
 
 def saturate_speed(

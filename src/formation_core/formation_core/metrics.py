@@ -76,10 +76,31 @@ def _radius(agent_radius: Any, where: str) -> float:
     return r
 
 
+_UPPER_PAIRS: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _upper_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``np.triu_indices(n, 1)``, cached (read-only)."""
+    pairs = _UPPER_PAIRS.get(n)
+    if pairs is None:
+        a, b = np.triu_indices(n, 1)
+        a.setflags(write=False)
+        b.setflags(write=False)
+        pairs = _UPPER_PAIRS[n] = (a, b)
+    return pairs
+
+
 def _close_pairs(points: np.ndarray, limit: float) -> tuple[np.ndarray, np.ndarray]:
     """Pairs (a < b, row indices of ``points``) with distance < limit, and their distances."""
     if points.shape[0] < 2:
         return np.empty((0, 2), dtype=int), np.empty(0)
+    if points.shape[0] <= _BRUTE_FORCE_MAX_AGENTS:
+        # Every pair a < b, with the exact test below: the same pairs as the KD-tree finds.
+        a, b = _upper_pairs(points.shape[0])
+        diff = points[a] - points[b]
+        gaps = np.sqrt(np.add.reduce(diff * diff, axis=-1))  # np.linalg.norm(diff, axis=-1)
+        keep = (gaps < limit).nonzero()[0]
+        return np.stack((a[keep], b[keep]), axis=1), gaps[keep]
     pairs = cKDTree(points).query_pairs(limit * (1.0 + _KD_SLACK), output_type="ndarray")
     if pairs.size == 0:
         return np.empty((0, 2), dtype=int), np.empty(0)
@@ -141,7 +162,7 @@ def detect_collisions(
     for a, b in sorted((int(idx[a]), int(idx[b])) for a, b in pairs):
         events.append(("agent", a, b))
     if len(field) and idx.size:
-        dist = field.distances(live, t)
+        dist = field._distances_xy(live[:, :2], t)
         rows, cols = np.nonzero(dist < r)
         for a, k in zip(rows.tolist(), cols.tolist(), strict=True):
             events.append(("obstacle", int(idx[a]), field.label(k)))

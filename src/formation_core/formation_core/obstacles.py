@@ -236,17 +236,25 @@ class Circle(_TimedObstacle):
     def signed_distance(self, points: Any) -> np.ndarray:
         """``|p - c| - r`` for each point (negative inside) [m]."""
         xy, single = _as_query(points)
-        return _finish(np.hypot(xy[:, 0] - self.center[0], xy[:, 1] - self.center[1]) - self.radius, single)
+        return _finish(self._signed_distance_xy(xy), single)
 
     def closest_points(self, points: Any) -> np.ndarray:
         """Radial projection onto the circle; the centre maps to ``center + (r, 0)``."""
         xy, single = _as_query(points)
+        return _finish(self._closest_points_xy(xy), single)
+
+    def _signed_distance_xy(self, xy: np.ndarray) -> np.ndarray:
+        """:meth:`signed_distance` of a checked (M, 2) float array (the control law's hot path)."""
+        return np.hypot(xy[:, 0] - self.center[0], xy[:, 1] - self.center[1]) - self.radius
+
+    def _closest_points_xy(self, xy: np.ndarray) -> np.ndarray:
+        """:meth:`closest_points` of a checked (M, 2) float array."""
         rel = xy - np.asarray(self.center)
         norm = np.hypot(rel[:, 0], rel[:, 1])
         at_center = norm == 0.0
         rel[at_center] = (1.0, 0.0)
         norm[at_center] = 1.0
-        return _finish(np.asarray(self.center) + self.radius * rel / norm[:, np.newaxis], single)
+        return np.asarray(self.center) + self.radius * rel / norm[:, np.newaxis]
 
     def as_polygon(self, n: int = 64) -> np.ndarray:
         """(n, 2) counter-clockwise vertices on the circle, for drawing."""
@@ -283,21 +291,38 @@ class Rectangle(_TimedObstacle):
         return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
 
     def _half_and_center(self) -> tuple[np.ndarray, np.ndarray]:
-        half = np.array([self.width, self.height]) / 2.0
-        return half, np.array([self.x, self.y]) + half
+        # Computed once per rectangle (the fields are frozen); read-only so no caller can alter it.
+        cached = self.__dict__.get("_geometry")
+        if cached is None:
+            half = np.array([self.width, self.height]) / 2.0
+            center = np.array([self.x, self.y]) + half
+            half.setflags(write=False)
+            center.setflags(write=False)
+            cached = (half, center)
+            self.__dict__["_geometry"] = cached
+        return cached
 
     def signed_distance(self, points: Any) -> np.ndarray:
         """Exact box distance (negative inside, depth to the nearest side) [m]."""
         xy, single = _as_query(points)
-        half, center = self._half_and_center()
-        q = np.abs(xy - center) - half
-        outside = np.hypot(np.maximum(q[:, 0], 0.0), np.maximum(q[:, 1], 0.0))
-        inside = np.minimum(np.maximum(q[:, 0], q[:, 1]), 0.0)
-        return _finish(outside + inside, single)
+        return _finish(self._signed_distance_xy(xy), single)
 
     def closest_points(self, points: Any) -> np.ndarray:
         """Clamp outside points onto the box; push inside points to the nearest side."""
         xy, single = _as_query(points)
+        return _finish(self._closest_points_xy(xy), single)
+
+    def _signed_distance_xy(self, xy: np.ndarray) -> np.ndarray:
+        """:meth:`signed_distance` of a checked (M, 2) float array (the control law's hot path)."""
+        half, center = self._half_and_center()
+        q = np.abs(xy - center) - half
+        q0, q1 = q[:, 0], q[:, 1]
+        outside = np.hypot(np.maximum(q0, 0.0), np.maximum(q1, 0.0))
+        inside = np.minimum(np.maximum(q0, q1), 0.0)
+        return outside + inside
+
+    def _closest_points_xy(self, xy: np.ndarray) -> np.ndarray:
+        """:meth:`closest_points` of a checked (M, 2) float array."""
         half, center = self._half_and_center()
         lo, hi = center - half, center + half
         out = np.clip(xy, lo, hi)
@@ -309,7 +334,7 @@ class Rectangle(_TimedObstacle):
             rows = np.flatnonzero(interior)
             side = np.where(rel[rows, axis] >= 0.0, hi[axis], lo[axis])
             out[rows, axis] = side
-        return _finish(out, single)
+        return out
 
     def as_polygon(self, n: int = 64) -> np.ndarray:
         """The four corners (``n`` is ignored: a rectangle is exact with 4 vertices)."""
@@ -389,16 +414,24 @@ class Polygon(_TimedObstacle):
     def signed_distance(self, points: Any) -> np.ndarray:
         """Distance to the nearest edge, negated inside (even-odd rule) [m]."""
         xy, single = _as_query(points)
-        a, b = self._edges()
-        dist, _ = _segments_distance(xy, a, b)
-        inside = _inside_even_odd(xy, a, b)
-        return _finish(np.where(inside, -dist, dist), single)
+        return _finish(self._signed_distance_xy(xy), single)
 
     def closest_points(self, points: Any) -> np.ndarray:
         """Nearest point on the polygon boundary."""
         xy, single = _as_query(points)
+        return _finish(self._closest_points_xy(xy), single)
+
+    def _signed_distance_xy(self, xy: np.ndarray) -> np.ndarray:
+        """:meth:`signed_distance` of a checked (M, 2) float array (the control law's hot path)."""
+        a, b = self._edges()
+        dist, _ = _segments_distance(xy, a, b)
+        inside = _inside_even_odd(xy, a, b)
+        return np.where(inside, -dist, dist)
+
+    def _closest_points_xy(self, xy: np.ndarray) -> np.ndarray:
+        """:meth:`closest_points` of a checked (M, 2) float array."""
         _, closest = _segments_distance(xy, *self._edges())
-        return _finish(closest, single)
+        return closest
 
     def as_polygon(self, n: int = 64) -> np.ndarray:
         """The vertices as given (``n`` is ignored)."""
@@ -531,10 +564,14 @@ class ObstacleField:
     def distances(self, points: Any, t: float) -> np.ndarray:
         """(M, n_obstacles) signed distances; columns of inactive obstacles are +inf."""
         xy, _ = _as_query(points)
+        return self._distances_xy(xy, t)
+
+    def _distances_xy(self, xy: np.ndarray, t: float) -> np.ndarray:
+        """:meth:`distances` of a finite (M, 2) float array (unchecked queries)."""
         out = np.full((xy.shape[0], len(self.obstacles)), np.inf)
         for k, obstacle in enumerate(self.obstacles):
             if obstacle.active(t):
-                out[:, k] = obstacle.signed_distance(xy)
+                out[:, k] = obstacle._signed_distance_xy(xy)
         return out
 
     def clearance(self, points: Any, t: float) -> np.ndarray:

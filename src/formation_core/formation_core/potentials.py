@@ -39,7 +39,8 @@ D_FLOOR = 0.05
 def _row_norm(x: np.ndarray) -> np.ndarray:
     """``np.linalg.norm(x, axis=1)``, bit for bit (sqrt of x0^2 + x1^2), faster for d = 2."""
     if x.ndim == 2 and x.shape[1] == 2:
-        return np.sqrt(x[:, 0] * x[:, 0] + x[:, 1] * x[:, 1])
+        # One addition per row: add.reduce over a length-2 axis is x0^2 + x1^2 exactly.
+        return np.sqrt(np.add.reduce(x * x, axis=1))
     return np.linalg.norm(x, axis=1)
 
 
@@ -92,16 +93,52 @@ def _candidates(obstacles: Sequence, xy: np.ndarray, reach: np.ndarray | float) 
     exact, since the dropped rows get no force either way, and the obstacle queries are
     elementwise. All rows for obstacles without a bounding disc (polygons). Ascending rows.
     """
-    m = xy.shape[0]
-    known, centre, radius = _discs(obstacles)
-    out = [np.arange(m)] * len(obstacles)
-    if known:
-        gap = np.hypot(xy[:, 0, None] - centre[None, :, 0], xy[:, 1, None] - centre[None, :, 1]) - radius
-        slack = 1e-6 * (1.0 + np.abs(gap) + radius)
-        keep = gap - slack < np.reshape(reach, (-1, 1))
-        for col, k in enumerate(known):
-            out[k] = keep[:, col].nonzero()[0]
+    known, margin = _disc_margins(obstacles, xy)
+    return _rows_within(len(obstacles), known, margin, reach, xy.shape[0])
+
+
+def _disc_margins(obstacles: Sequence, xy: np.ndarray, discs=None) -> tuple[list[int], np.ndarray | None]:
+    """The obstacles with a bounding disc and, per row and disc, ``gap - slack`` of :func:`_candidates`.
+
+    ``discs``: ``_discs(obstacles)`` if the caller has it already.
+    """
+    known, centre, radius = _discs(obstacles) if discs is None else discs
+    if not known:
+        return known, None
+    gap = np.hypot(xy[:, 0, None] - centre[None, :, 0], xy[:, 1, None] - centre[None, :, 1]) - radius
+    slack = 1e-6 * (1.0 + np.abs(gap) + radius)
+    return known, gap - slack
+
+
+def _rows_within(
+    count: int, known: list[int], margin: np.ndarray | None, reach: np.ndarray | float, m: int
+) -> list[np.ndarray]:
+    """:func:`_candidates` from :func:`_disc_margins` (shared by the terms of different reach)."""
+    if not known:
+        return [np.arange(m)] * count
+    keep = margin < (reach[:, None] if isinstance(reach, np.ndarray) else reach)
+    if len(known) == count and not np.logical_or.reduce(keep, axis=None):  # the common case: nothing in reach
+        return [_NO_ROWS] * count
+    out = [np.arange(m)] * count if len(known) < count else [_NO_ROWS] * count
+    for col, k in enumerate(known):
+        out[k] = keep[:, col].nonzero()[0]
     return out
+
+
+_NO_ROWS = np.zeros(0, dtype=np.intp)
+_NO_ROWS.setflags(write=False)
+
+
+def _signed_distance(obstacle, xy: np.ndarray) -> np.ndarray:
+    """``obstacle.signed_distance`` of a checked (M, 2) float array (unchecked query if it has one)."""
+    fast = getattr(obstacle, "_signed_distance_xy", None)
+    return fast(xy) if fast is not None else np.asarray(obstacle.signed_distance(xy), dtype=float)
+
+
+def _closest_points(obstacle, xy: np.ndarray) -> np.ndarray:
+    """``obstacle.closest_points`` of a checked (M, 2) float array (unchecked query if it has one)."""
+    fast = getattr(obstacle, "_closest_points_xy", None)
+    return fast(xy) if fast is not None else np.asarray(obstacle.closest_points(xy), dtype=float)
 
 
 def barrier_slope(d: np.ndarray, d0: float, a: float) -> np.ndarray:
@@ -148,11 +185,17 @@ def interagent_forces(
     if pair_i.size == 0 or lam == 0.0:
         return out
     diff = np.take(p_self, pair_i, axis=0) - np.take(p_other, pair_j, axis=0)
-    dist = _row_norm(diff)
+    return _interagent(diff, _row_norm(diff), pair_i, out.shape[0], d_agent, a, lam)
+
+
+def _interagent(
+    diff: np.ndarray, dist: np.ndarray, pair_i: np.ndarray, m: int, d_agent: float, a: float, lam: float
+) -> np.ndarray:
+    """:func:`interagent_forces` from the pairs' relative positions and their norms."""
     slope = barrier_slope(dist, d_agent, a)
     safe = np.maximum(dist, D_FLOOR)
     contrib = (-lam * slope / safe)[:, None] * diff
-    return _scatter_rows(pair_i, contrib, out.shape[0])
+    return _scatter_rows(pair_i, contrib, m)
 
 
 def approach_damping(
@@ -176,12 +219,20 @@ def approach_damping(
     if pair_i.size == 0 or k_damp == 0.0:
         return out
     diff = np.take(p_self, pair_i, axis=0) - np.take(p_other, pair_j, axis=0)
-    dist = np.maximum(_row_norm(diff), D_FLOOR)
+    rel_v = np.take(v_self, pair_i, axis=0) - np.take(v_other, pair_j, axis=0)
+    return _damping(diff, _row_norm(diff), rel_v, pair_i, out.shape[0], d_agent, k_damp)
+
+
+def _damping(
+    diff: np.ndarray, dist: np.ndarray, rel_v: np.ndarray, pair_i: np.ndarray, m: int, d_agent: float, k_damp: float
+) -> np.ndarray:
+    """:func:`approach_damping` from the pairs' relative positions, their norms and relative velocities."""
+    dist = np.maximum(dist, D_FLOOR)
     n_hat = diff / dist[:, None]
-    closing = np.einsum("ij,ij->i", np.take(v_self, pair_i, axis=0) - np.take(v_other, pair_j, axis=0), n_hat)
+    closing = np.einsum("ij,ij->i", rel_v, n_hat)
     weight = np.clip(1.0 - dist / d_agent, 0.0, 1.0)
     contrib = (-k_damp * weight * np.minimum(closing, 0.0))[:, None] * n_hat
-    return _scatter_rows(pair_i, contrib, out.shape[0])
+    return _scatter_rows(pair_i, contrib, m)
 
 
 def predictive_separation(
@@ -267,18 +318,40 @@ def obstacle_forces(
     if not obstacles or lam == 0.0:
         return out
     xy = p_self[:, :2]
+    rows = _candidates(obstacles, xy, agent_radius + d_react)
+    return _obstacle_forces(p_self, v_self, obstacles, rows, agent_radius, d_react, a, lam, tangential, intent)
+
+
+def _obstacle_forces(
+    p_self: np.ndarray,
+    v_self: np.ndarray,
+    obstacles: Sequence,
+    candidates: list[np.ndarray],
+    agent_radius: float,
+    d_react: float,
+    a: float,
+    lam: float,
+    tangential: float,
+    intent: np.ndarray | None,
+) -> np.ndarray:
+    """:func:`obstacle_forces` given the candidate rows per obstacle (:func:`_candidates` at
+    reach ``agent_radius + d_react``); ``lam != 0`` and ``obstacles`` non-empty."""
+    out = np.zeros_like(p_self, dtype=float)
+    if not any(rows.size for rows in candidates):
+        return out
+    xy = p_self[:, :2]
     want = (v_self if intent is None else intent)[:, :2]
     speed = _row_norm(want)
     v_hat = want / np.maximum(speed, 1e-9)[:, None]
-    for obstacle, rows in zip(obstacles, _candidates(obstacles, xy, agent_radius + d_react), strict=True):
+    for obstacle, rows in zip(obstacles, candidates, strict=True):
         if rows.size == 0:
             continue
-        sd = np.asarray(obstacle.signed_distance(xy[rows]), dtype=float)
+        sd = _signed_distance(obstacle, xy[rows])
         close = sd - agent_radius < d_react
         if not close.any():
             continue
         near, sd = rows[close], sd[close]
-        closest = np.asarray(obstacle.closest_points(xy[near]), dtype=float)
+        closest = _closest_points(obstacle, xy[near])
         away = xy[near] - closest
         norm = _row_norm(away)
         n_hat = away / np.maximum(norm, 1e-12)[:, None]
@@ -323,26 +396,55 @@ def predictive_steering(
     out = np.zeros_like(p_self, dtype=float)
     if not obstacles or horizon <= 0.0:
         return out
+    speed = _row_norm(v_self[:, :2])
+    if not (speed > 1e-6).any():
+        return out
     xy = p_self[:, :2]
-    vxy = v_self[:, :2]
-    speed = _row_norm(vxy)
+    known, gap = _disc_margins(obstacles, xy)
+    return _steering(
+        p_self, v_self, speed, obstacles, known, gap, agent_radius, horizon, margin, samples, centre, shift
+    )
+
+
+def _steering(
+    p_self: np.ndarray,
+    v_self: np.ndarray,
+    speed: np.ndarray,
+    obstacles: Sequence,
+    known: list[int],
+    gap: np.ndarray | None,
+    agent_radius: float,
+    horizon: float,
+    margin: float,
+    samples: int = 12,
+    centre: np.ndarray | None = None,
+    shift: float = 6.0,
+) -> np.ndarray:
+    """:func:`predictive_steering` given ``speed = |v_xy|`` and :func:`_disc_margins` of the positions
+    (``obstacles`` non-empty, ``horizon > 0``)."""
+    out = np.zeros_like(p_self, dtype=float)
     moving = speed > 1e-6
     if not moving.any():
         return out
+    m = p_self.shape[0]
+    reach = agent_radius + margin + speed * horizon  # no path sample gets farther than this
+    candidates = _rows_within(len(obstacles), known, gap, reach, m)
+    if not any(rows.size for rows in candidates):
+        return out
+    xy = p_self[:, :2]
+    vxy = v_self[:, :2]
     v_hat = np.where(moving[:, None], vxy / np.maximum(speed, 1e-9)[:, None], 0.0)
     normal = np.stack((-v_hat[:, 1], v_hat[:, 0]), axis=1)  # left of the flight direction
-    taus = horizon * np.arange(1, samples + 1) / samples
-    m = xy.shape[0]
+    taus = _sample_times(horizon, samples)
     outward = np.zeros(m)
     if centre is not None:
         outward = -np.sign(np.einsum("ij,ij->i", centre[None, :2] - xy, normal))
-    reach = agent_radius + margin + speed * horizon  # no path sample gets farther than this
-    for obstacle, rows in zip(obstacles, _candidates(obstacles, xy, reach), strict=True):
+    for obstacle, rows in zip(obstacles, candidates, strict=True):
         if rows.size == 0:
             continue
         # Path samples (S, rows, 2) straight ahead.
         ahead = xy[None, rows, :] + taus[:, None, None] * vxy[None, rows, :]
-        clear = np.asarray(obstacle.signed_distance(ahead.reshape(-1, 2)), dtype=float) - agent_radius
+        clear = _signed_distance(obstacle, ahead.reshape(-1, 2)) - agent_radius
         clear = clear.reshape(samples, rows.size)
         threatened = moving[rows] & (clear.min(axis=0) < margin)
         if not threatened.any():
@@ -355,7 +457,7 @@ def predictive_steering(
         best = {}
         for sign in (1.0, -1.0):
             moved = ahead + sign * shift * normal[None, cols, :]
-            c = np.asarray(obstacle.signed_distance(moved.reshape(-1, 2)), dtype=float).reshape(samples, cols.size)
+            c = _signed_distance(obstacle, moved.reshape(-1, 2)).reshape(samples, cols.size)
             best[sign] = c.min(axis=0)
         diff = best[1.0] - best[-1.0]
         side = np.where(np.abs(diff) > 0.25 * shift, np.sign(diff), outward[cols])
@@ -364,11 +466,28 @@ def predictive_steering(
     return out
 
 
+_TAUS: dict[tuple[float, int], np.ndarray] = {}
+
+
+def _sample_times(horizon: float, samples: int) -> np.ndarray:
+    """``horizon * arange(1, samples + 1) / samples``, cached (read-only)."""
+    key = (horizon, samples)
+    taus = _TAUS.get(key)
+    if taus is None:
+        taus = horizon * np.arange(1, samples + 1) / samples
+        taus.setflags(write=False)
+        if len(_TAUS) > 16:
+            _TAUS.clear()
+        _TAUS[key] = taus
+    return taus
+
+
 def virtual_leader_forces(p_self: np.ndarray, p_vl: np.ndarray, d_vl: float, a: float, lam: float) -> np.ndarray:
     """``-lam grad_i psi(|p_i - p_vl|; d_vl)``: attraction towards the virtual leader beyond d_vl (eq. 15)."""
     if lam == 0.0:
         return np.zeros_like(p_self, dtype=float)
     diff = p_self - p_vl[None, :]
-    dist = _row_norm(diff)
-    slope = attraction_slope(dist, d_vl, a)
-    return (-lam * slope / np.maximum(dist, D_FLOOR))[:, None] * diff
+    # attraction_slope(|diff|, d_vl, a), its floored distance reused for the direction
+    d = np.maximum(_row_norm(diff), D_FLOOR)
+    slope = np.where(d > d_vl, a * (d * d - d_vl * d_vl) / (d * d * d), 0.0)
+    return (-lam * slope / d)[:, None] * diff

@@ -146,7 +146,7 @@ def simulate(
 
     wall0 = time.perf_counter()
     for k in range(k_total):
-        t = rec_t[k]
+        t = float(rec_t[k])
         vls = vl.tick(t, dt, force[alive])
         p_star, v_star, a_star = affine_targets(nominal, plan.maneuver.time_warped(vls.tau, vls.speed_scale))
 
@@ -170,8 +170,9 @@ def simulate(
             world = WorldSample(p=p.copy(), v=v.copy(), a=a.copy(), alive=alive.copy())
             ref = Reference(p_star, v_star, a_star, vls.p, vls.v, vls.a, tuple(field.active_at(t)))
             res = step_agents(law, idx, world, ref, dt, ff[idx])
-            p[idx], v[idx], a[idx], force[idx], ff[idx] = res.p, res.v, res.a_eff, res.apf_force, res.ff
-            rec_u[k, idx] = res.a_eff
+            rows = slice(None) if idx.size == n else idx  # all alive: a view, not a scatter
+            p[rows], v[rows], a[rows], force[rows], ff[rows] = res.p, res.v, res.a_eff, res.apf_force, res.ff
+            rec_u[k, rows] = res.a_eff
         if progress is not None:
             progress(1)
     rec_u[-1] = rec_u[-2] if k_total > 1 else rec_u[-1]

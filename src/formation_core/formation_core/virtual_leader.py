@@ -98,13 +98,16 @@ class VirtualLeader:
 
         ``forces`` holds the forces of the agents alive at tick k (empty: no slowdown).
         """
-        forces = np.asarray(forces, dtype=float)
-        forces = forces[np.isfinite(forces)]
-        max_force = float(forces.max()) if forces.size else 0.0
+        forces = np.asarray(forces, dtype=float).ravel()
+        finite = np.isfinite(forces)
+        if not finite.all():
+            forces = forces[finite]
+        max_force = float(np.maximum.reduce(forces)) if forces.size else 0.0
         if self.adaptive:
             target = self.target_scale(max_force)
             step = self.gains.vl_rate * dt
-            self.s = float(np.clip(target, self.s - step, self.s + step))
+            # np.clip(target, s - step, s + step) on floats (step >= 0, target finite)
+            self.s = float(min(max(target, self.s - step), self.s + step))
         p, v, a = self.planned_centroid(self.tau, self.s)
         join = self.gains.vl_join_time
         if join > 0.0 and np.any(self.offset):
