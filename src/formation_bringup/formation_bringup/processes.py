@@ -3,6 +3,8 @@
 Each process runs in its own session (process group), its output is streamed line by line with
 a ``[name]`` prefix, a process that dies is reported with its exit status, and stopping escalates
 SIGINT -> SIGTERM -> SIGKILL per group after a grace period, so no stray process survives.
+On Linux every child also gets SIGTERM from the kernel if the launcher itself dies (even by
+SIGKILL: ``PR_SET_PDEATHSIG``), so a killed launcher leaves no orphaned swarm behind.
 """
 
 from __future__ import annotations
@@ -17,6 +19,20 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TextIO
+
+#: prctl(2) option: the signal a child gets when its parent dies (Linux).
+PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:
+    """preexec_fn of every child: SIGTERM when the launcher dies (no-op where prctl is missing)."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+    except (OSError, AttributeError):
+        pass
 
 
 @dataclass
@@ -71,6 +87,7 @@ class ProcessGroup:
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             start_new_session=True,
+            preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None,
         )
         reader = threading.Thread(target=self._pump, args=(spec.name, proc.stdout), daemon=True)
         reader.start()
