@@ -14,9 +14,10 @@ It measures, on the machine it runs on:
    per-step wall and CPU time after warm-up, a log-log plot (docs/benchmarks_scaling.png) and
    the least-squares growth exponent between N = 200 and 5000;
 3. distributed lockstep throughput (steps/s) with ``formation launch`` (one OS process per
-   agent) and the memory of every agent process (VmRSS / VmHWM from /proc);
+   agent, or K agents per process with ``--agents-per-process``) and the memory of every agent
+   process (VmRSS / VmHWM from /proc);
 4. real-time mode (10 Hz): deadline misses and state-to-command latency, measured from
-   outside by a subscriber process on the run's ROS domain.
+   outside by a subscriber process on the run's ROS domain (same K options).
 
 Raw numbers go to benchmarks/results/latest.json. Timings on a shared machine are noisy:
 every figure is a median, CPU time (time.process_time) is reported next to wall time, and the
@@ -267,18 +268,23 @@ def ros_env(domain: int) -> dict[str, str]:
 
 
 def agent_processes(marker: str) -> dict[int, str]:
-    """PIDs of agent_node processes whose command line mentions ``marker`` (the run's scenario file)."""
+    """PIDs of agent processes (``agent_node.node``: one agent; ``agent_node.host``: K agents) whose
+    command line mentions ``marker`` (the run's scenario file), named as the launcher names them."""
     found = {}
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():
             continue
         try:
-            cmd = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            argv = (entry / "cmdline").read_bytes().decode(errors="replace").split("\0")
         except OSError:
             continue
-        if "agent_node.node" in cmd and marker in cmd:
-            name = next((p.split("/uav")[1] for p in cmd.split() if p.startswith("__ns:=/uav")), "?")
+        if marker not in " ".join(argv):
+            continue
+        if "agent_node.node" in argv:
+            name = next((p.split("/uav")[1] for p in argv if p.startswith("__ns:=/uav")), "?")
             found[int(entry.name)] = f"uav{name}"
+        elif "agent_node.host" in argv and "--agents" in argv[:-1]:
+            found[int(entry.name)] = f"agents{argv[argv.index('--agents') + 1]}"
     return found
 
 
@@ -293,6 +299,15 @@ def proc_memory(pid: int) -> dict[str, int] | None:
         if key in ("VmRSS", "VmHWM"):
             out[key] = int(value.split()[0])  # kB
     return out
+
+
+def proc_cpu(pid: int) -> float | None:
+    """User + system CPU time of ``pid`` so far [s] (/proc/<pid>/stat)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def stop_group(proc: subprocess.Popen, what: str, grace: float = 30.0) -> None:
@@ -316,9 +331,18 @@ def stop_group(proc: subprocess.Popen, what: str, grace: float = 30.0) -> None:
 
 
 def run_launch(
-    scenario_path: Path, out_dir: Path, domain: int, mode: str, timeout: float, observe: int = 0, observe_s: float = 0.0
+    scenario_path: Path,
+    out_dir: Path,
+    domain: int,
+    mode: str,
+    timeout: float,
+    observe: int = 0,
+    observe_s: float = 0.0,
+    per_process: int = 1,
 ) -> dict:
-    """Run ``formation launch`` as a subprocess, sampling the agents' memory; optionally observe topics."""
+    """Run ``formation launch`` as a subprocess, sampling the agents' memory; optionally observe topics.
+
+    ``per_process``: ``--agents-per-process`` (K agents per OS process)."""
     env = ros_env(domain)
     out_dir.mkdir(parents=True, exist_ok=True)
     observer = None
@@ -357,6 +381,8 @@ def run_launch(
         str(domain),
         "--timeout",
         str(timeout),
+        "--agents-per-process",
+        str(per_process),
     ]
     t0 = time.perf_counter()
     launch_log = out_dir / "launch.log"
@@ -370,10 +396,16 @@ def run_launch(
     while proc.poll() is None:
         for pid, name in agent_processes(marker).items():
             names[pid] = name
-            mem = proc_memory(pid)
+            mem, cpu = proc_memory(pid), proc_cpu(pid)
             if mem:
-                prev = memory.get(pid, {"VmHWM": 0})
-                memory[pid] = {"VmRSS": mem.get("VmRSS", 0), "VmHWM": max(mem.get("VmHWM", 0), prev["VmHWM"])}
+                prev = memory.get(pid, {"VmHWM": 0, "cpu_s": 0.0, "first": time.perf_counter()})
+                memory[pid] = {
+                    "VmRSS": mem.get("VmRSS", 0),
+                    "VmHWM": max(mem.get("VmHWM", 0), prev["VmHWM"]),
+                    "cpu_s": max(cpu or 0.0, prev["cpu_s"]),
+                    "first": prev["first"],
+                    "last": time.perf_counter(),
+                }
         if time.perf_counter() > deadline:
             stop_group(proc, "formation launch", grace=0.0)
             break
@@ -381,7 +413,13 @@ def run_launch(
     stop_group(proc, "formation launch", grace=120.0)
     output = launch_log.read_text(errors="replace")
     elapsed = time.perf_counter() - t0
-    result: dict = {"returncode": proc.returncode, "elapsed_s": elapsed, "command": " ".join(cmd)}
+    result: dict = {
+        "returncode": proc.returncode,
+        "elapsed_s": elapsed,
+        "command": " ".join(cmd),
+        "agents_per_process": per_process,
+        "load_during": loadavg(),  # at the end of the run: the 1-min figure covers its flight
+    }
     metrics_path = out_dir / "run" / "metrics.json"
     if metrics_path.exists():
         result["metrics"] = json.loads(metrics_path.read_text())
@@ -396,7 +434,12 @@ def run_launch(
             "hwm_max": max(hwm),
             "rss_median": median(rss),
             "rss_total": float(sum(rss)),
+            "names": sorted(set(names.values())),
         }
+        # CPU of the agent processes over their lifetime (start-up imports included): cores busy.
+        cpu_s = sum(m["cpu_s"] for m in memory.values())
+        span = max(m["last"] for m in memory.values()) - min(m["first"] for m in memory.values())
+        result["agent_cpu"] = {"cpu_s": cpu_s, "span_s": span, "cores": cpu_s / span if span > 0 else math.nan}
     if observer is not None:
         if observer.poll() is None:
             observer.send_signal(signal.SIGINT)
@@ -414,20 +457,46 @@ def write_generated(n: int, duration: float, directory: Path, name: str) -> Path
     return to_yaml(large_scenario(n, duration=duration, jitter=1.0, seed=1, name=name), directory / f"{name}.yaml")
 
 
-def bench_lockstep(sizes: list[int], duration: float, base_domain: int, workdir: Path) -> dict:
+def run_key(n: int, per_process: int) -> str:
+    """Results key of one ROS run: ``"20"`` (one process per agent) or ``"20/K10"``."""
+    return str(n) if per_process == 1 else f"{n}/K{per_process}"
+
+
+def runs_of(sizes: list[int], per_process: list[int]) -> list[tuple[int, int]]:
+    """(N, K) of every run: each size with each K, skipping K >= N twice over (one process either way)."""
+    out = []
+    for n in sizes:
+        seen = set()
+        for k in per_process:
+            k_eff = min(k, n) if k > 1 else 1
+            if k_eff not in seen:
+                seen.add(k_eff)
+                out.append((n, k_eff))
+    return out
+
+
+def bench_lockstep(
+    sizes: list[int], duration: float, base_domain: int, workdir: Path, per_process: list[int] = (1,)
+) -> dict:
     out = {}
-    for k, n in enumerate(sizes):
+    for k, (n, kp) in enumerate(runs_of(sizes, list(per_process))):
         path = write_generated(n, duration, workdir, f"lockstep{n}")
-        log(f"lockstep N={n}: formation launch ({duration:g} s simulated) ...")
+        log(f"lockstep N={n} K={kp}: formation launch ({duration:g} s simulated) ...")
         res = run_launch(
-            path, workdir / f"lockstep{n}", base_domain + k, "lockstep", timeout=120 + 20 * duration * n / 7
+            path,
+            workdir / f"lockstep{n}-K{kp}",
+            base_domain + k,
+            "lockstep",
+            timeout=120 + 20 * duration * n / 7,
+            per_process=kp,
         )
+        res["agents"] = n
         m = res.get("metrics", {})
         if m.get("wall_time_s"):
             res["steps_per_s"] = m["steps"] / m["wall_time_s"]
             res["rtf"] = m["sim_time_s"] / m["wall_time_s"]
-        log(f"lockstep N={n}: {res.get('steps_per_s', math.nan):.1f} steps/s, memory {res.get('memory_mb')}")
-        out[str(n)] = res
+        log(f"lockstep N={n} K={kp}: {res.get('steps_per_s', math.nan):.1f} steps/s, memory {res.get('memory_mb')}")
+        out[run_key(n, kp)] = res
     return out
 
 
@@ -490,24 +559,28 @@ def analyse_observed(obs: dict, n: int, dt_s: float, skip_s: float = 2.0) -> dic
     }
 
 
-def bench_realtime(sizes: list[int], duration: float, base_domain: int, workdir: Path) -> dict:
+def bench_realtime(
+    sizes: list[int], duration: float, base_domain: int, workdir: Path, per_process: list[int] = (1,)
+) -> dict:
     out = {}
-    for k, n in enumerate(sizes):
+    for k, (n, kp) in enumerate(runs_of(sizes, list(per_process))):
         path = write_generated(n, duration, workdir, f"realtime{n}")
-        log(f"realtime N={n}: formation launch --mode realtime ({duration:g} s) with an observer ...")
+        log(f"realtime N={n} K={kp}: formation launch --mode realtime ({duration:g} s) with an observer ...")
         res = run_launch(
             path,
-            workdir / f"realtime{n}",
+            workdir / f"realtime{n}-K{kp}",
             base_domain + k,
             "realtime",
             timeout=duration * 3 + 60 + 3 * n,
             observe=n,
             observe_s=duration * 3 + 120 + 3 * n,
+            per_process=kp,
         )
+        res["agents"] = n
         if "observed" in res:
             res["analysis"] = analyse_observed(res.pop("observed"), n, 0.1)
-        log(f"realtime N={n}: {res.get('analysis')}")
-        out[str(n)] = res
+        log(f"realtime N={n} K={kp}: {res.get('analysis')} (load {res['load_during']})")
+        out[run_key(n, kp)] = res
     return out
 
 
@@ -567,6 +640,12 @@ def row(*cells) -> str:
     return "| " + " | ".join(str(c) for c in cells) + " |"
 
 
+def load_1min(entry: dict) -> str:
+    """The 1-minute load average a ROS run recorded at its end ("-" for older results)."""
+    load = entry.get("load_during") or []
+    return fmt(load[0], 1) if load else "-"
+
+
 def verdict(ok: bool | None) -> str:
     return "n/a" if ok is None else ("**met**" if ok else "**not met**")
 
@@ -590,6 +669,7 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
     add("python benchmarks/run.py --quick      # about 3 minutes: 3 repeats, 10 steps per size, N <= 20 for ROS")
     add("python benchmarks/run.py              # full: 7 repeats, 40 steps per size, real time also at N = 50")
     add("python benchmarks/run.py --sections batch,scaling   # only some sections (batch, scaling, lockstep, realtime)")
+    add("python benchmarks/run.py --sections realtime --realtime-sizes 50 --agents-per-process 25,50 --domain 150")
     add("```")
     add("")
     add("It rewrites this file, `docs/benchmarks_scaling.png` and `benchmarks/results/latest.json`. The ROS")
@@ -731,30 +811,36 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
         add("")
         add(f"Command: `{cmd}` (section `lockstep`), which runs, per N, `formation launch <generated.yaml>")
         add("--mode lockstep --no-figures --domain D` on a `large_scenario(N)` written to a temporary YAML (the")
-        add("planner computes its own stress from the file). One OS process per agent plus planner, virtual")
-        add("leader and obstacle server. Steps/s = `steps / wall_time_s` of the run's `metrics.json`. Memory:")
-        add("VmHWM (peak) and VmRSS (last sample) of every `agent_node.node` process of the run, from")
-        add("`/proc/<pid>/status`, sampled every 0.5 s.")
+        add("planner computes its own stress from the file). K = `--agents-per-process`: K = 1 is one OS")
+        add("process per agent; K > 1 runs ceil(N / K) `agent_node.host` processes of K agents each (one")
+        add("executor, inputs subscribed once per process, docs/architecture.md); planner, virtual leader and")
+        add("obstacle server come on top. Steps/s = `steps / wall_time_s` of the run's `metrics.json`. Memory:")
+        add("VmHWM (peak) and VmRSS (last sample) of every agent process of the run, from `/proc/<pid>/status`,")
+        add("sampled every 0.5 s. Load: 1-minute load average at the end of the run.")
         add("")
         add(
             header(
                 "N",
+                "K",
                 "processes",
                 "steps",
                 "wall [s]",
                 "steps/s",
                 "RTF",
-                "agent VmHWM median / max [MB]",
+                "agent process VmHWM median / max [MB]",
                 "agents' VmRSS total [MB]",
+                "load",
                 "launch total [s]",
             )
         )
-        for n, e in res["lockstep"].items():
+        for key, e in res["lockstep"].items():
             mt, mem = e.get("metrics", {}), e.get("memory_mb", {})
             add(
-                f"| {n} | {mt.get('processes', '-')} | {mt.get('steps', '-')} | {fmt(mt.get('wall_time_s'))} | "
+                f"| {e.get('agents', key)} | {e.get('agents_per_process', 1)} | {mt.get('processes', '-')} | "
+                f"{mt.get('steps', '-')} | {fmt(mt.get('wall_time_s'))} | "
                 f"{fmt(e.get('steps_per_s'), 1)} | {fmt(e.get('rtf'), 1)} | {fmt(mem.get('hwm_median'), 0)} / "
-                f"{fmt(mem.get('hwm_max'), 0)} | {fmt(mem.get('rss_total'), 0)} | {fmt(e['elapsed_s'], 0)} |"
+                f"{fmt(mem.get('hwm_max'), 0)} | {fmt(mem.get('rss_total'), 0)} | {load_1min(e)} | "
+                f"{fmt(e['elapsed_s'], 0)} |"
             )
         add("")
     if "realtime" in res:
@@ -772,38 +858,62 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
         add("*freshest* is the youngest neighbour state per command. Agents tick unsynchronised, so ages are")
         add("spread over one period even with zero processing delay: median ~ dt/2 is the ideal.")
         add("")
+        add("K = `--agents-per-process` (K > 1: the K agents of a process tick from one timer, in turn).")
+        add("Memory: VmHWM of each agent process. Agents' CPU: user + system time of all agent processes over")
+        add("their lifetime (start-up included) divided by that lifetime, in cores. Load: 1-minute load average")
+        add("at the end of the run (other jobs on the machine take CPU from the swarm).")
+        add("")
         add(
             header(
                 "N",
+                "K",
                 "window [s]",
                 "commands",
                 "interval median / p99 / max [ms]",
                 "misses",
                 "information age median / p99 [ms]",
                 "freshest median / p99 [ms]",
+                "agent process VmHWM median [MB]",
+                "agents' CPU [cores]",
+                "load",
             )
         )
-        for n, e in res["realtime"].items():
+        for key, e in res["realtime"].items():
+            n, kp = e.get("agents", key), e.get("agents_per_process", 1)
             a = e.get("analysis")
             if not a or "error" in a:
                 why = (a or {}).get("error") or e.get("observer_error", "")[-200:] or "no observation"
                 if e.get("returncode"):
                     why += f"; formation launch exited with status {e['returncode']} after {e['elapsed_s']:.0f} s"
-                    why += " without completing the flight (2 cores for N + 3 processes)"
-                add(f"| {n} | failed: {why} | | | | | |")
+                    why += " without completing the flight"
+                add(f"| {n} | {kp} | failed: {why} | | | | | | | | {load_1min(e)} |")
                 continue
             add(
                 row(
                     n,
+                    kp,
                     fmt(a["window_s"], 1),
                     a["commands"],
                     " / ".join(fmt(a[k], 0) for k in ("interval_median_ms", "interval_p99_ms", "interval_max_ms")),
                     f"{a['misses']} ({fmt(a['miss_pct'], 1)} %)",
                     f"{fmt(a['age_median_ms'], 0)} / {fmt(a['age_p99_ms'], 0)}",
                     f"{fmt(a['freshest_median_ms'], 1)} / {fmt(a['freshest_p99_ms'], 1)}",
+                    fmt(e.get("memory_mb", {}).get("hwm_median"), 0),
+                    fmt(e.get("agent_cpu", {}).get("cores")),
+                    load_1min(e),
                 )
             )
         add("")
+        at50 = [e for e in res["realtime"].values() if e.get("agents", 0) == 50 and "miss_pct" in e.get("analysis", {})]
+        if at50:
+            best = min(at50, key=lambda e: e["analysis"]["miss_pct"])
+            targets.append(
+                (
+                    "real time, 10 Hz, N = 50: < 1 % deadline misses",
+                    f"{best['analysis']['miss_pct']:.2f} % (K = {best.get('agents_per_process', 1)})",
+                    best["analysis"]["miss_pct"] < 1.0,
+                )
+            )
     add("## Targets (issue 8)")
     add("")
     add("| target | measured | |")
@@ -823,6 +933,21 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
 
 # --------------------------------------------------------------------------- main
 
+#: ``--agents-per-process`` of the ROS sections: one process per agent, 10 agents per process, and
+#: all agents in one process (K >= N runs once, as K = N).
+DEFAULT_PER_PROCESS = [1, 10, 50]
+
+
+def int_list(text: str) -> list[int]:
+    """``"1,10"`` -> ``[1, 10]`` (positive integers)."""
+    try:
+        values = [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected integers like 1,10, got {text!r}") from None
+    if not values or min(values) < 1:
+        raise argparse.ArgumentTypeError(f"expected positive integers, got {text!r}")
+    return values
+
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -835,6 +960,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=DOCS / "benchmarks.md", help="report to write")
     ap.add_argument("--domain", type=int, default=None, help="first ROS_DOMAIN_ID of the ROS runs (default 180)")
     ap.add_argument("--from-json", type=Path, default=None, help="only re-render the report from saved results")
+    ap.add_argument("--results", type=Path, default=RESULTS / "latest.json", help="raw results file to write (JSON)")
+    ap.add_argument(
+        "--agents-per-process",
+        type=int_list,
+        default=DEFAULT_PER_PROCESS,
+        metavar="K[,K...]",
+        help="lockstep and realtime: run each N with each K (formation launch --agents-per-process; "
+        f"default {','.join(map(str, DEFAULT_PER_PROCESS))})",
+    )
+    ap.add_argument("--lockstep-sizes", type=int_list, default=None, metavar="N[,N...]", help="default 7,20")
+    ap.add_argument(
+        "--realtime-sizes", type=int_list, default=None, metavar="N[,N...]", help="default 7,20,50 (--quick: 7,20)"
+    )
     # internal: the observer subprocess of the real-time section
     ap.add_argument("--observe", type=int, default=0, help=argparse.SUPPRESS)
     ap.add_argument("--observe-out", type=Path, default=None, help=argparse.SUPPRESS)
@@ -864,17 +1002,20 @@ def main(argv: list[str] | None = None) -> int:
     base = args.domain if args.domain is not None else 180
     with tempfile.TemporaryDirectory(prefix="formation-bench-") as tmp:
         work = Path(tmp)
+        per_process = args.agents_per_process
         if "lockstep" in sections:
-            res["lockstep"] = bench_lockstep([7, 20], 5.0 if quick else 15.0, base, work)
+            sizes = args.lockstep_sizes or [7, 20]
+            res["lockstep"] = bench_lockstep(sizes, 5.0 if quick else 15.0, base, work, per_process)
         if "realtime" in sections:
-            res["realtime"] = bench_realtime([7, 20] if quick else [7, 20, 50], 8.0 if quick else 20.0, base + 10, work)
+            sizes = args.realtime_sizes or ([7, 20] if quick else [7, 20, 50])
+            res["realtime"] = bench_realtime(sizes, 8.0 if quick else 20.0, base + 10, work, per_process)
     res["load_after"] = loadavg()
     res["argv"] = sys.argv[1:] if argv is None else argv
     res["elapsed_s"] = time.perf_counter() - t_start
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    (RESULTS / "latest.json").write_text(json.dumps(res, indent=1, default=float) + "\n")
+    args.results.parent.mkdir(parents=True, exist_ok=True)
+    args.results.write_text(json.dumps(res, indent=1, default=float) + "\n")
     write_report(res, args.out, sys.argv[1:] if argv is None else argv)
-    log(f"wrote {args.out} and {RESULTS / 'latest.json'} in {res['elapsed_s']:.0f} s")
+    log(f"wrote {args.out} and {args.results} in {res['elapsed_s']:.0f} s")
     return 0
 
 

@@ -17,5 +17,5 @@ setup(
     description="One UAV of the formation as an rclpy node.",
     license="Apache-2.0",
     tests_require=["pytest"],
-    entry_points={"console_scripts": ["agent = agent_node.node:main"]},
+    entry_points={"console_scripts": ["agent = agent_node.node:main", "agent_host = agent_node.host:main"]},
 )

@@ -26,9 +26,10 @@ def test_phase3_through_mavlink_tracks_like_the_ideal_plant(tmp_path: Path) -> N
     assert metrics["plant"] == "mavlink" and metrics["processes"] == 24
     assert metrics["steps"] >= 380  # the whole 40 s flown
     assert metrics["collisions_mavlink"] == 0, metrics
+    # No more than 5 points below the ideal plant (measured: from 3.6 below to 4.9 above).
     assert metrics["accuracy_gap_pts"] <= 5.0, metrics
     assert (
         f"through MAVLink {metrics['track_accuracy_pct_mavlink']:.2f} % vs ideal plant "
-        f"{metrics['ideal_track_accuracy_pct']:.2f} %" in run.stderr
+        f"{metrics['ideal_track_accuracy_pct']:.2f} %" in run.stdout
     )
     assert "Traceback" not in run.stderr

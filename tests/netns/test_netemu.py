@@ -119,9 +119,10 @@ def test_switch_forwards_and_impairs_between_namespaces(topology_factory) -> Non
 
         topo.impair("uav1", loss=0.3)  # both directions: a round trip survives with 0.7^2 = 0.49
         lossy = _probe(topo, "uav1", ground, 1000, interval=0.001)
-        assert 0.41 < lossy["received"] / 1000 < 0.57, lossy["received"]
+        assert 0.41 < lossy["received"] / 1000 < 0.57, lossy["received"]  # 0.49 +- 5 sigma (0.016)
         port = topo.stats()["ports"]["uav1"]
-        assert 0.25 < port["lost_in"] / port["rx"] < 0.35
+        # p = 0.3 over ~1000 frames: sigma = 0.0145; +-5 sigma (0.249 was seen once at 3.5 sigma)
+        assert 0.227 < port["lost_in"] / port["rx"] < 0.373
         topo.impair("uav1", direction="in")  # like netem on the host's veth: requests only
         one_way = _probe(topo, "uav1", ground, 1000, interval=0.001)
         assert 0.63 < one_way["received"] / 1000 < 0.77, one_way["received"]

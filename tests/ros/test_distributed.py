@@ -42,16 +42,47 @@ def _cmdline(pid: str) -> bytes:
         return b""
 
 
-def test_lockstep_processes_reproduce_the_batch_simulator(tmp_path: Path) -> None:
+def _watch_nodes(domain: int, stop: threading.Event, found: dict) -> None:
+    """Runs next to a swarm: the (name, namespace) pairs of the graph once every agent is seen."""
+    import rclpy
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = rclpy.create_node("node_watcher", context=ctx)
+    try:
+        while not stop.is_set():
+            found["nodes"] = set(node.get_node_names_and_namespaces())
+            if found["nodes"] >= EXPECTED_NODES:
+                break
+            time.sleep(0.2)
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+
+
+@pytest.mark.parametrize("per_process", [1, 3], ids=["one-agent-per-process", "three-agents-per-process"])
+def test_lockstep_processes_reproduce_the_batch_simulator(tmp_path: Path, per_process: int) -> None:
     from formation_core.record_io import load_trajectory
     from formation_core.scenario import load_scenario
     from formation_core.simulator import simulate
 
-    # phase3.yaml itself (issue 4's acceptance run): random start, three obstacles, 400 steps.
+    # phase3.yaml itself (issue 4's acceptance run): random start, three obstacles, 400 steps;
+    # also with three agents per process (issue 8: --agents-per-process, shared inputs).
     path = SCENARIOS / "phase3.yaml"
-    domain = _domain(1)
-    run = _launch(path, tmp_path / "run", domain)
+    domain = _domain(1 if per_process == 1 else 4)
+    stop, found = threading.Event(), {}
+    watcher = threading.Thread(target=_watch_nodes, args=(domain, stop, found))
+    if per_process > 1:
+        watcher.start()
+    try:
+        run = _launch(path, tmp_path / "run", domain, "--agents-per-process", str(per_process))
+    finally:
+        stop.set()
+        if watcher.is_alive():
+            watcher.join(timeout=30)
     assert run.returncode == 0, run.stderr[-3000:]
+    if per_process > 1:  # the same graph: node "agent" in /uav1 ... /uav7, one process per 3 of them
+        assert found["nodes"] >= EXPECTED_NODES, found.get("nodes")
     record = load_trajectory(tmp_path / "run" / "trajectory.npz")
     batch = simulate(load_scenario(path), "proposed")
     assert record.p.shape == batch.p.shape
@@ -59,7 +90,8 @@ def test_lockstep_processes_reproduce_the_batch_simulator(tmp_path: Path) -> Non
     np.testing.assert_allclose(record.p_star, batch.p_star, rtol=0, atol=1e-6)
     assert np.abs(record.p - batch.p).max() < 1e-6
     metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
-    assert metrics["processes"] == 10  # planner, virtual leader, obstacle server, 7 agents
+    # planner, virtual leader, obstacle server, 7 agents (or 3 agent hosts: uav1-3, uav4-6, uav7)
+    assert metrics["processes"] == (10 if per_process == 1 else 6)
     assert metrics["steps"] == 400 and metrics["collisions"] == 0
     # Nothing left behind: no process of this run survives it, and the run never used DDS shared
     # memory (UDP transport only), so no /dev/shm segment can be left either.

@@ -13,12 +13,20 @@ Time modes (docs/architecture.md):
   deadlock. Deterministic: the run equals the batch simulator to rounding.
 * ``realtime`` — a wall-clock timer at 1/dt steps with the freshest data; a neighbour whose
   last message is older than ``neighbour_timeout`` s is dropped until it speaks again.
+
+Alone in its process (``python -m agent_node.node``) the node subscribes to every input itself
+and runs its own timer. Several agents in one process (``agent_node.host``, ``formation launch
+--agents-per-process K``) share one :class:`agent_node.shared_inputs.SharedInputs`: it holds the
+process's only subscriptions and timer and hands every converted sample to each local agent
+through the ``accept_*`` methods below, which are the same code the node's own callbacks run.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from formation_core.agent import LocalAgent, NeighbourSample, advance_affine, advance_point
@@ -48,15 +56,41 @@ from rclpy.node import Node
 from formation_msgs.msg import AffineTransform, AgentState, NominalFormation, ObstacleArray, VirtualLeaderState
 from formation_ros import names, qos
 
+if TYPE_CHECKING:
+    from formation_ros.convert import AffineMsgSample, AgentSample, NominalPlan, VirtualLeaderMsgSample
+
+    from agent_node.shared_inputs import SharedInputs
+
 #: plant: external — without telemetry for this long the agent stops commanding [s].
 VEHICLE_TIMEOUT = 3.0
+
+
+@dataclasses.dataclass(frozen=True)
+class RealtimeStep:
+    """The inputs of one real-time step of an agent's core, from ``t`` by ``h``."""
+
+    others: dict[int, NeighbourSample]
+    affine: Any
+    vl_p: np.ndarray
+    vl_v: np.ndarray
+    vl_a: np.ndarray
+    t: float
+    h: float
+    stale: bool
+
+
+#: real time: an agent still missing part of what it needs to fly after this long speaks anyway [s].
+READY_TIMEOUT = 60.0
 
 
 class AgentNode(Node):
     """One UAV: subscribes to what a real UAV would hear, publishes its own state."""
 
-    def __init__(self) -> None:
-        super().__init__(names.AGENT_NODE)
+    def __init__(self, inputs: SharedInputs | None = None, **node_args: Any) -> None:
+        """``inputs``: the process's shared subscriptions and timer (several agents per process);
+        None (one agent per process): this node subscribes and ticks on its own. ``node_args``
+        go to :class:`rclpy.node.Node` (``cli_args`` with this agent's namespace and id)."""
+        super().__init__(names.AGENT_NODE, **node_args)
         self.agent_id = declare(self, "agent_id", 1, "1-based id of this UAV (namespace /uav<id>)", min_value=1)
         scenario_path = declare(self, "scenario", "", "scenario YAML file: initial state, limits, gains, dt")
         self.method = declare(
@@ -106,12 +140,16 @@ class AgentNode(Node):
             self.scenario.v0[self.index],
             self.scenario.agent_radius,
         )
+        # An external plant (the MAVLink bridge) reports its aircraft's own crash.
+        self.core.simulate_crashes = self.plant != "external"
         self.is_leader = self.index in self.scenario.leaders
         self.law: FormationLaw | None = None
         self.obstacles = ObstacleField(self.scenario.obstacles)
         self.step_k = 0
         self.last_stamp = 0.0
         self.started = False
+        self.waiting_since = time.monotonic()  # real time: see ready_to_fly()
+        self.undiscovered: list[str] | None = None  # topics whose publishers are still unknown
         self.dropped: dict[str, int] = {}
         self.states = StepInbox()
         self.vl_inbox = StepInbox()
@@ -123,13 +161,15 @@ class AgentNode(Node):
         self.pub_cmd = self.create_publisher(Vector3Stamped, names.agent_command(self.agent_id), qos.STREAM)
         self._state_msg = AgentState()
         self._cmd_msg = Vector3Stamped()
-        self.create_subscription(NominalFormation, names.NOMINAL, self.on_nominal, qos.LATCHED)
-        self.create_subscription(ObstacleArray, names.OBSTACLES, self.on_obstacles, qos.LATCHED)
-        self.create_subscription(VirtualLeaderState, names.VIRTUAL_LEADER, self.on_virtual_leader, stream_in)
-        self.create_subscription(AffineTransform, names.AFFINE, self.on_affine, stream_in)
-        for j in range(1, n + 1):
-            if j != self.agent_id:
-                self.create_subscription(AgentState, names.agent_state(j), self.on_state, stream_in)
+        self.inputs = inputs
+        if inputs is None:
+            self.create_subscription(NominalFormation, names.NOMINAL, self.on_nominal, qos.LATCHED)
+            self.create_subscription(ObstacleArray, names.OBSTACLES, self.on_obstacles, qos.LATCHED)
+            self.create_subscription(VirtualLeaderState, names.VIRTUAL_LEADER, self.on_virtual_leader, stream_in)
+            self.create_subscription(AffineTransform, names.AFFINE, self.on_affine, stream_in)
+            for j in range(1, n + 1):
+                if j != self.agent_id:
+                    self.create_subscription(AgentState, names.agent_state(j), self.on_state, stream_in)
         self.vehicle: tuple[float, object] | None = None  # (arrival, AgentSample) for plant: external
         if self.plant == "external":
             if not self.realtime:
@@ -137,7 +177,9 @@ class AgentNode(Node):
             self.create_subscription(
                 AgentState, names.vehicle_state(self.agent_id), self.on_vehicle_state, qos.STREAM_FRESHEST
             )
-        if self.realtime:
+        if inputs is not None:
+            inputs.attach(self)  # its subscriptions feed this node; its timer calls on_timer
+        elif self.realtime:
             self.create_timer(self.dt, self.realtime_tick, clock=self.wall)
         else:
             self.create_timer(self.resend_period, self.publish_state, clock=self.wall)
@@ -161,8 +203,26 @@ class AgentNode(Node):
         except (BadMessage, FormationError) as exc:
             self._drop("nominal", exc)
             return
+        self.accept_nominal(plan, law)
+
+    def accept_nominal(self, plan: NominalPlan, law: FormationLaw) -> None:
+        """A validated plan and the law built from it (shared by the agents of one process)."""
+        excluded = not np.any(plan.stress[self.index])
+        planned = bool(law.leader_mask[self.index])
+        if excluded and not planned:
+            # Dropped from the plan (the planner lost this aircraft's messages): without stress
+            # weights the follower law is undefined, so fly to the own affine target as a
+            # leader does (eq. 21) until the planner takes this aircraft back.
+            mask = law.leader_mask.copy()
+            mask[self.index] = True
+            law = dataclasses.replace(law, leader_mask=mask)
+        was_leader = self.is_leader if self.law is not None else None
         self.law = law
         self.is_leader = bool(law.leader_mask[self.index])
+        if was_leader is not None and was_leader != self.is_leader and not self.core.crashed:
+            role = "leader" if self.is_leader else "follower"
+            why = " (left out of the plan: tracking its own affine target)" if excluded and not planned else ""
+            self.get_logger().warning(f"uav{self.agent_id}: now a {role}{why}, leaders {[i + 1 for i in plan.leaders]}")
         if self.role_param != "auto" and (self.role_param == "leader") != self.is_leader:
             self.get_logger().warning(
                 f"parameter role={self.role_param} but the planner made uav{self.agent_id} a "
@@ -176,24 +236,36 @@ class AgentNode(Node):
         except BadMessage as exc:
             self._drop("obstacles", exc)
 
+    def accept_obstacles(self, field: ObstacleField) -> None:
+        self.obstacles = field
+
     def on_virtual_leader(self, msg: VirtualLeaderState) -> None:
         try:
             sample = virtual_leader_from_msg(msg, self.dim)
         except BadMessage as exc:
             self._drop("virtual_leader", exc)
             return
-        self.vl_inbox.put(sample.step, "vl", (sample, [int(a) for a in msg.agents]), time.monotonic())
+        self.accept_virtual_leader(sample, [int(a) for a in msg.agents])
+
+    def accept_virtual_leader(
+        self, sample: VirtualLeaderMsgSample, agents: list[int], arrival: float | None = None
+    ) -> None:
+        """The virtual-leader sample and the agents it counted (``arrival``: monotonic time, default now)."""
+        self.vl_inbox.put(sample.step, "vl", (sample, agents), time.monotonic() if arrival is None else arrival)
         self.try_advance()
 
     def on_affine(self, msg: AffineTransform) -> None:
-        if not self.is_leader:
-            return
+        # Kept by followers too: a follower promoted to leader (or left out of a re-plan) needs
+        # the sample of the very step on which the new plan reaches it.
         try:
             sample = affine_from_msg(msg, self.dim)
         except BadMessage as exc:
             self._drop("affine", exc)
             return
-        self.affine_inbox.put(sample.step, "affine", sample, time.monotonic())
+        self.accept_affine(sample)
+
+    def accept_affine(self, sample: AffineMsgSample, arrival: float | None = None) -> None:
+        self.affine_inbox.put(sample.step, "affine", sample, time.monotonic() if arrival is None else arrival)
         self.try_advance()
 
     def on_vehicle_state(self, msg: AgentState) -> None:
@@ -214,7 +286,11 @@ class AgentNode(Node):
         except BadMessage as exc:
             self._drop("state", exc)
             return
-        self.states.put(sample.step, sample.agent_id, sample, time.monotonic())
+        self.accept_state(sample)
+
+    def accept_state(self, sample: AgentSample, arrival: float | None = None) -> None:
+        """Another agent's validated state (from DDS, or in-process from an agent of this process)."""
+        self.states.put(sample.step, sample.agent_id, sample, time.monotonic() if arrival is None else arrival)
         if not self.realtime and sample.step == self.step_k:
             self.try_advance()
 
@@ -222,13 +298,21 @@ class AgentNode(Node):
     def _neighbours(self, samples, at: float | None = None) -> dict[int, NeighbourSample]:
         """Neighbour samples for the core; in real time dead-reckoned to this agent's time ``at``
         (their stamps differ by up to a period: 4.5 m at 45 m/s)."""
-        out = {}
-        for s in samples:
-            if s.agent_id == self.agent_id:
-                continue
-            p, v = (s.p, s.v) if at is None or s.crashed else advance_point(s.p, s.v, s.a, at - s.t)
-            out[s.agent_id - 1] = NeighbourSample(p=p, v=v, a=s.a, crashed=s.crashed)
-        return out
+        others = [s for s in samples if s.agent_id != self.agent_id]
+        if at is None or not others:
+            return {s.agent_id - 1: NeighbourSample(p=s.p, v=s.v, a=s.a, crashed=s.crashed) for s in others}
+        # All at once (a row per neighbour): the same arithmetic as advance_point on each sample,
+        # element for element, without 2 x 7 numpy calls per neighbour (50 agents: 49 each tick).
+        age = np.array([[at - s.t] for s in others])
+        p_all, v_all = advance_point(
+            np.array([s.p for s in others]), np.array([s.v for s in others]), np.array([s.a for s in others]), age
+        )
+        return {
+            s.agent_id - 1: NeighbourSample(
+                p=s.p if s.crashed else p_all[row], v=s.v if s.crashed else v_all[row], a=s.a, crashed=s.crashed
+            )
+            for row, s in enumerate(others)
+        }
 
     def try_advance(self) -> None:
         """Lockstep: run step k as soon as everything it needs for k has arrived."""
@@ -254,26 +338,63 @@ class AgentNode(Node):
         self.affine_inbox.forget_before(self.step_k)
         self.publish_state()
 
-    def realtime_tick(self) -> None:
+    def ready_to_fly(self, now: float) -> bool:
+        """Real time, before the flight: can this agent fly yet? (It reports DEGRADED until then.)
+
+        Only once it holds the plan, has discovered the publishers of the virtual leader and (a
+        leader) of the affine stream, and has received a state from every other agent. The
+        virtual leader starts the clock once every agent reports OK. On a lossy link DDS
+        discovery takes seconds and is not symmetric (an agent's reader may know a writer that
+        does not send to it yet): an agent flying before it hears the others would start late
+        or steer by neighbours it never heard, and drag the formation along (docs/reliability.md,
+        "Several hosts and link faults"). After ``READY_TIMEOUT`` it reports OK anyway: an
+        aircraft that never shows up must not ground the swarm.
+        """
+        if self.undiscovered is None:
+            self.undiscovered = [names.VIRTUAL_LEADER] + ([names.AFFINE] if self.is_leader else [])
+        if self.undiscovered:
+            self.undiscovered = [t for t in self.undiscovered if self.count_publishers(t) == 0]
+        others = range(1, self.scenario.num_agents + 1)
+        unheard = [j for j in others if j != self.agent_id and j not in self.states.latest]
+        if self.law is not None and not self.undiscovered and not unheard:
+            return True
+        if now - self.waiting_since > READY_TIMEOUT:
+            missing = self.undiscovered + [names.agent_state(j) for j in unheard]
+            missing += [] if self.law is not None else [names.NOMINAL]
+            self.get_logger().warning(f"still missing {missing} after {READY_TIMEOUT:g} s: flying anyway", once=True)
+            return True
+        return False
+
+    def realtime_tick(self, now: float | None = None) -> None:
         """Real time: integrate from this aircraft's own state time to now with the freshest data.
 
         Scenario time is the virtual leader's latest stamp plus its age. The step covers the
         time actually elapsed since the last state (a late timer never makes the aircraft fall
         behind), with the leader's affine sample and the virtual leader aged to the state's
-        time; neighbours older than ``neighbour_timeout`` are dropped.
+        time; neighbours older than ``neighbour_timeout`` are dropped. ``now``: the monotonic
+        time of the tick (the agents of one process tick at one instant); default: now. The
+        agents of one process may hand the step itself to the process (:meth:`SharedInputs.defer`),
+        which steps them together and then calls :meth:`finish_realtime_step`.
         """
-        now = time.monotonic()
+        now = time.monotonic() if now is None else now
         if self.law is None or not self.vl_inbox.latest:
-            # Ready to fly: the virtual leader starts the clock once every agent is heard, so an
+            # Ready to fly: the virtual leader starts the clock once every agent is heard and
+            # reports OK, so an agent says DEGRADED until it can fly (ready_to_fly), and an
             # agent of an external plant only speaks once its aircraft's telemetry arrives.
             if self.plant != "external" or (self.vehicle is not None and now - self.vehicle[0] < VEHICLE_TIMEOUT):
-                self.publish_state()
+                self.publish_state(degraded=not self.ready_to_fly(now))
             return
         _, vl_arrival, (vl, _) = self.vl_inbox.latest["vl"]
         t_now = vl.t + (now - vl_arrival)
         if not self.started:
             self.started = True
-            self.last_stamp = max(self.last_stamp, vl.t)
+            late = max(0.0, vl.t - self.last_stamp)
+            if self.plant != "external":
+                # The clock started before this agent heard it (its first samples lost or late):
+                # the aircraft has flown on at its velocity meanwhile, as its neighbours assume
+                # when they dead-reckon its last state, rather than waited at its start point.
+                self.core.p = self.core.p + self.core.v * late
+            self.last_stamp += late
         stale = now - vl_arrival > self.neighbour_timeout
         if self.plant == "external":
             if self.vehicle is None or now - self.vehicle[0] > VEHICLE_TIMEOUT:
@@ -283,6 +404,12 @@ class AgentNode(Node):
             stale = stale or now - self.vehicle[0] > self.neighbour_timeout
             # The aircraft's measured state replaces the integrated one, dead-reckoned to now.
             arrival, meas = self.vehicle
+            if meas.crashed:
+                if not self.core.crashed:
+                    self.get_logger().error(f"uav{self.agent_id}: the aircraft reports a crash")
+                    self.core.crash()
+                self.publish_state()
+                return
             self.core.p, self.core.v = advance_point(meas.p, meas.v, meas.a, now - arrival)
             self.last_stamp, h = t_now, self.dt  # plan one step ahead from the measured state
         else:
@@ -295,14 +422,33 @@ class AgentNode(Node):
         if self.is_leader:
             latest = self.affine_inbox.latest.get("affine")
             if latest is None:
-                self.publish_state()
+                # No transform sample yet (the first ones lost, or the planner's writer has not
+                # matched this reader yet): a fixed-wing aircraft cannot wait in place for it
+                # (its followers would fly into it), so it coasts at its current velocity.
+                if self.plant != "external":
+                    self.core.p = self.core.p + self.core.v * h
+                self.publish_state(degraded=True, t=self.last_stamp + h)
                 return
             affine = advance_affine(latest[2], self.last_stamp - latest[2].t)
             stale = stale or now - latest[1] > self.neighbour_timeout
         vl_p, vl_v = advance_point(vl.p, vl.v, vl.a, self.last_stamp - vl.t)
+        step = RealtimeStep(others, affine, vl_p, vl_v, vl.a, self.last_stamp, h, stale)
+        if self.inputs is not None and self.inputs.defer(self, step):
+            return
         self.core.step(self.law, others, affine, vl_p, vl_v, vl.a, self.obstacles, self.last_stamp, h)
+        self.finish_realtime_step(step)
+
+    def finish_realtime_step(self, step: RealtimeStep) -> None:
+        """After the core stepped from ``step.t`` by ``step.h``: count it and publish the new state."""
         self.step_k += 1
-        self.publish_state(degraded=stale, t=self.last_stamp + h)
+        self.publish_state(degraded=step.stale, t=step.t + step.h)
+
+    def on_timer(self) -> None:
+        """What this node's own timer runs: a real-time step, or the lockstep re-send."""
+        if self.realtime:
+            self.realtime_tick()
+        else:
+            self.publish_state()
 
     # ------------------------------------------------------------------ outputs
     def publish_state(self, degraded: bool = False, t: float | None = None) -> None:
@@ -330,6 +476,8 @@ class AgentNode(Node):
             apf_force=c.apf_force,
         )
         self.pub_state.publish(self._state_msg)
+        if self.inputs is not None:  # the other agents of this process get it without DDS
+            self.inputs.publish_local(self._state_msg)
         self._cmd_msg.header.stamp = to_time(t)
         self._cmd_msg.header.frame_id = "map"
         u = np.concatenate((c.u, np.zeros(3 - self.dim)))

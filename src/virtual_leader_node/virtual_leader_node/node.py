@@ -92,6 +92,7 @@ class VirtualLeaderNode(Node):
         self.step_k = 0
         self.waiting_since = time.monotonic()
         self.states = StepInbox()
+        self.status: dict[int, int] = {}  # real time: each agent's latest reported status (ready or not)
         self.dropped = 0
         self._msg = VirtualLeaderState()
         self._clock = Clock()
@@ -133,6 +134,7 @@ class VirtualLeaderNode(Node):
             )
             return
         self.states.put(sample.step, sample.agent_id, sample, time.monotonic())
+        self.status[sample.agent_id] = sample.status  # the inbox keeps the first sample of a step
         if not self.realtime and sample.step == self.step_k:
             self.try_tick()
 
@@ -203,13 +205,16 @@ class VirtualLeaderNode(Node):
 
     def realtime_tick(self) -> None:
         """Real time: tick at 1/dt with the freshest forces. The clock starts (t = 0) once every
-        agent is heard (or ``startup_timeout`` has passed), so no aircraft starts late."""
+        agent is heard reporting OK, i.e. ready (or ``startup_timeout`` has passed), so no
+        aircraft starts late."""
         now = time.monotonic()
         fresh = self.states.fresh(now, self.neighbour_timeout)
         if self.step_k == 0:
             if self.pub.get_subscription_count() < self.wait_for_subscribers:
                 return
-            everyone = all(a in fresh for a in self.expected)
+            # Every agent heard, and ready: it reports DEGRADED until it holds the plan and has
+            # heard the other agents (agent_node.node.AgentNode.ready_to_fly).
+            everyone = all(a in fresh and self.status.get(a) == AgentState.STATUS_OK for a in self.expected)
             if not fresh or not (everyone or now - self.waiting_since > self.startup_timeout):
                 return
         if not self._ensure_core(fresh.values()):

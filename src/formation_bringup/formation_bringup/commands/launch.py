@@ -1,7 +1,8 @@
 """``formation launch``: fly a scenario as separate ROS 2 processes and report it.
 
-Starts the affine planner, the virtual leader, the obstacle server and one process per agent,
-each in its own OS process; streams their logs with a ``[name]`` prefix; watches the flight
+Starts the affine planner, the virtual leader, the obstacle server and one process per agent
+(or one per K agents with ``--agents-per-process K``: ``agent_node.host``), each in its own OS
+process; streams their logs with a ``[name]`` prefix; watches the flight
 through its own subscriber node; stops everything cleanly when the scenario ends or on Ctrl-C
 (SIGINT, then SIGTERM and SIGKILL after a grace period); and writes the same ``metrics.json``,
 trajectory and figures as ``formation simulate``, computed from what the nodes published.
@@ -52,6 +53,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--max-rate", type=float, default=0.0, help="lockstep: cap the steps per wall second (0 = as fast as possible)"
     )
+    p.add_argument(
+        "--agents-per-process",
+        type=_positive_int,
+        default=1,
+        metavar="K",
+        help="run K agents per OS process (one executor, inputs shared; processes agents<a>-<b>) for swarms "
+        "bigger than the core count (default 1: one process per agent, uav<i>)",
+    )
     p.add_argument("--record", metavar="BAG", default=None, help="also record the flight into this rosbag2 (MCAP) bag")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--verbose", action="store_true", help="echo every node's log lines (default: warnings and up)")
@@ -62,7 +71,55 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         metavar="NAME@SECONDS",
         help="kill process NAME (e.g. uav5) with SIGKILL that many wall seconds after the flight starts (testing)",
     )
+    p.add_argument(
+        "--netns",
+        action="append",
+        default=[],
+        metavar="NAME=NETNS",
+        help="start process NAME (e.g. uav3) under `ip netns exec NETNS` (several hosts emulated on one machine; "
+        "see docs/reliability.md)",
+    )
+    p.add_argument(
+        "--external",
+        action="append",
+        default=[],
+        metavar="NAME[,NAME...]",
+        help="do not start these processes: they run on other machines (see docs/reliability.md)",
+    )
     p.set_defaults(func=run)
+
+
+def place_specs(specs: list[ProcessSpec], netns: list[str], external: list[str]) -> list[ProcessSpec]:
+    """``--netns`` / ``--external`` (issue 7): prefix some argvs with ``ip netns exec NETNS``, drop
+    the processes that run elsewhere. ``ip netns exec`` execs in place, so the pid (and the
+    process group the launcher signals) stays the process's own."""
+    names = {s.name for s in specs}
+    where = {}
+    for item in netns:
+        name, sep, ns = item.partition("=")
+        if not sep or name not in names or not ns:
+            raise ValueError(f"--netns: expected NAME=NETNS with NAME one of {sorted(names)}, got {item!r}")
+        where[name] = ns
+    skip = {name for item in external for name in item.split(",") if name}
+    if skip - names:
+        raise ValueError(f"--external: unknown process(es) {sorted(skip - names)}; known: {sorted(names)}")
+    return [
+        ProcessSpec(s.name, ["ip", "netns", "exec", where[s.name], *s.argv] if s.name in where else s.argv, s.env)
+        for s in specs
+        if s.name not in skip
+    ]
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def agent_groups(n: int, per_process: int) -> list[list[int]]:
+    """Agent ids 1..n in consecutive groups of ``per_process`` (the last one may be smaller)."""
+    return [list(range(a, min(a + per_process, n + 1))) for a in range(1, n + 1, per_process)]
 
 
 def run_environment(domain: int) -> dict[str, str]:
@@ -83,13 +140,18 @@ def node_specs(
     max_rate: float = 0.0,
     plant: str = "ideal",
     observers: int = 0,
+    agents_per_process: int = 1,
 ) -> list[ProcessSpec]:
     """The processes of one swarm: planner, virtual leader, obstacle server, one per agent.
 
     ``observers`` counts the other subscribers of the virtual leader the clock must wait for
-    (the launcher's monitor, a recorder) besides the agents and the planner."""
+    (the launcher's monitor, a recorder) besides the agents and the planner.
+    ``agents_per_process`` > 1: ``agent_node.host`` processes of that many agents each (one
+    virtual-leader subscription per process) instead of one ``agent_node.node`` per agent."""
     py = sys.executable
     sim_time = "true" if mode == "lockstep" else "false"
+    groups = agent_groups(n, agents_per_process) if agents_per_process > 1 else []
+    subscribers = len(groups) if groups else n  # of /formation/virtual_leader, one per agent process
     common = ["-p", f"scenario:={scenario_path}", "-p", f"use_sim_time:={sim_time}"]
     mm = ["-p", f"method:={method}", "-p", f"mode:={mode}"]
     specs = [
@@ -98,12 +160,17 @@ def node_specs(
             "virtual_leader",
             [
                 *(py, "-m", "virtual_leader_node.node", "--ros-args", *common, *mm),
-                *("-p", f"max_rate:={float(max_rate)}", "-p", f"wait_for_subscribers:={n + 1 + observers}"),
+                *("-p", f"max_rate:={float(max_rate)}", "-p", f"wait_for_subscribers:={subscribers + 1 + observers}"),
             ],
         ),
         ProcessSpec("obstacles", [py, "-m", "obstacle_server.node", "--ros-args", *common]),
     ]
     agent_plant = "external" if plant == "mavlink" else "ideal"
+    if groups:
+        for ids in groups:
+            host = [py, "-m", "agent_node.host", "--agents", f"{ids[0]}-{ids[-1]}", "--ros-args", *common, *mm]
+            specs.append(ProcessSpec(f"agents{ids[0]}-{ids[-1]}", [*host, "-p", f"plant:={agent_plant}"]))
+        return specs
     for i in range(1, n + 1):
         agent = [py, "-m", "agent_node.node", "--ros-args", "-r", f"__ns:=/uav{i}", *common, *mm]
         agent += ["-p", f"agent_id:={i}", "-p", f"plant:={agent_plant}"]
@@ -208,11 +275,21 @@ def run(args: argparse.Namespace) -> int:
     monitor = FlightMonitor(scenario.num_agents, scenario.dim, realtime)
     group = ProcessGroup(env, echo=echo)
     observers = 1 + (1 if args.record else 0)  # the monitor (and the recorder) must see step 0
-    specs = node_specs(scenario_path, scenario.num_agents, method, args.mode, args.max_rate, args.plant, observers)
+    specs = node_specs(
+        scenario_path,
+        scenario.num_agents,
+        method,
+        args.mode,
+        args.max_rate,
+        args.plant,
+        observers,
+        getattr(args, "agents_per_process", 1),
+    )
     if args.plant == "mavlink":
         airframe = str(Path(args.airframe or repo_root() / "scenarios" / "airframes" / "agile.yaml").resolve())
         key = str(Path(args.signing_key).resolve()) if args.signing_key else None
         specs = mavlink_specs(scenario, domain, airframe, key) + specs
+    specs = place_specs(specs, args.netns, args.external)
     if args.record:  # formation record (issue 6): started first, so it is subscribed before the flight
         report = {"mode": args.mode, "processes": len(specs) + 1, "plant": getattr(args, "plant", None)}
         start_recorder(group, args.record, scenario, method, args.mode, report)
