@@ -69,7 +69,7 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path):
         t_kill = time.time()
         for rec in recorders.values():
             os.killpg(rec.pid, signal.SIGKILL)
-        time.sleep(0.5)  # the stream goes on past the kill; the rest of it is not needed
+        time.sleep(2.0)  # the stream goes on past the kill (a cold machine is slow to send); the rest is not needed
         publisher.terminate()
         publisher.communicate(timeout=30)
     finally:
