@@ -50,6 +50,20 @@ def _build(factory: Callable[[], T], prog: str) -> T | int:
     return status
 
 
+def _spin_until_stopped(spin: Callable[[], None]) -> None:
+    """Run ``spin`` until Ctrl-C or shutdown. SIGINT shuts the context down from rclpy's signal
+    handler; an executor caught between its ok() check and its next wait set then raises a
+    RuntimeError (RCLError, or pybind's "Unable to convert call argument"): a clean stop, not a
+    failure, unless the context is still up."""
+    try:
+        spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except RuntimeError:
+        if rclpy.ok():
+            raise
+
+
 def spin_node(factory: Callable[[], Node], prog: str, args: list[str] | None = None) -> int:
     """``rclpy.init``, build the node with ``factory``, spin it, and shut everything down."""
     rclpy.init(args=args)
@@ -57,15 +71,7 @@ def spin_node(factory: Callable[[], Node], prog: str, args: list[str] | None = N
     if isinstance(node, int):
         return node
     try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        # SIGINT shuts the context down from rclpy's signal handler; a callback caught between
-        # the executor's ok() check and its next wait set raises instead (e.g. pybind's "Unable
-        # to convert call argument"): a clean stop, not a failure.
-        if rclpy.ok():
-            raise
+        _spin_until_stopped(lambda: rclpy.spin(node))
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
@@ -105,14 +111,7 @@ def spin_nodes(
     if idle.get_nodes():
         background.start()
     try:
-        busy.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        # SIGINT shuts the context down from rclpy's signal handler; an executor caught between
-        # its ok() check and its next wait set raises RCLError (a RuntimeError) instead.
-        if rclpy.ok():
-            raise
+        _spin_until_stopped(busy.spin)
     finally:
         busy.shutdown(timeout_sec=1.0)
         idle.shutdown(timeout_sec=1.0)
