@@ -26,21 +26,26 @@ from launch_support import SCENARIOS, domain_for, launch
 
 pytestmark = pytest.mark.ros
 
+# Every re-plan the planner logs, successful (WARN) or refused (ERROR), e.g.
 # "[planner] [WARN] [1797063258.103835946] [affine_planner]: uav[1] silent for more than 1 s:
 #  re-planned over 6 agents in 4 ms, leaders [2, 3, 7], promoted uav[7] to leader"
+# "[planner] [ERROR] [...] [affine_planner]: uav[1, 2] silent for more than 1 s: survivors cannot be re-planned: ..."
+# "[planner] [WARN] [...] [affine_planner]: uav[2] heard again: re-planned over 6 agents in 4 ms, leaders [2, 3, 7]"
 REPLAN = re.compile(
-    r"\[WARN\] \[(?P<stamp>[\d.]+)\] \[affine_planner\]: uav\[(?P<lost>[\d, ]+)\] silent for more than [\d.]+ s: "
-    r"re-planned over (?P<alive>\d+) agents in (?P<ms>\d+) ms, leaders \[(?P<leaders>[\d, ]+)\]"
-    r"(?:, promoted uav\[(?P<promoted>[\d, ]+)\] to leader)?"
+    r"\[(?P<level>WARN|ERROR)\] \[(?P<stamp>[\d.]+)\] \[affine_planner\]: uav\[(?P<ids>[\d, ]+)\] "
+    r"(?P<why>silent for more than [\d.]+ s|heard again): "
+    r"(?:re-planned over (?P<alive>\d+) agents in (?P<ms>\d+) ms, leaders \[(?P<leaders>[\d, ]+)\]"
+    r"(?:, promoted uav\[(?P<promoted>[\d, ]+)\] to leader)?|survivors cannot be re-planned)"
 )
 PROMOTED = re.compile(r"\[WARN\] \[(?P<stamp>[\d.]+)\] \[uav(?P<id>\d+)\.agent\]: uav\d+: now a leader")
 
 # Ends of the holds of Phase I after the kill at ~15 s (formation_core.maneuver.phase1_keyframes).
 HOLD_ENDS = (19.0, 24.0, 36.0, 39.8)
+ORIGINAL_LEADERS = [1, 2, 3]  # scenarios/phase1.yaml
 
 
-def _ids(text: str) -> list[int]:
-    return [int(x) for x in text.split(",")]
+def _ids(text: str | None) -> list[int]:
+    return [int(x) for x in text.split(",")] if text else []
 
 
 def test_killed_leader_is_replaced_and_the_maneuver_goes_on(tmp_path: Path) -> None:
@@ -51,16 +56,28 @@ def test_killed_leader_is_replaced_and_the_maneuver_goes_on(tmp_path: Path) -> N
     assert run.returncode == 0, run.stderr[-3000:]
     assert "uav1 exited with status -9" in run.stderr
 
-    replans = [m for m in REPLAN.finditer(run.stderr) if _ids(m["lost"]) == [1]]
-    assert len(replans) == 1, f"expected one re-plan for uav1: {REPLAN.findall(run.stderr)}\n{run.stderr[-3000:]}"
-    replan = replans[0]
-    leaders = _ids(replan["leaders"])
-    promoted = _ids(replan["promoted"] or "")
-    assert 1 not in leaders and len(promoted) == 1 and promoted[0] in leaders
-    detected = float(replan["stamp"]) - int(replan["ms"]) / 1e3  # the planner logs once it has re-planned
+    events = list(REPLAN.finditer(run.stderr))
+    log = f"{[m.group(0) for m in events]}\n{run.stderr[-3000:]}"
+    assert events and events[0]["why"].startswith("silent") and 1 in _ids(events[0]["ids"]), log
+    # uav1 is lost for good. A live agent may be declared silent too when the machine stalls
+    # the processes for more than loss_timeout at once (seen once in CI: uav[1, 2, 4, 6], a
+    # plan the survivors could not form): it must be planned back in when heard again.
+    assert not any(m["why"] == "heard again" and 1 in _ids(m["ids"]) for m in events), log
+    falsely_lost = {i for m in events if m["why"].startswith("silent") for i in _ids(m["ids"])} - {1}
+    rejoined = {i for m in events if m["why"] == "heard again" for i in _ids(m["ids"])}
+    assert falsely_lost <= rejoined, log
 
-    switches = [m for m in PROMOTED.finditer(run.stderr) if int(m["id"]) == promoted[0]]
-    assert switches, f"uav{promoted[0]} never switched to the leader law:\n{run.stderr[-3000:]}"
+    # The plan in force at the end flies the six survivors with leaders that exclude uav1.
+    final = [m for m in events if m["level"] == "WARN"][-1]
+    assert int(final["alive"]) == 6, log
+    leaders = _ids(final["leaders"])
+    assert 1 not in leaders and len(leaders) == 3, log
+    # The follower promoted in place of uav1 switches to the leader law within 1 s of the re-plan.
+    (promoted,) = set(leaders) - set(ORIGINAL_LEADERS)
+    planned = min(float(m["stamp"]) for m in events if m["level"] == "WARN" and promoted in _ids(m["promoted"]))
+    detected = planned - int(next(m for m in events if float(m["stamp"]) == planned)["ms"]) / 1e3
+    switches = [m for m in PROMOTED.finditer(run.stderr) if int(m["id"]) == promoted]
+    assert switches, f"uav{promoted} never switched to the leader law:\n{run.stderr[-3000:]}"
     assert float(switches[0]["stamp"]) - detected < 1.0
 
     record = load_trajectory(out / "trajectory.npz")

@@ -23,6 +23,7 @@ import time
 import numpy as np
 from formation_core.affine import check_formation
 from formation_core.errors import FormationError, InfeasibleFormation
+from formation_core.liveness import SilenceWatch
 from formation_core.maneuver import Keyframe, Maneuver
 from formation_core.obstacles import ObstacleField
 from formation_core.replan import ContingencyPlans
@@ -87,8 +88,8 @@ class AffinePlannerNode(Node):
         self.leaders = list(sc.leaders)
         self.edges = list(sc.edges)
         self.alive = np.ones(self.n, dtype=bool)
-        self.crashed = np.zeros(self.n, dtype=bool)  # crashed agents never rejoin; silent ones may
-        self.started_at: float | None = None  # real time: first virtual-leader sample (loss clock)
+        self.watch = SilenceWatch(self.n, self.loss_timeout)  # real time: who is silent, who is back
+        self.crashed = self.watch.crashed  # crashed agents never rejoin; silent ones may
         self.maneuver = Maneuver(sc.keyframes)
         self.revision = 0
         self.obstacles = ObstacleField(sc.obstacles)
@@ -213,19 +214,11 @@ class AffinePlannerNode(Node):
 
     def watch_realtime_losses(self, listed: set[int]) -> None:
         """Real time: an agent unheard for ``loss_timeout`` is lost (re-plan, promote a leader if
-        it led); a lost agent heard again that has not crashed rejoins."""
-        now = time.monotonic()
-        if self.started_at is None:
-            self.started_at = now
+        it led); a lost agent heard again that has not crashed rejoins (formation_core.liveness)."""
         heard = {int(s) - 1: arrival for s, (_, arrival, _) in self.states.latest.items()}
-        silent = [
-            i
-            for i in range(self.n)
-            if self.alive[i] and now - heard.get(i, self.started_at) > self.loss_timeout and i not in listed
-        ]
+        silent, back = self.watch.check(time.monotonic(), heard, listed, self.alive)
         if silent:
             self.lose(silent, f"silent for more than {self.loss_timeout:g} s")
-        back = [i for i in listed if not self.alive[i] and not self.crashed[i]]
         if back:
             self.rejoin(back)
 
