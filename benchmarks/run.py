@@ -9,7 +9,8 @@ It measures, on the machine it runs on:
 
 1. batch simulator wall time of every shipped scenario (scenarios/*.yaml) with both methods,
    interleaved, median over repeats; the proposed / affine ratio of the same run (the paper's
-   Table 1: 450 s / 40 s = 11.25 in MATLAB) and the real-time factor (simulated / wall time);
+   Table 1: 450 s / 40 s = 11.25 in MATLAB) and the real-time factor (simulated / wall time),
+   on the default (compiled) backend and on the numpy reference;
 2. the batch step cost against swarm size (generated grids, formation_core.generators), median
    per-step wall and CPU time after warm-up, a log-log plot (docs/benchmarks_scaling.png) and
    the least-squares growth exponent between N = 200 and 5000;
@@ -121,41 +122,65 @@ def machine() -> dict:
 # --------------------------------------------------------------------------- 1. batch scenarios
 
 
-def bench_batch(repeats: int) -> dict:
-    from formation_core.scenario import load_scenario
-    from formation_core.simulator import simulate
+def bench_batch(repeats: int) -> tuple[dict, float | None]:
+    """Every shipped scenario, both methods interleaved, on the default (compiled) backend and on numpy.
 
+    The first compiled call of the run (numba's cache load, or the compilation on a fresh clone)
+    is timed separately and left out of the medians by one warm-up flight per scenario and
+    backend.
+    """
+    from formation_core.scenario import load_scenario
+    from formation_core.simulator import default_backend, simulate
+
+    backend = default_backend()
     out = {}
+    first_call = None
     for path in sorted((ROOT / "scenarios").glob("*.yaml")):
         scenario = load_scenario(path)
-        simulate(scenario, "affine")  # warm-up (imports, caches)
-        runs = {"proposed": [], "affine": []}
+        t0 = time.perf_counter()
+        simulate(scenario, "proposed", backend=backend)  # warm-up (imports, kernel load, caches)
+        if first_call is None:
+            first_call = time.perf_counter() - t0
+        simulate(scenario, "affine", backend="numpy")
+        runs = {(b, m): [] for b in (backend, "numpy") for m in ("proposed", "affine")}
         for _ in range(repeats):
-            for method in runs:  # interleaved: both methods see the same machine load
+            for b, method in runs:  # interleaved: both methods and backends see the same machine load
                 wall0, cpu0 = time.perf_counter(), time.process_time()
-                record = simulate(scenario, method)
-                runs[method].append(
+                record = simulate(scenario, method, backend=b)
+                runs[(b, method)].append(
                     (time.perf_counter() - wall0, time.process_time() - cpu0, record.meta["wall_time_s"])
                 )
+                if record.meta.get("backend", "numpy") != b:
+                    log(f"batch {path.stem}: {b} backend not supported, flew {record.meta.get('backend')}")
         entry = {"agents": scenario.num_agents, "steps": scenario.steps, "sim_time_s": scenario.duration}
-        for method, samples in runs.items():
+        entry["backend"] = backend
+        for (b, method), samples in runs.items():
             wall = median([s[0] for s in samples])
-            entry[method] = {
+            stats = {
                 "wall_s": wall,
                 "cpu_s": median([s[1] for s in samples]),
                 "loop_s": median([s[2] for s in samples]),
                 "wall_all_s": [s[0] for s in samples],
                 "rtf": scenario.duration / wall,
             }
+            if b == backend:
+                entry[method] = stats
+            else:
+                entry.setdefault("numpy", {})[method] = stats
         entry["ratio_wall"] = entry["proposed"]["wall_s"] / entry["affine"]["wall_s"]
         entry["ratio_cpu"] = entry["proposed"]["cpu_s"] / entry["affine"]["cpu_s"]
+        if "numpy" in entry:
+            ref = entry["numpy"]
+            ref["ratio_wall"] = ref["proposed"]["wall_s"] / ref["affine"]["wall_s"]
+            ref["ratio_cpu"] = ref["proposed"]["cpu_s"] / ref["affine"]["cpu_s"]
         out[path.stem] = entry
         log(
-            f"batch {path.stem}: proposed {entry['proposed']['wall_s']:.3f} s, "
-            f"affine {entry['affine']['wall_s']:.3f} s,"
+            f"batch {path.stem} [{backend}]: proposed {entry['proposed']['wall_s']:.4f} s, "
+            f"affine {entry['affine']['wall_s']:.4f} s,"
             f" ratio {entry['ratio_wall']:.2f}, RTF {entry['proposed']['rtf']:.0f}"
+            + (f"; numpy RTF {entry['numpy']['proposed']['rtf']:.0f}" if "numpy" in entry else "")
         )
-    return out
+    return out, first_call
 
 
 # --------------------------------------------------------------------------- 2. scaling
@@ -690,15 +715,26 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
     add(f"| commit | {m['commit']} |")
     add(f"| load average (1, 5, 15 min) before / after | {res['load_before']} / {res['load_after']} |")
     add(f"| total benchmark time | {res['elapsed_s']:.0f} s |")
+    for name, when in res.get("kept", {}).items():
+        add(f"| section `{name}` | not re-run: kept from the run of {when['date']} (commit {when['commit']}) |")
     add("")
     targets = []
     if "batch" in res:
         b = res["batch"]
+        backend = next(iter(b.values()), {}).get("backend", "numpy")
         add("## 1. Batch simulator, shipped scenarios")
         add("")
-        add(f"Command: `{cmd}` (section `batch`); each scenario is flown {res['repeats']} times per method,")
-        add("the two methods interleaved; wall = the whole `simulate()` call (planning included), loop = the")
-        add("stepping loop only (`record.meta['wall_time_s']`); RTF = simulated time / wall time.")
+        add(f"Command: `{cmd}` (section `batch`); each scenario is flown {res['repeats']} times per method and")
+        add("backend, all interleaved, after one warm-up flight; wall = the whole `simulate()` call (planning")
+        add("included), loop = the stepping loop only (`record.meta['wall_time_s']`); RTF = simulated time /")
+        add(f"wall time. The main columns are the default backend (`{backend}`, formation_core.kernels), the")
+        add('last three the numpy reference (`simulate(..., backend="numpy")`); both fly the same records')
+        add('(docs/algorithm.md, "Batch simulator backends").')
+        first = res.get("batch_first_call_s")
+        if first is not None:
+            add(
+                f"First compiled call of the run (numba's cache load; on a fresh clone the compilation): {first:.2f} s."
+            )
         add("")
         add(
             header(
@@ -711,17 +747,23 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
                 "(CPU)",
                 "RTF proposed",
                 "RTF affine",
+                "numpy: RTF proposed",
+                "numpy: RTF affine",
+                "numpy: proposed / affine",
             )
         )
         for name, e in b.items():
+            ref = e.get("numpy", {})
             add(
-                f"| {name} | {e['agents']} | {e['steps']} | {fmt(e['proposed']['wall_s'], 3)} | "
-                f"{fmt(e['affine']['wall_s'], 3)} | {fmt(e['ratio_wall'])} | {fmt(e['ratio_cpu'])} | "
-                f"{fmt(e['proposed']['rtf'], 0)} | {fmt(e['affine']['rtf'], 0)} |"
+                f"| {name} | {e['agents']} | {e['steps']} | {fmt(e['proposed']['wall_s'], 4)} | "
+                f"{fmt(e['affine']['wall_s'], 4)} | {fmt(e['ratio_wall'])} | {fmt(e['ratio_cpu'])} | "
+                f"{fmt(e['proposed']['rtf'], 0)} | {fmt(e['affine']['rtf'], 0)} | "
+                f"{fmt(ref.get('proposed', {}).get('rtf'), 0)} | {fmt(ref.get('affine', {}).get('rtf'), 0)} | "
+                f"{fmt(ref.get('ratio_wall'))} |"
             )
         add(
             f"| paper, Table 1 (MATLAB R2020a) | 7 | - | {PAPER_PROPOSED_S:.0f} | {PAPER_AFFINE_S:.0f} | "
-            f"{PAPER_PROPOSED_S / PAPER_AFFINE_S:.2f} | - | - | - |"
+            f"{PAPER_PROPOSED_S / PAPER_AFFINE_S:.2f} | - | - | - | - | - | - |"
         )
         add("")
         if "phase3" in b:
@@ -729,8 +771,9 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
             targets.append(
                 (
                     "phase3.yaml batch >= 1000x faster than real time",
-                    f"RTF {p3['proposed']['rtf']:.0f} (proposed), {p3['affine']['rtf']:.0f} (affine)",
-                    p3["proposed"]["rtf"] >= 1000,
+                    f"RTF {p3['proposed']['rtf']:.0f} (proposed), {p3['affine']['rtf']:.0f} (affine), "
+                    f"backend {p3.get('backend', 'numpy')}",
+                    min(p3["proposed"]["rtf"], p3["affine"]["rtf"]) >= 1000,
                 )
             )
             targets.append(
@@ -949,6 +992,25 @@ def int_list(text: str) -> list[int]:
     return values
 
 
+SECTIONS = ("batch", "scaling", "lockstep", "realtime")
+
+
+def keep_sections(res: dict, ran: set[str], previous: Path) -> None:
+    """Carry the sections not run this time over from the previous results file, marked as such
+    (``res["kept"]``: section -> date and commit of the run that measured it)."""
+    try:
+        prev = json.loads(previous.read_text())
+    except (OSError, ValueError):
+        return
+    for name in SECTIONS:
+        if name not in ran and name in prev:
+            res[name] = prev[name]
+            if name == "batch" and "batch_first_call_s" in prev:
+                res["batch_first_call_s"] = prev["batch_first_call_s"]
+            m = prev.get("kept", {}).get(name) or prev.get("machine", {})
+            res.setdefault("kept", {})[name] = {"date": m.get("date", "?"), "commit": m.get("commit", "?")}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats, steps and agents (about 3 minutes)")
@@ -992,7 +1054,7 @@ def main(argv: list[str] | None = None) -> int:
     res: dict = {"quick": quick, "machine": machine(), "load_before": loadavg(), "repeats": 3 if quick else 7}
     log(f"machine: {res['machine']}")
     if "batch" in sections:
-        res["batch"] = bench_batch(res["repeats"])
+        res["batch"], res["batch_first_call_s"] = bench_batch(res["repeats"])
     if "scaling" in sections:
         sizes = [7, 50, 200, 1000, 5000]
         steps = {n: (10 if quick else 40) for n in sizes}
@@ -1010,6 +1072,7 @@ def main(argv: list[str] | None = None) -> int:
             sizes = args.realtime_sizes or ([7, 20] if quick else [7, 20, 50])
             res["realtime"] = bench_realtime(sizes, 8.0 if quick else 20.0, base + 10, work, per_process)
     res["load_after"] = loadavg()
+    keep_sections(res, sections, args.results)
     res["argv"] = sys.argv[1:] if argv is None else argv
     res["elapsed_s"] = time.perf_counter() - t_start
     args.results.parent.mkdir(parents=True, exist_ok=True)

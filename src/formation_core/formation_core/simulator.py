@@ -96,11 +96,23 @@ def _replanned(scenario, law: FormationLaw, alive: np.ndarray, leaders: list[int
     return build_law(scenario, new.stress, new.leaders, law.method), new.leaders
 
 
+#: Backends of :func:`simulate`: the compiled kernels (formation_core.kernels) or numpy only.
+BACKENDS = ("compiled", "numpy")
+
+
+def default_backend() -> str:
+    """The "compiled" backend when numba is installed, else "numpy"."""
+    import importlib.util
+
+    return "compiled" if importlib.util.find_spec("numba") is not None else "numpy"
+
+
 def simulate(
     scenario,
     method: str = "proposed",
     progress: Callable[[int], None] | None = None,
     stress=None,
+    backend: str | None = None,
 ) -> FlightRecord:
     """Fly ``scenario`` with ``method`` ("proposed" or "affine") and return the full record.
 
@@ -108,7 +120,15 @@ def simulate(
         progress: called with the number of steps done since the last call (e.g. tqdm.update).
         stress: optional precomputed stress matrix, see :func:`make_plan`. Re-planning after
             losses still computes the survivors' stress itself (formation_core.replan).
+        backend: "compiled" runs the tick loop in the numba kernels of
+            :mod:`formation_core.kernels` (the same arithmetic and results, 50-100x faster for a
+            few agents; swarms or obstacles the kernels do not support fly with numpy anyway);
+            "numpy" runs the reference implementation only; None: :func:`default_backend`.
+            ``record.meta["backend"]`` tells which one flew.
     """
+    backend = default_backend() if backend is None else backend
+    if backend not in BACKENDS:
+        raise ValueError(f"backend: must be one of {BACKENDS}, got {backend!r}")
     plan = make_plan(scenario, method, stress)
     law = plan.law
     leaders = list(plan.leaders)
@@ -144,37 +164,45 @@ def simulate(
     rec_vl_v = np.empty((k_total, d))
     rec_scale = np.empty(k_total)
 
+    rec = (rec_p, rec_v, rec_u, rec_ps, rec_vs, rec_crashed, rec_vl_p, rec_vl_v, rec_scale)
+    state = (p, v, a, force, ff, alive)
+    flown = "compiled" if backend == "compiled" and _compiled_supported(law, field, d) else "numpy"
+    if flown == "compiled":  # loaded (or compiled) before the clock starts, as the numpy code is imported
+        fly = _CompiledFlight(scenario, law, leaders, nominal, plan.maneuver, vl, field, state, rec_t, rec)
     wall0 = time.perf_counter()
-    for k in range(k_total):
-        t = float(rec_t[k])
-        vls = vl.tick(t, dt, force[alive])
-        p_star, v_star, a_star = affine_targets(nominal, plan.maneuver.time_warped(vls.tau, vls.speed_scale))
+    if flown == "compiled":
+        fly.run(progress)
+    else:
+        for k in range(k_total):
+            t = float(rec_t[k])
+            vls = vl.tick(t, dt, force[alive])
+            p_star, v_star, a_star = affine_targets(nominal, plan.maneuver.time_warped(vls.tau, vls.speed_scale))
 
-        rec_p[k], rec_v[k], rec_ps[k], rec_vs[k] = p, v, p_star, v_star
-        lost = False
-        for kind, i, j in detect_collisions(p, alive, field, t, scenario.agent_radius):
-            hit = [i, j] if kind == "agent" else [i]
-            alive[hit] = False
-            v[hit] = 0.0
-            a[hit] = 0.0
-            lost = True
-        rec_crashed[k] = ~alive
-        if lost:
-            law, leaders = _replanned(scenario, law, alive, leaders)
-        rec_vl_p[k], rec_vl_v[k], rec_scale[k] = vls.p, vls.v, vls.speed_scale
-        if k == steps:
-            break
+            rec_p[k], rec_v[k], rec_ps[k], rec_vs[k] = p, v, p_star, v_star
+            lost = False
+            for kind, i, j in detect_collisions(p, alive, field, t, scenario.agent_radius):
+                hit = [i, j] if kind == "agent" else [i]
+                alive[hit] = False
+                v[hit] = 0.0
+                a[hit] = 0.0
+                lost = True
+            rec_crashed[k] = ~alive
+            if lost:
+                law, leaders = _replanned(scenario, law, alive, leaders)
+            rec_vl_p[k], rec_vl_v[k], rec_scale[k] = vls.p, vls.v, vls.speed_scale
+            if k == steps:
+                break
 
-        idx = np.flatnonzero(alive)
-        if idx.size:
-            world = WorldSample(p=p.copy(), v=v.copy(), a=a.copy(), alive=alive.copy())
-            ref = Reference(p_star, v_star, a_star, vls.p, vls.v, vls.a, tuple(field.active_at(t)))
-            res = step_agents(law, idx, world, ref, dt, ff[idx])
-            rows = slice(None) if idx.size == n else idx  # all alive: a view, not a scatter
-            p[rows], v[rows], a[rows], force[rows], ff[rows] = res.p, res.v, res.a_eff, res.apf_force, res.ff
-            rec_u[k, rows] = res.a_eff
-        if progress is not None:
-            progress(1)
+            idx = np.flatnonzero(alive)
+            if idx.size:
+                world = WorldSample(p=p.copy(), v=v.copy(), a=a.copy(), alive=alive.copy())
+                ref = Reference(p_star, v_star, a_star, vls.p, vls.v, vls.a, tuple(field.active_at(t)))
+                res = step_agents(law, idx, world, ref, dt, ff[idx])
+                rows = slice(None) if idx.size == n else idx  # all alive: a view, not a scatter
+                p[rows], v[rows], a[rows], force[rows], ff[rows] = res.p, res.v, res.a_eff, res.apf_force, res.ff
+                rec_u[k, rows] = res.a_eff
+            if progress is not None:
+                progress(1)
     rec_u[-1] = rec_u[-2] if k_total > 1 else rec_u[-1]
     wall = time.perf_counter() - wall0
 
@@ -195,5 +223,99 @@ def simulate(
         edges=list(scenario.edges),
         agent_radius=float(scenario.agent_radius),
         tracking_tolerance=float(scenario.tracking_tolerance),
-        meta={"scenario": scenario.name, "method": method, "agents": n, "wall_time_s": wall},
+        meta={"scenario": scenario.name, "method": method, "agents": n, "wall_time_s": wall, "backend": flown},
     )
+
+
+def _compiled_supported(law: FormationLaw, field: ObstacleField, dim: int) -> bool:
+    """Whether the compiled tick loop can fly this plan (formation_core.kernels.supported)."""
+    try:
+        from formation_core import kernels
+    except ImportError:  # pragma: no cover
+        return False
+    n = law.leader_mask.shape[0]
+    return kernels.supported(law, n, n, dim, field.obstacles)
+
+
+class _CompiledFlight:
+    """The tick loop of :func:`simulate` in :func:`formation_core.kernels._fly`, filling ``rec`` in place.
+
+    The kernel returns to Python for what stays with the numpy code: the collisions it screens
+    (detected exactly by :func:`~formation_core.metrics.detect_collisions`, then re-planning),
+    a step it refuses (redone by :func:`~formation_core.control.step_agents`, which raises on a
+    non-finite state) and, when ``progress`` is given, after every step to report it.
+    Constructing it loads the compiled kernel (from numba's cache, or compiles it).
+    """
+
+    def __init__(self, scenario, law, leaders, nominal, maneuver, vl, field, state, rec_t, rec) -> None:
+        from formation_core import kernels
+
+        self.scenario, self.law, self.leaders, self.field = scenario, law, list(leaders), field
+        self.state, self.rec_t, self.rec = state, rec_t, rec
+        p = state[0]
+        n = p.shape[0]
+        g = vl.gains
+        self.vl_state = np.array([vl.tau, vl.s])
+        vlp = np.array([g.vl_s_min, g.vl_force_ref, g.vl_rate, g.vl_join_time, 1.0 if vl.adaptive else 0.0])
+        offset = np.ascontiguousarray(vl.offset, dtype=float)
+        self.cur = (np.empty((n, 2)), np.empty((n, 2)), np.empty((n, 2)), np.empty((3, 2)))
+        self.obstacles = kernels.encode_obstacles(field.obstacles)
+        self.fp = kernels.law_parameters(law)
+        self.law_arrays = kernels.law_arrays(law)
+        maneuver_arrays = (maneuver._t, maneuver._y, maneuver._m, maneuver._coef)
+        self.geometry = (
+            *(np.ascontiguousarray(x, dtype=float) for x in maneuver_arrays),
+            vl.r_bar,
+            offset,
+            vlp,
+            np.ascontiguousarray(nominal, dtype=float),
+        )
+        self.kernels = kernels
+        kernels.load(self._args(0, 0, 0))
+
+    def _args(self, k: int, phase: int, stop: int) -> tuple:
+        steps = self.rec_t.shape[0] - 1
+        dt = float(self.scenario.dt)
+        head = (k, phase, stop, steps, self.rec_t, dt, *self.state, self.vl_state, *self.cur)
+        return (*head, *self.law_arrays, self.fp, *self.geometry, *self.obstacles, *self.rec)
+
+    def run(self, progress: Callable[[int], None] | None) -> None:
+        kernels, scenario, field = self.kernels, self.scenario, self.field
+        p, v, a, force, ff, alive = self.state
+        rec_t, rec_u = self.rec_t, self.rec[2]
+        steps = rec_t.shape[0] - 1
+        dt = float(scenario.dt)
+        law, leaders = self.law, self.leaders
+        k, phase = 0, 0
+        while True:
+            stop = k + 1 if progress is not None else steps + 1
+            k, phase, status = kernels._fly(*self._args(k, phase, stop))
+            if status == kernels.DONE:
+                return
+            if status == kernels.PAUSED:
+                progress(1)
+            elif status == kernels.SCREENED:
+                lost = False
+                for kind_, i, j in detect_collisions(p, alive, field, float(rec_t[k]), scenario.agent_radius):
+                    hit = [i, j] if kind_ == "agent" else [i]
+                    alive[hit] = False
+                    v[hit] = 0.0
+                    a[hit] = 0.0
+                    lost = True
+                if lost:
+                    law, leaders = _replanned(scenario, law, alive, leaders)
+                    self.law_arrays = kernels.law_arrays(law)
+                phase = 2
+            else:  # REFUSED: this tick's step with the numpy code
+                t = float(rec_t[k])
+                idx = np.flatnonzero(alive)
+                world = WorldSample(p=p.copy(), v=v.copy(), a=a.copy(), alive=alive.copy())
+                ps, vs, as_, vls = self.cur
+                ref = Reference(ps.copy(), vs.copy(), as_.copy(), vls[0].copy(), vls[1].copy(), vls[2].copy(),
+                                tuple(field.active_at(t)))  # fmt: skip
+                res = step_agents(law, idx, world, ref, dt, ff[idx])
+                p[idx], v[idx], a[idx], force[idx], ff[idx] = res.p, res.v, res.a_eff, res.apf_force, res.ff
+                rec_u[k, idx] = res.a_eff
+                k, phase = k + 1, 0
+                if progress is not None:
+                    progress(1)

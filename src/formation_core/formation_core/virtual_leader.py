@@ -40,13 +40,18 @@ class VirtualLeaderSample:
 
 
 def _smoothstep_down(x: float) -> tuple[float, float, float]:
-    """1 - (10x^3 - 15x^4 + 6x^5) on [0, 1] and its first two derivatives in x."""
+    """1 - (10x^3 - 15x^4 + 6x^5) on [0, 1] and its first two derivatives in x.
+
+    Float exponents (Python computes ``x**3`` as ``pow(x, 3.0)`` anyway): the compiled tick loop
+    (formation_core.kernels) compiles this very function, and numba evaluates an integer power
+    by repeated multiplication, which may round differently.
+    """
     if x >= 1.0:
         return 0.0, 0.0, 0.0
     x = max(x, 0.0)
-    s = 10 * x**3 - 15 * x**4 + 6 * x**5
-    ds = 30 * x**2 - 60 * x**3 + 30 * x**4
-    dds = 60 * x - 180 * x**2 + 120 * x**3
+    s = 10.0 * x**3.0 - 15.0 * x**4.0 + 6.0 * x**5.0
+    ds = 30.0 * x**2.0 - 60.0 * x**3.0 + 30.0 * x**4.0
+    dds = 60.0 * x - 180.0 * x**2.0 + 120.0 * x**3.0
     return 1.0 - s, -ds, -dds
 
 

@@ -63,6 +63,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="DIR", default=None, help="output directory (default runs/<scenario>-<method>)")
     p.add_argument("--no-figures", action="store_true", help="do not write the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--backend",
+        choices=("compiled", "numpy"),
+        default=None,
+        help="batch simulator backend (default: compiled when numba is installed; both give the same record)",
+    )
     p.set_defaults(func=run)
 
 
@@ -83,7 +89,9 @@ def progress_bar(total: int, desc: str, quiet: bool, unit: str = "step") -> Any:
     )
 
 
-def run_scenario(scenario: Any, method: str, out_dir: str, *, figures: bool = True, quiet: bool = False) -> RunOutput:
+def run_scenario(
+    scenario: Any, method: str, out_dir: str, *, figures: bool = True, quiet: bool = False, backend: str | None = None
+) -> RunOutput:
     """Simulate ``scenario`` with ``method`` and write metrics.json, trajectory.npz and figures to ``out_dir``."""
     from formation_core.metrics import compute_metrics, metrics_json
     from formation_core.record_io import save_trajectory
@@ -91,7 +99,7 @@ def run_scenario(scenario: Any, method: str, out_dir: str, *, figures: bool = Tr
 
     os.makedirs(out_dir, exist_ok=True)
     with progress_bar(int(scenario.steps), f"{scenario.name} [{method}]", quiet) as bar:
-        record = simulate(scenario, method=method, progress=bar.update)
+        record = simulate(scenario, method=method, progress=bar.update, backend=backend)
     metrics = dict(compute_metrics(record))
     metrics.update(scenario=scenario.name, method=method, agents=int(record.num_agents))
     files = {
@@ -135,7 +143,9 @@ def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     method = resolve_method(scenario, args.method)
     out_dir = args.out if args.out is not None else default_out_dir(scenario.name, method)
-    result = run_scenario(scenario, method, out_dir, figures=not args.no_figures, quiet=args.quiet)
+    result = run_scenario(
+        scenario, method, out_dir, figures=not args.no_figures, quiet=args.quiet, backend=args.backend
+    )
     print(f"scenario {scenario.name}, method {method}, {result.metrics['agents']} agents")
     print(format_metrics(result.metrics))
     print(f"wrote {out_dir}/ ({', '.join(sorted(os.path.basename(p) for p in result.files.values()))})")

@@ -1,0 +1,897 @@
+"""Compiled (numba) kernels of the batch simulator's hot path: the per-step agent update and the tick loop.
+
+The numpy implementation (:func:`formation_core.control.step_agents` and
+:func:`formation_core.simulator.simulate` with ``backend="numpy"``) is the reference; the
+functions here redo its arithmetic, operation for operation, in compiled loops over the agents,
+without numpy's per-call overhead (7 agents cost microseconds, not a millisecond, per step):
+
+* :func:`_command` — one RK4 stage of the control law of every "self" agent: the leaders'
+  navigational feedback (eq. 21), Zhao's stress law for the followers, and for the proposed
+  method (eq. 19) the potential-field forces (eqs. 13-15), the obstacle steering, the approach
+  damping and predictive separation, the velocity consensus (eq. 15's f_i^v) and the
+  prioritised saturation ``|u_i| <= u_max`` (eq. 18);
+* :func:`_step` — one local-planning step (Algorithm 1): the filtered feed-forward of Zhao's
+  law, the classic RK4 stages (eqs. 16-17) and the speed limits ``v_min <= |v_i| <= v_max``
+  (eq. 18);
+* :func:`_fly` — the batch simulator's tick loop: virtual leader (eq. 12), affine maneuver and
+  targets (eq. 22), a collision screen, the agents' step and the recording.
+
+Everything the kernels cannot do is left to the numpy code, which raises the same errors as
+before: a step whose state or result is not finite is refused (status ``REFUSED``) and redone by
+:func:`formation_core.control.step_agents`; a possible collision stops the loop (status
+``SCREENED``) so that :func:`formation_core.metrics.detect_collisions` and the re-planning run
+in Python; polygons, 3-D states, sparse stress matrices and swarms large enough for the KD-tree
+neighbour search (:data:`formation_core.control._BRUTE_FORCE_PAIRS`) are not supported at all
+(:func:`supported`).
+
+No fast-math: the arithmetic stays IEEE and follows numpy's order of operations and summation,
+and the few matrix products the reference hands to BLAS (the stress products, the affine
+targets, the virtual leader's centroid) are BLAS calls here too (``np.dot``, which numba sends
+to scipy's OpenBLAS; numpy's matmul uses its own copy, and the pinned wheels' OpenBLAS 0.3.30 and
+0.3.31 round these small products alike, fused multiply-adds included). So the two backends
+give the same results bit for bit; ``test/test_kernels.py`` checks every shipped scenario and
+random single steps. A numpy or scipy upgrade whose BLAS rounds differently would show there
+first: without the shared rounding, 1-ulp differences grow to about 1e-6 m over phase2's 400
+steps (its flight is that sensitive to rounding, on either backend).
+
+Compiled with ``cache=True``: the machine code is kept in ``__pycache__`` next to this file
+(ignored by git), so only the first run on a machine, or after this file changes, pays the
+compilation (10-30 s on the 2-core benchmark machine); later processes load it in about 0.3 s.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from formation_core import virtual_leader
+from formation_core.obstacles import Circle, Rectangle
+from formation_core.potentials import D_FLOOR
+
+try:  # numba is optional: without it the numpy backend is the only one
+    import numba
+
+    AVAILABLE = True
+    _njit = numba.njit(cache=True)
+except ImportError:  # pragma: no cover - exercised only without numba
+    AVAILABLE = False
+
+    def _njit(func):
+        return func
+
+
+#: Statuses of :func:`_step` and :func:`_fly`.
+OK, REFUSED, SCREENED, PAUSED, DONE = 0, 1, 2, 3, 4
+
+#: Obstacle kinds of the encoded arrays (:func:`encode_obstacles`).
+CIRCLE, RECTANGLE = 0, 1
+
+# Indices of the parameter vector ``fp`` (:func:`law_parameters`).
+KP_L, KV_L, KP_F, KV_F, K_FF, FF_BETA, C1, C_VL, APF_A, LAM_IJ, LAM_IO, LAM_IV = range(12)
+D_AGENT, D_REACT, D_VL, SENSING, K_DAMP, TANGENTIAL, INTENT_T, STEER_H, STEER_M = range(12, 21)
+SEP_H, SEP_D, U_MAX, V_MIN, V_MAX, AGENT_R, PROPOSED = range(21, 28)
+N_PARAMS = 28
+
+#: Path samples and sideways shift of the predictive obstacle steering (potentials._steering).
+_STEER_SAMPLES = 12
+_STEER_SHIFT = 6.0
+
+
+# --------------------------------------------------------------------------- packing (Python)
+
+
+def law_parameters(law) -> np.ndarray:
+    """The gains and limits of a :class:`~formation_core.control.FormationLaw` as the kernels' vector ``fp``."""
+    g = law.gains
+    fp = np.empty(N_PARAMS)
+    fp[KP_L], fp[KV_L], fp[KP_F], fp[KV_F] = g.kp_leader, g.kv_leader, g.kp_follower, g.kv_follower
+    fp[K_FF], fp[FF_BETA], fp[C1], fp[C_VL] = g.k_ff, g.ff_filter, g.c1, g.c_vl
+    fp[APF_A], fp[LAM_IJ], fp[LAM_IO], fp[LAM_IV] = g.apf_a, g.lambda_ij, g.lambda_io, g.lambda_iv
+    fp[D_AGENT], fp[D_REACT], fp[D_VL], fp[SENSING] = g.d_agent, g.d_react, g.d_vl, g.sensing_range
+    fp[K_DAMP], fp[TANGENTIAL], fp[INTENT_T] = g.k_damp, g.tangential, g.intent_time
+    fp[STEER_H], fp[STEER_M], fp[SEP_H], fp[SEP_D] = (
+        g.steer_horizon,
+        g.steer_margin,
+        g.separation_horizon,
+        g.separation_distance,
+    )
+    fp[U_MAX], fp[V_MIN], fp[V_MAX], fp[AGENT_R] = law.u_max, law.v_min, law.v_max, law.agent_radius
+    fp[PROPOSED] = 1.0 if law.proposed else 0.0
+    return fp
+
+
+def law_arrays(law) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(leader mask, dense off-diagonal stress, stress diagonal) of a law the kernels support."""
+    off = np.ascontiguousarray(law._offdiag, dtype=float)
+    return np.ascontiguousarray(law.leader_mask, dtype=np.bool_), off, np.ascontiguousarray(law._diag, dtype=float)
+
+
+def encode_obstacles(obstacles: Sequence) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """Circles and rectangles as arrays (kind (K,), geometry (K, 4), bounding disc (K, 3), window (K, 2)).
+
+    Geometry: circle (cx, cy, r, 0); rectangle (centre x, y, half width, half height), computed
+    as :class:`~formation_core.obstacles.Rectangle` does. Bounding disc as
+    ``potentials._bounding_disc``. Window: (appear_at, vanish_at), -inf / +inf when open.
+    None when an obstacle is of another kind (polygons stay with the numpy code).
+    """
+    k = len(obstacles)
+    kind = np.zeros(k, dtype=np.int64)
+    geom = np.zeros((k, 4))
+    disc = np.zeros((k, 3))
+    window = np.empty((k, 2))
+    for i, o in enumerate(obstacles):
+        if isinstance(o, Circle):
+            kind[i] = CIRCLE
+            geom[i, :3] = (o.center[0], o.center[1], o.radius)
+            disc[i] = (o.center[0], o.center[1], o.radius)
+        elif isinstance(o, Rectangle):
+            kind[i] = RECTANGLE
+            half, center = o._half_and_center()
+            geom[i] = (center[0], center[1], half[0], half[1])
+            bhalf = 0.5 * np.array([o.width, o.height], dtype=float)
+            bcentre = np.array([o.x, o.y], dtype=float) + bhalf
+            disc[i] = (bcentre[0], bcentre[1], float(np.hypot(bhalf[0], bhalf[1])))
+        else:
+            return None
+        window[i, 0] = -math.inf if o.appear_at is None else o.appear_at
+        window[i, 1] = math.inf if o.vanish_at is None else o.vanish_at
+    return kind, geom, disc, window
+
+
+def supported(law, n_self: int, n_world: int, dim: int, obstacles: Sequence) -> bool:
+    """Whether the kernels compute this step (else the numpy code does, see the module docstring)."""
+    from formation_core.control import _BRUTE_FORCE_PAIRS, _limits_ok
+
+    return (
+        AVAILABLE
+        and dim == 2
+        and n_self * n_world <= _BRUTE_FORCE_PAIRS
+        and isinstance(law._offdiag, np.ndarray)
+        and _limits_ok(law)
+        and all(isinstance(o, (Circle, Rectangle)) for o in obstacles)
+    )
+
+
+# --------------------------------------------------------------------------- obstacle geometry
+
+
+@_njit
+def _signed_distance(kind: int, g: np.ndarray, x: float, y: float) -> float:
+    """``Circle/Rectangle._signed_distance_xy`` of one point (negative inside) [m]."""
+    if kind == CIRCLE:
+        return math.hypot(x - g[0], y - g[1]) - g[2]
+    q0 = abs(x - g[0]) - g[2]
+    q1 = abs(y - g[1]) - g[3]
+    outside = math.hypot(max(q0, 0.0), max(q1, 0.0))
+    inside = min(max(q0, q1), 0.0)
+    return outside + inside
+
+
+@_njit
+def _closest_point(kind: int, g: np.ndarray, x: float, y: float) -> tuple[float, float]:
+    """``Circle/Rectangle._closest_points_xy`` of one point."""
+    if kind == CIRCLE:
+        rx = x - g[0]
+        ry = y - g[1]
+        norm = math.hypot(rx, ry)
+        if norm == 0.0:
+            rx, ry, norm = 1.0, 0.0, 1.0
+        return g[0] + g[2] * rx / norm, g[1] + g[2] * ry / norm
+    lo0, lo1 = g[0] - g[2], g[1] - g[3]
+    hi0, hi1 = g[0] + g[2], g[1] + g[3]
+    cx = min(max(x, lo0), hi0)
+    cy = min(max(y, lo1), hi1)
+    r0, r1 = x - g[0], y - g[1]
+    q0, q1 = abs(r0) - g[2], abs(r1) - g[3]
+    if q0 < 0.0 and q1 < 0.0:  # interior: push to the side with the least depth
+        if q0 >= q1:
+            cx = hi0 if r0 >= 0.0 else lo0
+        else:
+            cy = hi1 if r1 >= 0.0 else lo1
+    return cx, cy
+
+
+@_njit
+def _barrier_slope(d: float, d0: float, a: float) -> float:
+    """``potentials.barrier_slope`` of one distance: phi'(d; d0) inside d0, else 0."""
+    d = max(d, D_FLOOR)
+    if d < d0:
+        return a * (d * d - d0 * d0) / (d * d * d)
+    return 0.0
+
+
+@_njit
+def _sign(x: float) -> float:
+    if x > 0.0:
+        return 1.0
+    if x < 0.0:
+        return -1.0
+    return x  # 0.0 (or NaN) as np.sign
+
+
+@_njit
+def _clip_norm(x: float, y: float, limit: float) -> tuple[float, float]:
+    """``integrate._saturate_rows`` of one row: scaled to ``limit`` when longer, else unchanged."""
+    norm = math.sqrt(x * x + y * y)
+    if norm > limit:
+        scale = limit / norm
+        return x * scale, y * scale
+    return x, y
+
+
+# --------------------------------------------------------------------------- control law
+
+
+@_njit
+def _command(
+    idx: np.ndarray,
+    p: np.ndarray,
+    v: np.ndarray,
+    tau: float,
+    wp0: np.ndarray,
+    wv: np.ndarray,
+    alive: np.ndarray,
+    leader: np.ndarray,
+    frow: np.ndarray,
+    off_f: np.ndarray,
+    diag: np.ndarray,
+    off_wv: np.ndarray,
+    feed: np.ndarray,
+    p_star: np.ndarray,
+    v_star: np.ndarray,
+    a_star: np.ndarray,
+    vl_p0: np.ndarray,
+    vl_v0: np.ndarray,
+    vl_a: np.ndarray,
+    okind: np.ndarray,
+    ogeom: np.ndarray,
+    odisc: np.ndarray,
+    oactive: np.ndarray,
+    fp: np.ndarray,
+    u_out: np.ndarray,
+    apf_out: np.ndarray,
+) -> None:
+    """``control._accelerations`` of the agents ``idx`` at stage state (p, v), time t_k + tau.
+
+    Writes the saturated command u_i (eqs. 19-21, 18) into ``u_out`` and |f_i^p| (eqs. 13-15)
+    into ``apf_out``. ``frow[r]``: the row of self agent r in the followers' block ``off_f`` of
+    Omega without its diagonal (-1 for leaders); ``off_wv``: that block times ``world.v``;
+    ``feed``: (M, 2) the (filtered) feed-forward; ``oactive``: the obstacles in force. The
+    stress products are BLAS calls (np.dot) as numpy's, so they round the same way.
+    """
+    m = idx.shape[0]
+    n = wp0.shape[0]
+    # The neighbours dead-reckoned over the step from their samples.
+    wp = np.empty((n, 2))
+    for j in range(n):
+        wp[j, 0] = wp0[j, 0] + wv[j, 0] * tau
+        wp[j, 1] = wp0[j, 1] + wv[j, 1] * tau
+    e_off = np.dot(off_f, wp) if off_f.shape[0] else np.zeros((0, 2))
+    # Navigational feedback (eq. 21) of the leaders, Zhao's stress law for the followers.
+    for r in range(m):
+        i = idx[r]
+        if leader[i]:
+            for c in range(2):
+                a_ref = a_star[i, c]
+                v_ref = v_star[i, c] + a_ref * tau
+                p_ref = p_star[i, c] + v_star[i, c] * tau + (0.5 * a_ref) * tau * tau
+                u_out[r, c] = a_ref + fp[KP_L] * (p_ref - p[r, c]) + fp[KV_L] * (v_ref - v[r, c])
+        else:
+            dg = diag[i]
+            f = frow[r]
+            for c in range(2):
+                e_p = dg * p[r, c] + e_off[f, c]
+                e_v = dg * v[r, c] + off_wv[f, c]
+                u_out[r, c] = feed[r, c] - (fp[KP_F] * e_p + fp[KV_F] * e_v) / dg
+    u_max = fp[U_MAX]
+    if fp[PROPOSED] == 0.0:  # the affine baseline: f_i^d alone, saturated
+        for r in range(m):
+            u_out[r, 0], u_out[r, 1] = _clip_norm(u_out[r, 0], u_out[r, 1], u_max)
+            apf_out[r] = 0.0
+        return
+
+    vlv0, vlv1 = vl_v0[0] + vl_a[0] * tau, vl_v0[1] + vl_a[1] * tau
+    vlp0 = vl_p0[0] + vl_v0[0] * tau + (0.5 * vl_a[0]) * tau * tau
+    vlp1 = vl_p0[1] + vl_v0[1] * tau + (0.5 * vl_a[1]) * tau * tau
+    d_agent, apf_a, lam_ij = fp[D_AGENT], fp[APF_A], fp[LAM_IJ]
+    radius = max(fp[SENSING], d_agent)
+    agent_r = fp[AGENT_R]
+    n_obs = okind.shape[0]
+    any_obs = False
+    for k in range(n_obs):
+        any_obs = any_obs or oactive[k]
+    push = any_obs and fp[LAM_IO] != 0.0
+    steer = any_obs and fp[STEER_H] > 0.0
+    sep_h, sep_d = fp[SEP_H], fp[SEP_D]
+    taus = np.empty(_STEER_SAMPLES)
+    for s_ in range(_STEER_SAMPLES):
+        taus[s_] = fp[STEER_H] * (s_ + 1) / _STEER_SAMPLES
+    gap = np.empty(n_obs)
+    for r in range(m):
+        i = idx[r]
+        x, y = p[r, 0], p[r, 1]
+        vx, vy = v[r, 0], v[r, 1]
+        # Pair terms over the sensed neighbours N_i (eq. 6), each summed in neighbour order.
+        pot0 = pot1 = damp0 = damp1 = sep0 = sep1 = rel0 = rel1 = 0.0
+        for j in range(n):
+            if j == i or not alive[j]:
+                continue
+            dx, dy = x - wp[j, 0], y - wp[j, 1]
+            dist = math.sqrt(dx * dx + dy * dy)
+            if not dist < radius:
+                continue
+            rvx, rvy = vx - wv[j, 0], vy - wv[j, 1]
+            if max(dist, D_FLOOR) < d_agent:
+                if lam_ij != 0.0:  # inter-agent potential (eq. 13)
+                    safe = max(dist, D_FLOOR)
+                    w = -lam_ij * _barrier_slope(dist, d_agent, apf_a) / safe
+                    pot0 += w * dx
+                    pot1 += w * dy
+                if fp[K_DAMP] != 0.0:  # approach damping
+                    dd = max(dist, D_FLOOR)
+                    n0, n1 = dx / dd, dy / dd
+                    closing = rvx * n0 + rvy * n1
+                    weight = min(max(1.0 - dd / d_agent, 0.0), 1.0)
+                    w = -fp[K_DAMP] * weight * min(closing, 0.0)
+                    damp0 += w * n0
+                    damp1 += w * n1
+            if sep_h > 0.0:  # predictive separation
+                vv = rvx * rvx + rvy * rvy
+                t_ca = -(dx * rvx + dy * rvy) / max(vv, 1e-12)
+                if vv > 1e-12 and t_ca > 0.0 and t_ca < sep_h:
+                    mx, my = dx + rvx * t_ca, dy + rvy * t_ca
+                    d_ca = math.sqrt(mx * mx + my * my)
+                    if d_ca < sep_d:
+                        if d_ca > 1e-6:
+                            dd = max(d_ca, 1e-12)
+                            e0, e1 = mx / dd, my / dd
+                        else:
+                            lx, ly = -rvy, rvx
+                            ln = max(math.sqrt(lx * lx + ly * ly), 1e-12)
+                            e0, e1 = lx / ln, ly / ln
+                        tc = max(t_ca, 0.05)
+                        w = (sep_d - d_ca) / (tc * tc)
+                        sep0 += w * e0
+                        sep1 += w * e1
+            if dist < fp[SENSING]:  # velocity consensus
+                rel0 += rvx
+                rel1 += rvy
+        u0, u1 = u_out[r, 0], u_out[r, 1]
+        # Obstacles: the bounding-disc margins shared by the push and the steering.
+        if any_obs:
+            for k in range(n_obs):
+                if oactive[k]:
+                    gp = math.hypot(x - odisc[k, 0], y - odisc[k, 1]) - odisc[k, 2]
+                    gap[k] = gp - 1e-6 * (1.0 + abs(gp) + odisc[k, 2])
+        if push:  # obstacle potential (eq. 14) with its tangential share
+            wx, wy = vx + fp[INTENT_T] * u0, vy + fp[INTENT_T] * u1
+            speed = math.sqrt(wx * wx + wy * wy)
+            hx, hy = wx / max(speed, 1e-9), wy / max(speed, 1e-9)
+            ob0 = ob1 = 0.0
+            for k in range(n_obs):
+                if not oactive[k] or not gap[k] < agent_r + fp[D_REACT]:
+                    continue
+                sd = _signed_distance(okind[k], ogeom[k], x, y)
+                if not sd - agent_r < fp[D_REACT]:
+                    continue
+                cx, cy = _closest_point(okind[k], ogeom[k], x, y)
+                ax, ay = x - cx, y - cy
+                nn = max(math.sqrt(ax * ax + ay * ay), 1e-12)
+                n0, n1 = ax / nn, ay / nn
+                if sd < 0.0:
+                    n0, n1 = -n0, -n1
+                mag = -fp[LAM_IO] * _barrier_slope(sd - agent_r, fp[D_REACT], apf_a)
+                f0, f1 = mag * n0, mag * n1
+                if fp[TANGENTIAL] > 0.0:
+                    t0, t1 = -n1, n0
+                    side = _sign(t0 * hx + t1 * hy)
+                    if side == 0.0:
+                        side = 1.0
+                    approach = max(0.0, -(n0 * hx + n1 * hy))
+                    w = fp[TANGENTIAL] * mag * approach * side
+                    f0, f1 = f0 + w * t0, f1 + w * t1
+                ob0 += f0
+                ob1 += f1
+            pot0, pot1 = pot0 + ob0, pot1 + ob1
+        # Attraction to the virtual leader beyond d_vl (eq. 15).
+        fv0 = fv1 = 0.0
+        if fp[LAM_IV] != 0.0:
+            ex, ey = x - vlp0, y - vlp1
+            d = max(math.sqrt(ex * ex + ey * ey), D_FLOOR)
+            slope = 0.0
+            if d > fp[D_VL]:
+                slope = apf_a * (d * d - fp[D_VL] * fp[D_VL]) / (d * d * d)
+            w = -fp[LAM_IV] * slope / d
+            fv0, fv1 = w * ex, w * ey
+        q0, q1 = pot0 + fv0, pot1 + fv1
+        apf_out[r] = math.sqrt(q0 * q0 + q1 * q1)
+        # Predictive obstacle steering (potentials._steering), not a potential.
+        st0 = st1 = 0.0
+        if steer:
+            speed = math.sqrt(vx * vx + vy * vy)
+            if speed > 1e-6:
+                reach = agent_r + fp[STEER_M] + speed * fp[STEER_H]
+                hx, hy = vx / max(speed, 1e-9), vy / max(speed, 1e-9)
+                nx, ny = -hy, hx
+                outward = -_sign((vlp0 - x) * nx + (vlp1 - y) * ny)
+                margin = fp[STEER_M]
+                for k in range(n_obs):
+                    if not oactive[k] or not gap[k] < reach:
+                        continue
+                    first = -1
+                    for s_ in range(_STEER_SAMPLES):
+                        clear = _signed_distance(okind[k], ogeom[k], x + taus[s_] * vx, y + taus[s_] * vy) - agent_r
+                        if clear < margin:
+                            first = s_
+                            break
+                    if first < 0:
+                        continue
+                    tf = taus[first]
+                    ahead_x, ahead_y = x + tf * vx, y + tf * vy
+                    clear = _signed_distance(okind[k], ogeom[k], ahead_x, ahead_y) - agent_r
+                    need = 2.0 * (margin - clear) / (tf * tf)
+                    best_p = best_m = math.inf
+                    for s_ in range(_STEER_SAMPLES):
+                        ax, ay = x + taus[s_] * vx, y + taus[s_] * vy
+                        cp = _signed_distance(okind[k], ogeom[k], ax + _STEER_SHIFT * nx, ay + _STEER_SHIFT * ny)
+                        cm = _signed_distance(okind[k], ogeom[k], ax + -_STEER_SHIFT * nx, ay + -_STEER_SHIFT * ny)
+                        best_p = min(best_p, cp)
+                        best_m = min(best_m, cm)
+                    diff = best_p - best_m
+                    side = _sign(diff) if abs(diff) > 0.25 * _STEER_SHIFT else outward
+                    if side == 0.0:
+                        side = 1.0
+                    w = need * side
+                    st0 += w * nx
+                    st1 += w * ny
+        fs0, fs1 = pot0 + st0, pot1 + st1
+        fs0, fs1 = fs0 + damp0, fs1 + damp1
+        fs0, fs1 = fs0 + sep0, fs1 + sep1
+        # Consensus with the neighbours and the virtual leader (f_i^v), then eq. 18 prioritised.
+        fr0 = u0 + fv0 - fp[C1] * rel0 - fp[C_VL] * (vx - vlv0)
+        fr1 = u1 + fv1 - fp[C1] * rel1 - fp[C_VL] * (vy - vlv1)
+        us0, us1 = _clip_norm(fs0, fs1, u_max)
+        safe_norm = math.sqrt(us0 * us0 + us1 * us1)
+        sn = max(safe_norm, 1e-12)
+        sh0, sh1 = us0 / sn, us1 / sn
+        against = min(fr0 * sh0 + fr1 * sh1, 0.0)
+        fr0, fr1 = fr0 - against * sh0, fr1 - against * sh1
+        budget = max(u_max - safe_norm, 0.0)
+        fr0, fr1 = _clip_norm(fr0, fr1, budget)
+        u_out[r, 0], u_out[r, 1] = us0 + fr0, us1 + fr1
+
+
+@_njit
+def _finite(x: np.ndarray) -> bool:
+    """Every entry of ``x`` is finite (an explicit loop: numba compiles it without temporaries)."""
+    for value in x.ravel():  # noqa: SIM110
+        if not math.isfinite(value):
+            return False
+    return True
+
+
+@_njit
+def _step(
+    idx: np.ndarray,
+    wp: np.ndarray,
+    wv: np.ndarray,
+    wa: np.ndarray,
+    alive: np.ndarray,
+    ff_prev: np.ndarray,
+    p_star: np.ndarray,
+    v_star: np.ndarray,
+    a_star: np.ndarray,
+    vl_p: np.ndarray,
+    vl_v: np.ndarray,
+    vl_a: np.ndarray,
+    okind: np.ndarray,
+    ogeom: np.ndarray,
+    odisc: np.ndarray,
+    oactive: np.ndarray,
+    leader: np.ndarray,
+    off: np.ndarray,
+    diag: np.ndarray,
+    fp: np.ndarray,
+    h: float,
+    p1: np.ndarray,
+    v1: np.ndarray,
+    a_eff: np.ndarray,
+    u0: np.ndarray,
+    apf0: np.ndarray,
+    ff: np.ndarray,
+) -> int:
+    """``control.step_agents`` of the agents ``idx`` into (p1, v1, a_eff, u0, apf0, ff) (each (M, ...)).
+
+    The filtered feed-forward of Zhao's law (``control.filtered_feed_forward``), the classic RK4
+    stages (eqs. 16-17) on the stacked state and the speed limits of eq. 18. Returns ``OK``, or
+    ``REFUSED`` (outputs undefined) for a non-finite step or state: the numpy code then redoes
+    the step and raises what it raises.
+    """
+    m = idx.shape[0]
+    p0 = np.empty((m, 2))
+    v0 = np.empty((m, 2))
+    frow = np.full(m, -1, dtype=np.int64)
+    n_f = 0
+    for r in range(m):
+        i = idx[r]
+        for c in range(2):
+            p0[r, c] = wp[i, c]
+            v0[r, c] = wv[i, c]
+            ff[r, c] = 0.0
+        if not leader[i]:
+            frow[r] = n_f
+            n_f += 1
+    fidx = np.empty(n_f, dtype=np.int64)
+    for r in range(m):
+        if frow[r] >= 0:
+            fidx[frow[r]] = idx[r]
+    off_f = off[fidx]  # law.offdiag_rows: the followers' rows, contiguous
+    off_wv = np.zeros((n_f, 2))
+    if n_f:
+        off_wv = np.dot(off_f, wv)
+        off_wa = np.dot(off_f, wa)
+        beta = fp[FF_BETA]
+        for r in range(m):
+            f = frow[r]
+            if f >= 0:
+                for c in range(2):  # control.filtered_feed_forward
+                    target = -fp[K_FF] * off_wa[f, c] / diag[idx[r]]
+                    ff[r, c] = ff_prev[r, c] + beta * (target - ff_prev[r, c])
+    if not (math.isfinite(h) and _finite(p0) and _finite(v0)):
+        return REFUSED
+    k2 = np.empty((m, 2))
+    k3 = np.empty((m, 2))
+    k4 = np.empty((m, 2))
+    scratch = np.empty(m)
+    # fmt: off
+    _command(idx, p0, v0, 0.0, wp, wv, alive, leader, frow, off_f, diag, off_wv, ff, p_star, v_star, a_star,
+             vl_p, vl_v, vl_a, okind, ogeom, odisc, oactive, fp, u0, apf0)
+    half = 0.5 * h
+    p2 = p0 + half * v0  # x2 = x + h/2 k1 with k1 = (v0, u0)
+    v2 = v0 + half * u0
+    _command(idx, p2, v2, half, wp, wv, alive, leader, frow, off_f, diag, off_wv, ff, p_star, v_star, a_star,
+             vl_p, vl_v, vl_a, okind, ogeom, odisc, oactive, fp, k2, scratch)
+    p3 = p0 + half * v2
+    v3 = v0 + half * k2
+    _command(idx, p3, v3, half, wp, wv, alive, leader, frow, off_f, diag, off_wv, ff, p_star, v_star, a_star,
+             vl_p, vl_v, vl_a, okind, ogeom, odisc, oactive, fp, k3, scratch)
+    p4 = p0 + h * v3
+    v4 = v0 + h * k3
+    _command(idx, p4, v4, h, wp, wv, alive, leader, frow, off_f, diag, off_wv, ff, p_star, v_star, a_star,
+             vl_p, vl_v, vl_a, okind, ogeom, odisc, oactive, fp, k4, scratch)
+    # fmt: on
+    for r in range(m):
+        for c in range(2):
+            sp = (v0[r, c] + 2.0 * v2[r, c] + 2.0 * v3[r, c] + v4[r, c]) / 6.0
+            sv = (u0[r, c] + 2.0 * k2[r, c] + 2.0 * k3[r, c] + k4[r, c]) / 6.0
+            p1[r, c] = p0[r, c] + h * sp
+            v1[r, c] = v0[r, c] + h * sv
+            a_eff[r, c] = sv
+    if not (_finite(p1) and _finite(v1) and _finite(apf0)):
+        return REFUSED
+    v_min, v_max = fp[V_MIN], fp[V_MAX]
+    for r in range(m):  # integrate.saturate_speed (default zero_tol, fallback direction +x)
+        norm = math.sqrt(v1[r, 0] * v1[r, 0] + v1[r, 1] * v1[r, 1])
+        if norm <= 1e-9 and v_min > 0.0:  # stalled: no direction left
+            v1[r, 0], v1[r, 1] = v_min * 1.0, v_min * 0.0
+        elif norm > 1e-9 and norm < v_min:
+            scale = v_min / norm
+            v1[r, 0], v1[r, 1] = v1[r, 0] * scale, v1[r, 1] * scale
+        elif norm > v_max:
+            scale = v_max / norm
+            v1[r, 0], v1[r, 1] = v1[r, 0] * scale, v1[r, 1] * scale
+    return OK
+
+
+# --------------------------------------------------------------------------- the tick loop
+
+
+#: ``virtual_leader._smoothstep_down`` itself, compiled: the join blend of the virtual leader.
+_smoothstep_down = _njit(virtual_leader._smoothstep_down)
+
+
+@_njit
+def _channels_at(knots: np.ndarray, ys: np.ndarray, ms: np.ndarray, coef: np.ndarray, t: float, out: np.ndarray):
+    """``Maneuver._channels_at``: values, first and second derivatives of [A, b] at ``t`` into out (3, C)."""
+    channels = ys.shape[1]
+    last = knots.shape[0] - 1
+    if t < knots[0]:
+        for c in range(channels):
+            out[0, c], out[1, c], out[2, c] = ys[0, c], 0.0, 0.0
+        return
+    if t >= knots[last]:
+        for c in range(channels):
+            out[0, c] = ys[last, c] + (t - knots[last]) * ms[last, c]
+            out[1, c], out[2, c] = ms[last, c], 0.0
+        return
+    seg = min(max(np.searchsorted(knots, t, side="right") - 1, 0), last - 1)
+    h = knots[seg + 1] - knots[seg]
+    s = (t - knots[seg]) / h
+    for c in range(channels):
+        c0, c1, c2, c3, c4, c5 = (
+            coef[seg, 0, c],
+            coef[seg, 1, c],
+            coef[seg, 2, c],
+            coef[seg, 3, c],
+            coef[seg, 4, c],
+            coef[seg, 5, c],
+        )
+        out[0, c] = c0 + s * (c1 + s * (c2 + s * (c3 + s * (c4 + s * c5))))
+        out[1, c] = (c1 + s * (2 * c2 + s * (3 * c3 + s * (4 * c4 + s * 5 * c5)))) / h
+        out[2, c] = (2 * c2 + s * (6 * c3 + s * (12 * c4 + s * 20 * c5))) / (h * h)
+
+
+@_njit
+def _reference(
+    t: float,
+    dt: float,
+    force: np.ndarray,
+    alive: np.ndarray,
+    vl_state: np.ndarray,
+    vlp: np.ndarray,
+    knots: np.ndarray,
+    ys: np.ndarray,
+    ms: np.ndarray,
+    coef: np.ndarray,
+    r_bar: np.ndarray,
+    offset: np.ndarray,
+    nominal: np.ndarray,
+    cur_ps: np.ndarray,
+    cur_vs: np.ndarray,
+    cur_as: np.ndarray,
+    cur_vl: np.ndarray,
+) -> None:
+    """One tick of ``VirtualLeader.tick`` (eq. 12) and the planner's targets (eq. 22).
+
+    ``vl_state`` = (tau, s) is advanced; ``vlp`` = (s_min, force_ref, rate, join_time, adaptive).
+    The virtual leader's (p, v, a) go to ``cur_vl`` (3, 2), p*, v*, a* to ``cur_ps/vs/as``.
+    """
+    found = False
+    max_force = 0.0
+    for i in range(force.shape[0]):
+        if alive[i] and math.isfinite(force[i]) and (not found or force[i] > max_force):
+            max_force = force[i]
+            found = True
+    tau, s = vl_state[0], vl_state[1]
+    if vlp[4] != 0.0:  # adaptive speed scale
+        ratio = max_force / vlp[1]
+        target = vlp[0] + (1.0 - vlp[0]) / (1.0 + ratio * ratio)
+        step = vlp[2] * dt
+        s = min(max(target, s - step), s + step)
+    ch = np.empty((3, ys.shape[1]))
+    _channels_at(knots, ys, ms, coef, tau, ch)
+    # Maneuver.time_warped(tau, s): derivatives scaled by the clock rate (ds/dt neglected).
+    for c in range(ch.shape[1]):
+        d1 = ch[1, c]
+        ch[1, c] = d1 * s
+        ch[2, c] = ch[2, c] * (s * s) + d1 * 0.0
+    mats = np.empty((3, 2, 2))
+    vecs = np.empty((3, 2))
+    for q in range(3):  # AffineSample (A, dA, ddA) and (b, db, ddb)
+        for r in range(2):
+            mats[q, r, 0], mats[q, r, 1] = ch[q, 2 * r], ch[q, 2 * r + 1]
+            vecs[q, r] = ch[q, 4 + r]
+    for q in range(3):  # the planned centroid A r_bar + b and its derivatives (BLAS, as numpy)
+        cur_vl[q] = np.dot(mats[q], r_bar) + vecs[q]
+    join = vlp[3]
+    if join > 0.0 and (offset[0] != 0.0 or offset[1] != 0.0):
+        w, dw, ddw = _smoothstep_down(t / join)
+        for r in range(2):
+            cur_vl[0, r] = cur_vl[0, r] + w * offset[r]
+            cur_vl[1, r] = cur_vl[1, r] + (dw / join) * offset[r]
+            cur_vl[2, r] = cur_vl[2, r] + (ddw / (join * join)) * offset[r]
+    # simulator.affine_targets: nominal @ A.T + b (eq. 22) and its derivatives
+    cur_ps[:] = np.dot(nominal, mats[0].T) + vecs[0]
+    cur_vs[:] = np.dot(nominal, mats[1].T) + vecs[1]
+    cur_as[:] = np.dot(nominal, mats[2].T) + vecs[2]
+    vl_state[0] = tau + s * dt
+    vl_state[1] = s
+
+
+@_njit
+def _screen(
+    p: np.ndarray, alive: np.ndarray, okind: np.ndarray, ogeom: np.ndarray, oactive: np.ndarray, radius: float
+) -> bool:
+    """True when ``metrics.detect_collisions`` may report an event (or raise) at this sample.
+
+    A superset test (a relative slack of 1e-9 on every threshold): the exact decision, the events
+    and their order stay with the numpy function.
+    """
+    n = p.shape[0]
+    limit = 2.0 * radius * (1.0 + 1e-9)
+    for i in range(n):
+        if not alive[i]:
+            continue
+        x, y = p[i, 0], p[i, 1]
+        if not (math.isfinite(x) and math.isfinite(y)):
+            return True
+        for j in range(i + 1, n):
+            if alive[j]:
+                dx, dy = x - p[j, 0], y - p[j, 1]
+                if math.sqrt(dx * dx + dy * dy) < limit:
+                    return True
+        for k in range(okind.shape[0]):
+            if oactive[k] and _signed_distance(okind[k], ogeom[k], x, y) < radius * (1.0 + 1e-9) + 1e-9:
+                return True
+    return False
+
+
+@_njit
+def _fly(
+    k: int,
+    phase: int,
+    k_stop: int,
+    steps: int,
+    rec_t: np.ndarray,
+    dt: float,
+    p: np.ndarray,
+    v: np.ndarray,
+    a: np.ndarray,
+    force: np.ndarray,
+    ff: np.ndarray,
+    alive: np.ndarray,
+    vl_state: np.ndarray,
+    cur_ps: np.ndarray,
+    cur_vs: np.ndarray,
+    cur_as: np.ndarray,
+    cur_vl: np.ndarray,
+    leader: np.ndarray,
+    off: np.ndarray,
+    diag: np.ndarray,
+    fp: np.ndarray,
+    knots: np.ndarray,
+    ys: np.ndarray,
+    ms: np.ndarray,
+    coef: np.ndarray,
+    r_bar: np.ndarray,
+    offset: np.ndarray,
+    vlp: np.ndarray,
+    nominal: np.ndarray,
+    okind: np.ndarray,
+    ogeom: np.ndarray,
+    odisc: np.ndarray,
+    owin: np.ndarray,
+    rec_p: np.ndarray,
+    rec_v: np.ndarray,
+    rec_u: np.ndarray,
+    rec_ps: np.ndarray,
+    rec_vs: np.ndarray,
+    rec_crashed: np.ndarray,
+    rec_vl_p: np.ndarray,
+    rec_vl_v: np.ndarray,
+    rec_scale: np.ndarray,
+) -> tuple[int, int, int]:
+    """The ticks of ``simulator.simulate`` from tick ``k``, phase ``phase``, until ``k_stop`` or an event.
+
+    Phases of a tick (the numpy loop's order): 0 virtual leader, targets and recording of the
+    sample; 1 collision screen; 2 recording of losses and virtual leader, then the agents' step.
+    Returns (k, phase, status): ``SCREENED`` at phase 1 (Python detects the collisions and
+    re-plans, then resumes at phase 2), ``REFUSED`` at phase 2 (Python does the step with the
+    numpy code, then resumes at tick k + 1, phase 0), ``PAUSED`` at phase 0 of ``k_stop``, or
+    ``DONE`` at the last tick. The state arrays (p, v, a, force, ff, alive, vl_state, cur_*) are
+    updated in place.
+    """
+    n = p.shape[0]
+    n_obs = okind.shape[0]
+    oactive = np.zeros(n_obs, dtype=np.bool_)
+    p1 = np.empty((n, 2))
+    v1 = np.empty((n, 2))
+    a1 = np.empty((n, 2))
+    u1 = np.empty((n, 2))
+    apf1 = np.empty(n)
+    ff1 = np.empty((n, 2))
+    ff_prev = np.empty((n, 2))
+    while True:
+        t = rec_t[k]
+        for o in range(n_obs):
+            oactive[o] = owin[o, 0] <= t and t < owin[o, 1]
+        if phase == 0:
+            _reference(t, dt, force, alive, vl_state, vlp, knots, ys, ms, coef, r_bar, offset, nominal,
+                       cur_ps, cur_vs, cur_as, cur_vl)  # fmt: skip
+            rec_p[k] = p
+            rec_v[k] = v
+            rec_ps[k] = cur_ps
+            rec_vs[k] = cur_vs
+            phase = 1
+        if phase == 1:
+            if _screen(p, alive, okind, ogeom, oactive, fp[AGENT_R]):
+                return k, 1, SCREENED
+            phase = 2
+        for i in range(n):
+            rec_crashed[k, i] = not alive[i]
+        rec_vl_p[k] = cur_vl[0]
+        rec_vl_v[k] = cur_vl[1]
+        rec_scale[k] = vl_state[1]
+        if k == steps:
+            return k, 2, DONE
+        idx = np.flatnonzero(alive)
+        m = idx.shape[0]
+        if m:
+            for r in range(m):
+                ff_prev[r] = ff[idx[r]]
+            status = _step(idx, p, v, a, alive, ff_prev[:m], cur_ps, cur_vs, cur_as, cur_vl[0], cur_vl[1],
+                           cur_vl[2], okind, ogeom, odisc, oactive, leader, off, diag, fp, dt,
+                           p1[:m], v1[:m], a1[:m], u1[:m], apf1[:m], ff1[:m])  # fmt: skip
+            if status != OK:
+                return k, 2, REFUSED
+            for r in range(m):
+                i = idx[r]
+                p[i] = p1[r]
+                v[i] = v1[r]
+                a[i] = a1[r]
+                force[i] = apf1[r]
+                ff[i] = ff1[r]
+                rec_u[k, i] = a1[r]
+        k += 1
+        phase = 0
+        if k >= k_stop:
+            return k, 0, PAUSED
+
+
+# --------------------------------------------------------------------------- Python entry points
+
+
+def load(args: tuple) -> None:
+    """Make :func:`_fly` ready for arguments of the types of ``args`` without running it.
+
+    Loads the machine code from numba's cache (or compiles it), which the first call would
+    otherwise do: a caller timing the loop can leave that one-time cost out of its clock.
+    """
+    if AVAILABLE:
+        _fly.compile(tuple(numba.typeof(x) for x in args))
+
+
+def step_agents(law, idx, world, ref, dt: float, ff_prev: np.ndarray | None = None):
+    """:func:`formation_core.control.step_agents` through the compiled :func:`_step` when :func:`supported`.
+
+    Same arguments and result (a :class:`~formation_core.control.StepResult`); anything the
+    kernel does not support or refuses goes to the numpy function, which raises as it does.
+    """
+    from formation_core import control
+
+    idx = np.asarray(idx, dtype=np.intp)
+    obstacles = tuple(ref.obstacles)
+    wp = np.ascontiguousarray(world.p, dtype=float)
+    encoded = encode_obstacles(obstacles) if supported(law, idx.size, wp.shape[0], wp.shape[1], obstacles) else None
+    if encoded is None:
+        return control.step_agents(law, idx, world, ref, dt, ff_prev)
+    m = idx.size
+    prev = np.zeros((m, 2)) if ff_prev is None else np.ascontiguousarray(ff_prev, dtype=float)
+    kind, geom, disc, _ = encoded
+    leader, off, diag = law_arrays(law)
+    out = [np.empty((m, 2)) for _ in range(4)]
+    apf = np.empty(m)
+    ff = np.empty((m, 2))
+    f64 = np.ascontiguousarray
+    status = _step(
+        idx.astype(np.int64),
+        wp,
+        f64(world.v, dtype=float),
+        f64(world.a, dtype=float),
+        f64(world.alive, dtype=np.bool_),
+        prev,
+        f64(ref.p_star, dtype=float),
+        f64(ref.v_star, dtype=float),
+        f64(ref.a_star, dtype=float),
+        f64(ref.vl_p, dtype=float),
+        f64(ref.vl_v, dtype=float),
+        f64(ref.vl_a, dtype=float),
+        kind,
+        geom,
+        disc,
+        np.ones(len(obstacles), dtype=np.bool_),
+        leader,
+        off,
+        diag,
+        law_parameters(law),
+        float(dt),
+        *out,
+        apf,
+        ff,
+    )
+    if status != OK:
+        return control.step_agents(law, idx, world, ref, dt, ff_prev)
+    p1, v1, a_eff, u0 = out
+    return control.StepResult(p=p1, v=v1, a_eff=a_eff, u=u0, apf_force=apf, ff=ff)

@@ -1,0 +1,200 @@
+"""The compiled backend (formation_core.kernels) against the numpy reference.
+
+Every shipped scenario flies with both methods on both backends and must give the same record
+(the kernels do numpy's arithmetic in numpy's order and its matrix products through the same
+BLAS, so the records agree bit for bit here; the bound asserted is 1e-9 m). Single steps with
+random states, agents near and inside obstacles, saturated commands and speeds at and beyond the
+limits are compared field by field; what the kernels refuse or do not support must give exactly
+what the numpy code gives, errors included.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+from formation_core.errors import FormationError
+from formation_core.metrics import compute_metrics
+from formation_core.obstacles import Circle, Polygon, Rectangle
+from formation_core.scenario import load_scenario
+from formation_core.simulator import make_plan, simulate
+
+from formation_core import control, kernels
+
+pytestmark = pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed")
+
+SCENARIOS = sorted((Path(__file__).resolve().parents[3] / "scenarios").glob("*.yaml"))
+#: Bound on any backend difference of positions [m] (observed: 0, the records are identical).
+TOLERANCE_M = 1e-9
+FIELDS = ("p", "v", "a_eff", "u", "apf_force", "ff")
+
+
+@pytest.fixture(scope="module")
+def phase3():
+    return load_scenario(next(p for p in SCENARIOS if p.stem == "phase3"))
+
+
+@pytest.mark.parametrize("method", ["proposed", "affine"])
+@pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
+def test_shipped_scenarios_fly_the_same_on_both_backends(path: Path, method: str) -> None:
+    scenario = load_scenario(path)
+    fast = simulate(scenario, method, backend="compiled")
+    ref = simulate(scenario, method, backend="numpy")
+    assert fast.meta["backend"] == "compiled" and ref.meta["backend"] == "numpy"
+    for name in ("p", "v", "u", "p_star", "v_star", "vl_p", "vl_v", "speed_scale"):
+        a, b = getattr(fast, name), getattr(ref, name)
+        assert a.shape == b.shape
+        assert np.max(np.abs(a - b)) <= TOLERANCE_M, name
+    np.testing.assert_array_equal(fast.crashed, ref.crashed)
+    m_fast, m_ref = compute_metrics(fast), compute_metrics(ref)
+    assert m_fast["collisions"] == m_ref["collisions"]
+    assert abs(m_fast["track_accuracy_pct"] - m_ref["track_accuracy_pct"]) <= 1e-9
+
+
+def test_progress_is_reported_once_per_step_and_changes_nothing(phase3) -> None:
+    calls: list[int] = []
+    with_progress = simulate(phase3, "affine", progress=calls.append, backend="compiled")
+    assert sum(calls) == phase3.steps and set(calls) == {1}
+    np.testing.assert_array_equal(with_progress.p, simulate(phase3, "affine", backend="compiled").p)
+
+
+def test_unknown_backend_is_rejected(phase3) -> None:
+    with pytest.raises(ValueError, match="backend"):
+        simulate(phase3, backend="cuda")
+
+
+def test_unsupported_obstacles_fly_with_numpy(phase3) -> None:
+    """A polygon is outside the kernels: the compiled backend falls back to numpy as a whole."""
+    tri = Polygon([(-10.0, -60.0), (20.0, -60.0), (5.0, -45.0)], id="tri")
+    scenario = dataclasses.replace(phase3, obstacles=[*phase3.obstacles, tri], duration=2.0, steps=20)
+    record = simulate(scenario, "proposed", backend="compiled")
+    assert record.meta["backend"] == "numpy"
+    np.testing.assert_array_equal(record.p, simulate(scenario, "proposed", backend="numpy").p)
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+def test_a_diverging_flight_raises_the_numpy_error(phase3) -> None:
+    """An overflowing command is refused by the kernel and raised by the checked numpy step."""
+    gains = dataclasses.replace(phase3.gains, kp_leader=1e308, kv_leader=1e308)
+    scenario = dataclasses.replace(phase3, gains=gains, duration=1.0, steps=10)
+    with pytest.raises(FormationError) as ref:
+        simulate(scenario, "affine", backend="numpy")
+    with pytest.raises(FormationError) as fast:
+        simulate(scenario, "affine", backend="compiled")
+    assert str(fast.value) == str(ref.value)
+
+
+# --------------------------------------------------------------------------- single steps
+
+OBSTACLES = (
+    Rectangle(-10.0, -5.0, 30.0, 6.0, id="r1"),
+    Rectangle(-10.0, -40.0, 30.0, 6.0, id="r2"),
+    Circle((40.0, 20.0), 6.0, id="c1"),
+)
+
+
+def _random_step(rng: np.random.Generator, n: int, case: str):
+    """World, references and previous feed-forward of one step of ``case``."""
+    p = rng.uniform(-40.0, 60.0, (n, 2))
+    if case == "obstacles":  # around, on and inside the obstacles (within d_react = 8.5 m)
+        anchors = np.array([[5.0, -2.0], [-12.0, -37.0], [40.0, 27.0], [21.0, -4.0], [5.0, 1.5]])
+        p = anchors[rng.integers(0, len(anchors), n)] + rng.normal(0.0, 3.0, (n, 2))
+    if case == "crowded":  # inside d_agent and separation distance of each other
+        p = rng.normal(0.0, 3.0, (n, 2))
+    speed = rng.uniform(10.0, 90.0, n)
+    heading = rng.uniform(-np.pi, np.pi, n)
+    v = np.column_stack((speed * np.cos(heading), speed * np.sin(heading)))
+    if case == "limits":  # exactly at, just inside and beyond the speed limits, and stalled
+        v[0] *= 15.0 / np.hypot(*v[0])
+        v[1] *= 80.0 / np.hypot(*v[1])
+        v[2] = 0.0
+        v[3] *= 200.0 / np.hypot(*v[3])
+        v[4] *= 1e-10 / np.hypot(*v[4])
+    a = rng.normal(0.0, 8.0, (n, 2))
+    alive = rng.random(n) > 0.15
+    alive[:2] = True
+    offset = 300.0 if case == "saturated" else 5.0  # far from the targets: |u| at u_max
+    world = control.WorldSample(p=p, v=v, a=a, alive=alive)
+    ref = control.Reference(
+        p_star=p + rng.normal(0.0, offset, (n, 2)),
+        v_star=v + rng.normal(0.0, 5.0, (n, 2)),
+        a_star=rng.normal(0.0, 3.0, (n, 2)),
+        vl_p=p.mean(axis=0) + rng.normal(0.0, 80.0, 2),
+        vl_v=rng.normal(40.0, 5.0, 2),
+        vl_a=rng.normal(0.0, 1.0, 2),
+        obstacles=OBSTACLES if case in ("obstacles", "saturated") else OBSTACLES[:1],
+    )
+    return world, ref, rng.normal(0.0, 2.0, (n, 2)), np.flatnonzero(alive)
+
+
+@pytest.mark.parametrize("case", ["free", "obstacles", "crowded", "saturated", "limits"])
+@pytest.mark.parametrize("method", ["proposed", "affine"])
+def test_one_step_matches_numpy_step_agents(phase3, method: str, case: str) -> None:
+    law = make_plan(phase3, method).law
+    rng = np.random.default_rng(8 + len(case))
+    saturated = 0
+    for _ in range(40):
+        world, ref, ff_prev, idx = _random_step(rng, 7, case)
+        fast = kernels.step_agents(law, idx, world, ref, 0.1, ff_prev[idx])
+        slow = control.step_agents(law, idx, world, ref, 0.1, ff_prev[idx])
+        for name in FIELDS:
+            np.testing.assert_allclose(getattr(fast, name), getattr(slow, name), rtol=0, atol=1e-12, err_msg=name)
+        saturated += int(np.sum(np.hypot(*slow.u.T) >= law.u_max * (1 - 1e-12)))
+    if case == "saturated":
+        assert saturated > 100  # the case does exercise the limit of eq. 18
+
+
+def test_one_step_of_a_subset_without_feed_forward_history(phase3) -> None:
+    law = make_plan(phase3, "proposed").law
+    world, ref, _, _ = _random_step(np.random.default_rng(3), 7, "obstacles")
+    idx = np.array([1, 4, 5])
+    fast = kernels.step_agents(law, idx, world, ref, 0.1)
+    slow = control.step_agents(law, idx, world, ref, 0.1)
+    for name in FIELDS:
+        np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name), err_msg=name)
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+@pytest.mark.parametrize("where", ["p", "v", "p_star", "dt"])
+def test_non_finite_inputs_raise_as_numpy(phase3, where: str) -> None:
+    law = make_plan(phase3, "proposed").law
+    world, ref, ff_prev, idx = _random_step(np.random.default_rng(5), 7, "free")
+    dt = 0.1
+    if where in ("p", "v"):
+        bad = getattr(world, where).copy()
+        bad[idx[0], 1] = np.nan
+        world = dataclasses.replace(world, **{where: bad})
+    elif where == "p_star":
+        bad = ref.p_star.copy()
+        bad[:, 0] = np.inf
+        ref = dataclasses.replace(ref, p_star=bad)
+    else:
+        dt = np.inf
+    with pytest.raises(FormationError) as slow:
+        control.step_agents(law, idx, world, ref, dt, ff_prev[idx])
+    with pytest.raises(FormationError) as fast:
+        kernels.step_agents(law, idx, world, ref, dt, ff_prev[idx])
+    assert str(fast.value) == str(slow.value)
+
+
+def test_invalid_limits_and_unsupported_cases_go_to_numpy(phase3) -> None:
+    law = make_plan(phase3, "proposed").law
+    world, ref, ff_prev, idx = _random_step(np.random.default_rng(6), 7, "free")
+    bad = dataclasses.replace(law, u_max=-1.0)
+    assert not kernels.supported(bad, 7, 7, 2, ())
+    with pytest.raises(FormationError) as slow:
+        control.step_agents(bad, idx, world, ref, 0.1)
+    with pytest.raises(FormationError) as fast:
+        kernels.step_agents(bad, idx, world, ref, 0.1)
+    assert str(fast.value) == str(slow.value)
+    square = Polygon([(0.0, 0.0), (5.0, 0.0), (5.0, 5.0), (0.0, 5.0)])
+    assert not kernels.supported(law, 7, 7, 2, (square,))
+    assert not kernels.supported(law, 7, 7, 3, ())
+    assert not kernels.supported(law, 70, 70, 2, ())  # the KD-tree neighbour search
+    ref = dataclasses.replace(ref, obstacles=(square,))
+    fast = kernels.step_agents(law, idx, world, ref, 0.1, ff_prev[idx])
+    slow = control.step_agents(law, idx, world, ref, 0.1, ff_prev[idx])
+    for name in FIELDS:
+        np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name), err_msg=name)
