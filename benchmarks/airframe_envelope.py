@@ -1,9 +1,10 @@
 """How much of a scenario's tracking survives an airframe's along-track acceleration range.
 
 The ideal plant brakes as hard as it turns (|u| <= u_max). A fixed-wing aircraft brakes only
-with drag (or reverse thrust). This flies a scenario with the batch simulator while clipping
-every agent's along-track acceleration to [-brake, +accel] (the lateral part untouched), so
-the planner integrates what the aircraft could fly. Used for docs/mavlink.md:
+with drag (or reverse thrust). This flies a scenario with the batch simulator (numpy backend)
+while clipping every agent's along-track acceleration to [-brake, +accel] at every RK4 stage
+(the lateral part untouched), so the planner integrates what the aircraft could fly. Used for
+docs/mavlink.md:
 
     python benchmarks/airframe_envelope.py scenarios/phase3.yaml --range 2.3,9.7 --range 8,9.7
 """
@@ -29,12 +30,14 @@ def clip_along_track(u: np.ndarray, v: np.ndarray, brake: float, accel: float) -
     return u + (np.clip(along, -brake, accel) - along)[:, None] * v_hat
 
 
-def with_envelope(brake: float, accel: float) -> Callable:
-    """control.accelerations, followed by the along-track clip."""
-    original = control.accelerations
+def with_envelope(brake: float, accel: float, calls: list[int]) -> Callable:
+    """control._accelerations (the law at one RK4 stage, numpy backend), followed by the
+    along-track clip; ``calls[0]`` counts the calls, so a run the patch never reached is caught."""
+    original = control._accelerations
 
-    def clipped(law, idx, p, v, world, ref, tau, ff):
-        u, apf = original(law, idx, p, v, world, ref, tau, ff)
+    def clipped(frame, p, v, tau):
+        calls[0] += 1
+        u, apf = original(frame, p, v, tau)
         return clip_along_track(u, v, brake, accel), apf
 
     return clipped
@@ -49,17 +52,21 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     scenario = load_scenario(args.scenario)
-    original = control.accelerations
+    original = control._accelerations
     print("| along-track range [m/s^2] | track accuracy | collisions |\n|---|---|---|")
-    m = compute_metrics(simulate(scenario, args.method))
+    m = compute_metrics(simulate(scenario, args.method, backend="numpy"))
     print(f"| unlimited | {m['track_accuracy_pct']:.2f} % | {m['collisions']} |")
     for text in args.range:
         brake, accel = (float(x) for x in text.split(","))
-        control.accelerations = with_envelope(brake, accel)
+        calls = [0]
+        control._accelerations = with_envelope(brake, accel, calls)
         try:
-            m = compute_metrics(simulate(scenario, args.method))
+            # the clip lives in the numpy implementation: the compiled kernels would not see it
+            m = compute_metrics(simulate(scenario, args.method, backend="numpy"))
         finally:
-            control.accelerations = original
+            control._accelerations = original
+        if calls[0] == 0:
+            raise SystemExit("airframe_envelope: the clipped law was never called (control's internals changed)")
         print(f"| -{brake:g} .. +{accel:g} | {m['track_accuracy_pct']:.2f} % | {m['collisions']} |")
     return 0
 

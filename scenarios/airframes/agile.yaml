@@ -63,10 +63,11 @@ thrust_max: 300.0
 # [N] Reverse thrust of the reversible propeller (half the forward static thrust).
 thrust_min: -150.0
 
-# [rad] Bank limit, 45 deg: the default roll limit of the ArduPlane autopilot;
-# a level turn at the limit needs n = 1.41.
+# [rad] Bank limit, 70 deg (the default airframe's 45 deg is ArduPlane's default
+# roll limit); a level turn at 70 deg needs n = 2.92.
 bank_max: 1.2217
 
-# [-] Limit load factors of the FAR 23.337 normal category: +3.8 and -0.4 * 3.8.
+# [-] Limit load factors: +4.5 (aerobatic category +6.0, derated; the default
+# airframe has the FAR 23.337 normal category's +3.8) and -0.4 * 3.8.
 n_max: 4.5
 n_min: -1.52

@@ -20,7 +20,9 @@ setup(
     entry_points={
         "console_scripts": [
             "bridge = mavlink_bridge.node:main",
+            "bridge_host = mavlink_bridge.host:main",
             "vehicle = mavlink_bridge.vehicle:main",
+            "fleet = mavlink_bridge.fleet:main",
         ]
     },
 )

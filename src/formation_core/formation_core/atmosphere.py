@@ -17,6 +17,8 @@ two differ by about 4 m at 5 km and 19 m at 11 km.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -97,3 +99,19 @@ def isa(
 def density(h: ArrayLike, *, geometric: bool = False, field: str = "h") -> NDArray[np.float64]:
     """ISA air density [kg/m^3] at altitude ``h`` [m]; see :func:`isa`."""
     return isa(h, geometric=geometric, field=field)[2]
+
+
+def density_unchecked(H: float) -> float:
+    """:func:`density` of one geopotential altitude ``H`` [m] in pure float arithmetic.
+
+    For inner loops that integrate one aircraft (mavlink_bridge's vehicle at 50-100 Hz), where
+    numpy's per-call overhead is most of the cost. The caller checks the range
+    (``H_MIN <= H <= H_MAX``) first; the formulas are :func:`isa`'s.
+    """
+    if H <= H_TROPOPAUSE:
+        T = T0 - LAPSE * H
+        p = P0 * (T / T0) ** (G0 / (LAPSE * R_AIR))
+    else:
+        T = T11
+        p = P11 * math.exp(-G0 * (H - H_TROPOPAUSE) / (R_AIR * T11))
+    return p / (R_AIR * T)

@@ -53,7 +53,7 @@ import numpy as np
 import yaml
 from numpy.typing import ArrayLike, NDArray
 
-from formation_core.atmosphere import G0, density
+from formation_core.atmosphere import G0, H_MAX, H_MIN, density, density_unchecked
 from formation_core.errors import FormationError, ScenarioError
 
 #: Gravitational acceleration used by the model [m/s^2].
@@ -429,6 +429,39 @@ def point_mass_derivatives(state: ArrayLike, controls: Controls | ArrayLike, air
     v_dot, gamma_dot, chi_dot = _path_rates(V, gamma, phi, n, T, h, airframe)
     cg = np.cos(gamma)
     return np.stack((V * cg * np.cos(chi), V * cg * np.sin(chi), V * np.sin(gamma), v_dot, gamma_dot, chi_dot), axis=-1)
+
+
+def point_mass_rates(
+    x: tuple[float, ...] | list[float], phi: float, n: float, T: float, airframe: Airframe
+) -> tuple[float, float, float, float, float, float]:
+    """:func:`point_mass_derivatives` of one aircraft in pure float arithmetic (eqs. 1-2).
+
+    The same formulas (drag polar D = q S CD0 + k (n m g)^2 / (q S), ISA density) without
+    numpy's per-call overhead, for the simulated vehicle's RK4 at 50-100 Hz. Unchecked: the
+    caller makes sure the state is finite with V > 0, |gamma| < 90 deg and h in the ISA range
+    (:func:`in_flight_envelope`), and falls back to :func:`point_mass_derivatives`, which
+    raises FormationError naming the field, otherwise.
+    """
+    _, _, h, V, gamma, chi = x
+    af = airframe
+    qS = 0.5 * density_unchecked(h) * V * V * af.wing_area
+    D = qS * af.cd0 + af.k_induced * (n * af.weight) ** 2 / qS
+    cg, sg = math.cos(gamma), math.sin(gamma)
+    return (
+        V * cg * math.cos(chi),
+        V * cg * math.sin(chi),
+        V * sg,
+        (T - D) / af.mass - G * sg,
+        G / V * (n * math.cos(phi) - cg),
+        G * n * math.sin(phi) / (V * cg),
+    )
+
+
+def in_flight_envelope(x: tuple[float, ...] | list[float]) -> bool:
+    """Whether :func:`point_mass_rates` may be used at state ``x``: finite, V > 0,
+    |gamma| < 90 deg and h inside the ISA model's range."""
+    _, _, h, V, gamma, _ = x
+    return all(math.isfinite(c) for c in x) and V > 0.0 and abs(gamma) < math.pi / 2 and H_MIN <= h <= H_MAX
 
 
 def controls_to_accel(

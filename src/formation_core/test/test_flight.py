@@ -370,3 +370,38 @@ def test_bad_state_and_velocity_errors_name_the_field() -> None:
         velocity_to_path([0.0, 0.0, 5.0])
     with pytest.raises(FormationError, match="broadcast"):
         accel_to_controls(np.zeros((3, 3)), np.full(2, 30.0), 0.0, 0.0, AF)
+
+
+def test_float_rates_equal_the_checked_model_on_random_states() -> None:
+    """point_mass_rates (float arithmetic, the vehicle's inner loop) against point_mass_derivatives."""
+    from formation_core.flight import in_flight_envelope, point_mass_rates
+
+    rng = np.random.default_rng(11)
+    for _ in range(500):
+        x = [rng.uniform(-1e4, 1e4), rng.uniform(-1e4, 1e4), rng.uniform(-400.0, 19000.0), rng.uniform(5.0, 90.0)]
+        x += [rng.uniform(-1.4, 1.4), rng.uniform(-math.pi, math.pi)]
+        phi, n, thrust = rng.uniform(-1.3, 1.3), rng.uniform(-1.5, 4.5), rng.uniform(-150.0, 300.0)
+        assert in_flight_envelope(x)
+        fast = np.array(point_mass_rates(x, phi, n, thrust, AF))
+        checked = point_mass_derivatives(np.array(x), np.array((phi, n, thrust)), AF)
+        np.testing.assert_allclose(fast, checked, rtol=1e-12, atol=1e-12)
+
+
+def test_flight_envelope_test_rejects_what_the_checked_model_refuses() -> None:
+    from formation_core.flight import in_flight_envelope
+
+    good = [0.0, 0.0, 300.0, 40.0, 0.1, 0.0]
+    assert in_flight_envelope(good)
+    for index, bad in ((3, 0.0), (3, -5.0), (4, math.pi / 2), (2, 25000.0), (2, -600.0), (0, math.nan), (5, math.inf)):
+        x = list(good)
+        x[index] = bad
+        assert not in_flight_envelope(x)
+        with pytest.raises(FormationError):
+            point_mass_derivatives(np.array(x), np.array((0.0, 1.0, 50.0)), AF)
+
+
+def test_float_density_equals_the_isa_table_function() -> None:
+    from formation_core.atmosphere import density_unchecked
+
+    for h in np.linspace(-500.0, 20000.0, 411):
+        assert density_unchecked(float(h)) == pytest.approx(float(isa(h)[2]), rel=1e-13)

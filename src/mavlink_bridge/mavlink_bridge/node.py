@@ -8,10 +8,12 @@ same as ``/uav<id>/attitude_setpoint`` (formation_msgs/AttitudeSetpoint) and the
 measured state as ``/uav<id>/vehicle_state`` (formation_msgs/AgentState).
 
 The MAVLink I/O (receive, 1 Hz heartbeat, GUIDED + arm start-up with COMMAND_ACK) runs in a
-background thread around :class:`mavlink_bridge.link.MavlinkLink`; the ROS timer only reads
-its latest sample and sends one datagram, so the executor never blocks.  When ``cmd_accel``
-is older than ``setpoint_timeout`` the bridge stops sending setpoints and the vehicle's own
-failsafe (hold heading and altitude) takes over.
+background thread around :class:`mavlink_bridge.link.MavlinkLink`, which also publishes each
+new telemetry sample as ``vehicle_state`` the moment it arrives. A setpoint goes out when a new
+``cmd_accel`` arrives and at the steady ``rate`` (re-linearised at the latest telemetry); both
+only read the latest sample and send one datagram, so the executor never blocks.  When
+``cmd_accel`` is older than ``setpoint_timeout`` the bridge stops sending setpoints and the
+vehicle's own failsafe (hold heading and altitude) takes over.
 
 AttitudeSetpoint.bank_angle is the MAVLink roll, positive right wing down as the message
 says; in this x-east / y-north frame that is ``-phi`` of eq. 2 (see mavlink_bridge.frames).
@@ -22,6 +24,7 @@ from __future__ import annotations
 import sys
 import threading
 import time
+from typing import Any
 
 import numpy as np
 from formation_core.errors import FormationError
@@ -56,8 +59,8 @@ TELEMETRY_TIMEOUT = 0.5
 class BridgeNode(Node):
     """cmd_accel -> SET_ATTITUDE_TARGET; telemetry -> vehicle_state."""
 
-    def __init__(self) -> None:
-        super().__init__(names.BRIDGE_NODE)
+    def __init__(self, **node_args: Any) -> None:
+        super().__init__(names.BRIDGE_NODE, **node_args)
         self.agent_id = declare(self, "agent_id", 1, "1-based id of this UAV (namespace /uav<id>)", min_value=1)
         sysid = declare(
             self,
@@ -146,6 +149,15 @@ class BridgeNode(Node):
             read_only=True,
         )
         self._mission = not self.arm_on_mission
+        self.setpoints_on_mission = declare(
+            self,
+            "setpoints_on_mission",
+            False,
+            "send no setpoint before the agent's first flight step (cmd_accel stamp > 0): with a vehicle frozen "
+            "until its first setpoint, armed aircraft leave their start points on the swarm's first commands",
+            read_only=True,
+        )
+        self._flying = False  # a cmd_accel stamped > 0 arrived: the swarm's clock runs
         role = declare(self, "role", "follower", "role written into vehicle_state", choices=("follower", "leader"))
         self.role = AgentState.ROLE_LEADER if role == "leader" else AgentState.ROLE_FOLLOWER
         reject_changes(self)
@@ -162,8 +174,8 @@ class BridgeNode(Node):
         self.startup = Startup(self.link, ack_timeout=self.ack_timeout, log=self._mav_log)
         self.estimator = StateEstimator()
         self._lock = threading.Lock()
+        self._publish_lock = threading.Lock()  # vehicle_state is published from the MAVLink thread
         self._sample: VehicleSample | None = None
-        self._published_seq = -1
         self._cmd: tuple[np.ndarray, float] | None = None
         self._h_ref: float | None = None
         self.sent = 0
@@ -197,6 +209,7 @@ class BridgeNode(Node):
                     if sample is not None:
                         with self._lock:
                             self._sample = sample
+                        self.publish_vehicle_state(sample)
                 if self._mission:
                     self.startup.tick(time.monotonic())
             except Exception as exc:  # never let the I/O thread die
@@ -213,8 +226,11 @@ class BridgeNode(Node):
             return
         with self._lock:
             self._cmd = (u, time.monotonic())
-            if not self._mission and (msg.header.stamp.sec > 0 or msg.header.stamp.nanosec > 0):
+            if msg.header.stamp.sec > 0 or msg.header.stamp.nanosec > 0:
+                self._flying = True
                 self._mission = True  # the swarm's clock runs: arm and fly
+        # A new command goes out at once (not at the next tick: up to 1 / rate less latency).
+        self.send_setpoint(time.monotonic())
 
     def _status(self, sample: VehicleSample | None, now: float) -> int:
         hb = self.link.get("HEARTBEAT")
@@ -226,29 +242,41 @@ class BridgeNode(Node):
         return AgentState.STATUS_OK if ok else AgentState.STATUS_DEGRADED
 
     def tick(self) -> None:
+        """The steady-rate work: the setpoint re-linearised at the latest telemetry, to MAVLink."""
+        self.send_setpoint(time.monotonic())
+
+    def publish_vehicle_state(self, sample: VehicleSample) -> None:
+        """The aircraft's measured state to ROS as soon as its telemetry arrives (MAVLink I/O
+        thread): an agent dead-reckons it from its arrival, so every ms it waited here would be
+        a ms of position error in the agent's command."""
+        if not self.context.ok():
+            return
         now = time.monotonic()
         with self._lock:
-            sample, cmd = self._sample, self._cmd
-        if sample is None:
-            return
-        stamp = self.get_clock().now().nanoseconds * 1e-9
-        if sample.seq != self._published_seq:
-            self._published_seq = sample.seq
-            a = sample.a if self.accel_source == "telemetry" or cmd is None else cmd[0]
+            cmd = self._cmd
+        a = sample.a if self.accel_source == "telemetry" or cmd is None else cmd[0]
+        with self._publish_lock:
             agent_state_to_msg(
                 self._state_msg,
                 agent_id=self.agent_id,
                 role=self.role,
                 status=self._status(sample, now),
                 step=sample.seq,
-                t=stamp,
+                t=self.get_clock().now().nanoseconds * 1e-9,
                 p=sample.p,
                 v=sample.v,
                 a=a,
                 apf_force=0.0,
             )
             self.pub_state.publish(self._state_msg)
-        if cmd is None or now - cmd[1] > self.setpoint_timeout or now - sample.received > TELEMETRY_TIMEOUT:
+
+    def send_setpoint(self, now: float) -> None:
+        """Eq. 4 at the latest telemetry for the latest command -> SET_ATTITUDE_TARGET and AttitudeSetpoint."""
+        with self._lock:
+            sample, cmd = self._sample, self._cmd
+        if sample is None or cmd is None or (self.setpoints_on_mission and not self._flying):
+            return
+        if now - cmd[1] > self.setpoint_timeout or now - sample.received > TELEMETRY_TIMEOUT:
             return  # no fresh command or telemetry: let the vehicle's failsafe hold
         path = sample.path()
         if path is None:
@@ -266,7 +294,7 @@ class BridgeNode(Node):
             return
         if self.link.send_attitude_target(result.command.q, result.command.thrust):
             self.sent += 1
-        self._publish_setpoint(result, stamp)
+        self._publish_setpoint(result, self.get_clock().now().nanoseconds * 1e-9)
 
     def _publish_setpoint(self, r: SetpointResult, stamp: float) -> None:
         m = self._sp_msg

@@ -187,6 +187,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
         help="hold the initial state (no physics) until the first arming, as a SITL waiting at its start point",
     )
     parser.add_argument(
+        "--freeze-until-setpoint",
+        action="store_true",
+        help="hold the initial state until armed and flying its first GUIDED setpoint (a swarm whose aircraft "
+        "are armed before its clock starts leaves the start points on its first commands)",
+    )
+    parser.add_argument(
         "--duration", type=float, default=0.0, help="exit after this many seconds (0 = run until killed)"
     )
     return parser
@@ -226,7 +232,8 @@ class VehicleServer:
         self.home = args.home
         self.rate = float(args.rate)
         self.dt = 1.0 / float(args.physics_rate)
-        self.frozen = bool(getattr(args, "freeze_until_armed", False))
+        self.release_on_setpoint = bool(getattr(args, "freeze_until_setpoint", False))
+        self.frozen = bool(getattr(args, "freeze_until_armed", False)) or self.release_on_setpoint
         self.duration = float(args.duration)
         listen = args.listen or f"udp:127.0.0.1:{14550 + self.sysid}"
         mode, host, port = parse_url(listen)
@@ -504,7 +511,8 @@ class VehicleServer:
             self.log(text)
             self.statustext(severity, text)
 
-    def run(self) -> int:
+    def begin(self, now: float | None = None) -> None:
+        """Log the start line and start the clocks (physics, telemetry, 1 Hz status)."""
         m = self.model
         x, y, h, V, _, chi = m.state
         self.log(
@@ -513,51 +521,66 @@ class VehicleServer:
             f"initial x={x:.1f} y={y:.1f} h={h:.1f} V={V:.1f} chi={math.degrees(chi):.1f}deg; mode {m.mode_name}, "
             f"{'armed' if m.armed else 'disarmed'}"
         )
-        start = time.monotonic()
-        next_physics = start
-        next_slow = start
-        lagged = 0
-        while self.running:
-            now = time.monotonic()
-            if self.duration > 0 and now - start >= self.duration:
+        self.started = time.monotonic() if now is None else now
+        self.next_physics = self.started
+        self.next_slow = self.started
+        self.lagged = 0
+
+    def next_wake(self) -> float:
+        """Monotonic time of this vehicle's next scheduled work (physics, telemetry, status)."""
+        return min(self.next_physics, self.next_slow, *self.next_due.values())
+
+    def service(self, now: float) -> None:
+        """Everything due at ``now``: received datagrams, physics steps, telemetry, 1 Hz status.
+
+        Physics catches up in ``dt`` steps (at most 50 per call, then the backlog is dropped
+        rather than spiral), so the model's time stays the wall clock's even when the process
+        is scheduled late."""
+        m = self.model
+        if self.duration > 0 and now - self.started >= self.duration:
+            if self.running:
                 self.log(f"duration {self.duration:g} s reached")
-                break
-            wake = min(next_physics, next_slow, *self.next_due.values())
-            with contextlib.suppress(InterruptedError, OSError, ValueError):
-                select.select([self.sock], [], [], max(0.0, min(wake - now, 0.05)))
-            now = time.monotonic()
-            self.receive(now)
-            steps = 0
-            while next_physics <= now and steps < 50:
-                if m.armed:
-                    self.frozen = False
-                if not self.frozen:
-                    self.report(m.step(self.dt, next_physics))
-                else:
-                    m.t += self.dt  # frozen in place, but the clock (telemetry stamps) runs on
-                next_physics += self.dt
-                steps += 1
-            if next_physics <= now:  # more than 50 steps behind: drop the backlog rather than spiral
-                lagged += 1
-                self.log(f"physics lagging behind real time ({lagged} times); skipping {now - next_physics:.3f} s")
-                next_physics = now + self.dt
-            for name in STREAMED:
-                if now >= self.next_due[name]:
-                    self.send(self.telemetry(name))
-                    period = self.periods[name]
-                    self.next_due[name] = max(self.next_due[name] + period, now) if math.isfinite(period) else math.inf
-            if now >= next_slow:
-                next_slow = now + 1.0
-                self.send(self.heartbeat())
-                self.send_sys_status()
-                self.send_counters()
-                line = self.stats_line()
-                if line != self._last_stats:
-                    self._last_stats = line
-                    self.log(line)
+            self.running = False
+            return
+        self.receive(now)
+        steps = 0
+        while self.next_physics <= now and steps < 50:
+            if self.frozen and m.armed and (not self.release_on_setpoint or m.setpoint is not None):
+                self.frozen = False
+                self.log("released from the start point: flying")
+            if not self.frozen:
+                self.report(m.step(self.dt, self.next_physics))
+            else:
+                m.t += self.dt  # frozen in place, but the clock (telemetry stamps) runs on
+            self.next_physics += self.dt
+            steps += 1
+        if self.next_physics <= now:
+            self.lagged += 1
+            behind = now - self.next_physics
+            self.log(f"physics lagging behind real time ({self.lagged} times); skipping {behind:.3f} s")
+            self.next_physics = now + self.dt
+        for name in STREAMED:
+            if now >= self.next_due[name]:
+                self.send(self.telemetry(name))
+                period = self.periods[name]
+                self.next_due[name] = max(self.next_due[name] + period, now) if math.isfinite(period) else math.inf
+        if now >= self.next_slow:
+            self.next_slow = now + 1.0
+            self.send(self.heartbeat())
+            self.send_sys_status()
+            self.send_counters()
+            line = self.stats_line()
+            if line != self._last_stats:
+                self._last_stats = line
+                self.log(line)
+
+    def finish(self) -> None:
         self.log("exit; " + self.stats_line())
         self.sock.close()
-        return 0
+
+    def run(self) -> int:
+        """Serve this one vehicle until stopped or ``--duration`` ends (see :func:`run_fleet`)."""
+        return run_fleet([self])
 
     def stop(self, *_: Any) -> None:
         self.running = False
@@ -565,6 +588,32 @@ class VehicleServer:
 
 def _int16(value: float) -> int:
     return int(max(-32768, min(32767, round(value))))
+
+
+def run_fleet(servers: Sequence[VehicleServer]) -> int:
+    """Serve several vehicles from one loop (one ``select`` over their sockets).
+
+    Each keeps its own socket, system id, model and clocks, so on the wire they are separate
+    aircraft; in one process they cost one interpreter instead of one each (``formation launch
+    --plant mavlink`` runs the swarm's vehicles this way, :mod:`mavlink_bridge.fleet`)."""
+    now = time.monotonic()
+    for server in servers:
+        server.begin(now)
+    live = list(servers)
+    while live:
+        now = time.monotonic()
+        wake = min(server.next_wake() for server in live)
+        readable: list[socket.socket] = []
+        with contextlib.suppress(InterruptedError, OSError, ValueError):
+            readable, _, _ = select.select([server.sock for server in live], [], [], max(0.0, min(wake - now, 0.05)))
+        now = time.monotonic()
+        for server in live:  # only those with work: each wake of one vehicle must not cost all of them
+            if not server.running or server.sock in readable or server.next_wake() <= now:
+                server.service(now)
+        for server in [server for server in live if not server.running]:
+            server.finish()
+            live.remove(server)
+    return 0
 
 
 # --------------------------------------------------------------------------- entry points

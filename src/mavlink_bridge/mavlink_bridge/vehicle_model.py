@@ -2,13 +2,17 @@
 
 ROS-free and MAVLink-free (:mod:`mavlink_bridge.vehicle` puts it on the wire).  The state is
 the model's ``[x, y, h, V, gamma, chi]`` (:mod:`formation_core.flight`), integrated with RK4
-(:func:`formation_core.integrate.rk4_step`); drag from the drag polar and the ISA density.
+(eqs. 1-2 in float arithmetic, :func:`formation_core.flight.point_mass_rates`; the checked
+:func:`~formation_core.flight.point_mass_derivatives` names the field when a state leaves the
+envelope); drag from the drag polar and the ISA density. The autopilot's controls are computed
+at the start of every physics step and held over it: its inner loop runs at the physics rate
+(``--physics-rate``, 50-100 Hz), as an autopilot's attitude loop runs at its loop rate.
 
 Autopilot, in the spirit of ArduPilot Plane:
 
 * **GUIDED with a fresh attitude setpoint** (younger than ``setpoint_timeout``): bank
   ``phi = -roll``, load factor from the pitch attitude through the lift curve
-  (``alpha = pitch - gamma``, re-evaluated at every RK4 stage: a pitch-attitude hold) and
+  (``alpha = pitch - gamma``, re-evaluated at every physics step: a pitch-attitude hold) and
   thrust ``= throttle * T_max``, see :func:`mavlink_bridge.frames.decode_attitude`; clipped to
   the airframe's bank, structural, stall and thrust limits.
 * **hold** (any other mode, GUIDED before its first setpoint, and the **failsafe** when
@@ -38,11 +42,12 @@ from formation_core.flight import (
     G,
     angle_of_attack,
     drag,
+    in_flight_envelope,
     point_mass_derivatives,
+    point_mass_rates,
     saturate_controls,
     stall_speed,
 )
-from formation_core.integrate import rk4_step
 
 from mavlink_bridge import frames
 
@@ -125,6 +130,7 @@ class VehicleModel:
         self.controls = Controls(phi=0.0, n=1.0, thrust=0.0)
         self.saturated = False
         self.rates = np.zeros(6)
+        self._held: tuple[tuple, Controls] | None = None  # (what they depend on, controls) of the last step's end
         self.v_min = 1.3 * float(stall_speed(airframe, self.state[IH]))
         self.events: list[str] = []
 
@@ -238,26 +244,51 @@ class VehicleModel:
         law = self.guided_controls if self.guided_active(now) else self.hold_controls
         if law is self.hold_controls:
             self.saturated = False
-
-        def rhs(_t: float, x: np.ndarray) -> np.ndarray:
-            return point_mass_derivatives(x, law(x), self.af)
-
         try:
-            new = rk4_step(rhs, self.t, self.state, dt)
+            # The controls of the step: those computed at the end of the last step when nothing
+            # they depend on changed since (same state, law, setpoint, hold target and arming).
+            held = self._held[1] if self._held is not None and self._held[0] == self._controls_key(law) else None
+            if held is None:
+                held = law(self.state)
+            new = self._rk4(self.state, held, dt)
             new[ICHI] = frames.wrap_pi(new[ICHI])
             # what the aircraft is doing at the new state (reported attitude and rates)
             controls = law(new)
-            rates = point_mass_derivatives(new, controls, self.af)
+            rates = np.array(self._rates(new, controls))
         except (FormationError, ValueError) as exc:
             self.crashed = f"left the flight envelope ({exc})"
             self.events.append(f"CRASH: {self.crashed}")
             return self._take_events()
         self.state, self.controls, self.rates = new, controls, rates
+        self._held = (self._controls_key(law), controls)
         self.t += dt
         if new[IH] < self.ground_alt:
             self.crashed = f"hit the ground (x={new[0]:.1f} y={new[1]:.1f} m, V={new[IV]:.1f} m/s)"
             self.events.append(f"CRASH: {self.crashed}")
         return self._take_events()
+
+    def _controls_key(self, law) -> tuple:
+        return (self.state.tobytes(), law.__name__, id(self.setpoint), id(self.hold), self.armed)
+
+    def _rates(self, x, c: Controls) -> tuple[float, ...]:
+        """Eqs. 1-2 at state ``x`` under controls ``c``; outside the envelope the checked model
+        raises FormationError naming the field (the flight ends)."""
+        xs = [float(v) for v in x]
+        phi, n, thrust = float(c.phi), float(c.n), float(c.thrust)
+        if in_flight_envelope(xs) and math.isfinite(phi) and math.isfinite(n) and math.isfinite(thrust):
+            return point_mass_rates(xs, phi, n, thrust, self.af)
+        return tuple(point_mass_derivatives(np.asarray(xs), c, self.af))
+
+    def _rk4(self, x0: np.ndarray, c: Controls, dt: float) -> np.ndarray:
+        """One classical RK4 step of eqs. 1-2 with the controls ``c`` held over it."""
+        x = [float(v) for v in x0]
+        k1 = self._rates(x, c)
+        k2 = self._rates([xi + 0.5 * dt * ki for xi, ki in zip(x, k1, strict=True)], c)
+        k3 = self._rates([xi + 0.5 * dt * ki for xi, ki in zip(x, k2, strict=True)], c)
+        k4 = self._rates([xi + dt * ki for xi, ki in zip(x, k3, strict=True)], c)
+        return np.array(
+            [xi + dt / 6.0 * (a + 2.0 * b + 2.0 * e + d) for xi, a, b, e, d in zip(x, k1, k2, k3, k4, strict=True)]
+        )
 
     def _take_events(self) -> list[str]:
         events, self.events = self.events, []
