@@ -5,7 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-
 from formation_core.metrics import compute_metrics
 from formation_core.scenario import load_scenario
 from formation_core.sensitivity import initial_position_spread
