@@ -487,14 +487,21 @@ def run_key(n: int, per_process: int) -> str:
     return str(n) if per_process == 1 else f"{n}/K{per_process}"
 
 
+#: At most this many agent processes per run: 50 Python processes on 2 cores do not keep a
+#: 10 Hz loop (the N = 50, K = 1 run of an earlier report never completed its flight), so
+#: such runs are left out rather than spending minutes to fail.
+MAX_AGENT_PROCESSES = 20
+
+
 def runs_of(sizes: list[int], per_process: list[int]) -> list[tuple[int, int]]:
-    """(N, K) of every run: each size with each K, skipping K >= N twice over (one process either way)."""
+    """(N, K) of every run: each size with each K, skipping K >= N twice over (one process either
+    way) and runs of more than MAX_AGENT_PROCESSES agent processes."""
     out = []
     for n in sizes:
         seen = set()
         for k in per_process:
             k_eff = min(k, n) if k > 1 else 1
-            if k_eff not in seen:
+            if k_eff not in seen and -(-n // k_eff) <= MAX_AGENT_PROCESSES:
                 seen.add(k_eff)
                 out.append((n, k_eff))
     return out
@@ -613,7 +620,7 @@ def observe_main(n: int, domain: int, out_file: Path, seconds: float) -> int:
     """Subscriber process: receive times of every /uav<i>/state and /uav<i>/cmd_accel message."""
     import rclpy
     from geometry_msgs.msg import Vector3Stamped
-    from rclpy.executors import ExternalShutdownException
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     from formation_msgs.msg import AgentState
@@ -636,10 +643,16 @@ def observe_main(n: int, domain: int, out_file: Path, seconds: float) -> int:
         node.create_subscription(
             Vector3Stamped, names.agent_command(i), lambda _m, i=i: rec["cmd"][i].append(time.monotonic()), qos
         )
+    # One executor holding the node: its spin_once runs every callback one wait found ready.
+    # rclpy.spin_once(node) would add and remove the node each call and rebuild the wait set of
+    # all 2 N subscriptions per message: 1000 rebuilds a second at N = 50, an observer that then
+    # lags and stretches the very intervals it measures.
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
     stop = time.monotonic() + seconds
     try:
         while rclpy.ok() and time.monotonic() < stop:
-            rclpy.spin_once(node, timeout_sec=0.1)
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     out_file.write_text(json.dumps(rec))
@@ -901,7 +914,13 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
         add("*freshest* is the youngest neighbour state per command. Agents tick unsynchronised, so ages are")
         add("spread over one period even with zero processing delay: median ~ dt/2 is the ideal.")
         add("")
-        add("K = `--agents-per-process` (K > 1: the K agents of a process tick from one timer, in turn).")
+        add("K = `--agents-per-process` (K > 1: the K agents of a process tick from one timer and are stepped")
+        add("together; each process also publishes its agents' states of a tick as one `/formation/agent_states`")
+        add("message, which the planner, the virtual leader, the obstacle server and the launcher's monitor read")
+        add("instead of the N state topics). The observer spins one executor holding its node, so one wait")
+        add("runs every callback found ready (not one wait-set rebuild per message). Runs of more than")
+        add(f"{MAX_AGENT_PROCESSES} agent processes (N = 50 with K = 1) are not run: 50 Python processes on 2 cores")
+        add("do not keep a 10 Hz loop (such a run never completed its flight in an earlier report).")
         add("Memory: VmHWM of each agent process. Agents' CPU: user + system time of all agent processes over")
         add("their lifetime (start-up included) divided by that lifetime, in cores. Load: 1-minute load average")
         add("at the end of the run (other jobs on the machine take CPU from the swarm).")
@@ -978,7 +997,7 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
 
 #: ``--agents-per-process`` of the ROS sections: one process per agent, 10 agents per process, and
 #: all agents in one process (K >= N runs once, as K = N).
-DEFAULT_PER_PROCESS = [1, 10, 50]
+DEFAULT_PER_PROCESS = [1, 25, 50]
 
 
 def int_list(text: str) -> list[int]:

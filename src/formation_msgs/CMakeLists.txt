@@ -8,6 +8,7 @@ find_package(geometry_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/AgentState.msg"
+  "msg/AgentStateArray.msg"
   "msg/AffineTransform.msg"
   "msg/AffineKeyframe.msg"
   "msg/VirtualLeaderState.msg"

@@ -33,6 +33,8 @@ def test_process_layout_of_agents_per_process() -> None:
     host = three[3].argv
     assert host[1:5] == ["-m", "agent_node.host", "--agents", "1-3"]
     assert "mode:=realtime" in host and "plant:=ideal" in host and not any("agent_id" in a for a in host)
+    assert "--aggregate-states" in host  # real time: /formation/agent_states (formation_ros.agent_states)
+    assert "aggregate_states:=true" in three[0].argv and "--aggregate-states" not in one[3].argv
 
 
 def test_agent_ids_parse_and_format() -> None:
@@ -59,12 +61,12 @@ def ros_context() -> Iterator[object]:
         rclpy.try_shutdown(context=ctx)
 
 
-def _host(ctx, ids: list[int], timers: str = "shared", mode: str = "lockstep"):
+def _host(ctx, ids: list[int], timers: str = "shared", mode: str = "lockstep", aggregate: bool = False):
     from agent_node.host import agent_cli_args
     from agent_node.node import AgentNode
     from agent_node.shared_inputs import SharedInputs
 
-    inputs = SharedInputs(ids, timers=timers)
+    inputs = SharedInputs(ids, timers=timers, aggregate=aggregate)
     params = ["-p", f"scenario:={SCENARIO}", "-p", f"mode:={mode}"]
     nodes = [AgentNode(inputs, cli_args=[*agent_cli_args(i), *params], context=ctx) for i in ids]
     return inputs, nodes
@@ -195,8 +197,13 @@ def test_real_time_tick_steps_every_local_agent(ros_context, monkeypatch, steppi
         start = [n.core.p.copy() for n in nodes]
         inputs.tick()  # starts the flight clock of each agent
         time.sleep(0.1)
+        views = []
+        for n in nodes:
+            monkeypatch.setattr(n, "_neighbours", lambda *a, n=n, **k: views.append(n.agent_id) or {})
         inputs.tick()  # one step of about 0.1 s
         assert [n.step_k for n in nodes] == [1, 1, 1]
+        # Together, only the first agent of the group builds the neighbour view the group's step reads.
+        assert views == ([1] if stepping == "together" else [1, 2, 3])
         assert all(not np.array_equal(n.core.p, p0) for n, p0 in zip(nodes, start, strict=True))
         assert sorted(inputs.states.latest[i][0] for i in (1, 2, 3)) == [1, 1, 1]  # published, shared
         assert calls == ([3] if stepping == "together" else [])  # one vectorised call for the three
@@ -234,3 +241,58 @@ def test_host_refuses_a_bad_configuration_in_one_line() -> None:
     assert run.returncode == 2, run.stderr
     assert "agent_host [6-8]: error:" in run.stderr and "8 > number of agents 7" in run.stderr
     assert "Traceback" not in run.stderr
+
+
+def _state_msg(agent_id: int, step: int):
+    from formation_ros.convert import agent_state_to_msg
+
+    from formation_msgs.msg import AgentState
+
+    return agent_state_to_msg(
+        AgentState(), agent_id=agent_id, role=AgentState.ROLE_FOLLOWER, status=AgentState.STATUS_OK, step=step,
+        t=0.1 * step, p=np.array([1.0, 2.0]), v=np.array([30.0, 0.0]), a=np.zeros(2), apf_force=0.0,
+    )  # fmt: skip
+
+
+def test_real_time_host_publishes_and_reads_the_aggregate(ros_context) -> None:
+    from formation_core.errors import FormationError
+    from formation_ros.convert import agent_states_to_msg
+
+    from formation_msgs.msg import AgentStateArray
+
+    inputs, nodes = _host(ros_context, [1, 2, 3], mode="realtime", aggregate=True)
+    try:
+        topics = sorted(s.topic_name for s in nodes[0].subscriptions)
+        shared = ["/formation/affine", "/formation/nominal", "/formation/obstacles", "/formation/virtual_leader"]
+        assert topics == sorted([*shared, "/formation/agent_states"])  # no remote /uav<j>/state
+        assert any(p.topic_name == "/formation/agent_states" for p in nodes[0].publishers)
+        sent = []
+        inputs._pub_states.publish = lambda m: sent.append([(s.agent_id, s.step) for s in m.states])
+        for n in nodes:
+            n.undiscovered = []
+        inputs.tick()  # before the flight every agent reports (DEGRADED): one message for the three
+        assert sent == [[(1, 0), (2, 0), (3, 0)]]
+
+        before = dict(inputs.states.latest)
+        inputs.on_states(agent_states_to_msg(AgentStateArray(), [_state_msg(1, 0), _state_msg(2, 0)]))  # our own
+        assert inputs.states.latest == before and not inputs.dropped
+        inputs.on_states(agent_states_to_msg(AgentStateArray(), [_state_msg(5, 4), _state_msg(6, 4)]))
+        assert inputs.states.latest[5][0] == 4 and inputs.states.latest[6][0] == 4
+        inputs.on_states(agent_states_to_msg(AgentStateArray(), [_state_msg(2, 9), _state_msg(7, 9)]))
+        assert inputs.states.latest[7][0] == 9 and inputs.dropped == {"state": 1}  # uav2 runs here
+    finally:
+        for n in nodes:
+            n.destroy_node()
+    with pytest.raises(FormationError, match="shared timer"):
+        inputs.__class__([1], timers="per-agent", aggregate=True)
+
+
+def test_lockstep_host_ignores_aggregate(ros_context) -> None:
+    inputs, nodes = _host(ros_context, [1, 2, 3], aggregate=True)
+    try:
+        topics = {s.topic_name for s in nodes[0].subscriptions}
+        assert "/formation/agent_states" not in topics and "/uav4/state" in topics
+        assert inputs._pub_states is None
+    finally:
+        for n in nodes:
+            n.destroy_node()

@@ -28,6 +28,7 @@ from formation_core.maneuver import Keyframe, Maneuver
 from formation_core.obstacles import ObstacleField
 from formation_core.replan import ContingencyPlans
 from formation_core.scenario import load_scenario
+from formation_ros.agent_states import declare_aggregate, subscribe_agent_states
 from formation_ros.convert import (
     BadMessage,
     affine_to_msg,
@@ -77,6 +78,7 @@ class AffinePlannerNode(Node):
             "solve the re-plan of every single-agent loss at start-up up to this many agents (0: never)",
             min_value=0,
         )
+        self.aggregate_states = declare_aggregate(self)
         reject_changes(self)
         if not scenario_path:
             raise FormationError("parameter scenario: a scenario file is required")
@@ -108,8 +110,7 @@ class AffinePlannerNode(Node):
         self._affine_msg = AffineTransform()
         self.create_subscription(VirtualLeaderState, names.VIRTUAL_LEADER, self.on_virtual_leader, stream_in)
         self.create_subscription(ObstacleArray, names.OBSTACLES, self.on_obstacles, qos.LATCHED)
-        for j in range(1, self.n + 1):
-            self.create_subscription(AgentState, names.agent_state(j), self.on_state, stream_in)
+        subscribe_agent_states(self, self.n, self.on_state, stream_in, self.aggregate_states, self.realtime)
         self.create_service(SetManeuver, names.SET_MANEUVER, self.on_set_maneuver)
         self.contingency = ContingencyPlans(sc.nominal, sc.edges)
         if 0 < self.n <= precompute_max:

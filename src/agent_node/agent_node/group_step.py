@@ -8,6 +8,14 @@ period for 50 agents. Agents that tick at the same scenario time with the same s
 the same law share everything that call needs but their own rows, so :func:`step_together`
 evaluates them in one call, as the batch simulator evaluates a whole swarm.
 
+The call goes through the compiled kernel :func:`formation_core.kernels.step_agents` (the same
+interface and bit-identical results; 0.4 ms instead of 5 ms for 50 agents on the benchmark
+machine), which falls back to the numpy :func:`formation_core.control.step_agents` by itself for
+what it does not support (polygons, 3-D, big swarms) and when numba is missing;
+``backend="numpy"`` forces the reference. :func:`prepare` loads the kernel's machine code ahead
+of the flight (numba's cache; a compilation when the cache is cold), so the first real-time step
+does not pay it.
+
 Each agent's result is what :meth:`formation_core.agent.LocalAgent.step` gives it with the same
 inputs — the world it sees (the other agents' samples at ``t``, the local ones at their current
 state), the same collision test, its own affine target and filtered feed-forward — up to the
@@ -20,8 +28,23 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 from formation_core.agent import LocalAgent, NeighbourSample
-from formation_core.control import FormationLaw, Reference, WorldSample, step_agents
+from formation_core.control import FormationLaw, Reference, WorldSample
 from formation_core.obstacles import ObstacleField
+
+from formation_core import control, kernels
+
+#: ``backend`` of :func:`step_together`: the compiled kernel (falling back to numpy) or numpy only.
+BACKENDS = ("compiled", "numpy")
+
+
+def prepare(law: FormationLaw, nominal: np.ndarray, obstacles: ObstacleField) -> None:
+    """Make the compiled step ready before the flight: one throw-away step of agent 0 of a
+    formation at rest on its nominal configuration (nothing is kept)."""
+    n, dim = nominal.shape
+    z = np.zeros((n, dim))
+    world = WorldSample(p=np.array(nominal, dtype=float), v=z, a=z, alive=np.ones(n, dtype=bool))
+    ref = Reference(world.p, z, z, world.p.mean(axis=0), np.zeros(dim), np.zeros(dim), tuple(obstacles.active_at(0.0)))
+    kernels.step_agents(law, np.array([0], dtype=np.intp), world, ref, 0.1, np.zeros((1, dim)))
 
 
 def step_together(
@@ -35,6 +58,7 @@ def step_together(
     obstacles: ObstacleField,
     t: float,
     dt: float,
+    backend: str = "compiled",
 ) -> None:
     """Advance ``agents`` one step from ``t`` to ``t + dt``, as ``agent.step(...)`` would each.
 
@@ -43,7 +67,11 @@ def step_together(
         others: held samples of the other agents at ``t`` by 0-based index, as the first agent
             sees them; the rows of ``agents`` themselves are taken from their current state.
         affines: each agent's affine sample at ``t`` (None for a follower).
+        backend: ``compiled`` (:func:`formation_core.kernels.step_agents`) or ``numpy``
+            (:func:`formation_core.control.step_agents`); the results are identical.
     """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend: must be one of {BACKENDS}, got {backend!r}")
     live = [a for a in agents if not a.crashed]
     if not live:
         return
@@ -76,6 +104,7 @@ def step_together(
             a_star[agent.index] = affine.ddA @ r + affine.ddb
     ref = Reference(p_star, v_star, a_star, vl_p, vl_v, vl_a, tuple(obstacles.active_at(t)))
     idx = np.array([agent.index for agent, _ in rows], dtype=np.intp)
+    step_agents = kernels.step_agents if backend == "compiled" else control.step_agents
     res = step_agents(law, idx, world, ref, dt, np.stack([agent.ff for agent, _ in rows]))
     for row, (agent, _) in enumerate(rows):
         agent.p, agent.v, agent.a, agent.ff = res.p[row], res.v[row], res.a_eff[row], res.ff[row]

@@ -10,7 +10,7 @@ are set per agent.
 
 Usage::
 
-    python -m agent_node.host --agents 1-3,7 --ros-args -p scenario:=S.yaml -p mode:=realtime
+    python -m agent_node.host --agents 1-3,7 [--aggregate-states] --ros-args -p scenario:=S.yaml -p mode:=realtime
 """
 
 from __future__ import annotations
@@ -18,48 +18,13 @@ from __future__ import annotations
 import argparse
 import sys
 
+from formation_ros.ids import format_ids, parse_ids
+from formation_ros.ids import uav_cli_args as agent_cli_args
 from rclpy.utilities import remove_ros_args
 
 from agent_node.shared_inputs import STEPPING, TIMERS, SharedInputs
 
-
-def parse_ids(text: str) -> list[int]:
-    """``"1-3,7"`` -> ``[1, 2, 3, 7]`` (1-based ids, ranges inclusive, no duplicates)."""
-    ids: list[int] = []
-    for part in text.split(","):
-        part = part.strip()
-        if not part:
-            continue
-        first, sep, last = part.partition("-")
-        try:
-            lo, hi = int(first), int(last) if sep else int(first)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected ids like 1-3,7, got {text!r}") from None
-        if lo < 1 or hi < lo:
-            raise argparse.ArgumentTypeError(f"bad id range {part!r} (ids are 1-based, ranges ascending)")
-        ids.extend(range(lo, hi + 1))
-    if not ids or len(set(ids)) != len(ids):
-        raise argparse.ArgumentTypeError(f"need at least one id and no duplicates, got {text!r}")
-    return ids
-
-
-def format_ids(ids: list[int]) -> str:
-    """Inverse of :func:`parse_ids` for a sorted list: ``[1, 2, 3, 7]`` -> ``"1-3,7"``."""
-    parts: list[str] = []
-    start = prev = None
-    for i in [*sorted(ids), None]:
-        if start is not None and (i is None or i != prev + 1):
-            parts.append(str(start) if start == prev else f"{start}-{prev}")
-            start = None
-        if i is not None and start is None:
-            start = i
-        prev = i
-    return ",".join(parts)
-
-
-def agent_cli_args(agent_id: int) -> list[str]:
-    """The per-agent part of a standalone agent's command line: its namespace and id."""
-    return ["--ros-args", "-r", f"__ns:=/uav{agent_id}", "-p", f"agent_id:={agent_id}"]
+__all__ = ["agent_cli_args", "build_parser", "format_ids", "main", "parse_ids"]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -78,6 +43,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="real time, shared timer: together (default): agents with the same law and step in one vectorised "
         "call; in-turn: one after the other",
     )
+    ap.add_argument(
+        "--aggregate-states",
+        action="store_true",
+        help="real time: also publish the local agents' states of each tick as one /formation/agent_states "
+        "message, and read the other processes' agents from theirs instead of every /uav<j>/state",
+    )
     return ap
 
 
@@ -90,7 +61,7 @@ def main(args: list[str] | None = None) -> int:
     opts = build_parser().parse_args(remove_ros_args(argv)[1:])
     ids: list[int] = opts.agents
 
-    inputs = SharedInputs(ids, timers=opts.timers, stepping=opts.stepping)
+    inputs = SharedInputs(ids, timers=opts.timers, stepping=opts.stepping, aggregate=opts.aggregate_states)
 
     def build() -> list[AgentNode]:
         return [AgentNode(inputs, cli_args=agent_cli_args(i)) for i in ids]

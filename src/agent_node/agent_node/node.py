@@ -251,8 +251,13 @@ class AgentNode(Node):
         self, sample: VirtualLeaderMsgSample, agents: list[int], arrival: float | None = None
     ) -> None:
         """The virtual-leader sample and the agents it counted (``arrival``: monotonic time, default now)."""
+        first = not self.vl_inbox.latest
         self.vl_inbox.put(sample.step, "vl", (sample, agents), time.monotonic() if arrival is None else arrival)
         self.try_advance()
+        if first and self.realtime and self.plant == "external" and self.inputs is None:
+            # The clock has just started: command the aircraft now, not at this node's next
+            # timer tick (0-dt later), so all aircraft leave their start points together.
+            self.realtime_tick()
 
     def on_affine(self, msg: AffineTransform) -> None:
         # Kept by followers too: a follower promoted to leader (or left out of a re-plan) needs
@@ -307,11 +312,12 @@ class AgentNode(Node):
         p_all, v_all = advance_point(
             np.array([s.p for s in others]), np.array([s.v for s in others]), np.array([s.a for s in others]), age
         )
+        crashed = [s.crashed for s in others]  # a property: read once per sample, not three times
         return {
-            s.agent_id - 1: NeighbourSample(
-                p=s.p if s.crashed else p_all[row], v=s.v if s.crashed else v_all[row], a=s.a, crashed=s.crashed
-            )
-            for row, s in enumerate(others)
+            s.agent_id - 1: NeighbourSample(p=s.p, v=s.v, a=s.a, crashed=True)
+            if dead
+            else NeighbourSample(p=p_all[row], v=v_all[row], a=s.a, crashed=False)
+            for row, (s, dead) in enumerate(zip(others, crashed, strict=True))
         }
 
     def try_advance(self) -> None:
@@ -416,8 +422,14 @@ class AgentNode(Node):
             h = min(t_now - self.last_stamp, 3.0 * self.dt)
             if h < 0.2 * self.dt:
                 return
-        fresh = self.states.fresh(now, self.neighbour_timeout)
-        others = self._neighbours(fresh.values(), at=self.last_stamp)
+        if self.inputs is not None and self.inputs.shares_step(self, self.last_stamp, h):
+            # Stepped with an agent of this process that ticked before it, from the same time by
+            # the same step: the group's step reads that agent's neighbour view (from the same
+            # table, at the same time), never this one's, so it is not built (49 per tick at K = 50).
+            others: dict[int, NeighbourSample] = {}
+        else:
+            fresh = self.states.fresh(now, self.neighbour_timeout)
+            others = self._neighbours(fresh.values(), at=self.last_stamp)
         affine = None
         if self.is_leader:
             latest = self.affine_inbox.latest.get("affine")

@@ -26,6 +26,12 @@ K agents of one :mod:`agent_node.host` process share a :class:`SharedInputs` ins
   10 Hz controllers, each seeing the others' states at the start of the tick, instead of K
   calls of a millisecond each (``stepping="in-turn"``: one after the other, each seeing the
   new states of those before it).
+* ``aggregate=True`` (real time, shared timer; ``formation launch`` sets it for K > 1): after each
+  tick the process also publishes the states its agents just put on their ``/uav<i>/state``
+  topics as one ``/formation/agent_states`` message (formation_msgs/AgentStateArray), and it
+  reads the other processes' agents from theirs instead of subscribing to every remote
+  ``/uav<j>/state``: one delivery per process and tick instead of one per agent. The per-agent
+  topics are published all the same (recorders, ``formation echo``, agents of other launches).
 
 The message of a local agent is converted with the same ``agent_state_from_msg`` a DDS receiver
 uses, so the samples the other agents hold are identical either way and a lockstep run stays
@@ -49,6 +55,8 @@ from formation_ros.convert import (
     NominalPlan,
     affine_from_msg,
     agent_state_from_msg,
+    agent_states_from_msg,
+    agent_states_to_msg,
     nominal_from_msg,
     obstacles_from_msg,
     virtual_leader_from_msg,
@@ -56,8 +64,15 @@ from formation_ros.convert import (
 from formation_ros.inbox import StepInbox
 from formation_ros.plan import law_from_plan
 
-from agent_node.group_step import step_together
-from formation_msgs.msg import AffineTransform, AgentState, NominalFormation, ObstacleArray, VirtualLeaderState
+from agent_node.group_step import prepare, step_together
+from formation_msgs.msg import (
+    AffineTransform,
+    AgentState,
+    AgentStateArray,
+    NominalFormation,
+    ObstacleArray,
+    VirtualLeaderState,
+)
 from formation_ros import names, qos
 
 if TYPE_CHECKING:
@@ -78,15 +93,27 @@ class SharedInputs:
             its own timer.
         stepping: real time with a shared timer: ``together`` — the agents that can are stepped
             by one vectorised call; ``in-turn`` — one after the other.
+        aggregate: real time: publish the local agents' states of each tick on
+            ``/formation/agent_states`` and read the remote agents from there (needs the shared
+            timer; ignored in lockstep).
     """
 
-    def __init__(self, agent_ids: Sequence[int], timers: str = "shared", stepping: str = "together") -> None:
+    def __init__(
+        self, agent_ids: Sequence[int], timers: str = "shared", stepping: str = "together", aggregate: bool = False
+    ) -> None:
         if timers not in TIMERS:
             raise FormationError(f"timers: must be one of {TIMERS}, got {timers!r}")
         if stepping not in STEPPING:
             raise FormationError(f"stepping: must be one of {STEPPING}, got {stepping!r}")
+        if aggregate and timers != "shared":
+            raise FormationError("aggregate states: need the shared timer (one message per tick of the process)")
+        self.aggregate = aggregate
+        self._pub_states = None  # /formation/agent_states, real time with aggregate
+        self._states_msg = AgentStateArray()
+        self._tick_msgs: dict[int, AgentState] | None = None  # what the local agents published this tick
         self.stepping = stepping
         self._deferred: list[tuple[AgentNode, RealtimeStep]] | None = None
+        self._deferred_keys: set[tuple[int, float, float]] = set()  # (law, t, h) of this tick's groups
         if not agent_ids or len(set(agent_ids)) != len(agent_ids):
             raise FormationError(f"agent ids: need distinct ids, got {list(agent_ids)}")
         self.local_ids = tuple(int(i) for i in agent_ids)
@@ -102,6 +129,7 @@ class SharedInputs:
         #: real time: the freshest state of every agent, shared by the local agents.
         self.states = StepInbox()
         self.realtime: bool | None = None
+        self._prepared = False  # the compiled group step loaded (real time, stepping together)
 
     # ------------------------------------------------------------------ set-up
     def attach(self, agent: AgentNode) -> None:
@@ -114,6 +142,8 @@ class SharedInputs:
             self.owner = agent
             self.realtime = agent.realtime
             self._subscribe(agent)
+            if self.aggregating:
+                self._pub_states = agent.create_publisher(AgentStateArray, names.AGENT_STATES, qos.STREAM)
             if self.timers == "shared":
                 agent.create_timer(self._period(agent), self.tick, clock=agent.wall)
         else:
@@ -148,6 +178,11 @@ class SharedInputs:
         lockstep), so they need not be in the executor that runs the flight (``spin_nodes``)."""
         return self.timers == "shared" and node is not self.owner and node in self.agents
 
+    @property
+    def aggregating(self) -> bool:
+        """Whether this process publishes and reads ``/formation/agent_states`` (real time only)."""
+        return bool(self.aggregate and self.realtime)
+
     @staticmethod
     def _period(agent: AgentNode) -> float:
         return agent.dt if agent.realtime else agent.resend_period
@@ -158,6 +193,9 @@ class SharedInputs:
         node.create_subscription(ObstacleArray, names.OBSTACLES, self.on_obstacles, qos.LATCHED)
         node.create_subscription(VirtualLeaderState, names.VIRTUAL_LEADER, self.on_virtual_leader, stream_in)
         node.create_subscription(AffineTransform, names.AFFINE, self.on_affine, stream_in)
+        if self.aggregating:
+            node.create_subscription(AgentStateArray, names.AGENT_STATES, self.on_states, qos.AGGREGATE_FRESHEST)
+            return
         for j in range(1, node.scenario.num_agents + 1):
             if j not in self.local_ids:
                 node.create_subscription(AgentState, names.agent_state(j), self.on_state, stream_in)
@@ -184,8 +222,20 @@ class SharedInputs:
             for agent in self.agents:
                 agent.on_timer()
             return
+        self._tick_msgs = {} if self.aggregating else None
+        try:
+            self._tick_together()
+            if self._tick_msgs:
+                msgs = [self._tick_msgs[i] for i in sorted(self._tick_msgs)]
+                self._pub_states.publish(agent_states_to_msg(self._states_msg, msgs))
+        finally:
+            self._tick_msgs = None
+
+    def _tick_together(self) -> None:
+        """:meth:`tick` in real time: prepare, step (grouped) and publish every local agent."""
         together = self.stepping == "together"
         self._deferred = [] if together else None
+        self._deferred_keys = set()
         now = time.monotonic() if together else None
         try:
             for agent in self.agents:
@@ -193,6 +243,7 @@ class SharedInputs:
             deferred = self._deferred or []
         finally:
             self._deferred = None
+            self._deferred_keys = set()
         groups: dict[tuple[int, float, float], list[tuple[AgentNode, RealtimeStep]]] = {}
         for agent, step in deferred:
             groups.setdefault((id(agent.law), step.t, step.h), []).append((agent, step))
@@ -207,13 +258,23 @@ class SharedInputs:
             agent.finish_realtime_step(step)
         self.states.forget_before(sys.maxsize)  # only the freshest sample per agent is read
 
+    def _defers(self, agent: AgentNode) -> bool:
+        return self._deferred is not None and agent.plant == "ideal" and agent.core.simulate_crashes
+
     def defer(self, agent: AgentNode, step: RealtimeStep) -> bool:
         """Called by a real-time agent about to step its core: True if the process steps it
         (together with the others, in :meth:`tick`) and calls its ``finish_realtime_step``."""
-        if self._deferred is None or agent.plant != "ideal" or not agent.core.simulate_crashes:
+        if not self._defers(agent):
             return False
         self._deferred.append((agent, step))
+        self._deferred_keys.add((id(agent.law), step.t, step.h))
         return True
+
+    def shares_step(self, agent: AgentNode, t: float, h: float) -> bool:
+        """True if ``agent``'s step from ``t`` by ``h`` will be deferred into a group that already
+        has a member this tick: the group is stepped with its first member's neighbour view
+        (:meth:`tick`), so the agent need not build its own."""
+        return self._defers(agent) and (id(agent.law), t, h) in self._deferred_keys
 
     def _store(self, sample: AgentSample, arrival: float, source: int | None = None) -> None:
         """A state for the local agents: into the shared table (real time) or each agent's inbox."""
@@ -246,7 +307,19 @@ class SharedInputs:
                     self._drop("nominal", exc)
             law = laws[method]
             if isinstance(law, FormationLaw):
+                self._prepare(agent, law)
                 agent.accept_nominal(plan, law)
+
+    def _prepare(self, agent: AgentNode, law: FormationLaw) -> None:
+        """Real time, stepping together: load the compiled group step with the first plan, before
+        the flight (group_step.prepare), not at the first step."""
+        if self._prepared or not self.realtime or self.stepping != "together":
+            return
+        self._prepared = True
+        try:
+            prepare(law, agent.scenario.nominal, agent.obstacles)
+        except (ValueError, FormationError) as exc:  # the flight's own steps will say it again
+            self._node.get_logger().warning(f"could not prepare the compiled group step: {exc}")
 
     def on_obstacles(self, msg: ObstacleArray) -> None:
         try:
@@ -291,6 +364,23 @@ class SharedInputs:
             return
         self._store(sample, time.monotonic())
 
+    def on_states(self, msg: AgentStateArray) -> None:
+        """Another process's agents (``aggregate``): each element as :meth:`on_state` takes one.
+
+        The process's own message comes back too (a subscription hears its own node's
+        publisher): recognised by its ids and skipped before any conversion."""
+        if all(s.agent_id in self.local_ids for s in msg.states):
+            return
+        samples, errors = agent_states_from_msg(msg, self._node.dim, self._node.scenario.num_agents)
+        for exc in errors:
+            self._drop("state", exc)
+        arrival = time.monotonic()
+        for sample in samples:
+            if sample.agent_id in self.local_ids:
+                self._drop("state", BadMessage("agent_id", f"uav{sample.agent_id} runs in this process"))
+                continue
+            self._store(sample, arrival)
+
     # ------------------------------------------------------------------ in-process states
     def publish_local(self, msg: AgentState) -> None:
         """A local agent just published ``msg``: hand it to the other local agents.
@@ -304,6 +394,8 @@ class SharedInputs:
             self._drop("local state", exc)
             return
         self.latest_local[sample.agent_id] = sample
+        if self._tick_msgs is not None:
+            self._tick_msgs[sample.agent_id] = msg
         self._pending.append(sample)
         if self._draining:
             return

@@ -77,3 +77,30 @@ def test_agents_in_contact_crash_together_and_are_not_stepped(setup) -> None:
     step_together(local, plan.law, others, affines, np.zeros(2), np.zeros(2), np.zeros(2), ObstacleField(), 0.0, 0.1)
     assert agents[0].crashed and agents[1].crashed and not agents[2].crashed
     assert not np.array_equal(agents[2].p, before)  # the third one flew its step
+
+
+@pytest.mark.parametrize("local", [[0, 1, 2], list(range(7))])
+def test_compiled_group_step_equals_numpy_bit_for_bit(setup, local: list[int]) -> None:
+    from agent_node.group_step import prepare
+
+    scenario, plan = setup
+    rng = np.random.default_rng(11)
+    agents = _agents(scenario, rng)
+    others = {j: _sample(a) for j, a in enumerate(agents)}
+    t, dt = 0.7, 0.1
+    affine = Maneuver(scenario.keyframes).evaluate(t)
+    affines = [affine if plan.law.leader_mask[i] else None for i in local]
+    vl = (np.mean(scenario.p0, axis=0), np.array([30.0, 0.0]), np.zeros(2))
+    obstacles = ObstacleField(scenario.obstacles)
+    prepare(plan.law, scenario.nominal, obstacles)  # loads the kernel; changes nothing
+    runs = {}
+    for backend in ("compiled", "numpy"):
+        mine = copy.deepcopy([agents[i] for i in local])
+        step_together(mine, plan.law, others, affines, *vl, obstacles, t, dt, backend=backend)
+        runs[backend] = mine
+    for a, b in zip(runs["compiled"], runs["numpy"], strict=True):
+        for name in ("p", "v", "a", "ff", "u"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+        assert a.apf_force == b.apf_force and a.crashed == b.crashed
+    with pytest.raises(ValueError, match="backend"):
+        step_together(runs["numpy"], plan.law, others, affines, *vl, obstacles, t, dt, backend="fortran")

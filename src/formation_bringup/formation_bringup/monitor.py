@@ -5,7 +5,7 @@ It only subscribes (never publishes), so it does not change the run it watches.
 
 from __future__ import annotations
 
-import rclpy
+from formation_ros.agent_states import subscribe_agent_states
 from formation_ros.convert import (
     BadMessage,
     affine_from_msg,
@@ -15,6 +15,7 @@ from formation_ros.convert import (
     virtual_leader_from_msg,
 )
 from formation_ros.flight_log import FlightLog
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from formation_msgs.msg import AffineTransform, AgentState, NominalFormation, ObstacleArray, VirtualLeaderState
@@ -24,7 +25,9 @@ from formation_ros import names, qos
 class FlightMonitor(Node):
     """Feeds a :class:`formation_ros.flight_log.FlightLog` from the swarm's topics."""
 
-    def __init__(self, num_agents: int, dim: int, realtime: bool) -> None:
+    def __init__(self, num_agents: int, dim: int, realtime: bool, aggregate: bool = False) -> None:
+        """``aggregate``: real time, read the agents' states from ``/formation/agent_states`` (the
+        agent hosts' one message per tick) instead of every ``/uav<i>/state``."""
         super().__init__("formation_monitor")
         self.n = num_agents
         self.dim = dim
@@ -38,8 +41,11 @@ class FlightMonitor(Node):
         self.create_subscription(ObstacleArray, names.OBSTACLES, self._on_obstacles, qos.LATCHED)
         self.create_subscription(VirtualLeaderState, names.VIRTUAL_LEADER, self._on_vl, stream_in)
         self.create_subscription(AffineTransform, names.AFFINE, self._on_affine, stream_in)
-        for j in range(1, num_agents + 1):
-            self.create_subscription(AgentState, names.agent_state(j), self._on_state, stream_in)
+        subscribe_agent_states(
+            self, num_agents, self._on_state, stream_in, aggregate, realtime, aggregate_qos=stream_in
+        )
+        self._executor = SingleThreadedExecutor(context=self.context)
+        self._executor.add_node(self)
 
     def _guard(self, fn, msg) -> None:
         try:
@@ -77,4 +83,15 @@ class FlightMonitor(Node):
         return all(a in got for a in listed)
 
     def spin_for(self, seconds: float) -> None:
-        rclpy.spin_once(self, timeout_sec=seconds)
+        """Run the callbacks that are ready, or wait up to ``seconds`` for one.
+
+        Through the monitor's own executor, which keeps this node: ``rclpy.spin_once(node)`` adds
+        the node to the global executor and removes it again on every call, so each call rebuilt
+        the wait set — every subscription — to run a single callback; the executor's own
+        ``spin_once`` runs all the callbacks one wait found ready before it waits again."""
+        self._executor.spin_once(timeout_sec=seconds)
+
+    def destroy_node(self) -> None:
+        self._executor.remove_node(self)
+        self._executor.shutdown(timeout_sec=0.0)
+        super().destroy_node()

@@ -20,6 +20,7 @@ from formation_msgs.msg import (
     AffineKeyframe,
     AffineTransform,
     AgentState,
+    AgentStateArray,
     NominalFormation,
     Obstacle,
     ObstacleArray,
@@ -94,6 +95,16 @@ def _check(field: str, values: np.ndarray, limit: float) -> np.ndarray:
     return values
 
 
+def _checked_vec(field: str, obj, dim: int, limit: float) -> np.ndarray:
+    """:func:`_vec` then :func:`_check`, with the test done on the floats themselves (the hot path of
+    every received state: no numpy call unless a value is bad, and then the same error)."""
+    values = (obj.x, obj.y, obj.z)[:dim]
+    for x in values:
+        if not -limit <= x <= limit:  # also false for NaN
+            _check(field, np.array(values, dtype=float), limit)  # raises, naming the field
+    return np.array(values, dtype=float)
+
+
 def _array(field: str, seq: Sequence[float], length: int, limit: float = math.inf) -> np.ndarray:
     values = np.asarray(seq, dtype=float)
     if values.shape != (length,):
@@ -158,9 +169,9 @@ def agent_state_from_msg(msg: AgentState, dim: int, max_id: int | None = None) -
         raise BadMessage("role", f"unknown role {msg.role}")
     if msg.status not in (AgentState.STATUS_OK, AgentState.STATUS_DEGRADED, AgentState.STATUS_CRASHED):
         raise BadMessage("status", f"unknown status {msg.status}")
-    p = _check("position", _vec(msg.position, dim), MAX_ABS_POSITION)
-    v = _check("velocity", _vec(msg.velocity, dim), MAX_ABS_VELOCITY)
-    a = _check("acceleration", _vec(msg.acceleration, dim), MAX_ABS_ACCELERATION)
+    p = _checked_vec("position", msg.position, dim, MAX_ABS_POSITION)
+    v = _checked_vec("velocity", msg.velocity, dim, MAX_ABS_VELOCITY)
+    a = _checked_vec("acceleration", msg.acceleration, dim, MAX_ABS_ACCELERATION)
     force = float(msg.apf_force)
     if not math.isfinite(force) or force < 0.0:
         raise BadMessage("apf_force", f"must be finite and >= 0, got {force}")
@@ -175,6 +186,43 @@ def agent_state_from_msg(msg: AgentState, dim: int, max_id: int | None = None) -
         a=a,
         apf_force=force,
     )
+
+
+def agent_states_to_msg(msg: AgentStateArray, states: Sequence[AgentState], frame_id: str = "map") -> AgentStateArray:
+    """Fill ``msg`` in place with ``states`` — the AgentState messages themselves, as their agents
+    published them — stamped with the latest of their stamps (zero when empty)."""
+    msg.states = list(states)
+    msg.header.frame_id = frame_id
+    if states:
+        msg.header.stamp = max((s.header.stamp for s in states), key=lambda st: (st.sec, st.nanosec))
+    else:
+        msg.header.stamp = Time()
+    return msg
+
+
+def agent_states_from_msg(
+    msg: AgentStateArray, dim: int, max_id: int | None = None
+) -> tuple[list[AgentSample], list[BadMessage]]:
+    """Every element of an AgentStateArray validated as :func:`agent_state_from_msg` does.
+
+    Returns the valid samples and one :class:`BadMessage` per malformed element (its field named
+    ``states[k].<field>``) — one bad element does not cost the others. An agent id repeated in
+    the message is malformed from its second occurrence on."""
+    samples: list[AgentSample] = []
+    errors: list[BadMessage] = []
+    seen: set[int] = set()
+    for k, element in enumerate(msg.states):
+        try:
+            sample = agent_state_from_msg(element, dim, max_id)
+        except BadMessage as exc:
+            errors.append(BadMessage(f"states[{k}].{exc.field}", str(exc).split(": ", 1)[-1]))
+            continue
+        if sample.agent_id in seen:
+            errors.append(BadMessage(f"states[{k}].agent_id", f"uav{sample.agent_id} appears twice"))
+            continue
+        seen.add(sample.agent_id)
+        samples.append(sample)
+    return samples, errors
 
 
 # ----------------------------------------------------------------------------- affine transform

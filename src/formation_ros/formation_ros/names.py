@@ -17,6 +17,9 @@ OBSTACLES = f"{FORMATION_NS}/obstacles"  # formation_msgs/ObstacleArray, latched
 MARKERS = f"{FORMATION_NS}/markers"  # visualization_msgs/MarkerArray, latched
 METRICS = f"{FORMATION_NS}/metrics"  # formation_msgs/FormationMetrics, per step
 CLOCK = "/clock"  # rosgraph_msgs/Clock, lockstep mode only
+#: formation_msgs/AgentStateArray: one message per agent host (K agents per process) and real-time
+#: tick, the same samples as its agents' /uav<i>/state (read with parameter aggregate_states)
+AGENT_STATES = f"{FORMATION_NS}/agent_states"
 
 # Services
 ADD_OBSTACLE = f"{FORMATION_NS}/add_obstacle"

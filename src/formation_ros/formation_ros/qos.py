@@ -13,6 +13,12 @@
 * ``STREAM_FRESHEST`` — what real-time subscribers use for the same topics: best effort,
   keep-last 1. Compatible with the reliable publishers; on a lossy radio link the freshest
   sample wins and a stale retransmission is never waited for.
+* ``AGGREGATE_FRESHEST`` — what real-time subscribers of ``/formation/agent_states`` use (one
+  message per agent host and tick, the host's K states): best effort and volatile like
+  ``STREAM_FRESHEST``, but keep-last 10, not 1 — every host publishes on the one topic, so a
+  depth of 1 would let one host's message overwrite another's of the same tick before the
+  callback takes it; 10 covers ten hosts per tick (a backlog is still bounded to about one
+  period). The hosts publish it with ``STREAM``, as the per-agent states.
 * ``CLOCK`` — ``/clock`` in lockstep mode: reliable keep-last 1 (each tick supersedes the
   last; a best-effort subscriber such as rclpy's TimeSource still matches).
 """
@@ -42,6 +48,13 @@ STREAM_FRESHEST = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 
+AGGREGATE_FRESHEST = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
 CLOCK = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=1,
@@ -53,3 +66,8 @@ CLOCK = QoSProfile(
 def stream_subscription(realtime: bool) -> QoSProfile:
     """QoS a subscriber of per-step data uses in the given time mode."""
     return STREAM_FRESHEST if realtime else STREAM
+
+
+def aggregate_subscription(realtime: bool) -> QoSProfile:
+    """QoS a subscriber of ``/formation/agent_states`` uses in the given time mode."""
+    return AGGREGATE_FRESHEST if realtime else STREAM

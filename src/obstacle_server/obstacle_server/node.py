@@ -49,6 +49,7 @@ from formation_core.errors import FormationError
 from formation_core.obstacles import Circle, Rectangle
 from formation_core.obstacles import Obstacle as CoreObstacle
 from formation_core.scenario import load_scenario
+from formation_ros.agent_states import declare_aggregate, subscribe_agent_states
 from formation_ros.convert import (
     AgentSample,
     BadMessage,
@@ -141,6 +142,7 @@ class ObstacleServer(Node):
             "largest number of obstacles kept (add requests beyond it are refused)",
             min_value=1,
         )
+        aggregate = declare_aggregate(self)
         reject_changes(self)
         if not scenario_path:
             raise FormationError("parameter scenario: a scenario file is required")
@@ -165,8 +167,7 @@ class ObstacleServer(Node):
         self.create_service(AddObstacle, names.ADD_OBSTACLE, self.on_add)
         self.create_service(RemoveObstacle, names.REMOVE_OBSTACLE, self.on_remove)
         self.create_service(ListObstacles, names.LIST_OBSTACLES, self.on_list)
-        for j in range(1, self.num_agents + 1):
-            self.create_subscription(AgentState, names.agent_state(j), self.on_state, qos.STREAM_FRESHEST)
+        subscribe_agent_states(self, self.num_agents, self.on_state, qos.STREAM_FRESHEST, aggregate)
         # Windows follow run time (the node clock: /clock under use_sim_time); markers are for
         # people watching, so they follow the wall clock even when the simulation pauses.
         self.create_timer(self.publish_period, self.check_windows)

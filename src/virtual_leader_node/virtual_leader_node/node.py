@@ -22,6 +22,7 @@ from formation_core.errors import FormationError
 from formation_core.maneuver import Maneuver
 from formation_core.scenario import load_scenario
 from formation_core.virtual_leader import VirtualLeader
+from formation_ros.agent_states import declare_aggregate, subscribe_agent_states
 from formation_ros.convert import BadMessage, agent_state_from_msg, keyframes_from_msgs, to_time, virtual_leader_to_msg
 from formation_ros.inbox import StepInbox
 from formation_ros.params import declare, reject_changes
@@ -74,6 +75,7 @@ class VirtualLeaderNode(Node):
             "launcher counts its agents, the planner and its recorders, so nobody misses the first steps)",
             min_value=0,
         )
+        self.aggregate_states = declare_aggregate(self)
         reject_changes(self)
         # Steady-clock timers: they must fire while sim time (/clock) stands still waiting for a step.
         self.wall = RosClock(clock_type=ClockType.STEADY_TIME)
@@ -100,8 +102,7 @@ class VirtualLeaderNode(Node):
         self.pub_clock = self.create_publisher(Clock, names.CLOCK, qos.CLOCK) if not self.realtime else None
         self.create_subscription(ManeuverPlan, names.MANEUVER, self.on_maneuver, qos.LATCHED)
         stream_in = qos.stream_subscription(self.realtime)
-        for j in range(1, n + 1):
-            self.create_subscription(AgentState, names.agent_state(j), self.on_state, stream_in)
+        subscribe_agent_states(self, n, self.on_state, stream_in, self.aggregate_states, self.realtime)
         if self.realtime:
             self.create_timer(self.dt, self.realtime_tick, clock=self.wall)
         else:

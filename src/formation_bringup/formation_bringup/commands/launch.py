@@ -18,6 +18,7 @@ import argparse
 import math
 import os
 import random
+import shlex
 import signal
 import sys
 import time
@@ -47,9 +48,24 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--airframe",
         default=None,
-        help="--plant mavlink: airframe YAML of the vehicles and bridges (default scenarios/airframes/agile.yaml)",
+        help="--plant mavlink: airframe YAML of the vehicles and bridges (default scenarios/airframes/aerobatic.yaml)",
     )
     p.add_argument("--signing-key", default=None, help="--plant mavlink: MAVLink 2 signing key file for every link")
+    p.add_argument(
+        "--vehicles-per-process",
+        type=_non_negative_int,
+        default=0,
+        metavar="K",
+        help="--plant mavlink: K simulated vehicles per process (default 0: all in one; 1: one process each)",
+    )
+    p.add_argument(
+        "--bridges-per-process",
+        type=_non_negative_int,
+        default=0,
+        metavar="K",
+        help="--plant mavlink: K MAVLink bridges per process (default 0: all in one; 1: one process each, bridge<i>, "
+        "as on one companion computer per aircraft)",
+    )
     p.add_argument(
         "--max-rate", type=float, default=0.0, help="lockstep: cap the steps per wall second (0 = as fast as possible)"
     )
@@ -117,9 +133,23 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _non_negative_int(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
 def agent_groups(n: int, per_process: int) -> list[list[int]]:
     """Agent ids 1..n in consecutive groups of ``per_process`` (the last one may be smaller)."""
     return [list(range(a, min(a + per_process, n + 1))) for a in range(1, n + 1, per_process)]
+
+
+def aggregates_states(mode: str, agents_per_process: int) -> bool:
+    """Whether the run's agent hosts publish ``/formation/agent_states`` and the swarm-wide nodes
+    (planner, virtual leader, obstacle server, the monitor) read it instead of every
+    ``/uav<i>/state``: real time with K > 1 agents per process (formation_ros.agent_states)."""
+    return mode == "realtime" and agents_per_process > 1
 
 
 def run_environment(domain: int) -> dict[str, str]:
@@ -147,28 +177,34 @@ def node_specs(
     ``observers`` counts the other subscribers of the virtual leader the clock must wait for
     (the launcher's monitor, a recorder) besides the agents and the planner.
     ``agents_per_process`` > 1: ``agent_node.host`` processes of that many agents each (one
-    virtual-leader subscription per process) instead of one ``agent_node.node`` per agent."""
+    virtual-leader subscription per process) instead of one ``agent_node.node`` per agent; in
+    real time they also publish ``/formation/agent_states``, which the planner, the virtual
+    leader and the obstacle server then read (:func:`aggregates_states`)."""
     py = sys.executable
     sim_time = "true" if mode == "lockstep" else "false"
     groups = agent_groups(n, agents_per_process) if agents_per_process > 1 else []
     subscribers = len(groups) if groups else n  # of /formation/virtual_leader, one per agent process
     common = ["-p", f"scenario:={scenario_path}", "-p", f"use_sim_time:={sim_time}"]
+    aggregate = aggregates_states(mode, agents_per_process)
+    swarm = ["-p", "aggregate_states:=true"] if aggregate else []  # the nodes that hear every agent
     mm = ["-p", f"method:={method}", "-p", f"mode:={mode}"]
     specs = [
-        ProcessSpec("planner", [py, "-m", "affine_planner_node.node", "--ros-args", *common, *mm]),
+        ProcessSpec("planner", [py, "-m", "affine_planner_node.node", "--ros-args", *common, *mm, *swarm]),
         ProcessSpec(
             "virtual_leader",
             [
-                *(py, "-m", "virtual_leader_node.node", "--ros-args", *common, *mm),
+                *(py, "-m", "virtual_leader_node.node", "--ros-args", *common, *mm, *swarm),
                 *("-p", f"max_rate:={float(max_rate)}", "-p", f"wait_for_subscribers:={subscribers + 1 + observers}"),
             ],
         ),
-        ProcessSpec("obstacles", [py, "-m", "obstacle_server.node", "--ros-args", *common]),
+        ProcessSpec("obstacles", [py, "-m", "obstacle_server.node", "--ros-args", *common, *swarm]),
     ]
     agent_plant = "external" if plant == "mavlink" else "ideal"
     if groups:
         for ids in groups:
-            host = [py, "-m", "agent_node.host", "--agents", f"{ids[0]}-{ids[-1]}", "--ros-args", *common, *mm]
+            host = [py, "-m", "agent_node.host", "--agents", f"{ids[0]}-{ids[-1]}"]
+            host += ["--aggregate-states"] if aggregate else []
+            host += ["--ros-args", *common, *mm]
             specs.append(ProcessSpec(f"agents{ids[0]}-{ids[-1]}", [*host, "-p", f"plant:={agent_plant}"]))
         return specs
     for i in range(1, n + 1):
@@ -183,34 +219,69 @@ def repo_root() -> Path:
     return Path(os.environ.get("FORMATION_ROOT", os.getcwd()))
 
 
-def mavlink_specs(scenario, domain: int, airframe: str, signing_key: str | None) -> list[ProcessSpec]:
+def mavlink_specs(
+    scenario,
+    domain: int,
+    airframe: str,
+    signing_key: str | None,
+    vehicles_per_process: int = 0,
+    bridges_per_process: int = 0,
+) -> list[ProcessSpec]:
     """One simulated fixed-wing vehicle and one MAVLink bridge per agent (issue 5).
 
     Each vehicle listens on its own loopback UDP port (20000 + 100 (domain mod 100) + id, so
-    parallel runs do not collide), waits frozen at the scenario's initial position and velocity at
-    300 m until armed, and its bridge arms it when the agent commands its first flight step (so
-    the aircraft leave their start points when the swarm's clock starts) and holds the altitude
-    (the scenarios are planar).
+    parallel runs do not collide) and waits frozen at the scenario's initial position and
+    velocity at 300 m until it is armed and flies its first GUIDED setpoint. Its bridge sets
+    GUIDED and arms it at start-up (the agent reports OK, and so lets the virtual leader start
+    the clock, only once its aircraft is armed in GUIDED) but sends the first setpoint only on
+    the agent's first flight command, which the agent sends as soon as it hears the clock start:
+    the aircraft leave their start points within milliseconds of t = 0 and of each other, as the
+    ideal plant's agents do. The bridges hold the altitude (the scenarios are planar).
+
+    ``vehicles_per_process`` K: the simulated vehicles of K aircraft share one process
+    (``mavlink_bridge.fleet``, named ``vehicles<a>-<b>``; 0 = all in one, 1 = ``vehicle<i>``
+    each); ``bridges_per_process`` likewise for the bridges (``mavlink_bridge.host``,
+    ``bridges<a>-<b>``, or ``bridge<i>``). On the wire every aircraft is its own MAVLink system
+    either way.
     """
     py = sys.executable
     base = 20000 + 100 * (domain % 100)
-    specs = []
-    for i in range(1, scenario.num_agents + 1):
+    n = scenario.num_agents
+    params = ["-p", f"airframe:={airframe}", "-p", "vertical:=hold", "-p", "setpoints_on_mission:=true"]
+    params += ["-p", "rate:=20.0"]
+    if signing_key:
+        params += ["-p", f"signing_key:={signing_key}"]
+
+    def vehicle_options(i: int) -> list[str]:
         x, y = (float(c) for c in scenario.p0[i - 1][:2])
         vx, vy = (float(c) for c in scenario.v0[i - 1][:2])
         speed, chi = math.hypot(vx, vy), math.atan2(vy, vx)
-        port = base + i
-        vehicle = [py, "-m", "mavlink_bridge.vehicle", "--sysid", str(i), "--listen", f"udp:127.0.0.1:{port}"]
-        vehicle += [f"--initial={x},{y},300,{speed},{chi}", "--airframe", airframe, "--freeze-until-armed"]
-        vehicle += ["--rate", "20", "--physics-rate", "50"]  # 3 processes per aircraft share two cores
-        bridge = [py, "-m", "mavlink_bridge.node", "--ros-args", "-r", f"__ns:=/uav{i}", "-p", f"agent_id:={i}"]
-        bridge += ["-p", f"connection:=udpout:127.0.0.1:{port}", "-p", f"airframe:={airframe}", "-p", "vertical:=hold"]
-        bridge += ["-p", "arm_on_mission:=true", "-p", "rate:=20.0"]
-        if signing_key:
-            vehicle += ["--signing-key", signing_key]
-            bridge += ["-p", f"signing_key:={signing_key}"]
-        specs.append(ProcessSpec(f"vehicle{i}", vehicle))
-        specs.append(ProcessSpec(f"bridge{i}", bridge))
+        options = ["--sysid", str(i), "--listen", f"udp:127.0.0.1:{base + i}", f"--initial={x},{y},300,{speed},{chi}"]
+        options += ["--airframe", airframe, "--freeze-until-setpoint", "--rate", "20", "--physics-rate", "50"]
+        return options + (["--signing-key", signing_key] if signing_key else [])
+
+    specs = []
+    for ids in agent_groups(n, vehicles_per_process or n):
+        if vehicles_per_process == 1:
+            specs.append(
+                ProcessSpec(f"vehicle{ids[0]}", [py, "-m", "mavlink_bridge.vehicle", *vehicle_options(ids[0])])
+            )
+            continue
+        fleet = [py, "-m", "mavlink_bridge.fleet"]
+        for i in ids:
+            fleet += ["--vehicle", shlex.join(vehicle_options(i))]
+        specs.append(ProcessSpec(f"vehicles{ids[0]}-{ids[-1]}", fleet))
+    for ids in agent_groups(n, bridges_per_process or n):
+        if bridges_per_process == 1:
+            i = ids[0]
+            bridge = [py, "-m", "mavlink_bridge.node", "--ros-args", "-r", f"__ns:=/uav{i}", "-p", f"agent_id:={i}"]
+            specs.append(
+                ProcessSpec(f"bridge{i}", [*bridge, "-p", f"connection:=udpout:127.0.0.1:{base + i}", *params])
+            )
+            continue
+        span = f"{ids[0]}-{ids[-1]}"
+        host = [py, "-m", "mavlink_bridge.host", "--agents", span, "--port-base", str(base), "--ros-args", *params]
+        specs.append(ProcessSpec(f"bridges{span}", host))
     return specs
 
 
@@ -272,7 +343,8 @@ def run(args: argparse.Namespace) -> int:
     # the swarm the same way.
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, _interrupt)
-    monitor = FlightMonitor(scenario.num_agents, scenario.dim, realtime)
+    aggregate = aggregates_states(args.mode, getattr(args, "agents_per_process", 1))
+    monitor = FlightMonitor(scenario.num_agents, scenario.dim, realtime, aggregate)
     group = ProcessGroup(env, echo=echo)
     observers = 1 + (1 if args.record else 0)  # the monitor (and the recorder) must see step 0
     specs = node_specs(
@@ -286,9 +358,17 @@ def run(args: argparse.Namespace) -> int:
         getattr(args, "agents_per_process", 1),
     )
     if args.plant == "mavlink":
-        airframe = str(Path(args.airframe or repo_root() / "scenarios" / "airframes" / "agile.yaml").resolve())
+        airframe = str(Path(args.airframe or repo_root() / "scenarios" / "airframes" / "aerobatic.yaml").resolve())
         key = str(Path(args.signing_key).resolve()) if args.signing_key else None
-        specs = mavlink_specs(scenario, domain, airframe, key) + specs
+        vehicles = mavlink_specs(
+            scenario,
+            domain,
+            airframe,
+            key,
+            getattr(args, "vehicles_per_process", 0),
+            getattr(args, "bridges_per_process", 0),
+        )
+        specs = vehicles + specs
     specs = place_specs(specs, args.netns, args.external)
     if args.record:  # formation record (issue 6): started first, so it is subscribed before the flight
         report = {"mode": args.mode, "processes": len(specs) + 1, "plant": getattr(args, "plant", None)}
@@ -363,10 +443,12 @@ def run(args: argparse.Namespace) -> int:
         extra.update(_ideal_comparison(scenario, method, record))
     write_outputs(record, out_dir, figures=not args.no_figures, extra=extra)
     if args.plant == "mavlink":
+        met = extra["collisions_mavlink"] == 0 and abs(extra["accuracy_gap_pts"]) <= 5.0
         print(
             f"formation launch: through MAVLink {extra['track_accuracy_pct_mavlink']:.2f} % vs ideal plant "
             f"{extra['ideal_track_accuracy_pct']:.2f} % (gap {extra['accuracy_gap_pts']:.2f} points), "
-            f"{extra['collisions_mavlink']} collision(s)"
+            f"{extra['collisions_mavlink']} collision(s): {'within' if met else 'NOT within'} 5 points without "
+            f"collision; the ideal plant itself scores {extra['ideal_spread']}"
         )
     return status
 
@@ -374,15 +456,21 @@ def run(args: argparse.Namespace) -> int:
 def _ideal_comparison(scenario, method: str, record) -> dict:
     """The same scenario with the ideal plant (batch simulator), for the MAVLink report."""
     from formation_core.metrics import compute_metrics
+    from formation_core.sensitivity import initial_position_spread
     from formation_core.simulator import simulate
 
     flown = compute_metrics(record)
     ideal = compute_metrics(simulate(scenario, method))
+    spread = initial_position_spread(scenario, method, sigma=0.3, runs=20)
     return {
         "track_accuracy_pct_mavlink": flown["track_accuracy_pct"],
         "collisions_mavlink": flown["collisions"],
         "ideal_track_accuracy_pct": ideal["track_accuracy_pct"],
         "accuracy_gap_pts": ideal["track_accuracy_pct"] - flown["track_accuracy_pct"],
+        "ideal_spread": spread.describe(),
+        "ideal_spread_min_pct": spread.accuracy_min,
+        "ideal_spread_median_pct": spread.accuracy_median,
+        "ideal_spread_max_pct": spread.accuracy_max,
     }
 
 

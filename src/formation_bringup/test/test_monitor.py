@@ -1,0 +1,72 @@
+"""The launcher's FlightMonitor and process layout with /formation/agent_states (K agents per process)."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+from formation_ros.convert import agent_state_to_msg, agent_states_to_msg
+
+from formation_msgs.msg import AgentState, AgentStateArray
+
+
+@pytest.fixture
+def default_context():
+    import rclpy
+
+    rclpy.init(domain_id=int(os.environ.get("ROS_DOMAIN_ID", "0")))
+    try:
+        yield
+    finally:
+        rclpy.try_shutdown()
+
+
+def _state(i: int, step: int) -> AgentState:
+    return agent_state_to_msg(
+        AgentState(), agent_id=i, role=AgentState.ROLE_FOLLOWER, status=AgentState.STATUS_OK, step=step,
+        t=0.1 * step, p=np.array([float(i), 0.0]), v=np.array([30.0, 0.0]), a=np.zeros(2), apf_force=0.0,
+    )  # fmt: skip
+
+
+def _states(ids, step: int) -> AgentStateArray:
+    return agent_states_to_msg(AgentStateArray(), [_state(i, step) for i in ids])
+
+
+@pytest.mark.parametrize(("realtime", "aggregate"), [(True, True), (True, False), (False, True)])
+def test_monitor_reads_the_aggregate_in_real_time_only(default_context, realtime: bool, aggregate: bool) -> None:
+    from formation_bringup.monitor import FlightMonitor
+
+    from formation_ros import qos
+
+    monitor = FlightMonitor(4, 2, realtime, aggregate)
+    try:
+        states = [s for s in monitor.subscriptions if "state" in s.topic_name]
+        if realtime and aggregate:
+            assert [s.topic_name for s in states] == ["/formation/agent_states"]
+            assert states[0].qos_profile == qos.STREAM  # the monitor wants every message, as per agent
+            states[0].callback(_states([1, 2, 3, 4], 3))
+            bad = _states([2], 4)
+            bad.states[0].position.x = float("nan")
+            states[0].callback(bad)
+            assert sorted(monitor.log.states[3]) == [1, 2, 3, 4] and 4 not in monitor.log.states
+            assert monitor.bad == 1
+        else:
+            assert [s.topic_name for s in states] == [f"/uav{i}/state" for i in range(1, 5)]
+    finally:
+        monitor.destroy_node()
+
+
+def test_launch_aggregates_in_real_time_with_several_agents_per_process() -> None:
+    from formation_bringup.commands.launch import aggregates_states, node_specs
+
+    assert aggregates_states("realtime", 25) and not aggregates_states("realtime", 1)
+    assert not aggregates_states("lockstep", 25)
+    specs = {s.name: s.argv for s in node_specs("s.yaml", 50, "proposed", "realtime", agents_per_process=25)}
+    for name in ("planner", "virtual_leader", "obstacles"):
+        assert "aggregate_states:=true" in specs[name], name
+    for name in ("agents1-25", "agents26-50"):
+        assert "--aggregate-states" in specs[name] and "aggregate_states:=true" not in specs[name]
+    for mode, k in (("lockstep", 25), ("realtime", 1)):
+        argv = [a for s in node_specs("s.yaml", 50, "proposed", mode, agents_per_process=k) for a in s.argv]
+        assert "aggregate_states:=true" not in argv and "--aggregate-states" not in argv
