@@ -47,6 +47,7 @@ from formation_ros.convert import (
 from formation_ros.inbox import StepInbox
 from formation_ros.params import declare, reject_changes
 from formation_ros.plan import law_from_plan
+from formation_ros.reception import with_reception
 from formation_ros.run import spin_node
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.clock import Clock as RosClock
@@ -165,17 +166,24 @@ class AgentNode(Node):
         if inputs is None:
             self.create_subscription(NominalFormation, names.NOMINAL, self.on_nominal, qos.LATCHED)
             self.create_subscription(ObstacleArray, names.OBSTACLES, self.on_obstacles, qos.LATCHED)
-            self.create_subscription(VirtualLeaderState, names.VIRTUAL_LEADER, self.on_virtual_leader, stream_in)
-            self.create_subscription(AffineTransform, names.AFFINE, self.on_affine, stream_in)
+            # Real-time inputs are aged from their DDS reception time (formation_ros.reception).
+            vl_cb, affine_cb, state_cb = (
+                with_reception(cb) for cb in (self.on_virtual_leader, self.on_affine, self.on_state)
+            )
+            self.create_subscription(VirtualLeaderState, names.VIRTUAL_LEADER, vl_cb, stream_in)
+            self.create_subscription(AffineTransform, names.AFFINE, affine_cb, stream_in)
             for j in range(1, n + 1):
                 if j != self.agent_id:
-                    self.create_subscription(AgentState, names.agent_state(j), self.on_state, stream_in)
+                    self.create_subscription(AgentState, names.agent_state(j), state_cb, stream_in)
         self.vehicle: tuple[float, object] | None = None  # (arrival, AgentSample) for plant: external
         if self.plant == "external":
             if not self.realtime:
                 raise FormationError("parameter plant: external needs mode realtime (a real vehicle cannot wait)")
             self.create_subscription(
-                AgentState, names.vehicle_state(self.agent_id), self.on_vehicle_state, qos.STREAM_FRESHEST
+                AgentState,
+                names.vehicle_state(self.agent_id),
+                with_reception(self.on_vehicle_state),
+                qos.STREAM_FRESHEST,
             )
         if inputs is not None:
             inputs.attach(self)  # its subscriptions feed this node; its timer calls on_timer
@@ -239,13 +247,13 @@ class AgentNode(Node):
     def accept_obstacles(self, field: ObstacleField) -> None:
         self.obstacles = field
 
-    def on_virtual_leader(self, msg: VirtualLeaderState) -> None:
+    def on_virtual_leader(self, msg: VirtualLeaderState, arrival: float | None = None) -> None:
         try:
             sample = virtual_leader_from_msg(msg, self.dim)
         except BadMessage as exc:
             self._drop("virtual_leader", exc)
             return
-        self.accept_virtual_leader(sample, [int(a) for a in msg.agents])
+        self.accept_virtual_leader(sample, [int(a) for a in msg.agents], arrival)
 
     def accept_virtual_leader(
         self, sample: VirtualLeaderMsgSample, agents: list[int], arrival: float | None = None
@@ -259,7 +267,7 @@ class AgentNode(Node):
             # timer tick (0-dt later), so all aircraft leave their start points together.
             self.realtime_tick()
 
-    def on_affine(self, msg: AffineTransform) -> None:
+    def on_affine(self, msg: AffineTransform, arrival: float | None = None) -> None:
         # Kept by followers too: a follower promoted to leader (or left out of a re-plan) needs
         # the sample of the very step on which the new plan reaches it.
         try:
@@ -267,14 +275,15 @@ class AgentNode(Node):
         except BadMessage as exc:
             self._drop("affine", exc)
             return
-        self.accept_affine(sample)
+        self.accept_affine(sample, arrival)
 
     def accept_affine(self, sample: AffineMsgSample, arrival: float | None = None) -> None:
         self.affine_inbox.put(sample.step, "affine", sample, time.monotonic() if arrival is None else arrival)
         self.try_advance()
 
-    def on_vehicle_state(self, msg: AgentState) -> None:
-        """plant: external — the aircraft's measured state (from the MAVLink bridge)."""
+    def on_vehicle_state(self, msg: AgentState, arrival: float | None = None) -> None:
+        """plant: external — the aircraft's measured state (from the MAVLink bridge), received at
+        monotonic time ``arrival`` (default now): the agent dead-reckons it from then."""
         try:
             sample = agent_state_from_msg(msg, self.dim, self.scenario.num_agents)
         except BadMessage as exc:
@@ -283,15 +292,15 @@ class AgentNode(Node):
         if sample.agent_id != self.agent_id:
             self._drop("vehicle_state", BadMessage("agent_id", f"{sample.agent_id} is not this agent"))
             return
-        self.vehicle = (time.monotonic(), sample)
+        self.vehicle = (time.monotonic() if arrival is None else arrival, sample)
 
-    def on_state(self, msg: AgentState) -> None:
+    def on_state(self, msg: AgentState, arrival: float | None = None) -> None:
         try:
             sample = agent_state_from_msg(msg, self.dim, self.scenario.num_agents)
         except BadMessage as exc:
             self._drop("state", exc)
             return
-        self.accept_state(sample)
+        self.accept_state(sample, arrival)
 
     def accept_state(self, sample: AgentSample, arrival: float | None = None) -> None:
         """Another agent's validated state (from DDS, or in-process from an agent of this process)."""
