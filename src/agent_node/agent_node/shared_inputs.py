@@ -63,6 +63,7 @@ from formation_ros.convert import (
 )
 from formation_ros.inbox import StepInbox
 from formation_ros.plan import law_from_plan
+from formation_ros.reception import with_reception
 
 from agent_node.group_step import prepare, step_together
 from formation_msgs.msg import (
@@ -191,14 +192,18 @@ class SharedInputs:
         stream_in = qos.stream_subscription(node.realtime)
         node.create_subscription(NominalFormation, names.NOMINAL, self.on_nominal, qos.LATCHED)
         node.create_subscription(ObstacleArray, names.OBSTACLES, self.on_obstacles, qos.LATCHED)
-        node.create_subscription(VirtualLeaderState, names.VIRTUAL_LEADER, self.on_virtual_leader, stream_in)
-        node.create_subscription(AffineTransform, names.AFFINE, self.on_affine, stream_in)
+        # Real-time inputs are aged from their DDS reception time (formation_ros.reception).
+        vl_cb, affine_cb = with_reception(self.on_virtual_leader), with_reception(self.on_affine)
+        node.create_subscription(VirtualLeaderState, names.VIRTUAL_LEADER, vl_cb, stream_in)
+        node.create_subscription(AffineTransform, names.AFFINE, affine_cb, stream_in)
         if self.aggregating:
-            node.create_subscription(AgentStateArray, names.AGENT_STATES, self.on_states, qos.AGGREGATE_FRESHEST)
+            states_cb = with_reception(self.on_states)
+            node.create_subscription(AgentStateArray, names.AGENT_STATES, states_cb, qos.AGGREGATE_FRESHEST)
             return
+        state_cb = with_reception(self.on_state)
         for j in range(1, node.scenario.num_agents + 1):
             if j not in self.local_ids:
-                node.create_subscription(AgentState, names.agent_state(j), self.on_state, stream_in)
+                node.create_subscription(AgentState, names.agent_state(j), state_cb, stream_in)
 
     @property
     def _node(self) -> Node:
@@ -331,28 +336,28 @@ class SharedInputs:
         for agent in self.agents:
             agent.accept_obstacles(field)
 
-    def on_virtual_leader(self, msg: VirtualLeaderState) -> None:
+    def on_virtual_leader(self, msg: VirtualLeaderState, arrival: float | None = None) -> None:
         try:
             sample = virtual_leader_from_msg(msg, self._node.dim)
         except BadMessage as exc:
             self._drop("virtual_leader", exc)
             return
         listed = [int(a) for a in msg.agents]
-        arrival = time.monotonic()
+        arrival = time.monotonic() if arrival is None else arrival
         for agent in self.agents:
             agent.accept_virtual_leader(sample, listed, arrival)
 
-    def on_affine(self, msg: AffineTransform) -> None:
+    def on_affine(self, msg: AffineTransform, arrival: float | None = None) -> None:
         try:
             sample = affine_from_msg(msg, self._node.dim)
         except BadMessage as exc:
             self._drop("affine", exc)
             return
-        arrival = time.monotonic()
+        arrival = time.monotonic() if arrival is None else arrival
         for agent in self.agents:
             agent.accept_affine(sample, arrival)
 
-    def on_state(self, msg: AgentState) -> None:
+    def on_state(self, msg: AgentState, arrival: float | None = None) -> None:
         """A remote agent's state: converted once for all local agents."""
         try:
             sample = agent_state_from_msg(msg, self._node.dim, self._node.scenario.num_agents)
@@ -362,9 +367,9 @@ class SharedInputs:
         if sample.agent_id in self.local_ids:  # a local id on a remote topic: not ours to relay
             self._drop("state", BadMessage("agent_id", f"uav{sample.agent_id} runs in this process"))
             return
-        self._store(sample, time.monotonic())
+        self._store(sample, time.monotonic() if arrival is None else arrival)
 
-    def on_states(self, msg: AgentStateArray) -> None:
+    def on_states(self, msg: AgentStateArray, arrival: float | None = None) -> None:
         """Another process's agents (``aggregate``): each element as :meth:`on_state` takes one.
 
         The process's own message comes back too (a subscription hears its own node's
@@ -374,7 +379,7 @@ class SharedInputs:
         samples, errors = agent_states_from_msg(msg, self._node.dim, self._node.scenario.num_agents)
         for exc in errors:
             self._drop("state", exc)
-        arrival = time.monotonic()
+        arrival = time.monotonic() if arrival is None else arrival
         for sample in samples:
             if sample.agent_id in self.local_ids:
                 self._drop("state", BadMessage("agent_id", f"uav{sample.agent_id} runs in this process"))
