@@ -9,8 +9,8 @@ start moved by 0.3 m, and reports all of it.
 
 Issue 5 asks for no collision and a track accuracy within 5 points of the ideal-plant run
 (81.62 %). That is a statement about one draw of a chaotic flight: the ideal plant itself,
-with its start moved by 0.3 m, scores 79.4-87.4 % (formation_core.sensitivity), and the
-measured MAVLink runs are in docs/mavlink.md. This test asserts what the pipeline must always
+with its start moved by 0.3 m, scores 56.4-87.5 % over 40 runs (formation_core.sensitivity),
+and the measured MAVLink runs are in docs/mavlink.md. This test asserts what the pipeline must always
 do: every process flies the whole scenario through MAVLink and the report compares it with
 the ideal plant and its spread.
 """
