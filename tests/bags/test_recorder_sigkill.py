@@ -103,6 +103,11 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path):
         assert got["storage"] == storage
         assert got["custom"] == {}, "a bag recorded without --meta has no custom_data"
 
+        # The kill came during the stream. (Not on every topic: once the recorders are dead, a
+        # reliable writer whose history is full of samples they never acknowledged blocks in
+        # publish() for 1 s each time (FastDDS; measured in a CI run: state, cmd_accel, then
+        # virtual_leader each 1.0 s later, /clock not at all before the publisher was stopped).)
+        assert any(m["t"] > t_kill for m in sent if m["topic"] in STREAMS), f"{storage}: the kill came after the stream"
         for topic in STREAMS:
             where = f"{storage} {topic}"
             expected = [m for m in sent if m["topic"] == topic]
@@ -114,7 +119,6 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path):
             assert len(recorded) >= len(old_enough), (
                 f"{where}: {len(old_enough) - len(recorded)} messages sent more than {MAX_LOSS} s before the kill lost"
             )
-            assert any(m["t"] > t_kill for m in expected), f"{where}: the kill came after the stream ended"
         for topic in ("/formation/nominal", "/formation/obstacles", "/formation/markers"):
             assert got["topics"][topic]["count"] == 1, f"{storage} {topic}"
         if storage == "mcap":  # the repaired file is a complete, indexed MCAP for the reference reader too
