@@ -174,7 +174,6 @@ class BridgeNode(Node):
         self.startup = Startup(self.link, ack_timeout=self.ack_timeout, log=self._mav_log)
         self.estimator = StateEstimator()
         self._lock = threading.Lock()
-        self._publish_lock = threading.Lock()  # vehicle_state is published from the MAVLink thread
         self._sample: VehicleSample | None = None
         self._cmd: tuple[np.ndarray, float] | None = None
         self._h_ref: float | None = None
@@ -247,28 +246,28 @@ class BridgeNode(Node):
 
     def publish_vehicle_state(self, sample: VehicleSample) -> None:
         """The aircraft's measured state to ROS as soon as its telemetry arrives (MAVLink I/O
-        thread): an agent dead-reckons it from its arrival, so every ms it waited here would be
-        a ms of position error in the agent's command."""
+        thread, the only one that touches ``_state_msg`` and ``pub_state``): an agent
+        dead-reckons it from its arrival, so every ms it waited here would be a ms of position
+        error in the agent's command."""
         if not self.context.ok():
             return
         now = time.monotonic()
         with self._lock:
             cmd = self._cmd
         a = sample.a if self.accel_source == "telemetry" or cmd is None else cmd[0]
-        with self._publish_lock:
-            agent_state_to_msg(
-                self._state_msg,
-                agent_id=self.agent_id,
-                role=self.role,
-                status=self._status(sample, now),
-                step=sample.seq,
-                t=self.get_clock().now().nanoseconds * 1e-9,
-                p=sample.p,
-                v=sample.v,
-                a=a,
-                apf_force=0.0,
-            )
-            self.pub_state.publish(self._state_msg)
+        agent_state_to_msg(
+            self._state_msg,
+            agent_id=self.agent_id,
+            role=self.role,
+            status=self._status(sample, now),
+            step=sample.seq,
+            t=self.get_clock().now().nanoseconds * 1e-9,
+            p=sample.p,
+            v=sample.v,
+            a=a,
+            apf_force=0.0,
+        )
+        self.pub_state.publish(self._state_msg)
 
     def send_setpoint(self, now: float) -> None:
         """Eq. 4 at the latest telemetry for the latest command -> SET_ATTITUDE_TARGET and AttitudeSetpoint."""

@@ -254,7 +254,7 @@ class VehicleModel:
             new[ICHI] = frames.wrap_pi(new[ICHI])
             # what the aircraft is doing at the new state (reported attitude and rates)
             controls = law(new)
-            rates = np.array(self._rates(new, controls))
+            rates = np.array(self._rates(new.tolist(), controls))
         except (FormationError, ValueError) as exc:
             self.crashed = f"left the flight envelope ({exc})"
             self.events.append(f"CRASH: {self.crashed}")
@@ -270,10 +270,9 @@ class VehicleModel:
     def _controls_key(self, law) -> tuple:
         return (self.state.tobytes(), law.__name__, id(self.setpoint), id(self.hold), self.armed)
 
-    def _rates(self, x, c: Controls) -> tuple[float, ...]:
-        """Eqs. 1-2 at state ``x`` under controls ``c``; outside the envelope the checked model
+    def _rates(self, xs: list[float], c: Controls) -> tuple[float, ...]:
+        """Eqs. 1-2 at state ``xs`` under controls ``c``; outside the envelope the checked model
         raises FormationError naming the field (the flight ends)."""
-        xs = [float(v) for v in x]
         phi, n, thrust = float(c.phi), float(c.n), float(c.thrust)
         if in_flight_envelope(xs) and math.isfinite(phi) and math.isfinite(n) and math.isfinite(thrust):
             return point_mass_rates(xs, phi, n, thrust, self.af)
@@ -281,7 +280,7 @@ class VehicleModel:
 
     def _rk4(self, x0: np.ndarray, c: Controls, dt: float) -> np.ndarray:
         """One classical RK4 step of eqs. 1-2 with the controls ``c`` held over it."""
-        x = [float(v) for v in x0]
+        x = x0.tolist()
         k1 = self._rates(x, c)
         k2 = self._rates([xi + 0.5 * dt * ki for xi, ki in zip(x, k1, strict=True)], c)
         k3 = self._rates([xi + 0.5 * dt * ki for xi, ki in zip(x, k2, strict=True)], c)

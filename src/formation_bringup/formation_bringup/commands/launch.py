@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 
 from formation_core.scenario import load_scenario
+from formation_ros.ids import uav_cli_args
 
 from formation_bringup.processes import ProcessGroup, ProcessSpec
 from formation_bringup.report import write_outputs
@@ -126,18 +127,20 @@ def place_specs(specs: list[ProcessSpec], netns: list[str], external: list[str])
     ]
 
 
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
+def _int_at_least(low: int):
+    """An argparse type: an integer >= ``low``."""
+
+    def parse(text: str) -> int:
+        value = int(text)
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
+        return value
+
+    return parse
 
 
-def _non_negative_int(text: str) -> int:
-    value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
-    return value
+_positive_int = _int_at_least(1)
+_non_negative_int = _int_at_least(0)
 
 
 def agent_groups(n: int, per_process: int) -> list[list[int]]:
@@ -274,7 +277,7 @@ def mavlink_specs(
     for ids in agent_groups(n, bridges_per_process or n):
         if bridges_per_process == 1:
             i = ids[0]
-            bridge = [py, "-m", "mavlink_bridge.node", "--ros-args", "-r", f"__ns:=/uav{i}", "-p", f"agent_id:={i}"]
+            bridge = [py, "-m", "mavlink_bridge.node", *uav_cli_args(i)]
             specs.append(
                 ProcessSpec(f"bridge{i}", [*bridge, "-p", f"connection:=udpout:127.0.0.1:{base + i}", *params])
             )
