@@ -1,6 +1,6 @@
 """How well each agent predicts its own aircraft, from a bag of a MAVLink flight (docs/mavlink.md).
 
-    formation launch scenarios/phase3.yaml --plant mavlink --record /tmp/flight
+    formation launch scenarios/phase3.yaml --plant mavlink --mode realtime --record /tmp/flight
     python benchmarks/mavlink_prediction.py /tmp/flight
 
 An agent with ``plant: external`` publishes on ``/uav<i>/state`` its one-step plan: where its

@@ -7,12 +7,11 @@ corrected, to SET_ATTITUDE_TARGET), 7 agents flying ``plant: external`` and the 
 The launcher also flies the same scenario on the ideal plant (batch), 20 more times with the
 start moved by 0.3 m, and reports all of it.
 
-Issue 5 asks for no collision and a track accuracy within 5 points of the ideal-plant run
-(81.62 %). That is a statement about one draw of a chaotic flight: the ideal plant itself,
-with its start moved by 0.3 m, scores 56.4-87.5 % over 40 runs (formation_core.sensitivity),
-and the measured MAVLink runs are in docs/mavlink.md. This test asserts what the pipeline must always
-do: every process flies the whole scenario through MAVLink and the report compares it with
-the ideal plant and its spread.
+In lockstep (the launcher's default mode) the vehicles integrate only up to the SYSTEM_TIME
+their bridges send, so the flight is deterministic: issue 5's criterion (no collision, track
+accuracy within 5 points of the ideal plant) is asserted, and the aircraft's track is checked
+against the batch simulator's. In real time one run's accuracy is one draw of a chaotic flight
+(docs/mavlink.md): that test, on a shortened flight, asserts the pipeline.
 """
 
 from __future__ import annotations
@@ -20,24 +19,53 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
-from launch_support import SCENARIOS, domain_for, launch
+import yaml
+from formation_core.scenario import load_scenario
+from formation_core.simulator import simulate
+from launch_support import SCENARIOS, domain_for, launch, write_scenario
 
 pytestmark = pytest.mark.ros
 
 
-def test_phase3_flies_through_mavlink_and_reports_against_the_ideal_plant(tmp_path: Path) -> None:
+def test_phase3_in_lockstep_meets_the_ideal_plant_through_mavlink(tmp_path: Path) -> None:
     out = tmp_path / "run"
     run = launch(SCENARIOS / "phase3.yaml", out, domain_for(11), "--plant", "mavlink", timeout=500)
     assert run.returncode == 0, run.stderr[-3000:]
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["plant"] == "mavlink" and metrics["processes"] == 12
-    assert metrics["steps"] >= 380  # the whole 40 s flown
-    assert metrics["sim_time_s"] >= 39.0
+    assert metrics["plant"] == "mavlink" and metrics["mode"] == "lockstep" and metrics["processes"] == 12
+    assert metrics["steps"] == 400 and metrics["sim_time_s"] == pytest.approx(40.0)
+    # issue 5's criterion, and the report says so
+    assert metrics["collisions_mavlink"] == 0
+    assert abs(metrics["accuracy_gap_pts"]) <= 5.0
     assert (
         f"through MAVLink {metrics['track_accuracy_pct_mavlink']:.2f} % vs ideal plant "
         f"{metrics['ideal_track_accuracy_pct']:.2f} %" in run.stdout
     )
+    assert "within 5 points without collision" in run.stdout and "NOT within" not in run.stdout
+    # the aircraft's measured track against the batch simulator's ideal plant (a second implementation)
+    flown = np.load(out / "trajectory.npz")["p"]
+    ideal = np.asarray(simulate(load_scenario(SCENARIOS / "phase3.yaml"), "proposed").p)
+    gap = np.linalg.norm(flown - ideal[: len(flown)], axis=2).max(axis=1)
+    assert gap[:10].max() < 0.2, f"the first second already {gap[:10].max():.3f} m off the ideal plant"
+    assert gap.max() < 4.0, f"up to {gap.max():.2f} m off the ideal plant (measured 1.8 m)"
+    assert gap[-1] < 0.1, f"{gap[-1]:.3f} m off the ideal plant at the end (measured 0.007 m)"
+    assert "Traceback" not in run.stderr
+
+
+def test_phase3_flies_through_mavlink_in_real_time(tmp_path: Path) -> None:
+    """Real time (a real aircraft cannot wait): the first 12 s of phase 3, through the same 12 processes."""
+    mapping = yaml.safe_load((SCENARIOS / "phase3.yaml").read_text())
+    mapping["duration"] = 12.0
+    scenario = write_scenario(tmp_path, "phase3_12s", mapping)
+    out = tmp_path / "run"
+    run = launch(scenario, out, domain_for(12), "--plant", "mavlink", "--mode", "realtime", timeout=300)
+    assert run.returncode == 0, run.stderr[-3000:]
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["plant"] == "mavlink" and metrics["mode"] == "realtime" and metrics["processes"] == 12
+    assert metrics["sim_time_s"] >= 11.0
+    assert metrics["collisions_mavlink"] == 0
     assert "the ideal plant itself scores" in run.stdout and "over 20 runs with the start moved by 0.3 m" in run.stdout
     spread = [metrics[f"ideal_spread_{k}_pct"] for k in ("min", "median", "max")]
     assert 0.0 <= spread[0] <= spread[1] <= spread[2] <= 100.0

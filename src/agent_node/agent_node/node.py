@@ -11,6 +11,13 @@ Time modes (docs/architecture.md):
   affine sample for k. The agent then publishes its state k + 1. While it waits it re-sends
   its current state every ``resend_period`` s, so a dropped message costs a resend, never a
   deadlock. Deterministic: the run equals the batch simulator to rounding.
+* ``lockstep`` with ``plant: external`` (the MAVLink bridge, ``formation launch --plant
+  mavlink``) — step k plans from the aircraft's measured state at k and commands the
+  acceleration ``(v_{k+1} - v_k) / dt`` of its plan (eqs. 16-18: the velocity the RK4 step and
+  the speed limits arrive at) on ``cmd_accel`` stamped k dt; the bridge flies that step on the
+  vehicle in lockstep and answers with the aircraft's state at k + 1, which the agent then
+  publishes as its state k + 1. Its one-step prediction is never published: the swarm sees the
+  aircraft.
 * ``realtime`` — a wall-clock timer at 1/dt steps with the freshest data; a neighbour whose
   last message is older than ``neighbour_timeout`` s is dropped until it speaks again.
 
@@ -176,21 +183,26 @@ class AgentNode(Node):
                 if j != self.agent_id:
                     self.create_subscription(AgentState, names.agent_state(j), state_cb, stream_in)
         self.vehicle: tuple[float, object] | None = None  # (arrival, AgentSample) for plant: external
+        # lockstep, plant: external: the step whose measured state the agent waits for, and the
+        # command of the step being flown (re-sent while it waits)
+        self.awaiting_vehicle: int | None = None
+        self._command: tuple[np.ndarray, float] | None = None
+        # ... and whether its aircraft is armed in GUIDED: only then does the agent report state 0,
+        # so the virtual leader starts the clock when every aircraft can fly its first step
+        self.vehicle_ready = self.realtime or self.plant != "external"
         if self.plant == "external":
-            if not self.realtime:
-                raise FormationError("parameter plant: external needs mode realtime (a real vehicle cannot wait)")
             self.create_subscription(
                 AgentState,
                 names.vehicle_state(self.agent_id),
                 with_reception(self.on_vehicle_state),
-                qos.STREAM_FRESHEST,
+                qos.STREAM_FRESHEST if self.realtime else stream_in,
             )
         if inputs is not None:
             inputs.attach(self)  # its subscriptions feed this node; its timer calls on_timer
         elif self.realtime:
             self.create_timer(self.dt, self.realtime_tick, clock=self.wall)
         else:
-            self.create_timer(self.resend_period, self.publish_state, clock=self.wall)
+            self.create_timer(self.resend_period, self.on_timer, clock=self.wall)
         self.publish_state()
         self.get_logger().info(
             f"uav{self.agent_id}: {'leader' if self.is_leader else 'follower'}, {self.method}, {self.mode}, "
@@ -293,6 +305,31 @@ class AgentNode(Node):
             self._drop("vehicle_state", BadMessage("agent_id", f"{sample.agent_id} is not this agent"))
             return
         self.vehicle = (time.monotonic() if arrival is None else arrival, sample)
+        if self.realtime:
+            return
+        if not self.vehicle_ready and sample.status == AgentState.STATUS_OK and self.step_k == 0:
+            self.vehicle_ready = True
+            self.get_logger().info(f"uav{self.agent_id}: aircraft armed in GUIDED: joining the swarm's clock")
+            self.publish_state()
+        elif sample.step == self.awaiting_vehicle:
+            self.accept_flown_step(sample)
+
+    def accept_flown_step(self, sample: AgentSample) -> None:
+        """Lockstep, plant: external: the aircraft's state at the end of the step it flew (k + 1)
+        replaces the plan's; published as this agent's state k + 1, and the next step may run."""
+        self.core.p = np.array(sample.p[: self.dim], dtype=float)
+        self.core.v = np.array(sample.v[: self.dim], dtype=float)
+        if sample.crashed and not self.core.crashed:
+            self.get_logger().error(f"uav{self.agent_id}: the aircraft reports a crash")
+            self.core.crash()
+        self.step_k = sample.step
+        self.awaiting_vehicle = None
+        self._command = None
+        self.states.forget_before(self.step_k)
+        self.vl_inbox.forget_before(self.step_k)
+        self.affine_inbox.forget_before(self.step_k)
+        self.publish_state()
+        self.try_advance()
 
     def on_state(self, msg: AgentState, arrival: float | None = None) -> None:
         try:
@@ -331,7 +368,7 @@ class AgentNode(Node):
 
     def try_advance(self) -> None:
         """Lockstep: run step k as soon as everything it needs for k has arrived."""
-        if self.realtime or self.law is None or self.step_k >= self.scenario.steps:
+        if self.realtime or self.law is None or self.step_k >= self.scenario.steps or self.awaiting_vehicle is not None:
             return
         k = self.step_k
         entry = self.vl_inbox.get(k, "vl")
@@ -346,7 +383,15 @@ class AgentNode(Node):
             return
         bucket = self.states.at(k)
         others = self._neighbours(bucket[a] for a in expected)
+        v_k = self.core.v.copy()
         self.core.step(self.law, others, affine, vl.p, vl.v, vl.a, self.obstacles, k * self.dt, self.dt)
+        if self.plant == "external" and not self.core.crashed:
+            # The aircraft flies the step: command the acceleration that takes it to the plan's
+            # velocity, and publish state k + 1 once its measured state arrives (accept_flown_step).
+            self.awaiting_vehicle = k + 1
+            self._command = ((self.core.v - v_k) / self.dt, k * self.dt)
+            self.publish_command()
+            return
         self.step_k = k + 1
         self.states.forget_before(self.step_k)
         self.vl_inbox.forget_before(self.step_k)
@@ -465,15 +510,20 @@ class AgentNode(Node):
         self.publish_state(degraded=step.stale, t=step.t + step.h)
 
     def on_timer(self) -> None:
-        """What this node's own timer runs: a real-time step, or the lockstep re-send."""
+        """What this node's own timer runs: a real-time step, or the lockstep re-send (of the
+        command of the step being flown, while its aircraft's state has not come back)."""
         if self.realtime:
             self.realtime_tick()
+        elif self._command is not None:
+            self.publish_command()
         else:
             self.publish_state()
 
     # ------------------------------------------------------------------ outputs
     def publish_state(self, degraded: bool = False, t: float | None = None) -> None:
         """Publish the current state, stamped with its scenario time (k dt in lockstep)."""
+        if not self.vehicle_ready:
+            return  # lockstep, plant: external: the aircraft is not armed in GUIDED yet
         c = self.core
         if c.crashed:
             status = AgentState.STATUS_CRASHED
@@ -499,9 +549,18 @@ class AgentNode(Node):
         self.pub_state.publish(self._state_msg)
         if self.inputs is not None:  # the other agents of this process get it without DDS
             self.inputs.publish_local(self._state_msg)
+        if self.realtime or self.plant != "external":  # lockstep external: publish_command only
+            self._send_command(c.u, t)
+
+    def publish_command(self) -> None:
+        """Lockstep, plant: external: the command of the step being flown, stamped with its start."""
+        if self._command is not None:
+            self._send_command(*self._command)
+
+    def _send_command(self, u: np.ndarray, t: float) -> None:
         self._cmd_msg.header.stamp = to_time(t)
         self._cmd_msg.header.frame_id = "map"
-        u = np.concatenate((c.u, np.zeros(3 - self.dim)))
+        u = np.concatenate((u, np.zeros(3 - self.dim)))
         self._cmd_msg.vector.x, self._cmd_msg.vector.y, self._cmd_msg.vector.z = (float(x) for x in u)
         self.pub_cmd.publish(self._cmd_msg)
 

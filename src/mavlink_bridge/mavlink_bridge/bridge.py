@@ -213,6 +213,75 @@ class StateEstimator:
         return sample
 
 
+# --------------------------------------------------------------------------- lockstep
+
+
+class LockstepStepper:
+    """The bridge's side of a lockstep flight: one agent step of ``period_ms`` in ``substeps``.
+
+    The agent commands step k (its ``cmd_accel`` stamped k * period) once it holds its aircraft's
+    state at k. The bridge flies it in substeps: at each substep boundary it sends the setpoint
+    re-linearised (eq. 4) at the telemetry of that instant and a SYSTEM_TIME one substep later;
+    the vehicle (``--lockstep``) integrates up to it and answers with its telemetry, which starts
+    the next substep. Once the telemetry reaches (k + 1) * period the step is flown and the
+    bridge publishes that state as step k + 1. The exchange is idempotent: a SYSTEM_TIME whose
+    answer was lost is re-sent after ``resend`` s, and a command for a step already flown only
+    asks the bridge to publish its end state again (the agent re-sends while it waits).
+
+    Time is counted in whole milliseconds, as MAVLink's ``time_boot_ms``.
+    """
+
+    def __init__(self, period_ms: int, substeps: int, resend: float = 0.2) -> None:
+        if period_ms < 1 or substeps < 1 or period_ms % substeps:
+            raise ValueError(
+                f"lockstep: a period of {period_ms} ms does not split into {substeps} whole-millisecond substeps"
+            )
+        self.period_ms = period_ms
+        self.sub_ms = period_ms // substeps
+        self.resend = resend
+        self.job: tuple[int, np.ndarray] | None = None  # (step k, commanded acceleration)
+        self.inflight: tuple[int, float] | None = None  # (SYSTEM_TIME target [ms], monotonic time sent)
+
+    def step_of(self, stamp: float) -> int:
+        """The step k of a command stamped ``stamp`` s; ValueError when it is not k * period."""
+        k = round(stamp * 1000.0 / self.period_ms)
+        if k < 0 or abs(stamp * 1000.0 - k * self.period_ms) > 0.5:
+            raise ValueError(f"stamp {stamp:.4f} s is not a whole step of the lockstep period {self.period_ms} ms")
+        return k
+
+    def request(self, k: int, u: np.ndarray, sample_ms: int | None) -> str:
+        """A command for step ``k`` while the vehicle's latest telemetry is at ``sample_ms``.
+
+        Returns ``"queued"`` (to be flown), ``"flown"`` (its end state exists: publish it again)
+        or ``"ahead"`` (the vehicle has not reached step k: the command is refused)."""
+        if sample_ms is not None and sample_ms >= (k + 1) * self.period_ms:
+            return "flown"
+        if sample_ms is not None and sample_ms < k * self.period_ms:
+            return "ahead"
+        if self.job is None or self.job[0] != k:
+            self.inflight = None
+        self.job = (k, np.asarray(u, dtype=float).copy())
+        return "queued"
+
+    def advance(self, sample_ms: int | None, now: float) -> tuple[int | None, int | None]:
+        """What to do at telemetry ``sample_ms`` and monotonic ``now``: ``(target_ms, finished)``.
+
+        ``target_ms``: send the setpoint at this sample and SYSTEM_TIME(target_ms) now (None:
+        nothing to send). ``finished``: the step k + 1 whose state this sample is (None: none)."""
+        if self.job is None or sample_ms is None:
+            return None, None
+        k = self.job[0]
+        end = (k + 1) * self.period_ms
+        if sample_ms >= end:
+            self.job, self.inflight = None, None
+            return None, k + 1
+        target = min(end, (sample_ms // self.sub_ms + 1) * self.sub_ms)
+        if self.inflight is not None and self.inflight[0] == target and now - self.inflight[1] < self.resend:
+            return None, None  # asked already: wait for the answer
+        self.inflight = (target, now)
+        return target, None
+
+
 # --------------------------------------------------------------------------- start-up
 
 

@@ -415,6 +415,10 @@ class MavlinkLink:
         self._last_heartbeat_tx = -math.inf
         self._t0 = time.monotonic()
         self._closed = False
+        # wake(): another thread ends a poll() waiting in select at once
+        self._wake_r, self._wake_w = socket.socketpair()
+        self._wake_r.setblocking(False)
+        self._wake_w.setblocking(False)
 
     # ---------------------------------------------------------------- properties
     @property
@@ -494,12 +498,14 @@ class MavlinkLink:
         entry = self.acks.pop(command, None)
         return entry[0] if entry is not None else None
 
-    def send_attitude_target(self, q: Sequence[float], thrust: float) -> bool:
-        """SET_ATTITUDE_TARGET: quaternion NED -> FRD (w, x, y, z) and thrust in [0, 1]; body rates ignored."""
+    def send_attitude_target(self, q: Sequence[float], thrust: float, time_boot_ms: int | None = None) -> bool:
+        """SET_ATTITUDE_TARGET: quaternion NED -> FRD (w, x, y, z) and thrust in [0, 1]; body rates
+        ignored. ``time_boot_ms``: the stamp (default this endpoint's time since boot; in lockstep
+        the simulation's)."""
         sysid, compid = self.target()
         return self.send(
             self.codec.mav.set_attitude_target_encode(
-                self.time_boot_ms(),
+                self.time_boot_ms() if time_boot_ms is None else int(time_boot_ms) & 0xFFFFFFFF,
                 sysid,
                 compid,
                 ATTITUDE_THRUST_MASK,
@@ -510,6 +516,16 @@ class MavlinkLink:
                 float(thrust),
             )
         )
+
+    def send_system_time(self, time_boot_ms: int) -> bool:
+        """SYSTEM_TIME with this endpoint's clock ``time_boot_ms`` (no Unix time): a vehicle in
+        lockstep (``formation vehicle --lockstep``) integrates up to it and answers with its telemetry."""
+        return self.send(self.codec.mav.system_time_encode(0, int(time_boot_ms) & 0xFFFFFFFF))
+
+    def wake(self) -> None:
+        """End a :meth:`poll` waiting in another thread now (e.g. new work for the I/O thread)."""
+        with contextlib.suppress(BlockingIOError, InterruptedError, OSError):
+            self._wake_w.send(b"\0")
 
     # ---------------------------------------------------------------- receiving
     def poll(self, timeout: float = 0.0) -> list[Message]:
@@ -523,8 +539,11 @@ class MavlinkLink:
             self.send_heartbeat()
         accepted: list[Message] = []
         with contextlib.suppress(OSError, ValueError):
-            ready, _, _ = select.select([self.sock], [], [], max(0.0, timeout))
-            if not ready:
+            ready, _, _ = select.select([self.sock, self._wake_r], [], [], max(0.0, timeout))
+            if self._wake_r in ready:
+                with contextlib.suppress(BlockingIOError, InterruptedError):
+                    self._wake_r.recv(4096)
+            if self.sock not in ready:
                 return accepted
         for _ in range(1000):  # bounded: a flood cannot starve the caller
             try:
@@ -614,5 +633,6 @@ class MavlinkLink:
 
     def close(self) -> None:
         self._closed = True
-        with contextlib.suppress(OSError):
-            self.sock.close()
+        for sock in (self.sock, self._wake_r, self._wake_w):
+            with contextlib.suppress(OSError):
+                sock.close()

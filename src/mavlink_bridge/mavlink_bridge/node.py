@@ -15,12 +15,21 @@ only read the latest sample and send one datagram, so the executor never blocks.
 ``cmd_accel`` is older than ``setpoint_timeout`` the bridge stops sending setpoints and the
 vehicle's own failsafe (hold heading and altitude) takes over.
 
+Lockstep (``lockstep_period`` > 0, ``formation launch --plant mavlink`` by default): the
+vehicle runs ``--lockstep``, and the bridge flies each agent step, commanded by a ``cmd_accel``
+stamped k * period, in substeps of SET_ATTITUDE_TARGET + SYSTEM_TIME. It publishes the
+aircraft's state at the step's end as ``vehicle_state`` step k + 1
+(:class:`mavlink_bridge.bridge.LockstepStepper`; no steady-rate setpoints, no setpoint
+timeout). Before the first step, once the vehicle is armed in GUIDED, it publishes the start
+state twice a second, which tells the agent it may join the swarm's clock.
+
 AttitudeSetpoint.bank_angle is the MAVLink roll, positive right wing down as the message
 says; in this x-east / y-north frame that is ``-phi`` of eq. 2 (see mavlink_bridge.frames).
 """
 
 from __future__ import annotations
 
+import math
 import sys
 import threading
 import time
@@ -43,6 +52,7 @@ from mavlink_bridge.bridge import (
     PITCH_MAX_DEFAULT,
     PITCH_MIN_DEFAULT,
     Limits,
+    LockstepStepper,
     SetpointResult,
     Startup,
     StateEstimator,
@@ -54,6 +64,8 @@ from mavlink_bridge.link import GUIDED, MavlinkLink, load_signing_key
 
 #: Telemetry older than this makes the vehicle state DEGRADED and stops the setpoints [s].
 TELEMETRY_TIMEOUT = 0.5
+#: Lockstep: before the first step, the vehicle's state (armed in GUIDED: ready) is published this often [s].
+READY_PERIOD = 0.5
 
 
 class BridgeNode(Node):
@@ -158,6 +170,27 @@ class BridgeNode(Node):
             read_only=True,
         )
         self._flying = False  # a cmd_accel stamped > 0 arrived: the swarm's clock runs
+        self.lockstep_period = declare(
+            self,
+            "lockstep_period",
+            0.0,
+            "> 0: fly in lockstep with the swarm's steps of this period [s] (the vehicle runs --lockstep); each "
+            "step in round(period * rate) substeps, each re-linearised at its telemetry; 0: real time",
+            min_value=0.0,
+            read_only=True,
+        )
+        self.stepper: LockstepStepper | None = None
+        if self.lockstep_period > 0.0:
+            period_ms = round(self.lockstep_period * 1000.0)
+            if abs(period_ms - self.lockstep_period * 1000.0) > 1e-6:
+                raise ValueError(f"parameter lockstep_period: {self.lockstep_period} s is not a whole number of ms")
+            try:
+                self.stepper = LockstepStepper(period_ms, max(1, round(self.lockstep_period * self.rate)))
+            except ValueError as exc:
+                raise ValueError(f"parameters lockstep_period and rate: {exc}") from None
+        self._republish = False  # lockstep: the agent asked again for a step flown already
+        self._finished: tuple[int, VehicleSample] | None = None  # lockstep: the last step flown, its end state
+        self._ready_sent = -math.inf  # lockstep: when the ready state (before the first step) was last published
         role = declare(self, "role", "follower", "role written into vehicle_state", choices=("follower", "leader"))
         self.role = AgentState.ROLE_LEADER if role == "leader" else AgentState.ROLE_FOLLOWER
         reject_changes(self)
@@ -187,9 +220,14 @@ class BridgeNode(Node):
         self._sp_msg = AttitudeSetpoint()
         self._state_msg = AgentState()
         self.create_timer(1.0 / self.rate, self.tick)
+        timing = (
+            f"lockstep {self.lockstep_period:g} s in {self.lockstep_period * 1000 / self.stepper.sub_ms:g} substeps"
+            if self.stepper is not None
+            else f"{self.rate:g} Hz"
+        )
         self.get_logger().info(
             f"uav{self.agent_id}: MAVLink {self.connection} as system {self.sysid} component "
-            f"{mavlink.MAV_COMP_ID_ONBOARD_COMPUTER}, {self.rate:g} Hz, signing {'on' if key else 'off'}, "
+            f"{mavlink.MAV_COMP_ID_ONBOARD_COMPUTER}, {timing}, signing {'on' if key else 'off'}, "
             f"airframe {af.name}, vertical {self.vertical}"
         )
         self._running = True
@@ -208,12 +246,54 @@ class BridgeNode(Node):
                     if sample is not None:
                         with self._lock:
                             self._sample = sample
-                        self.publish_vehicle_state(sample)
+                        if self.stepper is None:
+                            self.publish_vehicle_state(sample)
                 if self._mission:
                     self.startup.tick(time.monotonic())
+                if self.stepper is not None:
+                    self.lockstep_service(time.monotonic())
             except Exception as exc:  # never let the I/O thread die
                 self.get_logger().error(f"MAVLink I/O: {type(exc).__name__}: {exc}", throttle_duration_sec=5.0)
                 time.sleep(0.05)
+
+    def _armed_in_guided(self) -> bool:
+        hb = self.link.get("HEARTBEAT")
+        armed = hb is not None and bool(hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        return self.startup.active and armed and hb.custom_mode == GUIDED
+
+    def lockstep_service(self, now: float) -> None:
+        """Lockstep (MAVLink thread): the next substep of the step being flown (:class:`LockstepStepper`).
+
+        Steps wait until the vehicle is armed in GUIDED. A finished step's end state goes to ROS
+        as ``vehicle_state`` step k + 1, stamped with the simulation time; before the first step,
+        the vehicle's state at its start (status OK once armed in GUIDED) tells the agent it may join."""
+        assert self.stepper is not None
+        with self._lock:
+            sample = self._sample
+            republish, self._republish = self._republish, False
+            if not self._armed_in_guided():
+                return
+            job = self.stepper.job
+            target, finished = self.stepper.advance(None if sample is None else sample.time_boot_ms, now)
+        if job is None and self._finished is None and sample is not None:
+            # Armed in GUIDED, no step flown yet: say so (the agent joins the swarm's clock only
+            # then, so no step waits on a vehicle still arming), twice a second.
+            if now - self._ready_sent >= READY_PERIOD:
+                self._ready_sent = now
+                self.publish_vehicle_state(sample, step=sample.time_boot_ms // self.stepper.period_ms)
+            return
+        if finished is not None and sample is not None:
+            self._finished = (finished, sample)
+        if (finished is not None or republish) and self._finished is not None:
+            self.publish_vehicle_state(self._finished[1], step=self._finished[0])
+        if target is None or sample is None or job is None:
+            return
+        result = self._setpoint_at(sample, job[1])
+        if result is not None:  # else the vehicle flies its last setpoint (or its failsafe) through the substep
+            if self.link.send_attitude_target(result.command.q, result.command.thrust, sample.time_boot_ms):
+                self.sent += 1
+            self._publish_setpoint(result, sample.time_boot_ms / 1000.0)
+        self.link.send_system_time(target)
 
     # ------------------------------------------------------------------ ROS side
     def on_command(self, msg: Vector3Stamped) -> None:
@@ -223,6 +303,9 @@ class BridgeNode(Node):
                 f"dropped cmd_accel {u.tolist()}: not finite or absurd", throttle_duration_sec=5.0
             )
             return
+        if self.stepper is not None:
+            self.on_lockstep_command(u, msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+            return
         with self._lock:
             self._cmd = (u, time.monotonic())
             if msg.header.stamp.sec > 0 or msg.header.stamp.nanosec > 0:
@@ -231,24 +314,50 @@ class BridgeNode(Node):
         # A new command goes out at once (not at the next tick: up to 1 / rate less latency).
         self.send_setpoint(time.monotonic())
 
+    def on_lockstep_command(self, u: np.ndarray, stamp: float) -> None:
+        """Lockstep: the agent's command for the step its stamp names, handed to the MAVLink thread."""
+        assert self.stepper is not None
+        try:
+            k = self.stepper.step_of(stamp)
+        except ValueError as exc:
+            self.get_logger().warning(f"dropped cmd_accel: {exc}", throttle_duration_sec=5.0)
+            return
+        with self._lock:
+            sample = self._sample
+            verdict = self.stepper.request(k, u, None if sample is None else sample.time_boot_ms)
+            if verdict == "flown":
+                self._republish = True
+        if verdict == "ahead":
+            self.get_logger().warning(
+                f"dropped cmd_accel for step {k}: the vehicle is at {sample.time_boot_ms} ms, before that step",
+                throttle_duration_sec=5.0,
+            )
+        self.link.wake()
+
     def _status(self, sample: VehicleSample | None, now: float) -> int:
         hb = self.link.get("HEARTBEAT")
         if hb is not None and hb.system_status == mavlink.MAV_STATE_EMERGENCY:
             return AgentState.STATUS_CRASHED
-        fresh = sample is not None and now - sample.received <= TELEMETRY_TIMEOUT
+        if self.stepper is not None:  # lockstep: telemetry comes when the swarm steps; the link must live
+            fresh = sample is not None and self.link.connected()
+        else:
+            fresh = sample is not None and now - sample.received <= TELEMETRY_TIMEOUT
         guided = hb is not None and hb.custom_mode == GUIDED and bool(hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
         ok = fresh and guided and hb.system_status != mavlink.MAV_STATE_CRITICAL
         return AgentState.STATUS_OK if ok else AgentState.STATUS_DEGRADED
 
     def tick(self) -> None:
-        """The steady-rate work: the setpoint re-linearised at the latest telemetry, to MAVLink."""
-        self.send_setpoint(time.monotonic())
+        """The steady-rate work: the setpoint re-linearised at the latest telemetry, to MAVLink
+        (real time; in lockstep the steps pace the setpoints)."""
+        if self.stepper is None:
+            self.send_setpoint(time.monotonic())
 
-    def publish_vehicle_state(self, sample: VehicleSample) -> None:
+    def publish_vehicle_state(self, sample: VehicleSample, step: int | None = None) -> None:
         """The aircraft's measured state to ROS as soon as its telemetry arrives (MAVLink I/O
         thread, the only one that touches ``_state_msg`` and ``pub_state``): an agent
         dead-reckons it from its arrival, so every ms it waited here would be a ms of position
-        error in the agent's command."""
+        error in the agent's command. Lockstep: ``step`` k + 1 of a flown step, stamped with
+        the simulation time of the sample."""
         if not self.context.ok():
             return
         now = time.monotonic()
@@ -260,8 +369,8 @@ class BridgeNode(Node):
             agent_id=self.agent_id,
             role=self.role,
             status=self._status(sample, now),
-            step=sample.seq,
-            t=self.get_clock().now().nanoseconds * 1e-9,
+            step=sample.seq if step is None else step,
+            t=self.get_clock().now().nanoseconds * 1e-9 if step is None else sample.time_boot_ms / 1000.0,
             p=sample.p,
             v=sample.v,
             a=a,
@@ -277,23 +386,29 @@ class BridgeNode(Node):
             return
         if now - cmd[1] > self.setpoint_timeout or now - sample.received > TELEMETRY_TIMEOUT:
             return  # no fresh command or telemetry: let the vehicle's failsafe hold
+        result = self._setpoint_at(sample, cmd[0])
+        if result is None:
+            return
+        if self.link.send_attitude_target(result.command.q, result.command.thrust):
+            self.sent += 1
+        self._publish_setpoint(result, self.get_clock().now().nanoseconds * 1e-9)
+
+    def _setpoint_at(self, sample: VehicleSample, u_cmd: np.ndarray) -> SetpointResult | None:
+        """Eq. 4 for the commanded acceleration at one telemetry sample (None: no setpoint, logged)."""
         path = sample.path()
         if path is None:
             self.get_logger().warning("vehicle too slow for eq. 4: no setpoint", throttle_duration_sec=5.0)
-            return
-        u = cmd[0].copy()
+            return None
+        u = u_cmd.copy()
         if self.vertical == "hold":
             if self._h_ref is None:
                 self._h_ref = sample.h
             u[2] = altitude_hold_accel(sample.h, float(sample.v[2]), self._h_ref)
         try:
-            result = compute_setpoint(u, *path, sample.h, self.airframe, self.limits)
+            return compute_setpoint(u, *path, sample.h, self.airframe, self.limits)
         except (FormationError, ValueError) as exc:
             self.get_logger().warning(f"no setpoint: {exc}", throttle_duration_sec=5.0)
-            return
-        if self.link.send_attitude_target(result.command.q, result.command.thrust):
-            self.sent += 1
-        self._publish_setpoint(result, self.get_clock().now().nanoseconds * 1e-9)
+            return None
 
     def _publish_setpoint(self, r: SetpointResult, stamp: float) -> None:
         m = self._sp_msg

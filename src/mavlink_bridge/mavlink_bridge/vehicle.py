@@ -16,6 +16,11 @@ sender — plus fixed ``--out udpout:HOST:PORT`` destinations.  Garbage, truncat
 unsigned or wrongly signed frames (``--signing-key``) and messages from systems outside
 ``--accept-sysid`` are dropped and counted (:class:`mavlink_bridge.link.MavCodec`).
 
+``--lockstep``: the model's clock follows the companion's SYSTEM_TIME.time_boot_ms instead of
+the wall clock. Each SYSTEM_TIME makes it integrate up to that time and answer with its
+telemetry; it never moves on its own, and the 1 Hz status carries the current telemetry too
+(``formation launch --plant mavlink`` in lockstep; docs/mavlink.md, "Lockstep").
+
 Positions: model altitude ``h`` is AMSL (it drives the ISA density) and is the world frame's
 ``z``; LOCAL_POSITION_NED is relative to home (``z = -(h - home_alt)``),
 GLOBAL_POSITION_INT.alt is ``h`` and relative_alt is ``h - home_alt``.
@@ -61,6 +66,11 @@ COUNTER_NAMES = {
     "failsafe": "failsafe",
 }
 STREAMED = ("ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "VFR_HUD")
+#: --lockstep: the telemetry of each advance, LOCAL_POSITION_NED last (a bridge's state sample is
+#: complete when it arrives: GLOBAL_POSITION_INT's altitude of the same instant came before it).
+LOCKSTEP_TELEMETRY = ("GLOBAL_POSITION_INT", "ATTITUDE", "VFR_HUD", "LOCAL_POSITION_NED")
+#: --lockstep: a SYSTEM_TIME further ahead of the model than this is refused [ms].
+LOCKSTEP_MAX_ADVANCE_MS = 10_000
 #: The COMMAND_LONG parameters each executed command reads: NaN or inf there is refused (MAV_RESULT_DENIED).
 COMMAND_PARAMS = {
     mavlink.MAV_CMD_DO_SET_MODE: ("param1", "param2"),
@@ -193,6 +203,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
         "are armed before its clock starts leaves the start points on its first commands)",
     )
     parser.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="simulation time follows the companion's SYSTEM_TIME.time_boot_ms instead of the wall clock: the "
+        "model integrates up to each SYSTEM_TIME it receives, then streams its telemetry (a SITL in lockstep)",
+    )
+    parser.add_argument(
         "--duration", type=float, default=0.0, help="exit after this many seconds (0 = run until killed)"
     )
     return parser
@@ -235,6 +251,11 @@ class VehicleServer:
         self.release_on_setpoint = bool(getattr(args, "freeze_until_setpoint", False))
         self.frozen = bool(getattr(args, "freeze_until_armed", False)) or self.release_on_setpoint
         self.duration = float(args.duration)
+        self.lockstep = bool(getattr(args, "lockstep", False))
+        self.dt_ms = round(1000.0 * self.dt)
+        if self.lockstep and (self.dt_ms < 1 or abs(self.dt_ms - 1000.0 * self.dt) > 1e-9):
+            raise ValueError(f"--physics-rate {args.physics_rate:g}: --lockstep needs a whole number of ms per step")
+        self.sim_ms = 0  # --lockstep: the model's time [ms], set by SYSTEM_TIME
         listen = args.listen or f"udp:127.0.0.1:{14550 + self.sysid}"
         mode, host, port = parse_url(listen)
         if mode != "udpin":
@@ -399,9 +420,14 @@ class VehicleServer:
             self.peers[addr] = now
             self.log(f"new peer {addr[0]}:{addr[1]} (system {sysid}, component {compid})")
             self.send(self.heartbeat(), to=[addr])  # answer at once, not at the next 1 Hz tick
+            if self.lockstep:  # and its state: a lockstep bridge needs it for the first step
+                for name in LOCKSTEP_TELEMETRY:
+                    self.send(self.telemetry(name), to=[addr])
         self.peers[addr] = now
         if mtype == "SET_ATTITUDE_TARGET":
-            self.on_setpoint(msg, now)
+            self.on_setpoint(msg, self.model.t if self.lockstep else now)
+        elif mtype == "SYSTEM_TIME" and self.lockstep:
+            self.on_system_time(int(msg.time_boot_ms), addr)
         elif mtype == "COMMAND_LONG":
             if msg.target_component in (0, mavlink.MAV_COMP_ID_AUTOPILOT1):
                 self.on_command(msg, addr, sysid, compid)
@@ -431,6 +457,40 @@ class VehicleServer:
         if now - self._last_ignored_log >= 5.0:
             self._last_ignored_log = now
             self.log(f"setpoint ignored: mode {self.model.mode_name}, not GUIDED ({self.counters['ignored']} so far)")
+
+    def on_system_time(self, target_ms: int, addr: tuple[str, int]) -> None:
+        """--lockstep: integrate up to the companion's clock ``target_ms``, then stream the telemetry.
+
+        A time the model has reached already (a repeat after a lost datagram) only re-sends the
+        telemetry, to every peer, so the exchange is idempotent. The model's time is kept in whole
+        milliseconds (no drift of summed float steps); its last physics step ends exactly at
+        ``target_ms``. Setpoint ages (the failsafe) are measured on this clock too."""
+        ahead = target_ms - self.sim_ms
+        if ahead > LOCKSTEP_MAX_ADVANCE_MS:
+            self.codec.drop(
+                "invalid",
+                f"SYSTEM_TIME: time_boot_ms {target_ms} is {ahead / 1000:.3f} s ahead of the model "
+                f"(at most {LOCKSTEP_MAX_ADVANCE_MS / 1000:g} s per advance)",
+            )
+            return
+        while self.sim_ms < target_ms:
+            h_ms = min(self.dt_ms, target_ms - self.sim_ms)
+            self.physics_step(h_ms / 1000.0, self.model.t)
+            self.sim_ms += h_ms
+            self.model.t = self.sim_ms / 1000.0
+        for name in LOCKSTEP_TELEMETRY:
+            self.send(self.telemetry(name))
+
+    def physics_step(self, dt: float, now: float) -> None:
+        """One physics step of ``dt`` at time ``now`` (the model's clock runs while frozen)."""
+        m = self.model
+        if self.frozen and m.armed and (not self.release_on_setpoint or m.setpoint is not None):
+            self.frozen = False
+            self.log("released from the start point: flying")
+        if not self.frozen:
+            self.report(m.step(dt, now))
+        else:
+            m.t += dt  # frozen in place, but the clock (telemetry stamps) runs on
 
     def ack(self, command: int, result: int, addr: tuple[str, int], sysid: int, compid: int) -> None:
         self.send(self.mav.command_ack_encode(command, result, 0, 0, sysid, compid), to=[addr])
@@ -519,7 +579,7 @@ class VehicleServer:
             f"listening on {self.address} (MAVLink 2, fixed wing, ArduPilot Plane modes, "
             f"signing {'on' if self.codec.signing else 'off'}); airframe {m.af.name}; "
             f"initial x={x:.1f} y={y:.1f} h={h:.1f} V={V:.1f} chi={math.degrees(chi):.1f}deg; mode {m.mode_name}, "
-            f"{'armed' if m.armed else 'disarmed'}"
+            f"{'armed' if m.armed else 'disarmed'}{'; lockstep on SYSTEM_TIME' if self.lockstep else ''}"
         )
         self.started = time.monotonic() if now is None else now
         self.next_physics = self.started
@@ -535,31 +595,29 @@ class VehicleServer:
 
         Physics catches up in ``dt`` steps (at most 50 per call, then the backlog is dropped
         rather than spiral), so the model's time stays the wall clock's even when the process
-        is scheduled late."""
-        m = self.model
+        is scheduled late. ``--lockstep``: no physics here (:meth:`on_system_time`), and the
+        telemetry goes out with the 1 Hz status."""
         if self.duration > 0 and now - self.started >= self.duration:
             if self.running:
                 self.log(f"duration {self.duration:g} s reached")
             self.running = False
             return
         self.receive(now)
+        if self.lockstep:  # physics and telemetry on SYSTEM_TIME (on_system_time); the 1 Hz status below
+            self.next_physics = self.next_slow
+            for name in STREAMED:
+                self.next_due[name] = self.next_slow
         steps = 0
-        while self.next_physics <= now and steps < 50:
-            if self.frozen and m.armed and (not self.release_on_setpoint or m.setpoint is not None):
-                self.frozen = False
-                self.log("released from the start point: flying")
-            if not self.frozen:
-                self.report(m.step(self.dt, self.next_physics))
-            else:
-                m.t += self.dt  # frozen in place, but the clock (telemetry stamps) runs on
+        while self.next_physics <= now and steps < 50 and not self.lockstep:
+            self.physics_step(self.dt, self.next_physics)
             self.next_physics += self.dt
             steps += 1
-        if self.next_physics <= now:
+        if self.next_physics <= now and not self.lockstep:
             self.lagged += 1
             behind = now - self.next_physics
             self.log(f"physics lagging behind real time ({self.lagged} times); skipping {behind:.3f} s")
             self.next_physics = now + self.dt
-        for name in STREAMED:
+        for name in LOCKSTEP_TELEMETRY if self.lockstep else STREAMED:
             if now >= self.next_due[name]:
                 self.send(self.telemetry(name))
                 period = self.periods[name]

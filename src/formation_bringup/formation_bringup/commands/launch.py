@@ -44,7 +44,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         choices=("ideal", "mavlink"),
         default="ideal",
         help="ideal: each agent integrates its double integrator; mavlink: one simulated fixed-wing MAVLink "
-        "vehicle and one bridge per agent fly the commands (real time)",
+        "vehicle and one bridge per agent fly the commands (lockstep: the vehicles step on the bridges' "
+        "SYSTEM_TIME, deterministic; realtime: as real aircraft)",
     )
     p.add_argument(
         "--airframe",
@@ -222,6 +223,11 @@ def repo_root() -> Path:
     return Path(os.environ.get("FORMATION_ROOT", os.getcwd()))
 
 
+#: --plant mavlink in lockstep: the bridges' substep rate (eq. 4 re-linearised) and the vehicles' physics [Hz].
+LOCKSTEP_SUBSTEP_RATE = 50.0
+LOCKSTEP_PHYSICS_RATE = 100
+
+
 def mavlink_specs(
     scenario,
     domain: int,
@@ -229,8 +235,15 @@ def mavlink_specs(
     signing_key: str | None,
     vehicles_per_process: int = 0,
     bridges_per_process: int = 0,
+    lockstep: bool = False,
 ) -> list[ProcessSpec]:
     """One simulated fixed-wing vehicle and one MAVLink bridge per agent (issue 5).
+
+    ``lockstep`` (the default mode of ``formation launch``): the vehicles run ``--lockstep``
+    (physics at 100 Hz, time from the bridge's SYSTEM_TIME) and each bridge flies every agent
+    step of ``dt`` in 20 ms substeps, re-linearising eq. 4 at each substep's telemetry
+    (:class:`mavlink_bridge.bridge.LockstepStepper`); the swarm waits for its aircraft as a
+    PX4 / Gazebo SITL in lockstep does, so the run is deterministic. Real time, below:
 
     Each vehicle listens on its own loopback UDP port (20000 + 100 (domain mod 100) + id, so
     parallel runs do not collide) and waits frozen at the scenario's initial position and
@@ -250,8 +263,11 @@ def mavlink_specs(
     py = sys.executable
     base = 20000 + 100 * (domain % 100)
     n = scenario.num_agents
-    params = ["-p", f"airframe:={airframe}", "-p", "vertical:=hold", "-p", "setpoints_on_mission:=true"]
-    params += ["-p", "rate:=20.0"]
+    params = ["-p", f"airframe:={airframe}", "-p", "vertical:=hold"]
+    if lockstep:
+        params += ["-p", f"lockstep_period:={scenario.dt}", "-p", f"rate:={LOCKSTEP_SUBSTEP_RATE}"]
+    else:
+        params += ["-p", "setpoints_on_mission:=true", "-p", "rate:=20.0"]
     if signing_key:
         params += ["-p", f"signing_key:={signing_key}"]
 
@@ -260,7 +276,11 @@ def mavlink_specs(
         vx, vy = (float(c) for c in scenario.v0[i - 1][:2])
         speed, chi = math.hypot(vx, vy), math.atan2(vy, vx)
         options = ["--sysid", str(i), "--listen", f"udp:127.0.0.1:{base + i}", f"--initial={x},{y},300,{speed},{chi}"]
-        options += ["--airframe", airframe, "--freeze-until-setpoint", "--rate", "20", "--physics-rate", "50"]
+        options += ["--airframe", airframe]
+        if lockstep:
+            options += ["--lockstep", "--physics-rate", str(LOCKSTEP_PHYSICS_RATE)]
+        else:
+            options += ["--freeze-until-setpoint", "--rate", "20", "--physics-rate", "50"]
         return options + (["--signing-key", signing_key] if signing_key else [])
 
     specs = []
@@ -313,9 +333,6 @@ def run(args: argparse.Namespace) -> int:
     scenario_path = str(Path(args.scenario).resolve())
     scenario = load_scenario(scenario_path)
     method = args.method or scenario.method_default
-    if args.plant == "mavlink" and args.mode != "realtime":
-        print("formation launch: --plant mavlink flies in real time (vehicles cannot wait)", file=sys.stderr)
-        args.mode = "realtime"
     kills = _parse_kills(args.kill)
     domain = args.domain if args.domain is not None else 1 + (os.getpid() + random.randrange(100)) % 100
     env = run_environment(domain)
@@ -370,6 +387,7 @@ def run(args: argparse.Namespace) -> int:
             key,
             getattr(args, "vehicles_per_process", 0),
             getattr(args, "bridges_per_process", 0),
+            lockstep=args.mode == "lockstep",
         )
         specs = vehicles + specs
     specs = place_specs(specs, args.netns, args.external)

@@ -1,0 +1,149 @@
+"""Lockstep MAVLink (``formation launch --plant mavlink`` in its default mode).
+
+The bridge flies each agent step in substeps (:class:`LockstepStepper`); the vehicle
+(``--lockstep``) integrates only up to the SYSTEM_TIME it is sent and then answers with its
+telemetry. Oracles: the double integrator's exact step under a held acceleration (what the
+agent's plan asks of the aircraft), and the vehicle model stepped directly in-process.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from formation_core.flight import Airframe
+from mavlink_bridge.bridge import Limits, LockstepStepper, compute_setpoint
+from mavlink_bridge.link import GUIDED, MavlinkLink
+from mavlink_bridge.process import VehicleProcess
+from mavlink_bridge.vehicle import VehicleServer, build_parser
+from mavlink_bridge.vehicle_model import VehicleModel
+
+AEROBATIC = Path(__file__).resolve().parents[3] / "scenarios" / "airframes" / "aerobatic.yaml"
+
+
+# --------------------------------------------------------------------------- the bridge's schedule
+
+
+def test_a_step_is_flown_in_whole_substeps_and_then_reported_as_the_next_step() -> None:
+    st = LockstepStepper(period_ms=100, substeps=5)
+    assert st.step_of(0.3) == 3
+    assert st.request(3, np.array([1.0, 0.0, 0.0]), sample_ms=300) == "queued"
+    targets = []
+    sample = 300
+    while True:
+        target, finished = st.advance(sample, now=0.0)
+        if finished is not None:
+            break
+        targets.append(target)
+        sample = target  # the vehicle answers at the time it was sent
+    assert targets == [320, 340, 360, 380, 400]
+    assert finished == 4 and st.job is None
+
+
+def test_an_unanswered_substep_is_asked_again_only_after_the_resend_time() -> None:
+    st = LockstepStepper(period_ms=100, substeps=5, resend=0.2)
+    st.request(0, np.zeros(3), sample_ms=0)
+    assert st.advance(0, now=10.0) == (20, None)
+    assert st.advance(0, now=10.1) == (None, None)  # still waiting for the answer
+    assert st.advance(0, now=10.25) == (20, None)  # lost: asked again
+
+
+def test_commands_for_flown_future_or_misaligned_steps() -> None:
+    st = LockstepStepper(period_ms=100, substeps=5)
+    assert st.request(2, np.zeros(3), sample_ms=300) == "flown"  # its end state exists: publish it again
+    assert st.request(5, np.zeros(3), sample_ms=300) == "ahead"
+    assert st.job is None
+    with pytest.raises(ValueError, match="not a whole step of the lockstep period 100 ms"):
+        st.step_of(0.1234)
+    with pytest.raises(ValueError, match="does not split into 3 whole-millisecond substeps"):
+        LockstepStepper(period_ms=100, substeps=3)
+
+
+# --------------------------------------------------------------------------- bridge + vehicle, no sockets
+
+
+def lockstep_server(state: str, *extra: str) -> VehicleServer:
+    args = build_parser().parse_args(
+        ["--lockstep", "--listen", "udp:127.0.0.1:0", "--airframe", str(AEROBATIC), f"--initial={state}", *extra]
+    )
+    return VehicleServer(args, out=io.StringIO())
+
+
+def test_one_step_through_the_substeps_realises_the_held_acceleration() -> None:
+    """The aircraft, re-linearised (eq. 4) at each 20 ms substep's state, ends one 0.1 s step
+    where the double integrator does under the commanded acceleration: p0 + v0 h + u h^2 / 2."""
+    af = Airframe.from_yaml(AEROBATIC)
+    limits = Limits.from_airframe(af)
+    rng = np.random.default_rng(7)
+    worst_p = worst_v = 0.0
+    for _ in range(40):
+        V, chi = rng.uniform(25.0, 45.0), rng.uniform(-math.pi, math.pi)
+        server = lockstep_server(f"0,0,300,{V},{chi}", "--armed", "--mode", str(GUIDED))
+        try:
+            m = server.model
+            u = np.array([*rng.uniform(-15.0, 15.0, 2), 0.0])
+            p0, v0 = m.state[:3].copy(), m.velocity_world()
+            stepper = LockstepStepper(100, 5)
+            stepper.request(0, u, sample_ms=0)
+            while True:
+                target, finished = stepper.advance(server.sim_ms, now=0.0)
+                if finished is not None:
+                    break
+                x = m.state
+                r = compute_setpoint(u, x[3], x[4], x[5], x[2], af, limits)
+                m.set_setpoint(r.command.q, r.command.thrust, m.t)
+                server.on_system_time(target, ("127.0.0.1", 9))
+            h = 0.1
+            assert server.sim_ms == 100 and m.t == pytest.approx(h, abs=1e-12)
+            worst_p = max(worst_p, float(np.linalg.norm(m.state[:3] - (p0 + v0 * h + 0.5 * u * h * h))))
+            worst_v = max(worst_v, float(np.linalg.norm(m.velocity_world() - (v0 + u * h))))
+        finally:
+            server.sock.close()
+    # measured 0.6 mm and 1.2 cm/s at |u| up to 21 m/s^2: the controls are held over each substep
+    assert worst_p < 2e-3, f"position {worst_p} m off the double integrator after one step"
+    assert worst_v < 3e-2, f"velocity {worst_v} m/s off the double integrator after one step"
+
+
+def test_system_time_advances_the_model_exactly_as_stepping_it_directly() -> None:
+    server = lockstep_server("10,-20,300,38,0.7", "--armed", "--mode", str(GUIDED))
+    twin = VehicleModel(Airframe.from_yaml(AEROBATIC), np.array([10, -20, 300, 38, 0, 0.7]), armed=True, mode=GUIDED)
+    try:
+        server.on_system_time(250, ("127.0.0.1", 9))  # 25 physics steps of 10 ms, no setpoint: the hold
+        for _ in range(25):
+            twin.step(0.01, twin.t)
+        assert server.sim_ms == 250
+        np.testing.assert_allclose(server.model.state, twin.state, rtol=0, atol=1e-12)
+        server.on_system_time(250, ("127.0.0.1", 9))  # a repeat: no advance
+        server.on_system_time(245, ("127.0.0.1", 9))  # the past: no advance
+        np.testing.assert_allclose(server.model.state, twin.state, rtol=0, atol=1e-12)
+        server.on_system_time(250 + 60_000, ("127.0.0.1", 9))  # a minute ahead: refused, named
+        assert server.sim_ms == 250 and server.stats()["invalid"] == 1
+    finally:
+        server.sock.close()
+
+
+# --------------------------------------------------------------------------- the vehicle on loopback
+
+
+def test_lockstep_vehicle_on_the_wire_stands_still_until_told_the_time() -> None:
+    with VehicleProcess(["--lockstep", "--initial", "0,0,800,40,0"], duration=30) as vehicle:
+        link = MavlinkLink(vehicle.url, sysid=1, vehicle_sysid=1)
+        try:
+            assert link.wait_heartbeat(5.0) is not None
+            first = link.wait_message("LOCAL_POSITION_NED", 3.0)
+            assert first is not None and first.time_boot_ms == 0
+            # the wall clock runs, the model does not (telemetry repeats at 1 Hz)
+            again = link.wait_message("LOCAL_POSITION_NED", 3.0, lambda m: m is not first)
+            assert again is not None and again.time_boot_ms == 0 and again.y == pytest.approx(first.y)
+            assert link.set_mode_guided(3.0) is not None and link.arm(3.0) is not None
+            link.send_system_time(500)
+            moved = link.wait_message("LOCAL_POSITION_NED", 3.0, lambda m: m.time_boot_ms == 500)
+            assert moved is not None
+            assert moved.y == pytest.approx(first.y + 40.0 * 0.5, abs=0.2)  # 0.5 s at 40 m/s, east (NED y)
+            link.send_system_time(500 + 20_000)  # 20 s in one go: refused and counted
+            vehicle.wait_for("SYSTEM_TIME: time_boot_ms 20500 is 20.000 s ahead", timeout=5.0)
+        finally:
+            link.close()
