@@ -9,8 +9,10 @@ in one process (``agent_node.host``: K agents, one executor).
 from __future__ import annotations
 
 import contextlib
+import signal
 import sys
 import threading
+import time
 from collections.abc import Callable, Sequence
 from typing import TypeVar
 
@@ -24,6 +26,39 @@ from rclpy.node import Node
 CONFIG_ERRORS: tuple[type[BaseException], ...] = (FormationError, ValueError, OSError, ParameterException)
 
 T = TypeVar("T")
+
+#: After an RCL error, wait this long for a signal's shutdown to land before calling it a failure [s].
+SHUTDOWN_SETTLE = 1.0
+
+
+def init_ros(args: list[str] | None) -> None:
+    """``rclpy.init`` behind quiet Python handlers for SIGINT and SIGTERM.
+
+    rclpy's own handler shuts the context down from a helper thread and then chains to the
+    Python-level handler it found. Python's default SIGINT handler raises KeyboardInterrupt at
+    whatever bytecode the main thread is executing, e.g. half-way through the executor building
+    a Task; the half-built Task then prints "Exception ignored ... AttributeError" from its
+    ``__del__`` on the way out. With a handler that raises nothing, spin ends through the
+    context's shutdown (ExternalShutdownException) wherever the signal lands."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _quiet_signal)
+    rclpy.init(args=args)
+
+
+def _quiet_signal(signum: int, frame: object) -> None:
+    """The Python-level half of a SIGINT / SIGTERM: rclpy's handler has shut the context down."""
+
+
+def shutting_down(settle: float = SHUTDOWN_SETTLE) -> bool:
+    """Whether the context is going down: rclpy's signal handler shuts it down from another
+    thread, so an RCL error raised by that very shutdown can reach this thread a moment before
+    ``rclpy.ok()`` turns False. Waits up to ``settle`` s for it."""
+    deadline = time.monotonic() + settle
+    while rclpy.ok():
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.01)
+    return True
 
 
 def _build(factory: Callable[[], T], prog: str) -> T | int:
@@ -43,7 +78,7 @@ def _build(factory: Callable[[], T], prog: str) -> T | int:
     except (RuntimeError, NotInitializedException):
         # Interrupted while building: rclpy's SIGINT handler shut the context down under the
         # nodes being created (RCLError "context is invalid", NotInitializedException).
-        if rclpy.ok():
+        if not shutting_down():
             raise
         status = 0
     rclpy.try_shutdown()
@@ -54,19 +89,19 @@ def _spin_until_stopped(spin: Callable[[], None]) -> None:
     """Run ``spin`` until Ctrl-C or shutdown. SIGINT shuts the context down from rclpy's signal
     handler; an executor caught between its ok() check and its next wait set then raises a
     RuntimeError (RCLError, or pybind's "Unable to convert call argument"): a clean stop, not a
-    failure, unless the context is still up."""
+    failure, unless the context stays up (:func:`shutting_down`)."""
     try:
         spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:
-        if rclpy.ok():
+        if not shutting_down():
             raise
 
 
 def spin_node(factory: Callable[[], Node], prog: str, args: list[str] | None = None) -> int:
     """``rclpy.init``, build the node with ``factory``, spin it, and shut everything down."""
-    rclpy.init(args=args)
+    init_ros(args)
     node = _build(factory, prog)
     if isinstance(node, int):
         return node
@@ -100,7 +135,7 @@ def spin_nodes(
     rebuilds an executor's wait set — every entity of every node — before each callback, so a
     busy executor holding K nodes pays K nodes' worth of entities per message; this keeps it small.
     """
-    rclpy.init(args=args)
+    init_ros(args)
     nodes = _build(factory, prog)
     if isinstance(nodes, int):
         return nodes

@@ -1,0 +1,89 @@
+"""formation_ros.run: a node stopped by SIGINT or SIGTERM exits with status 0 and no traceback.
+
+The node under test is busy (a 1 ms timer: the executor builds a Task per callback), so the
+signal lands at arbitrary points of the executor. With Python's default SIGINT handler, which
+rclpy chains to, a KeyboardInterrupt half-way through building a Task printed "Exception
+ignored ... AttributeError: 'Task' object has no attribute '_exception'" (seen at the end of
+MAVLink swarm runs), and an RCL error raised by the shutdown itself could beat
+``rclpy.ok()`` turning False and end the process with status 1.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+BUSY_NODE = """
+import sys
+from rclpy.node import Node
+from formation_ros.run import spin_node
+
+class Busy(Node):
+    def __init__(self):
+        super().__init__("busy")
+        self.n = 0
+        self.create_timer(0.001, self.tick)
+
+    def tick(self):
+        self.n += 1
+        if self.n == 50:
+            print("spinning", flush=True)
+
+sys.exit(spin_node(Busy, "busy"))
+"""
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_busy_node_stops_cleanly_on_a_signal(signum: int) -> None:
+    env = {**os.environ, "ROS_DOMAIN_ID": str(60 + os.getpid() % 30), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    for delay in (0.0, 0.013, 0.031, 0.077):
+        proc = subprocess.Popen(
+            [sys.executable, "-c", BUSY_NODE], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env
+        )
+        assert proc.stdout is not None
+        assert proc.stdout.readline().strip() == "spinning"
+        time.sleep(delay)
+        proc.send_signal(signum)
+        out, _ = proc.communicate(timeout=10)
+        assert proc.returncode == 0, out
+        assert "Traceback" not in out and "Exception ignored" not in out, out
+
+
+SIGNAL_OUTSIDE_SPIN = """
+import os, signal, time
+import rclpy
+from formation_ros.run import init_ros
+
+init_ros(None)
+os.kill(os.getpid(), signal.SIGINT)
+time.sleep(0.3)  # Python's default handler would raise KeyboardInterrupt here
+print("context down" if not rclpy.ok() else "context still up", flush=True)
+"""
+
+
+def test_a_signal_shuts_the_context_down_without_raising_keyboard_interrupt() -> None:
+    env = {**os.environ, "ROS_DOMAIN_ID": str(60 + os.getpid() % 30)}
+    cmd = [sys.executable, "-c", SIGNAL_OUTSIDE_SPIN]
+    run = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=20)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip() == "context down", run.stdout + run.stderr
+    assert "KeyboardInterrupt" not in run.stderr
+
+
+def test_shutting_down_waits_for_a_shutdown_in_flight(monkeypatch: pytest.MonkeyPatch) -> None:
+    import rclpy
+
+    from formation_ros import run
+
+    answers = iter([True, True, True, False])
+    monkeypatch.setattr(rclpy, "ok", lambda: next(answers))
+    assert run.shutting_down(settle=1.0)  # the context went down on the 4th look
+    monkeypatch.setattr(rclpy, "ok", lambda: True)
+    started = time.monotonic()
+    assert not run.shutting_down(settle=0.05)  # it stays up: a real error
+    assert time.monotonic() - started >= 0.05
