@@ -427,7 +427,7 @@ class VehicleServer:
         if mtype == "SET_ATTITUDE_TARGET":
             self.on_setpoint(msg, self.model.t if self.lockstep else now)
         elif mtype == "SYSTEM_TIME" and self.lockstep:
-            self.on_system_time(int(msg.time_boot_ms), addr)
+            self.on_system_time(int(msg.time_boot_ms))
         elif mtype == "COMMAND_LONG":
             if msg.target_component in (0, mavlink.MAV_COMP_ID_AUTOPILOT1):
                 self.on_command(msg, addr, sysid, compid)
@@ -458,7 +458,7 @@ class VehicleServer:
             self._last_ignored_log = now
             self.log(f"setpoint ignored: mode {self.model.mode_name}, not GUIDED ({self.counters['ignored']} so far)")
 
-    def on_system_time(self, target_ms: int, addr: tuple[str, int]) -> None:
+    def on_system_time(self, target_ms: int) -> None:
         """--lockstep: integrate up to the companion's clock ``target_ms``, then stream the telemetry.
 
         A time the model has reached already (a repeat after a lost datagram) only re-sends the

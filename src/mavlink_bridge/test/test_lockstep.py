@@ -95,7 +95,7 @@ def test_one_step_through_the_substeps_realises_the_held_acceleration() -> None:
                 x = m.state
                 r = compute_setpoint(u, x[3], x[4], x[5], x[2], af, limits)
                 m.set_setpoint(r.command.q, r.command.thrust, m.t)
-                server.on_system_time(target, ("127.0.0.1", 9))
+                server.on_system_time(target)
             h = 0.1
             assert server.sim_ms == 100 and m.t == pytest.approx(h, abs=1e-12)
             worst_p = max(worst_p, float(np.linalg.norm(m.state[:3] - (p0 + v0 * h + 0.5 * u * h * h))))
@@ -111,15 +111,15 @@ def test_system_time_advances_the_model_exactly_as_stepping_it_directly() -> Non
     server = lockstep_server("10,-20,300,38,0.7", "--armed", "--mode", str(GUIDED))
     twin = VehicleModel(Airframe.from_yaml(AEROBATIC), np.array([10, -20, 300, 38, 0, 0.7]), armed=True, mode=GUIDED)
     try:
-        server.on_system_time(250, ("127.0.0.1", 9))  # 25 physics steps of 10 ms, no setpoint: the hold
+        server.on_system_time(250)  # 25 physics steps of 10 ms, no setpoint: the hold
         for _ in range(25):
             twin.step(0.01, twin.t)
         assert server.sim_ms == 250
         np.testing.assert_allclose(server.model.state, twin.state, rtol=0, atol=1e-12)
-        server.on_system_time(250, ("127.0.0.1", 9))  # a repeat: no advance
-        server.on_system_time(245, ("127.0.0.1", 9))  # the past: no advance
+        server.on_system_time(250)  # a repeat: no advance
+        server.on_system_time(245)  # the past: no advance
         np.testing.assert_allclose(server.model.state, twin.state, rtol=0, atol=1e-12)
-        server.on_system_time(250 + 60_000, ("127.0.0.1", 9))  # a minute ahead: refused, named
+        server.on_system_time(250 + 60_000)  # a minute ahead: refused, named
         assert server.sim_ms == 250 and server.stats()["invalid"] == 1
     finally:
         server.sock.close()

@@ -130,13 +130,16 @@ def test_signing(tmp_path: Path):
             bad_q = frames.euler_to_quaternion(-0.5, 0.0, 0.0)
             good_q = frames.euler_to_quaternion(0.3, 0.05, 0.0)
             rolls = []
-            for _ in range(25):
+            for i in range(25):
                 plain.send_attitude_target(bad_q, 0.1)
                 forged.send_attitude_target(bad_q, 0.1)
                 good.send_attitude_target(good_q, 0.6)
                 plain.poll(0.0)
                 forged.poll(0.0)
-                rolls += [m.roll for m in good.poll(0.02) if m.get_type() == "ATTITUDE"]
+                attitude = [m.roll for m in good.poll(0.02) if m.get_type() == "ATTITUDE"]
+                # counters() sent no setpoint for over the 0.5 s timeout: the first samples may
+                # still show the failsafe's wings level, sent before the signed setpoint landed
+                rolls += attitude if i >= 3 else []
             assert rolls and all(r == pytest.approx(0.3, abs=1e-4) for r in rolls), rolls
             after = counters(good)
             assert after["unsigned"] >= 25, after  # + their heartbeats
