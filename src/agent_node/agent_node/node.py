@@ -322,13 +322,9 @@ class AgentNode(Node):
         if sample.crashed and not self.core.crashed:
             self.get_logger().error(f"uav{self.agent_id}: the aircraft reports a crash")
             self.core.crash()
-        self.step_k = sample.step
         self.awaiting_vehicle = None
         self._command = None
-        self.states.forget_before(self.step_k)
-        self.vl_inbox.forget_before(self.step_k)
-        self.affine_inbox.forget_before(self.step_k)
-        self.publish_state()
+        self._enter_step(sample.step)
         self.try_advance()
 
     def on_state(self, msg: AgentState, arrival: float | None = None) -> None:
@@ -392,10 +388,14 @@ class AgentNode(Node):
             self._command = ((self.core.v - v_k) / self.dt, k * self.dt)
             self.publish_command()
             return
-        self.step_k = k + 1
-        self.states.forget_before(self.step_k)
-        self.vl_inbox.forget_before(self.step_k)
-        self.affine_inbox.forget_before(self.step_k)
+        self._enter_step(k + 1)
+
+    def _enter_step(self, k: int) -> None:
+        """Lockstep: this agent now holds its state k; the inputs of earlier steps go, and it says so."""
+        self.step_k = k
+        self.states.forget_before(k)
+        self.vl_inbox.forget_before(k)
+        self.affine_inbox.forget_before(k)
         self.publish_state()
 
     def ready_to_fly(self, now: float) -> bool:

@@ -285,6 +285,13 @@ class LockstepStepper:
 # --------------------------------------------------------------------------- start-up
 
 
+def guided_and_armed(hb: Message | None) -> tuple[bool, bool]:
+    """(in GUIDED, armed) as a vehicle's HEARTBEAT reports them; (False, False) without one."""
+    if hb is None:
+        return False, False
+    return hb.custom_mode == GUIDED, bool(hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
+
 class Startup:
     """GUIDED, then arm, each confirmed by COMMAND_ACK within ``ack_timeout`` s; re-sent until it is.
 
@@ -334,8 +341,7 @@ class Startup:
                 self.log(f"vehicle heartbeat lost for {self.link_timeout:g} s: waiting for it")
                 self.state = "wait_heartbeat"
             return
-        guided = hb is not None and hb.custom_mode == GUIDED
-        armed = hb is not None and bool(hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        guided, armed = guided_and_armed(hb)
         if self.state == "wait_heartbeat":
             self.log(f"vehicle heartbeat: system {self.link.vehicle_sysid}, mode {hb.custom_mode}, armed {armed}")
             self._enter("set_mode", now)

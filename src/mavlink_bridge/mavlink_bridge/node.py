@@ -59,8 +59,9 @@ from mavlink_bridge.bridge import (
     VehicleSample,
     altitude_hold_accel,
     compute_setpoint,
+    guided_and_armed,
 )
-from mavlink_bridge.link import GUIDED, MavlinkLink, load_signing_key
+from mavlink_bridge.link import MavlinkLink, load_signing_key
 
 #: Telemetry older than this makes the vehicle state DEGRADED and stops the setpoints [s].
 TELEMETRY_TIMEOUT = 0.5
@@ -257,9 +258,7 @@ class BridgeNode(Node):
                 time.sleep(0.05)
 
     def _armed_in_guided(self) -> bool:
-        hb = self.link.get("HEARTBEAT")
-        armed = hb is not None and bool(hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-        return self.startup.active and armed and hb.custom_mode == GUIDED
+        return self.startup.active and all(guided_and_armed(self.link.get("HEARTBEAT")))
 
     def lockstep_service(self, now: float) -> None:
         """Lockstep (MAVLink thread): the next substep of the step being flown (:class:`LockstepStepper`).
@@ -342,8 +341,7 @@ class BridgeNode(Node):
             fresh = sample is not None and self.link.connected()
         else:
             fresh = sample is not None and now - sample.received <= TELEMETRY_TIMEOUT
-        guided = hb is not None and hb.custom_mode == GUIDED and bool(hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-        ok = fresh and guided and hb.system_status != mavlink.MAV_STATE_CRITICAL
+        ok = fresh and all(guided_and_armed(hb)) and hb.system_status != mavlink.MAV_STATE_CRITICAL
         return AgentState.STATUS_OK if ok else AgentState.STATUS_DEGRADED
 
     def tick(self) -> None:

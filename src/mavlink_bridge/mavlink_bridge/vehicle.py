@@ -607,16 +607,8 @@ class VehicleServer:
             self.next_physics = self.next_slow
             for name in STREAMED:
                 self.next_due[name] = self.next_slow
-        steps = 0
-        while self.next_physics <= now and steps < 50 and not self.lockstep:
-            self.physics_step(self.dt, self.next_physics)
-            self.next_physics += self.dt
-            steps += 1
-        if self.next_physics <= now and not self.lockstep:
-            self.lagged += 1
-            behind = now - self.next_physics
-            self.log(f"physics lagging behind real time ({self.lagged} times); skipping {behind:.3f} s")
-            self.next_physics = now + self.dt
+        else:
+            self.catch_up_physics(now)
         for name in LOCKSTEP_TELEMETRY if self.lockstep else STREAMED:
             if now >= self.next_due[name]:
                 self.send(self.telemetry(name))
@@ -631,6 +623,19 @@ class VehicleServer:
             if line != self._last_stats:
                 self._last_stats = line
                 self.log(line)
+
+    def catch_up_physics(self, now: float) -> None:
+        """Real time: the physics steps due by ``now`` (at most 50; a longer backlog is dropped)."""
+        steps = 0
+        while self.next_physics <= now and steps < 50:
+            self.physics_step(self.dt, self.next_physics)
+            self.next_physics += self.dt
+            steps += 1
+        if self.next_physics <= now:
+            self.lagged += 1
+            behind = now - self.next_physics
+            self.log(f"physics lagging behind real time ({self.lagged} times); skipping {behind:.3f} s")
+            self.next_physics = now + self.dt
 
     def finish(self) -> None:
         self.log("exit; " + self.stats_line())
