@@ -415,6 +415,7 @@ class MavlinkLink:
         self._last_heartbeat_tx = -math.inf
         self._t0 = time.monotonic()
         self._closed = False
+        self._send_lock = threading.Lock()
         # wake(): another thread ends a poll() waiting in select at once
         self._wake_r, self._wake_w = socket.socketpair()
         self._wake_r.setblocking(False)
@@ -451,13 +452,17 @@ class MavlinkLink:
         """Encode and send one message to the vehicle; False if no peer is known yet (udpin) or on a socket error."""
         if self._closed or self.remote is None:
             return False
-        buf = self.codec.encode(msg)
-        try:
-            self.sock.sendto(buf, self.remote)
-        except OSError as exc:
-            if self.log is not None:
-                self.log(f"send to {self.remote}: {exc}")
-            return False
+        # One sender at a time: a bridge sends from its ROS thread (setpoints) and its MAVLink
+        # thread (heartbeats); interleaved, two frames could leave in the opposite order of their
+        # sequence numbers and signing timestamps, and the vehicle drops the older one as a replay.
+        with self._send_lock:
+            buf = self.codec.encode(msg)
+            try:
+                self.sock.sendto(buf, self.remote)
+            except OSError as exc:
+                if self.log is not None:
+                    self.log(f"send to {self.remote}: {exc}")
+                return False
         return True
 
     def send_raw(self, data: bytes) -> None:
