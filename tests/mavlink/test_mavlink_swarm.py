@@ -49,7 +49,7 @@ def test_phase3_in_lockstep_meets_the_ideal_plant_through_mavlink(tmp_path: Path
     ideal = np.asarray(simulate(load_scenario(SCENARIOS / "phase3.yaml"), "proposed").p)
     gap = np.linalg.norm(flown - ideal[: len(flown)], axis=2).max(axis=1)
     assert gap[:10].max() < 0.2, f"the first second already {gap[:10].max():.3f} m off the ideal plant"
-    assert gap.max() < 4.0, f"up to {gap.max():.2f} m off the ideal plant (measured 1.8 m)"
+    assert gap.max() < 4.0, f"up to {gap.max():.2f} m off the ideal plant (measured 2.53 m)"
     assert gap[-1] < 0.1, f"{gap[-1]:.3f} m off the ideal plant at the end (measured 0.007 m)"
     assert "Traceback" not in run.stderr
 

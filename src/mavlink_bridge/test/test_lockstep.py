@@ -102,7 +102,8 @@ def test_one_step_through_the_substeps_realises_the_held_acceleration() -> None:
             worst_v = max(worst_v, float(np.linalg.norm(m.velocity_world() - (v0 + u * h))))
         finally:
             server.sock.close()
-    # measured 0.6 mm and 1.2 cm/s at |u| up to 21 m/s^2: the controls are held over each substep
+    # measured 0.60 mm and 1.28 cm/s at |u| up to 21 m/s^2 (`benchmarks/mavlink_lockstep.py substeps
+    # --seed 7`, these very cases): the controls are held over each substep
     assert worst_p < 2e-3, f"position {worst_p} m off the double integrator after one step"
     assert worst_v < 3e-2, f"velocity {worst_v} m/s off the double integrator after one step"
 
