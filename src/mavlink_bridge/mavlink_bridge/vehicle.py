@@ -65,10 +65,13 @@ COUNTER_NAMES = {
     "error": "error",
     "failsafe": "failsafe",
 }
-STREAMED = ("ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "VFR_HUD")
+STREAMED = ("ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "VFR_HUD", "HIGHRES_IMU")
 #: --lockstep: the telemetry of each advance, LOCAL_POSITION_NED last (a bridge's state sample is
-#: complete when it arrives: GLOBAL_POSITION_INT's altitude of the same instant came before it).
-LOCKSTEP_TELEMETRY = ("GLOBAL_POSITION_INT", "ATTITUDE", "VFR_HUD", "LOCAL_POSITION_NED")
+#: complete when it arrives: GLOBAL_POSITION_INT's altitude and VFR_HUD's airspeed of the same
+#: instant came before it).
+LOCKSTEP_TELEMETRY = ("GLOBAL_POSITION_INT", "ATTITUDE", "VFR_HUD", "HIGHRES_IMU", "LOCAL_POSITION_NED")
+#: Flight dynamics models of ``--fdm``.
+FDMS = ("point-mass", "jsbsim")
 #: --lockstep: a SYSTEM_TIME further ahead of the model than this is refused [ms].
 LOCKSTEP_MAX_ADVANCE_MS = 10_000
 #: The COMMAND_LONG parameters each executed command reads: NaN or inf there is refused (MAV_RESULT_DENIED).
@@ -120,6 +123,18 @@ def parse_home(text: str) -> tuple[float, float, float]:
     return lat, lon, alt
 
 
+def parse_wind(text: str) -> tuple[float, float, float]:
+    """``east,north,up`` [m/s]: finite, at most 50 m/s."""
+    parts = _fields(text, 3, "--wind east,north,up")
+    try:
+        wind = tuple(float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--wind: not numbers: {text!r}") from None
+    if not all(math.isfinite(w) for w in wind) or math.hypot(*wind) > 50.0:
+        raise argparse.ArgumentTypeError(f"--wind: must be finite and at most 50 m/s, got {text!r}")
+    return wind  # type: ignore[return-value]
+
+
 def _positive(text: str) -> float:
     value = float(text)
     if not math.isfinite(value) or value <= 0.0:
@@ -162,6 +177,37 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
         help="accept commands/setpoints only from these system ids (repeatable; default: any)",
     )
     parser.add_argument("--airframe", type=Path, default=None, help="airframe YAML (default formation_core's default)")
+    parser.add_argument(
+        "--fdm",
+        choices=FDMS,
+        default="point-mass",
+        help="flight dynamics: point-mass (eqs. 1-2 with --airframe, default) or jsbsim (JSBSim 6-DOF --aircraft "
+        "flown by an ArduPlane-style attitude autopilot)",
+    )
+    parser.add_argument(
+        "--aircraft", default="c172x", help="--fdm jsbsim: JSBSim aircraft (default c172x; an unknown name lists them)"
+    )
+    parser.add_argument(
+        "--autopilot",
+        type=Path,
+        default=None,
+        help="--fdm jsbsim: autopilot gains YAML (default: the checkout's scenarios/airframes/<aircraft>_autopilot.yaml)",
+    )
+    parser.add_argument(
+        "--wind",
+        type=parse_wind,
+        default=(0.0, 0.0, 0.0),
+        metavar="east,north,up",
+        help="--fdm jsbsim: steady wind [m/s] (default 0,0,0)",
+    )
+    parser.add_argument(
+        "--environment",
+        type=Path,
+        default=None,
+        metavar="SCENARIO",
+        help="--fdm jsbsim: take wind, gusts and turbulence from this scenario file's environment section",
+    )
+    parser.add_argument("--seed", type=int, default=1, help="--fdm jsbsim: random seed of the turbulence (default 1)")
     parser.add_argument(
         "--initial",
         type=parse_initial,
@@ -224,17 +270,28 @@ def build_parser(prog: str = "python -m mavlink_bridge.vehicle") -> argparse.Arg
 # --------------------------------------------------------------------------- the server
 
 
-class VehicleServer:
-    """UDP MAVLink 2 front end of one :class:`VehicleModel`."""
+def default_autopilot_gains(aircraft: str) -> Path:
+    """``scenarios/airframes/<aircraft>_autopilot.yaml`` of the checkout (``FORMATION_ROOT``, else
+    the source tree this module lives in)."""
+    import os
 
-    def __init__(self, args: argparse.Namespace, out=None) -> None:
-        self.out = out or sys.stdout
-        self.sysid = int(args.sysid)
-        if not 1 <= self.sysid <= 255:
-            raise ValueError(f"--sysid: must be in 1..255, got {self.sysid}")
+    root = os.environ.get("FORMATION_ROOT")
+    base = Path(root) if root else Path(__file__).resolve().parents[3]
+    return base / "scenarios" / "airframes" / f"{aircraft.lower()}_autopilot.yaml"
+
+
+def build_model(args: argparse.Namespace):
+    """The vehicle's flight model from its options: :class:`VehicleModel` (``--fdm point-mass``)
+    or :class:`mavlink_bridge.jsbsim_vehicle.JsbsimVehicleModel` (``--fdm jsbsim``).
+
+    Raises:
+        ValueError: an unknown aircraft (listing those available), a gains file that is missing or
+            malformed, an aircraft that does not trim at the initial state (each naming the option).
+    """
+    fdm = getattr(args, "fdm", "point-mass")
+    if fdm == "point-mass":
         airframe = Airframe.from_yaml(args.airframe) if args.airframe else default_airframe()
-        key = load_signing_key(args.signing_key) if args.signing_key else None
-        self.model = VehicleModel(
+        return VehicleModel(
             airframe,
             args.initial,
             setpoint_timeout=args.setpoint_timeout,
@@ -242,6 +299,62 @@ class VehicleServer:
             armed=args.armed,
             mode=args.mode,
         )
+    from mavlink_bridge.autopilot import AutopilotGains
+    from mavlink_bridge.jsbsim_fdm import check_aircraft
+    from mavlink_bridge.jsbsim_vehicle import JsbsimVehicleModel
+
+    aircraft = check_aircraft(args.aircraft)
+    path = args.autopilot or default_autopilot_gains(aircraft)
+    if not Path(path).is_file():
+        raise ValueError(f"--autopilot: no gains file {path} for aircraft {aircraft} (write one, see docs/jsbsim.md)")
+    gains = AutopilotGains.from_yaml(path)
+    wind, properties = tuple(args.wind), {}
+    if getattr(args, "environment", None) is not None:
+        wind, properties = environment_of(args.environment, wind)
+    return JsbsimVehicleModel(
+        aircraft,
+        gains,
+        args.initial,
+        rate_hz=float(args.physics_rate),
+        origin=args.home,
+        setpoint_timeout=args.setpoint_timeout,
+        ground_alt=args.ground_alt,
+        armed=args.armed,
+        mode=args.mode,
+        wind=wind,
+        properties=properties,
+        seed=int(args.seed),
+    )
+
+
+def environment_of(path: Path, wind: tuple[float, float, float]) -> tuple[tuple[float, float, float], dict]:
+    """(steady wind, further JSBSim properties) of a scenario file's ``environment`` section."""
+    from formation_core.errors import ScenarioError
+    from formation_core.scenario import load_scenario
+
+    try:
+        scenario = load_scenario(path)
+    except ScenarioError as exc:
+        raise ValueError(f"--environment {path}: {exc}") from None
+    env = getattr(scenario, "environment", None)
+    if env is None:
+        return wind, {}
+    from formation_core.environment import jsbsim_properties
+
+    props = dict(jsbsim_properties(env))
+    return tuple(env.wind), props
+
+
+class VehicleServer:
+    """UDP MAVLink 2 front end of one flight model (:class:`VehicleModel` or the JSBSim one)."""
+
+    def __init__(self, args: argparse.Namespace, out=None) -> None:
+        self.out = out or sys.stdout
+        self.sysid = int(args.sysid)
+        if not 1 <= self.sysid <= 255:
+            raise ValueError(f"--sysid: must be in 1..255, got {self.sysid}")
+        key = load_signing_key(args.signing_key) if args.signing_key else None
+        self.model = build_model(args)
         self.codec = MavCodec(self.sysid, mavlink.MAV_COMP_ID_AUTOPILOT1, key=key, link_id=0, log=self.log)
         self.mav = self.codec.mav
         self.accept = set(args.accept_sysid)
@@ -343,7 +456,8 @@ class VehicleServer:
 
     def telemetry(self, name: str) -> Any:
         m = self.model
-        x, y, h, V, gamma, chi = (float(s) for s in m.state)
+        x, y, h = (float(c) for c in m.position_world())
+        chi = float(m.state[5])
         v = m.velocity_world()
         vn, ve, vd = (float(c) for c in frames.enu_to_ned(v))
         # stamped with the model time of the state (not the send time), so that consumers can
@@ -369,8 +483,23 @@ class VehicleServer:
             )
         if name == "VFR_HUD":
             heading = round(math.degrees(frames.heading_to_yaw(chi))) % 360
-            throttle = max(0, round(100.0 * float(m.controls.thrust) / m.af.thrust_max))  # uint16: reverse reads 0
-            return self.mav.vfr_hud_encode(V, V * math.cos(gamma), heading, throttle, h, V * math.sin(gamma))
+            ground = math.hypot(float(v[0]), float(v[1]))
+            return self.mav.vfr_hud_encode(m.airspeed(), ground, heading, m.throttle_pct(), h, float(v[2]))
+        if name == "HIGHRES_IMU":
+            acc, gyro = m.imu()
+            return self.mav.highres_imu_encode(
+                round(m.t * 1e6),
+                *(float(c) for c in acc),
+                *(float(c) for c in gyro),
+                0.0,
+                0.0,
+                0.0,  # no magnetometer
+                0.0,
+                0.0,  # no pressures
+                h,  # pressure altitude: the ISA altitude
+                15.0,
+                0x83F,  # fields updated: acceleration, gyro, pressure altitude
+            )
         raise KeyError(name)
 
     def send_counters(self) -> None:
@@ -577,7 +706,7 @@ class VehicleServer:
         x, y, h, V, _, chi = m.state
         self.log(
             f"listening on {self.address} (MAVLink 2, fixed wing, ArduPilot Plane modes, "
-            f"signing {'on' if self.codec.signing else 'off'}); airframe {m.af.name}; "
+            f"signing {'on' if self.codec.signing else 'off'}); {type(m).__name__} {m.af.name}; "
             f"initial x={x:.1f} y={y:.1f} h={h:.1f} V={V:.1f} chi={math.degrees(chi):.1f}deg; mode {m.mode_name}, "
             f"{'armed' if m.armed else 'disarmed'}{'; lockstep on SYSTEM_TIME' if self.lockstep else ''}"
         )
@@ -686,7 +815,7 @@ def run(args: argparse.Namespace) -> int:
     """Run a vehicle from parsed :func:`add_arguments` options until killed or ``--duration`` ends."""
     try:
         server = VehicleServer(args)
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError, RuntimeError) as exc:
         print(f"vehicle: error: {exc}", file=sys.stderr)
         return 2
     signal.signal(signal.SIGTERM, server.stop)

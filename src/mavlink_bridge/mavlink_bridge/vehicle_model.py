@@ -192,6 +192,27 @@ class VehicleModel:
         _, _, _, V, gamma, chi = self.state
         return np.array((V * math.cos(gamma) * math.cos(chi), V * math.cos(gamma) * math.sin(chi), V * math.sin(gamma)))
 
+    def position_world(self) -> np.ndarray:
+        """(x east, y north, h) [m]."""
+        return np.array(self.state[:3], dtype=float)
+
+    def airspeed(self) -> float:
+        """Airspeed [m/s] (still air: the model's V)."""
+        return float(self.state[IV])
+
+    def throttle_pct(self) -> int:
+        """Throttle as VFR_HUD reports it [%] (uint16: a reversed propeller reads 0)."""
+        return max(0, round(100.0 * float(self.controls.thrust) / self.af.thrust_max))
+
+    def imu(self) -> tuple[np.ndarray, np.ndarray]:
+        """(specific force body FRD [m/s^2], body rates [rad/s]) of the point mass: lift n g along
+        -z (the body tilted by the bank), thrust minus drag along x; rates from the path rates."""
+        h, V = float(self.state[IH]), float(self.state[IV])
+        c = self.controls
+        ax = (float(c.thrust) - float(drag(V, h, float(c.n), self.af))) / self.af.mass if V > 0 else 0.0
+        _roll, _, _, p, q, r = self.attitude()
+        return np.array((ax, 0.0, -float(c.n) * G)), np.array((p, q, r))
+
     # ---------------------------------------------------------------- control laws
     def _capture_hold(self) -> HoldTarget:
         return HoldTarget(h=float(self.state[IH]), V=float(self.state[IV]), chi=float(self.state[ICHI]))
