@@ -191,7 +191,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
         "--autopilot",
         type=Path,
         default=None,
-        help="--fdm jsbsim: autopilot gains YAML (default: the checkout's scenarios/airframes/<aircraft>_autopilot.yaml)",
+        help="--fdm jsbsim: autopilot gains YAML (default: scenarios/airframes/<aircraft>_autopilot.yaml)",
     )
     parser.add_argument(
         "--wind",
