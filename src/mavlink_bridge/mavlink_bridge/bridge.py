@@ -24,6 +24,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from formation_core.errors import FormationError
 from formation_core.flight import (
     Airframe,
     Controls,
@@ -149,6 +150,111 @@ def altitude_hold_accel(
 ) -> float:
     """Vertical acceleration of a PD altitude hold (for 2-D scenarios, which command u_h = 0) [m/s^2]."""
     return float(min(u_max, max(-u_max, kp * (h_ref - h) - kd * vh)))
+
+
+class MismatchCorrector:
+    """Closes the loop on what the aircraft realises (the bridge's model never equals the aircraft).
+
+    Eq. 4 inverts the point-mass model with the bridge's airframe; a real aircraft (JSBSim) differs
+    in lift, drag, thrust and attitude dynamics, and flies in wind. Two corrections, both from
+    telemetry alone:
+
+    * **wind-aware path angles** (``estimate_wind``): eq. 4 holds for the *air-relative* velocity
+      (in a steady wind the inertial acceleration equals the air-relative one). The wind is
+      estimated as the ground velocity minus the airspeed (VFR_HUD) along the reported yaw
+      (ATTITUDE; zero sideslip), low-passed with ``wind_tau``; ``(V, gamma, chi)`` are taken
+      from the air-relative velocity. Without airspeed telemetry the wind stays 0.
+    * **acceleration integrators**: ``c += ki (u_cmd - a_realised) dt`` per world axis (the
+      realised acceleration is the finite difference of successive velocity samples), clamped to
+      ``limit``; the setpoint is solved for ``u + c``. Along track this is an integrator on the
+      thrust, across track on the load factor and bank (the pitch). ``ki = 0`` switches it off.
+    """
+
+    def __init__(self, ki: float = 0.0, limit: float = 3.0, wind_tau: float = 2.0, estimate_wind: bool = False) -> None:
+        if not (math.isfinite(ki) and ki >= 0.0 and math.isfinite(limit) and limit >= 0.0 and wind_tau > 0.0):
+            raise ValueError(
+                f"mismatch correction: needs ki >= 0, limit >= 0, wind_tau > 0; got {ki}, {limit}, {wind_tau}"
+            )
+        self.ki, self.limit, self.wind_tau, self.estimate_wind = ki, limit, wind_tau, bool(estimate_wind)
+        self.c = np.zeros(3)
+        self.wind = np.zeros(3)
+        self._last_u: np.ndarray | None = None
+
+    def observe(self, sample: VehicleSample, airspeed: float | None, roll_pitch_yaw: tuple[float, float, float] | None,
+                dt: float) -> None:  # fmt: skip
+        """Update the wind estimate and the integrators with one telemetry sample ``dt`` s after the last."""
+        ok = airspeed is not None and roll_pitch_yaw is not None and airspeed > V_MIN_CONTROL and dt > 0.0
+        if self.estimate_wind and ok:
+            vz = float(sample.v[2])  # vertical wind is not observable this way: assumed none
+            horizontal = math.sqrt(max(0.0, airspeed * airspeed - vz * vz))
+            chi_h = frames.yaw_to_heading(roll_pitch_yaw[2])  # zero sideslip: the nose points into the air flow
+            v_air = np.array((horizontal * math.cos(chi_h), horizontal * math.sin(chi_h), vz))
+            w = min(1.0, dt / self.wind_tau)
+            self.wind += w * ((sample.v - v_air) - self.wind)
+        if self.ki > 0.0 and self._last_u is not None and dt > 0.0:
+            self.c = np.clip(self.c + self.ki * (self._last_u - sample.a) * dt, -self.limit, self.limit)
+
+    def corrected(self, u: np.ndarray) -> np.ndarray:
+        """The acceleration to solve eq. 4 for, given the commanded ``u`` (remembered for :meth:`observe`)."""
+        self._last_u = np.asarray(u, dtype=float).copy()
+        return self._last_u + self.c
+
+    def air_path(self, sample: VehicleSample) -> tuple[float, float, float] | None:
+        """(V, gamma, chi) of the air-relative velocity (None: too slow for eq. 4)."""
+        v = sample.v - self.wind
+        if float(np.linalg.norm(v)) < V_MIN_CONTROL or math.hypot(v[0], v[1]) < 1e-3:
+            return None
+        V, gamma, chi = velocity_to_path(v)
+        return float(V), float(gamma), float(chi)
+
+
+class SetpointSolver:
+    """Commanded acceleration at one telemetry sample -> limited setpoint (eq. 4), as a bridge computes it.
+
+    The one place that knows the bridge's conversion, used by the bridge node and by the batch
+    simulator's MAVLink chain (:mod:`mavlink_bridge.batch`), so both fly the same setpoints:
+    ``vertical`` "hold" replaces ``u_h`` by :func:`altitude_hold_accel` around the first sample's
+    altitude (planar scenarios), and the :class:`MismatchCorrector` (wind, integrators) applies.
+    Warnings go to ``log`` (None: the reason is in :attr:`last_error`).
+    """
+
+    def __init__(
+        self,
+        airframe: Airframe,
+        limits: Limits,
+        vertical: str = "command",
+        corrector: MismatchCorrector | None = None,
+        log: LogFn | None = None,
+    ) -> None:
+        if vertical not in ("command", "hold"):
+            raise ValueError(f"vertical: must be command or hold, got {vertical!r}")
+        self.airframe, self.limits, self.vertical = airframe, limits, vertical
+        self.corrector = corrector or MismatchCorrector()
+        self.log = log
+        self.h_ref: float | None = None
+        self.last_error = ""
+
+    def solve(self, sample: VehicleSample, u_cmd: np.ndarray) -> SetpointResult | None:
+        """The setpoint for ``u_cmd`` at ``sample`` (None: no setpoint, e.g. too slow for eq. 4)."""
+        path = self.corrector.air_path(sample)
+        if path is None:
+            return self._fail("vehicle too slow for eq. 4: no setpoint")
+        u = np.array(u_cmd, dtype=float)
+        if self.vertical == "hold":
+            if self.h_ref is None:
+                self.h_ref = sample.h
+            u[2] = altitude_hold_accel(sample.h, float(sample.v[2]), self.h_ref)
+        u = self.corrector.corrected(u)
+        try:
+            return compute_setpoint(u, *path, sample.h, self.airframe, self.limits)
+        except (FormationError, ValueError) as exc:
+            return self._fail(f"no setpoint: {exc}")
+
+    def _fail(self, text: str) -> None:
+        self.last_error = text
+        if self.log is not None:
+            self.log(text)
+        return None
 
 
 # --------------------------------------------------------------------------- telemetry -> state

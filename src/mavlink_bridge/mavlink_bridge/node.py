@@ -36,7 +36,6 @@ import time
 from typing import Any
 
 import numpy as np
-from formation_core.errors import FormationError
 from formation_core.flight import Airframe, default_airframe
 from formation_ros.convert import agent_state_to_msg, to_time
 from formation_ros.params import declare, reject_changes
@@ -53,12 +52,12 @@ from mavlink_bridge.bridge import (
     PITCH_MIN_DEFAULT,
     Limits,
     LockstepStepper,
+    MismatchCorrector,
     SetpointResult,
+    SetpointSolver,
     Startup,
     StateEstimator,
     VehicleSample,
-    altitude_hold_accel,
-    compute_setpoint,
     guided_and_armed,
 )
 from mavlink_bridge.link import MavlinkLink, load_signing_key
@@ -192,6 +191,25 @@ class BridgeNode(Node):
         self._republish = False  # lockstep: the agent asked again for a step flown already
         self._finished: tuple[int, VehicleSample] | None = None  # lockstep: the last step flown, its end state
         self._ready_sent = -math.inf  # lockstep: when the ready state (before the first step) was last published
+        self.mismatch_ki = declare(
+            self,
+            "mismatch_ki",
+            0.0,
+            "integrator gain on (commanded - realised) acceleration, per axis [1/s]; 0 = off (a point-mass "
+            "vehicle realises eq. 4 exactly); also estimates the wind from airspeed and attitude",
+            min_value=0.0,
+            max_value=20.0,
+        )
+        self.mismatch_limit = declare(
+            self, "mismatch_limit", 3.0, "clamp of the mismatch integrators [m/s^2]", min_value=0.0, max_value=50.0
+        )
+        self.estimate_wind = declare(
+            self,
+            "estimate_wind",
+            False,
+            "solve eq. 4 for the air-relative velocity, the wind estimated from VFR_HUD airspeed and ATTITUDE yaw",
+            read_only=True,
+        )
         role = declare(self, "role", "follower", "role written into vehicle_state", choices=("follower", "leader"))
         self.role = AgentState.ROLE_LEADER if role == "leader" else AgentState.ROLE_FOLLOWER
         reject_changes(self)
@@ -210,7 +228,14 @@ class BridgeNode(Node):
         self._lock = threading.Lock()
         self._sample: VehicleSample | None = None
         self._cmd: tuple[np.ndarray, float] | None = None
-        self._h_ref: float | None = None
+        self.solver = SetpointSolver(
+            self.airframe,
+            self.limits,
+            self.vertical,
+            MismatchCorrector(ki=self.mismatch_ki, limit=self.mismatch_limit, estimate_wind=self.estimate_wind),
+            log=lambda text: self.get_logger().warning(text, throttle_duration_sec=5.0),
+        )
+        self._last_obs_ms: int | None = None
         self.sent = 0
 
         self.pub_setpoint = self.create_publisher(AttitudeSetpoint, names.attitude_setpoint(self.agent_id), qos.STREAM)
@@ -245,6 +270,7 @@ class BridgeNode(Node):
                 for msg in self.link.poll(0.01):
                     sample = self.estimator.update(msg, time.monotonic())
                     if sample is not None:
+                        self._observe(sample)
                         with self._lock:
                             self._sample = sample
                         if self.stepper is None:
@@ -256,6 +282,16 @@ class BridgeNode(Node):
             except Exception as exc:  # never let the I/O thread die
                 self.get_logger().error(f"MAVLink I/O: {type(exc).__name__}: {exc}", throttle_duration_sec=5.0)
                 time.sleep(0.05)
+
+    def _observe(self, sample: VehicleSample) -> None:
+        """The mismatch corrector sees each telemetry sample (MAVLink thread, before any setpoint at it)."""
+        last, self._last_obs_ms = self._last_obs_ms, sample.time_boot_ms
+        hud, att = self.link.get("VFR_HUD"), self.link.get("ATTITUDE")
+        dt = 0.0 if last is None else (sample.time_boot_ms - last) / 1000.0
+        airspeed = float(hud.airspeed) if hud is not None else None
+        rpy = (float(att.roll), float(att.pitch), float(att.yaw)) if att is not None else None
+        with self._lock:
+            self.solver.corrector.observe(sample, airspeed, rpy, dt)
 
     def _armed_in_guided(self) -> bool:
         return self.startup.active and all(guided_and_armed(self.link.get("HEARTBEAT")))
@@ -393,20 +429,7 @@ class BridgeNode(Node):
 
     def _setpoint_at(self, sample: VehicleSample, u_cmd: np.ndarray) -> SetpointResult | None:
         """Eq. 4 for the commanded acceleration at one telemetry sample (None: no setpoint, logged)."""
-        path = sample.path()
-        if path is None:
-            self.get_logger().warning("vehicle too slow for eq. 4: no setpoint", throttle_duration_sec=5.0)
-            return None
-        u = u_cmd.copy()
-        if self.vertical == "hold":
-            if self._h_ref is None:
-                self._h_ref = sample.h
-            u[2] = altitude_hold_accel(sample.h, float(sample.v[2]), self._h_ref)
-        try:
-            return compute_setpoint(u, *path, sample.h, self.airframe, self.limits)
-        except (FormationError, ValueError) as exc:
-            self.get_logger().warning(f"no setpoint: {exc}", throttle_duration_sec=5.0)
-            return None
+        return self.solver.solve(sample, u_cmd)
 
     def _publish_setpoint(self, r: SetpointResult, stamp: float) -> None:
         m = self._sp_msg

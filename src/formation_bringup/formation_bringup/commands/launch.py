@@ -15,7 +15,6 @@ process leaves no shared-memory segment behind.
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import random
 import shlex
@@ -51,6 +50,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--airframe",
         default=None,
         help="--plant mavlink: airframe YAML of the vehicles and bridges (default scenarios/airframes/aerobatic.yaml)",
+    )
+    p.add_argument(
+        "--fdm",
+        choices=("point-mass", "jsbsim"),
+        default="point-mass",
+        help="--plant mavlink: the vehicles' flight dynamics: point-mass (eqs. 1-2, default) or jsbsim (a JSBSim "
+        "6-DOF --aircraft behind an ArduPlane-style autopilot; docs/jsbsim.md)",
+    )
+    p.add_argument(
+        "--aircraft",
+        default="c172x",
+        help="--fdm jsbsim: JSBSim aircraft (default c172x); bridges use scenarios/airframes/<aircraft>.yaml",
     )
     p.add_argument("--signing-key", default=None, help="--plant mavlink: MAVLink 2 signing key file for every link")
     p.add_argument(
@@ -218,6 +229,11 @@ def node_specs(
     return specs
 
 
+def _param(value: object) -> str:
+    """A ROS parameter value on the command line (``-p name:=value``)."""
+    return str(value).lower() if isinstance(value, bool) else str(value)
+
+
 def repo_root() -> Path:
     """The checkout (``FORMATION_ROOT`` from ros2_ws/activate.sh, else the working directory)."""
     return Path(os.environ.get("FORMATION_ROOT", os.getcwd()))
@@ -228,10 +244,42 @@ LOCKSTEP_SUBSTEP_RATE = 50.0
 LOCKSTEP_PHYSICS_RATE = 100
 
 
+def plant_spec(args: argparse.Namespace, scenario_path: str):
+    """The vehicles and bridges of ``--plant mavlink`` (:class:`mavlink_bridge.batch.PlantSpec`).
+
+    ``--fdm point-mass`` flies ``--airframe`` (default the aerobatic airframe) on both ends;
+    ``--fdm jsbsim`` flies JSBSim's ``--aircraft`` behind its autopilot, the bridges inverting
+    eq. 4 with the aircraft's identified airframe (``scenarios/airframes/<aircraft>.yaml``,
+    ``formation airframe identify``) and closing the loop on the realised acceleration; the
+    scenario's ``environment`` section sets the wind and turbulence."""
+    from mavlink_bridge.batch import PlantSpec
+
+    airframes = repo_root() / "scenarios" / "airframes"
+    if args.fdm == "jsbsim":
+        airframe = args.airframe or airframes / f"{args.aircraft.lower()}.yaml"
+        return PlantSpec(
+            fdm="jsbsim",
+            airframe=str(Path(airframe).resolve()),
+            aircraft=args.aircraft,
+            physics_rate=JSBSIM_PHYSICS_RATE,
+            substep_rate=LOCKSTEP_SUBSTEP_RATE,
+            mismatch_ki=JSBSIM_MISMATCH_KI,
+            estimate_wind=True,
+            environment=str(Path(scenario_path).resolve()),
+        )
+    airframe = args.airframe or airframes / "aerobatic.yaml"
+    return PlantSpec(fdm="point-mass", airframe=str(Path(airframe).resolve()), physics_rate=LOCKSTEP_PHYSICS_RATE)
+
+
+#: --fdm jsbsim: JSBSim's integration rate (divides the 20 ms substep) and the bridges' mismatch integrator.
+JSBSIM_PHYSICS_RATE = 100.0
+JSBSIM_MISMATCH_KI = 1.0
+
+
 def mavlink_specs(
     scenario,
     domain: int,
-    airframe: str,
+    plant,
     signing_key: str | None,
     vehicles_per_process: int = 0,
     bridges_per_process: int = 0,
@@ -263,7 +311,7 @@ def mavlink_specs(
     py = sys.executable
     base = 20000 + 100 * (domain % 100)
     n = scenario.num_agents
-    params = ["-p", f"airframe:={airframe}", "-p", "vertical:=hold"]
+    params = [arg for key, value in plant.bridge_parameters().items() for arg in ("-p", f"{key}:={_param(value)}")]
     if lockstep:
         params += ["-p", f"lockstep_period:={scenario.dt}", "-p", f"rate:={LOCKSTEP_SUBSTEP_RATE}"]
     else:
@@ -272,15 +320,8 @@ def mavlink_specs(
         params += ["-p", f"signing_key:={signing_key}"]
 
     def vehicle_options(i: int) -> list[str]:
-        x, y = (float(c) for c in scenario.p0[i - 1][:2])
-        vx, vy = (float(c) for c in scenario.v0[i - 1][:2])
-        speed, chi = math.hypot(vx, vy), math.atan2(vy, vx)
-        options = ["--sysid", str(i), "--listen", f"udp:127.0.0.1:{base + i}", f"--initial={x},{y},300,{speed},{chi}"]
-        options += ["--airframe", airframe]
-        if lockstep:
-            options += ["--lockstep", "--physics-rate", str(LOCKSTEP_PHYSICS_RATE)]
-        else:
-            options += ["--freeze-until-setpoint", "--rate", "20", "--physics-rate", "50"]
+        options = plant.vehicle_options(i, scenario.p0[i - 1], scenario.v0[i - 1], lockstep=lockstep)
+        options += ["--listen", f"udp:127.0.0.1:{base + i}"]
         return options + (["--signing-key", signing_key] if signing_key else [])
 
     specs = []
@@ -378,12 +419,11 @@ def run(args: argparse.Namespace) -> int:
         getattr(args, "agents_per_process", 1),
     )
     if args.plant == "mavlink":
-        airframe = str(Path(args.airframe or repo_root() / "scenarios" / "airframes" / "aerobatic.yaml").resolve())
         key = str(Path(args.signing_key).resolve()) if args.signing_key else None
         vehicles = mavlink_specs(
             scenario,
             domain,
-            airframe,
+            plant_spec(args, scenario_path),
             key,
             getattr(args, "vehicles_per_process", 0),
             getattr(args, "bridges_per_process", 0),

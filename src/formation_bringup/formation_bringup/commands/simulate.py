@@ -69,6 +69,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         default=None,
         help="batch simulator backend (default: compiled when numba is installed; both give the same record)",
     )
+    p.add_argument(
+        "--plant",
+        choices=("ideal", "point-mass", "jsbsim"),
+        default="ideal",
+        help="ideal: the agents' double integrators (default); point-mass / jsbsim: the lockstep MAVLink chain "
+        "in one process (bridges, MAVLink frames, simulated vehicles: eqs. 1-2, or JSBSim --aircraft with its "
+        "autopilot), the same code and results as formation launch --plant mavlink --fdm ...",
+    )
+    p.add_argument("--aircraft", default="c172x", help="--plant jsbsim: JSBSim aircraft (default c172x)")
+    p.add_argument("--airframe", default=None, help="--plant point-mass/jsbsim: the bridge's airframe YAML")
     p.set_defaults(func=run)
 
 
@@ -90,17 +100,36 @@ def progress_bar(total: int, desc: str, quiet: bool, unit: str = "step") -> Any:
 
 
 def run_scenario(
-    scenario: Any, method: str, out_dir: str, *, figures: bool = True, quiet: bool = False, backend: str | None = None
+    scenario: Any,
+    method: str,
+    out_dir: str,
+    *,
+    figures: bool = True,
+    quiet: bool = False,
+    backend: str | None = None,
+    plant: Any = None,
 ) -> RunOutput:
-    """Simulate ``scenario`` with ``method`` and write metrics.json, trajectory.npz and figures to ``out_dir``."""
+    """Simulate ``scenario`` with ``method`` and write metrics.json, trajectory.npz and figures to ``out_dir``.
+
+    ``plant``: None flies the ideal plant (:func:`formation_core.simulator.simulate`); a
+    :class:`mavlink_bridge.batch.PlantSpec` flies the lockstep MAVLink chain
+    (:func:`mavlink_bridge.batch.simulate_plant`), whose realisation metrics join the report."""
     from formation_core.metrics import compute_metrics, metrics_json
     from formation_core.record_io import save_trajectory
     from formation_core.simulator import simulate
 
     os.makedirs(out_dir, exist_ok=True)
+    extra: dict[str, Any] = {}
     with progress_bar(int(scenario.steps), f"{scenario.name} [{method}]", quiet) as bar:
-        record = simulate(scenario, method=method, progress=bar.update, backend=backend)
+        if plant is None:
+            record = simulate(scenario, method=method, progress=bar.update, backend=backend)
+        else:
+            from mavlink_bridge.batch import simulate_plant
+
+            record, report = simulate_plant(scenario, method, plant, progress=bar.update)
+            extra = report.metrics()
     metrics = dict(compute_metrics(record))
+    metrics.update(extra)
     metrics.update(scenario=scenario.name, method=method, agents=int(record.num_agents))
     files = {
         "metrics": os.path.join(out_dir, "metrics.json"),
@@ -142,10 +171,26 @@ def run(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.scenario)
     method = resolve_method(scenario, args.method)
-    out_dir = args.out if args.out is not None else default_out_dir(scenario.name, method)
-    result = run_scenario(
-        scenario, method, out_dir, figures=not args.no_figures, quiet=args.quiet, backend=args.backend
-    )
+    plant = None
+    if args.plant != "ideal":
+        from formation_bringup.commands.launch import plant_spec
+
+        try:
+            plant = plant_spec(
+                argparse.Namespace(fdm=args.plant, aircraft=args.aircraft, airframe=args.airframe), args.scenario
+            )
+        except ValueError as exc:
+            print(f"formation simulate: error: {exc}", file=sys.stderr)
+            return 2
+    suffix = method if plant is None else f"{method}-{args.plant}"
+    out_dir = args.out if args.out is not None else default_out_dir(scenario.name, suffix)
+    try:
+        result = run_scenario(
+            scenario, method, out_dir, figures=not args.no_figures, quiet=args.quiet, backend=args.backend, plant=plant
+        )
+    except (ValueError, RuntimeError) as exc:  # an unknown aircraft, a trim failure, bad gains: named
+        print(f"formation simulate: error: {exc}", file=sys.stderr)
+        return 2
     print(f"scenario {scenario.name}, method {method}, {result.metrics['agents']} agents")
     print(format_metrics(result.metrics))
     print(f"wrote {out_dir}/ ({', '.join(sorted(os.path.basename(p) for p in result.files.values()))})")

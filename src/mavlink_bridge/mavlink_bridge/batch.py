@@ -1,0 +1,377 @@
+"""The lockstep MAVLink chain in one process: agents, bridges, MAVLink frames and vehicles, no ROS, no sockets.
+
+``formation simulate SCENARIO --plant jsbsim --aircraft c172x`` (and ``--plant point-mass``) flies
+this. Every piece is the code the distributed run uses, called in the order the lockstep
+protocol calls it (docs/architecture.md, "Time"; docs/mavlink.md, "Lockstep"):
+
+1. the virtual leader (eq. 12, :class:`formation_core.virtual_leader.VirtualLeader`) and the
+   planner's affine sample (eq. 22) at step k;
+2. each agent (:class:`formation_core.agent.LocalAgent`, as ``agent_node`` runs it with
+   ``plant: external``) plans step k from the measured states k and commands
+   ``(v_{k+1} - v_k) / dt`` (deviation D18 of docs/algorithm.md);
+3. each bridge flies the step in substeps (:class:`mavlink_bridge.bridge.LockstepStepper`): at
+   each substep's telemetry the :class:`~mavlink_bridge.bridge.SetpointSolver` solves eq. 4 (with
+   the mismatch correction), the SET_ATTITUDE_TARGET and SYSTEM_TIME frames are encoded and
+   decoded by pymavlink exactly as on the wire (float32 fields, millimetre altitudes), and the
+   vehicle (:class:`mavlink_bridge.vehicle.VehicleServer` with its flight model: the point-mass
+   model or JSBSim with its autopilot) integrates up to the SYSTEM_TIME and answers with its
+   telemetry, decoded by the bridge's :class:`~mavlink_bridge.bridge.StateEstimator`;
+4. the telemetry at ``(k + 1) dt`` is each agent's measured state k + 1.
+
+So a lockstep ``formation launch --plant mavlink`` run and this batch run compute the same
+numbers in the same order: ``tests/mavlink/test_jsbsim_swarm.py`` checks the tracks agree.
+
+Agents do not emulate crashes (an aircraft reports its own: JSBSim's ground contact, stall or
+upset); the record's collision count is geometric, as the launcher's report.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from formation_core.agent import LocalAgent, NeighbourSample
+from formation_core.flight import Airframe
+from formation_core.obstacles import ObstacleField
+from formation_core.result import FlightRecord
+from formation_core.simulator import affine_targets, make_plan
+from formation_core.virtual_leader import VirtualLeader
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from mavlink_bridge import vehicle as vehicle_mod
+from mavlink_bridge.bridge import (
+    Limits,
+    LockstepStepper,
+    MismatchCorrector,
+    SetpointSolver,
+    StateEstimator,
+    VehicleSample,
+)
+from mavlink_bridge.link import ATTITUDE_THRUST_MASK, MavCodec
+from mavlink_bridge.vehicle_model import GUIDED
+
+#: The altitude the planar scenarios are flown at [m AMSL] (formation launch --plant mavlink).
+FLIGHT_ALTITUDE = 300.0
+
+
+@dataclass(frozen=True)
+class PlantSpec:
+    """What flies the agents' commands, as ``formation launch --plant mavlink`` configures it.
+
+    Attributes:
+        fdm: "point-mass" (eqs. 1-2 with ``airframe``) or "jsbsim" (``aircraft`` with its autopilot).
+        airframe: the bridge's airframe YAML (eq. 4's model; the point-mass vehicle's too).
+        aircraft: JSBSim aircraft; ``autopilot``: its gains YAML (None: the shipped default).
+        physics_rate: the vehicle's integration rate [Hz]; ``substep_rate``: the bridge's [Hz].
+        mismatch_ki, mismatch_limit, estimate_wind: the bridge's mismatch correction.
+        environment: scenario file whose ``environment`` section sets wind and turbulence (None: still air).
+        seed: the vehicles' random seed base (vehicle i gets ``seed + i``).
+    """
+
+    fdm: str = "point-mass"
+    airframe: str = ""
+    aircraft: str = "c172x"
+    autopilot: str | None = None
+    physics_rate: float = 100.0
+    substep_rate: float = 50.0
+    mismatch_ki: float = 0.0
+    mismatch_limit: float = 3.0
+    estimate_wind: bool = False
+    environment: str | None = None
+    seed: int = 1
+    altitude: float = FLIGHT_ALTITUDE
+
+    def vehicle_options(self, i: int, p0: Sequence[float], v0: Sequence[float], lockstep: bool = True) -> list[str]:
+        """``formation vehicle`` options of aircraft ``i`` (1-based), as the launcher passes them
+        (lockstep; real time: frozen until the first setpoint, telemetry at 20 Hz)."""
+        x, y = (float(c) for c in p0[:2])
+        vx, vy = (float(c) for c in v0[:2])
+        speed, chi = math.hypot(vx, vy), math.atan2(vy, vx)
+        options = ["--sysid", str(i), f"--initial={x},{y},{self.altitude},{speed},{chi}", "--fdm", self.fdm]
+        if lockstep:
+            options += ["--lockstep", "--physics-rate", str(self.physics_rate)]
+        else:
+            rate = self.physics_rate if self.fdm == "jsbsim" else 50.0
+            options += ["--freeze-until-setpoint", "--rate", "20", "--physics-rate", str(rate)]
+        if self.fdm == "jsbsim":
+            options += ["--aircraft", self.aircraft, "--seed", str(self.seed + i)]
+            if self.autopilot:
+                options += ["--autopilot", self.autopilot]
+            if self.environment:
+                options += ["--environment", self.environment]
+        elif self.airframe:
+            options += ["--airframe", self.airframe]
+        return options
+
+    def bridge_parameters(self) -> dict[str, object]:
+        """The bridge node's parameters (``-p name:=value``) for this plant, lockstep excluded."""
+        return {
+            "airframe": self.airframe,
+            "vertical": "hold",
+            "mismatch_ki": self.mismatch_ki,
+            "mismatch_limit": self.mismatch_limit,
+            "estimate_wind": self.estimate_wind,
+        }
+
+
+@dataclass
+class PlantReport:
+    """How well the aircraft realised what they were told, over a whole flight.
+
+    ``accel_error``: |commanded - realised| acceleration per agent step, the realised one being
+    ``(v_{k+1} - v_k) / dt`` of the measured states [m/s^2]; ``attitude_error``: the angle between
+    each substep's roll/pitch setpoint and the attitude the next telemetry reports [rad]; crashes
+    as the vehicles reported them."""
+
+    accel_error: list[float] = field(default_factory=list)
+    attitude_error: list[float] = field(default_factory=list)
+    crashes: list[str] = field(default_factory=list)
+
+    def metrics(self) -> dict[str, float]:
+        """``accel_realisation_rms_mps2``, ``..._p99_mps2``, ``attitude_error_rms_deg``, ``..._p99_deg``."""
+        acc = np.asarray(self.accel_error) if self.accel_error else np.zeros(1)
+        att = np.degrees(np.asarray(self.attitude_error)) if self.attitude_error else np.zeros(1)
+        return {
+            "accel_realisation_rms_mps2": float(np.sqrt(np.mean(acc**2))),
+            "accel_realisation_p99_mps2": float(np.percentile(acc, 99)),
+            "attitude_error_rms_deg": float(np.sqrt(np.mean(att**2))),
+            "attitude_error_p99_deg": float(np.percentile(att, 99)),
+            "aircraft_crashes": len(self.crashes),
+        }
+
+
+class _CapturedVehicle(vehicle_mod.VehicleServer):
+    """A :class:`~mavlink_bridge.vehicle.VehicleServer` whose datagrams go to a list, not a socket."""
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        super().__init__(args, out=_Discard())
+        self.sock.close()
+        self.outbox: list[bytes] = []
+
+    def send(self, msg, to=None) -> None:
+        self.outbox.append(self.codec.encode(msg))
+
+
+class _Discard:
+    def write(self, _text: str) -> int:
+        return 0
+
+    def flush(self) -> None:
+        pass
+
+
+PEER = ("batch", 0)
+
+
+class _Aircraft:
+    """One bridge + vehicle pair of the chain (step 3 of the module docstring)."""
+
+    def __init__(self, i: int, spec: PlantSpec, p0, v0, airframe: Airframe, substeps: int, period_ms: int) -> None:
+        parser = vehicle_mod.build_parser()
+        args = parser.parse_args([*spec.vehicle_options(i, p0, v0), "--listen", "udp:127.0.0.1:0"])
+        self.vehicle = _CapturedVehicle(args)
+        self.vehicle.model.set_mode(GUIDED)  # the bridge's start-up: GUIDED, then armed (COMMAND_ACK'd)
+        self.vehicle.model.set_armed(True)
+        self.vehicle.model._take_events()
+        self.codec = MavCodec(i, mavlink.MAV_COMP_ID_ONBOARD_COMPUTER, key=None, link_id=i & 0xFF)
+        self.sysid = i
+        self.estimator = StateEstimator()
+        self.stepper = LockstepStepper(period_ms, substeps)
+        corrector = MismatchCorrector(spec.mismatch_ki, spec.mismatch_limit, estimate_wind=spec.estimate_wind)
+        self.solver = SetpointSolver(airframe, Limits.from_airframe(airframe), "hold", corrector)
+        self.latest: dict[str, object] = {}
+        self.sample: VehicleSample | None = None
+        self._last_ms: int | None = None
+        self.pending_attitude: tuple[float, float] | None = None
+        self.vehicle.handle(self.codec.mav.heartbeat_encode(18, 8, 0, 0, 0), PEER, 0.0)  # the first contact
+        self._deliver(0.0)
+
+    def _to_vehicle(self, msg, now: float) -> None:
+        for decoded in self.vehicle.codec.decode_datagram(self.codec.encode(msg)):
+            self.vehicle.handle(decoded, PEER, now)
+
+    def _deliver(self, now: float) -> None:
+        out, self.vehicle.outbox = self.vehicle.outbox, []
+        for buf in out:
+            for msg in self.codec.decode_datagram(buf):
+                mtype = msg.get_type()
+                self.latest[mtype] = msg
+                sample = self.estimator.update(msg, now)
+                if sample is not None:
+                    self._observe(sample)
+
+    def _observe(self, sample: VehicleSample) -> None:
+        last, self._last_ms = self._last_ms, sample.time_boot_ms
+        hud, att = self.latest.get("VFR_HUD"), self.latest.get("ATTITUDE")
+        dt = 0.0 if last is None else (sample.time_boot_ms - last) / 1000.0
+        rpy = (float(att.roll), float(att.pitch), float(att.yaw)) if att is not None else None
+        self.solver.corrector.observe(sample, float(hud.airspeed) if hud is not None else None, rpy, dt)
+        if self.pending_attitude is not None and rpy is not None and self.report is not None:
+            roll_sp, pitch_sp = self.pending_attitude
+            self.report.attitude_error.append(math.hypot(rpy[0] - roll_sp, rpy[1] - pitch_sp))
+        self.pending_attitude = None
+        self.sample = sample
+
+    report: PlantReport | None = None
+
+    def fly(self, k: int, u: np.ndarray) -> VehicleSample:
+        """Fly step ``k`` with the commanded acceleration ``u`` (3-D); the telemetry sample at its end."""
+        st = self.stepper
+        verdict = st.request(k, u, None if self.sample is None else self.sample.time_boot_ms)
+        if verdict != "queued":
+            raise RuntimeError(f"lockstep batch: step {k} of aircraft {self.sysid} was {verdict}")
+        while True:
+            sample = self.sample
+            target, finished = st.advance(None if sample is None else sample.time_boot_ms, 0.0)
+            if finished is not None:
+                assert sample is not None
+                return sample
+            if target is None:
+                raise RuntimeError(f"lockstep batch: aircraft {self.sysid} has no telemetry to step from")
+            assert sample is not None and st.job is not None
+            result = self.solver.solve(sample, st.job[1])
+            if result is not None:
+                self._to_vehicle(
+                    self.codec.mav.set_attitude_target_encode(
+                        sample.time_boot_ms & 0xFFFFFFFF,
+                        self.sysid,
+                        1,
+                        ATTITUDE_THRUST_MASK,
+                        [float(c) for c in result.command.q],
+                        0.0,
+                        0.0,
+                        0.0,
+                        float(result.command.thrust),
+                    ),
+                    0.0,
+                )
+                self.pending_attitude = (float(result.command.roll), float(result.command.pitch))
+            self._to_vehicle(self.codec.mav.system_time_encode(0, int(target) & 0xFFFFFFFF), 0.0)
+            self._deliver(0.0)
+            st.inflight = None  # answered at once: nothing to re-send
+
+    @property
+    def crashed(self) -> str | None:
+        return self.vehicle.model.crashed
+
+
+def simulate_plant(
+    scenario,
+    method: str = "proposed",
+    plant: PlantSpec | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> tuple[FlightRecord, PlantReport]:
+    """Fly ``scenario`` through the lockstep MAVLink chain of ``plant`` (see the module docstring).
+
+    Returns the flight record (the aircraft's measured track, as the launcher's report sees
+    it) and the :class:`PlantReport`.
+
+    Raises:
+        ValueError: a plant that cannot be built (unknown aircraft, a trim failure, bad gains),
+            naming the option; formation_core errors for an infeasible scenario.
+    """
+    spec = plant or PlantSpec()
+    airframe = Airframe.from_yaml(spec.airframe) if spec.airframe else vehicle_mod.default_airframe()
+    plan = make_plan(scenario, method)
+    law, nominal = plan.law, plan.nominal
+    n, d = nominal.shape
+    dt, steps = float(scenario.dt), int(scenario.steps)
+    period_ms = round(dt * 1000.0)
+    substeps = max(1, round(dt * spec.substep_rate))
+    field_ = ObstacleField(scenario.obstacles)
+    vl = VirtualLeader(
+        plan.maneuver,
+        nominal,
+        scenario.gains,
+        start_centroid=scenario.p0[plan.leaders].mean(axis=0),
+        adaptive=law.proposed and scenario.virtual_leader,
+    )
+    report = PlantReport()
+    aircraft = []
+    for i in range(n):
+        ac = _Aircraft(i + 1, spec, scenario.p0[i], scenario.v0[i], airframe, substeps, period_ms)
+        ac.report = report
+        aircraft.append(ac)
+    agents = []
+    for i in range(n):
+        agent = LocalAgent(i, nominal, scenario.p0[i], scenario.v0[i], scenario.agent_radius)
+        agent.simulate_crashes = False  # state 0 is the scenario's, as an agent node publishes it
+        agents.append(agent)
+
+    k_total = steps + 1
+    rec_t = np.arange(k_total) * dt
+    rec_p = np.empty((k_total, n, d))
+    rec_v = np.empty((k_total, n, d))
+    rec_u = np.zeros((k_total, n, d))
+    rec_ps = np.empty((k_total, n, d))
+    rec_vs = np.empty((k_total, n, d))
+    rec_crashed = np.zeros((k_total, n), dtype=bool)
+    rec_vl_p = np.empty((k_total, d))
+    rec_vl_v = np.empty((k_total, d))
+    rec_scale = np.empty(k_total)
+    wall0 = time.perf_counter()
+    for k in range(k_total):
+        t = float(rec_t[k])
+        alive = np.array([not a.crashed for a in agents])
+        forces = np.array([a.apf_force for a in agents])
+        vls = vl.tick(t, dt, forces[alive])
+        affine = plan.maneuver.time_warped(vls.tau, vls.speed_scale)
+        p_star, v_star, _ = affine_targets(nominal, affine)
+        rec_p[k] = [a.p for a in agents]
+        rec_v[k] = [a.v for a in agents]
+        rec_ps[k], rec_vs[k] = p_star, v_star
+        rec_crashed[k] = ~alive
+        rec_vl_p[k], rec_vl_v[k], rec_scale[k] = vls.p, vls.v, vls.speed_scale
+        if k == steps:
+            break
+        samples = [NeighbourSample(p=a.p.copy(), v=a.v.copy(), a=a.a.copy(), crashed=a.crashed) for a in agents]
+        for i, agent in enumerate(agents):
+            if agent.crashed:
+                continue
+            others = {j: s for j, s in enumerate(samples) if j != i and alive[j]}
+            v_k = agent.v.copy()
+            agent.step(law, others, affine, vls.p, vls.v, vls.a, field_, t, dt)
+            u = (agent.v - v_k) / dt
+            rec_u[k, i] = u
+            end = aircraft[i].fly(k, np.concatenate((u, np.zeros(3 - d))))
+            agent.p, agent.v = np.array(end.p[:d]), np.array(end.v[:d])
+            report.accel_error.append(float(np.linalg.norm((agent.v - v_k) / dt - u)))
+            if aircraft[i].crashed is not None and not agent.crashed:
+                report.crashes.append(f"uav{i + 1} at t = {t + dt:.1f} s: {aircraft[i].crashed}")
+                agent.crash()
+        if progress is not None:
+            progress(1)
+    rec_u[-1] = rec_u[-2] if k_total > 1 else rec_u[-1]
+    wall = time.perf_counter() - wall0
+    meta = {
+        "scenario": scenario.name,
+        "method": method,
+        "agents": n,
+        "wall_time_s": wall,
+        "backend": f"mavlink-lockstep:{spec.fdm}" + (f":{spec.aircraft}" if spec.fdm == "jsbsim" else ""),
+        **report.metrics(),
+    }
+    record = FlightRecord(
+        t=rec_t,
+        p=rec_p,
+        v=rec_v,
+        u=rec_u,
+        p_star=rec_ps,
+        v_star=rec_vs,
+        crashed=rec_crashed,
+        leaders=list(plan.leaders),
+        vl_p=rec_vl_p,
+        vl_v=rec_vl_v,
+        speed_scale=rec_scale,
+        obstacles=list(scenario.obstacles),
+        nominal=nominal.copy(),
+        edges=list(scenario.edges),
+        agent_radius=float(scenario.agent_radius),
+        tracking_tolerance=float(scenario.tracking_tolerance),
+        meta=meta,
+    )
+    return record, report
