@@ -84,6 +84,9 @@ class FormationLaw:
         leader_mask: (N,) True for leaders.
         u_max, v_min, v_max: limits of eq. 18.
         agent_radius: collision radius [m] (obstacle clearance is measured from it).
+        u_along: optional (brake, accelerate) limits of the command's component along the
+            agent's velocity [m/s^2] (deviation D19: a fixed-wing aircraft turns far harder than
+            its thrust and drag change its speed); None: the norm bound of eq. 18 only.
     """
 
     method: str
@@ -94,6 +97,7 @@ class FormationLaw:
     v_min: float
     v_max: float
     agent_radius: float
+    u_along: tuple[float, float] | None = None
     _offdiag: np.ndarray = field(init=False, repr=False, compare=False)
     _diag: np.ndarray = field(init=False, repr=False, compare=False)
     _rows: dict = field(init=False, repr=False, compare=False)
@@ -359,7 +363,7 @@ def _accelerations(f: _Frame, p: np.ndarray, v: np.ndarray, tau: float) -> tuple
         u[frows] = f.feed - (g.kp_follower * e_p + g.kv_follower * e_v) / diag
 
     if not law.proposed:
-        return _saturate_rows(u, law.u_max), np.zeros(f.m)
+        return _along_track(_saturate_rows(u, law.u_max), v, law.u_along), np.zeros(f.m)
 
     vl_a = f.vl_a
     vl_v = f.vl_v + vl_a * tau
@@ -432,7 +436,21 @@ def _accelerations(f: _Frame, p: np.ndarray, v: np.ndarray, tau: float) -> tuple
     against = np.minimum(np.einsum("ij,ij->i", f_rest, s_hat), 0.0)
     f_rest = f_rest - against[:, None] * s_hat
     budget = np.maximum(law.u_max - safe_norm, 0.0)
-    return u_safe + _saturate_rows(f_rest, budget), apf
+    return _along_track(u_safe + _saturate_rows(f_rest, budget), v, law.u_along), apf
+
+
+def _along_track(u: np.ndarray, v: np.ndarray, limits: tuple[float, float] | None) -> np.ndarray:
+    """Deviation D19: the component of each command along its agent's velocity clipped to
+    ``limits`` = (brake, accelerate) [m/s^2]; the perpendicular part (turning) is kept. None:
+    ``u`` unchanged (the same array)."""
+    if limits is None:
+        return u
+    speed = _row_norm(v)
+    moving = speed > 1e-9
+    e = np.where(moving[:, None], v / np.maximum(speed, 1e-12)[:, None], 0.0)
+    along = np.einsum("ij,ij->i", u, e)
+    clipped = np.clip(along, limits[0], limits[1])
+    return u + (clipped - along)[:, None] * e
 
 
 def _limits_ok(law: FormationLaw) -> bool:

@@ -150,6 +150,7 @@ def supported(law, n_self: int, n_world: int, dim: int, obstacles: Sequence) -> 
         and n_self * n_world <= _BRUTE_FORCE_PAIRS
         and isinstance(law._offdiag, np.ndarray)
         and _limits_ok(law)
+        and law.u_along is None  # the along-track envelope (D19) is numpy-only
         and all(isinstance(o, (Circle, Rectangle)) for o in obstacles)
     )
 

@@ -85,6 +85,8 @@ class Scenario:
             module exists, else dicts ``{"t": float, "A": (d, d), "b": (d,)}``.
         obstacles: obstacle objects (``formation_core.obstacles``).
         v_min, v_max [m/s], u_max [m/s^2]: actuator limits.
+        u_along: (brake, accelerate) limits of the acceleration along the velocity [m/s^2]
+            (a fixed-wing's thrust and drag), or None: only the norm bound u_max.
         agent_radius: collision radius of one agent [m].
         tracking_tolerance: e_xmax of the paper [m].
         gains: controller gains with the file's overrides applied.
@@ -113,6 +115,7 @@ class Scenario:
     tracking_tolerance: float
     gains: ControllerGains
     description: str = ""
+    u_along: tuple[float, float] | None = None
     virtual_leader: bool = True
     method_default: str = "proposed"
     source: str | None = None
@@ -375,10 +378,25 @@ def _parse_time(data: Mapping[str, Any]) -> tuple[float, float, int]:
     return dt, duration, int(steps)
 
 
-def _parse_limits(data: Mapping[str, Any]) -> dict[str, float]:
+def _parse_limits(data: Mapping[str, Any]) -> dict[str, Any]:
     limits = _mapping(data.get("limits", {}), "limits")
-    _check_keys(limits, "limits", tuple(DEFAULT_LIMITS))
-    out = {key: _num(limits.get(key, default), f"limits.{key}", gt=0.0) for key, default in DEFAULT_LIMITS.items()}
+    _check_keys(limits, "limits", (*DEFAULT_LIMITS, "u_along"))
+    out: dict[str, Any] = {
+        key: _num(limits.get(key, default), f"limits.{key}", gt=0.0) for key, default in DEFAULT_LIMITS.items()
+    }
+    if "u_along" in limits:
+        along = limits["u_along"]
+        if not isinstance(along, (list, tuple)) or len(along) != 2:
+            raise ScenarioError("limits.u_along", f"must be [brake, accelerate] (two numbers, m/s^2), got {along!r}")
+        lo = _num(along[0], "limits.u_along[0]")
+        hi = _num(along[1], "limits.u_along[1]")
+        if not -out["u_max"] <= lo <= 0.0 <= hi <= out["u_max"] or lo == hi:
+            raise ScenarioError(
+                "limits.u_along",
+                f"must satisfy -u_max <= brake <= 0 <= accelerate <= u_max (u_max = {out['u_max']:g}), "
+                f"not both 0; got [{lo:g}, {hi:g}]",
+            )
+        out["u_along"] = [lo, hi]
     if out["v_min"] > out["v_max"]:
         raise ScenarioError("limits.v_min", f"must be <= limits.v_max = {out['v_max']:g}, got {out['v_min']:g}")
     return out
@@ -850,6 +868,7 @@ def load_scenario(path_or_mapping: str | os.PathLike[str] | Mapping[str, Any]) -
         v_min=limits["v_min"],
         v_max=limits["v_max"],
         u_max=limits["u_max"],
+        u_along=tuple(limits["u_along"]) if "u_along" in limits else None,
         agent_radius=radius,
         tracking_tolerance=tolerance,
         gains=gains,
@@ -889,7 +908,12 @@ def scenario_to_mapping(scenario: Scenario) -> dict[str, Any]:
         "initial": {"positions": floats(scenario.p0), "velocities": floats(scenario.v0)},
         "maneuver": keyframes,
         "obstacles": [o.to_spec() for o in scenario.obstacles],
-        "limits": {"v_min": float(scenario.v_min), "v_max": float(scenario.v_max), "u_max": float(scenario.u_max)},
+        "limits": {
+            "v_min": float(scenario.v_min),
+            "v_max": float(scenario.v_max),
+            "u_max": float(scenario.u_max),
+            **({"u_along": [float(c) for c in scenario.u_along]} if scenario.u_along is not None else {}),
+        },
         "agent_radius": float(scenario.agent_radius),
         "tracking_tolerance": float(scenario.tracking_tolerance),
         "controller": gains.as_dict() if isinstance(gains, ControllerGains) else dict(gains),

@@ -57,6 +57,7 @@ def build_law(scenario, stress: np.ndarray, leaders: list[int], method: str) -> 
         stress=stress,
         leader_mask=mask,
         u_max=scenario.u_max,
+        u_along=getattr(scenario, "u_along", None),
         v_min=scenario.v_min,
         v_max=scenario.v_max,
         agent_radius=scenario.agent_radius,

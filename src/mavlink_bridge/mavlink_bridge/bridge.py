@@ -97,10 +97,24 @@ class SetpointResult:
     clipped: tuple[str, ...]  # names of the limits that were active
 
 
+ThrottleMap = Callable[[float, float], float]
+
+
 def compute_setpoint(
-    u: np.ndarray, V: float, gamma: float, chi: float, h: float, airframe: Airframe, limits: Limits
+    u: np.ndarray,
+    V: float,
+    gamma: float,
+    chi: float,
+    h: float,
+    airframe: Airframe,
+    limits: Limits,
+    throttle_map: ThrottleMap | None = None,
 ) -> SetpointResult:
-    """Commanded acceleration ``u`` at state (V, gamma, chi, h) -> limited controls and SET_ATTITUDE_TARGET fields."""
+    """Commanded acceleration ``u`` at state (V, gamma, chi, h) -> limited controls and SET_ATTITUDE_TARGET fields.
+
+    ``throttle_map(V, T)``: the throttle that gives thrust ``T`` at airspeed ``V`` (an identified
+    engine, e.g. ``identified.thrust_map`` of ``formation airframe identify``); None: the
+    point-mass model's ``T / thrust_max``."""
     af = airframe
     u = np.asarray(u, dtype=float).reshape(3)
     raw = accel_to_controls(u, V, gamma, chi, af, h)
@@ -122,11 +136,11 @@ def compute_setpoint(
     # thrust for the along-track acceleration with the drag at the load factor actually flown
     e_v = path_frame(gamma, chi)[0]
     thrust = af.mass * (float(u @ e_v) + G * math.sin(gamma)) + float(drag(V, h, n, af))
-    throttle_raw = thrust / af.thrust_max
+    throttle_raw = thrust / af.thrust_max if throttle_map is None else throttle_map(V, thrust)
     throttle = min(limits.throttle_max, max(limits.throttle_min, throttle_raw))
     if throttle != throttle_raw and "thrust" not in clipped:
         clipped.append("throttle")
-    controls = Controls(phi=phi, n=n, thrust=throttle * af.thrust_max)
+    controls = Controls(phi=phi, n=n, thrust=throttle * af.thrust_max if throttle_map is None else thrust)
     roll = frames.bank_to_roll(phi)
     yaw = frames.heading_to_yaw(chi)
     command = frames.AttitudeCommand(
@@ -164,10 +178,13 @@ class MismatchCorrector:
       estimated as the ground velocity minus the airspeed (VFR_HUD) along the reported yaw
       (ATTITUDE; zero sideslip), low-passed with ``wind_tau``; ``(V, gamma, chi)`` are taken
       from the air-relative velocity. Without airspeed telemetry the wind stays 0.
-    * **acceleration integrators**: ``c += ki (u_cmd - a_realised) dt`` per world axis (the
-      realised acceleration is the finite difference of successive velocity samples), clamped to
-      ``limit``; the setpoint is solved for ``u + c``. Along track this is an integrator on the
-      thrust, across track on the load factor and bank (the pitch). ``ki = 0`` switches it off.
+    * **acceleration integrators** in the path frame (e_V along the velocity; across it):
+      ``c += k (u_cmd - a_realised) dt``, the realised acceleration being the finite
+      difference of successive velocity samples, clamped to ``limit``; the setpoint is solved
+      for ``u + c``. Along track (gain ``ki_along``, default ``ki``) this integrates on the
+      thrust; across track (``ki``) on the load factor and bank. Across track the aircraft's
+      attitude lag makes (u_cmd - a_realised) mostly a phase error, which a fast integrator
+      turns into an oscillation: keep ``ki`` small there. ``ki = ki_along = 0`` switches it off.
     """
 
     def __init__(self, ki: float = 0.0, limit: float = 3.0, wind_tau: float = 2.0, estimate_wind: bool = False) -> None:
@@ -191,8 +208,13 @@ class MismatchCorrector:
             v_air = np.array((horizontal * math.cos(chi_h), horizontal * math.sin(chi_h), vz))
             w = min(1.0, dt / self.wind_tau)
             self.wind += w * ((sample.v - v_air) - self.wind)
-        if self.ki > 0.0 and self._last_u is not None and dt > 0.0:
-            self.c = np.clip(self.c + self.ki * (self._last_u - sample.a) * dt, -self.limit, self.limit)
+        if (self.ki > 0.0 or self.ki_along > 0.0) and self._last_u is not None and dt > 0.0:
+            speed = float(np.linalg.norm(sample.v))
+            e = sample.v / speed if speed > V_MIN_CONTROL else np.zeros(3)
+            err = self._last_u - sample.a
+            along = float(err @ e)
+            step = self.ki * (err - along * e) + self.ki_along * along * e
+            self.c = np.clip(self.c + step * dt, -self.limit, self.limit)
 
     def corrected(self, u: np.ndarray) -> np.ndarray:
         """The acceleration to solve eq. 4 for, given the commanded ``u`` (remembered for :meth:`observe`)."""
@@ -225,10 +247,12 @@ class SetpointSolver:
         vertical: str = "command",
         corrector: MismatchCorrector | None = None,
         log: LogFn | None = None,
+        throttle_map: ThrottleMap | None = None,
     ) -> None:
         if vertical not in ("command", "hold"):
             raise ValueError(f"vertical: must be command or hold, got {vertical!r}")
         self.airframe, self.limits, self.vertical = airframe, limits, vertical
+        self.throttle_map = throttle_map
         self.corrector = corrector or MismatchCorrector()
         self.log = log
         self.h_ref: float | None = None
@@ -246,7 +270,7 @@ class SetpointSolver:
             u[2] = altitude_hold_accel(sample.h, float(sample.v[2]), self.h_ref)
         u = self.corrector.corrected(u)
         try:
-            return compute_setpoint(u, *path, sample.h, self.airframe, self.limits)
+            return compute_setpoint(u, *path, sample.h, self.airframe, self.limits, self.throttle_map)
         except (FormationError, ValueError) as exc:
             return self._fail(f"no setpoint: {exc}")
 
