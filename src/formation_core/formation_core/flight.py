@@ -171,8 +171,10 @@ class Airframe:
     def from_mapping(cls, data: Any, where: str = "airframe", source: str = "") -> Airframe:
         """Build from a mapping of field names to numbers (e.g. a parsed YAML section).
 
-        ``name`` (string) and ``description`` (ignored) are optional; every
-        numeric field is required and unknown keys are rejected.
+        ``name`` (string) and ``description`` (ignored) are optional; so is ``identified``
+        (ignored here: the record an identified airframe file carries of where its numbers came
+        from, read by ``mavlink_bridge.airframe_id``); every numeric field is required and unknown
+        keys are rejected.
 
         Raises:
             ScenarioError: ``field`` = ``"<where>.<key>"`` for a missing,
@@ -182,7 +184,7 @@ class Airframe:
         if not isinstance(data, Mapping):
             raise ScenarioError(where, f"must be a mapping of airframe fields, got {type(data).__name__}{suffix}")
         required = cls.numeric_fields()
-        known = {*required, "name", "description"}
+        known = {*required, "name", "description", "identified"}
         for key in data:
             if key not in known:
                 raise ScenarioError(f"{where}.{key}", f"unknown airframe field; known: {', '.join(required)}{suffix}")
