@@ -19,6 +19,7 @@ SUBCOMMANDS: tuple[str, ...] = (
     "tune",
     "launch",
     "vehicle",
+    "airframe",
     "record",
     "analyze",
     "plot",

@@ -138,7 +138,9 @@ class Limits:
         cruise_speed_mps: the level speed at 75 % of the thrust available.
         sustained_load_factor: steady level turn at full throttle at the cruise speed (the model
             with the thrust table: T_full = q S cd0 + k (n W)^2 / (q S), capped at CL_max).
-        u_max_mps2: its lateral acceleration g sqrt(n^2 - 1).
+        u_max_sustained_mps2: its lateral acceleration g sqrt(n^2 - 1).
+        u_max_mps2: the scenario's u_max: g sqrt(n^2 - 1) with n the sustained load factor or
+            1 / cos(bank_max), whichever is less (the bridge banks no further than bank_max).
         along_track_accel_max_mps2: level acceleration at full throttle at cruise, (T_full - D) / m.
         along_track_brake_mps2: level acceleration at idle at cruise, (T_idle - D) / m (< 0).
     """
@@ -150,6 +152,7 @@ class Limits:
     v_max_trim_mps: float
     cruise_speed_mps: float
     sustained_load_factor: float
+    u_max_sustained_mps2: float
     u_max_mps2: float
     along_track_accel_max_mps2: float
     along_track_brake_mps2: float
@@ -422,6 +425,7 @@ def identify(
     *,
     points: int = DEFAULT_POINTS,
     cruise_speed: float | None = None,
+    bank_max: float = BANK_MAX,
 ) -> IdentifiedAirframe:
     """Fly JSBSim trims of ``aircraft`` at ``altitude`` and fit the bridge's :class:`Airframe`.
 
@@ -431,6 +435,9 @@ def identify(
         points: grid speeds from v_min to the highest level trim (>= 3).
         cruise_speed: the speed the limits refer to [m/s]; default: the level speed needing
             75 % of the thrust available.
+        bank_max: the airframe's bank limit [rad] (not identified; ArduPlane's default 45 deg);
+            u_max is the lateral acceleration of the sustained turn, or of a level turn at
+            bank_max where that is less.
 
     Raises:
         UnknownAircraft: ``aircraft`` is not shipped (the message lists those that are).
@@ -445,6 +452,8 @@ def identify(
         raise ValueError(f"altitude: must be in [0, 10000] m AMSL, got {altitude!r}")
     if isinstance(points, bool) or not isinstance(points, int) or not 3 <= points <= 40:
         raise ValueError(f"points: must be an integer in [3, 40], got {points!r}")
+    if not (math.isfinite(bank_max) and 0.0 < bank_max < math.pi / 2):
+        raise ValueError(f"bank_max: must be in (0, 90) deg, got {math.degrees(bank_max)!r} deg")
     tr = _Trimmer(aircraft, altitude)
     mass, S = tr.mass, tr.wing_area
     name = aircraft
@@ -551,7 +560,7 @@ def identify(
     af = Airframe(
         mass=mass, wing_area=S, cd0=float(cd0), k_induced=float(k_induced), cl_alpha=float(cl_alpha),
         cl0=float(cl0), alpha_max=float(alpha_max), thrust_max=t_max, thrust_min=max(-t_max, min(0.0, t_min)),
-        bank_max=BANK_MAX, n_max=N_MAX, n_min=N_MIN, name=f"jsbsim-{aircraft}",
+        bank_max=bank_max, n_max=N_MAX, n_min=N_MIN, name=f"jsbsim-{aircraft}",
     )  # fmt: skip
     sustained = sustained_load_factor(af, table_v, np.array(t_full), altitude)
     turn_curve = Curve(tuple(map(float, table_v)), tuple(float(n) for n in sustained))
@@ -565,7 +574,8 @@ def identify(
         v_max_trim_mps=v_trim_max,
         cruise_speed_mps=float(cruise_speed),
         sustained_load_factor=n_sust,
-        u_max_mps2=G * math.sqrt(max(n_sust**2 - 1.0, 0.0)),
+        u_max_sustained_mps2=G * math.sqrt(max(n_sust**2 - 1.0, 0.0)),
+        u_max_mps2=G * math.sqrt(max(min(n_sust, 1.0 / math.cos(bank_max)) ** 2 - 1.0, 0.0)),
         along_track_accel_max_mps2=(t_max - d_cruise) / mass,
         along_track_brake_mps2=(t_min - d_cruise) / mass,
     )
@@ -641,11 +651,13 @@ def to_yaml(result: IdentifiedAirframe, command: str) -> str:
         "# Fitted: cd0, k_induced, cl_alpha, cl0 (least squares over level/climb/descent/turn trims),",
         "# alpha_max (reproduces JSBSim's stall speed), thrust_max / thrust_min (full-throttle / idle",
         f"# thrust at the cruise speed {lim.cruise_speed_mps:.1f} m/s). mass and wing_area are JSBSim's.",
-        f"# Not identified: bank_max {math.degrees(af.bank_max):.0f} deg (ArduPlane's default roll limit),",
+        f"# Not identified: bank_max {math.degrees(af.bank_max):.0f} deg (ArduPlane's default roll limit 45 deg"
+        " unless --bank-max-deg),",
         f"# n_max {af.n_max:g} / n_min {af.n_min:g} (FAR 23.337 normal category).",
         f"# Scenario limits (identified.limits): v_min {lim.v_min_mps:.1f} m/s, v_max {lim.v_max_mps:.1f} m/s,",
-        f"# u_max {lim.u_max_mps2:.2f} m/s^2 (sustained level turn at full throttle at cruise, n = "
-        f"{lim.sustained_load_factor:.3f}).",
+        f"# u_max {lim.u_max_mps2:.2f} m/s^2 (sustained level turn at full throttle at cruise: n = "
+        f"{lim.sustained_load_factor:.3f},",
+        f"# g sqrt(n^2 - 1) = {lim.u_max_sustained_mps2:.2f} m/s^2, or a level turn at bank_max where less).",
         "",
     ]
     body: dict[str, Any] = {}
@@ -722,7 +734,9 @@ def summary(result: IdentifiedAirframe) -> str:
         f"cruise {lim.cruise_speed_mps:.2f} m/s",
         f"  (v_max: thrust-limited {lim.v_max_thrust_mps:.2f} m/s, highest level trim JSBSim finds "
         f"{lim.v_max_trim_mps:.2f} m/s)",
-        f"  sustained load factor at cruise {lim.sustained_load_factor:.3f} -> u_max {lim.u_max_mps2:.3f} m/s^2",
+        f"  sustained load factor at cruise {lim.sustained_load_factor:.3f} -> g sqrt(n^2 - 1) = "
+        f"{lim.u_max_sustained_mps2:.3f} m/s^2; u_max {lim.u_max_mps2:.3f} m/s^2 "
+        f"(bank_max {math.degrees(af.bank_max):.0f} deg)",
         f"  along-track acceleration at cruise: full throttle {lim.along_track_accel_max_mps2:+.3f} m/s^2, "
         f"idle {lim.along_track_brake_mps2:+.3f} m/s^2",
         "",
