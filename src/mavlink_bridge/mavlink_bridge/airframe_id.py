@@ -327,7 +327,7 @@ class _Trimmer:
 
         Not ``FGPropulsion::GetSteadyState`` (what JSBSim's trim uses): for the c172x's piston
         engine it lands on an over-speed branch near full throttle (e.g. 1904 N at 2947 rpm at
-        60 m/s, where the engine flown in time settles at 2062 N, 2880 rpm), which is also why
+        60 m/s, where the engine flown in time settles at 2062 N, 2880 rpm), which presumably is also why
         JSBSim's trim fails near full throttle.
         """
         f = self.ac.fdm
