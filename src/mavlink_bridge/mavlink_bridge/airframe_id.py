@@ -1,17 +1,19 @@
 """The bridge's point-mass airframe (paper eqs. 1-2) identified from a JSBSim aircraft.
 
-The bridge inverts the point-mass model (:mod:`formation_core.flight`: lift
-``CL = cl0 + cl_alpha alpha``, drag ``D = q S (cd0 + k CL^2)``, thrust ``T`` along the
-velocity, load factor ``n = L / (m g)``). Flown against a JSBSim 6-DOF aircraft, those numbers
-must be the aircraft's. :func:`identify` flies JSBSim's own trim routine at one altitude:
+The bridge inverts the point-mass model of "Affine Formation Maneuver Control for Multi-Agent
+Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292, DOI 10.3390/app14062292), eqs.
+1-2, as :mod:`formation_core.flight` implements it: lift ``CL = cl0 + cl_alpha alpha``, drag
+``D = q S (cd0 + k CL^2)``, thrust ``T`` along the velocity, load factor ``n = L / (m g)``.
+Flown against a JSBSim 6-DOF aircraft, those numbers must be the aircraft's. :func:`identify`
+measures them with JSBSim's own trim routine at one altitude:
 
-* the **stall speed**: the lowest airspeed JSBSim trims in level flight (bisection, 0.05 m/s);
-* **v_max**: the highest level trim at full throttle;
-* on a speed grid from v_min = 1.3 x stall to v_max: level flight, the steady full-throttle
-  climb and the steady idle glide (the flight-path angle at which the trimmed throttle is 1,
-  resp. 0: their thrust is the **thrust available** and the **idle thrust** at that speed),
-  half-way climbs and descents, and steady level turns at full throttle (the **sustained load
-  factor**) and at half that bank.
+* the **stall speed**: the lowest airspeed JSBSim trims in level flight (to 0.05 m/s);
+  v_min = 1.3 x stall; the highest level trim likewise;
+* on a speed grid from v_min to the highest level trim: level flight, climbs and descents of
+  2 and 4 deg, level turns at 30, 45 and 60 deg bank (those JSBSim can trim), and the same
+  halfway between the grid speeds for validation;
+* **thrust available** (full throttle) and **idle thrust** vs airspeed from JSBSim's engine
+  and propeller flown in time at a held airspeed (:meth:`_Trimmer.engine_thrust`).
 
 Every trim point is a steady state, so the total non-gravitational force ``F`` (aerodynamic
 plus propeller, JSBSim's body-axis ``forces/fb*-aero-lbs`` and ``forces/fb*-prop-lbs``)
@@ -23,19 +25,22 @@ attack ``alpha``::
     CD = (T - F . v / |v|) / (q S)           (the drag the model's thrust has to balance)
 
 so thrust misalignment and propeller normal force are folded into the effective lift and drag
-the bridge's model needs. Least squares fits ``CL = cl0 + cl_alpha alpha`` and
-``CD = cd0 + k CL^2`` over all grid points. ``alpha_max`` is set so that the model's
-``CL_max = cl0 + cl_alpha alpha_max`` reproduces JSBSim's stall speed, and ``thrust_max`` /
+the bridge's model needs. Least squares fit ``CL = cl0 + cl_alpha alpha`` and
+``CD = cd0 + k CL^2`` over all grid trims. ``alpha_max`` is set so that the model's
+``CL_max = cl0 + cl_alpha alpha_max`` reproduces JSBSim's stall speed; ``thrust_max`` /
 ``thrust_min`` are the full-throttle / idle thrust at the cruise speed (the level speed that
-needs 75 % of the thrust available; the tables hold the rest).
+needs 75 % of the thrust available; the tables hold the rest). v_max, the sustained load
+factor (-> the scenario's u_max) and the along-track acceleration available follow from the
+fitted model with the thrust tables (:class:`Limits`).
 
 The residuals are those of the model *as the bridge uses it* (:mod:`formation_core.flight`,
 ISA density, standard gravity) against JSBSim's trims, in physical units: angle of attack
-[deg], trim thrust [N] and its acceleration equivalent [m/s^2], sustained load factor [-] and
-lateral acceleration [m/s^2], along-track acceleration at full throttle and at idle [m/s^2],
-and the thrust tables' interpolation error at speeds between their grid points [N].
+[deg], trim thrust [N] and its acceleration equivalent [m/s^2], over the fitted trims, the
+validation trims and the turns, and the thrust tables' interpolation error between their
+speeds [N].
 
-No ROS here; ``formation airframe identify`` (formation_bringup) is the command line.
+No ROS here; ``formation airframe identify`` (formation_bringup) is the command line and
+docs/jsbsim.md shows the results.
 """
 
 from __future__ import annotations
@@ -70,8 +75,6 @@ N_MAX = 3.8
 N_MIN = -1.52
 #: Warn when an airframe's mass or wing area differs from the aircraft's by more than this.
 MISMATCH_TOLERANCE = 0.20
-#: Trimmed throttle within this of 1 (full) or 0 (idle) counts as that setting.
-THROTTLE_TOL = 2e-4
 
 
 # --------------------------------------------------------------------------- data
@@ -82,8 +85,8 @@ class TrimPoint:
     """One steady flight condition JSBSim trimmed (SI units, radians).
 
     Attributes:
-        kind: what was flown (``level``, ``climb``, ``full_climb``, ``descent``, ``idle_glide``,
-            ``turn``, ``full_turn``, ``stall``, ``vmax``).
+        kind: what was flown (``level``, ``climb``, ``descent``, ``turn``; ``limit`` for the
+            stall / top-speed search; ``validation_`` prefixed off the fit grid).
         airspeed: true airspeed [m/s]. gamma: flight-path angle [rad]. phi: bank [rad].
         alpha: JSBSim's angle of attack [rad]. throttle: trimmed throttle command [0..1].
         thrust: engine thrust [N]. qbar: dynamic pressure [Pa].
