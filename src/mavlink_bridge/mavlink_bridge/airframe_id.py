@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -130,6 +131,38 @@ class Curve:
         return np.interp(airspeed, self.airspeed_mps, self.values)
 
 
+#: Throttle settings of the thrust map (0 = idle, 1 = full; dense where level flight trims).
+MAP_THROTTLES = (0.0, 0.25, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
+
+
+@dataclass(frozen=True)
+class ThrustMap:
+    """Engine thrust vs (airspeed, throttle) from JSBSim's engine flown in time, for the plant's
+    "throttle from the thrust setpoint": :meth:`throttle_for` inverts it at one airspeed.
+
+    Attributes:
+        airspeed_mps: the table's airspeeds (increasing). throttle: its throttle settings
+            (increasing, 0..1). thrust_n: one row per throttle setting, one entry per airspeed [N].
+    """
+
+    airspeed_mps: tuple[float, ...]
+    throttle: tuple[float, ...]
+    thrust_n: tuple[tuple[float, ...], ...]
+
+    def column(self, airspeed: float) -> np.ndarray:
+        """Thrust at each throttle setting at ``airspeed`` (linear in airspeed, clamped at the ends)."""
+        return np.array([np.interp(airspeed, self.airspeed_mps, row) for row in self.thrust_n])
+
+    def thrust(self, airspeed: float, throttle: float) -> float:
+        """Thrust [N] at ``airspeed`` [m/s] and ``throttle`` [0..1] (bilinear)."""
+        return float(np.interp(throttle, self.throttle, self.column(airspeed)))
+
+    def throttle_for(self, airspeed: float, thrust: float) -> float:
+        """The throttle [0..1] giving ``thrust`` [N] at ``airspeed`` (clipped to idle / full)."""
+        col = np.maximum.accumulate(self.column(airspeed))  # thrust rises with throttle
+        return float(np.interp(thrust, col, self.throttle))
+
+
 @dataclass(frozen=True)
 class Limits:
     """Flight limits a scenario flown by this aircraft should use (at the identification altitude).
@@ -172,6 +205,7 @@ class IdentifiedData:
         idle_thrust_curve: thrust at idle vs airspeed [N] (negative: the windmilling propeller).
         sustained_turn: sustained load factor (full throttle, level) vs airspeed [-].
         limits: see :class:`Limits`.
+        thrust_map: thrust vs airspeed and throttle (:class:`ThrustMap`).
         residuals: per fitted relation, ``{"rms": .., "max": .., "unit": .., "points": ..}``.
     """
 
@@ -183,6 +217,7 @@ class IdentifiedData:
     sustained_turn: Curve
     limits: Limits
     residuals: dict[str, dict[str, Any]] = field(default_factory=dict)
+    thrust_map: ThrustMap | None = None
 
     def to_mapping(self) -> dict[str, Any]:
         """The ``identified:`` mapping as written to YAML (plain floats, rounded)."""
@@ -197,6 +232,13 @@ class IdentifiedData:
             "thrust_curve": curve(self.thrust_curve, "thrust_n"),
             "idle_thrust_curve": curve(self.idle_thrust_curve, "thrust_n"),
             "sustained_turn": curve(self.sustained_turn, "load_factor"),
+            "thrust_map": None
+            if self.thrust_map is None
+            else {
+                "airspeed_mps": [_r(v) for v in self.thrust_map.airspeed_mps],
+                "throttle": [_r(v) for v in self.thrust_map.throttle],
+                "thrust_n": [[_r(v) for v in row] for row in self.thrust_map.thrust_n],
+            },
             "limits": {k: _r(v) for k, v in asdict(self.limits).items()},
             "residuals": {
                 k: {kk: (_r(vv) if isinstance(vv, float) else vv) for kk, vv in v.items()}
@@ -231,6 +273,7 @@ class IdentifiedData:
             sustained_turn=_curve(m.get("sustained_turn"), "load_factor", f"{where}.sustained_turn", suffix),
             limits=limits,
             residuals={str(k): dict(v) for k, v in residuals.items()},
+            thrust_map=_thrust_map(m.get("thrust_map"), f"{where}.thrust_map", suffix),
         )
 
 
@@ -277,6 +320,30 @@ def _curve(data: Any, name: str, where: str, suffix: str) -> Curve:
     return Curve(x, y)
 
 
+def _thrust_map(data: Any, where: str, suffix: str) -> ThrustMap | None:
+    if data is None:
+        return None
+    m = _mapping(data, where, suffix)
+    speeds = _curve({"airspeed_mps": m.get("airspeed_mps"), "x": m.get("airspeed_mps")}, "x", where, suffix)
+    throttles = m.get("throttle")
+    rows = m.get("thrust_n")
+    if not isinstance(throttles, list) or len(throttles) < 2:
+        raise ScenarioError(f"{where}.throttle", f"must be a list of at least 2 throttle settings{suffix}")
+    th = tuple(_number(v, f"{where}.throttle[{i}]", suffix) for i, v in enumerate(throttles))
+    if any(b <= a for a, b in itertools.pairwise(th)) or th[0] < 0.0 or th[-1] > 1.0:
+        raise ScenarioError(f"{where}.throttle", f"must increase within [0, 1]{suffix}")
+    if not isinstance(rows, list) or len(rows) != len(th):
+        raise ScenarioError(f"{where}.thrust_n", f"must hold one row per throttle setting ({len(th)}){suffix}")
+    table = []
+    for i, row in enumerate(rows):
+        if not isinstance(row, list) or len(row) != len(speeds.airspeed_mps):
+            raise ScenarioError(
+                f"{where}.thrust_n[{i}]", f"must hold one thrust per airspeed ({len(speeds.airspeed_mps)}){suffix}"
+            )
+        table.append(tuple(_number(v, f"{where}.thrust_n[{i}][{j}]", suffix) for j, v in enumerate(row)))
+    return ThrustMap(speeds.airspeed_mps, th, tuple(table))
+
+
 # --------------------------------------------------------------------------- trimming
 
 
@@ -285,6 +352,10 @@ class _Trimmer:
 
     def __init__(self, aircraft: str, altitude: float) -> None:
         self.ac = JsbsimAircraft(aircraft, rate_hz=120.0)
+        # The engine is flown in time on its own instance: JSBSim's trim starts from the engine's
+        # current RPM (its steady-state solver has several branches), so the trims must not
+        # depend on where those runs left it.
+        self.engine_ac = JsbsimAircraft(aircraft, rate_hz=120.0)
         self.altitude = float(altitude)
         self.mass, self.wing_area = self.ac.mass_properties()
         self.count = 0
@@ -333,23 +404,26 @@ class _Trimmer:
         60 m/s, where the engine flown in time settles at 2062 N, 2880 rpm), which presumably is also why
         JSBSim's trim fails near full throttle.
         """
-        f = self.ac.fdm
-        self.ac.initialise(0.0, 0.0, self.altitude, V, 0.0, trim=False)
+        ac = self.engine_ac
+        f = ac.fdm
+        ac.initialise(0.0, 0.0, self.altitude, V, 0.0, trim=False)
         f["ic/alpha-rad"] = alpha
         f["fcs/throttle-cmd-norm"] = throttle
-        steps = max(1, round(0.05 * self.ac.rate_hz))
+        steps = max(1, round(0.05 * ac.rate_hz))
         window: list[float] = []
         previous = math.nan
-        for k in range(1, 301):
-            self.ac._run_ic()
-            for _ in range(steps):
-                self.ac.step()
-            window.append(float(f["propulsion/engine/thrust-lbs"]) * LBF)
-            if k % 20 == 0:
-                mean = float(np.mean(window))
-                if abs(mean - previous) < 0.5:
-                    return mean
-                previous, window = mean, []
+        sys.stdout.flush()
+        with _quiet_output():  # run_ic's console chatter, silenced once for the whole run
+            for k in range(1, 301):
+                f.run_ic()
+                for _ in range(steps):
+                    f.run()
+                window.append(float(f["propulsion/engine/thrust-lbs"]) * LBF)
+                if k % 20 == 0:
+                    mean = float(np.mean(window))
+                    if abs(mean - previous) < 0.5:
+                        return mean
+                    previous, window = mean, []
         return previous
 
     def speed_limit(self, V: float, step: float) -> TrimPoint:
@@ -485,6 +559,10 @@ def identify(
     t_idle = [tr.engine_thrust(float(V), 0.0, float(a)) for V, a in zip(table_v, alpha_level, strict=True)]
     thrust_curve = Curve(tuple(map(float, table_v)), tuple(t_full))
     idle_curve = Curve(tuple(map(float, table_v)), tuple(t_idle))
+    rows = {0.0: t_idle, 1.0: t_full}
+    for th in MAP_THROTTLES[1:-1]:
+        rows[th] = [tr.engine_thrust(float(V), th, float(a)) for V, a in zip(table_v, alpha_level, strict=True)]
+    thrust_map = ThrustMap(tuple(map(float, table_v)), MAP_THROTTLES, tuple(tuple(rows[th]) for th in MAP_THROTTLES))
 
     # A first polar from the level trims only, to skip the climbs, descents and turns that JSBSim
     # cannot trim (beyond 85 % of the thrust available, below idle, or near the stall): a failing
@@ -596,6 +674,11 @@ def identify(
             curve(V) - tr.engine_thrust(float(V), throttle, float(a)) for V, a in zip(table_mid, alpha_mid, strict=True)
         ]
         residuals[key] = _rms_max(err, "N (the table between its speeds vs JSBSim's engine)")
+    trims = [p for p in [*fit_points, *validation] if p.airspeed <= thrust_map.airspeed_mps[-1]]
+    residuals["thrust_map_throttle"] = _rms_max(
+        [thrust_map.throttle_for(p.airspeed, p.thrust) - p.throttle for p in trims],
+        "- (throttle the map gives for a trim's thrust vs JSBSim's trimmed throttle)",
+    )
     data = IdentifiedData(
         aircraft=aircraft,
         altitude_m=float(altitude),
@@ -605,6 +688,7 @@ def identify(
         sustained_turn=turn_curve,
         limits=limits,
         residuals=residuals,
+        thrust_map=thrust_map,
     )
     return IdentifiedAirframe(af, data, tuple(fit_points), tuple(validation), tr.count)
 

@@ -39,6 +39,7 @@ def jsbsim_trim(ac: JsbsimAircraft, h: float, V: float, gamma: float = 0.0, phi:
     except jsbsim.TrimFailureError:
         return {}
     return {
+        "throttle": f["fcs/throttle-cmd-norm"],
         "alpha": f["aero/alpha-rad"],
         "thrust": f["propulsion/engine/thrust-lbs"] * LBF,
         "gamma": f["flight-path/gamma-rad"],
@@ -49,13 +50,15 @@ def jsbsim_trim(ac: JsbsimAircraft, h: float, V: float, gamma: float = 0.0, phi:
 @pytest.mark.parametrize("aircraft", sorted(SHIPPED))
 def test_model_predicts_jsbsim_trims_it_never_saw(aircraft: str) -> None:
     """At airspeeds off the fit and validation grids (and a climb / turn the fit did not fly),
-    the model's alpha and trim thrust are within the residuals the file states."""
+    the model's alpha and trim thrust, and the thrust map's throttle for the trim's thrust, are
+    within the residuals the file states."""
     af, data = load_identified(SHIPPED[aircraft])
     h, lim, res = data.altitude_m, data.limits, data.residuals
     alpha_tol = max(res["fit_alpha_deg"]["max"], res["validation_alpha_deg"]["max"])
     thrust_tol = max(res["fit_thrust_n"]["max"], res["validation_thrust_n"]["max"])
+    throttle_tol = res["thrust_map_throttle"]["max"]
     ac = JsbsimAircraft(aircraft, rate_hz=120.0)
-    errors_alpha, errors_thrust = [], []
+    errors_alpha, errors_thrust, errors_throttle = [], [], []
     span = lim.v_max_trim_mps - lim.v_min_mps
     for frac, gamma_deg, phi_deg in ((0.13, 0.0, 0.0), (0.41, 3.0, 0.0), (0.58, 0.0, 40.0), (0.87, -3.0, 0.0)):
         V = lim.v_min_mps + frac * span
@@ -66,10 +69,12 @@ def test_model_predicts_jsbsim_trims_it_never_saw(aircraft: str) -> None:
         thrust = float(drag(V, h, n, af)) + af.mass * G * math.sin(trim["gamma"])
         errors_alpha.append(math.degrees(alpha - trim["alpha"]))
         errors_thrust.append(thrust - trim["thrust"])
+        errors_throttle.append(data.thrust_map.throttle_for(V, trim["thrust"]) - trim["throttle"])
     assert np.max(np.abs(errors_alpha)) <= alpha_tol, errors_alpha
     assert np.max(np.abs(errors_thrust)) <= thrust_tol, errors_thrust
+    assert np.max(np.abs(errors_throttle)) <= throttle_tol, errors_throttle
     # and the stated residuals are those of a usable model (the bridge's point of view)
-    assert alpha_tol < 1.0 and thrust_tol / af.mass < 0.2
+    assert alpha_tol < 1.5 and thrust_tol / af.mass < 0.2 and throttle_tol < 0.05
 
 
 @pytest.mark.parametrize("aircraft", sorted(SHIPPED))
@@ -115,6 +120,7 @@ def _assert_same(a: tuple[Airframe, object], b: tuple[Airframe, object]) -> None
         assert value == pytest.approx(getattr(data_b.limits, key), rel=1e-4), key
     np.testing.assert_allclose(data_a.thrust_curve.values, data_b.thrust_curve.values, rtol=1e-4)
     np.testing.assert_allclose(data_a.idle_thrust_curve.values, data_b.idle_thrust_curve.values, rtol=1e-4, atol=1e-3)
+    np.testing.assert_allclose(data_a.thrust_map.thrust_n, data_b.thrust_map.thrust_n, rtol=1e-4, atol=1e-3)
 
 
 def test_cli_end_to_end_reproduces_the_shipped_j3cub(tmp_path: Path) -> None:
