@@ -24,7 +24,7 @@ initial:
 maneuver: {preset: phase1, scale: 30.0, speed: 45.0, shrink: 0.7, angle: 0.2618, shear_k: 0.25}
 obstacles:
   - {id: sudden, circle: {center: [720.0, -21.0], radius: 12.0}, appear_at: 11.0, vanish_at: 19.0}
-limits: {v_min: 32.0, v_max: 55.0, u_max: 3.0, u_along: [-0.7, 0.5]}
+limits: {v_min: 32.0, v_max: 55.0, u_max: 3.0, u_along: [-0.9, 0.45]}
 agent_radius: 6.0
 tracking_tolerance: 20.0
 controller: {d_agent: 20.0, d_react: 25.0, d_vl: 150.0, sensing_range: 200.0, steer_margin: 8.0, separation_distance: 22.0, separation_horizon: 4.0, steer_horizon: 6.0}

@@ -48,7 +48,7 @@ from __future__ import annotations
 import itertools
 import math
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -843,3 +843,16 @@ def summary(result: IdentifiedAirframe) -> str:
         if "rms" in r:
             lines.append(f"  {key:30s} {r['rms']:10.4g} {r['max']:10.4g}  {r['points']:6d}  {r['unit']}")
     return "\n".join(lines)
+
+
+def load_bridge_airframe(path: str | Path) -> tuple[Airframe, Callable[[float, float], float] | None]:
+    """What a bridge inverts eq. 4 with: the :class:`Airframe` of ``path`` and, when the file is an
+    identified one with an engine map, the throttle for (airspeed, thrust) (``ThrustMap.throttle_for``);
+    a plain airframe file gives None (throttle = thrust / thrust_max, the point-mass model's)."""
+    path = Path(path)
+    af = Airframe.from_yaml(path)
+    data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    if not isinstance(data, Mapping) or "identified" not in data:
+        return af, None
+    identified = IdentifiedData.from_mapping(data["identified"], source=str(path))
+    return af, (identified.thrust_map.throttle_for if identified.thrust_map is not None else None)

@@ -43,6 +43,7 @@ from formation_core.virtual_leader import VirtualLeader
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mavlink_bridge import vehicle as vehicle_mod
+from mavlink_bridge.airframe_id import load_bridge_airframe
 from mavlink_bridge.bridge import (
     Limits,
     LockstepStepper,
@@ -79,6 +80,7 @@ class PlantSpec:
     physics_rate: float = 100.0
     substep_rate: float = 50.0
     mismatch_ki: float = 0.0
+    mismatch_ki_along: float = -1.0
     mismatch_limit: float = 3.0
     estimate_wind: bool = False
     environment: str | None = None
@@ -113,6 +115,7 @@ class PlantSpec:
             "airframe": self.airframe,
             "vertical": "hold",
             "mismatch_ki": self.mismatch_ki,
+            "mismatch_ki_along": self.mismatch_ki_along,
             "mismatch_limit": self.mismatch_limit,
             "estimate_wind": self.estimate_wind,
         }
@@ -170,7 +173,9 @@ PEER = ("batch", 0)
 class _Aircraft:
     """One bridge + vehicle pair of the chain (step 3 of the module docstring)."""
 
-    def __init__(self, i: int, spec: PlantSpec, p0, v0, airframe: Airframe, substeps: int, period_ms: int) -> None:
+    def __init__(
+        self, i: int, spec: PlantSpec, p0, v0, airframe: Airframe, throttle_map, substeps: int, period_ms: int
+    ) -> None:
         parser = vehicle_mod.build_parser()
         args = parser.parse_args([*spec.vehicle_options(i, p0, v0), "--listen", "udp:127.0.0.1:0"])
         self.vehicle = _CapturedVehicle(args)
@@ -181,8 +186,15 @@ class _Aircraft:
         self.sysid = i
         self.estimator = StateEstimator()
         self.stepper = LockstepStepper(period_ms, substeps)
-        corrector = MismatchCorrector(spec.mismatch_ki, spec.mismatch_limit, estimate_wind=spec.estimate_wind)
-        self.solver = SetpointSolver(airframe, Limits.from_airframe(airframe), "hold", corrector)
+        corrector = MismatchCorrector(
+            spec.mismatch_ki,
+            spec.mismatch_limit,
+            estimate_wind=spec.estimate_wind,
+            ki_along=None if spec.mismatch_ki_along < 0.0 else spec.mismatch_ki_along,
+        )
+        self.solver = SetpointSolver(
+            airframe, Limits.from_airframe(airframe), "hold", corrector, throttle_map=throttle_map
+        )
         self.latest: dict[str, object] = {}
         self.sample: VehicleSample | None = None
         self._last_ms: int | None = None
@@ -275,7 +287,10 @@ def simulate_plant(
             naming the option; formation_core errors for an infeasible scenario.
     """
     spec = plant or PlantSpec()
-    airframe = Airframe.from_yaml(spec.airframe) if spec.airframe else vehicle_mod.default_airframe()
+    if spec.airframe:
+        airframe, throttle_map = load_bridge_airframe(spec.airframe)
+    else:
+        airframe, throttle_map = vehicle_mod.default_airframe(), None
     plan = make_plan(scenario, method)
     law, nominal = plan.law, plan.nominal
     n, d = nominal.shape
@@ -293,7 +308,7 @@ def simulate_plant(
     report = PlantReport()
     aircraft = []
     for i in range(n):
-        ac = _Aircraft(i + 1, spec, scenario.p0[i], scenario.v0[i], airframe, substeps, period_ms)
+        ac = _Aircraft(i + 1, spec, scenario.p0[i], scenario.v0[i], airframe, throttle_map, substeps, period_ms)
         ac.report = report
         aircraft.append(ac)
     agents = []

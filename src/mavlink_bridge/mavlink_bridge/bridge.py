@@ -187,12 +187,23 @@ class MismatchCorrector:
       turns into an oscillation: keep ``ki`` small there. ``ki = ki_along = 0`` switches it off.
     """
 
-    def __init__(self, ki: float = 0.0, limit: float = 3.0, wind_tau: float = 2.0, estimate_wind: bool = False) -> None:
-        if not (math.isfinite(ki) and ki >= 0.0 and math.isfinite(limit) and limit >= 0.0 and wind_tau > 0.0):
+    def __init__(
+        self,
+        ki: float = 0.0,
+        limit: float = 3.0,
+        wind_tau: float = 2.0,
+        estimate_wind: bool = False,
+        ki_along: float | None = None,
+    ) -> None:
+        ki_along = ki if ki_along is None else ki_along
+        gains_ok = all(math.isfinite(g) and g >= 0.0 for g in (ki, ki_along))
+        if not (gains_ok and math.isfinite(limit) and limit >= 0.0 and wind_tau > 0.0):
             raise ValueError(
-                f"mismatch correction: needs ki >= 0, limit >= 0, wind_tau > 0; got {ki}, {limit}, {wind_tau}"
+                f"mismatch correction: needs ki, ki_along >= 0, limit >= 0, wind_tau > 0; "
+                f"got {ki}, {ki_along}, {limit}, {wind_tau}"
             )
-        self.ki, self.limit, self.wind_tau, self.estimate_wind = ki, limit, wind_tau, bool(estimate_wind)
+        self.ki, self.ki_along, self.limit = ki, ki_along, limit
+        self.wind_tau, self.estimate_wind = wind_tau, bool(estimate_wind)
         self.c = np.zeros(3)
         self.wind = np.zeros(3)
         self._last_u: np.ndarray | None = None

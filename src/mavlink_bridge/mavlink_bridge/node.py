@@ -36,7 +36,7 @@ import time
 from typing import Any
 
 import numpy as np
-from formation_core.flight import Airframe, default_airframe
+from formation_core.flight import default_airframe
 from formation_ros.convert import agent_state_to_msg, to_time
 from formation_ros.params import declare, reject_changes
 from formation_ros.run import spin_node
@@ -92,8 +92,20 @@ class BridgeNode(Node):
         self.rate = declare(
             self, "rate", 50.0, "SET_ATTITUDE_TARGET / AttitudeSetpoint rate [Hz]", min_value=1.0, max_value=500.0
         )
-        airframe_path = declare(self, "airframe", "", "airframe YAML; '' = formation_core's default airframe")
-        self.airframe: Airframe = Airframe.from_yaml(airframe_path) if airframe_path else default_airframe()
+        airframe_path = declare(
+            self,
+            "airframe",
+            "",
+            "airframe YAML; '' = formation_core's default airframe; an identified one (formation airframe identify) "
+            "also gives the engine's throttle map",
+        )
+        self.throttle_map = None
+        if airframe_path:
+            from mavlink_bridge.airframe_id import load_bridge_airframe
+
+            self.airframe, self.throttle_map = load_bridge_airframe(airframe_path)
+        else:
+            self.airframe = default_airframe()
         af = self.airframe
         self.limits = Limits(
             bank_max=declare(
@@ -200,6 +212,14 @@ class BridgeNode(Node):
             min_value=0.0,
             max_value=20.0,
         )
+        self.mismatch_ki_along = declare(
+            self,
+            "mismatch_ki_along",
+            -1.0,
+            "integrator gain along the velocity (thrust) [1/s]; < 0 = mismatch_ki",
+            min_value=-1.0,
+            max_value=20.0,
+        )
         self.mismatch_limit = declare(
             self, "mismatch_limit", 3.0, "clamp of the mismatch integrators [m/s^2]", min_value=0.0, max_value=50.0
         )
@@ -232,8 +252,14 @@ class BridgeNode(Node):
             self.airframe,
             self.limits,
             self.vertical,
-            MismatchCorrector(ki=self.mismatch_ki, limit=self.mismatch_limit, estimate_wind=self.estimate_wind),
+            MismatchCorrector(
+                ki=self.mismatch_ki,
+                limit=self.mismatch_limit,
+                estimate_wind=self.estimate_wind,
+                ki_along=None if self.mismatch_ki_along < 0.0 else self.mismatch_ki_along,
+            ),
             log=lambda text: self.get_logger().warning(text, throttle_duration_sec=5.0),
+            throttle_map=self.throttle_map,
         )
         self._last_obs_ms: int | None = None
         self.sent = 0
