@@ -286,6 +286,7 @@ class IdentifiedAirframe:
     points: tuple[TrimPoint, ...]
     validation: tuple[TrimPoint, ...]
     trims_flown: int = 0
+    skipped_speeds: tuple[float, ...] = ()
 
 
 def _r(value: float) -> float:
@@ -360,7 +361,19 @@ class _Trimmer:
         self.mass, self.wing_area = self.ac.mass_properties()
         self.count = 0
 
-    def trim(self, V: float, gamma: float = 0.0, phi: float = 0.0, kind: str = "level") -> TrimPoint | None:
+    def trim(
+        self, V: float, gamma: float = 0.0, phi: float = 0.0, kind: str = "level", retry: bool = False
+    ) -> TrimPoint | None:
+        """JSBSim's trim at airspeed ``V``, climb angle ``gamma``, bank ``phi``; ``None`` if it fails.
+        ``retry``: after a failure, once more on a freshly loaded aircraft (JSBSim's trim starts
+        from the engine state the previous one left, and a failed trim can leave it unusable)."""
+        point = self._trim(V, gamma, phi, kind)
+        if point is None and retry:
+            self.ac = JsbsimAircraft(self.ac.name, rate_hz=self.ac.rate_hz)
+            point = self._trim(V, gamma, phi, kind)
+        return point
+
+    def _trim(self, V: float, gamma: float, phi: float, kind: str) -> TrimPoint | None:
         import jsbsim
 
         self.count += 1
@@ -464,8 +477,11 @@ class _Trimmer:
 # --------------------------------------------------------------------------- fitting
 
 
-def _rms_max(err: np.ndarray, unit: str) -> dict[str, Any]:
+def _rms_max(err: Any, unit: str) -> dict[str, Any]:
+    """RMS and max |err| (``None`` for both when there are no points)."""
     err = np.asarray(err, dtype=float)
+    if err.size == 0:
+        return {"rms": None, "max": None, "unit": unit, "points": 0}
     return {
         "rms": float(np.sqrt(np.mean(err**2))),
         "max": float(np.max(np.abs(err))),
@@ -537,7 +553,8 @@ def identify(
 
     v0 = tr.first_level_speed()
     v_stall = tr.speed_limit(v0, -5.0).airspeed
-    v_trim_max = tr.speed_limit(max(v0, 1.5 * v_stall), 5.0).airspeed
+    v_up = max(v0, 1.5 * v_stall)
+    v_trim_max = tr.speed_limit(v_up if tr.trim(v_up) is not None else v0, 5.0).airspeed
     v_min = V_MIN_FACTOR * v_stall
     if v_min >= v_trim_max:
         raise TrimError(f"aircraft {name}: v_min {v_min:.1f} m/s >= highest level trim {v_trim_max:.1f} m/s")
@@ -545,12 +562,19 @@ def identify(
     grid = np.linspace(v_min, v_trim_max, points)
     mids = 0.5 * (grid[1:] + grid[:-1])
     levels, mid_levels = [], []
+    skipped: list[float] = []  # grid speeds JSBSim did not trim level (twice): left out
     for speeds, out, prefix in ((grid, levels, ""), (mids, mid_levels, "validation_")):
         for V in speeds:
-            p = tr.trim(float(V), kind=prefix + "level")
+            p = tr.trim(float(V), kind=prefix + "level", retry=True)
             if p is None:
-                raise TrimError(f"aircraft {name}: JSBSim did not trim level flight at {V:.1f} m/s, {altitude:g} m")
-            out.append(p)
+                skipped.append(float(V))
+            else:
+                out.append(p)
+    if len(levels) < 3:
+        raise TrimError(
+            f"aircraft {name}: JSBSim trimmed level flight at only {len(levels)} of {points} speeds in "
+            f"[{v_min:.1f}, {v_trim_max:.1f}] m/s at {altitude:g} m (at least 3 needed)"
+        )
 
     # Thrust tables from the stall speed to 15 % beyond the highest level trim.
     table_v = np.linspace(v_stall, 1.15 * v_trim_max, points + 4)
@@ -627,11 +651,12 @@ def identify(
     v_max = min(v_max_thrust, v_trim_max)
 
     if cruise_speed is None:
-        ratio = np.array([p.thrust for p in levels]) / thrust_curve(grid)
-        cruise_speed = float(grid[-1])
-        for i in range(points - 1, 0, -1):  # from the top speed down: the first crossing of 75 %
+        v_lv = np.array([p.airspeed for p in levels])
+        ratio = np.array([p.thrust for p in levels]) / thrust_curve(v_lv)
+        cruise_speed = float(v_lv[-1])
+        for i in range(len(v_lv) - 1, 0, -1):  # from the top speed down: the first crossing of 75 %
             if ratio[i - 1] <= CRUISE_THRUST_FRACTION < ratio[i]:
-                cruise_speed = float(np.interp(CRUISE_THRUST_FRACTION, ratio[i - 1 : i + 1], grid[i - 1 : i + 1]))
+                cruise_speed = float(np.interp(CRUISE_THRUST_FRACTION, ratio[i - 1 : i + 1], v_lv[i - 1 : i + 1]))
                 break
     elif not (math.isfinite(cruise_speed) and v_min <= cruise_speed <= v_max):
         raise ValueError(
@@ -690,14 +715,14 @@ def identify(
         residuals=residuals,
         thrust_map=thrust_map,
     )
-    return IdentifiedAirframe(af, data, tuple(fit_points), tuple(validation), tr.count)
+    return IdentifiedAirframe(af, data, tuple(fit_points), tuple(validation), tr.count, tuple(skipped))
 
 
 def fit_residuals(af: Airframe, altitude: float, pts: Sequence[TrimPoint], prefix: str) -> dict[str, dict[str, Any]]:
     """RMS / max of the model's angle of attack [deg] and trim thrust [N] (and thrust / m [m/s^2])
     against JSBSim's trims ``pts``, keys ``<prefix>_alpha_deg``, ``<prefix>_thrust_n``,
     ``<prefix>_thrust_accel_mps2``."""
-    pred = np.array([predicted_trim(af, p, altitude) for p in pts])
+    pred = np.array([predicted_trim(af, p, altitude) for p in pts], dtype=float).reshape(-1, 2)
     d_alpha = np.degrees(pred[:, 0] - [p.alpha for p in pts])
     d_thrust = pred[:, 1] - np.array([p.thrust for p in pts])
     return {
@@ -838,8 +863,14 @@ def summary(result: IdentifiedAirframe) -> str:
         strict=True,
     ):
         lines.append(f"  {V:7.2f}   {tf:10.1f}   {ti:10.1f}   {n:11.3f}")
+    if result.skipped_speeds:
+        speeds = ", ".join(f"{v:.1f}" for v in result.skipped_speeds)
+        lines += ["", f"JSBSim did not trim level flight at {speeds} m/s (twice): those speeds left out"]
     lines += ["", "residuals (model - JSBSim)", f"  {'relation':30s} {'rms':>10s} {'max':>10s}  points  unit"]
     for key, r in d.residuals.items():
         if "rms" in r:
-            lines.append(f"  {key:30s} {r['rms']:10.4g} {r['max']:10.4g}  {r['points']:6d}  {r['unit']}")
+            if r["rms"] is None:
+                lines.append(f"  {key:30s} {'-':>10s} {'-':>10s}  {0:6d}  {r['unit']}")
+            else:
+                lines.append(f"  {key:30s} {r['rms']:10.4g} {r['max']:10.4g}  {r['points']:6d}  {r['unit']}")
     return "\n".join(lines)
