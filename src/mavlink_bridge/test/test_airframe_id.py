@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from formation_core.atmosphere import density
 from formation_core.errors import ScenarioError
 from formation_core.flight import Airframe, G, angle_of_attack, default_airframe, drag, stall_speed
 from mavlink_bridge.airframe_id import check_airframe_matches, identify, load_identified
@@ -97,8 +98,22 @@ def test_mass_wing_area_and_stall_are_jsbsims(aircraft: str) -> None:
     ac = JsbsimAircraft(aircraft, rate_hz=120.0)
     assert jsbsim_trim(ac, data.altitude_m, 1.02 * v_s)
     assert not jsbsim_trim(ac, data.altitude_m, 0.97 * v_s)
-    assert data.limits.v_min_mps == pytest.approx(1.3 * v_s, rel=1e-5)
-    assert data.limits.v_min_mps < data.limits.cruise_speed_mps <= data.limits.v_max_mps
+    lim = data.limits
+    assert lim.v_min_mps == pytest.approx(1.3 * v_s, rel=1e-5)
+    assert lim.v_min_mps < lim.cruise_speed_mps <= lim.v_max_mps
+    # the limits are the model's with the thrust tables, at cruise (rounded to 6 digits in the file)
+    qS = 0.5 * float(density(data.altitude_m)) * lim.cruise_speed_mps**2 * af.wing_area
+    d_level = qS * af.cd0 + af.k_induced * af.weight**2 / qS
+    assert af.thrust_max == pytest.approx(float(data.thrust_curve(lim.cruise_speed_mps)), rel=1e-4)
+    assert lim.along_track_accel_max_mps2 == pytest.approx((af.thrust_max - d_level) / af.mass, rel=1e-3)
+    assert lim.along_track_brake_mps2 == pytest.approx((af.thrust_min - d_level) / af.mass, rel=1e-3)
+    n = math.sqrt((af.thrust_max - qS * af.cd0) * qS / af.k_induced) / af.weight
+    assert lim.sustained_load_factor == pytest.approx(min(n, af.cl_max * qS / af.weight), rel=1e-3)
+    n_bank = min(lim.sustained_load_factor, 1.0 / math.cos(af.bank_max))
+    assert lim.u_max_mps2 == pytest.approx(G * math.sqrt(n_bank**2 - 1.0), rel=1e-4)
+    # and the model holds level flight at v_max on the thrust table, not 5 % faster
+    for V, holds in ((lim.v_max_mps, True), (1.05 * lim.v_max_thrust_mps, False)):
+        assert (float(data.thrust_curve(V)) >= float(drag(V, data.altitude_m, 1.0, af))) is holds
 
 
 def formation(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
