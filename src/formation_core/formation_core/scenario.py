@@ -28,9 +28,11 @@ import numpy as np
 import yaml
 from scipy.spatial import cKDTree
 
+from formation_core.environment import MAX_WIND, SEVERITIES, TURBULENCE_MODELS, Environment, Gust, Turbulence
 from formation_core.errors import ScenarioError
 from formation_core.gains import ControllerGains
 from formation_core.obstacles import Obstacle, ObstacleField, obstacle_from_spec
+from formation_core.sensors import SensorSpec
 
 __all__ = ["MAX_STEPS", "Scenario", "load_scenario", "scenario_to_mapping"]
 
@@ -42,6 +44,8 @@ DEFAULT_LIMITS = {"v_min": 15.0, "v_max": 80.0, "u_max": 20.0}
 DEFAULT_AGENT_RADIUS = 1.0
 DEFAULT_TRACKING_TOLERANCE = 10.0
 METHODS = ("proposed", "affine")
+MAX_LATENCY = 2.0
+"""Largest sensor latency a scenario may ask for [s]."""
 PRESETS = {"phase1": "phase1_keyframes"}
 
 _TOP_KEYS = (
@@ -59,6 +63,8 @@ _TOP_KEYS = (
     "controller",
     "virtual_leader",
     "method_default",
+    "environment",
+    "sensors",
 )
 _REQUIRED_TOP = ("name", "duration", "formation", "initial", "maneuver")
 _SAMPLE_BATCH = 256
@@ -90,6 +96,10 @@ class Scenario:
         gains: controller gains with the file's overrides applied.
         virtual_leader: whether the proposed method uses the virtual leader.
         method_default: ``"proposed"`` or ``"affine"``.
+        environment: wind, gusts and turbulence (``formation_core.environment``), None
+            for still air (no ``environment:`` block).
+        sensors: the navigation sensor model (``formation_core.sensors``), None for
+            perfect knowledge of the state (no ``sensors:`` block).
         source: the file it was read from (None for a mapping).
         raw: the validated mapping with every default filled in; feeding it
             back to :func:`load_scenario` reproduces this scenario exactly.
@@ -115,6 +125,8 @@ class Scenario:
     description: str = ""
     virtual_leader: bool = True
     method_default: str = "proposed"
+    environment: Environment | None = None
+    sensors: SensorSpec | None = None
     source: str | None = None
     raw: dict[str, Any] = field(default_factory=dict, repr=False)
 
@@ -633,6 +645,94 @@ def _parse_velocities(initial: Mapping[str, Any], n: int, d: int, v_min: float) 
     raise ScenarioError(where, "needs either {speed, heading_range, seed} or {mean, std, seed}, or an explicit list")
 
 
+# --------------------------------------------------------------------------- environment, sensors
+
+
+def _parse_gust(item: Any, where: str) -> Gust:
+    g = _mapping(item, where)
+    keys = ("start_s", "amplitude_mps", "direction", "rise_s", "hold_s", "fall_s")
+    _check_keys(g, where, keys, required=("start_s", "amplitude_mps", "direction", "rise_s"))
+    start = _num(g["start_s"], f"{where}.start_s", ge=0.0)
+    amplitude = _num(g["amplitude_mps"], f"{where}.amplitude_mps", gt=0.0)
+    if amplitude > MAX_WIND:
+        raise ScenarioError(f"{where}.amplitude_mps", f"must be <= {MAX_WIND:g} m/s, got {amplitude:g}")
+    direction = _vector(g["direction"], f"{where}.direction", 3)
+    norm = float(np.linalg.norm(direction))
+    if not norm > 1e-9 or not math.isfinite(norm):
+        raise ScenarioError(
+            f"{where}.direction", f"must be a nonzero finite vector [east, north, up], got {direction.tolist()}"
+        )
+    rise = _num(g["rise_s"], f"{where}.rise_s", gt=0.0)
+    hold = _num(g.get("hold_s", 0.0), f"{where}.hold_s", ge=0.0)
+    fall = _num(g.get("fall_s", rise), f"{where}.fall_s", gt=0.0)
+    unit = tuple(float(c) for c in direction / norm)
+    return Gust(start_s=start, amplitude_mps=amplitude, direction=unit, rise_s=rise, hold_s=hold, fall_s=fall)
+
+
+def _choice(value: Any, where: str, allowed: Sequence[str]) -> str:
+    text = _str(value, where)
+    if text not in allowed:
+        raise ScenarioError(where, f"must be one of {', '.join(allowed)}{_suggest(text, allowed)}, got {text!r}")
+    return text
+
+
+def _parse_environment(data: Mapping[str, Any]) -> Environment | None:
+    """The optional ``environment:`` block (formation_core.environment)."""
+    if data.get("environment") is None:
+        return None
+    where = "environment"
+    env = _mapping(data["environment"], where)
+    _check_keys(env, where, ("wind", "gusts", "turbulence"))
+    wind = _vector(env.get("wind", [0.0, 0.0, 0.0]), f"{where}.wind", 3)
+    speed = float(np.linalg.norm(wind))
+    if not speed <= MAX_WIND:
+        raise ScenarioError(f"{where}.wind", f"magnitude must be <= {MAX_WIND:g} m/s, got {speed:g} ({wind.tolist()})")
+    gust_items = _list([] if env.get("gusts") is None else env["gusts"], f"{where}.gusts")
+    gusts = tuple(_parse_gust(item, f"{where}.gusts[{k}]") for k, item in enumerate(gust_items))
+    turbulence = Turbulence()
+    if env.get("turbulence") is not None:
+        tw = f"{where}.turbulence"
+        turb = _mapping(env["turbulence"], tw)
+        _check_keys(turb, tw, ("model", "severity", "windspeed_at_20ft_mps", "seed"), required=("model",))
+        model = _choice(turb["model"], f"{tw}.model", tuple(TURBULENCE_MODELS))
+        severity = _choice(turb.get("severity", "moderate"), f"{tw}.severity", tuple(SEVERITIES))
+        w20 = turb.get("windspeed_at_20ft_mps")
+        if w20 is not None:
+            w20 = _num(w20, f"{tw}.windspeed_at_20ft_mps", ge=0.0)
+            if w20 > MAX_WIND:
+                raise ScenarioError(f"{tw}.windspeed_at_20ft_mps", f"must be <= {MAX_WIND:g} m/s, got {w20:g}")
+        seed = _seed(turb, tw)
+        turbulence = Turbulence(model=model, severity=severity, windspeed_at_20ft_mps=w20, seed=seed)
+    return Environment(wind=tuple(float(c) for c in wind), gusts=gusts, turbulence=turbulence)
+
+
+def _parse_sensors(data: Mapping[str, Any], dt: float) -> SensorSpec | None:
+    """The optional ``sensors:`` block (formation_core.sensors)."""
+    if data.get("sensors") is None:
+        return None
+    where = "sensors"
+    spec = _mapping(data["sensors"], where)
+    keys = ("position_sigma_m", "velocity_sigma_mps", "rate_hz", "latency_s", "seed", "accel_sigma_mps2")
+    _check_keys(spec, where, keys)
+    pos = _num(spec.get("position_sigma_m", 0.0), f"{where}.position_sigma_m", ge=0.0)
+    vel = _num(spec.get("velocity_sigma_mps", 0.0), f"{where}.velocity_sigma_mps", ge=0.0)
+    acc = _num(spec.get("accel_sigma_mps2", 0.0), f"{where}.accel_sigma_mps2", ge=0.0)
+    rate = None
+    if spec.get("rate_hz") is not None:
+        rate = _num(spec["rate_hz"], f"{where}.rate_hz", gt=0.0)
+        if rate * dt > 1.0 + 1e-9:
+            raise ScenarioError(
+                f"{where}.rate_hz", f"must be <= the telemetry rate 1 / dt = {1.0 / dt:g} Hz, got {rate:g}"
+            )
+    latency = _num(spec.get("latency_s", 0.0), f"{where}.latency_s", ge=0.0)
+    if latency > MAX_LATENCY:
+        raise ScenarioError(f"{where}.latency_s", f"must be <= {MAX_LATENCY:g} s, got {latency:g}")
+    seed = _seed(spec, where)
+    return SensorSpec(
+        position_sigma_m=pos, velocity_sigma_mps=vel, rate_hz=rate, latency_s=latency, seed=seed, accel_sigma_mps2=acc
+    )
+
+
 # --------------------------------------------------------------------------- maneuver
 
 
@@ -814,6 +914,8 @@ def load_scenario(path_or_mapping: str | os.PathLike[str] | Mapping[str, Any]) -
         raise ScenarioError(
             "method_default", f"must be one of {', '.join(METHODS)}{_suggest(method, METHODS)}, got {method!r}"
         )
+    environment = _parse_environment(data)
+    sensors = _parse_sensors(data, dt)
 
     raw = {
         "name": name,
@@ -835,6 +937,10 @@ def load_scenario(path_or_mapping: str | os.PathLike[str] | Mapping[str, Any]) -
         "virtual_leader": {"enabled": vl_enabled},
         "method_default": method,
     }
+    if environment is not None:
+        raw["environment"] = environment.to_spec()
+    if sensors is not None:
+        raw["sensors"] = sensors.to_spec()
     return Scenario(
         name=name,
         dt=dt,
@@ -856,6 +962,8 @@ def load_scenario(path_or_mapping: str | os.PathLike[str] | Mapping[str, Any]) -
         description=description,
         virtual_leader=vl_enabled,
         method_default=method,
+        environment=environment,
+        sensors=sensors,
         source=source,
         raw=raw,
     )
@@ -876,7 +984,7 @@ def scenario_to_mapping(scenario: Scenario) -> dict[str, Any]:
         t, A, b = _kf_parts(kf)
         keyframes.append({"t": float(t), "A": floats(A), "b": floats(b)})
     gains = scenario.gains
-    return {
+    out = {
         "name": scenario.name,
         "description": scenario.description,
         "dt": float(scenario.dt),
@@ -896,3 +1004,8 @@ def scenario_to_mapping(scenario: Scenario) -> dict[str, Any]:
         "virtual_leader": {"enabled": bool(scenario.virtual_leader)},
         "method_default": scenario.method_default,
     }
+    if scenario.environment is not None:
+        out["environment"] = scenario.environment.to_spec()
+    if scenario.sensors is not None:
+        out["sensors"] = scenario.sensors.to_spec()
+    return out

@@ -10,6 +10,12 @@ with the same core functions, so the two can be compared sample by sample:
 4. collisions at t_k are detected; a colliding agent is crashed (it stops, no longer tracks,
    and the others stop sensing it);
 5. every live agent runs one RK4 local-planning step from S_k (Algorithm 1) to S_{k+1}.
+
+A scenario with a ``sensors:`` block (formation_core.sensors) separates what the agents know
+from what they are (:class:`_Sensing`): step 5 plans from each agent's navigation estimate (its
+own, and the ones the others publish), the true state follows the commanded accelerations, and
+the record holds the true track (metrics are on it). Such a scenario always flies the numpy
+tick loop: the compiled kernels do not model sensors.
 """
 
 from __future__ import annotations
@@ -24,11 +30,13 @@ import numpy as np
 from formation_core.affine import check_formation
 from formation_core.control import FormationLaw, Reference, WorldSample, step_agents
 from formation_core.errors import InfeasibleFormation
+from formation_core.integrate import _speed_within, saturate_speed
 from formation_core.maneuver import Maneuver
 from formation_core.metrics import detect_collisions
 from formation_core.obstacles import ObstacleField
 from formation_core.replan import replan
 from formation_core.result import FlightRecord
+from formation_core.sensors import NavigationFilter
 from formation_core.virtual_leader import VirtualLeader
 
 
@@ -124,7 +132,9 @@ def simulate(
             :mod:`formation_core.kernels` (the same arithmetic and results, 50-100x faster for a
             few agents; swarms or obstacles the kernels do not support fly with numpy anyway);
             "numpy" runs the reference implementation only; None: :func:`default_backend`.
-            ``record.meta["backend"]`` tells which one flew.
+            ``record.meta["backend"]`` tells which one flew. A scenario with ``sensors``
+            always flies "numpy" (the kernels do not model sensors; ``meta["backend"]`` says
+            ``"numpy (sensors)"``) and ``meta["sensing"]`` holds the RMS estimation errors.
     """
     backend = default_backend() if backend is None else backend
     if backend not in BACKENDS:
@@ -166,12 +176,16 @@ def simulate(
 
     rec = (rec_p, rec_v, rec_u, rec_ps, rec_vs, rec_crashed, rec_vl_p, rec_vl_v, rec_scale)
     state = (p, v, a, force, ff, alive)
-    flown = "compiled" if backend == "compiled" and _compiled_supported(law, field, d) else "numpy"
+    sensing = _Sensing(scenario.sensors, p, v, dt) if getattr(scenario, "sensors", None) is not None else None
+    if sensing is not None:
+        flown = "numpy (sensors)"
+    else:
+        flown = "compiled" if backend == "compiled" and _compiled_supported(law, field, d) else "numpy"
     if flown == "compiled":  # loaded (or compiled) before the clock starts, as the numpy code is imported
         fly = _CompiledFlight(scenario, law, leaders, nominal, plan.maneuver, vl, field, state, rec_t, rec)
     wall0 = time.perf_counter()
     if flown == "compiled":
-        fly.run(progress)
+        fly.run(progress)  # the numpy loop below is the reference
     else:
         for k in range(k_total):
             t = float(rec_t[k])
@@ -195,16 +209,24 @@ def simulate(
 
             idx = np.flatnonzero(alive)
             if idx.size:
-                world = WorldSample(p=p.copy(), v=v.copy(), a=a.copy(), alive=alive.copy())
+                if sensing is None:
+                    world = WorldSample(p=p.copy(), v=v.copy(), a=a.copy(), alive=alive.copy())
+                else:
+                    p_est, v_est = sensing.observe(t, p, v, alive)
+                    world = WorldSample(p=p_est, v=v_est, a=a.copy(), alive=alive.copy())
                 ref = Reference(p_star, v_star, a_star, vls.p, vls.v, vls.a, tuple(field.active_at(t)))
                 res = step_agents(law, idx, world, ref, dt, ff[idx])
                 rows = slice(None) if idx.size == n else idx  # all alive: a view, not a scatter
-                p[rows], v[rows], a[rows], force[rows], ff[rows] = res.p, res.v, res.a_eff, res.apf_force, res.ff
+                p_new, v_new = (res.p, res.v) if sensing is None else sensing.true_step(idx, p, v, res, law)
+                p[rows], v[rows], a[rows], force[rows], ff[rows] = p_new, v_new, res.a_eff, res.apf_force, res.ff
                 rec_u[k, rows] = res.a_eff
             if progress is not None:
                 progress(1)
     rec_u[-1] = rec_u[-2] if k_total > 1 else rec_u[-1]
     wall = time.perf_counter() - wall0
+    meta = {"scenario": scenario.name, "method": method, "agents": n, "wall_time_s": wall, "backend": flown}
+    if sensing is not None:
+        meta["sensing"] = sensing.summary()
 
     return FlightRecord(
         t=rec_t,
@@ -223,8 +245,67 @@ def simulate(
         edges=list(scenario.edges),
         agent_radius=float(scenario.agent_radius),
         tracking_tolerance=float(scenario.tracking_tolerance),
-        meta={"scenario": scenario.name, "method": method, "agents": n, "wall_time_s": wall, "backend": flown},
+        meta=meta,
     )
+
+
+class _Sensing:
+    """The sensor model of the ideal plant: what each agent knows of the swarm (formation_core.sensors).
+
+    One :class:`~formation_core.sensors.NavigationFilter` per agent estimates its state from
+    noisy, delayed fixes and the true acceleration; the agents plan from the estimates (their
+    own, and the ones the others publish, as the distributed agents do). The plant then moves
+    the *true* state with what the agent commanded over the step: the planned change of
+    velocity, and of position plus the true velocity's drift, ``p1 = p_plan + (p - p_est) +
+    dt (v - v_est)``, ``v1 = v_plan + (v - v_est)`` (held within [v_min, v_max], eq. 18).
+    With a perfect estimate this is the noise-free step exactly.
+    """
+
+    def __init__(self, spec, p0: np.ndarray, v0: np.ndarray, dt: float) -> None:
+        n, d = p0.shape
+        self.dt = float(dt)
+        self.filters = [NavigationFilter(spec, i, d, dt) for i in range(n)]
+        for i, f in enumerate(self.filters):
+            f.reset(0.0, p0[i], v0[i])
+        self.p_est, self.v_est = np.array(p0, dtype=float), np.array(v0, dtype=float)
+        self._v_prev = np.array(v0, dtype=float)
+        self._t_prev = 0.0
+        self._sq = np.zeros(2)
+        self._count = 0
+
+    def observe(self, t: float, p: np.ndarray, v: np.ndarray, alive: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Every live agent's estimate at tick t (true rows for the others); copies."""
+        h = t - self._t_prev
+        a_true = (v - self._v_prev) / h if h > 0.0 else np.zeros_like(v)
+        for i in np.flatnonzero(alive):
+            self.p_est[i], self.v_est[i] = self.filters[i].update(t, p[i], v[i], a_true[i])
+        dead = ~alive
+        self.p_est[dead], self.v_est[dead] = p[dead], v[dead]
+        self._v_prev, self._t_prev = v.copy(), t
+        if alive.any():
+            self._sq += (
+                float(np.sum((self.p_est[alive] - p[alive]) ** 2)),
+                float(np.sum((self.v_est[alive] - v[alive]) ** 2)),
+            )
+            self._count += int(alive.sum())
+        return self.p_est.copy(), self.v_est.copy()
+
+    def true_step(self, idx: np.ndarray, p: np.ndarray, v: np.ndarray, res, law) -> tuple[np.ndarray, np.ndarray]:
+        """The true (p, v) of the agents ``idx`` after the step ``res`` planned from the estimates."""
+        p1 = res.p + (p[idx] - self.p_est[idx]) + self.dt * (v[idx] - self.v_est[idx])
+        v1 = res.v + (v[idx] - self.v_est[idx])
+        if not _speed_within(v1, law.v_min, law.v_max):
+            v1 = saturate_speed(v1, law.v_min, law.v_max, fallback=res.v)
+        return p1, v1
+
+    def summary(self) -> dict[str, float]:
+        """RMS estimation error over the flight (all live agents and ticks): position per
+        agent [m] and velocity [m/s] (vector norms)."""
+        count = max(self._count, 1)
+        return {
+            "position_rms_m": float(np.sqrt(self._sq[0] / count)),
+            "velocity_rms_mps": float(np.sqrt(self._sq[1] / count)),
+        }
 
 
 def _compiled_supported(law: FormationLaw, field: ObstacleField, dim: int) -> bool:
