@@ -93,6 +93,18 @@ def test_bad_field_is_named_with_its_reason(phase3, section, path, value, field,
     assert words in str(err.value)
 
 
+def test_good_blocks_read_with_their_defaults(phase3):
+    data = copy.deepcopy(phase3)
+    data["environment"] = {"gusts": [{"start_s": 3, "amplitude_mps": 4, "direction": [0, 3, 4], "rise_s": 2}]}
+    data["sensors"] = {"position_sigma_m": 2}
+    s = load_scenario(data)
+    assert s.environment.wind == (0.0, 0.0, 0.0) and s.environment.turbulence.model == "none"
+    assert s.environment.gusts == (Gust(3.0, 4.0, (0.0, 0.6, 0.8), rise_s=2.0, hold_s=0.0, fall_s=2.0),)
+    assert s.sensors == SensorSpec(position_sigma_m=2.0)
+    assert s.sensors.fix_rate(s.dt) == 10.0  # one fix per telemetry step by default
+    assert load_scenario(s.raw).environment == s.environment
+
+
 def test_turbulence_needs_a_model(phase3):
     data = copy.deepcopy(phase3)
     data["environment"] = {"turbulence": {"severity": "light"}}
