@@ -32,7 +32,14 @@ from formation_core.environment import MAX_WIND, SEVERITIES, TURBULENCE_MODELS, 
 from formation_core.errors import ScenarioError
 from formation_core.gains import ControllerGains
 from formation_core.obstacles import Obstacle, ObstacleField, obstacle_from_spec
-from formation_core.sensors import SensorSpec
+from formation_core.sensors import (
+    MAX_ACCEL_SIGMA,
+    MAX_LATENCY,
+    MAX_POSITION_SIGMA,
+    MAX_VELOCITY_SIGMA,
+    MIN_RATE,
+    SensorSpec,
+)
 
 __all__ = ["MAX_STEPS", "Scenario", "load_scenario", "scenario_to_mapping"]
 
@@ -44,8 +51,7 @@ DEFAULT_LIMITS = {"v_min": 15.0, "v_max": 80.0, "u_max": 20.0}
 DEFAULT_AGENT_RADIUS = 1.0
 DEFAULT_TRACKING_TOLERANCE = 10.0
 METHODS = ("proposed", "affine")
-MAX_LATENCY = 2.0
-"""Largest sensor latency a scenario may ask for [s]."""
+
 PRESETS = {"phase1": "phase1_keyframes"}
 
 _TOP_KEYS = (
@@ -714,9 +720,17 @@ def _parse_sensors(data: Mapping[str, Any], dt: float) -> SensorSpec | None:
     spec = _mapping(data["sensors"], where)
     keys = ("position_sigma_m", "velocity_sigma_mps", "rate_hz", "latency_s", "seed", "accel_sigma_mps2")
     _check_keys(spec, where, keys)
-    pos = _num(spec.get("position_sigma_m", 0.0), f"{where}.position_sigma_m", ge=0.0)
-    vel = _num(spec.get("velocity_sigma_mps", 0.0), f"{where}.velocity_sigma_mps", ge=0.0)
-    acc = _num(spec.get("accel_sigma_mps2", 0.0), f"{where}.accel_sigma_mps2", ge=0.0)
+
+    def bounded(key: str, top: float, unit: str) -> float:
+        value = _num(spec.get(key, 0.0), f"{where}.{key}", ge=0.0)
+        if value > top:
+            raise ScenarioError(f"{where}.{key}", f"must be <= {top:g} {unit}, got {value:g}")
+        return value
+
+    pos = bounded("position_sigma_m", MAX_POSITION_SIGMA, "m")
+    vel = bounded("velocity_sigma_mps", MAX_VELOCITY_SIGMA, "m/s")
+    acc = bounded("accel_sigma_mps2", MAX_ACCEL_SIGMA, "m/s^2")
+    latency = bounded("latency_s", MAX_LATENCY, "s")
     rate = None
     if spec.get("rate_hz") is not None:
         rate = _num(spec["rate_hz"], f"{where}.rate_hz", gt=0.0)
@@ -724,9 +738,8 @@ def _parse_sensors(data: Mapping[str, Any], dt: float) -> SensorSpec | None:
             raise ScenarioError(
                 f"{where}.rate_hz", f"must be <= the telemetry rate 1 / dt = {1.0 / dt:g} Hz, got {rate:g}"
             )
-    latency = _num(spec.get("latency_s", 0.0), f"{where}.latency_s", ge=0.0)
-    if latency > MAX_LATENCY:
-        raise ScenarioError(f"{where}.latency_s", f"must be <= {MAX_LATENCY:g} s, got {latency:g}")
+        if rate < MIN_RATE:
+            raise ScenarioError(f"{where}.rate_hz", f"must be >= {MIN_RATE:g} Hz (a fix per 100 s), got {rate:g}")
     seed = _seed(spec, where)
     return SensorSpec(
         position_sigma_m=pos, velocity_sigma_mps=vel, rate_hz=rate, latency_s=latency, seed=seed, accel_sigma_mps2=acc

@@ -20,10 +20,11 @@ does the same for one aircraft, in the stack's world frame, ROS-free:
 K is the steady-state Kalman gain of the per-axis model x = (p, v), x+ = F x + G w over one fix
 period (F = [[1, T], [0, 1]], w the acceleration noise of standard deviation
 ``max(accel_sigma_mps2, DESIGN_ACCEL_NOISE)`` per telemetry step, measurement noise
-R = diag(sigma_p^2, sigma_v^2)), found by iterating the Riccati recursion. With both sigmas 0
-K = I: the estimate *is* the fix. :func:`predicted_error` gives the stationary RMS error of
+R = diag(sigma_p^2, sigma_v^2)), from the solution of its discrete algebraic Riccati equation.
+With both sigmas 0 K = I: the estimate *is* the fix. :func:`predicted_error` gives the stationary RMS error of
 the estimate at the telemetry instants under this model, computed from the covariance recursion
-of the filter with the gains it actually uses (the tests check it against a Monte-Carlo run).
+of the filter with the gains it actually uses (its stationary point, a discrete Lyapunov
+equation); the tests check it against a Monte-Carlo run.
 
 Deterministic: the noise comes from a ``numpy`` Generator seeded with
 ``SeedSequence((seed, agent_id))``; the same inputs give the same estimates bit for bit.
@@ -32,19 +33,39 @@ Deterministic: the noise comes from a ``numpy`` Generator seeded with
 from __future__ import annotations
 
 import math
+import warnings
 from collections import deque
 from dataclasses import asdict, dataclass
 from functools import lru_cache
 
 import numpy as np
+import scipy.linalg
 
-__all__ = ["DESIGN_ACCEL_NOISE", "NavigationFilter", "SensorSpec", "fusion_gain", "predicted_error"]
+__all__ = [
+    "DESIGN_ACCEL_NOISE",
+    "MAX_ACCEL_SIGMA",
+    "MAX_LATENCY",
+    "MAX_POSITION_SIGMA",
+    "MAX_VELOCITY_SIGMA",
+    "MIN_RATE",
+    "NavigationFilter",
+    "SensorSpec",
+    "fusion_gain",
+    "predicted_error",
+]
 
 DESIGN_ACCEL_NOISE = 0.5
 """Least acceleration noise [m/s^2 per telemetry step] the filter assumes (its process noise).
 
 An ideal IMU has none, but the estimate's propagation model (constant acceleration over a
 step) is not the aircraft's: the filter must keep trusting the fixes a little. Our choice."""
+
+MIN_RATE = 0.01
+"""Fewest fixes per second a sensor may give [Hz] (one per 100 s)."""
+MAX_POSITION_SIGMA = 1000.0  #: largest position noise [m]
+MAX_VELOCITY_SIGMA = 100.0  #: largest velocity noise [m/s]
+MAX_ACCEL_SIGMA = 100.0  #: largest IMU noise [m/s^2]
+MAX_LATENCY = 2.0  #: largest latency of a fix [s]
 
 _TIME_EPS = 1e-9  # telemetry instants are sums of dt: compare times with this slack [s]
 
@@ -70,6 +91,21 @@ class SensorSpec:
     seed: int = 0
     accel_sigma_mps2: float = 0.0
 
+    def __post_init__(self) -> None:
+        bounds = {
+            "position_sigma_m": (self.position_sigma_m, MAX_POSITION_SIGMA),
+            "velocity_sigma_mps": (self.velocity_sigma_mps, MAX_VELOCITY_SIGMA),
+            "accel_sigma_mps2": (self.accel_sigma_mps2, MAX_ACCEL_SIGMA),
+            "latency_s": (self.latency_s, MAX_LATENCY),
+        }
+        for name, (value, top) in bounds.items():
+            if not 0.0 <= value <= top:
+                raise ValueError(f"sensors.{name}: must be in [0, {top:g}], got {value!r}")
+        if self.rate_hz is not None and not MIN_RATE <= self.rate_hz < math.inf:
+            raise ValueError(f"sensors.rate_hz: must be >= {MIN_RATE:g} Hz, got {self.rate_hz!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise ValueError(f"sensors.seed: must be an integer >= 0, got {self.seed!r}")
+
     def fix_rate(self, dt: float) -> float:
         """Fixes per second at telemetry step ``dt`` (``rate_hz``, or 1 / dt when None)."""
         return 1.0 / dt if self.rate_hz is None else float(self.rate_hz)
@@ -86,19 +122,15 @@ def _steps_per_fix(spec: SensorSpec, dt: float) -> int:
     return max(1, round(1.0 / (spec.fix_rate(dt) * dt)))
 
 
-def _step_matrices(h: float, q: float) -> tuple[np.ndarray, np.ndarray]:
-    """F and Q of one telemetry step h with white acceleration noise q (piecewise constant)."""
-    F = np.array([[1.0, h], [0.0, 1.0]])
-    G = np.array([[0.5 * h * h], [h]])
-    return F, (q * q) * (G @ G.T)
+def _period(n: int, h: float, q: float) -> tuple[np.ndarray, np.ndarray]:
+    """F and Q of n telemetry steps h, white acceleration noise q held over each step.
 
-
-def _period(m: int, h: float, q: float) -> tuple[np.ndarray, np.ndarray]:
-    """F and Q over m telemetry steps."""
-    F1, Q1 = _step_matrices(h, q)
-    F, Q = np.eye(2), np.zeros((2, 2))
-    for _ in range(m):
-        F, Q = F1 @ F, F1 @ Q @ F1.T + Q1
+    Closed form of Q = sum_k F^k G G^T F^kT q^2 with F^k G = h [h (k + 1/2), 1] (k = 0 .. n - 1),
+    written with the period T = n h so that it stays finite for any step count.
+    """
+    T = float(n) * h
+    F = np.array([[1.0, T], [0.0, 1.0]])
+    Q = (q * q * h) * np.array([[T**3 / 3.0 - T * h * h / 12.0, 0.5 * T * T], [0.5 * T * T, T]])
     return F, Q
 
 
@@ -117,9 +149,18 @@ def _gain(spec: SensorSpec, dt: float) -> np.ndarray:
     q = max(float(spec.accel_sigma_mps2), DESIGN_ACCEL_NOISE)
     F, Q = _period(_steps_per_fix(spec, dt), dt, q)
     R = np.diag([spec.position_sigma_m**2, spec.velocity_sigma_mps**2])
-    P = Q + R
+    try:  # the prior covariance P- of the filter's algebraic Riccati equation (H = I)
+        with warnings.catch_warnings():  # a degenerate case warns, then raises: handled below
+            warnings.simplefilter("ignore", RuntimeWarning)
+            Pm = scipy.linalg.solve_discrete_are(F.T, np.eye(2), Q, R)
+        K = Pm @ np.linalg.inv(Pm + R)
+        if np.all(np.isfinite(K)):
+            return K
+    except (np.linalg.LinAlgError, ValueError):
+        pass
+    P = Q + R  # degenerate (a step far below the fix period): iterate the recursion instead
     K = np.eye(2)
-    for _ in range(10_000):
+    for _ in range(2000):
         Pm = F @ P @ F.T + Q
         K_new = Pm @ np.linalg.inv(Pm + R)
         I_K = np.eye(2) - K_new
@@ -141,28 +182,25 @@ def predicted_error(spec: SensorSpec, dt: float) -> tuple[float, float]:
     """
     K = fusion_gain(spec, dt)
     m = _steps_per_fix(spec, dt)
+    if m > 10**6:
+        raise ValueError(f"predicted_error: {m} telemetry steps per fix is beyond this estimate")
     lag = math.ceil(spec.latency_s / dt - _TIME_EPS)
     F, Q = _period(m, dt, float(spec.accel_sigma_mps2))
     R = np.diag([spec.position_sigma_m**2, spec.velocity_sigma_mps**2])
     I_K = np.eye(2) - K
-    P = R.copy()
-    for _ in range(100_000):  # error covariance at the fix instants, after the (delayed) correction
-        P_new = I_K @ (F @ P @ F.T + Q) @ I_K.T + K @ R @ K.T
-        if np.allclose(P_new, P, rtol=1e-12, atol=1e-15):
-            P = P_new
-            break
-        P = P_new
+    # error covariance at the fix instants after the (delayed) correction: P = A P A^T + W
+    A = I_K @ F
+    W = I_K @ Q @ I_K.T + K @ R @ K.T
+    P = scipy.linalg.solve_discrete_lyapunov(A, W)
     # The correction of a fix taken at step 0 reaches the estimate at step `lag` and holds until
-    # the next fix's correction at step m + lag: the estimate at step lag + j is F^(lag + j) P ...
-    F1, Q1 = _step_matrices(dt, float(spec.accel_sigma_mps2))
-    Fk, Qk = np.eye(2), np.zeros((2, 2))
-    for _ in range(lag):
-        Fk, Qk = F1 @ Fk, F1 @ Qk @ F1.T + Q1
-    var = np.zeros(2)
-    for _ in range(m):
-        var += np.diag(Fk @ P @ Fk.T + Qk)
-        Fk, Qk = F1 @ Fk, F1 @ Qk @ F1.T + Q1
-    var /= m
+    # the next fix's correction at step m + lag: the estimate at step n in [lag, lag + m) has the
+    # error F(n) e+ + noise, of variance (F(n) P F(n)^T + Q(n)) - averaged over those n here.
+    q2 = float(spec.accel_sigma_mps2) ** 2
+    n = np.arange(lag, lag + m, dtype=float)
+    h = float(dt)
+    var_p = P[0, 0] + 2.0 * n * h * P[0, 1] + (n * h) ** 2 * P[1, 1] + q2 * h**4 * (n**3 / 3.0 - n / 12.0)
+    var_v = P[1, 1] + q2 * h * h * n
+    var = np.array([var_p.mean(), var_v.mean()])
     return float(math.sqrt(var[0])), float(math.sqrt(var[1]))
 
 
