@@ -36,3 +36,5 @@ controller:
   lambda_ij: 1.0
   vl_force_ref: 0.5
   vl_s_min: 0.2
+  obstacle_brake: 0.5   # stopping-distance constraint at the wall (docs/algorithm.md, section 5)
+  detour: 0.3           # boundary following round the nearer end of the wall

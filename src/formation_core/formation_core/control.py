@@ -46,6 +46,7 @@ from formation_core.integrate import (
 )
 from formation_core.potentials import (
     D_FLOOR,
+    _add_detour,
     _damping,
     _disc_margins,
     _discs,
@@ -56,6 +57,7 @@ from formation_core.potentials import (
     _scatter_rows,
     _separation,
     _steering,
+    brake_constraint,
     virtual_leader_forces,
 )
 
@@ -249,6 +251,8 @@ class _Frame:
     __slots__ = (
         "a_ref",
         "alive",
+        "brake",
+        "detour",
         "diag",
         "discs",
         "feed",
@@ -316,6 +320,8 @@ def _frame(law: FormationLaw, idx: np.ndarray, world: WorldSample, ref: Referenc
         f.obstacle_push = bool(ref.obstacles) and g.lambda_io != 0.0
         f.steer = bool(ref.obstacles) and g.steer_horizon > 0.0
         f.discs = _discs(ref.obstacles) if ref.obstacles else None
+        f.detour = bool(ref.obstacles) and g.detour > 0.0
+        f.brake = bool(ref.obstacles) and g.obstacle_brake > 0.0
     return f
 
 
@@ -341,6 +347,7 @@ def _accelerations(f: _Frame, p: np.ndarray, v: np.ndarray, tau: float) -> tuple
     world_p = f.world_p + f.world_v * tau
     world_v = f.world_v
     u = np.empty_like(p, dtype=float)
+    goal = np.empty_like(p, dtype=float)  # where each agent's tracking term leads it (the detour's side)
 
     # Navigational feedback of the leaders (eq. 21), references extrapolated over the step.
     lrows = f.lrows
@@ -349,14 +356,17 @@ def _accelerations(f: _Frame, p: np.ndarray, v: np.ndarray, tau: float) -> tuple
         v_ref = f.v_star + a_ref * tau
         p_ref = f.p_star + f.v_star * tau + f.half_a * tau * tau
         u[lrows] = a_ref + g.kp_leader * (p_ref - p[lrows]) + g.kv_leader * (v_ref - v[lrows])
+        goal[lrows] = p_ref
 
     # Zhao's double-integrator stress law for the followers.
     frows = f.frows
     if _has_rows(frows):
         diag = f.diag
-        e_p = diag * p[frows] + f.off @ world_p
+        e_off = f.off @ world_p
+        e_p = diag * p[frows] + e_off
         e_v = diag * v[frows] + f.off_wv
         u[frows] = f.feed - (g.kp_follower * e_p + g.kv_follower * e_v) / diag
+        goal[frows] = -e_off / diag  # the point where the stress term (Omega p)_i vanishes
 
     if not law.proposed:
         return _saturate_rows(u, law.u_max), np.zeros(f.m)
@@ -404,13 +414,22 @@ def _accelerations(f: _Frame, p: np.ndarray, v: np.ndarray, tau: float) -> tuple
         )
     f_vl = virtual_leader_forces(p, vl_p, g.d_vl, g.apf_a, g.lambda_iv)
     apf = _row_norm(f_pot + f_vl)
+    steer = None
     if f.steer:
         speed = _row_norm(v[:, :2])
-        f_safe = f_pot + _steering(
+        steer = _steering(
             p, v, speed, obstacles, known, gap, law.agent_radius, g.steer_horizon, g.steer_margin, centre=vl_p
         )
-    else:
-        f_safe = f_pot + 0.0  # as adding the zero steering: a new array, the same values
+    if f.detour:  # boundary following round an obstacle between the agent and its goal
+        steer = np.zeros_like(p, dtype=float) if steer is None else steer
+        rows = _rows_within(len(obstacles), known, gap, law.agent_radius + g.d_react, m)
+        speed = _row_norm(v[:, :2])
+        vl_speed = math.sqrt(vl_v[0] * vl_v[0] + vl_v[1] * vl_v[1])
+        want = np.maximum(np.maximum(speed, vl_speed), 0.5 * law.v_max)
+        radius, reach = law.agent_radius, g.d_react
+        _add_detour(steer, p[:, :2], v[:, :2], goal, want, obstacles, rows, radius, reach, g.steer_margin, g.detour)
+    # (without steering or detour: as adding zero steering, a new array with the same values)
+    f_safe = f_pot + steer if steer is not None else f_pot + 0.0
     if close.size and g.k_damp != 0.0:
         f_safe += _damping(rel_p[close], dist[close], rel_v[close], pi[close], m, g.d_agent, g.k_damp)
     if pi.size and g.separation_horizon > 0.0:
@@ -432,7 +451,12 @@ def _accelerations(f: _Frame, p: np.ndarray, v: np.ndarray, tau: float) -> tuple
     against = np.minimum(np.einsum("ij,ij->i", f_rest, s_hat), 0.0)
     f_rest = f_rest - against[:, None] * s_hat
     budget = np.maximum(law.u_max - safe_norm, 0.0)
-    return u_safe + _saturate_rows(f_rest, budget), apf
+    u_out = u_safe + _saturate_rows(f_rest, budget)
+    if f.brake:  # stopping-distance constraint at obstacles, after everything else
+        u_out = brake_constraint(
+            u_out, p, v, obstacles, law.agent_radius, g.steer_margin, g.obstacle_brake, law.u_max, known, gap
+        )
+    return u_out, apf
 
 
 def _limits_ok(law: FormationLaw) -> bool:

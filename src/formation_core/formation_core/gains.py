@@ -50,6 +50,12 @@ class ControllerGains:
         steer_margin: clearance the predictive steering keeps from obstacles [m].
         separation_horizon: look-ahead of the predictive inter-agent separation (0 disables) [s].
         separation_distance: miss distance the predictive separation keeps between agents [m].
+        obstacle_brake: braking budget of the obstacle barrier constraint as a share of u_max: an
+            agent closing on an obstacle faster than it could stop at that deceleration before
+            ``steer_margin`` gets at least the deceleration that stops it there (0 disables) [-].
+        detour: gain of the boundary following around an obstacle between an agent and its goal:
+            within ``d_react``, the velocity along the boundary is driven towards the shorter way
+            round at the larger of the agent's and the virtual leader's speed (0 disables) [1/s].
         vl_s_min: lowest maneuver speed scale the virtual leader applies [-].
         vl_force_ref: APF force at which the speed scale is halfway between
             1 and ``vl_s_min`` [m/s^2].
@@ -60,8 +66,8 @@ class ControllerGains:
 
     kp_leader: float = 1.4
     kv_leader: float = 1.6
-    kp_follower: float = 1.0
-    kv_follower: float = 3.5
+    kp_follower: float = 1.5
+    kv_follower: float = 3.0
     k_ff: float = 1.0
     ff_filter: float = 0.4
     c1: float = 0.012
@@ -81,6 +87,8 @@ class ControllerGains:
     steer_margin: float = 2.2
     separation_horizon: float = 1.7
     separation_distance: float = 6.6
+    obstacle_brake: float = 0.0
+    detour: float = 0.0
     vl_s_min: float = 0.925
     vl_force_ref: float = 14.0
     vl_rate: float = 0.3

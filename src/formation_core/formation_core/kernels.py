@@ -71,8 +71,8 @@ CIRCLE, RECTANGLE = 0, 1
 # Indices of the parameter vector ``fp`` (:func:`law_parameters`).
 KP_L, KV_L, KP_F, KV_F, K_FF, FF_BETA, C1, C_VL, APF_A, LAM_IJ, LAM_IO, LAM_IV = range(12)
 D_AGENT, D_REACT, D_VL, SENSING, K_DAMP, TANGENTIAL, INTENT_T, STEER_H, STEER_M = range(12, 21)
-SEP_H, SEP_D, U_MAX, V_MIN, V_MAX, AGENT_R, PROPOSED = range(21, 28)
-N_PARAMS = 28
+SEP_H, SEP_D, U_MAX, V_MIN, V_MAX, AGENT_R, PROPOSED, BRAKE, DETOUR = range(21, 30)
+N_PARAMS = 30
 
 #: Path samples and sideways shift of the predictive obstacle steering (potentials._steering).
 _STEER_SAMPLES = 12
@@ -99,6 +99,8 @@ def law_parameters(law) -> np.ndarray:
     )
     fp[U_MAX], fp[V_MIN], fp[V_MAX], fp[AGENT_R] = law.u_max, law.v_min, law.v_max, law.agent_radius
     fp[PROPOSED] = 1.0 if law.proposed else 0.0
+    fp[BRAKE] = g.obstacle_brake
+    fp[DETOUR] = g.detour
     return fp
 
 
@@ -269,6 +271,7 @@ def _command(
         wp[j, 0] = wp0[j, 0] + wv[j, 0] * tau
         wp[j, 1] = wp0[j, 1] + wv[j, 1] * tau
     e_off = np.dot(off_f, wp) if off_f.shape[0] else np.zeros((0, 2))
+    goal = np.empty((m, 2))  # where each agent's tracking term leads it (detour side)
     # Navigational feedback (eq. 21) of the leaders, Zhao's stress law for the followers.
     for r in range(m):
         i = idx[r]
@@ -278,6 +281,7 @@ def _command(
                 v_ref = v_star[i, c] + a_ref * tau
                 p_ref = p_star[i, c] + v_star[i, c] * tau + (0.5 * a_ref) * tau * tau
                 u_out[r, c] = a_ref + fp[KP_L] * (p_ref - p[r, c]) + fp[KV_L] * (v_ref - v[r, c])
+                goal[r, c] = p_ref
         else:
             dg = diag[i]
             f = frow[r]
@@ -285,6 +289,7 @@ def _command(
                 e_p = dg * p[r, c] + e_off[f, c]
                 e_v = dg * v[r, c] + off_wv[f, c]
                 u_out[r, c] = feed[r, c] - (fp[KP_F] * e_p + fp[KV_F] * e_v) / dg
+                goal[r, c] = -e_off[f, c] / dg  # the point where Zhao's stress term vanishes
     u_max = fp[U_MAX]
     if fp[PROPOSED] == 0.0:  # the affine baseline: f_i^d alone, saturated
         for r in range(m):
@@ -304,6 +309,8 @@ def _command(
         any_obs = any_obs or oactive[k]
     push = any_obs and fp[LAM_IO] != 0.0
     steer = any_obs and fp[STEER_H] > 0.0
+    push_brake = any_obs and fp[BRAKE] > 0.0
+    detour = any_obs and fp[DETOUR] > 0.0
     sep_h, sep_d = fp[SEP_H], fp[SEP_D]
     taus = np.empty(_STEER_SAMPLES)
     for s_ in range(_STEER_SAMPLES):
@@ -446,6 +453,9 @@ def _command(
                     w = need * side
                     st0 += w * nx
                     st1 += w * ny
+        if detour:
+            st0, st1 = _detour(x, y, vx, vy, goal[r, 0], goal[r, 1], vlv0, vlv1, okind, ogeom, gap, oactive, fp,
+                               st0, st1)  # fmt: skip
         fs0, fs1 = pot0 + st0, pot1 + st1
         fs0, fs1 = fs0 + damp0, fs1 + damp1
         fs0, fs1 = fs0 + sep0, fs1 + sep1
@@ -460,7 +470,132 @@ def _command(
         fr0, fr1 = fr0 - against * sh0, fr1 - against * sh1
         budget = max(u_max - safe_norm, 0.0)
         fr0, fr1 = _clip_norm(fr0, fr1, budget)
-        u_out[r, 0], u_out[r, 1] = us0 + fr0, us1 + fr1
+        u0, u1 = us0 + fr0, us1 + fr1
+        if push_brake:
+            u0, u1 = _brake(x, y, vx, vy, u0, u1, okind, ogeom, gap, oactive, fp)
+        u_out[r, 0], u_out[r, 1] = u0, u1
+
+
+@_njit
+def _blocked(kind: int, g: np.ndarray, x: float, y: float, gx: float, gy: float, grow: float) -> bool:
+    """``potentials._blocked`` of one segment: it meets the obstacle grown by ``grow``."""
+    dx, dy = gx - x, gy - y
+    if kind == CIRCLE:
+        rx, ry = g[0] - x, g[1] - y
+        dd = dx * dx + dy * dy
+        s = min(max((rx * dx + ry * dy) / dd, 0.0), 1.0) if dd > 0.0 else 0.0
+        ex, ey = rx - s * dx, ry - s * dy
+        return math.sqrt(ex * ex + ey * ey) < g[2] + grow
+    lo, hi = 0.0, 1.0  # slab test of the grown rectangle
+    for c in range(2):
+        o = x if c == 0 else y
+        d = dx if c == 0 else dy
+        a, b = g[c] - g[2 + c] - grow, g[c] + g[2 + c] + grow
+        if d == 0.0:
+            if o < a or o > b:
+                return False
+        else:
+            s0, s1 = (a - o) / d, (b - o) / d
+            if s0 > s1:
+                s0, s1 = s1, s0
+            lo, hi = max(lo, s0), min(hi, s1)
+            if lo > hi:
+                return False
+    return True
+
+
+@_njit
+def _detour(
+    x: float,
+    y: float,
+    vx: float,
+    vy: float,
+    gx: float,
+    gy: float,
+    vlv0: float,
+    vlv1: float,
+    okind: np.ndarray,
+    ogeom: np.ndarray,
+    gap: np.ndarray,
+    oactive: np.ndarray,
+    fp: np.ndarray,
+    acc0: float,
+    acc1: float,
+) -> tuple[float, float]:
+    """``potentials.detour`` of one agent added to (acc0, acc1): boundary following to the shorter side."""
+    agent_r, d_react, k = fp[AGENT_R], fp[D_REACT], fp[DETOUR]
+    want = max(math.sqrt(vx * vx + vy * vy), math.sqrt(vlv0 * vlv0 + vlv1 * vlv1), 0.5 * fp[V_MAX])
+    for o in range(okind.shape[0]):
+        if not oactive[o] or not gap[o] < agent_r + d_react:
+            continue
+        sd = _signed_distance(okind[o], ogeom[o], x, y)
+        if not sd - agent_r < d_react:
+            continue
+        cx, cy = _closest_point(okind[o], ogeom[o], x, y)
+        ax, ay = x - cx, y - cy
+        nn = max(math.sqrt(ax * ax + ay * ay), 1e-12)
+        n0, n1 = ax / nn, ay / nn
+        if sd < 0.0:
+            n0, n1 = -n0, -n1
+        if not _blocked(okind[o], ogeom[o], x, y, gx, gy, agent_r + fp[STEER_M]):
+            continue  # the straight way to the goal is free
+        t0, t1 = -n1, n0
+        side = _sign((0.5 * (x + gx) - ogeom[o, 0]) * t0 + (0.5 * (y + gy) - ogeom[o, 1]) * t1)
+        if side == 0.0:
+            side = 1.0
+        weight = min(max(1.0 - (sd - agent_r) / d_react, 0.0), 1.0)
+        w = k * weight * (side * want - (vx * t0 + vy * t1))
+        acc0, acc1 = acc0 + w * t0, acc1 + w * t1
+    return acc0, acc1
+
+
+@_njit
+def _brake(
+    x: float,
+    y: float,
+    vx: float,
+    vy: float,
+    u0: float,
+    u1: float,
+    okind: np.ndarray,
+    ogeom: np.ndarray,
+    gap: np.ndarray,
+    oactive: np.ndarray,
+    fp: np.ndarray,
+) -> tuple[float, float]:
+    """``potentials.brake_constraint`` of one agent: the command with the stopping-distance constraint."""
+    agent_r, margin, u_max = fp[AGENT_R], fp[STEER_M], fp[U_MAX]
+    a_b = fp[BRAKE] * u_max
+    reach = agent_r + margin + (vx * vx + vy * vy) / (2.0 * a_b)  # no closing speed stops farther out
+    best = 0.0
+    b0 = b1 = 0.0
+    for k in range(okind.shape[0]):
+        if not oactive[k] or not gap[k] < reach:
+            continue
+        sd = _signed_distance(okind[k], ogeom[k], x, y)
+        if not sd < reach:
+            continue
+        cx, cy = _closest_point(okind[k], ogeom[k], x, y)
+        ax, ay = x - cx, y - cy
+        nn = max(math.sqrt(ax * ax + ay * ay), 1e-12)
+        n0, n1 = ax / nn, ay / nn
+        if sd < 0.0:
+            n0, n1 = -n0, -n1
+        closing = -(vx * n0 + vy * n1)
+        room = sd - agent_r - margin
+        if closing > 0.0 and closing * closing > 2.0 * a_b * room:
+            need = closing * closing / (2.0 * max(room, D_FLOOR))
+            if need > best:
+                best, b0, b1 = need, n0, n1
+    if best == 0.0:
+        return u0, u1
+    need = min(best, u_max)
+    un = u0 * b0 + u1 * b1
+    if un >= need:
+        return u0, u1
+    t0, t1 = u0 - un * b0, u1 - un * b1  # the command's part along the boundary, kept within the rest
+    t0, t1 = _clip_norm(t0, t1, math.sqrt(max(u_max * u_max - need * need, 0.0)))
+    return t0 + need * b0, t1 + need * b1
 
 
 @_njit

@@ -491,3 +491,220 @@ def virtual_leader_forces(p_self: np.ndarray, p_vl: np.ndarray, d_vl: float, a: 
     d = np.maximum(_row_norm(diff), D_FLOOR)
     slope = np.where(d > d_vl, a * (d * d - d_vl * d_vl) / (d * d * d), 0.0)
     return (-lam * slope / d)[:, None] * diff
+
+
+def _centre_and_extent(obstacle) -> tuple[int, np.ndarray] | None:
+    """(kind, geometry) as the kernels encode it: circle (cx, cy, r, 0), rectangle (cx, cy, hx, hy)."""
+    if isinstance(obstacle, Circle):
+        return 0, np.array([obstacle.center[0], obstacle.center[1], obstacle.radius, 0.0], dtype=float)
+    if isinstance(obstacle, Rectangle):
+        half, center = obstacle._half_and_center()
+        return 1, np.array([center[0], center[1], half[0], half[1]], dtype=float)
+    return None
+
+
+def blocked(obstacle, xy: np.ndarray, goal: np.ndarray, grow: float) -> np.ndarray:
+    """Per row, whether the straight segment ``xy -> goal`` meets ``obstacle`` grown by ``grow`` [m].
+
+    Circles: the segment's closest point to the centre is nearer than radius + grow.
+    Rectangles: the slab test of the grown box. Other shapes (polygons): never (False).
+    """
+    geo = _centre_and_extent(obstacle)
+    m = xy.shape[0]
+    if geo is None:
+        return np.zeros(m, dtype=bool)
+    kind, g = geo
+    x, y = xy[:, 0], xy[:, 1]
+    dx, dy = goal[:, 0] - x, goal[:, 1] - y
+    if kind == 0:
+        rx, ry = g[0] - x, g[1] - y
+        dd = dx * dx + dy * dy
+        moving = dd > 0.0
+        s = np.where(moving, np.minimum(np.maximum((rx * dx + ry * dy) / np.where(moving, dd, 1.0), 0.0), 1.0), 0.0)
+        ex, ey = rx - s * dx, ry - s * dy
+        return np.sqrt(ex * ex + ey * ey) < g[2] + grow
+    lo, hi = np.zeros(m), np.ones(m)
+    hit = np.ones(m, dtype=bool)
+    for c, (o, d) in enumerate(((x, dx), (y, dy))):
+        a, b = g[c] - g[2 + c] - grow, g[c] + g[2 + c] + grow
+        flat = d == 0.0
+        hit &= ~(flat & ((o < a) | (o > b)))
+        safe = np.where(flat, 1.0, d)
+        s0, s1 = (a - o) / safe, (b - o) / safe
+        s0, s1 = np.minimum(s0, s1), np.maximum(s0, s1)
+        lo = np.where(flat, lo, np.maximum(lo, s0))
+        hi = np.where(flat, hi, np.minimum(hi, s1))
+    return hit & ~(lo > hi)
+
+
+def _normals(obstacle, xy: np.ndarray, sd: np.ndarray) -> np.ndarray:
+    """Unit normals from the nearest boundary point towards the agents (flipped inside), as eq. 14's push."""
+    away = xy - _closest_points(obstacle, xy)
+    n_hat = away / np.maximum(_row_norm(away), 1e-12)[:, None]
+    return np.where((sd < 0.0)[:, None], -n_hat, n_hat)
+
+
+def detour(
+    p_self: np.ndarray,
+    v_self: np.ndarray,
+    goal: np.ndarray,
+    vl_v: np.ndarray,
+    obstacles: Sequence,
+    agent_radius: float,
+    d_react: float,
+    margin: float,
+    gain: float,
+    v_max: float,
+    candidates: list[np.ndarray] | None = None,
+) -> np.ndarray:
+    """Boundary following round an obstacle that stands between an agent and its goal (not in the paper).
+
+    An agent whose tracking pulls it straight at a wall (the APF local minimum of section 3.2:
+    its target is behind the obstacle) is held off by the potential of eq. 14 and slides along
+    the wall only as far as the target's own sideways motion drags it. Here, while the straight
+    segment to the goal meets the obstacle grown by ``agent_radius + margin`` and the agent is
+    within ``d_react`` of it, its velocity along the boundary (tangent t = (-n_y, n_x) of the
+    nearest-point normal n) is driven at rate ``gain`` towards the shorter way round,
+
+        a = gain w (side V - v . t) t,    w = clip(1 - clearance / d_react, 0, 1),
+
+    at V = max(|v|, |v_vl|, v_max / 2). The side is the one of the midpoint of agent and goal
+    relative to the obstacle's centre: going round the end nearer to that midpoint is the
+    shorter path p -> end -> goal along a straight obstacle, and the side of the goal for a
+    circle. ``goal``: the leaders' targets, the followers' stress-law rest points
+    (``-(Omega p)_i / Omega_ii`` without their own term). Circles and rectangles only.
+
+    Args:
+        candidates: rows per obstacle within ``agent_radius + d_react`` of its bounding disc
+            (:func:`_candidates`); computed when None.
+    Returns:
+        (M, d) accelerations [m/s^2] (horizontal components only).
+    """
+    out = np.zeros_like(p_self, dtype=float)
+    if not obstacles or gain <= 0.0:
+        return out
+    xy = p_self[:, :2]
+    if candidates is None:
+        candidates = _candidates(obstacles, xy, agent_radius + d_react)
+    speed = _row_norm(v_self[:, :2])
+    vl_speed = float(np.sqrt(vl_v[0] * vl_v[0] + vl_v[1] * vl_v[1]))
+    want = np.maximum(np.maximum(speed, vl_speed), 0.5 * v_max)
+    _add_detour(out, xy, v_self[:, :2], goal[:, :2], want, obstacles, candidates, agent_radius, d_react, margin, gain)
+    return out
+
+
+def _add_detour(
+    out: np.ndarray,
+    xy: np.ndarray,
+    vxy: np.ndarray,
+    goal: np.ndarray,
+    want: np.ndarray,
+    obstacles: Sequence,
+    candidates: list[np.ndarray],
+    agent_radius: float,
+    d_react: float,
+    margin: float,
+    gain: float,
+) -> None:
+    """:func:`detour` into ``out`` (adds to its first two columns), obstacle by obstacle."""
+    for obstacle, rows in zip(obstacles, candidates, strict=True):
+        geo = _centre_and_extent(obstacle)
+        if rows.size == 0 or geo is None:
+            continue
+        sd = _signed_distance(obstacle, xy[rows])
+        near = rows[sd - agent_radius < d_react]
+        if near.size == 0:
+            continue
+        sd = sd[sd - agent_radius < d_react]
+        hit = blocked(obstacle, xy[near], goal[near], agent_radius + margin)
+        if not hit.any():
+            continue
+        near, sd = near[hit], sd[hit]
+        n_hat = _normals(obstacle, xy[near], sd)
+        t0, t1 = -n_hat[:, 1], n_hat[:, 0]
+        x, y = xy[near, 0], xy[near, 1]
+        g = geo[1]
+        side = np.sign((0.5 * (x + goal[near, 0]) - g[0]) * t0 + (0.5 * (y + goal[near, 1]) - g[1]) * t1)
+        side = np.where(side == 0.0, 1.0, side)
+        weight = np.minimum(np.maximum(1.0 - (sd - agent_radius) / d_react, 0.0), 1.0)
+        w = gain * weight * (side * want[near] - (vxy[near, 0] * t0 + vxy[near, 1] * t1))
+        out[near, 0] += w * t0
+        out[near, 1] += w * t1
+
+
+def brake_constraint(
+    u: np.ndarray,
+    p_self: np.ndarray,
+    v_self: np.ndarray,
+    obstacles: Sequence,
+    agent_radius: float,
+    margin: float,
+    share: float,
+    u_max: float,
+    known: list[int] | None = None,
+    gap: np.ndarray | None = None,
+) -> np.ndarray:
+    """The command ``u`` with the stopping-distance constraint of the obstacles (not in the paper).
+
+    The potential of eq. 14 answers distance only: with ``|u| <= u_max`` an agent closing on a
+    wall at w m/s needs w^2 / (2 u_max) metres to stop, more than the range at which the
+    barrier grows to u_max when the approach is fast. With the braking deceleration
+    a_b = share * u_max, an agent whose closing speed w = -v . n towards the nearest boundary
+    point exceeds sqrt(2 a_b room), room = clearance - margin, is commanded at least the
+    deceleration that stops it at the margin, ``u . n >= w^2 / (2 max(room, D_FLOOR))`` (of
+    the most urgent obstacle), capped at u_max; the command's part along the boundary is kept
+    within what is left of u_max. A control barrier function on the braking curve: applied
+    last, after the prioritised saturation of eq. 18, so neither tracking nor neighbours can
+    push an agent into an obstacle faster than it can stop. Horizontal components only.
+
+    Args:
+        known, gap: :func:`_disc_margins` of the positions (computed when None).
+    """
+    if not obstacles or share <= 0.0:
+        return u
+    xy = p_self[:, :2]
+    if gap is None and known is None:
+        known, gap = _disc_margins(obstacles, xy)
+    vxy = v_self[:, :2]
+    a_b = share * u_max
+    reach = agent_radius + margin + (vxy[:, 0] * vxy[:, 0] + vxy[:, 1] * vxy[:, 1]) / (2.0 * a_b)
+    candidates = _rows_within(len(obstacles), known, gap, reach, xy.shape[0])
+    m = xy.shape[0]
+    best = np.zeros(m)
+    b_hat = np.zeros((m, 2))
+    for obstacle, rows in zip(obstacles, candidates, strict=True):
+        if rows.size == 0:
+            continue
+        sd = _signed_distance(obstacle, xy[rows])
+        inside = sd < reach[rows]
+        rows, sd = rows[inside], sd[inside]
+        if rows.size == 0:
+            continue
+        n_hat = _normals(obstacle, xy[rows], sd)
+        closing = -(vxy[rows, 0] * n_hat[:, 0] + vxy[rows, 1] * n_hat[:, 1])
+        room = sd - agent_radius - margin
+        act = (closing > 0.0) & (closing * closing > 2.0 * a_b * room)
+        need = closing * closing / (2.0 * np.maximum(room, D_FLOOR))
+        worse = act & (need > best[rows])
+        rows = rows[worse]
+        best[rows] = need[worse]
+        b_hat[rows] = n_hat[worse]
+    hit = (best != 0.0).nonzero()[0]
+    if hit.size == 0:
+        return u
+    need = np.minimum(best[hit], u_max)
+    b0, b1 = b_hat[hit, 0], b_hat[hit, 1]
+    u0, u1 = u[hit, 0], u[hit, 1]
+    un = u0 * b0 + u1 * b1
+    low = (un < need).nonzero()[0]
+    if low.size == 0:
+        return u
+    hit, need, b0, b1, u0, u1, un = hit[low], need[low], b0[low], b1[low], u0[low], u1[low], un[low]
+    along = np.stack((u0 - un * b0, u1 - un * b1), axis=1)
+    from formation_core.integrate import _saturate_rows
+
+    along = _saturate_rows(along, np.sqrt(np.maximum(u_max * u_max - need * need, 0.0)))
+    out = u.copy()
+    out[hit, 0] = along[:, 0] + need * b0
+    out[hit, 1] = along[:, 1] + need * b1
+    return out

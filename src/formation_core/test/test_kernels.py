@@ -146,6 +146,24 @@ def test_one_step_matches_numpy_step_agents(phase3, method: str, case: str) -> N
         assert saturated > 100  # the case does exercise the limit of eq. 18
 
 
+@pytest.mark.parametrize("case", ["obstacles", "saturated", "limits"])
+def test_one_step_with_braking_and_detour_matches_numpy(phase3, case: str) -> None:
+    """The stopping-distance constraint and the boundary following (phase2's gains) agree too."""
+    base = make_plan(phase3, "proposed").law
+    law = dataclasses.replace(base, gains=dataclasses.replace(base.gains, obstacle_brake=0.5, detour=1.0))
+    rng = np.random.default_rng(21 + len(case))
+    changed = 0
+    for _ in range(40):
+        world, ref, ff_prev, idx = _random_step(rng, 7, case)
+        fast = kernels.step_agents(law, idx, world, ref, 0.1, ff_prev[idx])
+        slow = control.step_agents(law, idx, world, ref, 0.1, ff_prev[idx])
+        for name in FIELDS:
+            np.testing.assert_allclose(getattr(fast, name), getattr(slow, name), rtol=0, atol=1e-12, err_msg=name)
+        without = control.step_agents(base, idx, world, ref, 0.1, ff_prev[idx])
+        changed += int(np.sum(np.any(without.u != slow.u, axis=1)))
+    assert changed > 20  # the two terms do act in these states
+
+
 def test_one_step_of_a_subset_without_feed_forward_history(phase3) -> None:
     law = make_plan(phase3, "proposed").law
     world, ref, _, _ = _random_step(np.random.default_rng(3), 7, "obstacles")
