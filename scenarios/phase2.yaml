@@ -38,3 +38,4 @@ controller:
   vl_s_min: 0.2
   obstacle_brake: 0.5   # stopping-distance constraint at the wall (docs/algorithm.md, section 5)
   detour: 0.3           # boundary following round the nearer end of the wall
+  lambda_iv: 10.0       # stragglers pulled back towards the virtual leader (held-peak attraction)

@@ -48,7 +48,7 @@ import numpy as np
 
 from formation_core import virtual_leader
 from formation_core.obstacles import Circle, Rectangle
-from formation_core.potentials import D_FLOOR
+from formation_core.potentials import D_FLOOR, VL_PEAK
 
 try:  # numba is optional: without it the numpy backend is the only one
     import numba
@@ -409,7 +409,8 @@ def _command(
             d = max(math.sqrt(ex * ex + ey * ey), D_FLOOR)
             slope = 0.0
             if d > fp[D_VL]:
-                slope = apf_a * (d * d - fp[D_VL] * fp[D_VL]) / (d * d * d)
+                dc = min(d, VL_PEAK * fp[D_VL])  # held at the peak beyond sqrt(3) d_vl
+                slope = apf_a * (dc * dc - fp[D_VL] * fp[D_VL]) / (dc * dc * dc)
             w = -fp[LAM_IV] * slope / d
             fv0, fv1 = w * ex, w * ey
         q0, q1 = pot0 + fv0, pot1 + fv1

@@ -155,9 +155,19 @@ def barrier_value(d: np.ndarray, d0: float, a: float) -> np.ndarray:
     return np.where(d < d0, val, 0.0)
 
 
+#: Beyond this multiple of d_vl the virtual-leader attraction holds its peak instead of fading.
+VL_PEAK = float(np.sqrt(3.0))
+
+
 def attraction_slope(d: np.ndarray, d0: float, a: float) -> np.ndarray:
-    """psi'(d; d0) of the virtual-leader potential: 0 inside ``d0``, a (d^2 - d0^2)/d^3 outside."""
-    d = np.maximum(np.asarray(d, dtype=float), D_FLOOR)
+    """psi'(d; d0) of the virtual-leader potential: 0 inside ``d0``, a (d^2 - d0^2)/d^3 outside.
+
+    The mirrored barrier's slope peaks at d = sqrt(3) d0 (value 2 a / (3 sqrt(3) d0)) and then
+    fades as a / d: the farther a straggler, the weaker its pull back, so a group of followers
+    that drifted off (Zhao's stress law has no absolute reference) is never recalled. Beyond the
+    peak the slope is held at its peak value (C1: the slope's derivative is zero there).
+    """
+    d = np.minimum(np.maximum(np.asarray(d, dtype=float), D_FLOOR), VL_PEAK * d0)
     slope = a * (d * d - d0 * d0) / (d * d * d)
     return np.where(d > d0, slope, 0.0)
 
@@ -489,7 +499,8 @@ def virtual_leader_forces(p_self: np.ndarray, p_vl: np.ndarray, d_vl: float, a: 
     diff = p_self - p_vl[None, :]
     # attraction_slope(|diff|, d_vl, a), its floored distance reused for the direction
     d = np.maximum(_row_norm(diff), D_FLOOR)
-    slope = np.where(d > d_vl, a * (d * d - d_vl * d_vl) / (d * d * d), 0.0)
+    dc = np.minimum(d, VL_PEAK * d_vl)  # held at the peak beyond sqrt(3) d_vl
+    slope = np.where(d > d_vl, a * (dc * dc - d_vl * d_vl) / (dc * dc * dc), 0.0)
     return (-lam * slope / d)[:, None] * diff
 
 

@@ -10,6 +10,9 @@ from formation_core.potentials import (
     attraction_slope,
     barrier_slope,
     barrier_value,
+    blocked,
+    brake_constraint,
+    detour,
     interagent_forces,
     obstacle_forces,
     predictive_separation,
@@ -128,3 +131,84 @@ def test_virtual_leader_potential_only_gathers_stragglers() -> None:
     np.testing.assert_array_equal(f[0], 0.0)
     assert f[1, 0] < 0.0  # pulled back towards the virtual leader
     assert attraction_slope(np.array([31.0]), 30.0, 1.5)[0] > 0.0
+
+
+# --------------------------------------------------------------------------- issue 14 additions
+
+WALL = Rectangle(-10.0, -5.0, 60.0, 6.0, id="wall")  # phase2's wall: x in [-10, 50], y in [-5, 1]
+
+
+@pytest.mark.parametrize("obstacle", [WALL, Circle((20.0, -2.0), 6.0)], ids=["rectangle", "circle"])
+def test_blocked_agrees_with_sampling_the_segment(obstacle) -> None:
+    rng = np.random.default_rng(5)
+    start = rng.uniform(-40.0, 80.0, (300, 2))
+    goal = rng.uniform(-40.0, 80.0, (300, 2))
+    s = np.linspace(0.0, 1.0, 4001)
+    points = start[:, None, :] + s[None, :, None] * (goal - start)[:, None, :]
+    flat = points.reshape(-1, 2)
+    if isinstance(obstacle, Circle):  # grown by 1.5 m: a disc of radius r + 1.5
+        clear = np.asarray(obstacle.signed_distance(flat))
+    else:  # grown by 1.5 m on every side: a box, square corners (the slab test's grown box)
+        centre = np.array([obstacle.x + obstacle.width / 2, obstacle.y + obstacle.height / 2])
+        half = np.array([obstacle.width / 2, obstacle.height / 2])
+        clear = np.max(np.abs(flat - centre) - half, axis=1)
+    clear = clear.reshape(300, -1).min(axis=1)
+    got = blocked(obstacle, start, goal, 1.5)
+    decided = np.abs(clear - 1.5) > 0.05  # sampling resolves every segment not grazing the edge
+    np.testing.assert_array_equal(got[decided], (clear < 1.5)[decided])
+    assert got.any() and (~got).any()
+
+
+def test_brake_constraint_stops_an_agent_before_the_margin() -> None:
+    # Closing on the bottom face of the wall at 6 m/s from 8.5 m (centre to face).
+    p = np.array([[0.0, -13.5], [0.0, -13.5], [0.0, -13.5]])
+    v = np.array([[0.0, 6.0], [6.0, 0.0], [0.0, 1.0]])  # closing fast, parallel, closing slowly
+    u = np.array([[1.0, 1.5], [0.0, 1.5], [0.0, 1.5]])  # tracking pulls all three towards the wall
+    out = brake_constraint(u, p, v, [WALL], agent_radius=0.5, margin=1.0, share=0.5, u_max=2.0)
+    room = 8.5 - 0.5 - 1.0  # signed distance 8.5 m, minus the radius and the margin
+    # 36 / (2 room) exceeds u_max: the agent brakes at u_max, its sideways command dropped to fit.
+    assert 36.0 / (2.0 * room) > 2.0
+    np.testing.assert_allclose(out[0], [0.0, -2.0], atol=1e-12)
+    np.testing.assert_array_equal(out[1:], u[1:])  # parallel, and 1 m/s can stop within `room`
+    assert 2.0 * 0.5 * 2.0 * room > 1.0 * 1.0  # closing 1 m/s: within the braking curve
+    # 4 m/s needs 16 / 14 m/s^2, within u_max: the sideways part of the command is kept.
+    slow = brake_constraint(np.array([[1.0, 0.0]]), p[:1], np.array([[0.0, 4.0]]), [WALL], 0.5, 1.0, 0.5, 2.0)
+    np.testing.assert_allclose(slow[0], [1.0, -16.0 / 14.0], rtol=1e-12)
+
+
+def test_brake_constraint_keeps_a_braking_command_and_respects_u_max() -> None:
+    p = np.array([[0.0, -13.5]])
+    v = np.array([[0.0, 6.0]])
+    hard = np.array([[0.0, -2.0]])
+    np.testing.assert_array_equal(brake_constraint(hard, p, v, [WALL], 0.5, 1.0, 0.5, 2.0), hard)
+    rng = np.random.default_rng(2)
+    ps = rng.uniform(-30.0, 60.0, (200, 2))
+    vs = rng.normal(0.0, 8.0, (200, 2))
+    us = rng.normal(0.0, 1.0, (200, 2))
+    out = brake_constraint(us, ps, vs, [WALL], 0.5, 1.0, 0.5, 2.0)
+    grown = np.hypot(*out.T) > np.maximum(np.hypot(*us.T), 2.0) + 1e-12
+    assert not grown.any()
+
+
+def test_detour_follows_the_wall_towards_its_nearer_end() -> None:
+    # Pinned under the wall with the goal straight above: go round the end nearer the midpoint.
+    p = np.array([[0.0, -7.0], [40.0, -7.0], [0.0, -7.0]])
+    v = np.array([[1.0, 0.0], [1.0, 0.0], [1.0, 0.0]])
+    goal = np.array([[2.0, 10.0], [42.0, 10.0], [0.0, -20.0]])  # the third goal is in plain view
+    a = detour(p, v, goal, np.zeros(2), [WALL], agent_radius=0.5, d_react=12.0, margin=1.0, gain=1.0, v_max=15.0)
+    weight = 1.0 - (2.0 - 0.5) / 12.0
+    np.testing.assert_allclose(a[0], [weight * (-7.5 - 1.0), 0.0], atol=1e-12)  # left end (-10) nearer
+    np.testing.assert_allclose(a[1], [weight * (7.5 - 1.0), 0.0], atol=1e-12)  # right end (50) nearer
+    np.testing.assert_array_equal(a[2], 0.0)
+    far = detour(p + np.array([0.0, -20.0]), v, goal, np.zeros(2), [WALL], 0.5, 12.0, 1.0, 1.0, 15.0)
+    np.testing.assert_array_equal(far, 0.0)  # beyond d_react
+
+
+def test_virtual_leader_pull_holds_its_peak_far_away() -> None:
+    d = np.array([20.0, 30.0 * np.sqrt(3.0), 100.0, 1000.0])
+    slope = attraction_slope(d, 30.0, 1.5)
+    peak = 2.0 * 1.5 / (3.0 * np.sqrt(3.0) * 30.0)
+    assert slope[0] == 0.0
+    np.testing.assert_allclose(slope[1:], peak, rtol=1e-12)
+    f = virtual_leader_forces(np.array([[1000.0, 0.0]]), np.zeros(2), d_vl=30.0, a=1.5, lam=1.0)
+    np.testing.assert_allclose(f[0], [-peak, 0.0], rtol=1e-12)
