@@ -67,7 +67,7 @@ class ControllerGains:
     kp_leader: float = 1.4
     kv_leader: float = 1.6
     kp_follower: float = 1.5
-    kv_follower: float = 3.0
+    kv_follower: float = 3.5
     k_ff: float = 1.0
     ff_filter: float = 0.4
     c1: float = 0.012
