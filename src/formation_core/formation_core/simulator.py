@@ -180,6 +180,8 @@ def simulate(
     sensing = _Sensing(scenario.sensors, p, v, dt) if getattr(scenario, "sensors", None) is not None else None
     if sensing is not None:
         flown = "numpy (sensors)"
+    elif law.u_along is not None:  # the kernels do not model the along-track envelope (D19)
+        flown = "numpy (along-track envelope)"
     else:
         flown = "compiled" if backend == "compiled" and _compiled_supported(law, field, d) else "numpy"
     if flown == "compiled":  # loaded (or compiled) before the clock starts, as the numpy code is imported

@@ -42,10 +42,12 @@ def test_shipped_scenarios_fly_the_same_on_both_backends(path: Path, method: str
     scenario = load_scenario(path)
     fast = simulate(scenario, method, backend="compiled")
     ref = simulate(scenario, method, backend="numpy")
-    if scenario.sensors is None:
-        assert fast.meta["backend"] == "compiled" and ref.meta["backend"] == "numpy"
-    else:  # the kernels do not model sensors: both fly the numpy loop
+    if scenario.sensors is not None:  # the kernels do not model sensors: both fly the numpy loop
         assert fast.meta["backend"] == ref.meta["backend"] == "numpy (sensors)"
+    elif scenario.u_along is not None:  # nor the along-track envelope (D19)
+        assert fast.meta["backend"] == ref.meta["backend"] == "numpy (along-track envelope)"
+    else:
+        assert fast.meta["backend"] == "compiled" and ref.meta["backend"] == "numpy"
     for name in ("p", "v", "u", "p_star", "v_star", "vl_p", "vl_v", "speed_scale"):
         a, b = getattr(fast, name), getattr(ref, name)
         assert a.shape == b.shape
