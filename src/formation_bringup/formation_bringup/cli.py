@@ -16,6 +16,7 @@ SUBCOMMANDS: tuple[str, ...] = (
     "info",
     "simulate",
     "compare",
+    "sweep",
     "tune",
     "launch",
     "vehicle",

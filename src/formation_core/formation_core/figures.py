@@ -51,6 +51,7 @@ __all__ = [
     "lines_by_gid",
     "make_figure",
     "obstacle_label",
+    "sweep_accuracy_figure",
     "write_figures",
 ]
 
@@ -571,6 +572,38 @@ def compare_figure(records: Mapping[str, FlightRecord]) -> Figure:
         scen = None
     _finish_axis(ax, "|p_i - p_i*| [m]")
     ax.set_title("Trajectory error, contrast test (Fig. 10b)" + (f"\n{scen}" if scen else ""))
+    return fig
+
+
+# =========================================================================== sweeps
+
+
+def sweep_accuracy_figure(accuracy: Mapping[str, Any], title: str = "") -> Figure:
+    """Track-accuracy distributions over seeds of several methods side by side (``formation sweep``).
+
+    ``accuracy`` maps a method to its runs' ``track_accuracy_pct`` values. Each method gets a
+    box (median, quartiles, whiskers at the 10th and 90th percentiles) and every run as a dot
+    (gid ``"sweep_accuracy:<method>"``, x jittered deterministically, y the exact values).
+    """
+    fig, axes = _new_figure(size=(6.0, 4.5))
+    ax = axes[0, 0]
+    names = [m for m, values in accuracy.items() if len(values)]
+    data = [np.asarray(accuracy[m], dtype=float) for m in names]
+    if data:
+        box = ax.boxplot(data, whis=(10, 90), showfliers=False, widths=0.5)
+        ax.set_xticks(range(1, len(names) + 1), [f"{m}\n({len(v)} runs)" for m, v in zip(names, data, strict=True)])
+        for median_line in box["medians"]:
+            median_line.set_color("k")
+    rng = np.random.default_rng(0)
+    cycle = iter(("tab:blue", "tab:purple", "tab:olive", "tab:cyan"))
+    for k, (method, values) in enumerate(zip(names, data, strict=True)):
+        color = METHOD_COLORS.get(method) or next(cycle, "k")
+        x = k + 1 + rng.uniform(-0.15, 0.15, size=values.size)
+        (dots,) = ax.plot(x, values, "o", ms=3.5, alpha=0.6, color=color, label=method)
+        dots.set_gid(f"sweep_accuracy:{method}")
+    ax.set_ylabel("track accuracy [%]")
+    ax.grid(True, axis="y", alpha=0.3)
+    ax.set_title("Track accuracy over seeds (box: quartiles, whiskers: p10-p90)" + (f"\n{title}" if title else ""))
     return fig
 
 

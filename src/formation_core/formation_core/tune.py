@@ -18,6 +18,17 @@ hinge on negative clearance.  A flight with no tracked sample (every agent crash
 costs ``NO_TRACKING_COST`` in place of the RMS error; no active obstacle means no
 clearance penalty.
 
+Over a set of seeds (``tune(..., seeds=[...])``, the variants of
+:func:`formation_core.sweep.variant`, flown with the same gains) the objective is the
+accuracy statistic S (the mean, or the q-th percentile ``pQ``, of ``track_accuracy_pct``
+over the seeds) with the collisions as a hard penalty::
+
+    J(lambda) = (100 - S[track_accuracy_pct])
+                + COLLISION_PENALTY * sum of collisions
+                + CLEARANCE_PENALTY * sum of max(0, -min_obstacle_clearance_m)
+
+so a gain set that collides on any one seed loses to every collision-free one.
+
 Every evaluation is kept; the result is the best one seen, so it is never worse than
 the start point (the scenario's own gains, which are evaluated first).  The other points
 tried are rounded to 6 significant digits, so the reported gains are exactly those flown.
@@ -51,7 +62,9 @@ __all__ = [
     "TuneResult",
     "controller_yaml",
     "evaluate",
+    "parse_statistic",
     "penalised_cost",
+    "seeds_cost",
     "tune",
 ]
 
@@ -80,6 +93,10 @@ class Evaluation:
     collisions: int
     min_obstacle_clearance_m: float | None
     metrics: dict[str, Any] = field(repr=False, default_factory=dict)
+    accuracy_pct: float | None = None
+    """Over seeds: the accuracy statistic S of the objective (None for a single flight)."""
+    runs: int = 1
+    """Flights behind this evaluation (the number of seeds)."""
 
 
 @dataclass(frozen=True)
@@ -109,22 +126,80 @@ def penalised_cost(metrics: Mapping[str, Any]) -> float:
     return cost
 
 
+def parse_statistic(text: str) -> float | None:
+    """``"mean"`` -> None, ``"p10"`` -> 10.0 (a percentile in [0, 100])."""
+    if text == "mean":
+        return None
+    if text.startswith("p"):
+        try:
+            q = float(text[1:])
+        except ValueError:
+            q = math.nan
+        if 0.0 <= q <= 100.0:
+            return q
+    raise FormationError(f"statistic: must be 'mean' or 'pQ' with 0 <= Q <= 100 (e.g. p10), got {text!r}")
+
+
+def seeds_cost(metrics_list: Sequence[Mapping[str, Any]], statistic: str = "mean") -> tuple[float, float]:
+    """(J over seeds of the module docstring, the accuracy statistic S) of the seeds' metrics dicts."""
+    q = parse_statistic(statistic)
+    accuracy = np.array([float(m.get("track_accuracy_pct") or 0.0) for m in metrics_list])
+    if accuracy.size == 0:
+        raise FormationError("seeds: need at least one flight")
+    stat = float(np.mean(accuracy)) if q is None else float(np.percentile(accuracy, q))
+    cost = 100.0 - stat
+    for m in metrics_list:
+        cost += COLLISION_PENALTY * int(m.get("collisions") or 0)
+        clearance = m.get("min_obstacle_clearance_m")
+        if clearance is not None:
+            cost += CLEARANCE_PENALTY * max(0.0, -float(clearance))
+    return cost, stat
+
+
 def _with_gains(scenario: Any, gains: Mapping[str, float]) -> Any:
     new_gains = scenario.gains.with_overrides(dict(gains), where="tune")
     return dataclasses.replace(scenario, gains=new_gains)
 
 
-def evaluate(scenario: Any, gains: Mapping[str, float], method: str = "proposed") -> Evaluation:
-    """Fly ``scenario`` with the gains overridden by ``gains`` and score it (J above)."""
-    record = simulate(_with_gains(scenario, gains), method)
-    metrics = compute_metrics(record)
+def evaluate(
+    scenario: Any,
+    gains: Mapping[str, float],
+    method: str = "proposed",
+    *,
+    variants: Sequence[Any] | None = None,
+    statistic: str = "mean",
+) -> Evaluation:
+    """Fly ``scenario`` with the gains overridden by ``gains`` and score it (J above).
+
+    With ``variants`` (scenarios, e.g. :func:`formation_core.sweep.variant` of several seeds),
+    each variant is flown instead and scored together (J over seeds, ``statistic`` "mean" or
+    "pQ"); ``rms_tracking_error_m`` is then their mean, ``collisions`` their sum and
+    ``min_obstacle_clearance_m`` their least value.
+    """
+    if variants is None:
+        record = simulate(_with_gains(scenario, gains), method)
+        metrics = compute_metrics(record)
+        return Evaluation(
+            gains={k: float(v) for k, v in gains.items()},
+            cost=penalised_cost(metrics),
+            rms_tracking_error_m=metrics["rms_tracking_error_m"],
+            collisions=int(metrics["collisions"]),
+            min_obstacle_clearance_m=metrics["min_obstacle_clearance_m"],
+            metrics=metrics,
+        )
+    flights = [compute_metrics(simulate(_with_gains(v, gains), method)) for v in variants]
+    cost, stat = seeds_cost(flights, statistic)
+    rms = [m["rms_tracking_error_m"] for m in flights if m["rms_tracking_error_m"] is not None]
+    clearances = [m["min_obstacle_clearance_m"] for m in flights if m["min_obstacle_clearance_m"] is not None]
     return Evaluation(
         gains={k: float(v) for k, v in gains.items()},
-        cost=penalised_cost(metrics),
-        rms_tracking_error_m=metrics["rms_tracking_error_m"],
-        collisions=int(metrics["collisions"]),
-        min_obstacle_clearance_m=metrics["min_obstacle_clearance_m"],
-        metrics=metrics,
+        cost=cost,
+        rms_tracking_error_m=float(np.mean(rms)) if rms else None,
+        collisions=sum(int(m["collisions"]) for m in flights),
+        min_obstacle_clearance_m=min(clearances) if clearances else None,
+        metrics={"flights": flights},
+        accuracy_pct=stat,
+        runs=len(flights),
     )
 
 
@@ -149,6 +224,9 @@ def tune(
     names: Sequence[str] = TUNED_GAINS,
     bounds: Mapping[str, tuple[float, float]] | None = None,
     progress: Callable[[Evaluation, Evaluation], None] | None = None,
+    seeds: Sequence[int] | None = None,
+    vary: Sequence[str] | None = None,
+    statistic: str = "mean",
 ) -> TuneResult:
     """Minimise J over the gains ``names`` of ``scenario`` (Algorithm 2, last step).
 
@@ -162,9 +240,13 @@ def tune(
         bounds: ``{name: (low, high)}``, low > 0 (the search runs on log-gains);
             default :data:`DEFAULT_BOUNDS`.
         progress: called after every new evaluation with (this one, best so far).
+        seeds: optimise over these variants of the scenario (:func:`formation_core.sweep.variant`
+            with ``vary``, default all variations) instead of the scenario itself; every point
+            flies every seed and J is the one over seeds (module docstring).
+        statistic: over seeds, "mean" or "pQ" (the Q-th percentile, e.g. "p10") of the accuracy.
 
     Raises:
-        FormationError: bad bounds, names or budget.
+        FormationError: bad bounds, names, budget, seeds or statistic.
     """
     names = tuple(names)
     known = scenario.gains.names()
@@ -174,6 +256,14 @@ def tune(
     if int(maxiter) < 1 or int(max_evals) < 1:
         raise FormationError(f"maxiter / max_evals: must be >= 1, got {maxiter!r} / {max_evals!r}")
     log_bounds = _check_bounds(names, bounds if bounds is not None else DEFAULT_BOUNDS)
+    variants = None
+    parse_statistic(statistic)
+    if seeds is not None:
+        from formation_core.sweep import variant
+
+        if len(seeds) == 0:
+            raise FormationError("seeds: need at least one seed")
+        variants = [variant(scenario, int(s), vary) for s in seeds]
     lo, hi = np.exp(log_bounds[:, 0]), np.exp(log_bounds[:, 1])
     start_gains = {n: float(min(max(getattr(scenario.gains, n), lo[k]), hi[k])) for k, n in enumerate(names)}
     x0 = np.clip(np.log([start_gains[n] for n in names]), log_bounds[:, 0], log_bounds[:, 1])
@@ -192,7 +282,7 @@ def tune(
         gains = gains_of(np.asarray(x, dtype=float))
         key = tuple(gains[n] for n in names)
         if key not in cache:
-            ev = evaluate(scenario, gains, method)
+            ev = evaluate(scenario, gains, method, variants=variants, statistic=statistic)
             cache[key] = ev
             order.append(ev)
             if progress is not None:

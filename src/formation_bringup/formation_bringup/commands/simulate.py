@@ -7,6 +7,11 @@ Outputs in ``--out DIR`` (default ``runs/<scenario-name>-<method>``):
 * ``trajectory.npz``: the whole FlightRecord (``formation_core.record_io``);
 * ``<figure>.png``: the figures of ``formation_core.figures`` (paper Figs. 7-10), unless
   ``--no-figures``.
+
+``--seed K`` flies variant K of the scenario, the run ``formation sweep`` calls seed K: its
+random start and velocity seeds set to K, or an explicit start / explicit velocities jittered
+(``formation_core.sweep``; ``--vary`` picks the variations, default all). Default DIR then
+``runs/<scenario-name>-<method>-seed<K>``.
 """
 
 from __future__ import annotations
@@ -61,6 +66,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--method", choices=METHOD_CHOICES, default=None, help="control law (default: the scenario's method_default)"
     )
     p.add_argument("--out", metavar="DIR", default=None, help="output directory (default runs/<scenario>-<method>)")
+    p.add_argument(
+        "--seed", type=int, default=None, metavar="K", help="fly variant K (the run formation sweep calls seed K)"
+    )
+    p.add_argument(
+        "--vary", default=None, metavar="KEYS", help="with --seed: the variations (default all, as formation sweep)"
+    )
     p.add_argument("--no-figures", action="store_true", help="do not write the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument(
@@ -142,11 +153,22 @@ def run(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.scenario)
     method = resolve_method(scenario, args.method)
-    out_dir = args.out if args.out is not None else default_out_dir(scenario.name, method)
+    suffix = method
+    if args.seed is not None:
+        from formation_core.sweep import variant
+
+        if args.seed < 0:
+            raise ValueError(f"--seed: must be >= 0, got {args.seed}")
+        scenario = variant(scenario, args.seed, args.vary)
+        suffix = f"{method}-seed{args.seed}"
+    elif args.vary is not None:
+        raise ValueError("--vary: only with --seed")
+    out_dir = args.out if args.out is not None else default_out_dir(scenario.name, suffix)
     result = run_scenario(
         scenario, method, out_dir, figures=not args.no_figures, quiet=args.quiet, backend=args.backend
     )
-    print(f"scenario {scenario.name}, method {method}, {result.metrics['agents']} agents")
+    seed = "" if args.seed is None else f", seed {args.seed}"
+    print(f"scenario {scenario.name}{seed}, method {method}, {result.metrics['agents']} agents")
     print(format_metrics(result.metrics))
     print(f"wrote {out_dir}/ ({', '.join(sorted(os.path.basename(p) for p in result.files.values()))})")
     return 0
