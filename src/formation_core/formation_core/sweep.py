@@ -481,8 +481,9 @@ class DaskRunner:
 
     Every worker must import this ``formation_core`` (same code and environment). A run whose
     worker is lost is rescheduled by the scheduler on another worker; one that keeps losing
-    workers (``distributed.scheduler.allowed-failures``) or raises ``retries + 1`` times is
-    reported as an :class:`Outcome` with ``error`` and the sweep goes on.
+    workers (more than ``distributed.scheduler.allowed-failures``, default 3) or raises
+    ``retries + 1`` times is reported as an :class:`Outcome` with ``error`` and the sweep goes
+    on; so are the runs left when the cluster has had no worker for ``no_worker_timeout`` s.
     """
 
     def __init__(
@@ -492,6 +493,8 @@ class DaskRunner:
         *,
         timeout: float = 10.0,
         retries: int = 2,
+        no_worker_timeout: float = 60.0,
+        poll_s: float = 1.0,
         func: Callable[[SweepJob, Task], dict[str, Any]] = run_task,
     ) -> None:
         import logging
@@ -508,6 +511,7 @@ class DaskRunner:
                 f"--scheduler: no Dask scheduler answered at {address} within {timeout:g} s ({_describe(exc)})"
             ) from None
         self.job, self.retries, self.func = job, retries, func
+        self.no_worker_timeout, self.poll_s = float(no_worker_timeout), float(poll_s)
         self._futures: list[Any] = []
 
     def __enter__(self) -> DaskRunner:
@@ -523,23 +527,49 @@ class DaskRunner:
         self.client.close()
 
     def outcomes(self, tasks: Sequence[Task]) -> Iterator[Outcome]:
-        """Outcomes in completion order."""
+        """Outcomes in completion order.
+
+        When the cluster has had no worker for ``no_worker_timeout`` seconds, the runs not
+        finished are reported lost ("no worker") instead of waiting for ever.
+        """
+        import time
+
         from distributed import as_completed
 
         token = uuid.uuid4().hex[:8]
         keys = [f"formation-sweep-{token}-{t.seed}-{t.method}" for t in tasks]
-        job = self.client.scatter(self.job, broadcast=True)
-        futures = self.client.map(self.func, [job] * len(tasks), list(tasks), key=keys, retries=self.retries)
+        # the job goes into every task (a few kB), not scattered: scattered data dies with its workers
+        futures = self.client.map(self.func, [self.job] * len(tasks), list(tasks), key=keys, retries=self.retries)
         self._futures = list(futures)
-        by_key = {f.key: t for f, t in zip(futures, tasks, strict=True)}
-        for fut in as_completed(futures):
-            task = by_key[fut.key]
-            if fut.status == "finished":
-                outcome = Outcome(task, row=fut.result())
-            else:
-                outcome = Outcome(task, error=_describe(fut.exception()))
-            fut.release()
-            yield outcome
+        pending = {f.key: t for f, t in zip(futures, tasks, strict=True)}
+        ready = as_completed(futures, loop=self.client.loop)
+        checked = workerless_since = None
+        while pending:
+            batch = ready.next_batch(block=False)
+            for fut in sorted(batch, key=lambda f: pending[f.key]):
+                task = pending.pop(fut.key)
+                if fut.status == "finished":
+                    outcome = Outcome(task, row=fut.result())
+                elif fut.status == "error":
+                    outcome = Outcome(task, error=_describe(fut.exception()))
+                else:
+                    outcome = Outcome(task, error=f"run {fut.status}")
+                fut.release()
+                yield outcome
+            if batch or not pending:
+                continue
+            now = time.monotonic()
+            if checked is None or now - checked >= self.poll_s:  # a cluster with no worker: give up in time
+                checked = now
+                if self.client.nthreads():
+                    workerless_since = None
+                elif workerless_since is None:
+                    workerless_since = now
+                elif now - workerless_since >= self.no_worker_timeout:
+                    for task in sorted(pending.values()):
+                        yield Outcome(task, error=f"no worker in the cluster for {self.no_worker_timeout:g} s")
+                    break
+            time.sleep(0.02)
         self._futures = []
 
 
