@@ -8,13 +8,14 @@ from typing import Any
 
 import numpy as np
 import pytest
-from formation_core import sweep as sw
 from formation_core.errors import ScenarioError
 from formation_core.metrics import METRIC_KEYS, compute_metrics
 from formation_core.result import FlightRecord
 from formation_core.scenario import load_scenario
 from formation_core.simulator import simulate
 from formation_core.tune import COLLISION_PENALTY, seeds_cost, tune
+
+from formation_core import sweep as sw
 
 NOMINAL = [[20, 0], [10, 10], [10, -10], [0, 10], [0, -10], [-10, 10], [-10, -10]]
 EDGES = [[1, 2], [1, 3], [3, 5], [5, 7], [6, 7], [4, 6], [2, 4], [2, 7], [3, 6], [1, 4], [4, 5], [1, 5]]
