@@ -18,7 +18,10 @@ It measures, on the machine it runs on:
    agent, or K agents per process with ``--agents-per-process``) and the memory of every agent
    process (VmRSS / VmHWM from /proc);
 4. real-time mode (10 Hz): deadline misses and state-to-command latency, measured from
-   outside by a subscriber process on the run's ROS domain (same K options).
+   outside by a subscriber process on the run's ROS domain (same K options);
+5. the seed sweep ``formation sweep scenarios/phase3.yaml --seeds 100 --method both --jobs 2``
+   (200 flights on two local worker processes, figures included): wall and CPU time of the
+   whole command (issue 14: under 60 s on 2 cores).
 
 Raw numbers go to benchmarks/results/latest.json. Timings on a shared machine are noisy:
 every figure is a median, CPU time (time.process_time) is reported next to wall time, and the
@@ -660,6 +663,47 @@ def observe_main(n: int, domain: int, out_file: Path, seconds: float) -> int:
     os._exit(0)  # do not wait for the DDS teardown of 2 N subscriptions (it can hang on a loaded machine)
 
 
+# --------------------------------------------------------------------------- 5. seed sweep
+
+SWEEP_ARGS = ("sweep", "scenarios/phase3.yaml", "--seeds", "100", "--method", "both", "--jobs", "2")
+
+
+def bench_sweep(repeats: int, work: Path) -> dict:
+    """Wall and CPU time (children) of the whole ``formation sweep`` command, median over ``repeats``."""
+    import resource
+
+    walls, cpus, loads = [], [], []
+    for k in range(repeats):
+        out = work / f"sweep{k}"
+        cpu0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        done = subprocess.run(
+            [*formation_cmd(), *SWEEP_ARGS, "--out", str(out), "--quiet"],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+        wall = time.perf_counter() - t0
+        cpu1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        if done.returncode != 0:
+            log(f"sweep failed ({done.returncode}): {done.stderr.strip()[-500:]}")
+            return {"error": done.stderr.strip()[-500:]}
+        walls.append(wall)
+        cpus.append((cpu1.ru_utime + cpu1.ru_stime) - (cpu0.ru_utime + cpu0.ru_stime))
+        loads.append(loadavg())
+        log(f"sweep phase3 x 100 seeds x 2 methods: {wall:.1f} s wall, {cpus[-1]:.1f} s CPU")
+    summary = json.loads((work / "sweep0" / "summary.json").read_text())
+    return {
+        "command": "formation " + " ".join(SWEEP_ARGS),
+        "runs": sum(m["runs"] for m in summary["methods"].values()),
+        "wall_s": median(walls),
+        "wall_all_s": walls,
+        "cpu_s": median(cpus),
+        "load_during": loads[-1] if loads else [],
+    }
+
+
 # --------------------------------------------------------------------------- report
 
 
@@ -706,7 +750,7 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
     add("cd /work/main && source ros2_ws/activate.sh")
     add("python benchmarks/run.py --quick      # about 3 minutes: 3 repeats, 10 steps per size, N <= 20 for ROS")
     add("python benchmarks/run.py              # full: 7 repeats, 40 steps per size, real time also at N = 50")
-    add("python benchmarks/run.py --sections batch,scaling   # only some sections (batch, scaling, lockstep, realtime)")
+    add("python benchmarks/run.py --sections batch,scaling   # only some (batch, scaling, lockstep, realtime, sweep)")
     add("python benchmarks/run.py --sections realtime --realtime-sizes 50 --agents-per-process 25,50 --domain 150")
     add("```")
     add("")
@@ -976,7 +1020,33 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
                     best["analysis"]["miss_pct"] < 1.0,
                 )
             )
-    add("## Targets (issue 8)")
+    if "sweep" in res and "wall_s" in res["sweep"]:
+        sw = res["sweep"]
+        add("## 5. Seed sweep (issue 14)")
+        add("")
+        add(f"Command: `{cmd} --sections sweep`, which times `{sw['command']}` as a whole (Python start-up,")
+        add("the kernel load, 200 flights on two local worker processes, runs.csv, summary.json, the figures")
+        add(f"and the worst runs re-flown), median of {len(sw['wall_all_s'])} run(s).")
+        add("")
+        add(header("flights", "wall [s]", "CPU (all processes) [s]", "flights per wall second", "load (1 min)"))
+        add(
+            row(
+                sw["runs"],
+                fmt(sw["wall_s"], 1),
+                fmt(sw["cpu_s"], 1),
+                fmt(sw["runs"] / sw["wall_s"], 1),
+                load_1min(sw),
+            )
+        )
+        add("")
+        targets.append(
+            (
+                "formation sweep phase3, 100 seeds, both methods, --jobs 2: < 60 s wall",
+                f"{sw['wall_s']:.1f} s wall ({sw['cpu_s']:.1f} s CPU, load {load_1min(sw)})",
+                sw["wall_s"] < 60.0,
+            )
+        )
+    add("## Targets (issues 8 and 14)")
     add("")
     add("| target | measured | |")
     add("|---|---|---|")
@@ -1011,7 +1081,7 @@ def int_list(text: str) -> list[int]:
     return values
 
 
-SECTIONS = ("batch", "scaling", "lockstep", "realtime")
+SECTIONS = ("batch", "scaling", "lockstep", "realtime", "sweep")
 
 
 def keep_sections(res: dict, ran: set[str], previous: Path) -> None:
@@ -1035,8 +1105,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer repeats, steps and agents (about 3 minutes)")
     ap.add_argument(
         "--sections",
-        default="batch,scaling,lockstep,realtime",
-        help="comma-separated subset of batch,scaling,lockstep,realtime",
+        default="batch,scaling,lockstep,realtime,sweep",
+        help="comma-separated subset of batch,scaling,lockstep,realtime,sweep",
     )
     ap.add_argument("--out", type=Path, default=DOCS / "benchmarks.md", help="report to write")
     ap.add_argument("--domain", type=int, default=None, help="first ROS_DOMAIN_ID of the ROS runs (default 180)")
@@ -1090,6 +1160,8 @@ def main(argv: list[str] | None = None) -> int:
         if "realtime" in sections:
             sizes = args.realtime_sizes or ([7, 20] if quick else [7, 20, 50])
             res["realtime"] = bench_realtime(sizes, 8.0 if quick else 20.0, base + 10, work, per_process)
+        if "sweep" in sections:
+            res["sweep"] = bench_sweep(1 if quick else 3, work)
     res["load_after"] = loadavg()
     keep_sections(res, sections, args.results)
     res["argv"] = sys.argv[1:] if argv is None else argv
