@@ -1028,16 +1028,19 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
         add("the kernel load, 200 flights on two local worker processes, runs.csv, summary.json, the figures")
         add(f"and the worst runs re-flown), median of {len(sw['wall_all_s'])} run(s).")
         add("")
-        add(header("flights", "wall [s]", "CPU (all processes) [s]", "flights per wall second", "load (1 min)"))
+        add(header("flights", "wall [s]", "wall, every run [s]", "CPU (all processes) [s]", "load (1 min)"))
         add(
             row(
                 sw["runs"],
                 fmt(sw["wall_s"], 1),
+                ", ".join(fmt(w, 1) for w in sw["wall_all_s"]),
                 fmt(sw["cpu_s"], 1),
-                fmt(sw["runs"] / sw["wall_s"], 1),
                 load_1min(sw),
             )
         )
+        add("")
+        add("The flights take CPU time, not wall time: with two cores to itself the command needs about its CPU")
+        add("time / 2 plus its serial start-up; the wall time above is what it got on the machine as loaded then.")
         add("")
         targets.append(
             (
