@@ -114,6 +114,20 @@ def test_bad_input_is_one_line_and_exit_2(
     assert err.startswith(f"formation sweep: error: {option}") and "\n" not in err, err
 
 
+def test_tune_over_seeds(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    scenario = str(tiny_yaml(tmp_path))
+    snippet = tmp_path / "gains.yaml"
+    common = ["tune", scenario, "--seeds", "2", "--maxiter", "1", "--max-evals", "2", "--quiet"]
+    assert cli.main([*common, "--objective", "p50", "--out", str(snippet)]) == 0
+    report = capsys.readouterr().out
+    assert "over seeds 1000-1001 (p50 accuracy): 4 flights" in report
+    text = snippet.read_text(encoding="utf-8")
+    assert "--seeds 2 --first-seed 1000 --objective p50" in text
+    assert set(yaml.safe_load(text)["controller"]) == {"lambda_ij", "lambda_io", "lambda_iv"}
+    assert cli.main([*common, "--objective", "median"]) == 2
+    assert capsys.readouterr().err.startswith("formation tune: error: --objective")
+
+
 def _sweep_processes(marker: str) -> list[int]:
     """Pids of live processes whose command line names ``marker`` (the sweep and its forked workers)."""
     pids = []
