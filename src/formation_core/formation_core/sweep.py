@@ -78,6 +78,7 @@ __all__ = [
     "RunsWriter",
     "SweepError",
     "SweepJob",
+    "SweepSummary",
     "Task",
     "Variation",
     "distribution",
@@ -86,11 +87,14 @@ __all__ = [
     "parse_methods",
     "parse_vary",
     "read_runs_csv",
+    "register_variation",
+    "row_of",
     "run_task",
     "summarize",
     "tasks_of",
     "variant",
     "variant_mapping",
+    "warm_up",
     "worst_rows",
 ]
 
@@ -450,6 +454,7 @@ class LocalRunner:
         if not terminate:
             pool.shutdown(wait=True)
             return
+        # ProcessPoolExecutor has no public way to stop a running call: terminate its processes
         processes = list((getattr(pool, "_processes", None) or {}).values())
         pool.shutdown(wait=False, cancel_futures=True)
         for proc in processes:  # running flights are not waited for
