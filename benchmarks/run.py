@@ -669,10 +669,16 @@ SWEEP_ARGS = ("sweep", "scenarios/phase3.yaml", "--seeds", "100", "--method", "b
 
 
 def bench_sweep(repeats: int, work: Path) -> dict:
-    """Wall and CPU time (children) of the whole ``formation sweep`` command, median over ``repeats``."""
+    """Wall and CPU time (children) of the whole ``formation sweep`` command, median over ``repeats``.
+
+    One untimed one-seed sweep first: after a change to formation_core.kernels numba compiles
+    the kernels once (10-30 s) and caches them; the timed runs load them from the cache.
+    """
     import resource
 
     walls, cpus, loads = [], [], []
+    warm = [*formation_cmd(), *SWEEP_ARGS[:2], "--seeds", "1", "--jobs", "1", "--no-figures", "--quiet"]
+    subprocess.run([*warm, "--out", str(work / "sweep-warm")], cwd=ROOT, capture_output=True, check=False)
     for k in range(repeats):
         out = work / f"sweep{k}"
         cpu0 = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -1026,7 +1032,8 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
         add("")
         add(f"Command: `{cmd} --sections sweep`, which times `{sw['command']}` as a whole (Python start-up,")
         add("the kernel load, 200 flights on two local worker processes, runs.csv, summary.json, the figures")
-        add(f"and the worst runs re-flown), median of {len(sw['wall_all_s'])} run(s).")
+        add(f"and the worst runs re-flown), median of {len(sw['wall_all_s'])} run(s), after an untimed one-seed")
+        add("sweep (numba's kernel cache is then loaded, not compiled, by the timed runs).")
         add("")
         add(header("flights", "wall [s]", "wall, every run [s]", "CPU (all processes) [s]", "load (1 min)"))
         add(
