@@ -442,6 +442,9 @@ class LocalRunner:
             self._pool = ProcessPoolExecutor(
                 self.jobs, mp_context=ctx, initializer=_init_local_worker, initargs=(self.job, self.func)
             )
+            # start every worker now (one call each), before the caller starts threads (a progress bar)
+            for started in [self._pool.submit(int) for _ in range(self.jobs)]:
+                started.result()
         return self
 
     def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
