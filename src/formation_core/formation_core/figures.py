@@ -578,12 +578,16 @@ def compare_figure(records: Mapping[str, FlightRecord]) -> Figure:
 # =========================================================================== sweeps
 
 
-def sweep_accuracy_figure(accuracy: Mapping[str, Any], title: str = "") -> Figure:
+def sweep_accuracy_figure(
+    accuracy: Mapping[str, Any], title: str = "", notes: Mapping[str, str] | None = None
+) -> Figure:
     """Track-accuracy distributions over seeds of several methods side by side (``formation sweep``).
 
     ``accuracy`` maps a method to its runs' ``track_accuracy_pct`` values. Each method gets a
     box (median, quartiles, whiskers at the 10th and 90th percentiles) and every run as a dot
     (gid ``"sweep_accuracy:<method>"``, x jittered deterministically, y the exact values).
+    ``notes`` adds a line under a method's name (e.g. its collision-free count: the accuracy
+    counts only agents that have not crashed).
     """
     fig, axes = _new_figure(size=(6.0, 4.5))
     ax = axes[0, 0]
@@ -591,7 +595,11 @@ def sweep_accuracy_figure(accuracy: Mapping[str, Any], title: str = "") -> Figur
     data = [np.asarray(accuracy[m], dtype=float) for m in names]
     if data:
         box = ax.boxplot(data, whis=(10, 90), showfliers=False, widths=0.5)
-        ax.set_xticks(range(1, len(names) + 1), [f"{m}\n({len(v)} runs)" for m, v in zip(names, data, strict=True)])
+        notes = notes or {}
+        labels = [
+            f"{m}\n({len(v)} runs)" + (f"\n{notes[m]}" if m in notes else "") for m, v in zip(names, data, strict=True)
+        ]
+        ax.set_xticks(range(1, len(names) + 1), labels)
         for median_line in box["medians"]:
             median_line.set_color("k")
     rng = np.random.default_rng(0)

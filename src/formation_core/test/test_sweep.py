@@ -249,3 +249,15 @@ def test_tune_over_seeds_scores_every_variant() -> None:
     flights = [compute_metrics(simulate(sw.variant(scenario, s), "proposed")) for s in (1000, 1001)]
     assert (start.cost, start.accuracy_pct) == seeds_cost(flights, "p50")
     assert start.collisions == sum(f["collisions"] for f in flights)
+
+
+def test_accuracy_figure_plots_every_run() -> None:
+    from formation_core.figures import lines_by_gid, sweep_accuracy_figure
+
+    values = {"proposed": [90.0, 80.5, 70.25], "affine": [60.0]}
+    fig = sweep_accuracy_figure(values, "t", {"affine": "0 collision-free"})
+    lines = lines_by_gid(fig)
+    for method, v in values.items():
+        assert lines[f"sweep_accuracy:{method}"].get_ydata().tolist() == v
+    labels = [t.get_text() for t in fig.axes[0].get_xticklabels()]
+    assert labels == ["proposed\n(3 runs)", "affine\n(1 runs)\n0 collision-free"]

@@ -238,7 +238,11 @@ def run(args: argparse.Namespace) -> int:
         from formation_core.figures import sweep_accuracy_figure
 
         accuracy = {m: [r["track_accuracy_pct"] for r in rows if r["method"] == m] for m in methods}
-        fig = sweep_accuracy_figure(accuracy, f"{scenario.name}: seeds {seeds[0]}-{seeds[-1]}")
+        notes = {
+            m: f"{s['collision_free']} collision-free, {s['all_rejoined']} rejoined"
+            for m, s in summary["methods"].items()
+        }
+        fig = sweep_accuracy_figure(accuracy, f"{scenario.name}: seeds {seeds[0]}-{seeds[-1]}", notes)
         fig.savefig(os.path.join(out_dir, "accuracy.png"), dpi=110)
         files.append("accuracy.png")
     files += sorted(_write_worst(job, summary, out_dir, not args.no_figures))
