@@ -281,6 +281,18 @@ def _clean(omega: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------- stress matrix
 
 
+_INSTALLED_SOLVERS: list[frozenset[str]] = []
+
+
+def _installed_solvers() -> frozenset[str]:
+    """``cvxpy.installed_solvers()``, asked once per process (it probes every solver's import: ~0.1 s a call)."""
+    if not _INSTALLED_SOLVERS:
+        import cvxpy as cp
+
+        _INSTALLED_SOLVERS.append(frozenset(cp.installed_solvers()))
+    return _INSTALLED_SOLVERS[0]
+
+
 def _sdp_weights(blocks: list[np.ndarray]) -> tuple[np.ndarray, float]:
     """Solve max t s.t. sum_k c_k B_k - t I >= 0, trace(sum_k c_k B_k) = n' (see stress_matrix)."""
     import cvxpy as cp
@@ -293,7 +305,7 @@ def _sdp_weights(blocks: list[np.ndarray]) -> tuple[np.ndarray, float]:
     problem = cp.Problem(cp.Maximize(t), [s - t * np.eye(size) >> 0, cp.trace(s) == size])
     status = "not run"
     for solver in ("CLARABEL", "SCS"):
-        if solver not in cp.installed_solvers():
+        if solver not in _installed_solvers():
             continue
         try:
             problem.solve(solver=solver)

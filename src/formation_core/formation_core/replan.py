@@ -17,6 +17,7 @@ never change during a flight.
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
 from itertools import combinations
@@ -72,8 +73,27 @@ def _condition(stress: np.ndarray, leaders: Sequence[int], survivors: Sequence[i
     return float(np.linalg.cond(block))
 
 
+_CACHE: OrderedDict[tuple, Replan | InfeasibleFormation] = OrderedDict()
+CACHE_SIZE = 256
+"""Re-plans kept per process (least recently used dropped): a sweep over seeds loses the same
+agents again and again, and each re-plan solves SDPs (about 0.1 s each)."""
+
+
+def _copy(plan: Replan) -> Replan:
+    return Replan(
+        stress=plan.stress.copy(),
+        leaders=list(plan.leaders),
+        promoted=list(plan.promoted),
+        edges=list(plan.edges),
+        alive=plan.alive.copy(),
+    )
+
+
 def replan(nominal: np.ndarray, edges: Sequence[tuple[int, int]], leaders: Sequence[int], alive: np.ndarray) -> Replan:
     """Stress matrix and leaders for the agents in ``alive`` (see the module docstring).
+
+    A pure function of its arguments, memoised (:data:`CACHE_SIZE` entries per process; every
+    call gets its own copy of the arrays).
 
     Raises:
         InfeasibleFormation: fewer than d + 1 survivors, or no survivors' graph admits a stress
@@ -81,6 +101,30 @@ def replan(nominal: np.ndarray, edges: Sequence[tuple[int, int]], leaders: Seque
     """
     nominal = np.asarray(nominal, dtype=float)
     alive = np.asarray(alive, dtype=bool)
+    key = (
+        nominal.shape,
+        nominal.tobytes(),
+        tuple((int(i), int(j)) for i, j in edges),
+        tuple(int(i) for i in leaders),
+        alive.tobytes(),
+    )
+    hit = _CACHE.get(key)
+    if hit is None:
+        try:
+            hit = _replan(nominal, edges, leaders, alive)
+        except InfeasibleFormation as exc:
+            hit = exc
+        _CACHE[key] = hit
+        while len(_CACHE) > CACHE_SIZE:
+            _CACHE.popitem(last=False)
+    else:
+        _CACHE.move_to_end(key)
+    if isinstance(hit, InfeasibleFormation):
+        raise InfeasibleFormation(hit.condition, str(hit).split(": ", 1)[1])
+    return _copy(hit)
+
+
+def _replan(nominal: np.ndarray, edges: Sequence[tuple[int, int]], leaders: Sequence[int], alive: np.ndarray) -> Replan:
     n, d = nominal.shape
     survivors = np.flatnonzero(alive)
     if survivors.size < d + 1:

@@ -105,3 +105,26 @@ def test_contingency_plans_cache_infeasible_cases_and_still_raise() -> None:
         with pytest.raises(InfeasibleFormation) as info:
             plans.replan(leaders, alive)
         assert info.value.condition == "lemma1"
+
+
+def test_memoised_replan_equals_a_fresh_solve_and_hands_out_copies() -> None:
+    from formation_core import replan as replan_module
+
+    nominal, edges, leaders = zhao_example()
+    alive = np.ones(7, dtype=bool)
+    alive[[1, 4]] = False
+    replan_module._CACHE.clear()
+    fresh = replan_module._replan(nominal, edges, leaders, alive)
+    first = replan(nominal, edges, leaders, alive)
+    first.stress[:] = 7.0  # a caller scribbling on its copy
+    first.leaders.append(99)
+    second = replan(nominal, edges, leaders, alive)
+    np.testing.assert_array_equal(second.stress, fresh.stress)
+    assert (second.leaders, second.promoted, second.edges) == (fresh.leaders, fresh.promoted, fresh.edges)
+    assert len(replan_module._CACHE) == 1
+    few = np.zeros(7, dtype=bool)
+    few[:2] = True
+    for _ in range(2):  # an infeasible case is cached and still raises, with its condition
+        with pytest.raises(InfeasibleFormation, match="only 2 agents left") as info:
+            replan(nominal, edges, leaders, few)
+        assert info.value.condition == "lemma1"
