@@ -25,6 +25,7 @@ SUBCOMMANDS: tuple[str, ...] = (
     "animate",
     "play",
     "introspect",
+    "view",
 )
 
 

@@ -80,6 +80,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "bigger than the core count (default 1: one process per agent, uav<i>)",
     )
     p.add_argument("--record", metavar="BAG", default=None, help="also record the flight into this rosbag2 (MCAP) bag")
+    p.add_argument(
+        "--view",
+        nargs="?",
+        type=int,
+        const=8765,
+        default=None,
+        metavar="PORT",
+        help="also serve the flight to Foxglove (formation view) on ws://127.0.0.1:PORT (default 8765); the "
+        "flight never waits for it",
+    )
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--verbose", action="store_true", help="echo every node's log lines (default: warnings and up)")
     p.add_argument(
@@ -394,6 +404,8 @@ def run(args: argparse.Namespace) -> int:
     if args.record:  # formation record (issue 6): started first, so it is subscribed before the flight
         report = {"mode": args.mode, "processes": len(specs) + 1, "plant": getattr(args, "plant", None)}
         start_recorder(group, args.record, scenario, method, args.mode, report)
+    if getattr(args, "view", None) is not None:  # formation view (issue 19): not an observer, never waited for
+        start_view(group, args.view, domain)
     group.start_all(specs)
     bar = tqdm(
         total=scenario.steps, desc=f"{scenario.name} [{args.mode}]", unit="step", file=sys.stderr, mininterval=1.0
@@ -406,6 +418,8 @@ def run(args: argparse.Namespace) -> int:
             monitor.spin_for(0.05)
             for name, code in group.poll():
                 print(f"formation launch: process {name} exited with status {code}", file=sys.stderr)
+                if name == "view":
+                    continue  # the view is a spectator: the flight goes on without it
                 if name == "planner" and code != 0:
                     status = 2
                 elif code not in (0, -9) and flight_started is None:
@@ -530,3 +544,43 @@ def recorder_grace(monitor, seconds: float = RECORDER_GRACE) -> None:
     deadline = time.monotonic() + seconds
     while time.monotonic() < deadline:
         monitor.spin_for(0.05)
+
+
+# ----------------------------------------------------------------------------- --view (issue 19)
+VIEW_READY_TIMEOUT = 30.0  # [s] the view imports rclpy and the Foxglove SDK before it listens
+
+
+def start_view(group: ProcessGroup, port: int, domain: int) -> None:
+    """Start ``formation view`` on the run's domain (loopback, ``port``) and print its address.
+
+    The port is checked first (a clear error, exit 2, before any node starts); the view is not
+    counted among the virtual leader's subscribers, so a lockstep flight does not wait for it,
+    and its exit never stops the flight."""
+    import socket
+
+    if not 0 < port < 65536:
+        raise ValueError(f"--view: port must be in 1..65535, got {port}")
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        try:
+            probe.bind(("127.0.0.1", port))
+        except OSError as exc:
+            raise ValueError(f"--view: port {port} on 127.0.0.1 is not free ({exc.strerror})") from None
+    argv = [sys.executable, "-m", "formation_bringup.cli", "view", "--domain", str(domain), "--port", str(port)]
+    group.start(ProcessSpec("view", argv))
+    deadline = time.monotonic() + VIEW_READY_TIMEOUT  # started first, like the recorder: a client can
+    while group.find("view").proc.poll() is None and time.monotonic() < deadline:  # connect before step 0
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+            if probe.connect_ex(("127.0.0.1", port)) == 0:
+                break
+        time.sleep(0.1)
+    else:
+        print(
+            "formation launch: warning: the view is not listening (see its output); flying without it", file=sys.stderr
+        )
+        return
+    print(
+        f"formation launch: Foxglove view at ws://127.0.0.1:{port} (Open connection -> Foxglove WebSocket; "
+        "layout docs/foxglove/formation_layout.json)",
+        file=sys.stderr,
+        flush=True,
+    )

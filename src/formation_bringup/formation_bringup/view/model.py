@@ -1,0 +1,207 @@
+"""The swarm as the view sees it: decoded formation messages grouped into one frame per step.
+
+A :class:`SwarmModel` is fed ``(topic, raw CDR bytes)`` pairs -- from the live ROS graph or
+from a bag, the same way -- and decodes the few types it draws with the generated rclpy
+classes (``rclpy.serialization.deserialize_message``) and the validating converters of
+``formation_ros.convert``. It emits a :class:`Frame` when the affine planner's
+``AffineTransform`` of step k arrives: in lockstep the planner publishes step k after the
+virtual leader's step k, which comes after every agent's state of step k, so the frame holds
+the agents' states of step k. The target of agent i (its place in the formation) is the affine
+image of its nominal position, p_i*(t) = A(t) r_i + b(t) (eq. 22 of *Affine Formation Maneuver
+Control for Multi-Agent Based on Optimal Flight System*, Appl. Sci. 2024, DOI
+10.3390/app14062292).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from formation_ros import names
+
+AGENT_STATE_TOPIC = re.compile(r"^/uav(\d+)/state$")
+#: types the model decodes (the others are only re-served)
+DECODED_TOPICS = {
+    names.NOMINAL: "formation_msgs/msg/NominalFormation",
+    names.OBSTACLES: "formation_msgs/msg/ObstacleArray",
+    names.VIRTUAL_LEADER: "formation_msgs/msg/VirtualLeaderState",
+    names.AFFINE: "formation_msgs/msg/AffineTransform",
+    names.AGENT_STATES: "formation_msgs/msg/AgentStateArray",
+}
+
+ROLE_NAMES = {0: "leader", 1: "follower"}
+STATUS_NAMES = {0: "OK", 1: "DEGRADED", 2: "CRASHED"}
+
+
+@dataclass(frozen=True)
+class AgentView:
+    """One aircraft in a frame."""
+
+    agent_id: int
+    role: str  # leader / follower / promoted (a follower made leader after a leader was lost)
+    status: str  # OK / DEGRADED / CRASHED / lost (no state for `lost_after` seconds of flight time)
+    step: int  # the step of the state drawn (== the frame's step unless it is late or lost)
+    t: float
+    p: np.ndarray  # (3,) [m], z = 0 for planar scenarios
+    v: np.ndarray  # (3,) [m/s]
+    target: np.ndarray | None  # (3,) p_i* = A r_i + b [m]
+    trail: list[np.ndarray]  # the last positions, oldest first
+
+
+@dataclass(frozen=True)
+class Frame:
+    """Everything the scene and the metrics need at one control step."""
+
+    step: int
+    t: float
+    agents: list[AgentView]
+    vl_p: np.ndarray | None
+    vl_v: np.ndarray | None
+    edges: list[tuple[int, int]]
+    obstacles: list  # formation_core obstacles, active at t
+    agent_radius: float
+    tracking_tolerance: float
+
+
+def _vec3(values) -> np.ndarray:
+    out = np.zeros(3)
+    arr = np.asarray(values, dtype=float).ravel()[:3]
+    out[: arr.size] = arr
+    return out
+
+
+@dataclass
+class SwarmModel:
+    """Accumulates decoded messages and turns each step into a :class:`Frame`."""
+
+    trail_seconds: float = 5.0
+    lost_after: float = 1.0
+    plan: object | None = None
+    obstacles: dict[str, object] = field(default_factory=dict)
+    latest: dict[int, object] = field(default_factory=dict)  # agent id -> newest AgentSample
+    by_step: dict[int, dict[int, object]] = field(default_factory=dict)  # step -> id -> sample
+    trails: dict[int, deque] = field(default_factory=dict)
+    vl: dict[int, object] = field(default_factory=dict)
+    last_frame_step: int = -1
+    bad_messages: int = 0
+    last_error: str = ""
+
+    # ------------------------------------------------------------------ decoding
+    def wants(self, topic: str) -> bool:
+        return topic in DECODED_TOPICS or AGENT_STATE_TOPIC.match(topic) is not None
+
+    def ingest(self, topic: str, raw: bytes) -> Frame | None:
+        """Decode one message; returns the frame it completes, if any. A malformed message is
+        counted (``bad_messages``, ``last_error``) and ignored."""
+        from formation_ros.convert import BadMessage
+
+        if not self.wants(topic):
+            return None
+        try:
+            return self._ingest(topic, raw)
+        except (BadMessage, ValueError, TypeError, AttributeError) as exc:
+            self.bad_messages += 1
+            self.last_error = f"{topic}: {exc}"
+            return None
+        except Exception as exc:  # rclpy raises a bare RuntimeError-like error on bad CDR
+            self.bad_messages += 1
+            self.last_error = f"{topic}: undecodable CDR ({type(exc).__name__}: {exc})"
+            return None
+
+    def _ingest(self, topic: str, raw: bytes) -> Frame | None:
+        from rclpy.serialization import deserialize_message
+
+        from formation_msgs.msg import (
+            AffineTransform,
+            AgentState,
+            AgentStateArray,
+            NominalFormation,
+            ObstacleArray,
+            VirtualLeaderState,
+        )
+        from formation_ros import convert
+
+        if topic == names.NOMINAL:
+            plan = convert.nominal_from_msg(deserialize_message(raw, NominalFormation))
+            if self.plan is None:
+                self.plan = plan
+            return None
+        if topic == names.OBSTACLES:
+            for o in convert.obstacles_from_msg(deserialize_message(raw, ObstacleArray)):
+                self.obstacles[o.id] = o
+            return None
+        if self.plan is None:
+            return None  # nothing can be placed before the plan (latched: it comes first)
+        dim = self.plan.nominal.shape[1]
+        max_id = max(self.plan.agent_ids)
+        if topic == names.AGENT_STATES:
+            for state in deserialize_message(raw, AgentStateArray).states:
+                self._add_state(convert.agent_state_from_msg(state, dim, max_id))
+            return None
+        if AGENT_STATE_TOPIC.match(topic):
+            self._add_state(convert.agent_state_from_msg(deserialize_message(raw, AgentState), dim, max_id))
+            return None
+        if topic == names.VIRTUAL_LEADER:
+            sample = convert.virtual_leader_from_msg(deserialize_message(raw, VirtualLeaderState), dim)
+            self.vl[sample.step] = sample
+            return None
+        if topic == names.AFFINE:
+            sample = convert.affine_from_msg(deserialize_message(raw, AffineTransform), dim)
+            if sample.step <= self.last_frame_step:
+                return None
+            self.last_frame_step = sample.step
+            return self._frame(sample)
+        return None
+
+    def _add_state(self, sample) -> None:
+        self.latest[sample.agent_id] = sample
+        self.by_step.setdefault(sample.step, {})[sample.agent_id] = sample
+
+    # ------------------------------------------------------------------ frames
+    def _frame(self, affine) -> Frame:
+        plan = self.plan
+        k, t = affine.step, affine.t
+        for old in [s for s in self.by_step if s < k - 50]:
+            del self.by_step[old]
+        for old in [s for s in self.vl if s < k - 50]:
+            del self.vl[old]
+        at_k = self.by_step.get(k, {})
+        leaders = set(plan.leaders)
+        dt = plan.dt if plan.dt > 0 else 0.1
+        trail_len = max(2, round(self.trail_seconds / dt))
+        agents = []
+        for row, agent_id in enumerate(plan.agent_ids):
+            sample = at_k.get(agent_id) or self.latest.get(agent_id)
+            if sample is None:
+                continue
+            p, v = _vec3(sample.p), _vec3(sample.v)
+            target = _vec3(plan.nominal[row] @ affine.A.T + affine.b)
+            role = ROLE_NAMES.get(sample.role, str(sample.role))
+            if role == "leader" and agent_id not in leaders:
+                role = "promoted"
+            status = STATUS_NAMES.get(sample.status, str(sample.status))
+            if t - sample.t > self.lost_after and status != "CRASHED":
+                status = "lost"
+            trail = self.trails.setdefault(agent_id, deque(maxlen=trail_len))
+            if trail.maxlen != trail_len:
+                trail = self.trails[agent_id] = deque(trail, maxlen=trail_len)
+            if not trail or not np.array_equal(trail[-1], p):
+                trail.append(p)
+            agents.append(AgentView(agent_id, role, status, sample.step, sample.t, p, v, target, list(trail)))
+        vl = self.vl.get(k)
+        active = [o for o in self.obstacles.values() if o.active(t)]
+        return Frame(
+            step=k,
+            t=t,
+            agents=agents,
+            vl_p=None if vl is None else _vec3(vl.p),
+            vl_v=None if vl is None else _vec3(vl.v),
+            edges=list(plan.edges),
+            obstacles=active,
+            agent_radius=float(plan.agent_radius),
+            tracking_tolerance=float(plan.tracking_tolerance) if math.isfinite(plan.tracking_tolerance) else 10.0,
+        )

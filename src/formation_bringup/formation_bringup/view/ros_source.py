@@ -1,0 +1,124 @@
+"""The live source of ``formation view``: one rclpy node that re-serves every formation topic.
+
+The node discovers topics every ``discovery_period`` seconds (``get_topic_names_and_types``)
+and subscribes, once a topic has a publisher, to every topic ``formation record`` records by
+default (formation_msgs types, Vector3Stamped, MarkerArray, Clock). Subscriptions are
+``raw=True``: the callback gets the serialized CDR bytes, which go out on the topic's Foxglove
+channel untouched (``ViewServer.forward``). The QoS is the recorder's
+(``bag_reader.adapted_qos``): reliable only if every publisher is, transient-local only if every
+publisher is (the latched plan and obstacles, and the stream topics' history, reach a view
+started late), keep-last. A keep-last reader never makes a DDS writer wait, and the SDK drops
+instead of queueing without bound for a slow WebSocket client, so the swarm never waits on
+the view; in lockstep the virtual leader does not count the view among the subscribers it
+waits for.
+
+The few types the scene needs are also decoded (:class:`..model.SwarmModel`); each completed
+step becomes a scene, transforms and metrics message (``ViewServer.publish_frame``). Log times
+are the receive times (wall clock, ns), as ``foxglove_bridge`` stamps live data.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from formation_bringup.view.channels import ViewServer
+from formation_bringup.view.model import SwarmModel
+
+DISCOVERY_PERIOD = 0.5  # [s]
+NO_TOPICS_WARNING = 5.0  # [s] without any formation topic before saying so (then every 30 s)
+
+
+def make_view_node(view: ViewServer, model: SwarmModel, domain: int, discovery_period: float = DISCOVERY_PERIOD):
+    """The view's rclpy node (built here so that importing this module needs no rclpy)."""
+    from rclpy.node import Node
+
+    from formation_bringup.bag_reader import BagError, adapted_qos, is_default_type, message_class
+
+    class ViewNode(Node):
+        def __init__(self) -> None:
+            super().__init__("formation_view")
+            self.view = view
+            self.model = model
+            self.subscribed: dict[str, object] = {}
+            self.skipped: set[str] = set()
+            self.started = time.monotonic()
+            self.next_warning = self.started + NO_TOPICS_WARNING
+            self.create_timer(discovery_period, self.discover)
+
+        def discover(self) -> None:
+            for topic, types in self.get_topic_names_and_types():
+                if topic in self.subscribed or topic in self.skipped:
+                    continue
+                matching = [t for t in types if is_default_type(t)]
+                if not matching:
+                    continue
+                msgtype = matching[0]
+                infos = [i for i in self.get_publishers_info_by_topic(topic) if i.topic_type == msgtype]
+                if not infos:
+                    continue
+                try:
+                    cls = message_class(msgtype)
+                except BagError as exc:
+                    self.get_logger().warning(f"not serving {topic}: {exc}")
+                    self.skipped.add(topic)
+                    continue
+                qos = adapted_qos([i.qos_profile for i in infos], min_depth=10)
+                self.view.add_topic(topic, msgtype)  # advertised before its first message
+                self.subscribed[topic] = self.create_subscription(
+                    cls, topic, self._callback(topic, msgtype), qos, raw=True
+                )
+            if not self.subscribed and time.monotonic() >= self.next_warning:
+                waited = time.monotonic() - self.started
+                print(
+                    f"formation view: no formation topics on ROS_DOMAIN_ID={domain} after {waited:.0f} s "
+                    "(is a swarm running in this domain? --domain D); still waiting",
+                    file=sys.stderr,
+                    flush=True,
+                )
+                self.next_warning = time.monotonic() + 30.0
+
+        def _callback(self, topic: str, msgtype: str):
+            forward, ingest, publish = self.view.forward, self.model.ingest, self.view.publish_frame
+            decoded = self.model.wants(topic)
+
+            def on_message(raw: bytes) -> None:
+                now = time.time_ns()
+                forward(topic, msgtype, raw, now)
+                if decoded:
+                    frame = ingest(topic, raw)
+                    if frame is not None:
+                        publish(frame, now)
+
+            return on_message
+
+    return ViewNode()
+
+
+def serve_live(view: ViewServer, domain: int, stop: dict, trail_seconds: float = 5.0) -> int:
+    """Spin the view node until ``stop['why']`` is set (signal handler); returns the exit status."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    model = SwarmModel(trail_seconds=trail_seconds)
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO, domain_id=domain)
+    node = make_view_node(view, model, domain)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    reported_bad = 0
+    try:
+        while stop["why"] is None:
+            executor.spin_once(timeout_sec=0.1)
+            view.resend_latched()
+            if model.bad_messages > reported_bad:
+                if reported_bad < 5:
+                    print(
+                        f"formation view: ignored a malformed message: {model.last_error}", file=sys.stderr, flush=True
+                    )
+                reported_bad = model.bad_messages
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
