@@ -18,7 +18,9 @@ It measures, on the machine it runs on:
    agent, or K agents per process with ``--agents-per-process``) and the memory of every agent
    process (VmRSS / VmHWM from /proc);
 4. real-time mode (10 Hz): deadline misses and state-to-command latency, measured from
-   outside by a subscriber process on the run's ROS domain (same K options).
+   outside by a subscriber process on the run's ROS domain (same K options);
+5. ``formation view`` (issue 19, ``benchmarks/view_cost.py``): CPU of serving a 7-aircraft
+   real-time flight to one Foxglove client, and the flight's accuracy with and without it.
 
 Raw numbers go to benchmarks/results/latest.json. Timings on a shared machine are noisy:
 every figure is a median, CPU time (time.process_time) is reported next to wall time, and the
@@ -976,7 +978,13 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
                     best["analysis"]["miss_pct"] < 1.0,
                 )
             )
-    add("## Targets (issue 8)")
+    if "view" in res:
+        from view_cost import report_view
+
+        view_lines, view_targets = report_view(res["view"], fmt)
+        lines += view_lines
+        targets += view_targets
+    add("## Targets (issues 8, 19)")
     add("")
     add("| target | measured | |")
     add("|---|---|---|")
@@ -1011,7 +1019,7 @@ def int_list(text: str) -> list[int]:
     return values
 
 
-SECTIONS = ("batch", "scaling", "lockstep", "realtime")
+SECTIONS = ("batch", "scaling", "lockstep", "realtime", "view")
 
 
 def keep_sections(res: dict, ran: set[str], previous: Path) -> None:
@@ -1036,7 +1044,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--sections",
         default="batch,scaling,lockstep,realtime",
-        help="comma-separated subset of batch,scaling,lockstep,realtime",
+        help="comma-separated subset of batch,scaling,lockstep,realtime,view (default: all but view)",
     )
     ap.add_argument("--out", type=Path, default=DOCS / "benchmarks.md", help="report to write")
     ap.add_argument("--domain", type=int, default=None, help="first ROS_DOMAIN_ID of the ROS runs (default 180)")
@@ -1090,6 +1098,11 @@ def main(argv: list[str] | None = None) -> int:
         if "realtime" in sections:
             sizes = args.realtime_sizes or ([7, 20] if quick else [7, 20, 50])
             res["realtime"] = bench_realtime(sizes, 8.0 if quick else 20.0, base + 10, work, per_process)
+        if "view" in sections:
+            from view_cost import bench_view
+
+            res["view"] = bench_view(formation_cmd(), ros_env, 20.0, base + 30, work, proc_cpu, loadavg)
+            log(f"view: {res['view']}")
     res["load_after"] = loadavg()
     keep_sections(res, sections, args.results)
     res["argv"] = sys.argv[1:] if argv is None else argv

@@ -38,6 +38,7 @@ class FoxgloveClient:
     server_info: dict = field(default_factory=dict)
     times: list[int] = field(default_factory=list)
     playback_states: list[bytes] = field(default_factory=list)
+    error: str = ""
 
     def __post_init__(self) -> None:
         self.lock = threading.Lock()
@@ -53,7 +54,8 @@ class FoxgloveClient:
         deadline = time.monotonic() + timeout
         while True:
             try:
-                self._ws = connect(self.url, subprotocols=[SUBPROTOCOL], open_timeout=5, max_size=None)
+                self._connection = connect(self.url, subprotocols=[SUBPROTOCOL], open_timeout=5, max_size=None)
+                self._ws = self._connection.__enter__()
                 break
             except OSError:
                 if time.monotonic() > deadline:
@@ -66,7 +68,7 @@ class FoxgloveClient:
     def close(self) -> None:
         self._stop.set()
         if self._ws is not None:
-            self._ws.close()
+            self._connection.__exit__(None, None, None)
             self._thread.join(timeout=5)
 
     def send_text(self, text: str) -> None:
@@ -87,22 +89,30 @@ class FoxgloveClient:
                 msg = self._ws.recv(timeout=0.2)
             except TimeoutError:
                 continue
-            except Exception:
+            except Exception as exc:  # closed: by us (close) or by the server
+                self.error = f"{type(exc).__name__}: {exc}"
                 return
-            if isinstance(msg, str):
-                self._text(json.loads(msg))
-                continue
-            op = msg[0]
-            if op == 1:  # message data: subscription id u32, log time u64, payload
-                sub, log_time = struct.unpack_from("<IQ", msg, 1)
-                with self.lock:
-                    channel = self.channels.get(self._subs.get(sub, -1))
-                    if channel is not None:
-                        self.messages.append(Received(channel["topic"], log_time, bytes(msg[13:])))
-            elif op == 2:
-                self.times.append(struct.unpack_from("<Q", msg, 1)[0])
-            else:
-                self.playback_states.append(bytes(msg))
+            try:
+                self._handle(msg)
+            except Exception as exc:
+                self.error = f"{type(exc).__name__}: {exc}"
+                raise
+
+    def _handle(self, msg) -> None:
+        if isinstance(msg, str):
+            self._text(json.loads(msg))
+            return
+        op = msg[0]
+        if op == 1:  # message data: subscription id u32, log time u64, payload
+            sub, log_time = struct.unpack_from("<IQ", msg, 1)
+            with self.lock:
+                channel = self.channels.get(self._subs.get(sub, -1))
+                if channel is not None:
+                    self.messages.append(Received(channel["topic"], log_time, bytes(msg[13:])))
+        elif op == 2:
+            self.times.append(struct.unpack_from("<Q", msg, 1)[0])
+        else:
+            self.playback_states.append(bytes(msg))
 
     def _text(self, d: dict) -> None:
         op = d.get("op")

@@ -566,11 +566,14 @@ def start_view(group: ProcessGroup, port: int, domain: int) -> None:
         except OSError as exc:
             raise ValueError(f"--view: port {port} on 127.0.0.1 is not free ({exc.strerror})") from None
     argv = [sys.executable, "-m", "formation_bringup.cli", "view", "--domain", str(domain), "--port", str(port)]
+    argv += ["--no-topics-warning", "60"]  # the swarm starts with it: no early "no formation topics"
     group.start(ProcessSpec("view", argv))
     deadline = time.monotonic() + VIEW_READY_TIMEOUT  # started first, like the recorder: a client can
     while group.find("view").proc.poll() is None and time.monotonic() < deadline:  # connect before step 0
         with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
-            if probe.connect_ex(("127.0.0.1", port)) == 0:
+            try:  # bound by the view once it listens (a bind probe, not a connection it would log)
+                probe.bind(("127.0.0.1", port))
+            except OSError:
                 break
         time.sleep(0.1)
     else:

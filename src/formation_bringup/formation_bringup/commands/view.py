@@ -66,6 +66,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="N",
         help="messages queued per client; a slower client loses the oldest (default 1024)",
     )
+    p.add_argument(
+        "--no-topics-warning",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="live: say so when no formation topic has appeared after S seconds (default 10), then every 30 s",
+    )
     p.add_argument("--write-layout", metavar="FILE", default=None, help="write the Foxglove layout JSON and exit")
     p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds (testing)")
 
@@ -134,7 +141,7 @@ def run(args: argparse.Namespace) -> int:
 
     print(f"formation view: serving ROS_DOMAIN_ID={domain} at {view.address}", file=sys.stderr, flush=True)
     try:
-        serve_live(view, domain, stop, trail_seconds=args.trail)
+        serve_live(view, domain, stop, trail_seconds=args.trail, no_topics_warning=args.no_topics_warning)
     finally:
         _report(view)
         view.stop()
@@ -171,6 +178,9 @@ def _serve_bag(args: argparse.Namespace, stop: dict, common: dict) -> int:
     try:
         while stop["why"] is None:
             time.sleep(0.1)
+            if not thread.is_alive():
+                print("formation view: error: the bag player stopped (see above)", file=sys.stderr, flush=True)
+                return 1
     finally:
         player.stop()
         thread.join(timeout=5)

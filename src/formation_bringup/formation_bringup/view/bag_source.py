@@ -98,8 +98,7 @@ class BagPlayer:
         topic, ts, raw = self.messages[index]
         when = ts if log_time is None else log_time
         self.view.forward(topic, self.types[topic], raw, when)
-        frame = self.model.ingest(topic, raw)
-        if frame is not None:
+        for frame in self.model.ingest(topic, raw):
             self.view.publish_frame(frame, when, force=True)
         self.sent += 1
 
@@ -112,8 +111,7 @@ class BagPlayer:
             topic, _, raw = self.messages[i]
             if self.types[topic] in LATCHED_TYPES:
                 last_latched[topic] = i
-            frame = self.model.ingest(topic, raw)
-            if frame is not None:
+            for frame in self.model.ingest(topic, raw):
                 self.view.metrics.update(frame)  # the accuracy so far includes the skipped steps
                 self.view.scene_builder.update(frame)
         for i in sorted(last_latched.values()):

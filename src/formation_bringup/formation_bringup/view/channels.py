@@ -207,15 +207,15 @@ class ViewServer:
         self.stats.frames += 1
         return True
 
-    def reset_derived(self) -> None:
-        """Forget what the scene and metrics accumulated (a seek in a bag)."""
+    def reset_derived(self, log_time: int) -> None:
+        """Forget what the scene, the metrics and the latched topics held, and clear the clients'
+        scene (a seek in a bag); ``log_time`` stamps the clearing update."""
         self.scene_builder.reset()
         self.metrics.reset()
-        self.scene.log(
-            foxglove.messages.SceneUpdate(
-                deletions=[foxglove.messages.SceneEntityDeletion(type=foxglove.messages.SceneEntityDeletionType.All)]
-            )
-        )
+        with self.lock:
+            self._latched.clear()
+        everything = foxglove.messages.SceneEntityDeletion(type=foxglove.messages.SceneEntityDeletionType.All)
+        self.scene.log(foxglove.messages.SceneUpdate(deletions=[everything]), log_time=log_time)
 
     def status(self, text: str, level: str = "info") -> None:
         """A status line in the Foxglove app (``Problems``)."""

@@ -3,10 +3,11 @@
 A :class:`SwarmModel` is fed ``(topic, raw CDR bytes)`` pairs -- from the live ROS graph or
 from a bag, the same way -- and decodes the few types it draws with the generated rclpy
 classes (``rclpy.serialization.deserialize_message``) and the validating converters of
-``formation_ros.convert``. It emits a :class:`Frame` when the affine planner's
-``AffineTransform`` of step k arrives: in lockstep the planner publishes step k after the
-virtual leader's step k, which comes after every agent's state of step k, so the frame holds
-the agents' states of step k. The target of agent i (its place in the formation) is the affine
+``formation_ros.convert``. It emits the :class:`Frame` of step k once the affine planner's
+``AffineTransform``, the virtual leader's sample and every agent's state of step k have arrived (in lockstep they
+all come; messages of different publishers may arrive in any order), or, failing that, when a
+later step's transform arrives (real time, a lost agent): then each agent is drawn at its
+newest state. The target of agent i (its place in the formation) is the affine
 image of its nominal position, p_i*(t) = A(t) r_i + b(t) (eq. 22 of *Affine Formation Maneuver
 Control for Multi-Agent Based on Optimal Flight System*, Appl. Sci. 2024, DOI
 10.3390/app14062292).
@@ -87,6 +88,8 @@ class SwarmModel:
     trails: dict[int, deque] = field(default_factory=dict)
     vl: dict[int, object] = field(default_factory=dict)
     last_frame_step: int = -1
+    early: list[tuple[str, bytes]] = field(default_factory=list)  # states / steps heard before the plan
+    pending: list = field(default_factory=list)  # AffineMsgSamples waiting for their step's states
     bad_messages: int = 0
     last_error: str = ""
 
@@ -94,25 +97,41 @@ class SwarmModel:
     def wants(self, topic: str) -> bool:
         return topic in DECODED_TOPICS or AGENT_STATE_TOPIC.match(topic) is not None
 
-    def ingest(self, topic: str, raw: bytes) -> Frame | None:
-        """Decode one message; returns the frame it completes, if any. A malformed message is
-        counted (``bad_messages``, ``last_error``) and ignored."""
+    def ingest(self, topic: str, raw: bytes) -> list[Frame]:
+        """Decode one message; returns the frames it completes (usually none or one). A malformed
+        message is counted (``bad_messages``, ``last_error``) and ignored."""
         from formation_ros.convert import BadMessage
 
         if not self.wants(topic):
-            return None
+            return []
         try:
-            return self._ingest(topic, raw)
+            self._ingest(topic, raw)
         except (BadMessage, ValueError, TypeError, AttributeError) as exc:
             self.bad_messages += 1
             self.last_error = f"{topic}: {exc}"
-            return None
+            return []
         except Exception as exc:  # rclpy raises a bare RuntimeError-like error on bad CDR
             self.bad_messages += 1
             self.last_error = f"{topic}: undecodable CDR ({type(exc).__name__}: {exc})"
-            return None
+            return []
+        return self._ready_frames()
 
-    def _ingest(self, topic: str, raw: bytes) -> Frame | None:
+    def _ready_frames(self) -> list[Frame]:
+        frames = []
+        while self.pending:
+            affine = self.pending[0]
+            complete = affine.step in self.vl and all(
+                affine.step in self.by_step and aid in self.by_step[affine.step]
+                for aid, sample in self.latest.items()
+                if not sample.crashed and affine.t - sample.t <= self.lost_after
+            )
+            if not complete and len(self.pending) < 2:
+                break
+            self.pending.pop(0)
+            frames.append(self._frame(affine))
+        return frames
+
+    def _ingest(self, topic: str, raw: bytes) -> None:
         from rclpy.serialization import deserialize_message
 
         from formation_msgs.msg import (
@@ -129,33 +148,37 @@ class SwarmModel:
             plan = convert.nominal_from_msg(deserialize_message(raw, NominalFormation))
             if self.plan is None:
                 self.plan = plan
-            return None
+                early, self.early = self.early, []
+                for early_topic, early_raw in early:
+                    self._ingest(early_topic, early_raw)
+            return
         if topic == names.OBSTACLES:
             for o in convert.obstacles_from_msg(deserialize_message(raw, ObstacleArray)):
                 self.obstacles[o.id] = o
-            return None
-        if self.plan is None:
-            return None  # nothing can be placed before the plan (latched: it comes first)
+            return
+        if self.plan is None:  # nothing can be placed before the plan: keep it until the plan comes
+            if len(self.early) < 10_000:
+                self.early.append((topic, raw))
+            return
         dim = self.plan.nominal.shape[1]
         max_id = max(self.plan.agent_ids)
         if topic == names.AGENT_STATES:
             for state in deserialize_message(raw, AgentStateArray).states:
                 self._add_state(convert.agent_state_from_msg(state, dim, max_id))
-            return None
+            return
         if AGENT_STATE_TOPIC.match(topic):
             self._add_state(convert.agent_state_from_msg(deserialize_message(raw, AgentState), dim, max_id))
-            return None
+            return
         if topic == names.VIRTUAL_LEADER:
             sample = convert.virtual_leader_from_msg(deserialize_message(raw, VirtualLeaderState), dim)
             self.vl[sample.step] = sample
-            return None
+            return
         if topic == names.AFFINE:
             sample = convert.affine_from_msg(deserialize_message(raw, AffineTransform), dim)
             if sample.step <= self.last_frame_step:
-                return None
+                return
             self.last_frame_step = sample.step
-            return self._frame(sample)
-        return None
+            self.pending.append(sample)
 
     def _add_state(self, sample) -> None:
         self.latest[sample.agent_id] = sample

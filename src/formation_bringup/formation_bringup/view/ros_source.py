@@ -26,10 +26,16 @@ from formation_bringup.view.channels import ViewServer
 from formation_bringup.view.model import SwarmModel
 
 DISCOVERY_PERIOD = 0.5  # [s]
-NO_TOPICS_WARNING = 5.0  # [s] without any formation topic before saying so (then every 30 s)
+NO_TOPICS_WARNING = 10.0  # [s] without any formation topic before saying so (then every 30 s)
 
 
-def make_view_node(view: ViewServer, model: SwarmModel, domain: int, discovery_period: float = DISCOVERY_PERIOD):
+def make_view_node(
+    view: ViewServer,
+    model: SwarmModel,
+    domain: int,
+    discovery_period: float = DISCOVERY_PERIOD,
+    no_topics_warning: float = NO_TOPICS_WARNING,
+):
     """The view's rclpy node (built here so that importing this module needs no rclpy)."""
     from rclpy.node import Node
 
@@ -43,7 +49,7 @@ def make_view_node(view: ViewServer, model: SwarmModel, domain: int, discovery_p
             self.subscribed: dict[str, object] = {}
             self.skipped: set[str] = set()
             self.started = time.monotonic()
-            self.next_warning = self.started + NO_TOPICS_WARNING
+            self.next_warning = self.started + no_topics_warning
             self.create_timer(discovery_period, self.discover)
 
         def discover(self) -> None:
@@ -86,8 +92,7 @@ def make_view_node(view: ViewServer, model: SwarmModel, domain: int, discovery_p
                 now = time.time_ns()
                 forward(topic, msgtype, raw, now)
                 if decoded:
-                    frame = ingest(topic, raw)
-                    if frame is not None:
+                    for frame in ingest(topic, raw):
                         publish(frame, now)
 
             return on_message
@@ -95,7 +100,13 @@ def make_view_node(view: ViewServer, model: SwarmModel, domain: int, discovery_p
     return ViewNode()
 
 
-def serve_live(view: ViewServer, domain: int, stop: dict, trail_seconds: float = 5.0) -> int:
+def serve_live(
+    view: ViewServer,
+    domain: int,
+    stop: dict,
+    trail_seconds: float = 5.0,
+    no_topics_warning: float = NO_TOPICS_WARNING,
+) -> int:
     """Spin the view node until ``stop['why']`` is set (signal handler); returns the exit status."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -103,7 +114,7 @@ def serve_live(view: ViewServer, domain: int, stop: dict, trail_seconds: float =
 
     model = SwarmModel(trail_seconds=trail_seconds)
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO, domain_id=domain)
-    node = make_view_node(view, model, domain)
+    node = make_view_node(view, model, domain, no_topics_warning=no_topics_warning)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     reported_bad = 0

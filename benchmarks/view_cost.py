@@ -1,0 +1,186 @@
+"""Cost of ``formation view`` (issue 19): a 7-aircraft real-time flight served to one Foxglove client.
+
+Two real-time flights of scenarios/contrast.yaml cut to ``duration`` seconds (its sudden obstacle
+kept): one plain, one with ``--view PORT`` and a WebSocket client (subprotocol
+``foxglove.sdk.v1``) subscribed to every channel the view advertises -- every formation topic,
+the scene, the transforms and the metrics -- at the agents' rate (10 Hz). Measured: the view
+process's CPU (user + system over all its threads, /proc/<pid>/stat) from the client's first
+scene message to the flight's end, as a share of one core; what the client received; the SDK's
+slow-client reports; and the track accuracy of both flights (metrics.json). Real-time flights
+take the CPU they get on a shared machine: both runs record the load average.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests" / "view"))  # the tests' Foxglove client
+
+
+def _scenario(workdir: Path, duration: float) -> Path:
+    data = yaml.safe_load((ROOT / "scenarios" / "contrast.yaml").read_text())
+    data["name"], data["duration"] = "contrast_view_bench", float(duration)
+    path = workdir / "contrast_view_bench.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def _view_pid(domain: int) -> int | None:
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            argv = (entry / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if b"view" in argv and b"--domain" in argv and str(domain).encode() in argv and b"--port" in argv:
+            return int(entry.name)
+    return None
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _launch(cmd: list[str], scenario: Path, out: Path, domain: int, env: dict, extra: list[str]) -> subprocess.Popen:
+    argv = [*cmd, "launch", str(scenario), "--mode", "realtime", "--out", str(out), "--domain", str(domain)]
+    return subprocess.Popen(
+        [*argv, "--no-figures", *extra],
+        env=env,
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
+
+
+def bench_view(cmd: list[str], env_of, duration: float, domain: int, workdir: Path, cpu_of, loadavg) -> dict:
+    """Both flights; ``cmd`` the formation command, ``env_of(domain)`` its environment."""
+    from foxglove_client import FoxgloveClient
+
+    scenario = _scenario(workdir, duration)
+    out: dict = {"duration_s": duration, "agents": 7}
+    plain = _launch(cmd, scenario, workdir / "plain", domain, env_of(domain), [])
+    text, _ = plain.communicate(timeout=duration * 4 + 180)
+    out["plain"] = {"status": plain.returncode, "load_after": loadavg()}
+    if plain.returncode == 0:
+        out["plain"].update(_accuracy(workdir / "plain"))
+    port = _free_port()
+    viewed = _launch(cmd, scenario, workdir / "viewed", domain + 1, env_of(domain + 1), ["--view", str(port)])
+    client = FoxgloveClient(f"ws://127.0.0.1:{port}", lambda topic: True)
+    samples: list[tuple[float, float]] = []
+    stop = threading.Event()
+
+    def sample() -> None:
+        pid = None
+        while not stop.is_set():
+            pid = pid or _view_pid(domain + 1)
+            cpu = cpu_of(pid) if pid else None
+            if cpu is not None:
+                samples.append((time.monotonic(), cpu))
+            time.sleep(0.25)
+
+    sampler = threading.Thread(target=sample, daemon=True)
+    sampler.start()
+    first_scene = None
+    try:
+        client.connect(timeout=60)
+        while viewed.poll() is None:
+            if first_scene is None and any(m.topic == "/view/scene" for m in list(client.messages[-50:])):
+                first_scene = time.monotonic()
+            time.sleep(0.1)
+        text, _ = viewed.communicate()
+    finally:
+        stop.set()
+        sampler.join(timeout=5)
+        client.close()
+        if viewed.poll() is None:
+            viewed.kill()
+    res = {"status": viewed.returncode, "load_after": loadavg()}
+    if viewed.returncode == 0:
+        res.update(_accuracy(workdir / "viewed"))
+    window = [(t, c) for t, c in samples if first_scene is not None and t >= first_scene]
+    if len(window) >= 2:
+        (t0, c0), (t1, c1) = window[0], window[-1]
+        res["view_cpu_pct_of_core"] = 100.0 * (c1 - c0) / (t1 - t0)
+        res["window_s"] = t1 - t0
+    res["client_messages"] = len(client.messages)
+    res["client_scene_messages"] = sum(1 for m in client.messages if m.topic == "/view/scene")
+    report = next((x for x in text.splitlines() if "slow-client episodes" in x), "")
+    res["view_report"] = report.split("formation view: ", 1)[-1]
+    out["viewed"] = res
+    if "track_accuracy_pct" in res and "track_accuracy_pct" in out["plain"]:
+        out["accuracy_gap_pts"] = out["plain"]["track_accuracy_pct"] - res["track_accuracy_pct"]
+    return out
+
+
+def _accuracy(run_dir: Path) -> dict:
+    m = json.loads((run_dir / "metrics.json").read_text())
+    return {"track_accuracy_pct": m["track_accuracy_pct"], "collisions": m["collisions"]}
+
+
+def report_view(v: dict, fmt) -> tuple[list[str], list[tuple[str, str, bool | None]]]:
+    """Markdown lines of the section and its targets."""
+    lines = [
+        "## 5. Foxglove view: cost of serving a real-time flight (issue 19)",
+        "",
+        "Command: `python benchmarks/run.py --sections view` (`benchmarks/view_cost.py`): scenarios/contrast.yaml",
+        f"cut to {v['duration_s']:g} s, 7 aircraft, real time (10 Hz), flown twice: plain, then with `--view PORT`",
+        "and one WebSocket client (subprotocol `foxglove.sdk.v1`) subscribed to every channel (all formation",
+        "topics, scene, transforms, metrics). View CPU: user + system time of the view process (all threads)",
+        "from the client's first scene message to the end of the flight, in % of one core. **Measured on the",
+        "shared, loaded machine** (load average after each run in the table): real-time accuracy moves with the",
+        "load, so the gap between the two flights is an upper bound of the view's effect.",
+        "",
+        "| flight | status | track accuracy [%] | collisions | view CPU [% of a core] | client messages (scene) "
+        "| load after |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    p, w = v["plain"], v["viewed"]
+    lines.append(
+        f"| plain | {p['status']} | {fmt(p.get('track_accuracy_pct'))} | {p.get('collisions', '-')} | - | - | "
+        f"{fmt(p['load_after'][0], 1)} |"
+    )
+    received = f"{w.get('client_messages', 0)} ({w.get('client_scene_messages', 0)})"
+    lines.append(
+        f"| with view + client | {w['status']} | {fmt(w.get('track_accuracy_pct'))} | {w.get('collisions', '-')} | "
+        f"{fmt(w.get('view_cpu_pct_of_core'), 1)} | {received} | {fmt(w['load_after'][0], 1)} |"
+    )
+    lines += ["", f"View's own report: `{w.get('view_report', '')}`", ""]
+    cpu = w.get("view_cpu_pct_of_core")
+    gap = v.get("accuracy_gap_pts")
+    targets = [
+        (
+            "view serving 7 aircraft at 10 Hz to one client: < 5 % of a core",
+            f"{fmt(cpu, 1)} %",
+            None if cpu is None else cpu < 5.0,
+        ),
+        (
+            "real-time accuracy with a viewer within 1 point of without",
+            f"{fmt(gap)} points",
+            None if gap is None else abs(gap) <= 1.0,
+        ),
+    ]
+    return lines, targets
+
+
+def env_default(domain: int) -> dict[str, str]:
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(domain)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
