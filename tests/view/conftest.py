@@ -76,6 +76,7 @@ def viewed_flight(tmp_path_factory) -> ViewedFlight:
         formation(
             *("launch", str(view_scenario(tmp)), "--out", str(run_dir), "--domain", env["ROS_DOMAIN_ID"]),
             *("--no-figures", "--timeout", "60", "--view", str(port), "--record", str(bag)),
+            *("--agents-per-process", "7"),  # one agent process: a quicker start on a loaded machine
         ),
         env=env,
         cwd=ROOT,

@@ -46,6 +46,7 @@ class FoxgloveClient:
         self._stop = threading.Event()
         self._ws = None
         self._decoders: dict[int, Callable[[bytes], object]] = {}
+        self.resubscribed: set[int] = set()
 
     # ------------------------------------------------------------------ connection
     def connect(self, timeout: float = 30.0) -> None:
@@ -120,6 +121,7 @@ class FoxgloveClient:
             self.server_info = d
         elif op == "status":
             self.statuses.append(d)
+            self._resubscribe(d.get("message", ""))
         elif op == "advertise":
             subscribe = []
             with self.lock:
@@ -131,6 +133,34 @@ class FoxgloveClient:
                         subscribe.append({"id": sub, "channelId": ch["id"]})
             if subscribe:
                 self._ws.send(json.dumps({"op": "subscribe", "subscriptions": subscribe}))
+
+    def _resubscribe(self, message: str) -> None:
+        """'Unknown channel ID: N' for a channel the server advertised a moment ago: subscribe again.
+
+        The SDK (0.30.3) can answer a subscription that arrives right after a channel's
+        advertisement before it knows the channel (seen under load); the Foxglove app would show
+        the topic without data until it reconnects. The tests ask again, once per channel, and
+        report it (``resubscribed``)."""
+        prefix = "Unknown channel ID: "
+        if not message.startswith(prefix):
+            return
+        try:
+            cid = int(message[len(prefix) :])
+        except ValueError:
+            return
+        with self.lock:
+            if cid not in self.channels or cid in self.resubscribed:
+                return
+            self.resubscribed.add(cid)
+            sub = next(s for s, c in self._subs.items() if c == cid)
+        threading.Timer(
+            0.2,
+            lambda: self._ws.send(
+                json.dumps({"op": "subscribe", "subscriptions": [{"id": sub + 10_000, "channelId": cid}]})
+            ),
+        ).start()
+        with self.lock:
+            self._subs[sub + 10_000] = cid
 
     # ------------------------------------------------------------------ decoding
     def channel_of(self, topic: str) -> dict:

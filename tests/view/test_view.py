@@ -57,7 +57,8 @@ def test_live_view_shows_the_flown_trajectory(viewed_flight):
             np.testing.assert_allclose(_stamp(msg), rec.t[k], atol=1e-9)
             np.testing.assert_allclose([msg.position.x, msg.position.y], rec.p[k, i - 1], rtol=0, atol=1e-9)
             seen.add(k)
-        assert seen == set(range(steps)), f"uav{i}: steps missing {sorted(set(range(steps)) - seen)}"
+        missing = sorted(set(range(steps)) - seen)
+        assert not missing, f"uav{i}: steps missing {missing}; server said {client.statuses}"
     # the scene: every aircraft where the trajectory has it, at the scene's stamp
     scene = client.decoded("/view/scene")
     assert client.channel_of("/view/scene")["schemaName"] == "foxglove.SceneUpdate"

@@ -22,10 +22,18 @@ def _run(*args: str, timeout: float = 30, offset: int = 2) -> subprocess.Complet
     )
 
 
-def test_shipped_layout_is_the_generated_one(tmp_path):
+def _main(capsys, *args: str) -> tuple[int, str]:
+    """``formation ARGS`` in this process (no interpreter start-up): exit status and stderr."""
+    from formation_bringup.cli import main
+
+    status = main(list(args))
+    return status, capsys.readouterr().err
+
+
+def test_shipped_layout_is_the_generated_one(tmp_path, capsys):
     out = tmp_path / "layout.json"
-    res = _run("view", "--write-layout", str(out))
-    assert res.returncode == 0, res.stderr
+    status, err = _main(capsys, "view", "--write-layout", str(out))
+    assert status == 0, err
     assert out.read_text() == (ROOT / "docs" / "foxglove" / "formation_layout.json").read_text()
     text = out.read_text()
     for needle in (
@@ -39,18 +47,18 @@ def test_shipped_layout_is_the_generated_one(tmp_path):
         assert needle in text
 
 
-def test_port_in_use_and_missing_bag_are_clear_errors(tmp_path):
+def test_port_in_use_and_missing_bag_are_clear_errors(tmp_path, capsys):
     with socket.socket() as busy:
         busy.bind(("127.0.0.1", 0))
         busy.listen()
         port = busy.getsockname()[1]
-        res = _run("view", "--port", str(port), "--duration", "2")
-    assert res.returncode == 2, res.stderr
-    assert f"--port {port}" in res.stderr and "in use" in res.stderr and "Traceback" not in res.stderr
-    res = _run("view", str(tmp_path / "nope"), "--port", "0")
-    assert res.returncode == 2 and "no such bag" in res.stderr and "Traceback" not in res.stderr, res.stderr
-    res = _run("view", "--tls-cert", str(tmp_path / "cert.pem"), "--port", "0")
-    assert res.returncode == 2 and "--tls-cert/--tls-key" in res.stderr, res.stderr
+        status, err = _main(capsys, "view", "--port", str(port), "--duration", "2")
+    assert status == 2, err
+    assert f"--port {port}" in err and "in use" in err and "Traceback" not in err
+    status, err = _main(capsys, "view", str(tmp_path / "nope"), "--port", "0")
+    assert status == 2 and "no such bag" in err and "Traceback" not in err, err
+    status, err = _main(capsys, "view", "--tls-cert", str(tmp_path / "cert.pem"), "--port", "0")
+    assert status == 2 and "--tls-cert/--tls-key" in err, err
 
 
 def test_unknown_domain_is_reported_and_waited_for():

@@ -4,13 +4,15 @@ A :class:`SwarmModel` is fed ``(topic, raw CDR bytes)`` pairs -- from the live R
 from a bag, the same way -- and decodes the few types it draws with the generated rclpy
 classes (``rclpy.serialization.deserialize_message``) and the validating converters of
 ``formation_ros.convert``. It emits the :class:`Frame` of step k once the affine planner's
-``AffineTransform``, the virtual leader's sample and every agent's state of step k have arrived (in lockstep they
-all come; messages of different publishers may arrive in any order), or, failing that, when a
-later step's transform arrives (real time, a lost agent): then each agent is drawn at its
-newest state. The target of agent i (its place in the formation) is the affine
-image of its nominal position, p_i*(t) = A(t) r_i + b(t) (eq. 22 of *Affine Formation Maneuver
-Control for Multi-Agent Based on Optimal Flight System*, Appl. Sci. 2024, DOI
-10.3390/app14062292).
+``AffineTransform``, the virtual leader's sample and every agent's state of step k have
+arrived (in lockstep they all come; messages of different publishers may arrive in any
+order), or, failing that (a lost agent), when ``lost_after`` seconds of later steps have
+arrived; in real time, where every agent counts its own steps, when the next step's
+transform arrives. An agent without its step's state is drawn at its newest state.
+
+The target of agent i (its place in the formation) is the affine image of its nominal
+position, p_i*(t) = A(t) r_i + b(t) (eq. 22 of *Affine Formation Maneuver Control for
+Multi-Agent Based on Optimal Flight System*, Appl. Sci. 2024, DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations
@@ -90,12 +92,13 @@ class SwarmModel:
     last_frame_step: int = -1
     early: list[tuple[str, bytes]] = field(default_factory=list)  # states / steps heard before the plan
     pending: list = field(default_factory=list)  # AffineMsgSamples waiting for their step's states
+    lockstep: bool = False
     bad_messages: int = 0
     last_error: str = ""
 
     # ------------------------------------------------------------------ decoding
     def wants(self, topic: str) -> bool:
-        return topic in DECODED_TOPICS or AGENT_STATE_TOPIC.match(topic) is not None
+        return topic in DECODED_TOPICS or topic == names.CLOCK or AGENT_STATE_TOPIC.match(topic) is not None
 
     def ingest(self, topic: str, raw: bytes) -> list[Frame]:
         """Decode one message; returns the frames it completes (usually none or one). A malformed
@@ -116,16 +119,27 @@ class SwarmModel:
             return []
         return self._ready_frames()
 
+    def _expected(self, t: float) -> list[int]:
+        """The agents a frame at time t waits for: every agent of the plan that is neither crashed
+        nor lost (silent for ``lost_after`` seconds of flight time); never heard of counts."""
+        out = []
+        for aid in self.plan.agent_ids:
+            sample = self.latest.get(aid)
+            if sample is None or (not sample.crashed and t - sample.t <= self.lost_after):
+                out.append(aid)
+        return out
+
     def _ready_frames(self) -> list[Frame]:
+        """Lockstep (``/clock`` seen): a frame waits for its step's states up to ``lost_after``
+        seconds of steps; real time (agents count their own steps): until the next transform."""
         frames = []
+        dt = self.plan.dt if self.plan is not None and self.plan.dt > 0 else 0.1
+        depth = max(2, math.ceil(self.lost_after / dt)) if self.lockstep else 2
         while self.pending:
             affine = self.pending[0]
-            complete = affine.step in self.vl and all(
-                affine.step in self.by_step and aid in self.by_step[affine.step]
-                for aid, sample in self.latest.items()
-                if not sample.crashed and affine.t - sample.t <= self.lost_after
-            )
-            if not complete and len(self.pending) < 2:
+            states = self.by_step.get(affine.step, {})
+            complete = affine.step in self.vl and all(aid in states for aid in self._expected(affine.t))
+            if not complete and len(self.pending) < depth:
                 break
             self.pending.pop(0)
             frames.append(self._frame(affine))
@@ -144,6 +158,9 @@ class SwarmModel:
         )
         from formation_ros import convert
 
+        if topic == names.CLOCK:  # only lockstep runs publish it
+            self.lockstep = True
+            return
         if topic == names.NOMINAL:
             plan = convert.nominal_from_msg(deserialize_message(raw, NominalFormation))
             if self.plan is None:
@@ -182,7 +199,7 @@ class SwarmModel:
 
     def _add_state(self, sample) -> None:
         self.latest[sample.agent_id] = sample
-        self.by_step.setdefault(sample.step, {})[sample.agent_id] = sample
+        self.by_step.setdefault(sample.step, {}).setdefault(sample.agent_id, sample)  # the first, as FlightLog
 
     # ------------------------------------------------------------------ frames
     def _frame(self, affine) -> Frame:

@@ -1,8 +1,10 @@
 """The live source of ``formation view``: one rclpy node that re-serves every formation topic.
 
 The node discovers topics every ``discovery_period`` seconds (``get_topic_names_and_types``)
-and subscribes, once a topic has a publisher, to every topic ``formation record`` records by
-default (formation_msgs types, Vector3Stamped, MarkerArray, Clock). Subscriptions are
+and, once a topic has a publisher, serves every topic ``formation record`` records by default
+(formation_msgs types, Vector3Stamped, MarkerArray, Clock): it advertises the topic's Foxglove
+channel at once and subscribes one discovery period later, so that the clients connected at
+that moment are subscribed to the channel when the publishers' history arrives. Subscriptions are
 ``raw=True``: the callback gets the serialized CDR bytes, which go out on the topic's Foxglove
 channel untouched (``ViewServer.forward``). The QoS is the recorder's
 (``bag_reader.adapted_qos``): reliable only if every publisher is, transient-local only if every
@@ -48,6 +50,7 @@ def make_view_node(
             self.model = model
             self.subscribed: dict[str, object] = {}
             self.skipped: set[str] = set()
+            self.advertised: set[str] = set()
             self.started = time.monotonic()
             self.next_warning = self.started + no_topics_warning
             self.create_timer(discovery_period, self.discover)
@@ -69,12 +72,17 @@ def make_view_node(
                     self.get_logger().warning(f"not serving {topic}: {exc}")
                     self.skipped.add(topic)
                     continue
+                if topic not in self.advertised:
+                    # advertise now, subscribe at the next round: the clients connected now subscribe
+                    # to the new channel before the publishers' transient-local history arrives
+                    self.view.add_topic(topic, msgtype)
+                    self.advertised.add(topic)
+                    continue
                 qos = adapted_qos([i.qos_profile for i in infos], min_depth=10)
-                self.view.add_topic(topic, msgtype)  # advertised before its first message
                 self.subscribed[topic] = self.create_subscription(
                     cls, topic, self._callback(topic, msgtype), qos, raw=True
                 )
-            if not self.subscribed and time.monotonic() >= self.next_warning:
+            if not self.advertised and time.monotonic() >= self.next_warning:
                 waited = time.monotonic() - self.started
                 print(
                     f"formation view: no formation topics on ROS_DOMAIN_ID={domain} after {waited:.0f} s "
