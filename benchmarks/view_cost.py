@@ -5,7 +5,8 @@ kept): one plain, one with ``--view PORT`` and a WebSocket client (subprotocol
 ``foxglove.sdk.v1``) subscribed to every channel the view advertises -- every formation topic,
 the scene, the transforms and the metrics -- at the agents' rate (10 Hz). Measured: the view
 process's CPU (user + system over all its threads, /proc/<pid>/stat) from the client's first
-scene message to the flight's end, as a share of one core; what the client received; the SDK's
+scene message + 2 s to its last scene message (steady state: start-up and shutdown excluded),
+as a share of one core; what the client received; the SDK's
 slow-client reports; and the track accuracy of both flights (metrics.json). Real-time flights
 take the CPU they get on a shared machine: both runs record the load average.
 """
@@ -74,7 +75,7 @@ def bench_view(cmd: list[str], env_of, duration: float, domain: int, workdir: Pa
     scenario = _scenario(workdir, duration)
     out: dict = {"duration_s": duration, "agents": 7}
     plain = _launch(cmd, scenario, workdir / "plain", domain, env_of(domain), [])
-    text, _ = plain.communicate(timeout=duration * 4 + 180)
+    plain.communicate(timeout=duration * 4 + 180)
     out["plain"] = {"status": plain.returncode, "load_after": loadavg()}
     if plain.returncode == 0:
         out["plain"].update(_accuracy(workdir / "plain"))
@@ -95,14 +96,19 @@ def bench_view(cmd: list[str], env_of, duration: float, domain: int, workdir: Pa
 
     sampler = threading.Thread(target=sample, daemon=True)
     sampler.start()
-    first_scene = None
+    first_scene = last_scene = None
+    scenes = 0
     try:
         client.connect(timeout=60)
         while viewed.poll() is None:
-            if first_scene is None and any(m.topic == "/view/scene" for m in list(client.messages[-50:])):
-                first_scene = time.monotonic()
+            with client.lock:
+                now_scenes = sum(1 for m in client.messages[-200:] if m.topic == "/view/scene")
+            if now_scenes != scenes:  # a scene came since the last look (counted over the newest 200)
+                last_scene = time.monotonic()
+                first_scene = first_scene or last_scene
+                scenes = now_scenes
             time.sleep(0.1)
-        text, _ = viewed.communicate()
+        viewed.communicate()
     finally:
         stop.set()
         sampler.join(timeout=5)
@@ -112,15 +118,15 @@ def bench_view(cmd: list[str], env_of, duration: float, domain: int, workdir: Pa
     res = {"status": viewed.returncode, "load_after": loadavg()}
     if viewed.returncode == 0:
         res.update(_accuracy(workdir / "viewed"))
-    window = [(t, c) for t, c in samples if first_scene is not None and t >= first_scene]
+    # steady state: from 2 s after the first scene (start-up, discovery, schema building done) to
+    # the last scene (the flight's end; the view's and the swarm's shutdown excluded)
+    window = [(t, c) for t, c in samples if first_scene is not None and first_scene + 2.0 <= t <= last_scene]
     if len(window) >= 2:
         (t0, c0), (t1, c1) = window[0], window[-1]
         res["view_cpu_pct_of_core"] = 100.0 * (c1 - c0) / (t1 - t0)
         res["window_s"] = t1 - t0
     res["client_messages"] = len(client.messages)
     res["client_scene_messages"] = sum(1 for m in client.messages if m.topic == "/view/scene")
-    report = next((x for x in text.splitlines() if "slow-client episodes" in x), "")
-    res["view_report"] = report.split("formation view: ", 1)[-1]
     out["viewed"] = res
     if "track_accuracy_pct" in res and "track_accuracy_pct" in out["plain"]:
         out["accuracy_gap_pts"] = out["plain"]["track_accuracy_pct"] - res["track_accuracy_pct"]
@@ -141,7 +147,8 @@ def report_view(v: dict, fmt) -> tuple[list[str], list[tuple[str, str, bool | No
         f"cut to {v['duration_s']:g} s, 7 aircraft, real time (10 Hz), flown twice: plain, then with `--view PORT`",
         "and one WebSocket client (subprotocol `foxglove.sdk.v1`) subscribed to every channel (all formation",
         "topics, scene, transforms, metrics). View CPU: user + system time of the view process (all threads)",
-        "from the client's first scene message to the end of the flight, in % of one core. **Measured on the",
+        "from 2 s after the client's first scene message to its last one (steady state), in % of one core,",
+        f"over {fmt(v['viewed'].get('window_s'), 1)} s. **Measured on the",
         "shared, loaded machine** (load average after each run in the table): real-time accuracy moves with the",
         "load, so the gap between the two flights is an upper bound of the view's effect.",
         "",
@@ -159,7 +166,7 @@ def report_view(v: dict, fmt) -> tuple[list[str], list[tuple[str, str, bool | No
         f"| with view + client | {w['status']} | {fmt(w.get('track_accuracy_pct'))} | {w.get('collisions', '-')} | "
         f"{fmt(w.get('view_cpu_pct_of_core'), 1)} | {received} | {fmt(w['load_after'][0], 1)} |"
     )
-    lines += ["", f"View's own report: `{w.get('view_report', '')}`", ""]
+    lines += [""]
     cpu = w.get("view_cpu_pct_of_core")
     gap = v.get("accuracy_gap_pts")
     targets = [

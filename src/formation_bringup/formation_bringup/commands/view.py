@@ -25,7 +25,7 @@ import sys
 import threading
 from pathlib import Path
 
-from formation_bringup.view.channels import DEFAULT_PORT
+from formation_bringup.view import DEFAULT_PORT  # the package's __init__ only: no SDK import for --help
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

@@ -12,3 +12,6 @@
 
 Nothing in the swarm imports this package; the view only subscribes.
 """
+
+#: the Foxglove WebSocket port (Foxglove's default); here so that the CLI needs no SDK import
+DEFAULT_PORT = 8765

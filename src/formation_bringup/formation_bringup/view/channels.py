@@ -29,6 +29,7 @@ from foxglove import Channel, Context, Schema
 from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
 from foxglove.websocket import Capability
 
+from formation_bringup.view import DEFAULT_PORT
 from formation_bringup.view.metrics import METRICS_SCHEMA, MetricsAccumulator
 from formation_bringup.view.model import Frame
 from formation_bringup.view.scene import SceneBuilder
@@ -36,7 +37,6 @@ from formation_bringup.view.scene import SceneBuilder
 SCENE = "/view/scene"
 TRANSFORMS = "/view/transforms"
 METRICS = "/view/metrics"
-DEFAULT_PORT = 8765
 DEFAULT_BACKLOG = 1024
 #: types whose last message a late subscriber gets (the publishers' QoS is transient-local, keep-last 1)
 LATCHED_TYPES = frozenset(
@@ -138,6 +138,7 @@ class ViewServer:
                 tls_key=tls_key,
             )
         except Exception as exc:  # the SDK raises a RuntimeError-like error with the OS reason
+            logging.getLogger("foxglove").removeHandler(self.slow)
             text = str(exc)
             if "in use" in text.lower() or str(errno.EADDRINUSE) in text:
                 raise ViewError(f"--port {port}: address {host}:{port} is already in use ({text})") from None
@@ -226,6 +227,7 @@ class ViewServer:
 
     def stop(self) -> None:
         self.server.stop()
+        logging.getLogger("foxglove").removeHandler(self.slow)
 
 
 class _Listener:

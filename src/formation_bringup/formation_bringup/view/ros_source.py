@@ -84,12 +84,12 @@ def make_view_node(
                 )
             if not self.advertised and time.monotonic() >= self.next_warning:
                 waited = time.monotonic() - self.started
-                print(
-                    f"formation view: no formation topics on ROS_DOMAIN_ID={domain} after {waited:.0f} s "
-                    "(is a swarm running in this domain? --domain D); still waiting",
-                    file=sys.stderr,
-                    flush=True,
+                text = (
+                    f"no formation topics on ROS_DOMAIN_ID={domain} after {waited:.0f} s "
+                    "(is a swarm running in this domain? --domain D); still waiting"
                 )
+                print(f"formation view: {text}", file=sys.stderr, flush=True)
+                self.view.status(text, "warning")  # the Foxglove app shows it too
                 self.next_warning = time.monotonic() + 30.0
 
         def _callback(self, topic: str, msgtype: str):
