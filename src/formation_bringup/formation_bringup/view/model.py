@@ -21,6 +21,7 @@ import math
 import re
 from collections import deque
 from dataclasses import dataclass, field
+from functools import cache
 
 import numpy as np
 
@@ -37,6 +38,7 @@ DECODED_TOPICS = {
 }
 
 ROLE_NAMES = {0: "leader", 1: "follower"}
+MAX_TRAIL_POINTS = 20  # per aircraft: a longer trail is sampled more sparsely (the scene's cost is per point)
 STATUS_NAMES = {0: "OK", 1: "DEGRADED", 2: "CRASHED"}
 
 
@@ -52,7 +54,7 @@ class AgentView:
     p: np.ndarray  # (3,) [m], z = 0 for planar scenarios
     v: np.ndarray  # (3,) [m/s]
     target: np.ndarray | None  # (3,) p_i* = A r_i + b [m]
-    trail: list[np.ndarray]  # the last positions, oldest first
+    trail: list[np.ndarray]  # positions over the last trail_seconds (<= MAX_TRAIL_POINTS + 1), oldest first, p last
 
 
 @dataclass(frozen=True)
@@ -68,6 +70,34 @@ class Frame:
     obstacles: list  # formation_core obstacles, active at t
     agent_radius: float
     tracking_tolerance: float
+
+
+@cache
+def _codec() -> tuple:
+    """rclpy's deserializer, the converters and the message classes (imported once, on first use:
+    importing this module needs no rclpy)."""
+    from rclpy.serialization import deserialize_message
+
+    from formation_msgs.msg import (
+        AffineTransform,
+        AgentState,
+        AgentStateArray,
+        NominalFormation,
+        ObstacleArray,
+        VirtualLeaderState,
+    )
+    from formation_ros import convert
+
+    return (
+        deserialize_message,
+        convert,
+        AffineTransform,
+        AgentState,
+        AgentStateArray,
+        NominalFormation,
+        ObstacleArray,
+        VirtualLeaderState,
+    )
 
 
 def _vec3(values) -> np.ndarray:
@@ -146,18 +176,8 @@ class SwarmModel:
         return frames
 
     def _ingest(self, topic: str, raw: bytes) -> None:
-        from rclpy.serialization import deserialize_message
-
-        from formation_msgs.msg import (
-            AffineTransform,
-            AgentState,
-            AgentStateArray,
-            NominalFormation,
-            ObstacleArray,
-            VirtualLeaderState,
-        )
-        from formation_ros import convert
-
+        deserialize_message, convert, AffineTransform, AgentState, AgentStateArray = _codec()[:5]
+        NominalFormation, ObstacleArray, VirtualLeaderState = _codec()[5:]
         if topic == names.CLOCK:  # only lockstep runs publish it
             self.lockstep = True
             return
@@ -212,7 +232,9 @@ class SwarmModel:
         at_k = self.by_step.get(k, {})
         leaders = set(plan.leaders)
         dt = plan.dt if plan.dt > 0 else 0.1
-        trail_len = max(2, round(self.trail_seconds / dt))
+        steps = max(2, round(self.trail_seconds / dt))
+        stride = max(1, math.ceil(steps / MAX_TRAIL_POINTS))  # a trail point every `stride` steps
+        trail_len = max(2, math.ceil(steps / stride))
         agents = []
         for row, agent_id in enumerate(plan.agent_ids):
             sample = at_k.get(agent_id) or self.latest.get(agent_id)
@@ -229,9 +251,10 @@ class SwarmModel:
             trail = self.trails.setdefault(agent_id, deque(maxlen=trail_len))
             if trail.maxlen != trail_len:
                 trail = self.trails[agent_id] = deque(trail, maxlen=trail_len)
-            if not trail or not np.array_equal(trail[-1], p):
+            if k % stride == 0 and (not trail or not np.array_equal(trail[-1], p)):
                 trail.append(p)
-            agents.append(AgentView(agent_id, role, status, sample.step, sample.t, p, v, target, list(trail)))
+            points = list(trail) if trail and np.array_equal(trail[-1], p) else [*trail, p]
+            agents.append(AgentView(agent_id, role, status, sample.step, sample.t, p, v, target, points))
         vl = self.vl.get(k)
         active = [o for o in self.obstacles.values() if o.active(t)]
         return Frame(

@@ -6,13 +6,16 @@ and, once a topic has a publisher, serves every topic ``formation record`` recor
 channel at once and subscribes one discovery period later, so that the clients connected at
 that moment are subscribed to the channel when the publishers' history arrives. Subscriptions are
 ``raw=True``: the callback gets the serialized CDR bytes, which go out on the topic's Foxglove
-channel untouched (``ViewServer.forward``). The QoS is the recorder's
-(``bag_reader.adapted_qos``): reliable only if every publisher is, transient-local only if every
-publisher is (the latched plan and obstacles, and the stream topics' history, reach a view
-started late), keep-last. A keep-last reader never makes a DDS writer wait, and the SDK drops
-instead of queueing without bound for a slow WebSocket client, so the swarm never waits on
-the view; in lockstep the virtual leader does not count the view among the subscribers it
-waits for.
+channel untouched (``ViewServer.forward``). The QoS of the latched topics, and of every topic in
+lockstep (``/clock`` exists), is the recorder's (``bag_reader.adapted_qos``): reliable only if
+every publisher is, transient-local only if every publisher is (the plan, the obstacles and the
+stream topics' 100-step history reach a view started late), keep-last. In real time the stream
+topics are read best effort, volatile, keep-last 10, as the swarm's own real-time readers do:
+the freshest samples, and no publisher ever retransmits for the view. A keep-last reader never
+makes a DDS writer wait, and the SDK drops instead of queueing without bound for a slow
+WebSocket client, so the swarm never waits on the view; in lockstep the virtual leader does not
+count the view among the subscribers it waits for. The executor is rclpy's EventsExecutor when
+installed (less than half the CPU of the SingleThreadedExecutor per message, measured).
 
 The few types the scene needs are also decoded (:class:`..model.SwarmModel`); each completed
 step becomes a scene, transforms and metrics message (``ViewServer.publish_frame``). Log times
@@ -28,6 +31,19 @@ from formation_bringup.view.channels import ViewServer
 from formation_bringup.view.model import SwarmModel
 
 DISCOVERY_PERIOD = 0.5  # [s]
+
+
+def _realtime_stream_qos():
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=10,
+        reliability=ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.VOLATILE,
+    )
+
+
 NO_TOPICS_WARNING = 10.0  # [s] without any formation topic before saying so (then every 30 s)
 
 
@@ -42,6 +58,9 @@ def make_view_node(
     from rclpy.node import Node
 
     from formation_bringup.bag_reader import BagError, adapted_qos, is_default_type, message_class
+    from formation_bringup.view.channels import LATCHED_TYPES
+
+    REALTIME_STREAM = _realtime_stream_qos()
 
     class ViewNode(Node):
         def __init__(self) -> None:
@@ -56,7 +75,9 @@ def make_view_node(
             self.create_timer(discovery_period, self.discover)
 
         def discover(self) -> None:
-            for topic, types in self.get_topic_names_and_types():
+            graph = self.get_topic_names_and_types()
+            lockstep = any(topic == "/clock" for topic, _ in graph)
+            for topic, types in graph:
                 if topic in self.subscribed or topic in self.skipped:
                     continue
                 matching = [t for t in types if is_default_type(t)]
@@ -79,6 +100,8 @@ def make_view_node(
                     self.advertised.add(topic)
                     continue
                 qos = adapted_qos([i.qos_profile for i in infos], min_depth=10)
+                if not lockstep and msgtype not in LATCHED_TYPES:
+                    qos = REALTIME_STREAM  # real time: the freshest samples, no retransmission for the view
                 self.subscribed[topic] = self.create_subscription(
                     cls, topic, self._callback(topic, msgtype), qos, raw=True
                 )
@@ -108,6 +131,23 @@ def make_view_node(
     return ViewNode()
 
 
+def _executor():
+    """rclpy's EventsExecutor (C++, no wait-set rebuild per message) when installed, else the
+    SingleThreadedExecutor; ``FORMATION_VIEW_EXECUTOR=single`` forces the latter."""
+    import os
+
+    from rclpy.executors import SingleThreadedExecutor
+
+    if os.environ.get("FORMATION_VIEW_EXECUTOR", "events") != "single":
+        try:
+            from rclpy.experimental.events_executor import EventsExecutor
+
+            return EventsExecutor()
+        except (ImportError, AttributeError):
+            pass
+    return SingleThreadedExecutor()
+
+
 def serve_live(
     view: ViewServer,
     domain: int,
@@ -117,13 +157,12 @@ def serve_live(
 ) -> int:
     """Spin the view node until ``stop['why']`` is set (signal handler); returns the exit status."""
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
     model = SwarmModel(trail_seconds=trail_seconds)
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO, domain_id=domain)
     node = make_view_node(view, model, domain, no_topics_warning=no_topics_warning)
-    executor = SingleThreadedExecutor()
+    executor = _executor()
     executor.add_node(node)
     reported_bad = 0
     try:
