@@ -1,9 +1,9 @@
 """Cost of ``formation view`` (issue 19): a 7-aircraft real-time flight served to one Foxglove client.
 
-Two real-time flights of scenarios/contrast.yaml cut to ``duration`` seconds (its sudden obstacle
-kept): one plain, one with ``--view PORT`` and a WebSocket client (subprotocol
-``foxglove.sdk.v1``) subscribed to every channel the view advertises -- every formation topic,
-the scene, the transforms and the metrics -- at the agents' rate (10 Hz). Measured: the view
+Real-time flights of scenarios/contrast.yaml cut to ``duration`` seconds (its sudden obstacle
+kept): one plain, then one with ``--view PORT`` per client of :data:`CLIENTS` (a WebSocket
+client, subprotocol ``foxglove.sdk.v1``, subscribed to the channels of the shipped layout and the
+agents' states, or to every channel the view advertises), at the agents' rate (10 Hz). Measured: the view
 process's CPU (user + system over all its threads, /proc/<pid>/stat) from the client's first
 scene message + 2 s to its last scene message (steady state: start-up and shutdown excluded),
 as a share of one core; what the client received; the SDK's
@@ -68,10 +68,20 @@ def _launch(cmd: list[str], scenario: Path, out: Path, domain: int, env: dict, e
     )
 
 
-def bench_view(cmd: list[str], env_of, duration: float, domain: int, workdir: Path, cpu_of, loadavg) -> dict:
-    """Both flights; ``cmd`` the formation command, ``env_of(domain)`` its environment."""
-    from foxglove_client import FoxgloveClient
+def layout_topics(topic: str) -> bool:
+    """What the shipped layout shows (scene, transforms, metrics) and the agents' state channels."""
+    return topic.startswith("/view/") or (topic.startswith("/uav") and topic.endswith("/state"))
 
+
+CLIENTS = {
+    "layout": layout_topics,  # what the shipped layout shows, plus the agents' state channels
+    "everything": lambda topic: True,  # every channel the view advertises
+}
+
+
+def bench_view(cmd: list[str], env_of, duration: float, domain: int, workdir: Path, cpu_of, loadavg) -> dict:
+    """The plain flight, then one viewed flight per client of :data:`CLIENTS`; ``cmd`` the formation
+    command, ``env_of(domain)`` its environment."""
     scenario = _scenario(workdir, duration)
     out: dict = {"duration_s": duration, "agents": 7}
     plain = _launch(cmd, scenario, workdir / "plain", domain, env_of(domain), [])
@@ -79,16 +89,28 @@ def bench_view(cmd: list[str], env_of, duration: float, domain: int, workdir: Pa
     out["plain"] = {"status": plain.returncode, "load_after": loadavg()}
     if plain.returncode == 0:
         out["plain"].update(_accuracy(workdir / "plain"))
+    out["viewed"] = {}
+    for k, (name, wanted) in enumerate(CLIENTS.items(), start=1):
+        res = _viewed_flight(cmd, env_of, scenario, workdir / f"viewed-{name}", domain + k, cpu_of, loadavg, wanted)
+        out["viewed"][name] = res
+        if "track_accuracy_pct" in res and "track_accuracy_pct" in out["plain"]:
+            res["accuracy_gap_pts"] = out["plain"]["track_accuracy_pct"] - res["track_accuracy_pct"]
+    return out
+
+
+def _viewed_flight(cmd, env_of, scenario: Path, run_dir: Path, domain: int, cpu_of, loadavg, wanted) -> dict:
+    from foxglove_client import FoxgloveClient
+
     port = _free_port()
-    viewed = _launch(cmd, scenario, workdir / "viewed", domain + 1, env_of(domain + 1), ["--view", str(port)])
-    client = FoxgloveClient(f"ws://127.0.0.1:{port}", lambda topic: True)
+    viewed = _launch(cmd, scenario, run_dir, domain, env_of(domain), ["--view", str(port)])
+    client = FoxgloveClient(f"ws://127.0.0.1:{port}", wanted)
     samples: list[tuple[float, float]] = []
     stop = threading.Event()
 
     def sample() -> None:
         pid = None
         while not stop.is_set():
-            pid = pid or _view_pid(domain + 1)
+            pid = pid or _view_pid(domain)
             cpu = cpu_of(pid) if pid else None
             if cpu is not None:
                 samples.append((time.monotonic(), cpu))
@@ -117,7 +139,7 @@ def bench_view(cmd: list[str], env_of, duration: float, domain: int, workdir: Pa
             viewed.kill()
     res = {"status": viewed.returncode, "load_after": loadavg()}
     if viewed.returncode == 0:
-        res.update(_accuracy(workdir / "viewed"))
+        res.update(_accuracy(run_dir))
     # steady state: from 2 s after the first scene (start-up, discovery, schema building done) to
     # the last scene (the flight's end; the view's and the swarm's shutdown excluded)
     window = [(t, c) for t, c in samples if first_scene is not None and first_scene + 2.0 <= t <= last_scene]
@@ -127,10 +149,8 @@ def bench_view(cmd: list[str], env_of, duration: float, domain: int, workdir: Pa
         res["window_s"] = t1 - t0
     res["client_messages"] = len(client.messages)
     res["client_scene_messages"] = sum(1 for m in client.messages if m.topic == "/view/scene")
-    out["viewed"] = res
-    if "track_accuracy_pct" in res and "track_accuracy_pct" in out["plain"]:
-        out["accuracy_gap_pts"] = out["plain"]["track_accuracy_pct"] - res["track_accuracy_pct"]
-    return out
+    res["client_topics"] = len({m.topic for m in client.messages})
+    return res
 
 
 def _accuracy(run_dir: Path) -> dict:
@@ -140,47 +160,56 @@ def _accuracy(run_dir: Path) -> dict:
 
 def report_view(v: dict, fmt) -> tuple[list[str], list[tuple[str, str, bool | None]]]:
     """Markdown lines of the section and its targets."""
+    viewed = v["viewed"] if "layout" in v.get("viewed", {}) else {"everything": v["viewed"]}
+    window = min((w.get("window_s", 0.0) for w in viewed.values()), default=0.0)
     lines = [
         "## 5. Foxglove view: cost of serving a real-time flight (issue 19)",
         "",
         "Command: `python benchmarks/run.py --sections view` (`benchmarks/view_cost.py`): scenarios/contrast.yaml",
-        f"cut to {v['duration_s']:g} s, 7 aircraft, real time (10 Hz), flown twice: plain, then with `--view PORT`",
-        "and one WebSocket client (subprotocol `foxglove.sdk.v1`) subscribed to every channel (all formation",
-        "topics, scene, transforms, metrics). View CPU: user + system time of the view process (all threads)",
-        "from 2 s after the client's first scene message to its last one (steady state), in % of one core,",
-        f"over {fmt(v['viewed'].get('window_s'), 1)} s. **Measured on the",
-        "shared, loaded machine** (load average after each run in the table): real-time accuracy moves with the",
-        "load, so the gap between the two flights is an upper bound of the view's effect.",
+        f"cut to {v['duration_s']:g} s, 7 aircraft, real time (10 Hz), flown plain and then with `--view PORT` and",
+        "one WebSocket client (subprotocol `foxglove.sdk.v1`): *layout* subscribes to what the shipped layout",
+        "shows (`/view/scene`, `/view/transforms`, `/view/metrics`) and the 7 `/uav<i>/state` channels;",
+        "*everything* to every advertised channel (all formation topics: the view then also reads the commands,",
+        "`/formation/metrics`, the markers). View CPU: user + system time of the view process (all threads) from",
+        f"2 s after the client's first scene message to its last one (steady state, >= {fmt(window, 1)} s), in % of",
+        "one core. **Measured on the shared, loaded machine** (load average after each run in the table):",
+        "real-time accuracy moves with the load from run to run, so the accuracy gap is noise-dominated.",
         "",
         "| flight | status | track accuracy [%] | collisions | view CPU [% of a core] | client messages (scene) "
         "| load after |",
         "|---|---|---|---|---|---|---|",
     ]
-    p, w = v["plain"], v["viewed"]
+    p = v["plain"]
     lines.append(
         f"| plain | {p['status']} | {fmt(p.get('track_accuracy_pct'))} | {p.get('collisions', '-')} | - | - | "
         f"{fmt(p['load_after'][0], 1)} |"
     )
-    received = f"{w.get('client_messages', 0)} ({w.get('client_scene_messages', 0)})"
-    lines.append(
-        f"| with view + client | {w['status']} | {fmt(w.get('track_accuracy_pct'))} | {w.get('collisions', '-')} | "
-        f"{fmt(w.get('view_cpu_pct_of_core'), 1)} | {received} | {fmt(w['load_after'][0], 1)} |"
-    )
+    for name, w in viewed.items():
+        received = f"{w.get('client_messages', 0)} ({w.get('client_scene_messages', 0)})"
+        lines.append(
+            f"| view + client ({name}) | {w['status']} | {fmt(w.get('track_accuracy_pct'))} | "
+            f"{w.get('collisions', '-')} | {fmt(w.get('view_cpu_pct_of_core'), 1)} | {received} | "
+            f"{fmt(w['load_after'][0], 1)} |"
+        )
     lines += [""]
-    cpu = w.get("view_cpu_pct_of_core")
-    gap = v.get("accuracy_gap_pts")
-    targets = [
-        (
-            "view serving 7 aircraft at 10 Hz to one client: < 5 % of a core",
-            f"{fmt(cpu, 1)} %",
-            None if cpu is None else cpu < 5.0,
-        ),
-        (
-            "real-time accuracy with a viewer within 1 point of without",
-            f"{fmt(gap)} points",
-            None if gap is None else abs(gap) <= 1.0,
-        ),
-    ]
+    targets = []
+    for name, w in viewed.items():
+        cpu = w.get("view_cpu_pct_of_core")
+        gap = w.get("accuracy_gap_pts", v.get("accuracy_gap_pts"))
+        targets.append(
+            (
+                f"view serving 7 aircraft at 10 Hz to one client ({name}): < 5 % of a core",
+                f"{fmt(cpu, 1)} %",
+                None if cpu is None else cpu < 5.0,
+            )
+        )
+        targets.append(
+            (
+                f"real-time accuracy with a viewer ({name}) within 1 point of without",
+                f"{fmt(gap)} points",
+                None if gap is None else abs(gap) <= 1.0,
+            )
+        )
     return lines, targets
 
 

@@ -120,6 +120,7 @@ class ViewServer:
         self.definitions = dict(definitions or {})  # topic -> recorded ros2msg text (bags)
         self._latched: dict[str, tuple[bytes, int]] = {}
         self._new_subscriptions: set[str] = set()
+        self._watchers: dict[str, int] = {}  # topic -> client subscriptions
         self.slow = _SlowClientCounter()
         _enable_sdk_logging()
         logging.getLogger("foxglove").addHandler(self.slow)
@@ -183,6 +184,11 @@ class ViewServer:
             with self.lock:
                 self._latched[topic] = (raw, log_time)
 
+    def watched(self, topic: str) -> bool:
+        """Whether a client is subscribed to the topic's channel."""
+        with self.lock:
+            return self._watchers.get(topic, 0) > 0
+
     def resend_latched(self) -> None:
         """Send the kept latched messages of the topics clients subscribed to since the last call."""
         with self.lock:
@@ -240,9 +246,12 @@ class _Listener:
         self.view.stats.subscriptions += 1
         with self.view.lock:  # never log from the SDK's callback: the serving loop re-sends
             self.view._new_subscriptions.add(channel.topic)
+            self.view._watchers[channel.topic] = self.view._watchers.get(channel.topic, 0) + 1
 
     def on_unsubscribe(self, client, channel) -> None:
         self.view.stats.subscriptions -= 1
+        with self.view.lock:
+            self.view._watchers[channel.topic] = max(0, self.view._watchers.get(channel.topic, 0) - 1)
 
     def on_playback_control_request(self, request):
         if self.view._on_playback is None:

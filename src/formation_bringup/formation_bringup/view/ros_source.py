@@ -6,7 +6,11 @@ and, once a topic has a publisher, serves every topic ``formation record`` recor
 channel at once and subscribes one discovery period later, so that the clients connected at
 that moment are subscribed to the channel when the publishers' history arrives. Subscriptions are
 ``raw=True``: the callback gets the serialized CDR bytes, which go out on the topic's Foxglove
-channel untouched (``ViewServer.forward``). The QoS of the latched topics, and of every topic in
+channel untouched (``ViewServer.forward``). The topics the scene decodes (agent states, virtual
+leader, affine transform, plan, obstacles) and the latched ones are always read; the others
+(commands, ``/formation/metrics``, ``/clock``, ...) only while a client is subscribed to their
+channel (as ``foxglove_bridge`` does): subscribed at the next discovery round after the first
+client subscribes, dropped at the round after the last one leaves. The QoS of the latched topics, and of every topic in
 lockstep (``/clock`` exists), is the recorder's (``bag_reader.adapted_qos``): reliable only if
 every publisher is, transient-local only if every publisher is (the plan, the obstacles and the
 stream topics' 100-step history reach a view started late), keep-last. In real time the stream
@@ -70,16 +74,26 @@ def make_view_node(
             self.subscribed: dict[str, object] = {}
             self.skipped: set[str] = set()
             self.advertised: set[str] = set()
+            self.types: dict[str, str] = {}
             self.started = time.monotonic()
             self.next_warning = self.started + no_topics_warning
             self.create_timer(discovery_period, self.discover)
 
+        def always(self, topic: str) -> bool:
+            """Topics read whether or not a client watches them: what the scene decodes, and the
+            latched ones (their last value goes to a client that subscribes later)."""
+            return self.model.wants(topic) or self.types.get(topic) in LATCHED_TYPES
+
         def discover(self) -> None:
+            for topic in [t for t in self.subscribed if not self.always(t) and not self.view.watched(t)]:
+                self.destroy_subscription(self.subscribed.pop(topic))  # its last client left
             graph = self.get_topic_names_and_types()
             lockstep = any(topic == "/clock" for topic, _ in graph)
             for topic, types in graph:
                 if topic in self.subscribed or topic in self.skipped:
                     continue
+                if topic in self.advertised and not self.always(topic) and not self.view.watched(topic):
+                    continue  # on demand: subscribed once a client subscribes to its channel
                 matching = [t for t in types if is_default_type(t)]
                 if not matching:
                     continue
@@ -98,6 +112,7 @@ def make_view_node(
                     # to the new channel before the publishers' transient-local history arrives
                     self.view.add_topic(topic, msgtype)
                     self.advertised.add(topic)
+                    self.types[topic] = msgtype
                     continue
                 qos = adapted_qos([i.qos_profile for i in infos], min_depth=10)
                 if not lockstep and msgtype not in LATCHED_TYPES:
