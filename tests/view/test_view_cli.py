@@ -53,8 +53,15 @@ def test_port_in_use_and_missing_bag_are_clear_errors(tmp_path, capsys):
         busy.listen()
         port = busy.getsockname()[1]
         status, err = _main(capsys, "view", "--port", str(port), "--duration", "2")
+        launch = _run(
+            "launch", str(ROOT / "scenarios" / "contrast.yaml"), "--view", str(port), "--out", str(tmp_path / "run")
+        )
     assert status == 2, err
     assert f"--port {port}" in err and "in use" in err and "Traceback" not in err
+    # formation launch --view checks the port before any node starts
+    assert launch.returncode == 2, launch.stderr
+    assert f"--view: port {port} on 127.0.0.1 is not free" in launch.stderr and "Traceback" not in launch.stderr
+    assert not (tmp_path / "run").exists()
     status, err = _main(capsys, "view", str(tmp_path / "nope"), "--port", "0")
     assert status == 2 and "no such bag" in err and "Traceback" not in err, err
     status, err = _main(capsys, "view", "--tls-cert", str(tmp_path / "cert.pem"), "--port", "0")

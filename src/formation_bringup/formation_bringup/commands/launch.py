@@ -559,11 +559,13 @@ def start_view(group: ProcessGroup, port: int, domain: int) -> None:
     import socket
 
     if not 0 < port < 65536:
+        group.stop()
         raise ValueError(f"--view: port must be in 1..65535, got {port}")
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
         try:
             probe.bind(("127.0.0.1", port))
         except OSError as exc:
+            group.stop()  # the recorder, if started
             raise ValueError(f"--view: port {port} on 127.0.0.1 is not free ({exc.strerror})") from None
     argv = [sys.executable, "-m", "formation_bringup.cli", "view", "--domain", str(domain), "--port", str(port)]
     argv += ["--no-topics-warning", "60"]  # the swarm starts with it: no early "no formation topics"
