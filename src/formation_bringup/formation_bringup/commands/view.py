@@ -117,6 +117,10 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--tls-cert/--tls-key: give both (the certificate and its private key) or neither")
     if args.trail < 0:
         raise ValueError(f"--trail: must be >= 0, got {args.trail}")
+    if args.max_frame_rate < 0:
+        raise ValueError(f"--max-frame-rate: must be >= 0 (0 = every step), got {args.max_frame_rate}")
+    if args.no_topics_warning <= 0:
+        raise ValueError(f"--no-topics-warning: must be > 0, got {args.no_topics_warning}")
     if args.backlog < 1:
         raise ValueError(f"--backlog: must be >= 1, got {args.backlog}")
     cert, key = _read_pem(args.tls_cert, "--tls-cert"), _read_pem(args.tls_key, "--tls-key")
@@ -133,6 +137,8 @@ def run(args: argparse.Namespace) -> int:
         if args.bag is not None:
             return _serve_bag(args, stop, common)
         domain = args.domain if args.domain is not None else int(os.environ.get("ROS_DOMAIN_ID", "0") or 0)
+        if not 0 <= domain <= 232:
+            raise ValueError(f"--domain: a ROS domain id is 0..232, got {domain}")
         view = ViewServer(args.host, args.port, max_frame_rate=args.max_frame_rate, **common)
     except (ViewError, BagError) as exc:
         print(f"formation view: error: {exc}", file=sys.stderr)
