@@ -562,6 +562,9 @@ def start_view(group: ProcessGroup, port: int, domain: int) -> None:
         group.stop()
         raise ValueError(f"--view: port must be in 1..65535, got {port}")
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        # SO_REUSEADDR: as a server binds; the probe fails on a listening socket only, and never
+        # keeps the view itself from binding
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             probe.bind(("127.0.0.1", port))
         except OSError as exc:
@@ -573,7 +576,8 @@ def start_view(group: ProcessGroup, port: int, domain: int) -> None:
     deadline = time.monotonic() + VIEW_READY_TIMEOUT  # started first, like the recorder: a client can
     while group.find("view").proc.poll() is None and time.monotonic() < deadline:  # connect before step 0
         with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
-            try:  # bound by the view once it listens (a bind probe, not a connection it would log)
+            probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:  # refused once the view listens (a bind probe, not a connection it would log)
                 probe.bind(("127.0.0.1", port))
             except OSError:
                 break
