@@ -16,8 +16,8 @@ import time
 
 import numpy as np
 import pytest
-from conftest import APPEAR, DURATION, ROOT, VANISH, formation, free_port, view_env
 from foxglove_client import FoxgloveClient
+from view_support import APPEAR, DURATION, ROOT, VANISH, formation, free_port, view_env
 
 pytestmark = pytest.mark.ros
 

@@ -11,7 +11,7 @@ import subprocess
 import time
 
 import pytest
-from conftest import ROOT, formation, free_port, view_env
+from view_support import ROOT, formation, free_port, view_env
 
 pytestmark = pytest.mark.ros
 
