@@ -22,6 +22,8 @@ It measures, on the machine it runs on:
 5. the seed sweep ``formation sweep scenarios/phase3.yaml --seeds 100 --method both --jobs 2``
    (200 flights on two local worker processes, figures included): wall and CPU time of the
    whole command (issue 14: under 60 s on 2 cores).
+6. ``formation view`` (issue 19, ``benchmarks/view_cost.py``): CPU of serving a 7-aircraft
+   real-time flight to one Foxglove client, and the flight's accuracy with and without it.
 
 Raw numbers go to benchmarks/results/latest.json. Timings on a shared machine are noisy:
 every figure is a median, CPU time (time.process_time) is reported next to wall time, and the
@@ -758,6 +760,7 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
     add("python benchmarks/run.py              # full: 7 repeats, 40 steps per size, real time also at N = 50")
     add("python benchmarks/run.py --sections batch,scaling   # only some (batch, scaling, lockstep, realtime, sweep)")
     add("python benchmarks/run.py --sections realtime --realtime-sizes 50 --agents-per-process 25,50 --domain 150")
+    add("python benchmarks/run.py --sections view       # the Foxglove view's cost (issue 19; not in the default run)")
     add("```")
     add("")
     add("It rewrites this file, `docs/benchmarks_scaling.png` and `benchmarks/results/latest.json`. The ROS")
@@ -1056,7 +1059,13 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
                 sw["wall_s"] < 60.0,
             )
         )
-    add("## Targets (issues 8 and 14)")
+    if "view" in res:
+        from view_cost import report_view
+
+        view_lines, view_targets = report_view(res["view"], fmt)
+        lines += view_lines
+        targets += view_targets
+    add("## Targets (issues 8, 14, 19)")
     add("")
     add("| target | measured | |")
     add("|---|---|---|")
@@ -1091,7 +1100,7 @@ def int_list(text: str) -> list[int]:
     return values
 
 
-SECTIONS = ("batch", "scaling", "lockstep", "realtime", "sweep")
+SECTIONS = ("batch", "scaling", "lockstep", "realtime", "sweep", "view")
 
 
 def keep_sections(res: dict, ran: set[str], previous: Path) -> None:
@@ -1116,7 +1125,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--sections",
         default="batch,scaling,lockstep,realtime,sweep",
-        help="comma-separated subset of batch,scaling,lockstep,realtime,sweep",
+        help="comma-separated subset of batch,scaling,lockstep,realtime,sweep,view (default: all but view)",
     )
     ap.add_argument("--out", type=Path, default=DOCS / "benchmarks.md", help="report to write")
     ap.add_argument("--domain", type=int, default=None, help="first ROS_DOMAIN_ID of the ROS runs (default 180)")
@@ -1172,6 +1181,11 @@ def main(argv: list[str] | None = None) -> int:
             res["realtime"] = bench_realtime(sizes, 8.0 if quick else 20.0, base + 10, work, per_process)
         if "sweep" in sections:
             res["sweep"] = bench_sweep(1 if quick else 3, work)
+        if "view" in sections:
+            from view_cost import bench_view
+
+            res["view"] = bench_view(formation_cmd(), ros_env, 20.0, base + 30, work, proc_cpu, loadavg)
+            log(f"view: {res['view']}")
     res["load_after"] = loadavg()
     keep_sections(res, sections, args.results)
     res["argv"] = sys.argv[1:] if argv is None else argv

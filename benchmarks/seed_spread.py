@@ -94,8 +94,10 @@ def main(argv: list[str] | None = None) -> int:
         if not sep:
             ap.error(f"--set {item!r}: expected GAIN=VALUE")
         overrides[key] = _value(val)
-    print("| scenario | runs | collision-free | all rejoined | accuracy median / p10 / min [%] "
-          "| min inter-agent [m] | min clearance [m] | worst seeds |")
+    print(
+        "| scenario | runs | collision-free | all rejoined | accuracy median / p10 / min [%] "
+        "| min inter-agent [m] | min clearance [m] | worst seeds |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         for path in args.scenarios:
@@ -112,16 +114,21 @@ def main(argv: list[str] | None = None) -> int:
             worst = sorted(rows, key=lambda r: r["track_accuracy_pct"])[:3]
             if args.verbose:
                 for r in rows:
-                    print(f"  seed {r['seed']}: acc {r['track_accuracy_pct']:.1f} coll {r['collisions']} "
-                          f"rejoined {r['rejoined']} final max err {r['final_error_max_m']:.1f} "
-                          f"clear {r['min_obstacle_clearance_m']} gap {r['min_interagent_distance_m']}")
+                    print(
+                        f"  seed {r['seed']}: acc {r['track_accuracy_pct']:.1f} coll {r['collisions']} "
+                        f"rejoined {r['rejoined']} final max err {r['final_error_max_m']:.1f} "
+                        f"clear {r['min_obstacle_clearance_m']} gap {r['min_interagent_distance_m']}"
+                    )
             print(
                 f"| {os.path.basename(path).removesuffix('.yaml')} | {len(rows)} | {free} | {rejoined} | "
                 f"{np.median(acc):.1f} / {np.percentile(acc, 10):.1f} / {acc.min():.1f} | "
                 f"{_least(gaps)} | {_least(clear)} | "
                 + ", ".join(f"{r['seed']} ({r['track_accuracy_pct']:.1f})" for r in worst)
-                + (" | colliding: " + ",".join(str(r["seed"]) for r in rows if r["collisions"])
-                   if free < len(rows) else " |"),
+                + (
+                    " | colliding: " + ",".join(str(r["seed"]) for r in rows if r["collisions"])
+                    if free < len(rows)
+                    else " |"
+                ),
                 flush=True,
             )
     return 0

@@ -45,8 +45,10 @@ def main(argv: list[str] | None = None) -> int:
         i, j = np.unravel_index(np.argmin(bound), bound.shape)
         if bound[i, j] < 2.0 * sc.agent_radius:
             doomed.append(seed)
-            print(f"seed {seed}: agents {i + 1} and {j + 1} can keep at most {bound[i, j]:.3f} m "
-                  f"(< {2 * sc.agent_radius:g} m): contact whatever the control")
+            print(
+                f"seed {seed}: agents {i + 1} and {j + 1} can keep at most {bound[i, j]:.3f} m "
+                f"(< {2 * sc.agent_radius:g} m): contact whatever the control"
+            )
     print(f"{len(doomed)} of {args.seeds} seeds start with an unavoidable contact: {','.join(map(str, doomed))}")
     return 0
 

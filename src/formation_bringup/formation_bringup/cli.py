@@ -27,6 +27,7 @@ SUBCOMMANDS: tuple[str, ...] = (
     "animate",
     "play",
     "introspect",
+    "view",
 )
 
 

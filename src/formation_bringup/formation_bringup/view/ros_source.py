@@ -1,0 +1,197 @@
+"""The live source of ``formation view``: one rclpy node that re-serves every formation topic.
+
+The node discovers topics every ``discovery_period`` seconds (``get_topic_names_and_types``)
+and, once a topic has a publisher, serves every topic ``formation record`` records by default
+(formation_msgs types, Vector3Stamped, MarkerArray, Clock): it advertises the topic's Foxglove
+channel at once and subscribes one discovery period later, so that the clients connected at
+that moment are subscribed to the channel when the publishers' history arrives. Subscriptions are
+``raw=True``: the callback gets the serialized CDR bytes, which go out on the topic's Foxglove
+channel untouched (``ViewServer.forward``). The topics the scene decodes (agent states, virtual
+leader, affine transform, plan, obstacles) and the latched ones are always read; the others
+(commands, ``/formation/metrics``, ``/clock``, ...) only while a client is subscribed to their
+channel (as ``foxglove_bridge`` does): subscribed at the next discovery round after the first
+client subscribes, dropped at the round after the last one leaves. The QoS of the latched topics, and of every topic in
+lockstep (``/clock`` exists), is the recorder's (``bag_reader.adapted_qos``): reliable only if
+every publisher is, transient-local only if every publisher is (the plan, the obstacles and the
+stream topics' 100-step history reach a view started late), keep-last. In real time the stream
+topics are read best effort, volatile, keep-last 10, as the swarm's own real-time readers do:
+the freshest samples, and no publisher ever retransmits for the view. A keep-last reader never
+makes a DDS writer wait, and the SDK drops instead of queueing without bound for a slow
+WebSocket client, so the swarm never waits on the view; in lockstep the virtual leader does not
+count the view among the subscribers it waits for. The executor is rclpy's EventsExecutor when
+installed (less than half the CPU of the SingleThreadedExecutor per message, measured).
+
+The few types the scene needs are also decoded (:class:`..model.SwarmModel`); each completed
+step becomes a scene, transforms and metrics message (``ViewServer.publish_frame``). Log times
+are the receive times (wall clock, ns), as ``foxglove_bridge`` stamps live data.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from formation_bringup.view.channels import ViewServer
+from formation_bringup.view.model import SwarmModel
+
+DISCOVERY_PERIOD = 0.5  # [s]
+
+
+def _realtime_stream_qos():
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=10,
+        reliability=ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.VOLATILE,
+    )
+
+
+NO_TOPICS_WARNING = 10.0  # [s] without any formation topic before saying so (then every 30 s)
+
+
+def make_view_node(
+    view: ViewServer,
+    model: SwarmModel,
+    domain: int,
+    discovery_period: float = DISCOVERY_PERIOD,
+    no_topics_warning: float = NO_TOPICS_WARNING,
+):
+    """The view's rclpy node (built here so that importing this module needs no rclpy)."""
+    from rclpy.node import Node
+
+    from formation_bringup.bag_reader import BagError, adapted_qos, is_default_type, message_class
+    from formation_bringup.view.channels import LATCHED_TYPES
+
+    REALTIME_STREAM = _realtime_stream_qos()
+
+    class ViewNode(Node):
+        def __init__(self) -> None:
+            super().__init__("formation_view")
+            self.view = view
+            self.model = model
+            self.subscribed: dict[str, object] = {}
+            self.skipped: set[str] = set()
+            self.advertised: set[str] = set()
+            self.types: dict[str, str] = {}
+            self.started = time.monotonic()
+            self.next_warning = self.started + no_topics_warning
+            self.create_timer(discovery_period, self.discover)
+
+        def always(self, topic: str) -> bool:
+            """Topics read whether or not a client watches them: what the scene decodes, and the
+            latched ones (their last value goes to a client that subscribes later)."""
+            return self.model.wants(topic) or self.types.get(topic) in LATCHED_TYPES
+
+        def discover(self) -> None:
+            for topic in [t for t in self.subscribed if not self.always(t) and not self.view.watched(t)]:
+                self.destroy_subscription(self.subscribed.pop(topic))  # its last client left
+            graph = self.get_topic_names_and_types()
+            lockstep = any(topic == "/clock" for topic, _ in graph)
+            for topic, types in graph:
+                if topic in self.subscribed or topic in self.skipped:
+                    continue
+                if topic in self.advertised and not self.always(topic) and not self.view.watched(topic):
+                    continue  # on demand: subscribed once a client subscribes to its channel
+                matching = [t for t in types if is_default_type(t)]
+                if not matching:
+                    continue
+                msgtype = matching[0]
+                infos = [i for i in self.get_publishers_info_by_topic(topic) if i.topic_type == msgtype]
+                if not infos:
+                    continue
+                try:
+                    cls = message_class(msgtype)
+                except BagError as exc:
+                    self.get_logger().warning(f"not serving {topic}: {exc}")
+                    self.skipped.add(topic)
+                    continue
+                if topic not in self.advertised:
+                    # advertise now, subscribe at the next round: the clients connected now subscribe
+                    # to the new channel before the publishers' transient-local history arrives
+                    self.view.add_topic(topic, msgtype)
+                    self.advertised.add(topic)
+                    self.types[topic] = msgtype
+                    continue
+                qos = adapted_qos([i.qos_profile for i in infos], min_depth=10)
+                if not lockstep and msgtype not in LATCHED_TYPES:
+                    qos = REALTIME_STREAM  # real time: the freshest samples, no retransmission for the view
+                self.subscribed[topic] = self.create_subscription(
+                    cls, topic, self._callback(topic, msgtype), qos, raw=True
+                )
+            if not self.advertised and time.monotonic() >= self.next_warning:
+                waited = time.monotonic() - self.started
+                text = (
+                    f"no formation topics on ROS_DOMAIN_ID={domain} after {waited:.0f} s "
+                    "(is a swarm running in this domain? --domain D); still waiting"
+                )
+                print(f"formation view: {text}", file=sys.stderr, flush=True)
+                self.view.status(text, "warning")  # the Foxglove app shows it too
+                self.next_warning = time.monotonic() + 30.0
+
+        def _callback(self, topic: str, msgtype: str):
+            forward, ingest, publish = self.view.forward, self.model.ingest, self.view.publish_frame
+            decoded = self.model.wants(topic)
+
+            def on_message(raw: bytes) -> None:
+                now = time.time_ns()
+                forward(topic, msgtype, raw, now)
+                if decoded:
+                    for frame in ingest(topic, raw):
+                        publish(frame, now)
+
+            return on_message
+
+    return ViewNode()
+
+
+def _executor():
+    """rclpy's EventsExecutor (C++, no wait-set rebuild per message) when installed, else the
+    SingleThreadedExecutor; ``FORMATION_VIEW_EXECUTOR=single`` forces the latter."""
+    import os
+
+    from rclpy.executors import SingleThreadedExecutor
+
+    if os.environ.get("FORMATION_VIEW_EXECUTOR", "events") != "single":
+        try:
+            from rclpy.experimental.events_executor import EventsExecutor
+
+            return EventsExecutor()
+        except (ImportError, AttributeError):
+            pass
+    return SingleThreadedExecutor()
+
+
+def serve_live(
+    view: ViewServer,
+    domain: int,
+    stop: dict,
+    trail_seconds: float = 5.0,
+    no_topics_warning: float = NO_TOPICS_WARNING,
+) -> int:
+    """Spin the view node until ``stop['why']`` is set (signal handler); returns the exit status."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    model = SwarmModel(trail_seconds=trail_seconds)
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO, domain_id=domain)
+    node = make_view_node(view, model, domain, no_topics_warning=no_topics_warning)
+    executor = _executor()
+    executor.add_node(node)
+    reported_bad = 0
+    try:
+        while stop["why"] is None:
+            executor.spin_once(timeout_sec=0.1)
+            view.resend_latched()
+            if model.bad_messages > reported_bad:
+                if reported_bad < 5:
+                    print(
+                        f"formation view: ignored a malformed message: {model.last_error}", file=sys.stderr, flush=True
+                    )
+                reported_bad = model.bad_messages
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
