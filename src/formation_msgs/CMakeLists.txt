@@ -18,6 +18,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/FormationMetrics.msg"
   "msg/NominalFormation.msg"
   "msg/ManeuverPlan.msg"
+  "msg/Auth.msg"
+  "msg/Alarm.msg"
   "srv/AddObstacle.srv"
   "srv/RemoveObstacle.srv"
   "srv/ListObstacles.srv"

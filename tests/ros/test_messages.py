@@ -52,6 +52,8 @@ def _fill(msg: object, seed: float = 1.0) -> object:
             setattr(msg, name, array.array("d", [seed, -2.5 * seed, math.pi]))
         elif typ.startswith("sequence<uint32"):
             setattr(msg, name, array.array("I", [1, 2, 3]))
+        elif typ.startswith("sequence<uint8"):  # Auth.signature
+            setattr(msg, name, bytes(range(64)))
         elif typ.startswith("sequence<"):
             elem_cls = _sequence_element_class(msg, name)
             setattr(msg, name, [_fill(elem_cls(), seed + 1), _fill(elem_cls(), seed + 2)])

@@ -55,7 +55,7 @@ from formation_msgs.msg import (
     VirtualLeaderState,
 )
 from formation_msgs.srv import SetManeuver
-from formation_ros import names, qos
+from formation_ros import auth, names, qos
 
 
 class AffinePlannerNode(Node):
@@ -103,13 +103,13 @@ class AffinePlannerNode(Node):
         self.realtime = self.mode == "realtime"
         stream_in = qos.stream_subscription(self.realtime)
 
-        self.pub_nominal = self.create_publisher(NominalFormation, names.NOMINAL, qos.LATCHED)
-        self.pub_maneuver = self.create_publisher(ManeuverPlan, names.MANEUVER, qos.LATCHED)
-        self.pub_affine = self.create_publisher(AffineTransform, names.AFFINE, qos.STREAM)
+        self.pub_nominal = auth.publisher(self, NominalFormation, names.NOMINAL, qos.LATCHED)
+        self.pub_maneuver = auth.publisher(self, ManeuverPlan, names.MANEUVER, qos.LATCHED)
+        self.pub_affine = auth.publisher(self, AffineTransform, names.AFFINE, qos.STREAM)
         self.pub_metrics = self.create_publisher(FormationMetrics, names.METRICS, qos.STREAM)
         self._affine_msg = AffineTransform()
-        self.create_subscription(VirtualLeaderState, names.VIRTUAL_LEADER, self.on_virtual_leader, stream_in)
-        self.create_subscription(ObstacleArray, names.OBSTACLES, self.on_obstacles, qos.LATCHED)
+        auth.subscription(self, VirtualLeaderState, names.VIRTUAL_LEADER, self.on_virtual_leader, stream_in)
+        auth.subscription(self, ObstacleArray, names.OBSTACLES, self.on_obstacles, qos.LATCHED)
         subscribe_agent_states(self, self.n, self.on_state, stream_in, self.aggregate_states, self.realtime)
         self.create_service(SetManeuver, names.SET_MANEUVER, self.on_set_maneuver)
         self.contingency = ContingencyPlans(sc.nominal, sc.edges)

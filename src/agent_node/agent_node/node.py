@@ -62,7 +62,7 @@ from rclpy.clock import ClockType
 from rclpy.node import Node
 
 from formation_msgs.msg import AffineTransform, AgentState, NominalFormation, ObstacleArray, VirtualLeaderState
-from formation_ros import names, qos
+from formation_ros import auth, names, qos
 
 if TYPE_CHECKING:
     from formation_ros.convert import AffineMsgSample, AgentSample, NominalPlan, VirtualLeaderMsgSample
@@ -165,23 +165,23 @@ class AgentNode(Node):
         self.realtime = self.mode == "realtime"
         stream_in = qos.stream_subscription(self.realtime)
 
-        self.pub_state = self.create_publisher(AgentState, names.agent_state(self.agent_id), qos.STREAM)
+        self.pub_state = auth.publisher(self, AgentState, names.agent_state(self.agent_id), qos.STREAM)
         self.pub_cmd = self.create_publisher(Vector3Stamped, names.agent_command(self.agent_id), qos.STREAM)
         self._state_msg = AgentState()
         self._cmd_msg = Vector3Stamped()
         self.inputs = inputs
         if inputs is None:
-            self.create_subscription(NominalFormation, names.NOMINAL, self.on_nominal, qos.LATCHED)
-            self.create_subscription(ObstacleArray, names.OBSTACLES, self.on_obstacles, qos.LATCHED)
+            auth.subscription(self, NominalFormation, names.NOMINAL, self.on_nominal, qos.LATCHED)
+            auth.subscription(self, ObstacleArray, names.OBSTACLES, self.on_obstacles, qos.LATCHED)
             # Real-time inputs are aged from their DDS reception time (formation_ros.reception).
             vl_cb, affine_cb, state_cb = (
                 with_reception(cb) for cb in (self.on_virtual_leader, self.on_affine, self.on_state)
             )
-            self.create_subscription(VirtualLeaderState, names.VIRTUAL_LEADER, vl_cb, stream_in)
-            self.create_subscription(AffineTransform, names.AFFINE, affine_cb, stream_in)
+            auth.subscription(self, VirtualLeaderState, names.VIRTUAL_LEADER, vl_cb, stream_in)
+            auth.subscription(self, AffineTransform, names.AFFINE, affine_cb, stream_in)
             for j in range(1, n + 1):
                 if j != self.agent_id:
-                    self.create_subscription(AgentState, names.agent_state(j), state_cb, stream_in)
+                    auth.subscription(self, AgentState, names.agent_state(j), state_cb, stream_in)
         self.vehicle: tuple[float, object] | None = None  # (arrival, AgentSample) for plant: external
         # lockstep, plant: external: the step whose measured state the agent waits for, and the
         # command of the step being flown (re-sent while it waits)
@@ -191,7 +191,8 @@ class AgentNode(Node):
         # so the virtual leader starts the clock when every aircraft can fly its first step
         self.vehicle_ready = self.realtime or self.plant != "external"
         if self.plant == "external":
-            self.create_subscription(
+            auth.subscription(
+                self,
                 AgentState,
                 names.vehicle_state(self.agent_id),
                 with_reception(self.on_vehicle_state),

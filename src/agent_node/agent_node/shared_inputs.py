@@ -74,7 +74,7 @@ from formation_msgs.msg import (
     ObstacleArray,
     VirtualLeaderState,
 )
-from formation_ros import names, qos
+from formation_ros import auth, names, qos
 
 if TYPE_CHECKING:
     from rclpy.node import Node
@@ -190,20 +190,20 @@ class SharedInputs:
 
     def _subscribe(self, node: AgentNode) -> None:
         stream_in = qos.stream_subscription(node.realtime)
-        node.create_subscription(NominalFormation, names.NOMINAL, self.on_nominal, qos.LATCHED)
-        node.create_subscription(ObstacleArray, names.OBSTACLES, self.on_obstacles, qos.LATCHED)
+        auth.subscription(node, NominalFormation, names.NOMINAL, self.on_nominal, qos.LATCHED)
+        auth.subscription(node, ObstacleArray, names.OBSTACLES, self.on_obstacles, qos.LATCHED)
         # Real-time inputs are aged from their DDS reception time (formation_ros.reception).
         vl_cb, affine_cb = with_reception(self.on_virtual_leader), with_reception(self.on_affine)
-        node.create_subscription(VirtualLeaderState, names.VIRTUAL_LEADER, vl_cb, stream_in)
-        node.create_subscription(AffineTransform, names.AFFINE, affine_cb, stream_in)
+        auth.subscription(node, VirtualLeaderState, names.VIRTUAL_LEADER, vl_cb, stream_in)
+        auth.subscription(node, AffineTransform, names.AFFINE, affine_cb, stream_in)
         if self.aggregating:
             states_cb = with_reception(self.on_states)
-            node.create_subscription(AgentStateArray, names.AGENT_STATES, states_cb, qos.AGGREGATE_FRESHEST)
+            auth.subscription(node, AgentStateArray, names.AGENT_STATES, states_cb, qos.AGGREGATE_FRESHEST)
             return
         state_cb = with_reception(self.on_state)
         for j in range(1, node.scenario.num_agents + 1):
             if j not in self.local_ids:
-                node.create_subscription(AgentState, names.agent_state(j), state_cb, stream_in)
+                auth.subscription(node, AgentState, names.agent_state(j), state_cb, stream_in)
 
     @property
     def _node(self) -> Node:

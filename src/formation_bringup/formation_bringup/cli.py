@@ -18,6 +18,7 @@ SUBCOMMANDS: tuple[str, ...] = (
     "compare",
     "tune",
     "launch",
+    "keys",
     "vehicle",
     "record",
     "analyze",

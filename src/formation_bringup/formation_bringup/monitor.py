@@ -1,9 +1,14 @@
 """The launcher's own node: listens to everything the swarm publishes and logs the flight.
 
-It only subscribes (never publishes), so it does not change the run it watches.
+It only subscribes, so it does not change the run it watches (it publishes on
+``/formation/alarms`` only if it has to refuse a message itself). With a roster
+(``formation_ros.auth``) it verifies every message as the nodes do, so the report never counts
+a forged sample, and it collects the swarm's alarms for the report.
 """
 
 from __future__ import annotations
+
+import time
 
 from formation_ros.agent_states import subscribe_agent_states
 from formation_ros.convert import (
@@ -18,8 +23,8 @@ from formation_ros.flight_log import FlightLog
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-from formation_msgs.msg import AffineTransform, AgentState, NominalFormation, ObstacleArray, VirtualLeaderState
-from formation_ros import names, qos
+from formation_msgs.msg import AffineTransform, AgentState, Alarm, NominalFormation, ObstacleArray, VirtualLeaderState
+from formation_ros import auth, names, qos
 
 
 class FlightMonitor(Node):
@@ -37,13 +42,16 @@ class FlightMonitor(Node):
         # The recorder wants every message, in either time mode: reliable, with the publishers'
         # transient-local history (qos.STREAM), never the freshest-only real-time profile.
         stream_in = qos.STREAM
-        self.create_subscription(NominalFormation, names.NOMINAL, self._on_nominal, qos.LATCHED)
-        self.create_subscription(ObstacleArray, names.OBSTACLES, self._on_obstacles, qos.LATCHED)
-        self.create_subscription(VirtualLeaderState, names.VIRTUAL_LEADER, self._on_vl, stream_in)
-        self.create_subscription(AffineTransform, names.AFFINE, self._on_affine, stream_in)
+        auth.subscription(self, NominalFormation, names.NOMINAL, self._on_nominal, qos.LATCHED)
+        auth.subscription(self, ObstacleArray, names.OBSTACLES, self._on_obstacles, qos.LATCHED)
+        auth.subscription(self, VirtualLeaderState, names.VIRTUAL_LEADER, self._on_vl, stream_in)
+        auth.subscription(self, AffineTransform, names.AFFINE, self._on_affine, stream_in)
         subscribe_agent_states(
             self, num_agents, self._on_state, stream_in, aggregate, realtime, aggregate_qos=stream_in
         )
+        self.alarms: dict[tuple[str, str, str, int], Alarm] = {}  # (receiver, topic, sender, reason) -> latest
+        self.first_alarm: float | None = None  # wall time of the first alarm heard [s since epoch]
+        self.create_subscription(Alarm, names.ALARMS, self._on_alarm, qos.ALARMS)
         self._executor = SingleThreadedExecutor(context=self.context)
         self._executor.add_node(self)
 
@@ -73,6 +81,41 @@ class FlightMonitor(Node):
 
     def _on_state(self, msg: AgentState) -> None:
         self._guard(lambda m: self.log.add_state(agent_state_from_msg(m, self.dim, self.n)), msg)
+
+    def _on_alarm(self, msg: Alarm) -> None:
+        key = (msg.receiver, msg.topic, msg.sender, int(msg.reason))
+        self.alarms[key] = msg
+        if self.first_alarm is None:
+            self.first_alarm = time.time()
+
+    def alarm_report(self, secure: bool) -> dict:
+        """The report's security part: how messages were checked and what was refused.
+
+        ``refused_messages``: per topic and claimed sender, the largest count any receiver
+        reported (every receiver of a topic refuses the same forged stream); ``alarms``: one
+        entry per receiver, topic, sender and reason."""
+        per_stream: dict[str, int] = {}
+        for (_, topic, sender, _), m in self.alarms.items():
+            key = f"{topic} {sender or '(unsigned)'}"
+            per_stream[key] = max(per_stream.get(key, 0), int(m.count))
+        own = auth.alarm_sink(self).counts() if secure else {}
+        return {
+            "authentication": "ed25519" if secure else "insecure",
+            "refused_messages": per_stream,
+            "refused_by_monitor": own,
+            "alarms": [
+                {
+                    "receiver": r,
+                    "topic": t,
+                    "sender": s,
+                    "reason": auth.REASON_NAMES.get(reason, str(reason)),
+                    "count": int(m.count),
+                    "publisher_gid": m.publisher_gid,
+                    "detail": m.detail,
+                }
+                for (r, t, s, reason), m in sorted(self.alarms.items())
+            ],
+        }
 
     def lockstep_done(self, steps: int) -> bool:
         """True once every agent the virtual leader counted at the last step reported it."""

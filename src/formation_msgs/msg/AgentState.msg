@@ -18,3 +18,4 @@ geometry_msgs/Point position         # p_i [m], world frame
 geometry_msgs/Vector3 velocity       # v_i [m/s], world frame
 geometry_msgs/Vector3 acceleration   # effective acceleration over the previous step [m/s^2] (RK4 mean slope, eqs. 16-17)
 float64 apf_force            # |f_i^p| of eq. 15 at the last control evaluation [m/s^2]; the virtual leader slows as it grows
+Auth auth                    # sender, sequence, stamp and Ed25519 signature (formation_ros.auth); empty signature = unsigned

@@ -14,3 +14,4 @@ float64 agent_radius         # collision radius of one agent [m]
 float64 tracking_tolerance   # e_xmax for the track-accuracy metric [m]
 float64 dt                   # control step [s]
 string method                # "proposed" or "affine"
+Auth auth                    # sender, sequence, stamp and Ed25519 signature (formation_ros.auth); empty signature = unsigned

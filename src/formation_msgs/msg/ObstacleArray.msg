@@ -3,3 +3,4 @@
 
 std_msgs/Header header       # stamp: time of this snapshot; frame_id: world frame
 Obstacle[] obstacles
+Auth auth                    # sender, sequence, stamp and Ed25519 signature (formation_ros.auth); empty signature = unsigned

@@ -12,3 +12,4 @@ float64 maneuver_time        # maneuver time tau [s]
 float64 max_apf_force        # largest |f_i^p| reported by the agents that set speed_scale [m/s^2]
 uint32[] agents             # 1-based ids of the agents whose state for this step was received (lockstep:
                              # the agents expected to step; an agent missing here timed out and is dropped)
+Auth auth                    # sender, sequence, stamp and Ed25519 signature (formation_ros.auth); empty signature = unsigned

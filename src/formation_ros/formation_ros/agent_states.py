@@ -21,7 +21,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
 from formation_msgs.msg import AgentState, AgentStateArray
-from formation_ros import names, qos
+from formation_ros import auth, names, qos
 from formation_ros.params import declare
 
 #: What the ``aggregate_states`` parameter of the swarm-wide nodes says.
@@ -58,7 +58,7 @@ def subscribe_agent_states(
             for state in msg.states:
                 on_state(state)
 
-        node.create_subscription(AgentStateArray, names.AGENT_STATES, on_states, aggregate_qos)
+        auth.subscription(node, AgentStateArray, names.AGENT_STATES, on_states, aggregate_qos)
         return
     for j in range(1, num_agents + 1):
-        node.create_subscription(AgentState, names.agent_state(j), on_state, per_agent_qos)
+        auth.subscription(node, AgentState, names.agent_state(j), on_state, per_agent_qos)

@@ -20,6 +20,8 @@ CLOCK = "/clock"  # rosgraph_msgs/Clock, lockstep mode only
 #: formation_msgs/AgentStateArray: one message per agent host (K agents per process) and real-time
 #: tick, the same samples as its agents' /uav<i>/state (read with parameter aggregate_states)
 AGENT_STATES = f"{FORMATION_NS}/agent_states"
+#: formation_msgs/Alarm: messages a node refused (unsigned, forged, replayed, implausible; formation_ros.auth)
+ALARMS = f"{FORMATION_NS}/alarms"
 
 # Services
 ADD_OBSTACLE = f"{FORMATION_NS}/add_obstacle"

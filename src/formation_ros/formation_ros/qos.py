@@ -21,6 +21,9 @@
   period). The hosts publish it with ``STREAM``, as the per-agent states.
 * ``CLOCK`` — ``/clock`` in lockstep mode: reliable keep-last 1 (each tick supersedes the
   last; a best-effort subscriber such as rclpy's TimeSource still matches).
+* ``ALARMS`` — ``/formation/alarms`` (formation_ros.auth): reliable, transient-local, keep-last
+  100, so the launcher's monitor and a recorder that match late still get the first alarms of
+  an attack; alarms are rate-limited per topic, sender and reason, so 100 is minutes of them.
 """
 
 from __future__ import annotations
@@ -60,6 +63,13 @@ CLOCK = QoSProfile(
     depth=1,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
+)
+
+ALARMS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 
 

@@ -46,7 +46,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from rclpy.node import Node
 
 from formation_msgs.msg import AgentState, AttitudeSetpoint
-from formation_ros import names, qos
+from formation_ros import auth, names, qos
 from mavlink_bridge import frames
 from mavlink_bridge.bridge import (
     PITCH_MAX_DEFAULT,
@@ -214,7 +214,7 @@ class BridgeNode(Node):
         self.sent = 0
 
         self.pub_setpoint = self.create_publisher(AttitudeSetpoint, names.attitude_setpoint(self.agent_id), qos.STREAM)
-        self.pub_state = self.create_publisher(AgentState, names.vehicle_state(self.agent_id), qos.STREAM)
+        self.pub_state = auth.publisher(self, AgentState, names.vehicle_state(self.agent_id), qos.STREAM)
         self.create_subscription(
             Vector3Stamped, names.agent_command(self.agent_id), self.on_command, qos.STREAM_FRESHEST
         )

@@ -68,7 +68,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from formation_msgs.msg import AgentState, Obstacle, ObstacleArray
 from formation_msgs.srv import AddObstacle, ListObstacles, RemoveObstacle
-from formation_ros import names, qos
+from formation_ros import auth, names, qos
 
 FRAME_ID = "map"
 #: Prefix of generated ids (the paper's "sudden obstacles").
@@ -162,7 +162,7 @@ class ObstacleServer(Node):
         self._markers_dirty = True
         self._marker_keys: tuple | None = None  # obstacle ids and agent ids of the last MarkerArray
 
-        self.pub_obstacles = self.create_publisher(ObstacleArray, names.OBSTACLES, qos.LATCHED)
+        self.pub_obstacles = auth.publisher(self, ObstacleArray, names.OBSTACLES, qos.LATCHED)
         self.pub_markers = self.create_publisher(MarkerArray, names.MARKERS, qos.LATCHED)
         self.create_service(AddObstacle, names.ADD_OBSTACLE, self.on_add)
         self.create_service(RemoveObstacle, names.REMOVE_OBSTACLE, self.on_remove)

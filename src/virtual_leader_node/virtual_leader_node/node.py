@@ -33,7 +33,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from formation_msgs.msg import AgentState, ManeuverPlan, VirtualLeaderState
-from formation_ros import names, qos
+from formation_ros import auth, names, qos
 
 
 class VirtualLeaderNode(Node):
@@ -98,9 +98,9 @@ class VirtualLeaderNode(Node):
         self.dropped = 0
         self._msg = VirtualLeaderState()
         self._clock = Clock()
-        self.pub = self.create_publisher(VirtualLeaderState, names.VIRTUAL_LEADER, qos.STREAM)
+        self.pub = auth.publisher(self, VirtualLeaderState, names.VIRTUAL_LEADER, qos.STREAM)
         self.pub_clock = self.create_publisher(Clock, names.CLOCK, qos.CLOCK) if not self.realtime else None
-        self.create_subscription(ManeuverPlan, names.MANEUVER, self.on_maneuver, qos.LATCHED)
+        auth.subscription(self, ManeuverPlan, names.MANEUVER, self.on_maneuver, qos.LATCHED)
         stream_in = qos.stream_subscription(self.realtime)
         subscribe_agent_states(self, n, self.on_state, stream_in, self.aggregate_states, self.realtime)
         if self.realtime:

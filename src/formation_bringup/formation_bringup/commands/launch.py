@@ -27,6 +27,7 @@ from pathlib import Path
 from formation_core.scenario import load_scenario
 from formation_ros.ids import uav_cli_args
 
+from formation_bringup import security
 from formation_bringup.processes import ProcessGroup, ProcessSpec
 from formation_bringup.report import write_outputs
 
@@ -104,6 +105,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         metavar="NAME[,NAME...]",
         help="do not start these processes: they run on other machines (see docs/reliability.md)",
     )
+    security.add_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -175,6 +177,7 @@ def node_specs(
     plant: str = "ideal",
     observers: int = 0,
     agents_per_process: int = 1,
+    aggregate: bool | None = None,
 ) -> list[ProcessSpec]:
     """The processes of one swarm: planner, virtual leader, obstacle server, one per agent.
 
@@ -189,7 +192,7 @@ def node_specs(
     groups = agent_groups(n, agents_per_process) if agents_per_process > 1 else []
     subscribers = len(groups) if groups else n  # of /formation/virtual_leader, one per agent process
     common = ["-p", f"scenario:={scenario_path}", "-p", f"use_sim_time:={sim_time}"]
-    aggregate = aggregates_states(mode, agents_per_process)
+    aggregate = aggregates_states(mode, agents_per_process) if aggregate is None else aggregate
     swarm = ["-p", "aggregate_states:=true"] if aggregate else []  # the nodes that hear every agent
     mm = ["-p", f"method:={method}", "-p", f"mode:={mode}"]
     specs = [
@@ -340,6 +343,20 @@ def run(args: argparse.Namespace) -> int:
         {k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTDDS_BUILTIN_TRANSPORTS")}
     )
     out_dir = Path(args.out or f"runs/{scenario.name}-{method}-{args.mode}")
+    if getattr(args, "sros2", None):
+        why = security.refuse_sros2(args.sros2)
+        if why:
+            print(f"formation launch: error: {why}", file=sys.stderr)
+            return 2
+    try:  # signed messages (issue 18): a keystore per run unless --insecure / --keys
+        keys = security.prepare(args, scenario.num_agents, scenario.name, domain, args.plant)
+    except ValueError as exc:
+        print(f"formation launch: error: {exc}", file=sys.stderr)
+        return 2
+    env.update(keys.environment())
+    os.environ.update(keys.environment())  # the monitor verifies with the run's roster
+    security.reset_context()
+    keys.keep_roster(out_dir)
     realtime = args.mode == "realtime"
     timeout = (
         args.timeout
@@ -363,7 +380,9 @@ def run(args: argparse.Namespace) -> int:
     # the swarm the same way.
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, _interrupt)
-    aggregate = aggregates_states(args.mode, getattr(args, "agents_per_process", 1))
+    # A signed state inside an aggregate is not its signed bytes (formation_ros.auth): signed runs
+    # read every /uav<i>/state.
+    aggregate = aggregates_states(args.mode, getattr(args, "agents_per_process", 1)) and not keys.secure
     monitor = FlightMonitor(scenario.num_agents, scenario.dim, realtime, aggregate)
     group = ProcessGroup(env, echo=echo)
     observers = 1 + (1 if args.record else 0)  # the monitor (and the recorder) must see step 0
@@ -376,6 +395,7 @@ def run(args: argparse.Namespace) -> int:
         args.plant,
         observers,
         getattr(args, "agents_per_process", 1),
+        aggregate,
     )
     if args.plant == "mavlink":
         airframe = str(Path(args.airframe or repo_root() / "scenarios" / "airframes" / "aerobatic.yaml").resolve())
@@ -390,7 +410,7 @@ def run(args: argparse.Namespace) -> int:
             lockstep=args.mode == "lockstep",
         )
         specs = vehicles + specs
-    specs = place_specs(specs, args.netns, args.external)
+    specs = keys.give_keys(place_specs(specs, args.netns, args.external))
     if args.record:  # formation record (issue 6): started first, so it is subscribed before the flight
         report = {"mode": args.mode, "processes": len(specs) + 1, "plant": getattr(args, "plant", None)}
         start_recorder(group, args.record, scenario, method, args.mode, report)
@@ -446,7 +466,9 @@ def run(args: argparse.Namespace) -> int:
         if args.record and status == 0:
             recorder_grace(monitor)
         codes = group.stop()
+        keys.close()
         monitor.destroy_node()
+        security.forget(keys)
         rclpy.try_shutdown()
     abnormal = {name: code for name, code in codes.items() if code not in (0, -2, 130)}
     if abnormal:
@@ -460,6 +482,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"formation launch: no report: {exc}", file=sys.stderr)
         return status or 1
     extra = {"mode": args.mode, "processes": len(codes), "plant": args.plant}
+    extra.update(monitor.alarm_report(keys.secure))
     if args.plant == "mavlink":
         extra.update(_ideal_comparison(scenario, method, record))
     write_outputs(record, out_dir, figures=not args.no_figures, extra=extra)

@@ -1,0 +1,164 @@
+"""How ``formation launch`` secures a run: a keystore per run, each process given only its keys.
+
+By default the launcher writes a fresh keystore (``formation_ros.keys``) into a private
+temporary directory, gives every process ``FORMATION_ROSTER`` (the public roster) and
+``FORMATION_KEYS`` (the private keys of the nodes that process hosts, no others), verifies in
+its own monitor with the same roster, copies the roster next to the report (``roster.yaml``:
+public keys only, so ``formation analyze`` can verify a bag) and deletes the private keys when
+the run ends. ``--keys DIR`` flies with an existing keystore (``formation keys create``; needed
+when processes run on other machines, ``--external``); ``--insecure`` signs and verifies nothing
+and says so loudly; ``--sros2 DIR`` asks for DDS Security, which this build cannot do.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from formation_ros.auth import ENV_INSECURE, ENV_KEYS, ENV_ROSTER
+from formation_ros.keys import (
+    ROSTER_FILE,
+    KeystoreError,
+    create_keystore,
+    key_paths,
+    keys_for_process,
+    load_roster,
+    swarm_members,
+)
+
+from formation_bringup.processes import ProcessSpec
+from formation_ros import auth
+
+INSECURE_BANNER = (
+    "formation launch: WARNING --insecure: messages are neither signed nor verified; any process on "
+    "ROS_DOMAIN_ID={domain} can speak for any node (docs/reliability.md, 'Threat model')"
+)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    g = p.add_mutually_exclusive_group()
+    g.add_argument(
+        "--insecure",
+        action="store_true",
+        help="sign and verify nothing (today's behaviour before issue 18; experiments only)",
+    )
+    g.add_argument(
+        "--keys",
+        metavar="DIR",
+        default=None,
+        help="fly with this keystore (formation keys create DIR) instead of a fresh one per run",
+    )
+    g.add_argument(
+        "--sros2",
+        metavar="DIR",
+        default=None,
+        help="SROS2 / DDS Security keystore (formation keys create --sros2); needs a Fast DDS built with security",
+    )
+
+
+@dataclass
+class RunKeys:
+    """The keystore of one run (None when insecure) and whether the launcher owns it."""
+
+    directory: Path | None
+    owned: bool
+    num_agents: int
+
+    @property
+    def secure(self) -> bool:
+        return self.directory is not None
+
+    def environment(self) -> dict[str, str]:
+        """What every process (and the launcher's monitor) gets, before its own keys."""
+        if self.directory is None:
+            return {ENV_INSECURE: "1"}
+        return {ENV_ROSTER: str(self.directory / ROSTER_FILE), ENV_INSECURE: "0"}
+
+    def give_keys(self, specs: list[ProcessSpec]) -> list[ProcessSpec]:
+        """Each spec with the environment above and the private keys of the nodes it runs."""
+        base = self.environment()
+        out = []
+        for spec in specs:
+            env = {**spec.env, **base}
+            if self.directory is not None:
+                env[ENV_KEYS] = os.pathsep.join(key_paths(self.directory, keys_for_process(spec.name, self.num_agents)))
+            out.append(ProcessSpec(spec.name, spec.argv, env))
+        return out
+
+    def keep_roster(self, out_dir: Path) -> None:
+        if self.directory is not None:
+            out_dir.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(self.directory / ROSTER_FILE, out_dir / ROSTER_FILE)
+
+    def close(self) -> None:
+        if self.owned and self.directory is not None:
+            shutil.rmtree(self.directory, ignore_errors=True)
+
+
+def prepare(args: argparse.Namespace, num_agents: int, scenario_name: str, domain: int, plant: str) -> RunKeys:
+    """The run's keys from the launch options; KeystoreError (exit 2) for a keystore that does
+    not fit the swarm. ``--sros2`` is refused earlier by :func:`refuse_sros2`."""
+    if getattr(args, "insecure", False):
+        print(INSECURE_BANNER.format(domain=domain), file=sys.stderr)
+        return RunKeys(None, False, num_agents)
+    bridges = plant == "mavlink"
+    if getattr(args, "keys", None):
+        directory = Path(args.keys).resolve()
+        roster = load_roster(directory)
+        needed = {m.name for m in swarm_members(num_agents, bridges)}
+        missing = sorted(needed - set(roster.members))
+        if missing:
+            raise KeystoreError(f"--keys {directory}: roster lacks {', '.join(missing)} (made for another swarm?)")
+        return RunKeys(directory, False, num_agents)
+    directory = Path(tempfile.mkdtemp(prefix="formation-keys-"))
+    create_keystore(directory, swarm_members(num_agents, bridges), scenario=scenario_name, overwrite=True)
+    return RunKeys(directory, True, num_agents)
+
+
+#: What the PyPI Fast DDS answers to ROS_SECURITY_ENABLE=true (measured, docs/reliability.md).
+SROS2_UNAVAILABLE = (
+    "This Fast DDS version doesn't have the security libraries. Please compile Fast DDS using the -DSECURITY=ON"
+)
+
+
+def dds_security_available() -> bool:
+    """Whether this install's Fast DDS has the DDS Security plugins compiled in: a build with
+    ``-DSECURITY=ON`` carries the builtin authentication plugin's name in ``libfastrtps``."""
+    for directory in (Path(sys.prefix) / "lib", *map(Path, os.environ.get("LD_LIBRARY_PATH", "").split(os.pathsep))):
+        lib = directory / "libfastrtps.so"
+        if lib.exists():
+            try:
+                return b"builtin.PKI-DH" in lib.resolve().read_bytes()
+            except OSError:
+                return False
+    return False
+
+
+def refuse_sros2(directory: str) -> str | None:
+    """Why ``--sros2`` cannot run on this install (the measured reason), for the exit-2 message;
+    None where the Fast DDS has security."""
+    if dds_security_available():
+        return None
+    return (
+        f"--sros2 {directory}: DDS Security is not available with this ROS 2 install: its Fast DDS fails with "
+        f"'{SROS2_UNAVAILABLE}' (measured with ROS_SECURITY_ENABLE=true, Enforce and Permissive, and a complete "
+        "keystore). Fly with the default signed messages, or use the Docker image of a full ROS 2 install "
+        "(docker/README.md)."
+    )
+
+
+def reset_context() -> None:
+    """Make this process (the launcher's monitor) re-read the signing environment."""
+    auth.configure(None)
+
+
+def forget(keys: RunKeys) -> None:
+    """After a run: drop the run's variables from this process's environment and context."""
+    for name in keys.environment():
+        os.environ.pop(name, None)
+    auth.configure(None)

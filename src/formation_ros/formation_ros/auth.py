@@ -1,0 +1,517 @@
+"""Authenticated swarm messages where DDS cannot do it: sign on publish, verify before any logic.
+
+The PyPI Fast DDS of this stack has no DDS Security (``ROS_SECURITY_ENABLE=true`` fails with
+"This Fast DDS version doesn't have the security libraries"), so any process on the domain can
+publish anything. Every message the swarm acts on therefore carries a ``formation_msgs/Auth``
+field: the sender's roster name, a per-sender sequence number, the sender's clock and an Ed25519
+signature over the message's CDR bytes with the signature empty (``formation_ros.keys``).
+
+The signed bytes are the very bytes on the wire. Fast CDR leaves alignment padding
+uninitialised, so serialising the same message twice can give different bytes (measured: a
+receiver's re-serialisation never matched); a signature over a re-serialisation would not
+verify. ``auth`` is the last field of every signed message and ``signature`` the last field of
+``Auth``, so the serialised message with an empty signature ends with the signature's length
+0: the publisher signs those bytes, puts length 64 and the signature in their place and
+publishes the result as a serialised message; the receiver takes the raw bytes, restores the
+length 0, verifies, and only then deserialises.
+
+Nodes create their publishers and subscriptions through :func:`publisher` and
+:func:`subscription` (and :func:`formation_ros.agent_states.subscribe_agent_states`). A
+subscription's :class:`Guard` drops, before the node's callback runs, a message that is
+
+* unsigned, from a sender not in the roster, or badly signed;
+* from a valid sender whose role does not allow it: a topic it may not publish, or an
+  AgentState for another agent id (so a stolen uav5 key cannot speak for uav3);
+* replayed: its sequence is not above the last accepted from that sender on that topic;
+* stale or from the future against the receiver's clock (``FORMATION_AUTH_MAX_AGE``, default
+  2 s; latched topics, which late joiners legitimately get old, are exempt from the age check);
+* implausible for a validly signed sender (an optional per-subscription ``check``, e.g.
+  :class:`formation_ros.plausibility.StatePlausibility` against a stolen key).
+
+Each drop is counted per topic, sender and reason, logged (one line naming the topic, the
+claimed sender and the publisher's DDS GID, then at most every 5 s per kind), and published
+on ``/formation/alarms`` (``formation_msgs/Alarm``, at most twice a second per kind, with the
+running count), so a flood costs the receiver a dictionary look-up per message, not a log line.
+
+Configuration, read once per process from the environment (``formation launch`` sets it):
+
+* ``FORMATION_ROSTER``: the run's ``roster.yaml``; ``FORMATION_KEYS``: this process's private
+  key files (``os.pathsep``-separated), one per node it hosts — no other node's key;
+* ``FORMATION_INSECURE=1``: sign and verify nothing (``formation launch --insecure``), logged
+  as a warning by every node. Without a roster the node runs insecure the same way.
+"""
+
+from __future__ import annotations
+
+import inspect
+import os
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile
+from rclpy.serialization import deserialize_message, serialize_message
+
+from formation_msgs.msg import AgentState, AgentStateArray, Alarm
+from formation_ros import names
+from formation_ros import qos as qos_profiles
+from formation_ros.keys import ROLE_AGENT, ROLE_BRIDGE, KeystoreError, Roster, load_private_key, load_roster
+
+ENV_ROSTER = "FORMATION_ROSTER"
+ENV_KEYS = "FORMATION_KEYS"
+ENV_INSECURE = "FORMATION_INSECURE"
+ENV_MAX_AGE = "FORMATION_AUTH_MAX_AGE"
+
+#: A signed stamp older than this on the receiver's clock is stale [s] (loopback latency is
+#: milliseconds; a loaded two-core machine delays callbacks by up to a few hundred).
+MAX_AGE = 2.0
+#: A signed stamp this far ahead of the receiver's clock is from the future [s].
+MAX_FUTURE = 0.5
+#: Per topic, sender and reason: a log line at most this often [s] ...
+LOG_PERIOD = 5.0
+#: ... and an Alarm message at most this often [s].
+ALARM_PERIOD = 0.5
+
+REASON_NAMES = {
+    Alarm.REASON_UNSIGNED: "unsigned",
+    Alarm.REASON_UNKNOWN_SENDER: "unknown sender",
+    Alarm.REASON_BAD_SIGNATURE: "bad signature",
+    Alarm.REASON_ROLE: "role violation",
+    Alarm.REASON_REPLAY: "replay",
+    Alarm.REASON_STALE: "stale",
+    Alarm.REASON_FUTURE: "future stamp",
+    Alarm.REASON_IMPLAUSIBLE: "implausible",
+}
+
+
+# ====================================================================== process-wide configuration
+@dataclass
+class AuthContext:
+    """What this process may sign as and whom it believes: the roster and its own private keys."""
+
+    roster: Roster | None = None
+    keys: dict[str, Ed25519PrivateKey] = field(default_factory=dict)
+    insecure: bool = True
+    max_age: float = MAX_AGE
+    max_future: float = MAX_FUTURE
+    signers: dict[str, Signer] = field(default_factory=dict)
+
+    @property
+    def secure(self) -> bool:
+        return not self.insecure
+
+    @classmethod
+    def from_environment(cls, env: dict[str, str] | None = None) -> AuthContext:
+        env = dict(os.environ if env is None else env)
+        max_age = float(env.get(ENV_MAX_AGE) or MAX_AGE)
+        if env.get(ENV_INSECURE, "") not in ("", "0") or not env.get(ENV_ROSTER):
+            return cls(insecure=True, max_age=max_age)
+        roster = load_roster(env[ENV_ROSTER])
+        keys = {}
+        for path in filter(None, env.get(ENV_KEYS, "").split(os.pathsep)):
+            keys[Path(path).stem] = load_private_key(path)
+        return cls(roster=roster, keys=keys, insecure=False, max_age=max_age)
+
+    def signer_for(self, node: Node) -> Signer | None:
+        """The signer of ``node`` (by its fully qualified name in the roster); None when insecure.
+
+        Raises KeystoreError when secure and the node is not in the roster or its key was not
+        given to this process."""
+        if self.insecure:
+            return None
+        assert self.roster is not None
+        fqn = node.get_fully_qualified_name()
+        member = self.roster.for_node(fqn)
+        if member is None:
+            raise KeystoreError(f"node {fqn}: not in the roster {os.environ.get(ENV_ROSTER, '')}")
+        if member.name not in self.keys:
+            raise KeystoreError(f"node {fqn}: its private key ({member.name}) is not among {ENV_KEYS}")
+        signer = self.signers.get(member.name)
+        if signer is None:
+            signer = self.signers[member.name] = Signer(member.name, self.keys[member.name])
+        return signer
+
+
+_CONTEXT: AuthContext | None = None
+_CONTEXT_LOCK = threading.Lock()
+
+
+def context() -> AuthContext:
+    """This process's :class:`AuthContext` (read from the environment on first use)."""
+    global _CONTEXT
+    with _CONTEXT_LOCK:
+        if _CONTEXT is None:
+            _CONTEXT = AuthContext.from_environment()
+        return _CONTEXT
+
+
+def configure(ctx: AuthContext | None) -> None:
+    """Replace the process's context (tests, the launcher's monitor); None: re-read the environment."""
+    global _CONTEXT
+    with _CONTEXT_LOCK:
+        _CONTEXT = ctx
+
+
+# ====================================================================== signing
+def has_auth(msg_type: type) -> bool:
+    """Whether messages of ``msg_type`` carry a ``formation_msgs/Auth`` field."""
+    return "auth" in getattr(msg_type, "_fields_and_field_types", {})
+
+
+#: A signed message's last bytes: the signature's uint32 length (64) and the signature.
+SIGNATURE_TAIL = 4 + 64
+
+
+def _length(wire: bytes, value: int) -> bytes:
+    """``value`` as the CDR uint32 of ``wire``'s byte order (encapsulation 0x0001: little endian)."""
+    return value.to_bytes(4, "little" if wire[1] & 1 else "big")
+
+
+def _end(wire: bytes) -> int:
+    """Where the CDR data of ``wire`` ends: the encapsulation options' last two bits count the
+    padding bytes after it (XTypes 1.3, 7.6.3.1.2; their content is undefined)."""
+    return len(wire) - (wire[3] & 0x3)
+
+
+def signed_part(wire: bytes) -> bytes | None:
+    """The bytes the signature of the serialised message ``wire`` covers: ``wire`` up to the end
+    of its data with the trailing signature replaced by an empty one; None when ``wire`` does
+    not end with a 64-byte signature."""
+    end = _end(wire) if len(wire) >= 4 else 0
+    if end < 4 + SIGNATURE_TAIL or wire[end - SIGNATURE_TAIL : end - 64] != _length(wire, 64):
+        return None
+    return wire[: end - SIGNATURE_TAIL] + _length(wire, 0)
+
+
+def sign_wire(msg: Any, key: Ed25519PrivateKey) -> bytes:
+    """Serialise ``msg`` (its ``auth`` filled but for the signature), sign, and return the wire
+    bytes with the signature in place; ``msg.auth.signature`` is set to the same signature.
+
+    rmw_fastrtps sizes a serialised message by its size estimate, so the bytes after the data
+    are undefined too; the end of the data is found by serialising with a fresh random
+    placeholder signature, which ends the data."""
+    placeholder = os.urandom(64)
+    msg.auth.signature = placeholder
+    raw = serialize_message(msg)
+    at = raw.find(placeholder)
+    if at < 8 or raw[at - 4 : at] != _length(raw, 64):
+        raise ValueError(f"{type(msg).__name__}: auth.signature must be the message's last field")
+    pad = (-(at + 64)) % 4
+    body = raw[:3] + bytes([(raw[3] & ~0x3) | pad]) + raw[4 : at - 4]
+    signature = key.sign(body + _length(raw, 0))
+    msg.auth.signature = signature
+    return body + _length(raw, 64) + signature + bytes(pad)
+
+
+class Signer:
+    """Signs messages as one roster member. Sequence numbers start at the microseconds since the
+    epoch, so a restarted node continues above what receivers already accepted from it."""
+
+    def __init__(self, name: str, key: Ed25519PrivateKey) -> None:
+        self.name = name
+        self._key = key
+        self._sequence = time.time_ns() // 1000
+        self._lock = threading.Lock()  # a bridge publishes from its ROS and its MAVLink thread
+
+    def sign(self, msg: Any) -> bytes:
+        """Fill ``msg.auth`` in place (sender, next sequence, now, signature) and return the
+        serialised signed message to publish."""
+        with self._lock:
+            self._sequence += 1
+            auth = msg.auth
+            auth.sender = self.name
+            auth.sequence = self._sequence
+            auth.stamp_ns = time.time_ns()
+            return sign_wire(msg, self._key)
+
+
+class SignedPublisher:
+    """An rclpy publisher whose :meth:`publish` signs first (everything else is the publisher's)."""
+
+    def __init__(self, publisher: Any, signer: Signer) -> None:
+        self._publisher = publisher
+        self._signer = signer
+
+    def publish(self, msg: Any) -> None:
+        self._publisher.publish(self._signer.sign(msg))  # the serialised, signed bytes
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._publisher, name)
+
+
+def publisher(node: Node, msg_type: type, topic: str, qos_profile: QoSProfile) -> Any:
+    """``node.create_publisher`` that signs every message of a type with an ``auth`` field when the
+    process is secure (a plain publisher otherwise, and for types without the field)."""
+    pub = node.create_publisher(msg_type, topic, qos_profile)
+    signer = context().signer_for(node) if has_auth(msg_type) else None
+    _warn_insecure(node)
+    return SignedPublisher(pub, signer) if signer is not None else pub
+
+
+_WARNED: set[str] = set()
+
+
+def _warn_insecure(node: Node) -> None:
+    ctx = context()
+    fqn = node.get_fully_qualified_name()
+    if ctx.insecure and fqn not in _WARNED:
+        _WARNED.add(fqn)
+        why = f"{ENV_INSECURE}=1" if os.environ.get(ENV_INSECURE, "") not in ("", "0") else f"no {ENV_ROSTER}"
+        node.get_logger().warning(
+            f"INSECURE ({why}): messages are neither signed nor verified; any process on this ROS domain "
+            "can speak for any node (formation launch creates a keystore unless --insecure)"
+        )
+
+
+# ====================================================================== verifying
+Check = Callable[[Any, int], "str | None"]  # (message, receive time ns) -> reason it is implausible, or None
+
+
+@dataclass
+class Drop:
+    """One kind of refused message at one receiver: counts, and when it was last logged / alarmed."""
+
+    count: int = 0
+    logged: float = -1e18
+    alarmed: float = -1e18
+    pending: bool = False
+
+
+class AlarmSink:
+    """A node's record of refused messages: counters, throttled log lines, ``/formation/alarms``."""
+
+    def __init__(self, node: Node) -> None:
+        self.node = node
+        self.receiver = node.get_fully_qualified_name()
+        self.drops: dict[tuple[str, str, int], Drop] = {}
+        self._pub: Any = None  # created at the first alarm: a clean run adds no entity to the graph
+        self._msg = Alarm()
+
+    def total(self) -> int:
+        return sum(d.count for d in self.drops.values())
+
+    def counts(self) -> dict[str, int]:
+        """``"topic sender reason" -> count`` (the node's ``dropped`` figures)."""
+        return {f"{t} {s or '?'} {REASON_NAMES[r]}": d.count for (t, s, r), d in self.drops.items()}
+
+    def report(self, topic: str, sender: str, reason: int, detail: str, gid: str) -> None:
+        key = (topic, sender, reason)
+        drop = self.drops.get(key)
+        if drop is None:
+            drop = self.drops[key] = Drop()
+        drop.count += 1
+        now = time.monotonic()
+        if now - drop.logged >= LOG_PERIOD:
+            drop.logged = now
+            self.node.get_logger().warning(
+                f"ALARM dropped {REASON_NAMES[reason]} message on {topic} from {sender or '(unsigned)'} "
+                f"(publisher GID {gid or '?'}): {detail} [{drop.count} so far]"
+            )
+        if now - drop.alarmed >= ALARM_PERIOD:
+            drop.alarmed = now
+            m = self._msg
+            m.header.stamp.sec, m.header.stamp.nanosec = divmod(time.time_ns(), 1_000_000_000)
+            m.receiver, m.topic, m.sender, m.publisher_gid = self.receiver, topic, sender, gid
+            m.reason, m.detail, m.count = reason, detail, drop.count
+            if self._pub is None:
+                self._pub = self.node.create_publisher(Alarm, names.ALARMS, qos_profiles.ALARMS)
+            self._pub.publish(m)
+
+
+_SINKS: dict[int, AlarmSink] = {}
+
+
+def alarm_sink(node: Node) -> AlarmSink:
+    """The node's :class:`AlarmSink` (one per node, created on first use)."""
+    sink = _SINKS.get(id(node))
+    if sink is None or sink.node is not node:
+        sink = _SINKS[id(node)] = AlarmSink(node)
+    return sink
+
+
+def gid_hex(info: Any) -> str:
+    """The publisher GID of rclpy's message info, hex (empty when absent)."""
+    gid = (info or {}).get("publisher_gid") if isinstance(info, dict) else None
+    data = getattr(gid, "data", gid) if gid is not None else None
+    if data is None:
+        return ""
+    try:
+        return bytes(data).hex()
+    except (TypeError, ValueError):
+        return str(data)
+
+
+class Guard:
+    """The checks of one subscription (module docstring), in order: cheap before costly, the
+    signature before anything that trusts the sender's name."""
+
+    def __init__(
+        self,
+        topic: str,
+        roster: Roster,
+        sink: AlarmSink | None,
+        latched: bool = False,
+        check: Check | None = None,
+        max_age: float = MAX_AGE,
+        max_future: float = MAX_FUTURE,
+    ) -> None:
+        self.topic = topic
+        self.roster = roster
+        self.sink = sink
+        self.latched = latched
+        self.check = check
+        self.max_age_ns = int(max_age * 1e9)
+        self.max_future_ns = int(max_future * 1e9)
+        self.last: dict[str, tuple[int, bytes]] = {}  # sender -> (sequence, signature) last accepted
+        self.accepted = 0
+
+    def refuse(self, msg: Any, wire: bytes | None) -> tuple[int, str] | None:
+        """(reason, detail) if ``msg`` (deserialised from ``wire``) must be dropped, else None
+        (and its sequence is recorded). Without the wire bytes no signature can be checked."""
+        auth = msg.auth
+        sender = auth.sender
+        signature = bytes(auth.signature)
+        if not signature:
+            return Alarm.REASON_UNSIGNED, "no signature"
+        member = self.roster.get(sender)
+        if member is None:
+            return Alarm.REASON_UNKNOWN_SENDER, f"sender {sender!r} is not in the roster"
+        if wire is None:
+            return Alarm.REASON_BAD_SIGNATURE, "not verifiable: the element of an aggregate is not its signed bytes"
+        part = signed_part(wire)
+        if part is None or not self.roster.verify(sender, signature, part):
+            return Alarm.REASON_BAD_SIGNATURE, f"signature does not verify under {sender}'s key"
+        if not member.may_publish(self.topic):
+            return Alarm.REASON_ROLE, f"{sender} ({member.role}) may not publish on {self.topic}"
+        if isinstance(msg, AgentState) and (
+            member.role not in (ROLE_AGENT, ROLE_BRIDGE) or int(msg.agent_id) != member.agent_id
+        ):
+            return Alarm.REASON_ROLE, f"{sender} signed the state of agent_id {msg.agent_id}"
+        previous = self.last.get(sender)
+        if previous is not None and auth.sequence <= previous[0]:
+            if auth.sequence == previous[0] and signature == previous[1]:
+                return -1, "duplicate"  # the very message again (a re-matched latched topic): silent
+            return Alarm.REASON_REPLAY, f"sequence {auth.sequence} not above {previous[0]} already accepted"
+        now = time.time_ns()
+        age = now - auth.stamp_ns
+        if age < -self.max_future_ns:
+            return Alarm.REASON_FUTURE, f"signed {-age * 1e-9:.3f} s in the future"
+        if age > self.max_age_ns and not self.latched:
+            # At first contact an old message is the publisher's transient-local history: dropped
+            # but not alarmed (its re-sends come fresh); after it, a late message is suspect.
+            return (Alarm.REASON_STALE if previous is not None else -1), f"signed {age * 1e-9:.3f} s ago"
+        if self.check is not None:
+            why = self.check(msg, now)
+            if why:
+                return Alarm.REASON_IMPLAUSIBLE, why
+        self.last[sender] = (auth.sequence, signature)
+        self.accepted += 1
+        return None
+
+    def admit(self, msg: Any, wire: bytes | None, info: Any = None) -> bool:
+        """Whether ``msg``, received as ``wire``, may reach the node's logic (a refusal is reported)."""
+        refused = self.refuse(msg, wire)
+        if refused is None:
+            return True
+        reason, detail = refused
+        if reason >= 0 and self.sink is not None:
+            self.sink.report(self.topic, msg.auth.sender, reason, detail, gid_hex(info))
+        return False
+
+    def admit_array(self, msg: AgentStateArray, info: Any = None) -> bool:
+        """Keep the elements of an AgentStateArray that pass (each is its agent's own signed
+        state); False when none is left."""
+        kept = [s for s in msg.states if self.admit(s, None, info)]
+        if len(kept) != len(msg.states):
+            msg.states = kept
+        return bool(kept)
+
+
+def _takes_info(callback: Callable[..., Any]) -> bool:
+    try:
+        params = [
+            p
+            for p in inspect.signature(callback).parameters.values()
+            if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD) and p.default is p.empty
+        ]
+    except (TypeError, ValueError):
+        return False
+    return len(params) >= 2
+
+
+def guard(node: Node, topic: str, qos_profile: QoSProfile | None = None, check: Check | None = None) -> Guard | None:
+    """The :class:`Guard` a subscription of ``node`` on ``topic`` uses; None when insecure."""
+    ctx = context()
+    _warn_insecure(node)
+    if ctx.insecure:
+        return None
+    assert ctx.roster is not None
+    latched = (
+        qos_profile is not None
+        and qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+        and (qos_profile.depth == 1)
+    )
+    return Guard(topic, ctx.roster, alarm_sink(node), latched, check, ctx.max_age, ctx.max_future)
+
+
+def guarded(callback: Callable[..., None], g: Guard, msg_type: type) -> Callable[[bytes, Any], None]:
+    """A raw (serialised) two-argument subscription callback that deserialises, runs ``g`` and
+    calls ``callback`` (with the message info if it takes two arguments) for admitted messages."""
+    with_info = _takes_info(callback)
+
+    def on_message(wire: bytes, info: Any) -> None:
+        try:
+            msg = deserialize_message(wire, msg_type)
+        except Exception as exc:
+            if g.sink is not None:
+                g.sink.report(g.topic, "", Alarm.REASON_BAD_SIGNATURE, f"undecodable: {exc}", gid_hex(info))
+            return
+        if not g.admit(msg, wire, info):
+            return
+        if with_info:
+            callback(msg, info)
+        else:
+            callback(msg)
+
+    return on_message
+
+
+def guarded_array(callback: Callable[..., None], g: Guard) -> Callable[[Any, Any], None]:
+    """The subscription callback of ``/formation/agent_states``: only admitted elements pass."""
+    with_info = _takes_info(callback)
+
+    def on_message(msg: AgentStateArray, info: Any) -> None:
+        if not g.admit_array(msg, info):
+            return
+        if with_info:
+            callback(msg, info)
+        else:
+            callback(msg)
+
+    return on_message
+
+
+def subscription(
+    node: Node,
+    msg_type: type,
+    topic: str,
+    callback: Callable[..., None],
+    qos_profile: QoSProfile,
+    check: Check | None = None,
+) -> Any:
+    """``node.create_subscription`` whose callback sees only admitted messages (module docstring).
+
+    ``callback`` takes ``(msg)`` or ``(msg, info)`` as rclpy's own; ``check`` adds a plausibility
+    test of validly signed messages. Types without an ``auth`` field (except AgentStateArray,
+    whose elements are checked one by one) are passed through."""
+    g = guard(node, topic, qos_profile, check) if has_auth(msg_type) or msg_type is AgentStateArray else None
+    if g is None:
+        return node.create_subscription(msg_type, topic, callback, qos_profile)
+    if msg_type is AgentStateArray:
+        return node.create_subscription(msg_type, topic, guarded_array(callback, g), qos_profile)
+    return node.create_subscription(msg_type, topic, guarded(callback, g, msg_type), qos_profile, raw=True)

@@ -1,0 +1,243 @@
+"""Keystore, roster, signing and the receiver's checks (formation_ros.keys, formation_ros.auth).
+
+No DDS: messages are signed and checked in process; the oracle for a signature is the
+``cryptography`` package's own Ed25519 verification of the CDR bytes, and each refusal is
+asserted by reason, so a check that lets a forgery through fails its test."""
+
+from __future__ import annotations
+
+import os
+import stat
+import time
+from pathlib import Path
+
+import pytest
+from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PublicKey
+from formation_ros.auth import Guard, Signer, signed_part
+from formation_ros.keys import (
+    KeystoreError,
+    create_keystore,
+    keys_for_process,
+    load_private_key,
+    load_roster,
+    private_key_path,
+    swarm_members,
+)
+from rclpy.serialization import deserialize_message, serialize_message
+
+from formation_msgs.msg import AffineTransform, AgentState, AgentStateArray, Alarm, ObstacleArray
+from formation_ros import names
+
+
+class Sink:
+    """Stands in for a node's AlarmSink: records every report."""
+
+    def __init__(self) -> None:
+        self.reports: list[tuple[str, str, int, str]] = []
+
+    def report(self, topic: str, sender: str, reason: int, detail: str, gid: str) -> None:
+        self.reports.append((topic, sender, reason, detail))
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory) -> Path:
+    d = tmp_path_factory.mktemp("keys")
+    create_keystore(d, swarm_members(7, bridges=True), scenario="contrast")
+    return d
+
+
+def signer(store: Path, name: str) -> Signer:
+    return Signer(name, load_private_key(private_key_path(store, name)))
+
+
+def state(agent_id: int, step: int = 3) -> AgentState:
+    m = AgentState()
+    m.agent_id, m.step = agent_id, step
+    m.position.x = 10.0 * agent_id
+    return m
+
+
+def wire(sig: Signer, msg):
+    """What a receiver gets: (the deserialised message, its raw bytes) of ``msg`` signed by ``sig``."""
+    raw = sig.sign(msg)
+    return deserialize_message(raw, type(msg)), raw
+
+
+def unsigned(msg):
+    raw = serialize_message(msg)
+    return deserialize_message(raw, type(msg)), raw
+
+
+def admit(g: Guard, pair) -> bool:
+    return g.admit(pair[0], pair[1])
+
+
+def guard(store: Path, topic: str, **kw) -> tuple[Guard, Sink]:
+    sink = Sink()
+    return Guard(topic, load_roster(store), sink, **kw), sink
+
+
+def test_keystore_has_one_private_key_per_node_mode_0600_and_a_roster_of_their_public_keys(store: Path) -> None:
+    roster = load_roster(store)
+    expected = {"affine_planner", "virtual_leader", "obstacle_server"} | {f"uav{i}" for i in range(1, 8)}
+    expected |= {f"bridge{i}" for i in range(1, 8)}
+    assert set(roster.members) == expected
+    assert stat.S_IMODE(os.stat(store / "private").st_mode) == 0o700
+    for name, member in roster.members.items():
+        path = private_key_path(store, name)
+        assert stat.S_IMODE(os.stat(path).st_mode) == 0o600, path
+        key = load_private_key(path)
+        # the roster's public key is the private key's own (raw bytes through cryptography)
+        Ed25519PublicKey.from_public_bytes(member.public_key).verify(key.sign(b"x"), b"x")
+    assert roster.get("uav3").publishes[0] == names.agent_state(3)
+    assert roster.get("uav3").node == "/uav3/agent"
+    assert names.AFFINE in roster.get("affine_planner").publishes
+    assert names.OBSTACLES not in roster.get("affine_planner").publishes
+    assert names.vehicle_state(4) in roster.get("bridge4").publishes
+
+
+def test_private_key_readable_by_others_is_refused(store: Path, tmp_path: Path) -> None:
+    leaked = tmp_path / "uav1.pem"
+    leaked.write_bytes(private_key_path(store, "uav1").read_bytes())
+    leaked.chmod(0o644)
+    with pytest.raises(KeystoreError, match="mode 644"):
+        load_private_key(leaked)
+
+
+def test_an_existing_keystore_is_not_overwritten(store: Path) -> None:
+    with pytest.raises(KeystoreError, match="already exists"):
+        create_keystore(store, swarm_members(2))
+
+
+def test_roster_with_bad_public_key_names_the_field(tmp_path: Path, store: Path) -> None:
+    text = (store / "roster.yaml").read_text().replace("public_key: ", "public_key: AAAA", 1)
+    (tmp_path / "roster.yaml").write_text(text)
+    with pytest.raises(KeystoreError, match=r"members\[0\]"):
+        load_roster(tmp_path)
+
+
+def test_each_launcher_process_gets_only_its_own_keys() -> None:
+    assert keys_for_process("uav3", 7) == ["uav3"]
+    assert keys_for_process("agents1-3", 7) == ["uav1", "uav2", "uav3"]
+    assert keys_for_process("bridges5-7", 7) == ["bridge5", "bridge6", "bridge7"]
+    assert keys_for_process("planner", 7) == ["affine_planner"]
+    assert keys_for_process("obstacles", 7) == ["obstacle_server"]
+    assert keys_for_process("recorder", 7) == []
+    assert keys_for_process("vehicles1-7", 7) == []
+
+
+def test_signature_covers_the_wire_bytes_with_the_signature_empty(store: Path) -> None:
+    original = state(3)
+    msg, raw = wire(signer(store, "uav3"), original)
+    assert len(msg.auth.signature) == 64 and msg.auth.sender == "uav3"
+    assert bytes(original.auth.signature) == bytes(msg.auth.signature)  # the publisher's copy is signed too
+    assert raw[-64:] == bytes(msg.auth.signature)
+    part = signed_part(raw)
+    assert part is not None and len(part) == len(raw) - 64
+    public = load_roster(store).get("uav3").public_key
+    Ed25519PublicKey.from_public_bytes(public).verify(bytes(msg.auth.signature), part)
+    blank = deserialize_message(part, AgentState)  # the signed bytes are the message without signature
+    assert len(blank.auth.signature) == 0 and blank.auth.sequence == msg.auth.sequence
+    assert blank.position.x == 30.0 and blank.agent_id == 3
+    assert signed_part(serialize_message(state(3))) is None  # an unsigned message has nothing to verify
+
+
+def test_genuine_state_passes_and_every_forgery_is_refused_with_its_reason(store: Path) -> None:
+    g, sink = guard(store, names.agent_state(3))
+    uav3, uav5 = signer(store, "uav3"), signer(store, "uav5")
+    assert admit(g, wire(uav3, state(3)))
+    assert not admit(g, unsigned(state(3)))
+    msg, raw = wire(uav3, state(3))
+    tampered = bytearray(raw)
+    tampered[30] ^= 0x01  # one bit of the position flipped in transit / by a forger
+    assert not g.admit(deserialize_message(bytes(tampered), AgentState), bytes(tampered))
+    msg, raw = wire(uav3, state(3))
+    msg.auth.sender = "uav9"
+    assert not g.admit(msg, raw)
+    assert not admit(g, wire(uav5, state(3)))  # stolen uav5 key speaking for uav3
+    assert not admit(g, wire(uav5, state(5)))  # uav5's own state, on uav3's topic
+    assert not admit(g, wire(signer(store, "affine_planner"), state(3)))
+    reasons = [r[2] for r in sink.reports]
+    assert reasons == [
+        Alarm.REASON_UNSIGNED,
+        Alarm.REASON_BAD_SIGNATURE,
+        Alarm.REASON_UNKNOWN_SENDER,
+        Alarm.REASON_ROLE,
+        Alarm.REASON_ROLE,
+        Alarm.REASON_ROLE,
+    ]
+    assert all(r[0] == names.agent_state(3) for r in sink.reports)
+
+
+def test_replay_and_stamps_outside_the_window_are_refused(store: Path) -> None:
+    g, sink = guard(store, names.agent_state(3), max_age=2.0, max_future=0.5)
+    uav3 = signer(store, "uav3")
+    first = wire(uav3, state(3, step=1))
+    assert admit(g, first)
+    assert admit(g, wire(uav3, state(3, step=2)))
+    assert not admit(g, first)  # a recorded genuine message played back
+    assert sink.reports[-1][2] == Alarm.REASON_REPLAY
+    # signed correctly, but with a clock 5 s behind / 1 s ahead of the receiver's
+    late = wire(uav3, state(3, step=3))
+    real_ns = time.time_ns
+    try:
+        time.time_ns = lambda: real_ns() - 5_000_000_000
+        old = wire(uav3, state(3, step=4))
+        time.time_ns = lambda: real_ns() + 1_000_000_000
+        ahead = wire(uav3, state(3, step=5))
+    finally:
+        time.time_ns = real_ns
+    assert not admit(g, old) and sink.reports[-1][2] == Alarm.REASON_STALE
+    assert not admit(g, ahead) and sink.reports[-1][2] == Alarm.REASON_FUTURE
+    assert admit(g, late)
+
+
+def test_old_history_at_first_contact_is_dropped_without_alarm_and_latched_topics_keep_old_samples(
+    store: Path,
+) -> None:
+    uav3, server = signer(store, "uav3"), signer(store, "obstacle_server")
+    real_ns = time.time_ns
+    try:
+        time.time_ns = lambda: real_ns() - 30_000_000_000
+        old_state, old_obstacles = wire(uav3, state(3)), wire(server, ObstacleArray())
+    finally:
+        time.time_ns = real_ns
+    g, sink = guard(store, names.agent_state(3))
+    assert not admit(g, old_state) and sink.reports == []  # transient-local backlog of a late joiner
+    latched, sink2 = guard(store, names.OBSTACLES, latched=True)
+    assert admit(latched, old_obstacles)
+    assert not admit(latched, old_obstacles) and sink2.reports == []  # the same message again: silent
+    forged, sink3 = guard(store, names.OBSTACLES, latched=True)
+    assert not admit(forged, wire(signer(store, "uav2"), ObstacleArray()))
+    assert sink3.reports[0][2] == Alarm.REASON_ROLE
+
+
+def test_agent_state_array_elements_cannot_be_verified_so_a_signed_run_drops_them(store: Path) -> None:
+    g, sink = guard(store, names.AGENT_STATES)
+    arr = AgentStateArray()
+    states = [state(1), state(4)]
+    signer(store, "uav1").sign(states[0])
+    arr.states = states
+    assert not g.admit_array(arr)
+    assert arr.states == []
+    assert [r[2] for r in sink.reports] == [Alarm.REASON_BAD_SIGNATURE, Alarm.REASON_UNSIGNED]
+
+
+def test_plausibility_check_sees_only_validly_signed_messages(store: Path) -> None:
+    seen = []
+
+    def check(msg, now_ns):
+        seen.append(msg.step)
+        return "jump" if msg.step == 9 else None
+
+    g, sink = guard(store, names.AFFINE, check=check)
+    planner = signer(store, "affine_planner")
+    a = AffineTransform()
+    a.step = 1
+    assert admit(g, wire(planner, a))
+    a2 = AffineTransform()
+    a2.step = 9
+    assert not admit(g, wire(planner, a2))
+    assert not admit(g, unsigned(AffineTransform()))
+    assert seen == [1, 9]
+    assert [r[2] for r in sink.reports] == [Alarm.REASON_IMPLAUSIBLE, Alarm.REASON_UNSIGNED]
