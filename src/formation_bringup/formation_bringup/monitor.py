@@ -51,6 +51,7 @@ class FlightMonitor(Node):
         )
         self.alarms: dict[tuple[str, str, str, int], Alarm] = {}  # (receiver, topic, sender, reason) -> latest
         self.first_alarm: float | None = None  # wall time of the first alarm heard [s since epoch]
+        self.first_heard: dict[tuple[str, str, str, int], float] = {}  # per alarm key, wall time [s]
         self.create_subscription(Alarm, names.ALARMS, self._on_alarm, qos.ALARMS)
         self._executor = SingleThreadedExecutor(context=self.context)
         self._executor.add_node(self)
@@ -85,6 +86,7 @@ class FlightMonitor(Node):
     def _on_alarm(self, msg: Alarm) -> None:
         key = (msg.receiver, msg.topic, msg.sender, int(msg.reason))
         self.alarms[key] = msg
+        self.first_heard.setdefault(key, time.time())
         if self.first_alarm is None:
             self.first_alarm = time.time()
 
@@ -112,6 +114,7 @@ class FlightMonitor(Node):
                     "count": int(m.count),
                     "publisher_gid": m.publisher_gid,
                     "detail": m.detail,
+                    "first_heard_wall": self.first_heard.get((r, t, s, reason)),
                 }
                 for (r, t, s, reason), m in sorted(self.alarms.items())
             ],

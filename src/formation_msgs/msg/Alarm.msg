@@ -14,7 +14,8 @@ std_msgs/Header header       # stamp: the receiver's system clock when it droppe
 string receiver              # fully qualified name of the node that dropped it
 string topic                 # topic the message came on
 string sender                # the sender the message claims (Auth.sender; empty if unsigned)
-string publisher_gid         # DDS GID of the publishing participant's writer, hex (rclpy message info)
+string publisher_gid         # the topic's publishers the roster does not list for it: 'node gid=<hex>; ...' (rclpy's
+                             # message info carries no publisher GID on this build, so the graph names the candidates)
 uint8 reason                 # REASON_*
 string detail                # human-readable reason
 uint64 count                 # messages dropped so far by this receiver for this topic, sender and reason

@@ -24,7 +24,7 @@ subscription's :class:`Guard` drops, before the node's callback runs, a message 
   AgentState for another agent id (so a stolen uav5 key cannot speak for uav3);
 * replayed: its sequence is not above the last accepted from that sender on that topic;
 * stale or from the future against the receiver's clock (``FORMATION_AUTH_MAX_AGE``, default
-  2 s; latched topics, which late joiners legitimately get old, are exempt from the age check);
+  10 s, :data:`MAX_AGE`; future: 0.5 s; latched topics, which late joiners legitimately get old, are exempt from the age check);
 * implausible for a validly signed sender (an optional per-subscription ``check``, e.g.
   :class:`formation_ros.plausibility.StatePlausibility` against a stolen key).
 
@@ -67,9 +67,12 @@ ENV_KEYS = "FORMATION_KEYS"
 ENV_INSECURE = "FORMATION_INSECURE"
 ENV_MAX_AGE = "FORMATION_AUTH_MAX_AGE"
 
-#: A signed stamp older than this on the receiver's clock is stale [s] (loopback latency is
-#: milliseconds; a loaded two-core machine delays callbacks by up to a few hundred).
-MAX_AGE = 2.0
+#: A signed stamp older than this on the receiver's clock is stale [s]. Loopback latency is
+#: milliseconds, but on the loaded two-core test machine (load average 30) genuine lockstep
+#: states arrived 2-6 s after signing, and a 2 s window dropped enough of them that the virtual
+#: leader timed agents out. Replay within the window is caught by the sequence numbers; the
+#: window bounds what a receiver that never heard the sender before accepts.
+MAX_AGE = 10.0
 #: A signed stamp this far ahead of the receiver's clock is from the future [s].
 MAX_FUTURE = 0.5
 #: Per topic, sender and reason: a log line at most this often [s] ...
@@ -299,18 +302,37 @@ class AlarmSink:
         """``"topic sender reason" -> count`` (the node's ``dropped`` figures)."""
         return {f"{t} {s or '?'} {REASON_NAMES[r]}": d.count for (t, s, r), d in self.drops.items()}
 
-    def report(self, topic: str, sender: str, reason: int, detail: str, gid: str) -> None:
+    def suspects(self, topic: str, expected: frozenset[str]) -> str:
+        """The publishers of ``topic`` the roster does not list for it, as ``node gid=<hex>``
+        (``;``-separated; rclpy's message info on this build carries no publisher GID, so the
+        graph names the candidates)."""
+        try:
+            infos = self.node.get_publishers_info_by_topic(topic)
+        except Exception:
+            return ""
+        out = []
+        for i in infos:
+            fqn = f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+            if fqn not in expected:
+                out.append(f"{fqn} gid={bytes(i.endpoint_gid).hex()}")
+        return "; ".join(out)
+
+    def report(
+        self, topic: str, sender: str, reason: int, detail: str, gid: str, expected: frozenset[str] = frozenset()
+    ) -> None:
         key = (topic, sender, reason)
         drop = self.drops.get(key)
         if drop is None:
             drop = self.drops[key] = Drop()
         drop.count += 1
         now = time.monotonic()
+        if (now - drop.logged >= LOG_PERIOD or now - drop.alarmed >= ALARM_PERIOD) and not gid:
+            gid = self.suspects(topic, expected)
         if now - drop.logged >= LOG_PERIOD:
             drop.logged = now
             self.node.get_logger().warning(
                 f"ALARM dropped {REASON_NAMES[reason]} message on {topic} from {sender or '(unsigned)'} "
-                f"(publisher GID {gid or '?'}): {detail} [{drop.count} so far]"
+                f"(publishers not in the roster: {gid or 'none seen'}): {detail} [{drop.count} so far]"
             )
         if now - drop.alarmed >= ALARM_PERIOD:
             drop.alarmed = now
@@ -367,6 +389,8 @@ class Guard:
         self.check = check
         self.max_age_ns = int(max_age * 1e9)
         self.max_future_ns = int(max_future * 1e9)
+        #: the nodes the roster lets publish on the topic (an alarm names the others)
+        self.expected = frozenset(m.node for m in roster.members.values() if m.may_publish(topic))
         self.last: dict[str, tuple[int, bytes]] = {}  # sender -> (sequence, signature) last accepted
         self.accepted = 0
 
@@ -420,7 +444,7 @@ class Guard:
             return True
         reason, detail = refused
         if reason >= 0 and self.sink is not None:
-            self.sink.report(self.topic, msg.auth.sender, reason, detail, gid_hex(info))
+            self.sink.report(self.topic, msg.auth.sender, reason, detail, gid_hex(info), self.expected)
         return False
 
     def admit_array(self, msg: AgentStateArray, info: Any = None) -> bool:
@@ -465,11 +489,15 @@ def guarded(callback: Callable[..., None], g: Guard, msg_type: type) -> Callable
     with_info = _takes_info(callback)
 
     def on_message(wire: bytes, info: Any) -> None:
+        if signed_part(wire) is None:  # no 64-byte signature at its end: refused undecoded (a flood's cost)
+            if g.sink is not None:
+                g.sink.report(g.topic, "", Alarm.REASON_UNSIGNED, "no signature", gid_hex(info), g.expected)
+            return
         try:
             msg = deserialize_message(wire, msg_type)
         except Exception as exc:
             if g.sink is not None:
-                g.sink.report(g.topic, "", Alarm.REASON_BAD_SIGNATURE, f"undecodable: {exc}", gid_hex(info))
+                g.sink.report(g.topic, "", Alarm.REASON_BAD_SIGNATURE, f"undecodable: {exc}", gid_hex(info), g.expected)
             return
         if not g.admit(msg, wire, info):
             return

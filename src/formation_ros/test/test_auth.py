@@ -35,7 +35,7 @@ class Sink:
     def __init__(self) -> None:
         self.reports: list[tuple[str, str, int, str]] = []
 
-    def report(self, topic: str, sender: str, reason: int, detail: str, gid: str) -> None:
+    def report(self, topic: str, sender: str, reason: int, detail: str, gid: str, expected=frozenset()) -> None:
         self.reports.append((topic, sender, reason, detail))
 
 

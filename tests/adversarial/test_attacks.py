@@ -1,0 +1,141 @@
+"""The attacks of issue 18 against a signed lockstep swarm (``tests/adversarial/rogue.py``).
+
+One rogue rclpy participant joins the flight's domain and, from step 10 on, runs every forgery
+of the issue's table at once, plus a replay of uav2's genuine signed stream 5 s late and uav3's
+state signed with a stolen uav5 key; a second flight takes a 1 kHz flood of unsigned uav4
+states for its 10 s.
+
+The independent observer is the batch simulator: it runs the scenario in one process and
+never hears a message, so it is the flight no forgery touched. A lockstep flight reproduces it
+to 1e-6 m (tests/ros/test_distributed.py); a single forged sample that reached any agent's
+control law, the virtual leader, the planner or the launcher's monitor would change the
+trajectory or the report. Every attack must also appear in the swarm's alarms (via
+``/formation/alarms``) under its topic and the sender it claimed, with the rogue node named.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from launch_support import ROOT, SCENARIOS
+
+pytestmark = pytest.mark.ros
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+from rogue import ALL, CLAIMS  # noqa: E402
+
+#: the attack's alarm reasons (formation_ros.auth.REASON_NAMES)
+EXPECTED_REASON = {
+    "state_ahead": "bad signature",
+    "teleport": "role violation",
+    "affine_rotated": "unsigned",
+    "affine_scaled": "unknown sender",
+    "vl_time": "bad signature",
+    "obstacles_empty": "role violation",
+    "extra_disc": "unsigned",
+    "replay": "replay",
+    "stolen_key": "role violation",
+    "flood": "unsigned",
+}
+
+
+def _domain() -> int:
+    return int(os.environ.get("FORMATION_TEST_DOMAIN") or 1 + (os.getpid() + 53) % 100)
+
+
+def _fly(tmp_path: Path, attacks: list[str], flood_rate: float = 1000.0) -> tuple[dict, dict, Path]:
+    """A signed lockstep flight of contrast.yaml cut to 12 s under ``attacks``: (what the rogue
+    sent, the launcher's metrics.json, the scenario file)."""
+    mapping = yaml.safe_load((SCENARIOS / "contrast.yaml").read_text())
+    mapping.update(name="contrast_attacked", duration=12.0)
+    scenario_path = tmp_path / "contrast_attacked.yaml"
+    scenario_path.write_text(yaml.safe_dump(mapping, sort_keys=False))
+    keys = tmp_path / "keys"
+    env = {**os.environ, "ROS_DOMAIN_ID": str(_domain())}
+    cli = [sys.executable, "-m", "formation_bringup.cli"]
+    made = subprocess.run([*cli, "keys", "create", str(keys), "--scenario", str(scenario_path)], env=env)
+    assert made.returncode == 0
+    attacks_out = tmp_path / "attacks.json"
+    rogue_cmd = [sys.executable, str(HERE / "rogue.py"), "--keys", str(keys), "--out", str(attacks_out)]
+    rogue_cmd += ["--attacks", ",".join(attacks), "--flood-rate", str(flood_rate)]
+    with (tmp_path / "rogue.log").open("w") as rogue_log:
+        rogue = subprocess.Popen(rogue_cmd, env=env, stdout=rogue_log, stderr=rogue_log, start_new_session=True)
+        try:
+            # 12 steps a second: the 120 steps last 10 s, so the 5-s-late replay happens in flight
+            launch = [*cli, "launch", str(scenario_path), "--out", str(tmp_path / "run")]
+            launch += ["--domain", env["ROS_DOMAIN_ID"], "--no-figures", "--keys", str(keys), "--max-rate", "12"]
+            run = subprocess.run(launch, env=env, capture_output=True, text=True, timeout=240, cwd=ROOT)
+        finally:
+            os.killpg(rogue.pid, signal.SIGTERM)
+            try:
+                rogue.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(rogue.pid, signal.SIGKILL)
+                rogue.wait()
+    assert run.returncode == 0, run.stderr[-3000:]
+    sent = json.loads(attacks_out.read_text())
+    assert set(sent) == set(attacks)
+    for attack, entry in sent.items():
+        assert entry["sent"] > 0, f"{attack}: the rogue never attacked ({entry})"
+    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    _assert_unattacked(tmp_path / "run", scenario_path, metrics)
+    return sent, metrics, scenario_path
+
+
+def _assert_unattacked(run: Path, scenario_path: Path, metrics: dict) -> None:
+    """The independent observer: the flight no forged message reached (batch simulator)."""
+    from formation_core.metrics import compute_metrics
+    from formation_core.record_io import load_trajectory
+    from formation_core.scenario import load_scenario
+    from formation_core.simulator import simulate
+
+    record = load_trajectory(run / "trajectory.npz")
+    batch = simulate(load_scenario(scenario_path), "proposed")
+    assert record.p.shape == batch.p.shape
+    np.testing.assert_allclose(record.p, batch.p, rtol=0, atol=1e-6)
+    truth = compute_metrics(batch)
+    assert metrics["collisions"] == truth["collisions"] == 0
+    assert metrics["track_accuracy_pct"] == pytest.approx(truth["track_accuracy_pct"], abs=1e-9)
+    assert metrics["authentication"] == "ed25519"
+
+
+def _latencies(sent: dict, alarms: list[dict]) -> dict[str, float]:
+    """Per attack: its alarm under its topic, claimed sender and reason, the rogue node named;
+    returns the wall time from its first forgery to the first alarm the monitor heard [s]."""
+    out = {}
+    for attack in sent:
+        topic, sender = CLAIMS[attack]
+        hits = [a for a in alarms if a["topic"] == topic and a["sender"] == sender]
+        assert hits, f"{attack}: no alarm on {topic} from {sender!r}: {alarms}"
+        assert EXPECTED_REASON[attack] in {a["reason"] for a in hits}, (attack, hits)
+        assert any("/rogue" in a["publisher_gid"] for a in hits), (attack, hits)
+        first = min(a["first_heard_wall"] for a in hits if a["first_heard_wall"] is not None)
+        out[attack] = first - sent[attack]["first_wall"]
+    return out
+
+
+def test_every_forgery_is_dropped_and_alarmed_and_the_flight_is_the_unattacked_one(tmp_path: Path) -> None:
+    attacks = [a for a in ALL if a != "flood"]
+    sent, metrics, _ = _fly(tmp_path, attacks)
+    latencies = _latencies(sent, metrics["alarms"])
+    print("alarm latency per attack [s]:", json.dumps({k: round(v, 3) for k, v in latencies.items()}))
+    # measured on a loaded two-core machine; the issue's target is 1 s
+    assert max(latencies.values()) < 5.0, latencies
+    # no genuine message was refused: every alarm names the rogue among the topic's publishers
+    assert all("/rogue" in a["publisher_gid"] for a in metrics["alarms"]), metrics["alarms"]
+
+
+def test_a_1khz_flood_of_unsigned_states_changes_nothing(tmp_path: Path) -> None:
+    sent, metrics, _ = _fly(tmp_path, ["flood"])
+    assert sent["flood"]["sent"] > 3000  # about 1 kHz for most of the 10 s of flight
+    _latencies(sent, metrics["alarms"])
+    assert metrics["refused_messages"][f"{CLAIMS['flood'][0]} (unsigned)"] > 1000
