@@ -127,10 +127,7 @@ class Rogue(Node):
 
     def publish(self, attack: str, msg_or_raw, topic: str | None = None) -> None:
         self.pubs[topic or CLAIMS[attack][0]].publish(msg_or_raw)
-        if isinstance(msg_or_raw, bytes):
-            signature = msg_or_raw[-64:]
-        else:
-            signature = bytes(msg_or_raw.auth.signature)
+        signature = msg_or_raw[-64:] if isinstance(msg_or_raw, bytes) else bytes(msg_or_raw.auth.signature)
         if signature:
             if len(self.mine) == self.mine.maxlen:
                 self.mine_set.discard(self.mine[0])

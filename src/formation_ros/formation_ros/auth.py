@@ -24,7 +24,8 @@ subscription's :class:`Guard` drops, before the node's callback runs, a message 
   AgentState for another agent id (so a stolen uav5 key cannot speak for uav3);
 * replayed: its sequence is not above the last accepted from that sender on that topic;
 * stale or from the future against the receiver's clock (``FORMATION_AUTH_MAX_AGE``, default
-  10 s, :data:`MAX_AGE`; future: 0.5 s; latched topics, which late joiners legitimately get old, are exempt from the age check);
+  10 s, :data:`MAX_AGE`; future: 0.5 s; latched topics, which late joiners legitimately get
+  old, are exempt from the age check);
 * implausible for a validly signed sender (an optional per-subscription ``check``, e.g.
   :class:`formation_ros.plausibility.StatePlausibility` against a stolen key).
 
