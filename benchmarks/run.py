@@ -39,9 +39,13 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import auth_cost  # benchmarks/auth_cost.py, section "auth"
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -364,10 +368,11 @@ def run_launch(
     observe: int = 0,
     observe_s: float = 0.0,
     per_process: int = 1,
+    extra: Sequence[str] = (),
 ) -> dict:
     """Run ``formation launch`` as a subprocess, sampling the agents' memory; optionally observe topics.
 
-    ``per_process``: ``--agents-per-process`` (K agents per OS process)."""
+    ``per_process``: ``--agents-per-process`` (K agents per OS process); ``extra``: more options."""
     env = ros_env(domain)
     out_dir.mkdir(parents=True, exist_ok=True)
     observer = None
@@ -408,6 +413,7 @@ def run_launch(
         str(timeout),
         "--agents-per-process",
         str(per_process),
+        *extra,
     ]
     t0 = time.perf_counter()
     launch_log = out_dir / "launch.log"
@@ -983,6 +989,8 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
     for name, value, ok in targets:
         add(f"| {name} | {value} | {verdict(ok)} |")
     add("")
+    if "auth" in res:
+        lines.extend(auth_cost.report_lines(res["auth"]))
     add("## Other commands")
     add("")
     add("* `python benchmarks/check_identical.py --save before.npz` on the old code, then `--check before.npz`")
@@ -1011,7 +1019,7 @@ def int_list(text: str) -> list[int]:
     return values
 
 
-SECTIONS = ("batch", "scaling", "lockstep", "realtime")
+SECTIONS = ("batch", "scaling", "lockstep", "realtime", "auth")
 
 
 def keep_sections(res: dict, ran: set[str], previous: Path) -> None:
@@ -1035,8 +1043,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer repeats, steps and agents (about 3 minutes)")
     ap.add_argument(
         "--sections",
-        default="batch,scaling,lockstep,realtime",
-        help="comma-separated subset of batch,scaling,lockstep,realtime",
+        default="batch,scaling,lockstep,realtime,auth",
+        help="comma-separated subset of batch,scaling,lockstep,realtime,auth",
     )
     ap.add_argument("--out", type=Path, default=DOCS / "benchmarks.md", help="report to write")
     ap.add_argument("--domain", type=int, default=None, help="first ROS_DOMAIN_ID of the ROS runs (default 180)")
@@ -1090,6 +1098,11 @@ def main(argv: list[str] | None = None) -> int:
         if "realtime" in sections:
             sizes = args.realtime_sizes or ([7, 20] if quick else [7, 20, 50])
             res["realtime"] = bench_realtime(sizes, 8.0 if quick else 20.0, base + 10, work, per_process)
+        if "auth" in sections:
+            res["auth"] = {"messages": auth_cost.bench_messages(500 if quick else 2000)}
+            res["auth"]["flights"] = auth_cost.bench_flights(
+                run_launch, write_generated, base + 40, work, 5.0 if quick else 10.0
+            )
     res["load_after"] = loadavg()
     keep_sections(res, sections, args.results)
     res["argv"] = sys.argv[1:] if argv is None else argv

@@ -1,0 +1,139 @@
+"""The cost of signed messages (issue 18): section ``auth`` of ``benchmarks/run.py``.
+
+* per message: signing (``formation_ros.auth.Signer.sign``: serialise, Ed25519 sign, splice) and
+  verifying (``Guard.admit`` on the wire bytes: signature, role, sequence, age, then
+  deserialise as the subscription does), for an AgentState and an AffineTransform; also the
+  refusal of an unsigned message (what a flood costs a receiver per message);
+* per flight: ``formation launch`` of the same scenario signed (default) and ``--insecure`` in
+  the same run, lockstep steps per second and (real time) the agent processes' CPU.
+"""
+
+from __future__ import annotations
+
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+
+def _per_call_us(fn, n: int) -> float:
+    """Median over 5 batches of ``n`` calls of the per-call CPU time [us]."""
+    out = []
+    for _ in range(5):
+        t0 = time.process_time()
+        for _ in range(n):
+            fn()
+        out.append((time.process_time() - t0) / n * 1e6)
+    return statistics.median(out)
+
+
+def bench_messages(n: int = 2000) -> dict:
+    """Sign / verify / refuse-unsigned CPU time per message [us]."""
+    from formation_ros.auth import Guard, Signer, signed_part
+    from formation_ros.keys import create_keystore, load_private_key, load_roster, private_key_path, swarm_members
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from formation_msgs.msg import AffineTransform, AgentState
+    from formation_ros import names
+
+    out: dict = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        create_keystore(tmp, swarm_members(7))
+        roster = load_roster(tmp)
+        cases = {
+            "AgentState": (AgentState, "uav3", names.agent_state(3)),
+            "AffineTransform": (AffineTransform, "affine_planner", names.AFFINE),
+        }
+        for label, (cls, sender, topic) in cases.items():
+            signer = Signer(sender, load_private_key(private_key_path(tmp, sender)))
+            msg = cls()
+            if cls is AgentState:
+                msg.agent_id = 3
+            else:
+                msg.dimension = 2
+                msg.a, msg.b, msg.a_dot, msg.b_dot, msg.a_ddot, msg.b_ddot = (
+                    [1.0] * 4,
+                    [0.0] * 2,
+                    [0.0] * 4,
+                    [0.0] * 2,
+                    [0.0] * 4,
+                    [0.0] * 2,
+                )
+            wires = [signer.sign(msg) for _ in range(n)]
+            guard = Guard(topic, roster, None)
+            it = iter(wires * 5)
+
+            def verify(guard=guard, it=it, cls=cls) -> None:
+                wire = next(it)
+                guard.admit(deserialize_message(wire, cls), wire)
+
+            plain = serialize_message(msg)
+            unsigned = serialize_message(cls())
+            out[label] = {
+                "bytes_signed": len(wires[0]),
+                "serialize_us": _per_call_us(lambda msg=msg: serialize_message(msg), n),
+                "deserialize_us": _per_call_us(lambda cls=cls, plain=plain: deserialize_message(plain, cls), n),
+                "sign_us": _per_call_us(lambda signer=signer, msg=msg: signer.sign(msg), n),
+                "verify_us": _per_call_us(verify, n),
+                "refuse_unsigned_us": _per_call_us(lambda unsigned=unsigned: signed_part(unsigned), n),
+            }
+    return out
+
+
+def bench_flights(run_launch, write_scenario, base_domain: int, workdir: Path, duration: float) -> dict:
+    """Lockstep and real-time 7-agent flights signed and ``--insecure``, alternating, one run each."""
+    out: dict = {}
+    path = write_scenario(7, duration, workdir, "auth7")
+    k = 0
+    for mode in ("lockstep", "realtime"):
+        for label, extra in (("signed", []), ("insecure", ["--insecure"])):
+            res = run_launch(path, workdir / f"auth-{mode}-{label}", base_domain + k, mode, timeout=300, extra=extra)
+            k += 1
+            m = res.get("metrics", {})
+            entry = {"returncode": res.get("returncode"), "load_during": res.get("load_during")}
+            if m.get("wall_time_s"):
+                entry["steps_per_s"] = m["steps"] / m["wall_time_s"]
+                entry["track_accuracy_pct"] = m.get("track_accuracy_pct")
+                entry["collisions"] = m.get("collisions")
+            if "agent_cpu" in res:
+                entry["agent_cores"] = res["agent_cpu"]["cores"]
+            out[f"{mode}_{label}"] = entry
+    return out
+
+
+def report_lines(res: dict) -> list[str]:
+    """The ``auth`` section of docs/benchmarks.md."""
+    lines = ["## Signed messages (issue 18)", ""]
+    add = lines.append
+    add("Command: `python benchmarks/run.py --sections auth` (`benchmarks/auth_cost.py`). Per message: CPU time of")
+    add("`Signer.sign` (serialise with a placeholder, Ed25519 sign, splice the signature in) and of a receiver's")
+    add("check (deserialise the wire bytes, `Guard.admit`: signature, role, sequence, age), medians of 5 x 2000.")
+    add("")
+    add(
+        "| message | signed size [B] | serialise [us] | deserialise [us] | sign [us] | verify [us] "
+        "| refuse unsigned [us] |"
+    )
+    add("|---|---|---|---|---|---|---|")
+    for label, e in res.get("messages", {}).items():
+        add(
+            f"| {label} | {e['bytes_signed']} | {e['serialize_us']:.1f} | {e['deserialize_us']:.1f} | "
+            f"{e['sign_us']:.1f} | {e['verify_us']:.1f} | {e['refuse_unsigned_us']:.2f} |"
+        )
+    flights = res.get("flights")
+    if flights:
+        add("")
+        add("Flights of the same generated 7-agent scenario in the same run, signed (default) and `--insecure`;")
+        add("measured on the shared, loaded two-core machine (load average in the last column).")
+        add("")
+        add("| run | steps/s | agent processes' CPU [cores] | accuracy [%] | collisions | load (1 min) |")
+        add("|---|---|---|---|---|---|")
+        for key, e in flights.items():
+            sps = f"{e['steps_per_s']:.1f}" if "steps_per_s" in e else "-"
+            cores = f"{e['agent_cores']:.2f}" if "agent_cores" in e else "-"
+            load = e.get("load_during") or ["-"]
+            add(
+                f"| {key} | {sps} | {cores} | {e.get('track_accuracy_pct', '-')} | {e.get('collisions', '-')} | "
+                f"{load[0]} |"
+            )
+    add("")
+    return lines
