@@ -716,8 +716,12 @@ def flight_log_from_bag(
     until: float | None = None,
     progress: bool = True,
     warn: Callable[[str], None] | None = None,
+    accept: Callable[[str, bytes], bool] | None = None,
 ):
     """(FlightLog, BagFlight) of a recorded flight.
+
+    ``accept(topic, raw)``: False drops a sample before the log sees it (formation analyze's
+    signature check, :class:`formation_bringup.bag_auth.BagVerifier`).
 
     The time mode (it decides how agent states align with the virtual leader's steps) is, in
     order: ``mode``; the bag's ``mode`` metadata (``formation launch --record`` writes it);
@@ -798,6 +802,9 @@ def flight_log_from_bag(
         disable=not progress,
     ) as bar:
         for topic, ts, raw in bag.messages(wanted):
+            if accept is not None and not accept(topic, raw):
+                bar.update()
+                continue
             try:
                 handlers[topic](raw, ts)
             except BadMessage as exc:

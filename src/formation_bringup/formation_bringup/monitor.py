@@ -23,6 +23,7 @@ from formation_ros.flight_log import FlightLog
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
+from formation_bringup.alarms import alarm_report
 from formation_msgs.msg import AffineTransform, AgentState, Alarm, NominalFormation, ObstacleArray, VirtualLeaderState
 from formation_ros import auth, names, qos
 
@@ -91,34 +92,9 @@ class FlightMonitor(Node):
             self.first_alarm = time.time()
 
     def alarm_report(self, secure: bool) -> dict:
-        """The report's security part: how messages were checked and what was refused.
-
-        ``refused_messages``: per topic and claimed sender, the largest count any receiver
-        reported (every receiver of a topic refuses the same forged stream); ``alarms``: one
-        entry per receiver, topic, sender and reason."""
-        per_stream: dict[str, int] = {}
-        for (_, topic, sender, _), m in self.alarms.items():
-            key = f"{topic} {sender or '(unsigned)'}"
-            per_stream[key] = max(per_stream.get(key, 0), int(m.count))
+        """The report's security part (:func:`formation_bringup.alarms.alarm_report`)."""
         own = auth.alarm_sink(self).counts() if secure else {}
-        return {
-            "authentication": "ed25519" if secure else "insecure",
-            "refused_messages": per_stream,
-            "refused_by_monitor": own,
-            "alarms": [
-                {
-                    "receiver": r,
-                    "topic": t,
-                    "sender": s,
-                    "reason": auth.REASON_NAMES.get(reason, str(reason)),
-                    "count": int(m.count),
-                    "publisher_gid": m.publisher_gid,
-                    "detail": m.detail,
-                    "first_heard_wall": self.first_heard.get((r, t, s, reason)),
-                }
-                for (r, t, s, reason), m in sorted(self.alarms.items())
-            ],
-        }
+        return alarm_report("ed25519" if secure else "insecure", self.alarms, self.first_heard, own)
 
     def lockstep_done(self, steps: int) -> bool:
         """True once every agent the virtual leader counted at the last step reported it."""

@@ -90,6 +90,14 @@ class RunKeys:
             out.append(ProcessSpec(spec.name, spec.argv, env))
         return out
 
+    def bag_meta(self) -> dict[str, str]:
+        """The roster (public keys) for a recorded bag's custom data (formation_bringup.bag_auth)."""
+        if self.directory is None:
+            return {}
+        from formation_bringup.bag_auth import ROSTER_META, roster_meta
+
+        return {ROSTER_META: roster_meta(self.directory)}
+
     def keep_roster(self, out_dir: Path) -> None:
         if self.directory is not None:
             out_dir.mkdir(parents=True, exist_ok=True)

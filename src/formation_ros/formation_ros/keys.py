@@ -241,9 +241,16 @@ def load_roster(path: str | os.PathLike) -> Roster:
     if p.is_dir():
         p = p / ROSTER_FILE
     try:
-        doc = yaml.safe_load(p.read_text())
+        text = p.read_text()
     except OSError as exc:
         raise KeystoreError(f"{p}: cannot read the roster ({exc.strerror})") from None
+    return parse_roster(text, str(p))
+
+
+def parse_roster(text: str, p: str = "roster") -> Roster:
+    """A roster from its YAML text (``p`` names it in errors)."""
+    try:
+        doc = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise KeystoreError(f"{p}: not YAML ({exc})") from None
     if not isinstance(doc, dict) or doc.get("version") != ROSTER_VERSION:

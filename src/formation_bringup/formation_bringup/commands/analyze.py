@@ -63,14 +63,28 @@ def extra_from_bag(custom: dict[str, str], mode: str) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    from formation_bringup.bag_reader import BagError, flight_log_from_bag
+    from formation_ros.keys import KeystoreError
+
+    from formation_bringup.alarms import alarm_report
+    from formation_bringup.bag_auth import BagVerifier, recorded_alarms, roster_from_custom
+    from formation_bringup.bag_reader import BagError, flight_log_from_bag, open_bag
     from formation_bringup.report import write_outputs
 
     bag = Path(args.bag)
     try:
-        log, info = flight_log_from_bag(bag, mode=args.mode, until=args.until, progress=not args.no_progress)
+        opened = open_bag(bag, warn=lambda text: None)
+        roster = roster_from_custom(dict(opened.custom))
+        alarms, first_heard = recorded_alarms(opened)
+        verifier = BagVerifier(roster) if roster is not None else None
+        log, info = flight_log_from_bag(
+            bag,
+            mode=args.mode,
+            until=args.until,
+            progress=not args.no_progress,
+            accept=verifier.accept if verifier is not None else None,
+        )
         record = log.record()
-    except BagError as exc:
+    except (BagError, KeystoreError) as exc:
         print(f"formation analyze: error: {exc}", file=sys.stderr)
         return 2
     print(
@@ -81,5 +95,15 @@ def run(args: argparse.Namespace) -> int:
     )
     name = bag.name if bag.is_dir() else bag.stem
     out_dir = Path(args.out or f"runs/{name}-analysis")
-    write_outputs(record, out_dir, figures=not args.no_figures, extra=extra_from_bag(info.custom, info.mode))
+    extra = extra_from_bag(info.custom, info.mode)
+    # signed samples verified with the bag's roster; the swarm's alarms as the launcher reports them
+    own = verifier.sink.counts if verifier is not None else {}
+    extra.update(alarm_report("ed25519" if verifier is not None else "insecure", alarms, first_heard, own))
+    for a in extra["alarms"]:
+        print(
+            f"formation analyze: alarm: {a['receiver']} refused {a['count']} {a['reason']} message(s) on "
+            f"{a['topic']} from {a['sender'] or '(unsigned)'} ({a['publisher_gid'] or 'publisher unknown'})",
+            file=sys.stderr,
+        )
+    write_outputs(record, out_dir, figures=not args.no_figures, extra=extra)
     return 0

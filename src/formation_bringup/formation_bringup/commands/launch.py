@@ -413,7 +413,7 @@ def run(args: argparse.Namespace) -> int:
     specs = keys.give_keys(place_specs(specs, args.netns, args.external))
     if args.record:  # formation record (issue 6): started first, so it is subscribed before the flight
         report = {"mode": args.mode, "processes": len(specs) + 1, "plant": getattr(args, "plant", None)}
-        start_recorder(group, args.record, scenario, method, args.mode, report)
+        start_recorder(group, args.record, scenario, method, args.mode, report, keys.bag_meta())
     group.start_all(specs)
     bar = tqdm(
         total=scenario.steps, desc=f"{scenario.name} [{args.mode}]", unit="step", file=sys.stderr, mininterval=1.0
@@ -523,7 +523,9 @@ RECORDER_READY_TIMEOUT = 20.0  # [s] the recorder imports rosbags and rclpy, ope
 RECORDER_GRACE = 1.0  # [s] after the last step, for the recorder to receive what the monitor already has
 
 
-def start_recorder(group: ProcessGroup, bag: str, scenario, method: str, mode: str, report: dict) -> None:
+def start_recorder(
+    group: ProcessGroup, bag: str, scenario, method: str, mode: str, report: dict, meta_extra: dict | None = None
+) -> None:
     """Start ``formation_bringup.recorder`` as the run's first process and wait until it listens.
 
     ``report``: the metrics.json keys this launch adds that are known before the flight; stored in
@@ -536,6 +538,7 @@ def start_recorder(group: ProcessGroup, bag: str, scenario, method: str, mode: s
         raise ValueError(f"--record: {path} exists already; the recorder never overwrites a bag")
     meta = {"mode": mode, "scenario": scenario.name, "method": method, "duration": scenario.duration, "dt": scenario.dt}
     meta.update({f"report.{k}": v for k, v in report.items() if v is not None})
+    meta.update(meta_extra or {})
     argv = [sys.executable, "-m", "formation_bringup.recorder", "-o", str(path)]
     for key, value in meta.items():
         argv += ["--meta", f"{key}={value}"]
