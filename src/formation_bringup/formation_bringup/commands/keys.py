@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from formation_core.scenario import load_scenario
 from formation_ros.keys import KeystoreError, create_keystore, load_roster, swarm_members
@@ -25,6 +26,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     who.add_argument("--scenario", help="scenario YAML: its number of agents")
     who.add_argument("--agents", type=int, help="number of agents")
     c.add_argument("--plant", choices=("ideal", "mavlink"), default="ideal", help="mavlink: also one key per bridge")
+    c.add_argument(
+        "--sros2",
+        action="store_true",
+        help="also write an SROS2 keystore in DIR/sros2 (CA, one enclave per node, signed governance and "
+        "permissions) for full ROS 2 installs with DDS Security (formation launch --sros2 DIR/sros2)",
+    )
     c.set_defaults(func=run_create)
     s = ks.add_parser("show", help="list a keystore's roster")
     s.add_argument("dir", help="keystore directory or roster.yaml")
@@ -46,6 +53,11 @@ def run_create(args: argparse.Namespace) -> int:
         print(f"formation keys: error: {exc}", file=sys.stderr)
         return 2
     print(f"formation keys: {len(roster.members)} key pairs and roster.yaml written to {args.dir}")
+    if args.sros2:
+        from formation_bringup.sros2 import write_sros2_keystore
+
+        path = write_sros2_keystore(Path(args.dir) / "sros2", list(roster.members.values()))
+        print(f"formation keys: SROS2 keystore with {len(roster.members)} enclaves written to {path}")
     return 0
 
 
