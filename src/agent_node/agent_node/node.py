@@ -54,6 +54,7 @@ from formation_ros.convert import (
 from formation_ros.inbox import StepInbox
 from formation_ros.params import declare, reject_changes
 from formation_ros.plan import law_from_plan
+from formation_ros.plausibility import ClockPlausibility, plausible_states
 from formation_ros.reception import with_reception
 from formation_ros.run import spin_node
 from geometry_msgs.msg import Vector3Stamped
@@ -177,11 +178,13 @@ class AgentNode(Node):
             vl_cb, affine_cb, state_cb = (
                 with_reception(cb) for cb in (self.on_virtual_leader, self.on_affine, self.on_state)
             )
-            auth.subscription(self, VirtualLeaderState, names.VIRTUAL_LEADER, vl_cb, stream_in)
+            # validly signed but physically impossible samples are refused too (a stolen key)
+            clock_check, state_check = ClockPlausibility(), plausible_states(self.scenario, [self], self.realtime)
+            auth.subscription(self, VirtualLeaderState, names.VIRTUAL_LEADER, vl_cb, stream_in, check=clock_check)
             auth.subscription(self, AffineTransform, names.AFFINE, affine_cb, stream_in)
             for j in range(1, n + 1):
                 if j != self.agent_id:
-                    auth.subscription(self, AgentState, names.agent_state(j), state_cb, stream_in)
+                    auth.subscription(self, AgentState, names.agent_state(j), state_cb, stream_in, check=state_check)
         self.vehicle: tuple[float, object] | None = None  # (arrival, AgentSample) for plant: external
         # lockstep, plant: external: the step whose measured state the agent waits for, and the
         # command of the step being flown (re-sent while it waits)

@@ -63,6 +63,7 @@ from formation_ros.convert import (
 )
 from formation_ros.inbox import StepInbox
 from formation_ros.plan import law_from_plan
+from formation_ros.plausibility import ClockPlausibility, plausible_states
 from formation_ros.reception import with_reception
 
 from agent_node.group_step import prepare, step_together
@@ -194,7 +195,9 @@ class SharedInputs:
         auth.subscription(node, ObstacleArray, names.OBSTACLES, self.on_obstacles, qos.LATCHED)
         # Real-time inputs are aged from their DDS reception time (formation_ros.reception).
         vl_cb, affine_cb = with_reception(self.on_virtual_leader), with_reception(self.on_affine)
-        auth.subscription(node, VirtualLeaderState, names.VIRTUAL_LEADER, vl_cb, stream_in)
+        clock_check = ClockPlausibility()  # validly signed but impossible samples (a stolen key)
+        state_check = plausible_states(node.scenario, self.agents, node.realtime)
+        auth.subscription(node, VirtualLeaderState, names.VIRTUAL_LEADER, vl_cb, stream_in, check=clock_check)
         auth.subscription(node, AffineTransform, names.AFFINE, affine_cb, stream_in)
         if self.aggregating:
             states_cb = with_reception(self.on_states)
@@ -203,7 +206,7 @@ class SharedInputs:
         state_cb = with_reception(self.on_state)
         for j in range(1, node.scenario.num_agents + 1):
             if j not in self.local_ids:
-                auth.subscription(node, AgentState, names.agent_state(j), state_cb, stream_in)
+                auth.subscription(node, AgentState, names.agent_state(j), state_cb, stream_in, check=state_check)
 
     @property
     def _node(self) -> Node:
