@@ -19,6 +19,7 @@ SUBCOMMANDS: tuple[str, ...] = (
     "sweep",
     "tune",
     "launch",
+    "keys",
     "vehicle",
     "airframe",
     "record",
