@@ -10,7 +10,7 @@ description: >
   bank at 45 m/s: a C172's sustained turn at its cruise power has n = 1.4, so 3 m/s^2 leaves the
   autopilot margin; along track the aircraft accelerates at under 0.6 m/s^2 and brakes at
   about 0.7 m/s^2, which the bridge's report shows as realisation error). Potential-field
-  distances are scaled to the 60 m formation (controller block).
+  distances are scaled to the 60 m formation, and the tracking gains halved for the aircraft's attitude lag (controller block).
 dt: 0.1
 duration: 40.0
 formation:
@@ -27,4 +27,4 @@ obstacles:
 limits: {v_min: 32.0, v_max: 55.0, u_max: 3.0, u_along: [-0.9, 0.45]}
 agent_radius: 6.0
 tracking_tolerance: 20.0
-controller: {d_agent: 20.0, d_react: 25.0, d_vl: 150.0, sensing_range: 200.0, steer_margin: 8.0, separation_distance: 22.0, separation_horizon: 4.0, steer_horizon: 6.0}
+controller: {kp_leader: 0.5, kv_leader: 1.2, kp_follower: 0.5, kv_follower: 2.0, d_agent: 20.0, d_react: 25.0, d_vl: 150.0, sensing_range: 200.0, steer_margin: 8.0, separation_distance: 22.0, separation_horizon: 4.0, steer_horizon: 6.0}

@@ -536,6 +536,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"formation launch: no report: {exc}", file=sys.stderr)
         return status or 1
     extra = {"mode": args.mode, "processes": len(codes), "plant": args.plant}
+    if args.plant == "mavlink":
+        extra["fdm"] = args.fdm
+        if args.fdm == "jsbsim":
+            extra["aircraft"] = args.aircraft
     extra.update(monitor.alarm_report(keys.secure))
     if args.plant == "mavlink":
         extra.update(_ideal_comparison(scenario, method, record))

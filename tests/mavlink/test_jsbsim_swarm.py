@@ -1,0 +1,52 @@
+"""The swarm through JSBSim: `formation launch ... --plant mavlink --fdm jsbsim` against the batch chain.
+
+12 processes (7 JSBSim c172x vehicles behind their autopilots in one fleet process, 7 bridges
+inverting eq. 4 with the identified airframe and its throttle map, 7 agents, the servers) fly
+the first seconds of scenarios/c172x_contrast.yaml in lockstep. The oracle is a second,
+independent execution of the same chain: ``formation simulate --plant jsbsim`` (mavlink_bridge.batch,
+one process, no ROS, no sockets), which must give the same track at every step (measured:
+identical to the last bit).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from formation_bringup.commands.launch import plant_spec
+from formation_core.scenario import load_scenario
+from launch_support import SCENARIOS, domain_for, launch, write_scenario
+from mavlink_bridge.batch import simulate_plant
+
+pytestmark = pytest.mark.ros
+
+
+def test_lockstep_jsbsim_swarm_equals_the_batch_chain(tmp_path: Path) -> None:
+    mapping = yaml.safe_load((SCENARIOS / "c172x_contrast.yaml").read_text())
+    mapping["duration"] = 5.0
+    scenario_path = write_scenario(tmp_path, "c172x_short", mapping)
+    out = tmp_path / "run"
+    run = launch(scenario_path, out, domain_for(17), "--plant", "mavlink", "--fdm", "jsbsim", "--no-figures")
+    assert run.returncode == 0, run.stderr[-3000:]
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert (metrics["plant"], metrics["fdm"], metrics["aircraft"], metrics["mode"]) == (
+        "mavlink",
+        "jsbsim",
+        "c172x",
+        "lockstep",
+    )
+    assert metrics["processes"] == 12 and metrics["steps"] == 50
+    flown = np.load(out / "trajectory.npz")["p"]
+    spec = plant_spec(argparse.Namespace(fdm="jsbsim", aircraft="c172x", airframe=None), str(scenario_path))
+    batch, report = simulate_plant(load_scenario(scenario_path), "proposed", spec)
+    gap = np.abs(flown - batch.p).max(axis=(1, 2))
+    first = int(np.argmax(gap > 1e-6))
+    assert gap.max() <= 1e-6, f"launch and batch differ by {gap.max():.3g} m (first at step {first})"
+    # the aircraft really flew: the track left the start and the realised accelerations are the aircraft's
+    assert np.linalg.norm(flown[-1] - flown[0], axis=1).min() > 200.0
+    assert report.metrics()["accel_realisation_rms_mps2"] > 0.0
+    assert "Traceback" not in run.stderr
