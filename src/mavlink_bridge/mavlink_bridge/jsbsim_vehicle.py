@@ -87,6 +87,9 @@ class JsbsimVehicleModel:
         wind: tuple[float, float, float] = (0.0, 0.0, 0.0),
         properties: dict[str, float] | None = None,
         seed: int = 1,
+        environment=None,
+        sensors=None,
+        agent_id: int = 1,
     ) -> None:
         state = np.asarray(state, dtype=float)
         if state.shape != (6,):
@@ -96,8 +99,14 @@ class JsbsimVehicleModel:
         x, y, h, V, gamma, chi = (float(c) for c in state)
         self.fdm.initialise(x, y, h, V, chi, gamma=gamma)
         self.fdm.set_wind(*wind)
+        self.environment = environment
+        if environment is not None:  # formation_core.environment: wind, gusts, JSBSim turbulence
+            from formation_core.environment import jsbsim_properties
+
+            properties = {**jsbsim_properties(environment, agent_id), **(properties or {})}
         for key, value in (properties or {}).items():
             self.fdm.fdm[key] = value
+        self._gusty = environment is not None and bool(getattr(environment, "gusts", ()))
         self.af = JsbsimAirframeInfo(aircraft)
         self.gains = gains
         self.trim_throttle = float(self.fdm.fdm["fcs/throttle-cmd-norm"])
@@ -123,6 +132,11 @@ class JsbsimVehicleModel:
         self.throttle_cmd = self.trim_throttle
         #: Attitude setpoint flown at the last step (roll, pitch) [rad], for the tracking error.
         self.attitude_target: tuple[float, float] | None = None
+        #: The navigation estimate the telemetry reports (formation_core.sensors): None = the truth.
+        self.nav = None
+        self.sensors = sensors
+        self._nav_pv = (self.truth.p.copy(), self.truth.v.copy())
+        self._nav_agent = int(agent_id)
 
     # ---------------------------------------------------------------- inputs (as VehicleModel)
     def set_mode(self, mode: int) -> bool:
@@ -173,10 +187,13 @@ class JsbsimVehicleModel:
         return s.roll, s.pitch, s.yaw, float(s.rates[0]), float(s.rates[1]), float(s.rates[2])
 
     def velocity_world(self) -> np.ndarray:
-        return self.truth.v.copy()
+        """Ground velocity (east, north, up) as the telemetry reports it: the navigation estimate
+        when the scenario has ``sensors``, else JSBSim's truth."""
+        return self._nav_pv[1].copy()
 
     def position_world(self) -> np.ndarray:
-        return self.truth.p.copy()
+        """Position (x, y, h) as the telemetry reports it (see :meth:`velocity_world`)."""
+        return self._nav_pv[0].copy()
 
     def airspeed(self) -> float:
         return self.truth.airspeed
@@ -224,7 +241,13 @@ class JsbsimVehicleModel:
         guided = self.guided_active(now)
         h = self.fdm.dt
         n = max(1, round(dt / h))
-        for _ in range(n):
+        v_before = self.truth.v.copy()
+        for i in range(n):
+            if self._gusty:
+                from formation_core.environment import jsbsim_wind_properties
+
+                for key, value in jsbsim_wind_properties(self.environment, self.t + i * h).items():
+                    self.fdm.fdm[key] = value
             roll_sp, pitch_sp, throttle = self._guided_targets() if guided else self._hold_targets(h)
             self.attitude_target = (roll_sp, pitch_sp) if guided else None
             surfaces = self.autopilot.update(h, roll_sp, pitch_sp, throttle, self.truth)
@@ -239,7 +262,22 @@ class JsbsimVehicleModel:
                 break
         self.state = self._world_state(self.truth)
         self.t += dt
+        self._navigate(dt, (self.truth.v - v_before) / dt)
         return self._take_events()
+
+    def _navigate(self, dt: float, a_mean: np.ndarray) -> None:
+        """The telemetry's position and velocity after a step of ``dt``: the sensor model's
+        estimate (position fixes at their rate, late and noisy, fused with the IMU), or the truth."""
+        if self.sensors is None:
+            self._nav_pv = (self.truth.p.copy(), self.truth.v.copy())
+            return
+        if self.nav is None:
+            from formation_core.sensors import NavigationFilter
+
+            self.nav = NavigationFilter(self.sensors, self._nav_agent, 3, dt)
+            self.nav.reset(self.t - dt, *self._nav_pv)
+        p, v = self.nav.update(self.t, self.truth.p, self.truth.v, a_mean)
+        self._nav_pv = (np.asarray(p, dtype=float), np.asarray(v, dtype=float))
 
     def _crash_reason(self, running: bool, dt: float) -> str | None:
         s = self.truth

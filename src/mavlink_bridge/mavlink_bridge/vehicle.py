@@ -308,9 +308,9 @@ def build_model(args: argparse.Namespace):
     if not Path(path).is_file():
         raise ValueError(f"--autopilot: no gains file {path} for aircraft {aircraft} (write one, see docs/jsbsim.md)")
     gains = AutopilotGains.from_yaml(path)
-    wind, properties = tuple(args.wind), {}
+    environment = sensors = None
     if getattr(args, "environment", None) is not None:
-        wind, properties = environment_of(args.environment, wind)
+        environment, sensors = environment_of(args.environment)
     return JsbsimVehicleModel(
         aircraft,
         gains,
@@ -321,14 +321,20 @@ def build_model(args: argparse.Namespace):
         ground_alt=args.ground_alt,
         armed=args.armed,
         mode=args.mode,
-        wind=wind,
-        properties=properties,
+        wind=tuple(args.wind),
         seed=int(args.seed),
+        environment=environment,
+        sensors=sensors,
+        agent_id=int(args.sysid),
     )
 
 
-def environment_of(path: Path, wind: tuple[float, float, float]) -> tuple[tuple[float, float, float], dict]:
-    """(steady wind, further JSBSim properties) of a scenario file's ``environment`` section."""
+def environment_of(path: Path):
+    """(environment, sensors) of a scenario file (formation_core.environment / .sensors; None when absent).
+
+    Raises:
+        ValueError: the file does not load, naming the field (``--environment FILE: <field>: <reason>``).
+    """
     from formation_core.errors import ScenarioError
     from formation_core.scenario import load_scenario
 
@@ -336,13 +342,7 @@ def environment_of(path: Path, wind: tuple[float, float, float]) -> tuple[tuple[
         scenario = load_scenario(path)
     except ScenarioError as exc:
         raise ValueError(f"--environment {path}: {exc}") from None
-    env = getattr(scenario, "environment", None)
-    if env is None:
-        return wind, {}
-    from formation_core.environment import jsbsim_properties
-
-    props = dict(jsbsim_properties(env))
-    return tuple(env.wind), props
+    return getattr(scenario, "environment", None), getattr(scenario, "sensors", None)
 
 
 class VehicleServer:
