@@ -147,3 +147,26 @@ def test_one_agent_at_a_time_equals_all_agents_at_once(method: str) -> None:
         alone = step_agents(law, np.array([i]), world, ref, 0.1, ff[[i]])
         np.testing.assert_allclose(alone.p[0], together.p[i], rtol=0, atol=1e-9)
         np.testing.assert_allclose(alone.v[0], together.v[i], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("method", ["affine", "proposed"])
+def test_along_track_envelope_clips_only_the_component_along_the_velocity(method: str) -> None:
+    """D19: with limits.u_along the command's part along each agent's velocity lies in
+    [brake, accelerate] and its perpendicular part equals the unconstrained command's; without
+    it the law is unchanged (the same numbers)."""
+    rng = np.random.default_rng(7)
+    law, nominal = _law(method)
+    p, v, a = _affine_state(nominal, rng)
+    p = p + rng.normal(size=p.shape) * 20.0  # far off their targets: large commands every way
+    world = WorldSample(p, v, a, np.ones(7, dtype=bool))
+    ref = Reference(p - 10.0, v, a, p.mean(0), v.mean(0), a.mean(0), ())
+    free, _ = accelerations(law, np.arange(7), p, v, world, ref, 0.0)
+    boxed_law = dataclasses.replace(law, u_along=(-0.9, 0.45))
+    boxed, _ = accelerations(boxed_law, np.arange(7), p, v, world, ref, 0.0)
+    e = v / np.linalg.norm(v, axis=1, keepdims=True)
+    along_free, along = np.einsum("ij,ij->i", free, e), np.einsum("ij,ij->i", boxed, e)
+    assert np.any(np.abs(along_free) > 0.9)  # the envelope had something to clip
+    np.testing.assert_allclose(along, np.clip(along_free, -0.9, 0.45), atol=1e-12)
+    np.testing.assert_allclose(boxed - along[:, None] * e, free - along_free[:, None] * e, atol=1e-9)
+    same, _ = accelerations(dataclasses.replace(law, u_along=None), np.arange(7), p, v, world, ref, 0.0)
+    np.testing.assert_array_equal(same, free)
