@@ -51,7 +51,16 @@ def wait(get, ok, timeout: float, what: str):
         time.sleep(0.05)
 
 
-def test_mavsdk_reads_telemetry_and_flies_offboard_attitude():
+#: per flight model: extra vehicle options, and how closely the attitude follows the setpoint [deg]
+#: (the point mass instantly; JSBSim's c172x through its autopilot, within its settling error).
+FDMS = {
+    "point-mass": ([], 0.01),
+    "jsbsim": (["--fdm", "jsbsim", "--aircraft", "c172x"], 1.5),
+}
+
+
+@pytest.mark.parametrize("fdm", list(FDMS))
+def test_mavsdk_reads_telemetry_and_flies_offboard_attitude(fdm: str):
     if MAVSDK_IMPORT_ERROR is not None:
         pytest.fail(
             f"mavsdk is not importable ({MAVSDK_IMPORT_ERROR}); ros2_ws/requirements.txt pins mavsdk==4.1.0 "
@@ -60,7 +69,8 @@ def test_mavsdk_reads_telemetry_and_flies_offboard_attitude():
         )
     home = ",".join(str(c) for c in HOME)
     initial = f"{START[0]},{START[1]},{START[2]},40,90deg"  # heading north
-    args = ["--sysid", "1", "--home", home, "--initial", initial, "--armed"]
+    extra, tol = FDMS[fdm]
+    args = ["--sysid", "1", "--home", home, "--initial", initial, "--armed", *extra]
     with VehicleProcess(args, command=formation_vehicle(), duration=60) as vehicle:
         sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
         try:
@@ -77,7 +87,7 @@ def test_mavsdk_reads_telemetry_and_flies_offboard_attitude():
             assert START[1] < north < START[1] + 40.0 * 10.0
             assert pos.absolute_altitude_m == pytest.approx(START[2], abs=5.0)
             att = telemetry.attitude_euler()
-            assert att.roll_deg == pytest.approx(0.0, abs=0.1)
+            assert att.roll_deg == pytest.approx(0.0, abs=max(0.1, tol / 3.0))
             assert min(att.yaw_deg % 360.0, 360.0 - att.yaw_deg % 360.0) < 1.0  # north
 
             Action(system).arm()
@@ -89,9 +99,9 @@ def test_mavsdk_reads_telemetry_and_flies_offboard_attitude():
             yaw0 = telemetry.attitude_euler().yaw_deg
             vehicle.wait_for(r"mode GUIDED", 5.0)
             att = wait(
-                telemetry.attitude_euler, lambda a: abs(a.roll_deg - 25.0) < 0.01, 5.0, "no offboard roll of 25 deg"
+                telemetry.attitude_euler, lambda a: abs(a.roll_deg - 25.0) < tol, 5.0, "no offboard roll of 25 deg"
             )
-            assert att.pitch_deg == pytest.approx(4.0, abs=0.01)
+            att = wait(telemetry.attitude_euler, lambda a: abs(a.pitch_deg - 4.0) < tol, 5.0, "no offboard pitch")
             time.sleep(1.0)
             turned = (telemetry.attitude_euler().yaw_deg - yaw0 + 180.0) % 360.0 - 180.0
             assert turned > 3.0, f"a right bank must turn right (yaw +), turned {turned:.2f} deg"

@@ -31,7 +31,7 @@ import numpy as np
 from mavlink_bridge import frames
 from mavlink_bridge.autopilot import Autopilot, AutopilotGains
 from mavlink_bridge.jsbsim_fdm import FdmState, JsbsimAircraft
-from mavlink_bridge.vehicle_model import CRUISE, GUIDED, MODES, HoldTarget, Setpoint
+from mavlink_bridge.vehicle_model import CRUISE, GUIDED, GuidedVehicle, HoldTarget, Setpoint
 
 #: Hold law: pitch per metre of altitude error [rad/m], limit [rad]; speed PI [1/(m/s)], [1/(m/s s)].
 K_ALT_PITCH = math.radians(0.5)
@@ -51,7 +51,7 @@ class JsbsimAirframeInfo:
         self.thrust_max = 1.0
 
 
-class JsbsimVehicleModel:
+class JsbsimVehicleModel(GuidedVehicle):
     """A JSBSim aircraft with a GUIDED attitude interface and a heading/altitude hold.
 
     Args:
@@ -138,48 +138,10 @@ class JsbsimVehicleModel:
         self._nav_pv = (self.truth.p.copy(), self.truth.v.copy())
         self._nav_agent = int(agent_id)
 
-    # ---------------------------------------------------------------- inputs (as VehicleModel)
-    def set_mode(self, mode: int) -> bool:
-        """Switch custom mode; False for a mode this vehicle does not know."""
-        if mode not in MODES:
-            return False
-        if mode != self.mode:
-            self.mode = mode
-            self.setpoint = None
-            self.failsafe = False
-            self.hold = self._capture_hold()
-            self.events.append(f"mode {MODES[mode]}")
-        return True
-
-    def set_armed(self, armed: bool) -> None:
-        if armed != self.armed:
-            self.armed = armed
-            self.events.append("armed" if armed else "disarmed")
-
-    def set_setpoint(self, q: tuple[float, float, float, float], throttle: float | None, now: float) -> bool:
-        """Accept an attitude setpoint (GUIDED only); False if ignored (other mode). ValueError
-        for a bad quaternion or a non-finite or out-of-range thrust (this propeller: 0..1)."""
-        if self.mode != GUIDED:
-            return False
-        frames.quaternion_to_euler(q)
-        if throttle is not None and not (math.isfinite(throttle) and -1.0 <= throttle <= 1.0):
+    def _check_throttle(self, throttle: float) -> None:
+        """A fixed-pitch propeller: the throttle must be finite and in [-1, 1] (0..1 flown)."""
+        if not (math.isfinite(throttle) and -1.0 <= throttle <= 1.0):
             raise ValueError(f"thrust: must be finite and in [-1, 1], got {throttle!r}")
-        self.setpoint = Setpoint(q=tuple(float(c) for c in q), throttle=throttle, received=now)
-        if self.failsafe:
-            self.failsafe = False
-            self.events.append("setpoints resumed: failsafe cleared")
-        return True
-
-    # ---------------------------------------------------------------- status (as VehicleModel)
-    @property
-    def mode_name(self) -> str:
-        return MODES.get(self.mode, str(self.mode))
-
-    def setpoint_fresh(self, now: float) -> bool:
-        return self.setpoint is not None and now - self.setpoint.received <= self.setpoint_timeout
-
-    def guided_active(self, now: float) -> bool:
-        return self.mode == GUIDED and self.setpoint_fresh(now) and self.crashed is None
 
     def attitude(self) -> tuple[float, float, float, float, float, float]:
         """(roll, pitch, yaw, rollspeed, pitchspeed, yawspeed) as MAVLink ATTITUDE reports them."""
@@ -304,7 +266,3 @@ class JsbsimVehicleModel:
         ground = math.hypot(vx, vy)
         V = math.sqrt(ground * ground + vz * vz)
         return np.array((float(s.p[0]), float(s.p[1]), float(s.p[2]), V, math.atan2(vz, ground), math.atan2(vy, vx)))
-
-    def _take_events(self) -> list[str]:
-        events, self.events = self.events, []
-        return events

@@ -28,6 +28,7 @@ Autopilot, in the spirit of ArduPilot Plane:
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
@@ -92,7 +93,84 @@ class HoldTarget:
     chi: float
 
 
-class VehicleModel:
+class GuidedVehicle(ABC):
+    """The GUIDED attitude interface a simulated aircraft offers its MAVLink front end
+    (:class:`mavlink_bridge.vehicle.VehicleServer`): modes, arming, the attitude setpoint and its
+    freshness, the event log. :class:`VehicleModel` (point mass) and
+    :class:`mavlink_bridge.jsbsim_vehicle.JsbsimVehicleModel` (JSBSim) share it; each sets the
+    attributes below in its constructor and provides ``_capture_hold``.
+
+    Attributes:
+        mode, armed, setpoint, failsafe, crashed, setpoint_timeout, hold, events.
+    """
+
+    mode: int
+    armed: bool
+    setpoint: Setpoint | None
+    failsafe: bool
+    crashed: str | None
+    setpoint_timeout: float
+    hold: HoldTarget
+    events: list[str]
+
+    @abstractmethod
+    def _capture_hold(self) -> HoldTarget:
+        """The hold target (altitude, speed, heading) of the aircraft as it is now."""
+
+    def _check_throttle(self, throttle: float) -> None:
+        """ValueError naming ``thrust`` for a throttle this aircraft refuses (here: not finite)."""
+        if not math.isfinite(throttle):
+            raise ValueError(f"thrust: must be finite, got {throttle!r}")
+
+    # ---------------------------------------------------------------- inputs
+    def set_mode(self, mode: int) -> bool:
+        """Switch custom mode; False for a mode this vehicle does not know."""
+        if mode not in MODES:
+            return False
+        if mode != self.mode:
+            self.mode = mode
+            self.setpoint = None
+            self.failsafe = False
+            self.hold = self._capture_hold()
+            self.events.append(f"mode {MODES[mode]}")
+        return True
+
+    def set_armed(self, armed: bool) -> None:
+        if armed != self.armed:
+            self.armed = armed
+            self.events.append("armed" if armed else "disarmed")
+
+    def set_setpoint(self, q: tuple[float, float, float, float], throttle: float | None, now: float) -> bool:
+        """Accept an attitude setpoint (GUIDED only); False if ignored (other mode) or invalid."""
+        if self.mode != GUIDED:
+            return False
+        frames.quaternion_to_euler(q)  # raises ValueError on a bad quaternion
+        if throttle is not None:
+            self._check_throttle(throttle)
+        self.setpoint = Setpoint(q=tuple(float(c) for c in q), throttle=throttle, received=now)
+        if self.failsafe:
+            self.failsafe = False
+            self.events.append("setpoints resumed: failsafe cleared")
+        return True
+
+    # ---------------------------------------------------------------- status
+    @property
+    def mode_name(self) -> str:
+        return MODES.get(self.mode, str(self.mode))
+
+    def setpoint_fresh(self, now: float) -> bool:
+        return self.setpoint is not None and now - self.setpoint.received <= self.setpoint_timeout
+
+    def guided_active(self, now: float) -> bool:
+        """Flying the GUIDED attitude setpoint (not the hold)."""
+        return self.mode == GUIDED and self.setpoint_fresh(now) and self.crashed is None
+
+    def _take_events(self) -> list[str]:
+        events, self.events = self.events, []
+        return events
+
+
+class VehicleModel(GuidedVehicle):
     """Point-mass fixed-wing with a GUIDED attitude interface and a heading/altitude hold.
 
     Args:
@@ -133,49 +211,6 @@ class VehicleModel:
         self._held: tuple[tuple, Controls] | None = None  # (what they depend on, controls) of the last step's end
         self.v_min = 1.3 * float(stall_speed(airframe, self.state[IH]))
         self.events: list[str] = []
-
-    # ---------------------------------------------------------------- inputs
-    def set_mode(self, mode: int) -> bool:
-        """Switch custom mode; False for a mode this vehicle does not know."""
-        if mode not in MODES:
-            return False
-        if mode != self.mode:
-            self.mode = mode
-            self.setpoint = None
-            self.failsafe = False
-            self.hold = self._capture_hold()
-            self.events.append(f"mode {MODES[mode]}")
-        return True
-
-    def set_armed(self, armed: bool) -> None:
-        if armed != self.armed:
-            self.armed = armed
-            self.events.append("armed" if armed else "disarmed")
-
-    def set_setpoint(self, q: tuple[float, float, float, float], throttle: float | None, now: float) -> bool:
-        """Accept an attitude setpoint (GUIDED only); False if ignored (other mode) or invalid."""
-        if self.mode != GUIDED:
-            return False
-        frames.quaternion_to_euler(q)  # raises ValueError on a bad quaternion
-        if throttle is not None and not math.isfinite(throttle):
-            raise ValueError(f"thrust: must be finite, got {throttle!r}")
-        self.setpoint = Setpoint(q=tuple(float(c) for c in q), throttle=throttle, received=now)
-        if self.failsafe:
-            self.failsafe = False
-            self.events.append("setpoints resumed: failsafe cleared")
-        return True
-
-    # ---------------------------------------------------------------- status
-    @property
-    def mode_name(self) -> str:
-        return MODES.get(self.mode, str(self.mode))
-
-    def setpoint_fresh(self, now: float) -> bool:
-        return self.setpoint is not None and now - self.setpoint.received <= self.setpoint_timeout
-
-    def guided_active(self, now: float) -> bool:
-        """Flying the GUIDED attitude setpoint (not the hold)."""
-        return self.mode == GUIDED and self.setpoint_fresh(now) and self.crashed is None
 
     def attitude(self) -> tuple[float, float, float, float, float, float]:
         """(roll, pitch, yaw, rollspeed, pitchspeed, yawspeed) as MAVLink ATTITUDE reports them (NED/FRD)."""
@@ -309,7 +344,3 @@ class VehicleModel:
         return np.array(
             [xi + dt / 6.0 * (a + 2.0 * b + 2.0 * e + d) for xi, a, b, e, d in zip(x, k1, k2, k3, k4, strict=True)]
         )
-
-    def _take_events(self) -> list[str]:
-        events, self.events = self.events, []
-        return events
