@@ -39,8 +39,12 @@ class FlightMonitor(Node):
         stream_in = qos.STREAM
         self.create_subscription(NominalFormation, names.NOMINAL, self._on_nominal, qos.LATCHED)
         self.create_subscription(ObstacleArray, names.OBSTACLES, self._on_obstacles, qos.LATCHED)
-        self.create_subscription(VirtualLeaderState, names.VIRTUAL_LEADER, self._on_vl, stream_in)
-        self.create_subscription(AffineTransform, names.AFFINE, self._on_affine, stream_in)
+        self._singletons = {  # topics only one process of a swarm publishes
+            names.VIRTUAL_LEADER: self.create_subscription(
+                VirtualLeaderState, names.VIRTUAL_LEADER, self._on_vl, stream_in
+            ),
+            names.AFFINE: self.create_subscription(AffineTransform, names.AFFINE, self._on_affine, stream_in),
+        }
         subscribe_agent_states(
             self, num_agents, self._on_state, stream_in, aggregate, realtime, aggregate_qos=stream_in
         )
@@ -81,6 +85,16 @@ class FlightMonitor(Node):
             return False
         got = self.log.states.get(steps, {})
         return all(a in got for a in listed)
+
+    def foreign_swarm(self) -> str | None:
+        """Why another swarm shares this ROS domain (a second publisher of the virtual leader's or
+        the planner's topic), or None. Its transient-local history would mix into this run's log
+        (formation_bringup.domains)."""
+        for topic, sub in self._singletons.items():
+            count = sub.get_publisher_count()
+            if count > 1:
+                return f"{count} publishers of {topic}: another swarm runs in this ROS domain"
+        return None
 
     def spin_for(self, seconds: float) -> None:
         """Run the callbacks that are ready, or wait up to ``seconds`` for one.

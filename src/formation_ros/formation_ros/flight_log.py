@@ -76,6 +76,13 @@ class FlightLog:
             k += 1
         return k
 
+    def coverage(self) -> str:
+        """What arrived, for an error message: each step topic's received steps as ranges."""
+        return "; ".join(
+            f"{what} steps {_ranges(sorted(got))}"
+            for what, got in (("virtual-leader", self.vl), ("affine", self.affine))
+        )
+
     def steps(self) -> list[int]:
         """The steps the record covers: 0..last_complete_step in lockstep; in real time (where a
         best-effort link may drop a sample) every step with both a virtual-leader and an
@@ -143,7 +150,9 @@ class FlightLog:
         n, d = plan.nominal.shape
         index = self.steps()
         if not index:
-            raise ValueError("virtual_leader: no complete step (virtual-leader + affine sample) received")
+            raise ValueError(
+                f"virtual_leader: no complete step (virtual-leader + affine sample) received: {self.coverage()}"
+            )
         K = len(index)
         t = np.array([self.vl[k].t for k in index])
         p = np.full((K, n, d), np.nan)
@@ -207,3 +216,18 @@ class FlightLog:
             tracking_tolerance=float(plan.tracking_tolerance if tracking_tolerance is None else tracking_tolerance),
             meta={"scenario": plan.scenario, "method": plan.method, "agents": n, **self.meta},
         )
+
+
+def _ranges(steps: list[int]) -> str:
+    """``[0, 1, 2, 5, 7, 8]`` -> ``"0-2, 5, 7-8"``; ``"none"`` when empty."""
+    if not steps:
+        return "none"
+    out, start, prev = [], steps[0], steps[0]
+    for k in [*steps[1:], None]:
+        if k is not None and k == prev + 1:
+            prev = k
+            continue
+        out.append(f"{start}-{prev}" if prev > start else f"{start}")
+        if k is not None:
+            start = prev = k
+    return ", ".join(out)

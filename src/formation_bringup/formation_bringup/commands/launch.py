@@ -27,6 +27,7 @@ from pathlib import Path
 from formation_core.scenario import load_scenario
 from formation_ros.ids import uav_cli_args
 
+from formation_bringup.domains import lease_for_run
 from formation_bringup.processes import ProcessGroup, ProcessSpec
 from formation_bringup.report import write_outputs
 
@@ -334,7 +335,8 @@ def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(scenario_path)
     method = args.method or scenario.method_default
     kills = _parse_kills(args.kill)
-    domain = args.domain if args.domain is not None else 1 + (os.getpid() + random.randrange(100)) % 100
+    domain_lease = lease_for_run(args.domain, os.getpid() + random.randrange(100))  # one swarm per domain
+    domain = args.domain if domain_lease is None else domain_lease.domain
     env = run_environment(domain)
     os.environ.update(
         {k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTDDS_BUILTIN_TRANSPORTS")}
@@ -413,9 +415,15 @@ def run(args: argparse.Namespace) -> int:
                     status = 2
             if status:
                 break
+            foreign = monitor.foreign_swarm()
+            if foreign:
+                print(f"formation launch: ROS_DOMAIN_ID={domain}: {foreign}; stopping", file=sys.stderr)
+                status = 2
+                break
             done_steps = max(monitor.log.vl) if monitor.log.vl else -1
             if done_steps >= 0 and flight_started is None:
                 flight_started = time.monotonic()
+                bar.reset()  # the rate (and ETA) counts from step 0, not from the processes' start-up
             if done_steps > bar.n:
                 bar.update(done_steps - bar.n)
             if flight_started is not None:
@@ -448,6 +456,8 @@ def run(args: argparse.Namespace) -> int:
         codes = group.stop()
         monitor.destroy_node()
         rclpy.try_shutdown()
+        if domain_lease is not None:
+            domain_lease.release()
     abnormal = {name: code for name, code in codes.items() if code not in (0, -2, 130)}
     if abnormal:
         print(f"formation launch: processes that did not exit cleanly: {abnormal}", file=sys.stderr)
