@@ -1,7 +1,11 @@
 #!/usr/bin/env bash
-# Run the whole test suite: sets the workspace up (ros2_ws/setup.sh), then pytest over every
-# package's test/ folder and the cross-package tests in tests/. Extra arguments go to pytest,
-# e.g. `bash ros2_ws/test.sh -k stress -x`.
+# Run the test suite: sets the workspace up (ros2_ws/setup.sh), then pytest. Without a test path,
+# over every package's test/ folder and the cross-package tests in tests/; with one or more
+# paths (files, folders, node ids), over those only. Options go to pytest either way, e.g.
+#   bash ros2_ws/test.sh -k stress -x
+#   bash ros2_ws/test.sh tests/ros/test_agent_host.py -q
+# Isolation (own ROS domain, loopback UDP, no shared memory) and the check that nothing is left in
+# /dev/shm or running come from the repository's conftest.py.
 set -euo pipefail
 WS="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 ROOT="$(cd "$WS/.." && pwd)"
@@ -11,11 +15,15 @@ source "$WS/activate.sh"
 cd "$ROOT"
 echo "[test] ruff check"
 ruff check src tests benchmarks
-# One ROS domain per run; loopback discovery; UDP only (no shared memory left by killed processes).
-export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$((1 + $$ % 100))}"
-export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
-export FASTDDS_BUILTIN_TRANSPORTS=UDPv4
-echo "[test] pytest (ROS_DOMAIN_ID=$ROS_DOMAIN_ID)"
-mapfile -t PKG_TESTS < <(find src -mindepth 2 -maxdepth 2 -type d -name test | sort)
 export HYPOTHESIS_PROFILE="${HYPOTHESIS_PROFILE:-ci}"  # bounded, derandomized property tests (tests/property)
-exec python -m pytest -p no:cacheprovider --timeout=600 "${PKG_TESTS[@]}" tests "$@"
+# A test path is an argument that names an existing file or folder (before any "::node id").
+paths=0
+for arg in "$@"; do
+  [[ "$arg" != -* && -e "${arg%%::*}" ]] && paths=$((paths + 1))
+done
+if ((paths == 0)); then
+  mapfile -t PKG_TESTS < <(find src -mindepth 2 -maxdepth 2 -type d -name test | sort)
+  set -- "${PKG_TESTS[@]}" tests "$@"
+fi
+echo "[test] pytest $*"
+exec python -m pytest -p no:cacheprovider --timeout=600 "$@"

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import yaml
 from formation_bringup.domains import HELD_ENV, DomainLease, lease_free
+from formation_bringup.isolation import isolated
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"
@@ -37,15 +38,28 @@ def domain_for(offset: int) -> int:
     if offset not in _LEASES:
         domains = domain_range()
         start = (os.getpid() + 17 * offset) % len(domains)
-        _LEASES[offset] = lease_free(domains[(start + i) % len(domains)] for i in range(len(domains)))
+        try:
+            _LEASES[offset] = lease_free(domains[(start + i) % len(domains)] for i in range(len(domains)))
+        except ValueError:  # a small range: reuse the domain this session leased first (its run has ended)
+            _LEASES[offset] = _LEASES.pop(next(iter(_LEASES)))
     return _LEASES[offset].domain
+
+
+def isolated_env(offset: int) -> dict[str, str]:
+    """The environment of a test's processes in ``domain_for(offset)``: loopback UDP, no shared
+    memory (formation_bringup.isolation), the lease marked as this session's."""
+    domain = domain_for(offset)
+    env = isolated(os.environ, domain)
+    env[HELD_ENV] = str(domain)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
 
 
 def launch(scenario: Path, out: Path, domain: int, *extra: str, timeout: float = 300.0) -> subprocess.CompletedProcess:
     """`formation launch SCENARIO --out OUT --domain DOMAIN --no-figures EXTRA...`, captured."""
     cmd = [sys.executable, "-m", "formation_bringup.cli", "launch", str(scenario), "--out", str(out)]
     cmd += ["--domain", str(domain), "--no-figures", *extra]
-    env = {**os.environ, HELD_ENV: str(domain)}  # domain_for's lease is this session's
+    env = {**isolated(os.environ, domain), HELD_ENV: str(domain)}  # domain_for's lease is this session's
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=ROOT, env=env)
 
 

@@ -17,6 +17,7 @@ import zlib
 from pathlib import Path
 
 import yaml
+from launch_support import isolated_env
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
@@ -26,15 +27,8 @@ MARKER = "formation_recording.json"
 
 
 def ros_env(tag: str) -> dict[str, str]:
-    """Environment of one test: its own ROS domain (from the pid and the test's tag), loopback, UDP."""
-    env = dict(os.environ)
-    # Domains 1..101 keep every participant's UDP ports below 32768 (see tests/conftest.py).
-    env["ROS_DOMAIN_ID"] = str(1 + (os.getpid() + zlib.crc32(tag.encode())) % 100)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"
-    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
-    env["PYTHONUNBUFFERED"] = "1"
-    return env
+    """Environment of one test: its own leased ROS domain (one per tag), loopback UDP, no shared memory."""
+    return isolated_env(100 + zlib.crc32(tag.encode()) % 900)
 
 
 def formation_cmd(*args: str) -> list[str]:

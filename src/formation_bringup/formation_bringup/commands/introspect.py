@@ -46,9 +46,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def _node(args: argparse.Namespace):
     import rclpy
 
-    if args.domain is not None:
-        os.environ["ROS_DOMAIN_ID"] = str(args.domain)
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    from formation_bringup.isolation import isolate_this_process
+
+    isolate_this_process(args.domain)  # loopback discovery as the launcher's runs, no shared memory
     rclpy.init()
     node = rclpy.create_node(f"formation_cli_{os.getpid()}")
     deadline = time.monotonic() + args.wait

@@ -28,6 +28,7 @@ from formation_core.scenario import load_scenario
 from formation_ros.ids import uav_cli_args
 
 from formation_bringup.domains import lease_for_run
+from formation_bringup.isolation import isolate_this_process, isolated
 from formation_bringup.processes import ProcessGroup, ProcessSpec
 from formation_bringup.report import write_outputs
 
@@ -158,11 +159,9 @@ def aggregates_states(mode: str, agents_per_process: int) -> bool:
 
 
 def run_environment(domain: int) -> dict[str, str]:
-    env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(domain)
-    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    env["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"  # never shared memory: SIGKILL must leave nothing behind
-    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    """Every process's environment: the run's domain, loopback UDP, no shared memory
+    (formation_bringup.isolation)."""
+    env = isolated(os.environ, domain)
     env["PYTHONUNBUFFERED"] = "1"
     return env
 
@@ -338,9 +337,7 @@ def run(args: argparse.Namespace) -> int:
     domain_lease = lease_for_run(args.domain, os.getpid() + random.randrange(100))  # one swarm per domain
     domain = args.domain if domain_lease is None else domain_lease.domain
     env = run_environment(domain)
-    os.environ.update(
-        {k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTDDS_BUILTIN_TRANSPORTS")}
-    )
+    isolate_this_process(domain)  # the monitor's participant too
     out_dir = Path(args.out or f"runs/{scenario.name}-{method}-{args.mode}")
     realtime = args.mode == "realtime"
     timeout = (

@@ -1,0 +1,121 @@
+"""Test-session set-up shared by every package's test/ folder and the cross-package tests/.
+
+* Isolation: the session gets a leased ROS domain of its own (formation_bringup.domains; with
+  pytest-xdist, every worker a slice of the domain range, ``FORMATION_TEST_DOMAINS=LO-HI`` or
+  1..100), loopback-only discovery and UDP only without shared memory
+  (formation_bringup.isolation), for the test process itself and every process it starts.
+* Clean-up check: at the end of the session, a ``fastrtps_*`` entry of /dev/shm created during
+  the session that no live process maps, or a live process started by the session (it carries
+  ``FORMATION_TEST_SESSION`` in its environment), fails the run; the processes are killed.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import time
+from pathlib import Path
+
+import pytest
+
+SESSION_ENV = "FORMATION_TEST_SESSION"
+SHM = Path("/dev/shm")
+
+
+def _worker_slice(text: str) -> str:
+    """``LO-HI`` (or 1-100) cut into PYTEST_XDIST_WORKER_COUNT slices: this worker's one."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "")
+    lo, _, hi = (text or "1-100").partition("-")
+    lo_i, hi_i = int(lo), int(hi)
+    if not worker.startswith("gw"):
+        return f"{lo_i}-{hi_i}"
+    index, count = int(worker[2:]), int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    size = (hi_i - lo_i + 1) // count
+    if size < 1:
+        raise pytest.UsageError(f"FORMATION_TEST_DOMAINS={text}: fewer domains than xdist workers ({count})")
+    start = lo_i + index * size
+    return f"{start}-{start + size - 1}"
+
+
+def _isolate_session() -> object:
+    from formation_bringup.domains import DomainBusy, lease, lease_free
+    from formation_bringup.isolation import isolate_this_process
+
+    os.environ["FORMATION_TEST_DOMAINS"] = _worker_slice(os.environ.get("FORMATION_TEST_DOMAINS", ""))
+    lo, _, hi = os.environ["FORMATION_TEST_DOMAINS"].partition("-")
+    domains = range(int(lo), int(hi) + 1)
+    held = None
+    wanted = os.environ.get("ROS_DOMAIN_ID", "")
+    if wanted.isdigit() and int(wanted) in domains:
+        try:
+            held = lease(int(wanted))
+        except DomainBusy:
+            held = None
+    if held is None:
+        start = os.getpid() % len(domains)
+        held = lease_free(domains[(start + i) % len(domains)] for i in range(len(domains)))
+    isolate_this_process(held.domain)
+    os.environ[SESSION_ENV] = str(os.getpid())
+    return held
+
+
+_SESSION_LEASE = _isolate_session()
+_SHM_BEFORE = {p.name for p in SHM.glob("*fastrtps*")} if SHM.is_dir() else set()
+
+
+def _mapped_shm() -> set[str]:
+    names = set()
+    for maps in Path("/proc").glob("[0-9]*/maps"):
+        try:
+            text = maps.read_text()
+        except OSError:
+            continue
+        names.update(line.rsplit("/", 1)[-1] for line in text.splitlines() if "/dev/shm/" in line)
+    return names
+
+
+def _session_processes() -> list[int]:
+    mark = f"{SESSION_ENV}={os.getpid()}".encode()
+    out = []
+    for environ in Path("/proc").glob("[0-9]*/environ"):
+        pid = int(environ.parent.name)
+        if pid == os.getpid():
+            continue
+        try:
+            if mark in environ.read_bytes().split(b"\0"):
+                out.append(pid)
+        except OSError:
+            continue
+    return out
+
+
+def leftovers() -> tuple[list[str], list[int]]:
+    """Shared-memory entries new since the session began that no live process maps (Fast DDS
+    removes its own on a clean exit; a SIGKILLed participant leaves them), and live processes
+    of this session."""
+    new = {p.name for p in SHM.glob("*fastrtps*")} - _SHM_BEFORE if SHM.is_dir() else set()
+    if new:
+        mapped = _mapped_shm()
+        new = {n for n in new if n not in mapped and n.removeprefix("sem.") not in mapped}
+    return sorted(new), _session_processes()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def nothing_left_behind():
+    """Fails the session when it leaves /dev/shm entries or processes (see the module docstring)."""
+    yield
+    deadline = time.monotonic() + 5.0  # processes being stopped by the last test's teardown
+    shm, procs = leftovers()
+    while procs and time.monotonic() < deadline:
+        time.sleep(0.2)
+        shm, procs = leftovers()
+    for pid in procs:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)
+    if shm or procs:
+        pytest.fail(
+            f"the test session left behind: /dev/shm entries {shm[:20]}{' ...' if len(shm) > 20 else ''} "
+            f"({len(shm)}), processes {procs} (killed)",
+            pytrace=False,
+        )
