@@ -4,15 +4,17 @@
   pytest-xdist, every worker a slice of the domain range, ``FORMATION_TEST_DOMAINS=LO-HI`` or
   1..100), loopback-only discovery and UDP only without shared memory
   (formation_bringup.isolation), for the test process itself and every process it starts.
-* Clean-up check: at the end of the session, a ``fastrtps_*`` entry of /dev/shm created during
-  the session that no live process maps, or a live process started by the session (it carries
-  ``FORMATION_TEST_SESSION`` in its environment), fails the run; the processes are killed.
+* Clean-up check: at the end of the session, a ``fastrtps_port*`` segment of /dev/shm of one of
+  the session's domains, created during the session, that no live process maps, or a live
+  process started by the session (it carries ``FORMATION_TEST_SESSION`` in its environment),
+  fails the run; the processes are killed.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import re
 import signal
 import time
 from pathlib import Path
@@ -90,11 +92,25 @@ def _session_processes() -> list[int]:
     return out
 
 
+_PORT = re.compile(r"fastrtps_port(\d+)")
+
+
+def _ours(name: str) -> bool:
+    """Whether a Fast DDS segment belongs to one of the session's domains: its name carries the
+    RTPS port (7400 + 250 domain + offset); the machine is shared, and other users' processes
+    leave segments of their own domains."""
+    match = _PORT.search(name)
+    if not match or int(match.group(1)) < 7400:
+        return False
+    lo, _, hi = os.environ["FORMATION_TEST_DOMAINS"].partition("-")
+    return int(lo) <= (int(match.group(1)) - 7400) // 250 <= int(hi)
+
+
 def leftovers() -> tuple[list[str], list[int]]:
-    """Shared-memory entries new since the session began that no live process maps (Fast DDS
-    removes its own on a clean exit; a SIGKILLed participant leaves them), and live processes
-    of this session."""
-    new = {p.name for p in SHM.glob("*fastrtps*")} - _SHM_BEFORE if SHM.is_dir() else set()
+    """Shared-memory segments of the session's domains, new since it began, that no live process
+    maps (Fast DDS removes its own on a clean exit; a SIGKILLed participant leaves them), and the
+    live processes of this session."""
+    new = {p.name for p in SHM.glob("*fastrtps*") if _ours(p.name)} - _SHM_BEFORE if SHM.is_dir() else set()
     if new:
         mapped = _mapped_shm()
         new = {n for n in new if n not in mapped and n.removeprefix("sem.") not in mapped}

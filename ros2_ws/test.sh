@@ -14,7 +14,7 @@ bash "$WS/setup.sh"
 source "$WS/activate.sh"
 cd "$ROOT"
 echo "[test] ruff check"
-ruff check src tests benchmarks
+ruff check src tests benchmarks conftest.py
 export HYPOTHESIS_PROFILE="${HYPOTHESIS_PROFILE:-ci}"  # bounded, derandomized property tests (tests/property)
 # A test path is an argument that names an existing file or folder (before any "::node id").
 paths=0

@@ -40,4 +40,6 @@ def recorded_flight(tmp_path_factory) -> RecordedFlight:
     assert out.returncode == 0, out.stdout + out.stderr
     assert (run_dir / "metrics.json").is_file(), out.stdout + out.stderr
     assert (bag / "metadata.yaml").is_file(), "the launcher stops the recorder cleanly"
+    assert f"recorded the flight into {bag.resolve()}" in out.stderr, "the launcher says where the bag went"
+    assert "  track accuracy [%]  " in out.stdout, "the launcher prints the labelled table of `simulate`"
     return RecordedFlight(scenario, bag, run_dir, out.stdout + out.stderr)

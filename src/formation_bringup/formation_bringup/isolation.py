@@ -15,6 +15,7 @@ A caller that chose its own discovery (``ROS_STATIC_PEERS``, a discovery server,
 
 from __future__ import annotations
 
+import argparse
 import os
 import tempfile
 from collections.abc import Mapping
@@ -75,3 +76,15 @@ def isolated(base: Mapping[str, str], domain: int | None = None) -> dict[str, st
 def isolate_this_process(domain: int | None = None) -> None:
     """:func:`isolated` applied to ``os.environ`` (before ``rclpy.init``)."""
     os.environ.update(isolated(os.environ, domain))
+
+
+def add_domain_option(parser: argparse.ArgumentParser, what: str) -> None:
+    """``--domain N`` of the commands that join a running swarm (record, play, topics, ...)."""
+    parser.add_argument(
+        "--domain",
+        type=int,
+        default=None,
+        metavar="N",
+        help=f"ROS_DOMAIN_ID to {what} (default: $ROS_DOMAIN_ID, else 0; `formation launch` prints its run's "
+        "domain: pass it here or export ROS_DOMAIN_ID=N)",
+    )

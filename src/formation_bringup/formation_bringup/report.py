@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import sys
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -28,14 +29,37 @@ def metrics_with_context(record: FlightRecord, extra: dict[str, Any] | None = No
     return metrics
 
 
-def format_metrics(metrics: dict[str, Any]) -> str:
-    rows = [(k, metrics[k]) for k in sorted(metrics)]
-    width = max(len(k) for k, _ in rows)
-    lines = []
-    for k, v in rows:
-        shown = f"{v:.4f}" if isinstance(v, float) else str(v)
-        lines.append(f"  {k:<{width}}  {shown}")
-    return "\n".join(lines)
+#: (metric key, label, format) of the table every command prints after a flight
+SUMMARY_ROWS: tuple[tuple[str, str, str], ...] = (
+    ("track_accuracy_pct", "track accuracy [%]", "{:.2f}"),
+    ("rms_tracking_error_m", "RMS tracking error [m]", "{:.3f}"),
+    ("max_tracking_error_m", "max tracking error [m]", "{:.3f}"),
+    ("min_interagent_distance_m", "min inter-agent distance [m]", "{:.3f}"),
+    ("min_obstacle_clearance_m", "min obstacle clearance [m]", "{:.3f}"),
+    ("collisions", "collisions", "{:d}"),
+    ("steps", "steps", "{:d}"),
+    ("sim_time_s", "simulated time [s]", "{:.2f}"),
+    ("wall_time_s", "wall time [s]", "{:.3f}"),
+)
+
+
+def _shown(value: Any, fmt: str = "") -> str:
+    if value is None:
+        return "-"
+    try:
+        return fmt.format(value) if fmt else (f"{value:.4f}" if isinstance(value, float) else str(value))
+    except (ValueError, TypeError):
+        return str(value)
+
+
+def format_metrics(metrics: Mapping[str, Any], extra_keys: Iterable[str] = ()) -> str:
+    """Aligned ``label  value`` lines of :data:`SUMMARY_ROWS` (``-`` for undefined values), then
+    ``key  value`` of each of ``extra_keys`` in ``metrics`` (a command's own additions)."""
+    rows = [(label, _shown(metrics.get(key), fmt)) for key, label, fmt in SUMMARY_ROWS]
+    known = {key for key, _, _ in SUMMARY_ROWS}
+    rows += [(key, _shown(metrics[key])) for key in extra_keys if key in metrics and key not in known]
+    width = max(len(label) for label, _ in rows)
+    return "\n".join(f"  {label:<{width}}  {text}" for label, text in rows)
 
 
 def write_outputs(
@@ -55,6 +79,6 @@ def write_outputs(
         write_figures(record, out_dir)
     if not quiet:
         print(f"{record.meta.get('scenario')} [{record.meta.get('method')}] -> {out_dir}/metrics.json")
-        print(format_metrics(metrics))
+        print(format_metrics(metrics, extra_keys=sorted(extra or {})))
         sys.stdout.flush()
     return json.loads(metrics_json(metrics))

@@ -14,13 +14,15 @@ import sys
 import time
 from collections import deque
 
+from formation_bringup.isolation import add_domain_option
+
 #: QoS used to listen: latched topics need transient-local to get the current value.
 LATCHED_TOPICS = ("/formation/nominal", "/formation/maneuver", "/formation/obstacles", "/formation/markers")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--domain", type=int, default=None, help="ROS_DOMAIN_ID (default: the environment's)")
+    add_domain_option(common, "look at")
     common.add_argument("--wait", type=float, default=3.0, help="seconds to let discovery settle")
 
     p = sub.add_parser("topics", parents=[common], help="list topics and their types (ros2 topic list -t)")
@@ -79,10 +81,29 @@ def _resolve(node, rclpy, topic: str, wait: float) -> str:
     raise ValueError(f"topic {topic}: not in the graph (is the swarm running on this ROS_DOMAIN_ID?)")
 
 
+#: Topics every ROS 2 domain with a node in it has: seeing only these, nothing of a swarm is there.
+ROS_DEFAULT_TOPICS = frozenset({"/parameter_events", "/rosout"})
+
+
+def empty_domain_hint(topics: list[str]) -> str | None:
+    """The hint ``formation topics`` prints when only the ROS 2 defaults are on the domain."""
+    if set(topics) - ROS_DEFAULT_TOPICS:
+        return None
+    domain = os.environ.get("ROS_DOMAIN_ID", "0")
+    return (
+        f"formation topics: nothing of a swarm on ROS_DOMAIN_ID={domain} (only the ROS 2 defaults): "
+        "`formation launch` prints the domain it flies on; pass it with --domain N or export ROS_DOMAIN_ID=N"
+    )
+
+
 def run_topics(args: argparse.Namespace) -> int:
     rclpy, node = _node(args)
     try:
-        for name, types in sorted(node.get_topic_names_and_types()):
+        topics = sorted(node.get_topic_names_and_types())
+        hint = empty_domain_hint([name for name, _ in topics])
+        if hint:
+            print(hint, file=sys.stderr)
+        for name, types in topics:
             print(f"{name} [{', '.join(types)}]")
             if args.verbose:
                 for label, infos in (

@@ -455,6 +455,9 @@ def run(args: argparse.Namespace) -> int:
         rclpy.try_shutdown()
         if domain_lease is not None:
             domain_lease.release()
+    if args.record and Path(args.record).exists():
+        bag = Path(args.record).resolve()
+        print(f"formation launch: recorded the flight into {bag} (formation analyze {bag})", file=sys.stderr)
     abnormal = {name: code for name, code in codes.items() if code not in (0, -2, 130)}
     if abnormal:
         print(f"formation launch: processes that did not exit cleanly: {abnormal}", file=sys.stderr)

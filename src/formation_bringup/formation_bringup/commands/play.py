@@ -21,9 +21,17 @@ import fnmatch
 import sys
 import time
 
+from formation_bringup.isolation import add_domain_option, isolate_this_process
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("play", help="republish a bag's messages at their recorded timing")
+    p = sub.add_parser(
+        "play",
+        help="republish a bag's messages at their recorded timing",
+        description="Republish a bag on a ROS domain: --domain N or export ROS_DOMAIN_ID=N (default 0), e.g. the "
+        "one `formation analyze`, a recorder or a viewer listens on.",
+    )
+    add_domain_option(p, "play into")
     p.add_argument("bag", help="bag directory (or its .mcap / .db3 file)")
     p.add_argument("--rate", type=float, default=1.0, help="speed factor (default 1; 0 = as fast as possible)")
     p.add_argument("--loop", action="store_true", help="start over at the end, until Ctrl-C")
@@ -84,6 +92,7 @@ def run(args: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    isolate_this_process(args.domain)  # the domain, loopback UDP, no shared memory
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("formation_player")
     publishers = {}

@@ -14,12 +14,19 @@ from __future__ import annotations
 import argparse
 import sys
 
+from formation_bringup.isolation import add_domain_option, isolate_this_process
 from formation_bringup.recorder import add_arguments
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("record", help="record the formation topics into a rosbag2 bag (MCAP or SQLite 3)")
+    p = sub.add_parser(
+        "record",
+        help="record the formation topics into a rosbag2 bag (MCAP or SQLite 3)",
+        description="Record a running swarm's topics. The swarm runs on its own ROS domain (`formation launch` "
+        "prints it): pass --domain N or export ROS_DOMAIN_ID=N first.",
+    )
     add_arguments(p)
+    add_domain_option(p, "record from")
     p.add_argument(
         "--repair",
         metavar="BAG",
@@ -51,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     from formation_bringup.recorder import record
 
+    isolate_this_process(args.domain)  # before rclpy.init: the domain, loopback UDP, no shared memory
     try:
         return record(args)
     except BagError as exc:

@@ -14,24 +14,12 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-METHOD_CHOICES = ("proposed", "affine")
+from formation_bringup.report import SUMMARY_ROWS, format_metrics  # noqa: F401  (re-exported: one formatter)
 
-# (metric key, label, format) of the short table printed after a run
-SUMMARY_ROWS: tuple[tuple[str, str, str], ...] = (
-    ("track_accuracy_pct", "track accuracy [%]", "{:.2f}"),
-    ("rms_tracking_error_m", "RMS tracking error [m]", "{:.3f}"),
-    ("max_tracking_error_m", "max tracking error [m]", "{:.3f}"),
-    ("min_interagent_distance_m", "min inter-agent distance [m]", "{:.3f}"),
-    ("min_obstacle_clearance_m", "min obstacle clearance [m]", "{:.3f}"),
-    ("collisions", "collisions", "{:d}"),
-    ("steps", "steps", "{:d}"),
-    ("sim_time_s", "simulated time [s]", "{:.2f}"),
-    ("wall_time_s", "wall time [s]", "{:.3f}"),
-)
+METHOD_CHOICES = ("proposed", "affine")
 
 
 @dataclass(frozen=True)
@@ -114,17 +102,6 @@ def run_scenario(
 
         files.update(write_figures(record, out_dir))
     return RunOutput(record=record, metrics=metrics, out_dir=out_dir, files=files)
-
-
-def format_metrics(metrics: Mapping[str, Any]) -> str:
-    """Aligned ``label  value`` lines of :data:`SUMMARY_ROWS` (``-`` for undefined values)."""
-    width = max(len(label) for _, label, _ in SUMMARY_ROWS)
-    lines = []
-    for key, label, fmt in SUMMARY_ROWS:
-        value = metrics.get(key)
-        text = "-" if value is None else fmt.format(value)
-        lines.append(f"  {label:<{width}}  {text}")
-    return "\n".join(lines)
 
 
 def default_out_dir(scenario_name: str, suffix: str) -> str:
