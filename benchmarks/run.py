@@ -703,7 +703,7 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
     add("## How to run")
     add("")
     add("```sh")
-    add("cd /work/main && source ros2_ws/activate.sh")
+    add("cd formation-swarm && source ros2_ws/activate.sh   # the root of your clone")
     add("python benchmarks/run.py --quick      # about 3 minutes: 3 repeats, 10 steps per size, N <= 20 for ROS")
     add("python benchmarks/run.py              # full: 7 repeats, 40 steps per size, real time also at N = 50")
     add("python benchmarks/run.py --sections batch,scaling   # only some sections (batch, scaling, lockstep, realtime)")

@@ -35,6 +35,13 @@ LOOPBACK_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
     </transport_descriptors>
     <participant profile_name="formation_loopback_udp" is_default_profile="true">
       <rtps>
+        <builtin>
+          <!-- announce by multicast on the loopback interface and by unicast to 127.0.0.1 -->
+          <initialPeersList>
+            <locator><udpv4><address>239.255.0.1</address></udpv4></locator>
+            <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
+          </initialPeersList>
+        </builtin>
         <userTransports><transport_id>formation_loopback_udp</transport_id></userTransports>
         <useBuiltinTransports>false</useBuiltinTransports>
       </rtps>

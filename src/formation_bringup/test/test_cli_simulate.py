@@ -90,7 +90,7 @@ def test_simulate_default_dir_quiet_no_figures(tmp_path: Path) -> None:
 
 
 def test_compare_writes_both_methods_table_and_figure(tmp_path: Path) -> None:
-    scenario = tiny_yaml(tmp_path)
+    scenario = tiny_yaml(tmp_path, name="contrast")  # the paper's Table 1 columns: the contrast test only
     proc = formation("compare", str(scenario), "--out", "cmp", "--quiet", "--no-figures", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     out = tmp_path / "cmp"
@@ -105,6 +105,16 @@ def test_compare_writes_both_methods_table_and_figure(tmp_path: Path) -> None:
         assert cells[4] == str(rows[method]["collisions"])
         assert cells[-2:] == [paper_time, paper_acc]
         assert line in proc.stdout
+
+
+def test_only_the_contrast_test_gets_the_papers_table_1_columns() -> None:
+    from formation_bringup.commands.compare import format_table, table_columns, table_row
+
+    rows = [table_row("affine", {"track_accuracy_pct": 86.89, "collisions": 0})]
+    for name, expected in (("contrast", True), ("phase1", False), ("my-contrast-copy", False)):
+        table = format_table(rows, table_columns(name))
+        assert ("paper track accuracy" in table) is expected and ("67.34" in table) is expected, name
+        assert "| 86.89 |" in table
 
 
 def test_tune_writes_controller_snippet(tmp_path: Path) -> None:

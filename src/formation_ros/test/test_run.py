@@ -40,7 +40,8 @@ sys.exit(spin_node(Busy, "busy"))
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
 def test_a_busy_node_stops_cleanly_on_a_signal(signum: int) -> None:
-    env = {**os.environ, "ROS_DOMAIN_ID": str(60 + os.getpid() % 30), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    env = {**os.environ, "ROS_DOMAIN_ID": str(60 + os.getpid() % 30)}
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # the repository's conftest.py chose already
     for delay in (0.0, 0.013, 0.031, 0.077):
         proc = subprocess.Popen(
             [sys.executable, "-c", BUSY_NODE], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env

@@ -63,12 +63,9 @@ STATIC_IDS = ["wall", "later", "soon"]
 
 def ros_env() -> dict[str, str]:
     env = dict(os.environ)
-    env.update(
-        ROS_DOMAIN_ID=str(DOMAIN_ID),
-        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-        FASTDDS_BUILTIN_TRANSPORTS="UDPv4",
-        PYTHONUNBUFFERED="1",
-    )
+    env.update(ROS_DOMAIN_ID=str(DOMAIN_ID), FASTDDS_BUILTIN_TRANSPORTS="UDPv4", PYTHONUNBUFFERED="1")
+    # The repository's conftest.py already chose loopback discovery without shared memory.
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     return env
 

@@ -27,6 +27,9 @@ PAPER_TABLE1: dict[str, dict[str, float]] = {
     "proposed": {"wall_time_s": 450.0, "track_accuracy_pct": 89.51},
 }
 
+#: The scenario Table 1 of the paper was measured on (section 5.4); other scenarios get no paper columns.
+PAPER_TABLE1_SCENARIO = "contrast"
+
 # (header, row key, format) of the markdown table
 TABLE_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("method", "method", "{}"),
@@ -73,7 +76,15 @@ def _cell(value: Any, fmt: str) -> str:
         return str(value)
 
 
-def format_table(rows: Sequence[Mapping[str, Any]]) -> str:
+def table_columns(scenario_name: str) -> tuple[tuple[str, str, str], ...]:
+    """:data:`TABLE_COLUMNS`, without the paper's columns unless the scenario is the contrast test
+    (the paper's Table 1 values belong to that experiment only)."""
+    if scenario_name == PAPER_TABLE1_SCENARIO:
+        return TABLE_COLUMNS
+    return tuple(c for c in TABLE_COLUMNS if not c[1].startswith("paper_"))
+
+
+def format_table(rows: Sequence[Mapping[str, Any]], columns: Sequence[tuple[str, str, str]] = TABLE_COLUMNS) -> str:
     """Markdown table in the layout of the paper's Table 1 (columns :data:`TABLE_COLUMNS`).
 
     Each row maps column keys (``method``, ``wall_time_s``, ``track_accuracy_pct``,
@@ -82,9 +93,9 @@ def format_table(rows: Sequence[Mapping[str, Any]]) -> str:
     values; missing or None values print as ``-``.  Use :func:`table_row` to build rows
     from a metrics dict.
     """
-    header = "| " + " | ".join(h for h, _, _ in TABLE_COLUMNS) + " |"
-    rule = "|" + "|".join("---" if k == "method" else "---:" for _, k, _ in TABLE_COLUMNS) + "|"
-    body = ["| " + " | ".join(_cell(row.get(k), fmt) for _, k, fmt in TABLE_COLUMNS) + " |" for row in rows]
+    header = "| " + " | ".join(h for h, _, _ in columns) + " |"
+    rule = "|" + "|".join("---" if k == "method" else "---:" for _, k, _ in columns) + "|"
+    body = ["| " + " | ".join(_cell(row.get(k), fmt) for _, k, fmt in columns) + " |" for row in rows]
     return "\n".join([header, rule, *body]) + "\n"
 
 
@@ -105,11 +116,12 @@ def run(args: argparse.Namespace) -> int:
         rows.append(table_row(method, result.metrics))
     fig = compare_figure(records)
     fig.savefig(os.path.join(out_dir, "compare.png"), dpi=120)
-    table = format_table(rows)
-    note = (
-        f"Scenario `{scenario.name}`, {scenario.num_agents} agents, {scenario.duration:g} s simulated. "
-        "Paper columns: Table 1 of the paper (MATLAB wall time, not comparable in absolute terms).\n"
-    )
+    columns = table_columns(scenario.name)
+    table = format_table(rows, columns)
+    note = f"Scenario `{scenario.name}`, {scenario.num_agents} agents, {scenario.duration:g} s simulated."
+    if columns is TABLE_COLUMNS:
+        note += " Paper columns: Table 1 of the paper (MATLAB wall time, not comparable in absolute terms)."
+    note += "\n"
     with open(os.path.join(out_dir, "table.md"), "w", encoding="utf-8") as handle:
         handle.write(table + "\n" + note)
     print(table, end="")

@@ -1,0 +1,79 @@
+"""affine_planner node, in process: the latched plan out at start-up, virtual-leader samples in and
+AffineTransform out, a dropped agent in and a re-planned NominalFormation out.
+
+Oracles: formation_core.affine.check_formation (stress matrix, eqs. 7-11), Maneuver.time_warped
+(A, b and their derivatives scaled by the speed scale, eq. 22) and formation_core.replan.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from formation_core.affine import check_formation
+from formation_core.maneuver import Maneuver
+from formation_core.replan import ContingencyPlans
+from formation_core.scenario import load_scenario
+from formation_ros.convert import affine_from_msg, nominal_from_msg, to_time
+from formation_ros.testing import node_under_test
+
+from formation_msgs.msg import AffineTransform, ManeuverPlan, NominalFormation, VirtualLeaderState
+from formation_ros import names, qos
+
+SCENARIO = Path(__file__).resolve().parents[3] / "scenarios" / "phase1.yaml"
+
+
+def _vl(step: int, t: float, tau: float, scale: float, agents: list[int]) -> VirtualLeaderState:
+    msg = VirtualLeaderState()
+    msg.step, msg.maneuver_time, msg.speed_scale, msg.agents = step, tau, scale, agents
+    msg.header.stamp = to_time(t)
+    return msg
+
+
+@pytest.mark.ros
+def test_plan_out_affine_per_sample_and_a_replan_without_a_dropped_agent() -> None:
+    from affine_planner_node.node import AffinePlannerNode
+
+    sc = load_scenario(SCENARIO)
+    params = {"scenario": str(SCENARIO), "mode": "lockstep", "contingency_max_agents": 0}
+    with node_under_test(AffinePlannerNode, params) as (node, probe, spin_until):
+        plans: list[NominalFormation] = []
+        maneuvers: list[ManeuverPlan] = []
+        affine: dict[int, AffineTransform] = {}
+        probe.create_subscription(NominalFormation, names.NOMINAL, plans.append, qos.LATCHED)
+        probe.create_subscription(ManeuverPlan, names.MANEUVER, maneuvers.append, qos.LATCHED)
+        probe.create_subscription(AffineTransform, names.AFFINE, lambda m: affine.setdefault(m.step, m), qos.STREAM)
+        vl = probe.create_publisher(VirtualLeaderState, names.VIRTUAL_LEADER, qos.STREAM)
+        assert spin_until(lambda: plans and maneuvers and node.pub_affine.get_subscription_count() >= 1)
+        assert spin_until(lambda: vl.get_subscription_count() >= 1)
+        vl.publish(_vl(0, 0.0, 0.0, 1.0, list(range(1, 8))))
+        vl.publish(_vl(3, 0.3, 0.25, 0.8, list(range(1, 8))))
+        assert spin_until(lambda: 0 in affine and 3 in affine)
+        vl.publish(_vl(4, 0.4, 0.33, 0.8, list(range(1, 7))))  # uav7 dropped by the virtual leader
+        assert spin_until(lambda: len(plans) >= 2 and 4 in affine)
+
+    plan = nominal_from_msg(plans[0])
+    report = check_formation(sc.nominal, sc.edges, sc.leaders)
+    np.testing.assert_allclose(plan.nominal, sc.nominal)
+    np.testing.assert_allclose(plan.stress, report.stress, atol=1e-12)
+    assert plan.leaders == list(sc.leaders) and sorted(plan.edges) == sorted(tuple(e) for e in sc.edges)
+    assert len(maneuvers[0].keyframes) == len(sc.keyframes)
+
+    maneuver = Maneuver(sc.keyframes)
+    for step, tau, scale in ((0, 0.0, 1.0), (3, 0.25, 0.8), (4, 0.33, 0.8)):
+        got = affine_from_msg(affine[step], sc.dim)
+        want = maneuver.time_warped(tau, scale)
+        np.testing.assert_allclose(got.A, want.A, atol=1e-12)
+        np.testing.assert_allclose(got.b, want.b, atol=1e-12)
+        np.testing.assert_allclose(got.dA, want.dA, atol=1e-12)
+        np.testing.assert_allclose(got.db, want.db, atol=1e-12)
+        assert got.speed_scale == scale and got.tau == tau
+
+    replanned = nominal_from_msg(plans[-1])
+    alive = np.ones(sc.num_agents, dtype=bool)
+    alive[6] = False
+    want = ContingencyPlans(sc.nominal, sc.edges).replan(list(sc.leaders), alive)
+    assert all(6 not in edge for edge in replanned.edges), "no edge to the dropped uav7"
+    np.testing.assert_allclose(replanned.stress, want.stress, atol=1e-9)
+    assert replanned.leaders == list(want.leaders)

@@ -1,0 +1,86 @@
+"""virtual_leader node, in process: maneuver and agent states in, VirtualLeaderState and /clock out.
+
+Oracle: formation_core.virtual_leader.VirtualLeader (eq. 12 and the adaptive speed scale) fed
+the same maneuver, start and forces; in lockstep the node publishes step k only once every
+expected agent reported its state of step k.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from formation_core.maneuver import Maneuver
+from formation_core.scenario import load_scenario
+from formation_core.virtual_leader import VirtualLeader
+from formation_ros.convert import agent_state_to_msg
+from formation_ros.testing import node_under_test
+from rosgraph_msgs.msg import Clock
+
+from formation_msgs.msg import AffineKeyframe, AgentState, ManeuverPlan, VirtualLeaderState
+from formation_ros import names, qos
+
+SCENARIO = Path(__file__).resolve().parents[3] / "scenarios" / "phase1.yaml"
+FORCES = [0.0, 0.5, 0.0, 2.0, 0.0, 0.0, 1.0]  # |f_i^p| reported by uav1..7 [m/s^2]
+
+
+def _maneuver_msg(sc) -> ManeuverPlan:
+    msg = ManeuverPlan()
+    msg.revision = 0
+    msg.dimension = sc.dim
+    for kf in sc.keyframes:
+        frame = AffineKeyframe()
+        frame.t, frame.a, frame.b = float(kf.t), np.ravel(kf.A).tolist(), np.ravel(kf.b).tolist()
+        msg.keyframes.append(frame)
+    return msg
+
+
+def _state(sc, i: int, step: int) -> AgentState:
+    role = AgentState.ROLE_LEADER if (i - 1) in sc.leaders else AgentState.ROLE_FOLLOWER
+    return agent_state_to_msg(
+        AgentState(), agent_id=i, role=role, status=AgentState.STATUS_OK, step=step, t=step * sc.dt,
+        p=sc.p0[i - 1], v=sc.v0[i - 1], a=np.zeros(sc.dim), apf_force=FORCES[i - 1],
+    )  # fmt: skip
+
+
+@pytest.mark.ros
+def test_lockstep_ticks_once_every_agent_reported_and_matches_the_core() -> None:
+    from virtual_leader_node.node import VirtualLeaderNode
+
+    sc = load_scenario(SCENARIO)
+    params = {"scenario": str(SCENARIO), "mode": "lockstep", "method": "proposed", "resend_period": 0.05}
+    with node_under_test(VirtualLeaderNode, params) as (node, probe, spin_until):
+        samples: dict[int, VirtualLeaderState] = {}
+        clocks: list[float] = []
+        probe.create_subscription(
+            VirtualLeaderState, names.VIRTUAL_LEADER, lambda m: samples.setdefault(m.step, m), qos.STREAM
+        )
+        probe.create_subscription(
+            Clock, names.CLOCK, lambda m: clocks.append(m.clock.sec + 1e-9 * m.clock.nanosec), qos.CLOCK
+        )
+        probe.create_publisher(ManeuverPlan, names.MANEUVER, qos.LATCHED).publish(_maneuver_msg(sc))
+        states = {i: probe.create_publisher(AgentState, names.agent_state(i), qos.STREAM) for i in range(1, 8)}
+        assert spin_until(lambda: node.maneuver is not None and node.pub.get_subscription_count() >= 1)
+        for i in range(1, 7):  # six of seven: the clock must not start
+            states[i].publish(_state(sc, i, 0))
+        assert spin_until(lambda: len(node.states.at(0)) == 6)
+        assert not samples and node.step_k == 0
+        states[7].publish(_state(sc, 7, 0))
+        assert spin_until(lambda: 0 in samples)
+        for i in range(1, 8):
+            states[i].publish(_state(sc, i, 1))
+        assert spin_until(lambda: 1 in samples and len(clocks) >= 2)
+
+    leaders = np.mean([sc.p0[i] for i in sc.leaders], axis=0)
+    core = VirtualLeader(Maneuver(sc.keyframes), sc.nominal, sc.gains, leaders, adaptive=sc.virtual_leader)
+    for k in (0, 1):
+        want = core.tick(k * sc.dt, sc.dt, np.array(FORCES))
+        got = samples[k]
+        assert list(got.agents) == list(range(1, 8))
+        np.testing.assert_allclose([got.position.x, got.position.y], want.p[:2], atol=1e-9)
+        np.testing.assert_allclose([got.velocity.x, got.velocity.y], want.v[:2], atol=1e-9)
+        assert got.maneuver_time == pytest.approx(want.tau, abs=1e-12)
+        assert got.speed_scale == pytest.approx(want.speed_scale, abs=1e-12)
+    assert samples[1].speed_scale < 1.0, "a 2 m/s^2 force slows the proposed method's clock"
+    assert clocks[0] == pytest.approx(0.0) and max(clocks) == pytest.approx(sc.dt)
