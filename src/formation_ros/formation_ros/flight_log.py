@@ -24,6 +24,7 @@ import numpy as np
 from formation_core.result import FlightRecord
 
 from formation_ros.convert import AffineMsgSample, AgentSample, NominalPlan, VirtualLeaderMsgSample
+from formation_ros.ids import format_ids
 
 
 @dataclass
@@ -79,7 +80,7 @@ class FlightLog:
     def coverage(self) -> str:
         """What arrived, for an error message: each step topic's received steps as ranges."""
         return "; ".join(
-            f"{what} steps {_ranges(sorted(got))}"
+            f"{what} steps {format_ids(sorted(got)) or 'none'}"
             for what, got in (("virtual-leader", self.vl), ("affine", self.affine))
         )
 
@@ -216,18 +217,3 @@ class FlightLog:
             tracking_tolerance=float(plan.tracking_tolerance if tracking_tolerance is None else tracking_tolerance),
             meta={"scenario": plan.scenario, "method": plan.method, "agents": n, **self.meta},
         )
-
-
-def _ranges(steps: list[int]) -> str:
-    """``[0, 1, 2, 5, 7, 8]`` -> ``"0-2, 5, 7-8"``; ``"none"`` when empty."""
-    if not steps:
-        return "none"
-    out, start, prev = [], steps[0], steps[0]
-    for k in [*steps[1:], None]:
-        if k is not None and k == prev + 1:
-            prev = k
-            continue
-        out.append(f"{start}-{prev}" if prev > start else f"{start}")
-        if k is not None:
-            start = prev = k
-    return ", ".join(out)
