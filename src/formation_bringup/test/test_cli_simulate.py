@@ -12,28 +12,16 @@ import pytest
 import yaml
 from formation_core.metrics import METRIC_KEYS, compute_metrics, metrics_json
 from formation_core.record_io import load_trajectory
-
-NOMINAL = [[20, 0], [10, 10], [10, -10], [0, 10], [0, -10], [-10, 10], [-10, -10]]
-EDGES = [[1, 2], [1, 3], [3, 5], [5, 7], [6, 7], [4, 6], [2, 4], [2, 7], [3, 6], [1, 4], [4, 5], [1, 5]]
+from formation_core.testing import EDGES, NOMINAL, tiny_scenario
 
 
 def tiny_yaml(tmp_path: Path, **changes: Any) -> Path:
-    data: dict[str, Any] = {
-        "name": "tiny_cli",
-        "dt": 0.1,
-        "duration": 2.0,
-        "formation": {"nominal": NOMINAL, "edges": EDGES, "leaders": [1, 2, 3]},
-        "initial": {
-            "positions": {"random_box": {"min": [-10, -10], "max": [10, 10], "seed": 3}},
-            "velocities": {"speed": 15.0},
-        },
-        "maneuver": [{"t": 0.0}, {"t": 2.0, "b": [30.0, 0.0]}],
-        "obstacles": [
-            {"rect": [30, -5, 10, 10], "id": "block"},
-            {"circle": {"center": [40, 30], "radius": 5}, "id": "pop", "appear_at": 0.5, "vanish_at": 1.5},
-        ],
-    }
-    data.update(changes)
+    """formation_core.testing's tiny scenario with a second, timed obstacle, as a file."""
+    obstacles = [
+        {"rect": [30, -5, 10, 10], "id": "block"},
+        {"circle": {"center": [40, 30], "radius": 5}, "id": "pop", "appear_at": 0.5, "vanish_at": 1.5},
+    ]
+    data = tiny_scenario(**{"name": "tiny_cli", "obstacles": obstacles, **changes})
     path = tmp_path / "tiny.yaml"
     path.write_text(yaml.safe_dump(data), encoding="utf-8")
     return path
@@ -50,12 +38,12 @@ def formation(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
     )
 
 
-def _check_run_dir(run_dir: Path, method: str) -> dict[str, Any]:
+def _check_run_dir(run_dir: Path, method: str, scenario: str = "tiny_cli") -> dict[str, Any]:
     """metrics.json equals compute_metrics of the saved trajectory plus scenario/method/agents."""
     text = (run_dir / "metrics.json").read_text(encoding="utf-8")
     written = json.loads(text)
     record = load_trajectory(run_dir / "trajectory.npz")
-    expected = dict(compute_metrics(record), scenario="tiny_cli", method=method, agents=7)
+    expected = dict(compute_metrics(record), scenario=scenario, method=method, agents=7)
     assert set(written) == {*METRIC_KEYS, "scenario", "method", "agents"}
     assert written == json.loads(metrics_json(expected))
     assert text.strip() == metrics_json(expected)
@@ -94,7 +82,7 @@ def test_compare_writes_both_methods_table_and_figure(tmp_path: Path) -> None:
     proc = formation("compare", str(scenario), "--out", "cmp", "--quiet", "--no-figures", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     out = tmp_path / "cmp"
-    rows = {method: _check_run_dir(out / method, method) for method in ("affine", "proposed")}
+    rows = {method: _check_run_dir(out / method, method, "contrast") for method in ("affine", "proposed")}
     assert (out / "compare.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     table = (out / "table.md").read_text(encoding="utf-8")
     assert table.splitlines()[0].startswith("| method | wall time [s] | track accuracy [%] | RMS error [m]")

@@ -202,6 +202,25 @@ class _TimedObstacle:
             return False
         return not (self.vanish_at is not None and t >= self.vanish_at)
 
+    def signed_distance(self, points: Any) -> np.ndarray:
+        """Signed distance of each point (x, y) to the shape, negative inside [m]: a (2,) point
+        gives a scalar, (M, 2) points an (M,) array (see the shape's ``_signed_distance_xy``)."""
+        xy, single = _as_query(points)
+        return _finish(self._signed_distance_xy(xy), single)
+
+    def closest_points(self, points: Any) -> np.ndarray:
+        """The nearest point of the shape's boundary to each point, shaped as ``points``."""
+        xy, single = _as_query(points)
+        return _finish(self._closest_points_xy(xy), single)
+
+    def _signed_distance_xy(self, xy: np.ndarray) -> np.ndarray:
+        """:meth:`signed_distance` of a checked (M, 2) float array (the control law's hot path)."""
+        raise NotImplementedError
+
+    def _closest_points_xy(self, xy: np.ndarray) -> np.ndarray:
+        """:meth:`closest_points` of a checked (M, 2) float array."""
+        raise NotImplementedError
+
     def _timing_spec(self) -> dict[str, Any]:
         spec: dict[str, Any] = {"id": self.id} if self.id else {}
         if self.appear_at is not None:
@@ -233,22 +252,12 @@ class Circle(_TimedObstacle):
             raise ScenarioError("circle.radius", f"radius must be > 0, got {self.radius!r}")
         object.__setattr__(self, "radius", radius)
 
-    def signed_distance(self, points: Any) -> np.ndarray:
-        """``|p - c| - r`` for each point (negative inside) [m]."""
-        xy, single = _as_query(points)
-        return _finish(self._signed_distance_xy(xy), single)
-
-    def closest_points(self, points: Any) -> np.ndarray:
-        """Radial projection onto the circle; the centre maps to ``center + (r, 0)``."""
-        xy, single = _as_query(points)
-        return _finish(self._closest_points_xy(xy), single)
-
     def _signed_distance_xy(self, xy: np.ndarray) -> np.ndarray:
-        """:meth:`signed_distance` of a checked (M, 2) float array (the control law's hot path)."""
+        """``|p - c| - r`` for each point (negative inside) [m]."""
         return np.hypot(xy[:, 0] - self.center[0], xy[:, 1] - self.center[1]) - self.radius
 
     def _closest_points_xy(self, xy: np.ndarray) -> np.ndarray:
-        """:meth:`closest_points` of a checked (M, 2) float array."""
+        """Radial projection onto the circle; the centre maps to ``center + (r, 0)``."""
         rel = xy - np.asarray(self.center)
         norm = np.hypot(rel[:, 0], rel[:, 1])
         at_center = norm == 0.0
@@ -302,18 +311,8 @@ class Rectangle(_TimedObstacle):
             self.__dict__["_geometry"] = cached
         return cached
 
-    def signed_distance(self, points: Any) -> np.ndarray:
-        """Exact box distance (negative inside, depth to the nearest side) [m]."""
-        xy, single = _as_query(points)
-        return _finish(self._signed_distance_xy(xy), single)
-
-    def closest_points(self, points: Any) -> np.ndarray:
-        """Clamp outside points onto the box; push inside points to the nearest side."""
-        xy, single = _as_query(points)
-        return _finish(self._closest_points_xy(xy), single)
-
     def _signed_distance_xy(self, xy: np.ndarray) -> np.ndarray:
-        """:meth:`signed_distance` of a checked (M, 2) float array (the control law's hot path)."""
+        """Exact box distance (negative inside, depth to the nearest side) [m]."""
         half, center = self._half_and_center()
         q = np.abs(xy - center) - half
         q0, q1 = q[:, 0], q[:, 1]
@@ -322,7 +321,7 @@ class Rectangle(_TimedObstacle):
         return outside + inside
 
     def _closest_points_xy(self, xy: np.ndarray) -> np.ndarray:
-        """:meth:`closest_points` of a checked (M, 2) float array."""
+        """Clamp outside points onto the box; push inside points to the nearest side."""
         half, center = self._half_and_center()
         lo, hi = center - half, center + half
         out = np.clip(xy, lo, hi)
@@ -411,25 +410,15 @@ class Polygon(_TimedObstacle):
     def _edges(self) -> tuple[np.ndarray, np.ndarray]:
         return self._v, np.roll(self._v, -1, axis=0)
 
-    def signed_distance(self, points: Any) -> np.ndarray:
-        """Distance to the nearest edge, negated inside (even-odd rule) [m]."""
-        xy, single = _as_query(points)
-        return _finish(self._signed_distance_xy(xy), single)
-
-    def closest_points(self, points: Any) -> np.ndarray:
-        """Nearest point on the polygon boundary."""
-        xy, single = _as_query(points)
-        return _finish(self._closest_points_xy(xy), single)
-
     def _signed_distance_xy(self, xy: np.ndarray) -> np.ndarray:
-        """:meth:`signed_distance` of a checked (M, 2) float array (the control law's hot path)."""
+        """Distance to the nearest edge, negated inside (even-odd rule) [m]."""
         a, b = self._edges()
         dist, _ = _segments_distance(xy, a, b)
         inside = _inside_even_odd(xy, a, b)
         return np.where(inside, -dist, dist)
 
     def _closest_points_xy(self, xy: np.ndarray) -> np.ndarray:
-        """:meth:`closest_points` of a checked (M, 2) float array."""
+        """Nearest point on the polygon boundary."""
         _, closest = _segments_distance(xy, *self._edges())
         return closest
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 import math
 from typing import Any
 
@@ -12,6 +11,7 @@ from formation_core.errors import FormationError
 from formation_core.metrics import compute_metrics
 from formation_core.scenario import load_scenario
 from formation_core.simulator import simulate
+from formation_core.testing import NOMINAL, tiny_scenario
 from formation_core.tune import (
     CLEARANCE_PENALTY,
     COLLISION_PENALTY,
@@ -24,25 +24,9 @@ from formation_core.tune import (
     tune,
 )
 
-NOMINAL = [[20, 0], [10, 10], [10, -10], [0, 10], [0, -10], [-10, 10], [-10, -10]]
-EDGES = [[1, 2], [1, 3], [3, 5], [5, 7], [6, 7], [4, 6], [2, 4], [2, 7], [3, 6], [1, 4], [4, 5], [1, 5]]
-
 
 def tiny(**changes: Any) -> dict[str, Any]:
-    data = {
-        "name": "tiny_tune",
-        "dt": 0.1,
-        "duration": 2.0,
-        "formation": {"nominal": NOMINAL, "edges": EDGES, "leaders": [1, 2, 3]},
-        "initial": {
-            "positions": {"random_box": {"min": [-10, -10], "max": [10, 10], "seed": 3}},
-            "velocities": {"speed": 15.0},
-        },
-        "maneuver": [{"t": 0.0}, {"t": 2.0, "b": [30.0, 0.0]}],
-        "obstacles": [{"rect": [30, -5, 10, 10], "id": "block"}],
-    }
-    data.update(copy.deepcopy(changes))
-    return data
+    return tiny_scenario(**{"name": "tiny_tune", **changes})
 
 
 def wall() -> dict[str, Any]:
