@@ -17,19 +17,15 @@ run against the first (the determinism check: 0 m).
 from __future__ import annotations
 
 import argparse
-import io
 import json
 import math
 import sys
 from pathlib import Path
 
 import numpy as np
-from formation_core.flight import Airframe
 from formation_core.scenario import load_scenario
 from formation_core.simulator import simulate
-from mavlink_bridge.bridge import Limits, LockstepStepper, compute_setpoint
-from mavlink_bridge.vehicle import VehicleServer, build_parser
-from mavlink_bridge.vehicle_model import GUIDED
+from mavlink_bridge.lockstep_check import one_step_errors
 
 ROOT = Path(__file__).resolve().parents[1]
 AEROBATIC = ROOT / "scenarios" / "airframes" / "aerobatic.yaml"
@@ -38,34 +34,8 @@ H = 0.1  # the scenarios' dt [s]
 
 def one_step_error(substeps: int, cases: int, seed: int) -> tuple[float, float]:
     """Worst (position [m], velocity [m/s]) error of one lockstep step against p0 + v0 h + u h^2 / 2."""
-    af = Airframe.from_yaml(AEROBATIC)
-    limits = Limits.from_airframe(af)
-    rng = np.random.default_rng(seed)
-    worst_p = worst_v = 0.0
-    for _ in range(cases):
-        V, chi = rng.uniform(25.0, 45.0), rng.uniform(-math.pi, math.pi)
-        options = ["--lockstep", "--listen", "udp:127.0.0.1:0", "--airframe", str(AEROBATIC)]
-        options += [f"--initial=0,0,300,{V},{chi}", "--armed", "--mode", str(GUIDED)]
-        server = VehicleServer(build_parser().parse_args(options), out=io.StringIO())
-        try:
-            m = server.model
-            u = np.array([*rng.uniform(-15.0, 15.0, 2), 0.0])
-            p0, v0 = m.state[:3].copy(), m.velocity_world()
-            stepper = LockstepStepper(round(H * 1000), substeps)
-            stepper.request(0, u, sample_ms=0)
-            while True:
-                target, finished = stepper.advance(server.sim_ms, now=0.0)
-                if finished is not None:
-                    break
-                x = m.state
-                r = compute_setpoint(u, x[3], x[4], x[5], x[2], af, limits)
-                m.set_setpoint(r.command.q, r.command.thrust, m.t)
-                server.on_system_time(target)
-            worst_p = max(worst_p, float(np.linalg.norm(m.state[:3] - (p0 + v0 * H + 0.5 * u * H * H))))
-            worst_v = max(worst_v, float(np.linalg.norm(m.velocity_world() - (v0 + u * H))))
-        finally:
-            server.sock.close()
-    return worst_p, worst_v
+    errors = one_step_errors(AEROBATIC, substeps, cases, seed, period_ms=round(H * 1000))
+    return errors.position, errors.velocity
 
 
 def substeps_table(cases: int, seed: int) -> None:

@@ -9,14 +9,14 @@ agent's plan asks of the aircraft), and the vehicle model stepped directly in-pr
 from __future__ import annotations
 
 import io
-import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 from formation_core.flight import Airframe
-from mavlink_bridge.bridge import Limits, LockstepStepper, compute_setpoint
+from mavlink_bridge.bridge import LockstepStepper
 from mavlink_bridge.link import GUIDED, MavlinkLink
+from mavlink_bridge.lockstep_check import one_step_errors
 from mavlink_bridge.process import VehicleProcess
 from mavlink_bridge.vehicle import VehicleServer, build_parser
 from mavlink_bridge.vehicle_model import VehicleModel
@@ -75,37 +75,12 @@ def lockstep_server(state: str, *extra: str) -> VehicleServer:
 def test_one_step_through_the_substeps_realises_the_held_acceleration() -> None:
     """The aircraft, re-linearised (eq. 4) at each 20 ms substep's state, ends one 0.1 s step
     where the double integrator does under the commanded acceleration: p0 + v0 h + u h^2 / 2."""
-    af = Airframe.from_yaml(AEROBATIC)
-    limits = Limits.from_airframe(af)
-    rng = np.random.default_rng(7)
-    worst_p = worst_v = 0.0
-    for _ in range(40):
-        V, chi = rng.uniform(25.0, 45.0), rng.uniform(-math.pi, math.pi)
-        server = lockstep_server(f"0,0,300,{V},{chi}", "--armed", "--mode", str(GUIDED))
-        try:
-            m = server.model
-            u = np.array([*rng.uniform(-15.0, 15.0, 2), 0.0])
-            p0, v0 = m.state[:3].copy(), m.velocity_world()
-            stepper = LockstepStepper(100, 5)
-            stepper.request(0, u, sample_ms=0)
-            while True:
-                target, finished = stepper.advance(server.sim_ms, now=0.0)
-                if finished is not None:
-                    break
-                x = m.state
-                r = compute_setpoint(u, x[3], x[4], x[5], x[2], af, limits)
-                m.set_setpoint(r.command.q, r.command.thrust, m.t)
-                server.on_system_time(target)
-            h = 0.1
-            assert server.sim_ms == 100 and m.t == pytest.approx(h, abs=1e-12)
-            worst_p = max(worst_p, float(np.linalg.norm(m.state[:3] - (p0 + v0 * h + 0.5 * u * h * h))))
-            worst_v = max(worst_v, float(np.linalg.norm(m.velocity_world() - (v0 + u * h))))
-        finally:
-            server.sock.close()
+    errors = one_step_errors(AEROBATIC, substeps=5, cases=40, seed=7, period_ms=100)
+    assert errors.end_ms == {100} and errors.end_t == pytest.approx([0.1] * 40, abs=1e-12)
     # measured 0.60 mm and 1.28 cm/s at |u| up to 21 m/s^2 (`benchmarks/mavlink_lockstep.py substeps
     # --seed 7`, these very cases): the controls are held over each substep
-    assert worst_p < 2e-3, f"position {worst_p} m off the double integrator after one step"
-    assert worst_v < 3e-2, f"velocity {worst_v} m/s off the double integrator after one step"
+    assert errors.position < 2e-3, f"position {errors.position} m off the double integrator after one step"
+    assert errors.velocity < 3e-2, f"velocity {errors.velocity} m/s off the double integrator after one step"
 
 
 def test_system_time_advances_the_model_exactly_as_stepping_it_directly() -> None:
