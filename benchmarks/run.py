@@ -1,4 +1,4 @@
-"""Measure the formation stack and regenerate docs/benchmarks.md (issue 8).
+"""Measure the formation stack and regenerate docs/benchmarks.md.
 
 One command::
 
@@ -976,7 +976,7 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
                     best["analysis"]["miss_pct"] < 1.0,
                 )
             )
-    add("## Targets (issue 8)")
+    add("## Targets")
     add("")
     add("| target | measured | |")
     add("|---|---|---|")

@@ -1,4 +1,4 @@
-"""The whole swarm through MAVLink (issue 5): `formation launch scenarios/phase3.yaml --plant mavlink`.
+"""The whole swarm through MAVLink: `formation launch scenarios/phase3.yaml --plant mavlink`.
 
 12 processes: one process of 7 simulated fixed-wing vehicles (``mavlink_bridge.fleet``: the
 point-mass model of eqs. 1-2, aerobatic airframe, each its own MAVLink system on its own UDP
@@ -8,8 +8,8 @@ The launcher also flies the same scenario on the ideal plant (batch), 20 more ti
 start moved by 0.3 m, and reports all of it.
 
 In lockstep (the launcher's default mode) the vehicles integrate only up to the SYSTEM_TIME
-their bridges send, so the flight is deterministic: issue 5's criterion (no collision, track
-accuracy within 5 points of the ideal plant) is asserted, and the aircraft's track is checked
+their bridges send, so the flight is deterministic: the MAVLink acceptance criterion (no
+collision, track accuracy within 5 points of the ideal plant) is asserted, and the aircraft's track is checked
 against the batch simulator's. In real time one run's accuracy is one draw of a chaotic flight
 (docs/mavlink.md): that test, on a shortened flight, asserts the pipeline.
 """
@@ -36,7 +36,7 @@ def test_phase3_in_lockstep_meets_the_ideal_plant_through_mavlink(tmp_path: Path
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["plant"] == "mavlink" and metrics["mode"] == "lockstep" and metrics["processes"] == 12
     assert metrics["steps"] == 400 and metrics["sim_time_s"] == pytest.approx(40.0)
-    # issue 5's criterion, and the report says so
+    # the MAVLink acceptance criterion, and the report says so
     assert metrics["collisions_mavlink"] == 0
     assert abs(metrics["accuracy_gap_pts"]) <= 5.0
     assert (

@@ -1,4 +1,4 @@
-"""``formation launch --netns NAME=NETNS`` and ``--external NAME`` (issue 7): where each process of
+"""``formation launch --netns NAME=NETNS`` and ``--external NAME``: where each process of
 a swarm runs. No root needed: only the argvs are checked (the flights are in test_multihost.py)."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Several hosts (issue 7): the swarm flown over DDS across network namespaces joined by veth
+"""Several hosts: the swarm flown over DDS across network namespaces joined by veth
 pairs and an emulated switch, with faults on the links and by signals.
 
 Topology: ``ground`` (planner, virtual leader, obstacle server and the launcher's monitor, which

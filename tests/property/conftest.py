@@ -1,4 +1,4 @@
-"""Hypothesis profiles of the property-based tests (issue 7, "Bad input"; docs/reliability.md).
+"""Hypothesis profiles of the property-based tests (docs/reliability.md, "Bad input").
 
 Three profiles, chosen by the ``HYPOTHESIS_PROFILE`` environment variable:
 

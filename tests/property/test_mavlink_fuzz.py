@@ -1,4 +1,4 @@
-"""Bounded fuzz of the simulated MAVLink vehicle's UDP socket (issue 7, "Bad input"; docs/reliability.md).
+"""Bounded fuzz of the simulated MAVLink vehicle's UDP socket (docs/reliability.md, "Bad input").
 
 The vehicle runs as its own process (``VehicleProcess``, as in
 ``src/mavlink_bridge/test/test_garbage.py``, whose helpers this file reuses) on a loopback

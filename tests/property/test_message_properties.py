@@ -1,4 +1,4 @@
-"""Property-based tests of the message validation the nodes use (issue 7, "Bad input"; docs/reliability.md).
+"""Property-based tests of the message validation the nodes use (docs/reliability.md, "Bad input").
 
 Hypothesis builds valid AgentState, VirtualLeaderState, AffineTransform and ObstacleArray
 messages and overwrites none, one or two of their fields with what a hostile or broken

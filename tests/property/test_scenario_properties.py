@@ -1,4 +1,4 @@
-"""Property-based tests of scenario loading (issue 7, "Bad input"; docs/reliability.md).
+"""Property-based tests of scenario loading (docs/reliability.md, "Bad input").
 
 Every example starts from a shipped scenario (``scenarios/phase3.yaml``: random start box,
 normal velocities, explicit keyframes; ``scenarios/contrast.yaml``: explicit positions and

@@ -1,4 +1,4 @@
-"""The distributed system as separate OS processes (issue 4): lockstep equals the batch simulator,
+"""The distributed system as separate OS processes: lockstep equals the batch simulator,
 the topic graph is what docs/architecture.md says, a sudden obstacle injected through the service
 is avoided, a killed follower is dropped while the others fly on, and real time tracks like the
 batch run. Every test runs `formation launch` in its own ROS domain."""
@@ -66,8 +66,8 @@ def test_lockstep_processes_reproduce_the_batch_simulator(tmp_path: Path, per_pr
     from formation_core.scenario import load_scenario
     from formation_core.simulator import simulate
 
-    # phase3.yaml itself (issue 4's acceptance run): random start, three obstacles, 400 steps;
-    # also with three agents per process (issue 8: --agents-per-process, shared inputs).
+    # phase3.yaml itself (the distributed system's acceptance run): random start, three obstacles, 400 steps;
+    # also with three agents per process (--agents-per-process, shared inputs).
     path = SCENARIOS / "phase3.yaml"
     domain = _domain(1 if per_process == 1 else 4)
     stop, found = threading.Event(), {}
@@ -257,7 +257,7 @@ def test_graph_sudden_obstacle_and_killed_follower(tmp_path: Path) -> None:
 
 
 def test_realtime_contrast_flies_and_reports(tmp_path: Path) -> None:
-    """Real time (10 Hz wall-clock timers) on contrast.yaml: issue 4's criterion, no collision
+    """Real time (10 Hz wall-clock timers) on contrast.yaml: the real-time acceptance criterion, no collision
     and a track accuracy within 3 points of the batch run.
 
     Measured on this 2-core machine: 98.64-98.96 % against the batch 98.86 % in 6 of 6 runs at

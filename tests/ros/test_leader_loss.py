@@ -1,4 +1,4 @@
-"""Leader loss in flight (issue 7): a leader's process is killed during the Phase I maneuver.
+"""Leader loss in flight: a leader's process is killed during the Phase I maneuver.
 
 The paper (section 4.2) says any UAV can be promoted when a leader is destroyed. In real time
 the planner declares an agent lost once it is unheard for ``loss_timeout`` (1 s), takes the

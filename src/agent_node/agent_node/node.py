@@ -33,7 +33,7 @@ from __future__ import annotations
 import dataclasses
 import sys
 import time
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 from formation_core.agent import LocalAgent, NeighbourSample, advance_affine, advance_point
@@ -67,7 +67,29 @@ from formation_ros import names, qos
 if TYPE_CHECKING:
     from formation_ros.convert import AffineMsgSample, AgentSample, NominalPlan, VirtualLeaderMsgSample
 
-    from agent_node.shared_inputs import SharedInputs
+
+class ProcessInputs(Protocol):
+    """What an agent needs from the inputs its process shares between its agents.
+
+    The node depends on this interface only; :class:`agent_node.shared_inputs.SharedInputs`
+    implements it (and calls the node's ``accept_*``, ``on_timer``, ``realtime_tick`` and
+    ``finish_realtime_step``), so the dependency runs one way: shared_inputs -> node.
+    """
+
+    def attach(self, agent: AgentNode) -> None:
+        """Register ``agent`` (from its constructor): from now on the inputs feed it and time it."""
+
+    def shares_step(self, agent: AgentNode, t: float, h: float) -> bool:
+        """True if ``agent``'s real-time step from ``t`` by ``h`` joins a group that already has a
+        member this tick (the agent then need not build its own neighbour view)."""
+
+    def defer(self, agent: AgentNode, step: RealtimeStep) -> bool:
+        """True if the process steps ``agent`` itself (with the others) and then calls its
+        ``finish_realtime_step``."""
+
+    def publish_local(self, msg: AgentState) -> None:
+        """``msg`` was just published by a local agent: hand it to the process's other agents."""
+
 
 #: plant: external — without telemetry for this long the agent stops commanding [s].
 VEHICLE_TIMEOUT = 3.0
@@ -94,7 +116,7 @@ READY_TIMEOUT = 60.0
 class AgentNode(Node):
     """One UAV: subscribes to what a real UAV would hear, publishes its own state."""
 
-    def __init__(self, inputs: SharedInputs | None = None, **node_args: Any) -> None:
+    def __init__(self, inputs: ProcessInputs | None = None, **node_args: Any) -> None:
         """``inputs``: the process's shared subscriptions and timer (several agents per process);
         None (one agent per process): this node subscribes and ticks on its own. ``node_args``
         go to :class:`rclpy.node.Node` (``cli_args`` with this agent's namespace and id)."""
@@ -433,7 +455,7 @@ class AgentNode(Node):
         behind), with the leader's affine sample and the virtual leader aged to the state's
         time; neighbours older than ``neighbour_timeout`` are dropped. ``now``: the monotonic
         time of the tick (the agents of one process tick at one instant); default: now. The
-        agents of one process may hand the step itself to the process (:meth:`SharedInputs.defer`),
+        agents of one process may hand the step itself to the process (:meth:`ProcessInputs.defer`),
         which steps them together and then calls :meth:`finish_realtime_step`.
         """
         now = time.monotonic() if now is None else now

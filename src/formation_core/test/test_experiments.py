@@ -1,6 +1,6 @@
 """The paper's experiments (section 5) on the shipped scenarios, and convergence of the core.
 
-These are the acceptance checks of issue 3: they run the batch simulator end to end.
+These are the batch simulator's acceptance checks (docs/results.md): they run the batch simulator end to end.
 """
 
 from __future__ import annotations

@@ -110,7 +110,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def place_specs(specs: list[ProcessSpec], netns: list[str], external: list[str]) -> list[ProcessSpec]:
-    """``--netns`` / ``--external`` (issue 7): prefix some argvs with ``ip netns exec NETNS``, drop
+    """``--netns`` / ``--external``: prefix some argvs with ``ip netns exec NETNS``, drop
     the processes that run elsewhere. ``ip netns exec`` execs in place, so the pid (and the
     process group the launcher signals) stays the process's own."""
     names = {s.name for s in specs}
@@ -237,7 +237,7 @@ def mavlink_specs(
     bridges_per_process: int = 0,
     lockstep: bool = False,
 ) -> list[ProcessSpec]:
-    """One simulated fixed-wing vehicle and one MAVLink bridge per agent (issue 5).
+    """One simulated fixed-wing vehicle and one MAVLink bridge per agent.
 
     ``lockstep`` (the default mode of ``formation launch``): the vehicles run ``--lockstep``
     (physics at 100 Hz, time from the bridge's SYSTEM_TIME) and each bridge flies every agent
@@ -390,7 +390,7 @@ def run(args: argparse.Namespace) -> int:
         )
         specs = vehicles + specs
     specs = place_specs(specs, args.netns, args.external)
-    if args.record:  # formation record (issue 6): started first, so it is subscribed before the flight
+    if args.record:  # formation record: started first, so it is subscribed before the flight
         report = {"mode": args.mode, "processes": len(specs) + 1, "plant": getattr(args, "plant", None)}
         start_recorder(group, args.record, scenario, method, args.mode, report)
     group.start_all(specs)
@@ -505,7 +505,7 @@ def _ideal_comparison(scenario, method: str, record) -> dict:
     }
 
 
-# ----------------------------------------------------------------------------- --record (issue 6)
+# ----------------------------------------------------------------------------- --record
 RECORDER_READY_TIMEOUT = 20.0  # [s] the recorder imports rosbags and rclpy, opens the bag, makes its node
 RECORDER_GRACE = 1.0  # [s] after the last step, for the recorder to receive what the monitor already has
 
