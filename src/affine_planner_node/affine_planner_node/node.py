@@ -12,6 +12,10 @@ For every virtual-leader sample (maneuver time tau_k, speed scale s_k) it broadc
 which the leaders track, and ``/formation/metrics`` for the step. When agents crash or are
 dropped it re-plans over the survivors (formation_core.replan: new stress, promoted leaders)
 and re-latches the plan. ``/formation/set_maneuver`` replaces the maneuver at run time.
+
+Equations and lemmas are those of the seed paper, "Affine Formation Maneuver Control for
+Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
+DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations

@@ -26,6 +26,10 @@ and runs its own timer. Several agents in one process (``agent_node.host``, ``fo
 --agents-per-process K``) share one :class:`agent_node.shared_inputs.SharedInputs`: it holds the
 process's only subscriptions and timer and hands every converted sample to each local agent
 through the ``accept_*`` methods below, which are the same code the node's own callbacks run.
+
+Equations and lemmas are those of the seed paper, "Affine Formation Maneuver Control for
+Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
+DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations

@@ -6,6 +6,10 @@ arrays of :mod:`formation_core.control`, checks collisions exactly as the batch 
 and runs one RK4 local-planning step (Algorithm 1). The batch simulator and this class call
 the same functions with the same inputs, which is what makes a lockstep run reproduce a batch
 run to rounding.
+
+Equations and lemmas are those of the seed paper, "Affine Formation Maneuver Control for
+Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
+DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations

@@ -13,6 +13,10 @@ The ISA layers are defined in *geopotential* altitude, which is what :func:`isa`
 takes by default (it is also what a barometric altimeter set to 1013.25 hPa
 reads).  Pass ``geometric=True`` for geometric height above mean sea level; the
 two differ by about 4 m at 5 km and 19 m at 11 km.
+
+Equations and lemmas are those of the seed paper, "Affine Formation Maneuver Control for
+Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
+DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations

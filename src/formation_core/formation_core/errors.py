@@ -2,6 +2,10 @@
 
 Every error is a :class:`ValueError` so callers that validate user input can
 catch one type; each message names the offending field or condition.
+
+Equations and lemmas are those of the seed paper, "Affine Formation Maneuver Control for
+Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
+DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations

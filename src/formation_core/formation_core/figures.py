@@ -26,6 +26,10 @@ are NaN where ``record.crashed`` is True (the samples the track-accuracy metric 
 The geometry series of ``min_distance`` count an agent up to and including its crash
 sample, as :func:`formation_core.metrics.compute_metrics` does, so their minima equal the
 metrics' ``min_interagent_distance_m`` and ``min_obstacle_clearance_m``.
+
+Equations and lemmas are those of the seed paper, "Affine Formation Maneuver Control for
+Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
+DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations

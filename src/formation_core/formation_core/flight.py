@@ -37,6 +37,10 @@ round trip whenever ``gamma != 0`` (it agrees at ``gamma = 0``).
 All functions are vectorised: scalars or arrays broadcast against each other
 (leading batch dimensions).  Bad input raises
 :class:`~formation_core.errors.FormationError` naming the field and the reason.
+
+Equations and lemmas are those of the seed paper, "Affine Formation Maneuver Control for
+Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
+DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations

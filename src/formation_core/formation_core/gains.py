@@ -3,6 +3,13 @@
 Defaults and where each value comes from are tabulated in
 ``docs/algorithm.md``; scenario files override any field by name under
 ``controller:``.
+
+Equations and lemmas are those of the seed paper, "Affine Formation Maneuver Control for
+Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
+DOI 10.3390/app14062292).
+
+Zhao's stress law: S. Zhao, "Affine Formation Maneuver Control of Multiagent Systems",
+IEEE Transactions on Automatic Control 63(12), 2018.
 """
 
 from __future__ import annotations

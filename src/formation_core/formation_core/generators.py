@@ -39,6 +39,10 @@ reads, plus one extra top-level key ``"stress"``: the precomputed (N, N) stress 
 :func:`to_yaml` writes the mapping without the stress (a scenario file; whoever loads it
 computes the stress with :func:`~formation_core.affine.stress_matrix` again, by SDP - fine
 for a few dozen agents, e.g. the distributed ``formation launch``).
+
+Equations and lemmas are those of the seed paper, "Affine Formation Maneuver Control for
+Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
+DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations

@@ -19,6 +19,10 @@ Its local error is O(h^5) and its global error O(h^4) (the introduction's
 
 The double integrator of eq. 5 (``pdot = v, vdot = u``) is provided as a
 right-hand side builder, :func:`double_integrator_rhs`.
+
+Equations and lemmas are those of the seed paper, "Affine Formation Maneuver Control for
+Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
+DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations

@@ -43,6 +43,13 @@ about 1 - cos(theta/2) (3.4 % for 30 deg) and a 180 deg turn passes through
 A = 0. :class:`Maneuver` therefore checks A(t) along every segment and
 rejects a segment on which it (nearly) collapses; split large rotations into
 several keyframes (a 90 deg turn still shrinks the formation by 29 % mid-way).
+
+Equations and lemmas are those of the seed paper, "Affine Formation Maneuver Control for
+Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
+DOI 10.3390/app14062292).
+
+Zhao's stress law: S. Zhao, "Affine Formation Maneuver Control of Multiagent Systems",
+IEEE Transactions on Automatic Control 63(12), 2018.
 """
 
 from __future__ import annotations

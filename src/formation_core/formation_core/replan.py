@@ -13,6 +13,10 @@ or fall silent, the survivors' formation needs (a) a stress matrix of the surviv
 
 The result is an N x N stress with zero rows and columns for the lost agents, so agent indices
 never change during a flight.
+
+Equations and lemmas are those of the seed paper, "Affine Formation Maneuver Control for
+Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
+DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations

@@ -3,6 +3,10 @@
 The batch simulator fills it, ``formation launch`` fills it from what the
 nodes published, and ``formation analyze`` fills it from a bag; metrics and
 figures are computed from it alone, so every path reports identically.
+
+Equations and lemmas are those of the seed paper, "Affine Formation Maneuver Control for
+Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
+DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations

@@ -6,6 +6,10 @@ one run is a draw from a distribution, not a fixed number. With the initial posi
 0.3 m the ideal plant's own phase3 score spreads over several points (docs/mavlink.md). A real-time
 flight (processes, MAVLink, latency) perturbs the start at least that much, so its score is best
 read against this spread, which :func:`initial_position_spread` computes with the batch simulator.
+
+Equations and lemmas are those of the seed paper, "Affine Formation Maneuver Control for
+Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
+DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations

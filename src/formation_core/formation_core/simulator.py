@@ -10,6 +10,10 @@ with the same core functions, so the two can be compared sample by sample:
 4. collisions at t_k are detected; a colliding agent is crashed (it stops, no longer tracks,
    and the others stop sensing it);
 5. every live agent runs one RK4 local-planning step from S_k (Algorithm 1) to S_{k+1}.
+
+Equations and lemmas are those of the seed paper, "Affine Formation Maneuver Control for
+Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
+DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations

@@ -15,6 +15,10 @@ fixed-wing aircraft above stall speed.
 The paper also says the virtual leader *starts* at the leaders' centroid (section 3.1), while
 agents start at random: the offset between the two is blended out with a quintic smoothstep
 over ``join_time`` so position, velocity and acceleration stay continuous.
+
+Equations and lemmas are those of the seed paper, "Affine Formation Maneuver Control for
+Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
+DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations

@@ -7,6 +7,10 @@ aircraft's measured state and its neighbours' states from their arrival (eqs. 16
 values), so that delay becomes position error. A subscription callback with two parameters
 gets rclpy's message info, whose ``received_timestamp`` (ns, system clock) is the DDS
 reception time; :func:`received_monotonic` turns it into this process's monotonic clock.
+
+Equations and lemmas are those of the seed paper, "Affine Formation Maneuver Control for
+Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
+DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations

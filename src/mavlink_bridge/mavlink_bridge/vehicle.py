@@ -24,6 +24,10 @@ telemetry; it never moves on its own, and the 1 Hz status carries the current te
 Positions: model altitude ``h`` is AMSL (it drives the ISA density) and is the world frame's
 ``z``; LOCAL_POSITION_NED is relative to home (``z = -(h - home_alt)``),
 GLOBAL_POSITION_INT.alt is ``h`` and relative_alt is ``h - home_alt``.
+
+Equations and lemmas are those of the seed paper, "Affine Formation Maneuver Control for
+Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
+DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations

@@ -10,6 +10,10 @@ that stays silent longer than ``agent_timeout`` (``startup_timeout`` for step 0)
 from the expected set and the swarm goes on without it; the sample lists the agents it counted,
 so the agents know whose states to wait for. In ``realtime`` mode a wall-clock timer ticks at
 1/dt with the freshest forces.
+
+Equations and lemmas are those of the seed paper, "Affine Formation Maneuver Control for
+Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
+DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations

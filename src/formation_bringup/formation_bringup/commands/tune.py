@@ -1,4 +1,9 @@
-"""``formation tune``: choose lambda_ij, lambda_io, lambda_iv for a scenario (Algorithm 2, last step)."""
+"""``formation tune``: choose lambda_ij, lambda_io, lambda_iv for a scenario (Algorithm 2, last step).
+
+Equations and lemmas are those of the seed paper, "Affine Formation Maneuver Control for
+Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
+DOI 10.3390/app14062292).
+"""
 
 from __future__ import annotations
 

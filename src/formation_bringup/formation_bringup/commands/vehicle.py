@@ -4,6 +4,10 @@ The options are those of ``python -m mavlink_bridge.vehicle`` (one definition,
 :func:`mavlink_bridge.vehicle.add_arguments`), e.g.::
 
     formation vehicle --sysid 1 --listen udp:127.0.0.1:14551 --initial 0,0,100,40,90deg
+
+Equations and lemmas are those of the seed paper, "Affine Formation Maneuver Control for
+Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
+DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations
