@@ -113,6 +113,9 @@ class BagRecorder:
         tmp.replace(self.marker)
 
     def add_topic(self, topic: str, msgtype: str, offered_qos: list) -> None:
+        """Open a connection for ``topic`` of ``msgtype`` with its complete definition and type hash
+        (rosbag2's, :func:`message_definition`) and the QoS its publishers offered.
+        """
         msgdef, digest = message_definition(msgtype)
         self.connections[topic] = self.writer.add_connection(
             topic, msgtype, msgdef=msgdef, rihs01=digest, serialization_format="cdr", offered_qos_profiles=offered_qos
@@ -120,13 +123,16 @@ class BagRecorder:
         self.counts[topic] = 0
 
     def write(self, topic: str, timestamp_ns: int, data: bytes) -> None:
+        """Append one serialized message of ``topic`` received at ``timestamp_ns`` (buffered until :meth:`flush`)."""
         self.writer.write(self.connections[topic], timestamp_ns, data)
         self.counts[topic] += 1
 
     def flush(self) -> None:
+        """Write the buffered messages to the storage file (the most a killed recorder loses is what is buffered)."""
         self.writer.flush()
 
     def close(self) -> None:
+        """Finish the bag (metadata.yaml, MCAP summary) and remove the recording marker: a complete bag."""
         self.writer.close()
         self.marker.unlink(missing_ok=True)
 
@@ -221,6 +227,7 @@ def make_recorder_node(bag: BagRecorder, patterns: list[str] | None, discovery_p
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The recorder's command-line options (``formation record``, ``python -m formation_bringup.recorder``)."""
     p.add_argument("-o", "--output", metavar="BAG", help="bag directory to create (must not exist)")
     p.add_argument(
         "--topics",
@@ -257,6 +264,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def parse_meta(items: list[str]) -> dict[str, str]:
+    """``--meta KEY=VALUE`` items as a dict (the bag's custom_data); ValueError naming a malformed item."""
     out = {}
     for item in items:
         key, sep, value = item.partition("=")
@@ -313,6 +321,8 @@ def record(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``python -m formation_bringup.recorder``: record with the options of :func:`add_arguments`;
+    exit status 2 on a bag or option error."""
     parser = argparse.ArgumentParser(prog="python -m formation_bringup.recorder", description=__doc__.split("\n")[0])
     add_arguments(parser)
     args = parser.parse_args(argv)

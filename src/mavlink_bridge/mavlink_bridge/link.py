@@ -112,14 +112,17 @@ class DropStats:
     counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(DROP_KINDS, 0))
 
     def add(self, kind: str, n: int = 1) -> int:
+        """Count ``n`` dropped inputs of ``kind``; returns that kind's new total."""
         self.counts[kind] = self.counts.get(kind, 0) + n
         return self.counts[kind]
 
     @property
     def dropped(self) -> int:
+        """Every dropped input, all kinds together."""
         return sum(self.counts.values())
 
     def snapshot(self) -> dict[str, int]:
+        """``accepted`` and each drop kind's count, as a new dict."""
         return {"accepted": self.accepted, **self.counts}
 
     def summary(self) -> str:
@@ -134,6 +137,7 @@ class _Sink:
         self.buf = b""
 
     def write(self, data: bytes) -> None:
+        """Keep the frame pymavlink just packed (the codec reads and clears ``buf``)."""
         self.buf = bytes(data)
 
 
@@ -164,14 +168,17 @@ class MavCodec:
 
     @property
     def sysid(self) -> int:
+        """MAVLink system id this codec sends as."""
         return int(self.mav.srcSystem)
 
     @property
     def compid(self) -> int:
+        """MAVLink component id this codec sends as."""
         return int(self.mav.srcComponent)
 
     @property
     def signing(self) -> bool:
+        """Whether outgoing frames are signed and unsigned incoming ones refused (a key is set)."""
         return self.mav.signing.secret_key is not None
 
     def setup_signing(self, key: bytes, link_id: int = 0) -> None:
@@ -354,6 +361,7 @@ def target_of(msg: Message) -> int | None:
 
 
 def source_of(msg: Message) -> tuple[int, int]:
+    """``(system id, component id)`` of the sender of ``msg``."""
     return int(msg.get_srcSystem()), int(msg.get_srcComponent())
 
 
@@ -424,10 +432,12 @@ class MavlinkLink:
     # ---------------------------------------------------------------- properties
     @property
     def stats(self) -> DropStats:
+        """The codec's counters of accepted and dropped input (:class:`DropStats`)."""
         return self.codec.stats
 
     @property
     def local_port(self) -> int:
+        """The UDP port this link's socket is bound to."""
         return int(self.sock.getsockname()[1])
 
     def connected(self, timeout: float = 3.0) -> bool:
@@ -441,10 +451,12 @@ class MavlinkLink:
         return entry[0] if entry is not None else None
 
     def age(self, msg_type: str) -> float:
+        """Seconds since the latest accepted message of ``msg_type`` (inf if none yet)."""
         entry = self.latest.get(msg_type)
         return math.inf if entry is None else time.monotonic() - entry[1]
 
     def time_boot_ms(self) -> int:
+        """Milliseconds since the link was created, wrapped to 32 bits (the ``time_boot_ms`` field)."""
         return int((time.monotonic() - self._t0) * 1000.0) & 0xFFFFFFFF
 
     # ---------------------------------------------------------------- sending
@@ -471,6 +483,7 @@ class MavlinkLink:
             self.sock.sendto(data, self.remote)
 
     def send_heartbeat(self) -> bool:
+        """Send this companion's HEARTBEAT (MAV_AUTOPILOT_INVALID, active); False if it could not be sent."""
         self._last_heartbeat_tx = time.monotonic()
         return self.send(
             self.codec.mav.heartbeat_encode(
@@ -612,6 +625,7 @@ class MavlinkLink:
                 return None
 
     def wait_heartbeat(self, timeout: float = 5.0) -> Message | None:
+        """The vehicle's next HEARTBEAT, waiting up to ``timeout`` s; None on timeout."""
         return self.wait_message("HEARTBEAT", timeout)
 
     def command_and_wait(self, send: Callable[[], bool], command: int, timeout: float) -> int | None:
@@ -637,6 +651,7 @@ class MavlinkLink:
         return self.command_and_wait(lambda: self.request_arm(arm), mavlink.MAV_CMD_COMPONENT_ARM_DISARM, timeout)
 
     def close(self) -> None:
+        """Close the socket and the wake-up pipe; later sends return False."""
         self._closed = True
         for sock in (self.sock, self._wake_r, self._wake_w):
             with contextlib.suppress(OSError):

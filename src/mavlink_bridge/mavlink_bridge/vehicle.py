@@ -219,6 +219,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
 
 
 def build_parser(prog: str = "python -m mavlink_bridge.vehicle") -> argparse.ArgumentParser:
+    """The vehicle's argument parser (:func:`add_arguments` under ``prog``)."""
     parser = argparse.ArgumentParser(
         prog=prog, description="Point-mass fixed-wing MAVLink 2 vehicle (paper eqs. 1-2), ArduPilot Plane style."
     )
@@ -286,25 +287,33 @@ class VehicleServer:
     # ---------------------------------------------------------------- logging
     @property
     def address(self) -> str:
+        """``udp:HOST:PORT`` the vehicle listens on (the real port when bound to port 0)."""
         host, port = self.sock.getsockname()
         return f"udp:{host}:{port}"
 
     def log(self, text: str) -> None:
+        """One log line, prefixed with the vehicle's system id and the seconds since it started."""
         t = time.monotonic() - self.t0
         print(f"[vehicle {self.sysid}] t={t:8.3f} {text}", file=self.out, flush=True)
 
     def stats(self) -> dict[str, int]:
+        """The vehicle's counters (setpoints, ignored, ...), the codec's drop counts and the failsafe flag."""
         s = self.codec.stats.counts
         return {**self.counters, **s, "failsafe": int(self.model.failsafe)}
 
     def stats_line(self) -> str:
+        """``stats: key=value ...`` of :meth:`stats`, for the log."""
         return "stats: " + " ".join(f"{k}={v}" for k, v in self.stats().items())
 
     # ---------------------------------------------------------------- sending
     def time_boot_ms(self) -> int:
+        """Milliseconds since the vehicle started, wrapped to 32 bits (MAVLink ``time_boot_ms``)."""
         return int((time.monotonic() - self.t0) * 1000.0) & 0xFFFFFFFF
 
     def destinations(self, now: float) -> list[tuple[str, int]]:
+        """Where broadcasts go at ``now``: the peers heard within PEER_TIMEOUT s (older ones are
+        forgotten) and the ``--out`` addresses.
+        """
         for addr in [a for a, seen in self.peers.items() if now - seen > PEER_TIMEOUT]:
             del self.peers[addr]
         dests = list(self.peers)
@@ -312,6 +321,7 @@ class VehicleServer:
         return dests
 
     def send(self, msg: Any, to: Sequence[tuple[str, int]] | None = None) -> None:
+        """Encode ``msg`` once and send it to ``to`` (default: :meth:`destinations`); a failed send is logged."""
         buf = self.codec.encode(msg)
         for addr in self.destinations(time.monotonic()) if to is None else to:
             try:
@@ -325,6 +335,9 @@ class VehicleServer:
         self.send(self.mav.statustext_encode(severity, short.encode("ascii", "replace")))
 
     def heartbeat(self) -> Any:
+        """The vehicle's HEARTBEAT (fixed wing, ArduPilot): mode flags and a system status from
+        armed / failsafe / crashed.
+        """
         m = self.model
         base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         if m.mode != 0:
@@ -346,6 +359,9 @@ class VehicleServer:
         )
 
     def telemetry(self, name: str) -> Any:
+        """The streamed message ``name`` (ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT, VFR_HUD)
+        of the model's current state, stamped with the model time; KeyError for other names.
+        """
         m = self.model
         x, y, h, V, gamma, chi = (float(s) for s in m.state)
         v = m.velocity_world()
@@ -378,15 +394,18 @@ class VehicleServer:
         raise KeyError(name)
 
     def send_counters(self) -> None:
+        """Broadcast each of :meth:`stats` as a NAMED_VALUE_INT (names cut to 10 characters)."""
         t_ms = self.time_boot_ms()
         for key, value in self.stats().items():
             name = COUNTER_NAMES.get(key, key)[:10]
             self.send(self.mav.named_value_int_encode(t_ms, name.encode("ascii"), int(value) & 0x7FFFFFFF))
 
     def send_sys_status(self) -> None:
+        """Broadcast a SYS_STATUS with no sensor or battery information."""
         self.send(self.mav.sys_status_encode(0, 0, 0, 0, 65535, -1, -1, 0, 0, 0, 0, 0, 0))
 
     def autopilot_version(self) -> Any:
+        """AUTOPILOT_VERSION: MAVLink 2 and SET_ATTITUDE_TARGET capabilities, firmware 4.5.255."""
         caps = mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
         return self.mav.autopilot_version_encode(
             caps, (4 << 24) | (5 << 16) | 255, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, self.sysid
@@ -394,6 +413,9 @@ class VehicleServer:
 
     # ---------------------------------------------------------------- receiving
     def receive(self, now: float) -> None:
+        """Read and handle every datagram waiting on the socket (at most 1000 per call); a message
+        that raises is counted as an ``error`` drop, never stops the vehicle.
+        """
         for _ in range(1000):
             try:
                 data, addr = self.sock.recvfrom(65535)
@@ -409,6 +431,10 @@ class VehicleServer:
                     self.codec.drop("error", f"{msg.get_type()}: {type(exc).__name__}: {exc}")
 
     def handle(self, msg: Any, addr: tuple[str, int], now: float) -> None:
+        """One decoded message from ``addr``: drops looped-back, foreign and misaddressed frames,
+        answers a new peer at once (HEARTBEAT, and in lockstep its state), then dispatches
+        setpoints, commands, mode changes and (lockstep) the companion's SYSTEM_TIME.
+        """
         sysid, compid = source_of(msg)
         mtype = msg.get_type()
         if sysid == self.sysid and compid == mavlink.MAV_COMP_ID_AUTOPILOT1:
@@ -444,6 +470,9 @@ class VehicleServer:
             self.ack(mavlink.MAV_CMD_DO_SET_MODE, result, addr, sysid, compid)
 
     def on_setpoint(self, msg: Any, now: float) -> None:
+        """SET_ATTITUDE_TARGET: hand the attitude (and throttle unless ignored) to the model; an
+        attitude-ignoring or invalid setpoint is dropped and counted.
+        """
         mask = int(msg.type_mask)
         if mask & mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE:
             self.codec.drop("invalid", "SET_ATTITUDE_TARGET ignores the attitude: this vehicle flies attitude only")
@@ -497,9 +526,13 @@ class VehicleServer:
             m.t += dt  # frozen in place, but the clock (telemetry stamps) runs on
 
     def ack(self, command: int, result: int, addr: tuple[str, int], sysid: int, compid: int) -> None:
+        """COMMAND_ACK of ``command`` with ``result`` to the sender only."""
         self.send(self.mav.command_ack_encode(command, result, 0, 0, sysid, compid), to=[addr])
 
     def on_command(self, msg: Any, addr: tuple[str, int], sysid: int, compid: int) -> None:
+        """COMMAND_LONG: mode, arm/disarm, message requests and intervals; non-finite parameters
+        are refused; always acknowledged.
+        """
         cmd = int(msg.command)
         bad = [name for name in COMMAND_PARAMS.get(cmd, ()) if not math.isfinite(getattr(msg, name))]
         if bad:
@@ -534,6 +567,10 @@ class VehicleServer:
         self.ack(cmd, result, addr, sysid, compid)
 
     def on_request(self, cmd: int, msg: Any, addr: tuple[str, int]) -> int:
+        """A request for one message (AUTOPILOT_VERSION by default, or REQUEST_MESSAGE's param1):
+        sent at once to the requester (NAMED_VALUE_INT: the counters, broadcast); the MAV_RESULT
+        for the acknowledgement (UNSUPPORTED for any other message).
+        """
         wanted = mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION if cmd != mavlink.MAV_CMD_REQUEST_MESSAGE else int(msg.param1)
         cls = mavlink.mavlink_map.get(wanted)
         name = cls.msgname if cls is not None else ""
@@ -550,6 +587,9 @@ class VehicleServer:
         return mavlink.MAV_RESULT_ACCEPTED
 
     def on_interval(self, msgid: int, interval_us: float) -> int:
+        """SET_MESSAGE_INTERVAL of a streamed message: negative stops it, 0 restores ``--rate``,
+        else every ``interval_us`` (at least 5 ms); MAV_RESULT (UNSUPPORTED if not streamed).
+        """
         cls = mavlink.mavlink_map.get(msgid)
         name = cls.msgname if cls is not None else ""
         if name not in STREAMED:
@@ -565,6 +605,7 @@ class VehicleServer:
 
     # ---------------------------------------------------------------- main loop
     def report(self, events: list[str]) -> None:
+        """Log the model's events (mode changes, failsafe, crash) and send each as a STATUSTEXT."""
         for text in events:
             if text.startswith("CRASH"):
                 severity = mavlink.MAV_SEVERITY_CRITICAL
@@ -642,6 +683,7 @@ class VehicleServer:
             self.next_physics = now + self.dt
 
     def finish(self) -> None:
+        """Log the final counters and close the socket."""
         self.log("exit; " + self.stats_line())
         self.sock.close()
 
@@ -650,6 +692,7 @@ class VehicleServer:
         return run_fleet([self])
 
     def stop(self, *_: Any) -> None:
+        """Signal handler: end the serving loop after the current iteration."""
         self.running = False
 
 
@@ -699,6 +742,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m mavlink_bridge.vehicle``: parse ``argv`` and :func:`run` the vehicle."""
     args = build_parser().parse_args(argv)
     return run(args)
 
