@@ -70,6 +70,34 @@ _LEGEND_MAX_AGENTS = 12
 MAX_ASPECT_STRETCH = 5.0  # paths drawn to scale unless one extent exceeds the other this many times
 SMALL_OBSTACLE = 0.01  # obstacles smaller than this share of the plot also get a square marker
 METHOD_COLORS = {"affine": "tab:orange", "proposed": "tab:green"}
+#: Per-obstacle face colours and hatches, so that every obstacle's legend entry is its own.
+OBSTACLE_FACES = ("0.6", "tan", "lightsteelblue", "darkkhaki", "rosybrown", "thistle")
+OBSTACLE_HATCHES = (None, "..", "xx", "++", "oo", "--")
+
+
+def obstacle_style(obstacle: Any, index: int) -> dict[str, Any]:
+    """Patch style of obstacle ``index``: its own face colour and hatch (sudden ones dashed and
+    hatched ``//``, fainter), the same in the paths figure and the animation."""
+    sudden = _is_sudden(obstacle)
+    face = OBSTACLE_FACES[index % len(OBSTACLE_FACES)]
+    return {
+        "facecolor": to_rgba(face, 0.35 if sudden else 0.7),
+        "edgecolor": "0.3",
+        "hatch": "//" if sudden else OBSTACLE_HATCHES[index % len(OBSTACLE_HATCHES)],
+        "linestyle": "--" if sudden else "-",
+    }
+
+
+def crash_times(record: FlightRecord) -> list[tuple[int, float, int]]:
+    """``(agent index, time [s], sample index)`` of each agent's first crashed sample."""
+    crashed = np.asarray(record.crashed, dtype=bool)
+    t = np.asarray(record.t, dtype=float)
+    out = []
+    for i in range(crashed.shape[1]):
+        hit = np.flatnonzero(crashed[:, i])
+        if hit.size:
+            out.append((i, float(t[hit[0]]), int(hit[0])))
+    return out
 
 
 # =========================================================================== helpers
@@ -318,17 +346,8 @@ def paths_figure(record: FlightRecord, data: FigureData | None = None) -> Figure
     fig, axes = _new_figure(size=(8.0, 7.0))
     ax = axes[0, 0]
     for k, obstacle in enumerate(record.obstacles):
-        sudden = _is_sudden(obstacle)
-        patch = PolygonPatch(
-            d[f"obstacle{k}"],
-            closed=True,
-            facecolor=to_rgba(OBSTACLE_COLOR, 0.35 if sudden else 0.6),
-            edgecolor="0.35",
-            hatch="//" if sudden else None,
-            linestyle="--" if sudden else "-",
-            label=obstacle_label(obstacle, k),
-            zorder=1,
-        )
+        style = obstacle_style(obstacle, k)
+        patch = PolygonPatch(d[f"obstacle{k}"], closed=True, label=obstacle_label(obstacle, k), zorder=1, **style)
         patch.set_gid(f"paths:obstacle{k}")
         ax.add_patch(patch)
     leaders = d["leader_mask"]
@@ -372,8 +391,21 @@ def paths_figure(record: FlightRecord, data: FigureData | None = None) -> Figure
             snap.set_gid(f"paths:snapshot:{s}")
         ax.scatter(pts[leaders, 0], pts[leaders, 1], s=14, color=LEADER_COLOR, zorder=6)
         ax.scatter(pts[~leaders, 0], pts[~leaders, 1], s=14, color=FOLLOWER_COLOR, zorder=6)
-        centre = pts.mean(axis=0)
-        ax.annotate(f"t={d['t'][k]:.4g} s", centre, xytext=(0, 10), textcoords="offset points", fontsize=7, ha="center")
+        # The time label goes along the bottom of the axes under its snapshot, on a white box,
+        # not on the formation (where it covered the paths).
+        label = ax.annotate(
+            f"t={d['t'][k]:.4g} s",
+            (float(pts[:, 0].mean()), 0.0),
+            xycoords=("data", "axes fraction"),
+            xytext=(0, 3),
+            textcoords="offset points",
+            fontsize=7,
+            ha="center",
+            va="bottom",
+            bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.85},
+            zorder=8,
+        )
+        label.set_gid(f"paths:snapshot_label:{s}")
     if d["crash_xy"].size:
         ax.plot(d["crash_xy"][:, 0], d["crash_xy"][:, 1], "kx", ms=8, mew=2, label="crash", zorder=7)
     span = _xy_span(d, record)
@@ -553,8 +585,9 @@ def compare_data(records: Mapping[str, FlightRecord]) -> dict[str, FigureData]:
 def compare_figure(records: Mapping[str, FlightRecord]) -> Figure:
     """Trajectory error of several methods on the same scenario on one axis (contrast test, Fig. 10b).
 
-    Solid: mean over live agents of |p_i - p_i*|; thin dashed: the worst agent; black dashed:
-    the tracking tolerance of the first record.
+    Solid: mean over live agents of |p_i - p_i*|; thin dashed: the worst agent; crosses on a
+    dotted vertical: each agent's crash (its error is not counted after it); black dotted: the
+    tracking tolerance of the first record.
     """
     data = compare_data(records)
     fig, axes = _new_figure()
@@ -566,6 +599,18 @@ def compare_figure(records: Mapping[str, FlightRecord]) -> Figure:
         mean.set_gid(f"compare:mean:{method}")
         (peak,) = ax.plot(d["t"], d["max"], color=color, lw=0.8, ls="--", label=f"{method}: max")
         peak.set_gid(f"compare:max:{method}")
+        crashes = crash_times(records[method])
+        if crashes:  # the error of a crashed agent is masked from then on: mark when it crashed
+            times = np.array([c[1] for c in crashes])
+            at = np.array([c[2] for c in crashes])
+            level = np.where(np.isfinite(d["max"][at]), d["max"][at], np.nanmax(d["max"]))
+            (marks,) = ax.plot(
+                times, level, ls="none", marker="X", ms=9, mec="k", mfc=color,
+                label=f"{method}: {len(crashes)} crashed (uav{', uav'.join(str(c[0] + 1) for c in crashes)})",
+            )  # fmt: skip
+            marks.set_gid(f"compare:crashes:{method}")
+            for when in sorted(set(times.tolist())):
+                ax.axvline(when, color=color, lw=0.6, ls=":", alpha=0.8)
     if records:
         first = next(iter(records.values()))
         tol = ax.axhline(float(first.tracking_tolerance), color="k", ls=":", lw=1.0, label="tolerance")

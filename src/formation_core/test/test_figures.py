@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import copy
 import math
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -30,6 +31,7 @@ from matplotlib.figure import Figure
 from matplotlib.image import imread
 from matplotlib.patches import Polygon as PolygonPatch
 
+SCENARIOS_DIR = Path(__file__).resolve().parents[3] / "scenarios"
 NOMINAL = [[20, 0], [10, 10], [10, -10], [0, 10], [0, -10], [-10, 10], [-10, -10]]
 EDGES = [[1, 2], [1, 3], [3, 5], [5, 7], [6, 7], [4, 6], [2, 4], [2, 7], [3, 6], [1, 4], [4, 5], [1, 5]]
 
@@ -288,3 +290,43 @@ def test_synthetic_record_masks_and_all_crashed_rows() -> None:
 def test_unknown_figure_name() -> None:
     with pytest.raises(ValueError, match="unknown"):
         make_figure("nope", _synthetic(all_crash=False))
+
+
+def test_compare_figure_marks_each_agents_crash(records: dict[str, FlightRecord]) -> None:
+    fig = compare_figure(records)
+    for method, record in records.items():
+        first = [
+            (i, int(np.argmax(record.crashed[:, i]))) for i in range(record.num_agents) if record.crashed[:, i].any()
+        ]
+        marks = lines_by_gid(fig).get(f"compare:crashes:{method}")
+        if not first:
+            assert marks is None, method
+            continue
+        np.testing.assert_allclose(sorted(marks.get_xdata()), sorted(record.t[k] for _, k in first))
+        assert marks.get_label().startswith(f"{method}: {len(first)} crashed (uav{first[0][0] + 1}")
+        assert marks.get_label() in [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+
+
+def test_each_obstacle_has_its_own_legend_entry_and_labels_stay_off_the_paths() -> None:
+    scenario = load_scenario(SCENARIOS_DIR / "phase3.yaml")
+    record = simulate(scenario, "proposed")
+    fig = make_figure("paths", record)
+    ax = fig.axes[0]
+    patches = [p for p in ax.patches if str(p.get_gid()).startswith("paths:obstacle")]
+    assert len(patches) == 3
+    looks = {(tuple(np.round(p.get_facecolor(), 3)), p.get_hatch()) for p in patches}
+    assert len(looks) == 3, "the three obstacles look alike"
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    labels = [t for t in ax.texts if str(t.get_gid()).startswith("paths:snapshot_label")]
+    assert labels
+    path_px = ax.transData.transform(record.p[:, :, :2].reshape(-1, 2))
+    for label in labels:
+        box = label.get_window_extent(renderer)
+        inside = (
+            (path_px[:, 0] >= box.x0)
+            & (path_px[:, 0] <= box.x1)
+            & (path_px[:, 1] >= box.y0)
+            & (path_px[:, 1] <= box.y1)
+        )
+        assert not inside.any(), f"{label.get_text()} covers the paths"

@@ -65,11 +65,12 @@ def _limits(points: np.ndarray, margin: float) -> tuple[float, float, float, flo
 
 def build_animation(record, stride: int = 1, fps: float = 10.0, trail: float = 3.0, view: str = "follow"):
     """(Figure, FuncAnimation, frame indices) of a FlightRecord; nothing is rendered yet."""
-    from formation_core.figures import FOLLOWER_COLOR, LEADER_COLOR, OBSTACLE_COLOR, VL_COLOR
+    from formation_core.figures import FOLLOWER_COLOR, LEADER_COLOR, VL_COLOR, obstacle_label, obstacle_style
     from matplotlib.animation import FuncAnimation
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.collections import LineCollection
     from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
     from matplotlib.patches import Polygon as PolygonPatch
 
     t = np.asarray(record.t, dtype=float)
@@ -96,8 +97,9 @@ def build_animation(record, stride: int = 1, fps: float = 10.0, trail: float = 3
     ax.set_title(f"{scen or 'flight'} [{record.meta.get('method', '') if isinstance(record.meta, dict) else ''}]")
 
     obstacle_patches = []
-    for obstacle in record.obstacles:
-        patch = PolygonPatch(np.asarray(obstacle.as_polygon(64), dtype=float), closed=True, fc=OBSTACLE_COLOR, ec="0.3")
+    for k, obstacle in enumerate(record.obstacles):
+        polygon = np.asarray(obstacle.as_polygon(64), dtype=float)
+        patch = PolygonPatch(polygon, closed=True, label=obstacle_label(obstacle, k), **obstacle_style(obstacle, k))
         ax.add_patch(patch)
         obstacle_patches.append((obstacle, patch))
     for i in range(n):  # planned paths, faint
@@ -110,6 +112,25 @@ def build_animation(record, stride: int = 1, fps: float = 10.0, trail: float = 3
     wrecks = ax.scatter([], [], s=50, marker="x", c="0.3", zorder=3)
     (leader_vl,) = ax.plot([], [], marker="*", ms=10, color=VL_COLOR, ls="none", label="virtual leader")
     clock = ax.text(0.02, 0.96, "", transform=ax.transAxes, va="top", fontsize=9)
+    # The legend: one entry per kind of mark (the artists above change every frame), and the obstacles.
+    kinds = [
+        Line2D([], [], ls="none", marker="o", ms=6, color=LEADER_COLOR, label="leaders"),
+        Line2D([], [], ls="none", marker="o", ms=6, color=FOLLOWER_COLOR, label="followers"),
+        Line2D([], [], ls="none", marker="o", ms=8, mfc="none", mec="0.3", label="planned place"),
+        Line2D([], [], ls="--", lw=0.8, color="0.5", label="planned path"),
+        Line2D([], [], ls="-", lw=0.8, color="0.4", label="formation graph"),
+        Line2D([], [], ls="none", marker="x", ms=7, color="0.3", label="crashed"),
+        leader_vl,
+    ]
+    # outside the axes, on the right: in the follow view anything inside would hide the flight
+    ax.legend(
+        handles=kinds + [patch for _, patch in obstacle_patches],
+        fontsize="x-small",
+        loc="upper left",
+        bbox_to_anchor=(1.02, 1.0),
+        borderaxespad=0.0,
+    )
+    fig.subplots_adjust(left=0.1, right=0.74)
 
     if view == "full":
         pts = [p.reshape(-1, 2), p_star.reshape(-1, 2), vl]
