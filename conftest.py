@@ -117,6 +117,36 @@ def leftovers() -> tuple[list[str], list[int]]:
     return sorted(new), _session_processes()
 
 
+#: Test files that fly multi-process swarms or depend on wall-clock timing: with pytest-xdist
+#: (``--dist loadgroup``) they all run on one worker, one after the other, never beside each other.
+FLIGHT_FILES = (
+    "tests/ros/test_distributed.py",
+    "tests/ros/test_leader_loss.py",
+    "tests/ros/test_introspection.py",
+    "tests/ros/test_agent_host.py",
+    "tests/mavlink/",
+    "tests/bags/",
+    "tests/netns/",
+    "src/mavlink_bridge/test/test_bridge_node.py",
+    "src/mavlink_bridge/test/test_sitl.py",
+    "src/mavlink_bridge/test/test_fleet.py",
+    "src/obstacle_server/test/test_obstacle_server.py",
+    "src/formation_ros/test/test_run.py",
+)
+ROOT = Path(__file__).resolve().parent
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Put the :data:`FLIGHT_FILES` tests into one xdist group ("flights")."""
+    for item in items:
+        try:
+            rel = Path(str(item.path)).resolve().relative_to(ROOT).as_posix()
+        except ValueError:
+            continue
+        if rel.startswith(FLIGHT_FILES):
+            item.add_marker(pytest.mark.xdist_group("flights"))
+
+
 @pytest.fixture(scope="session", autouse=True)
 def nothing_left_behind():
     """Fails the session when it leaves /dev/shm entries or processes (see the module docstring)."""

@@ -25,5 +25,11 @@ if ((paths == 0)); then
   mapfile -t PKG_TESTS < <(find src -mindepth 2 -maxdepth 2 -type d -name test | sort)
   set -- "${PKG_TESTS[@]}" tests "$@"
 fi
+# FORMATION_TEST_WORKERS=N (N > 1): N pytest-xdist workers, each in its own slice of ROS domains
+# (conftest.py); the multi-process flights stay on one worker (conftest.FLIGHT_FILES, --dist loadgroup).
+WORKERS="${FORMATION_TEST_WORKERS:-1}"
+if [ "$WORKERS" -gt 1 ]; then
+  set -- -n "$WORKERS" --dist loadgroup "$@"
+fi
 echo "[test] pytest $*"
 exec python -m pytest -p no:cacheprovider --timeout=600 "$@"
