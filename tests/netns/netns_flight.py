@@ -65,6 +65,8 @@ def flight_env(topo: Topology, domain: int, discovery: str) -> dict[str, str]:
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     env.pop("ROS_STATIC_PEERS", None)
     env.pop("ROS_DISCOVERY_SERVER", None)
+    # the test session's loopback-only Fast DDS profile (formation_bringup.isolation): not across hosts
+    env.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
     if discovery == "subnet":
         env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET"
     elif discovery == "peers":
