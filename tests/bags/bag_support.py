@@ -35,8 +35,11 @@ def formation_cmd(*args: str) -> list[str]:
     return [sys.executable, "-m", "formation_bringup.cli", *args]
 
 
-def start_recorder(bag: Path, env: dict[str, str], *extra: str, timeout: float = 20.0) -> subprocess.Popen:
-    """``formation record -o BAG`` in its own session; returns once it listens (its marker exists)."""
+def start_recorder(bag: Path, env: dict[str, str], *extra: str, timeout: float = 90.0) -> subprocess.Popen:
+    """``formation record -o BAG`` in its own session; returns once it listens (its marker exists).
+
+    ``timeout``: the recorder's start-up (imports of rclpy and rosbags, the bag, its node) took
+    over 20 s in a full suite run at load average 38 on 2 cores; the wait ends as soon as it listens."""
     proc = subprocess.Popen(
         formation_cmd("record", "-o", str(bag), *extra),
         env=env,

@@ -506,7 +506,7 @@ def _ideal_comparison(scenario, method: str, record) -> dict:
 
 
 # ----------------------------------------------------------------------------- --record
-RECORDER_READY_TIMEOUT = 20.0  # [s] the recorder imports rosbags and rclpy, opens the bag, makes its node
+RECORDER_READY_TIMEOUT = 60.0  # [s] the recorder imports rosbags and rclpy, opens the bag, makes its node (a deadline)
 RECORDER_GRACE = 1.0  # [s] after the last step, for the recorder to receive what the monitor already has
 
 
