@@ -11,6 +11,10 @@ with the same core functions, so the two can be compared sample by sample:
    and the others stop sensing it);
 5. every live agent runs one RK4 local-planning step from S_k (Algorithm 1) to S_{k+1}.
 
+Equations and lemmas are those of the seed paper, "Affine Formation Maneuver Control for
+Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
+DOI 10.3390/app14062292).
+
 A scenario with a ``sensors:`` block (formation_core.sensors) separates what the agents know
 from what they are (:class:`_Sensing`): step 5 plans from each agent's navigation estimate (its
 own, and the ones the others publish), the true state follows the commanded accelerations, and

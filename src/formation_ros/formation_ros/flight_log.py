@@ -24,6 +24,7 @@ import numpy as np
 from formation_core.result import FlightRecord
 
 from formation_ros.convert import AffineMsgSample, AgentSample, NominalPlan, VirtualLeaderMsgSample
+from formation_ros.ids import format_ids
 
 
 @dataclass
@@ -75,6 +76,13 @@ class FlightLog:
         while (k + 1) in self.vl and (k + 1) in self.affine:
             k += 1
         return k
+
+    def coverage(self) -> str:
+        """What arrived, for an error message: each step topic's received steps as ranges."""
+        return "; ".join(
+            f"{what} steps {format_ids(sorted(got)) or 'none'}"
+            for what, got in (("virtual-leader", self.vl), ("affine", self.affine))
+        )
 
     def steps(self) -> list[int]:
         """The steps the record covers: 0..last_complete_step in lockstep; in real time (where a
@@ -143,7 +151,9 @@ class FlightLog:
         n, d = plan.nominal.shape
         index = self.steps()
         if not index:
-            raise ValueError("virtual_leader: no complete step (virtual-leader + affine sample) received")
+            raise ValueError(
+                f"virtual_leader: no complete step (virtual-leader + affine sample) received: {self.coverage()}"
+            )
         K = len(index)
         t = np.array([self.vl[k].t for k in index])
         p = np.full((K, n, d), np.nan)

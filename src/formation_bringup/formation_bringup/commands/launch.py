@@ -27,6 +27,8 @@ from formation_core.scenario import load_scenario
 from formation_ros.ids import uav_cli_args
 
 from formation_bringup import security
+from formation_bringup.domains import lease_for_run
+from formation_bringup.isolation import isolate_this_process, isolated
 from formation_bringup.processes import ProcessGroup, ProcessSpec
 from formation_bringup.report import write_outputs
 
@@ -131,7 +133,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def place_specs(specs: list[ProcessSpec], netns: list[str], external: list[str]) -> list[ProcessSpec]:
-    """``--netns`` / ``--external`` (issue 7): prefix some argvs with ``ip netns exec NETNS``, drop
+    """``--netns`` / ``--external``: prefix some argvs with ``ip netns exec NETNS``, drop
     the processes that run elsewhere. ``ip netns exec`` execs in place, so the pid (and the
     process group the launcher signals) stays the process's own."""
     names = {s.name for s in specs}
@@ -180,11 +182,9 @@ def aggregates_states(mode: str, agents_per_process: int) -> bool:
 
 
 def run_environment(domain: int) -> dict[str, str]:
-    env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(domain)
-    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    env["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"  # never shared memory: SIGKILL must leave nothing behind
-    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    """Every process's environment: the run's domain, loopback UDP, no shared memory
+    (formation_bringup.isolation)."""
+    env = isolated(os.environ, domain)
     env["PYTHONUNBUFFERED"] = "1"
     return env
 
@@ -298,7 +298,7 @@ def mavlink_specs(
     bridges_per_process: int = 0,
     lockstep: bool = False,
 ) -> list[ProcessSpec]:
-    """One simulated fixed-wing vehicle and one MAVLink bridge per agent (issue 5).
+    """One simulated fixed-wing vehicle and one MAVLink bridge per agent.
 
     ``lockstep`` (the default mode of ``formation launch``): the vehicles run ``--lockstep``
     (physics at 100 Hz, time from the bridge's SYSTEM_TIME) and each bridge flies every agent
@@ -388,11 +388,10 @@ def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(scenario_path)
     method = args.method or scenario.method_default
     kills = _parse_kills(args.kill)
-    domain = args.domain if args.domain is not None else 1 + (os.getpid() + random.randrange(100)) % 100
+    domain_lease = lease_for_run(args.domain, os.getpid() + random.randrange(100))  # one swarm per domain
+    domain = args.domain if domain_lease is None else domain_lease.domain
     env = run_environment(domain)
-    os.environ.update(
-        {k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTDDS_BUILTIN_TRANSPORTS")}
-    )
+    isolate_this_process(domain)  # the monitor's participant too
     out_dir = Path(args.out or f"runs/{scenario.name}-{method}-{args.mode}")
     if getattr(args, "sros2", None):
         why = security.refuse_sros2(args.sros2)
@@ -461,7 +460,7 @@ def run(args: argparse.Namespace) -> int:
         )
         specs = vehicles + specs
     specs = keys.give_keys(place_specs(specs, args.netns, args.external))
-    if args.record:  # formation record (issue 6): started first, so it is subscribed before the flight
+    if args.record:  # formation record: started first, so it is subscribed before the flight
         report = {"mode": args.mode, "processes": len(specs) + 1, "plant": getattr(args, "plant", None)}
         start_recorder(group, args.record, scenario, method, args.mode, report, keys.bag_meta())
     if getattr(args, "view", None) is not None:  # formation view (issue 19): not an observer, never waited for
@@ -487,9 +486,15 @@ def run(args: argparse.Namespace) -> int:
                     status = 2
             if status:
                 break
+            foreign = monitor.foreign_swarm()
+            if foreign:
+                print(f"formation launch: ROS_DOMAIN_ID={domain}: {foreign}; stopping", file=sys.stderr)
+                status = 2
+                break
             done_steps = max(monitor.log.vl) if monitor.log.vl else -1
             if done_steps >= 0 and flight_started is None:
                 flight_started = time.monotonic()
+                bar.reset()  # the rate (and ETA) counts from step 0, not from the processes' start-up
             if done_steps > bar.n:
                 bar.update(done_steps - bar.n)
             if flight_started is not None:
@@ -524,6 +529,11 @@ def run(args: argparse.Namespace) -> int:
         monitor.destroy_node()
         security.forget(keys)
         rclpy.try_shutdown()
+        if domain_lease is not None:
+            domain_lease.release()
+    if args.record and Path(args.record).exists():
+        bag = Path(args.record).resolve()
+        print(f"formation launch: recorded the flight into {bag} (formation analyze {bag})", file=sys.stderr)
     abnormal = {name: code for name, code in codes.items() if code not in (0, -2, 130)}
     if abnormal:
         print(f"formation launch: processes that did not exit cleanly: {abnormal}", file=sys.stderr)
@@ -576,8 +586,8 @@ def _ideal_comparison(scenario, method: str, record) -> dict:
     }
 
 
-# ----------------------------------------------------------------------------- --record (issue 6)
-RECORDER_READY_TIMEOUT = 20.0  # [s] the recorder imports rosbags and rclpy, opens the bag, makes its node
+# ----------------------------------------------------------------------------- --record
+RECORDER_READY_TIMEOUT = 60.0  # [s] the recorder imports rosbags and rclpy, opens the bag, makes its node (a deadline)
 RECORDER_GRACE = 1.0  # [s] after the last step, for the recorder to receive what the monitor already has
 
 
