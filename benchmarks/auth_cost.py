@@ -1,4 +1,4 @@
-"""The cost of signed messages (issue 18): section ``auth`` of ``benchmarks/run.py``.
+"""The cost of signed messages: section ``auth`` of ``benchmarks/run.py``.
 
 * per message: signing (``formation_ros.auth.Signer.sign``: serialise, Ed25519 sign, splice) and
   verifying (``Guard.admit`` on the wire bytes: signature, role, sequence, age, then
@@ -103,7 +103,7 @@ def bench_flights(run_launch, write_scenario, base_domain: int, workdir: Path, d
 
 def report_lines(res: dict) -> list[str]:
     """The ``auth`` section of docs/benchmarks.md."""
-    lines = ["## Signed messages (issue 18)", ""]
+    lines = ["## Signed messages", ""]
     add = lines.append
     add("Command: `python benchmarks/run.py --sections auth` (`benchmarks/auth_cost.py`). Per message: CPU time of")
     add("`Signer.sign` (serialise with a placeholder, Ed25519 sign, splice the signature in) and of a receiver's")

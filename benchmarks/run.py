@@ -21,8 +21,8 @@ It measures, on the machine it runs on:
    outside by a subscriber process on the run's ROS domain (same K options);
 5. the seed sweep ``formation sweep scenarios/phase3.yaml --seeds 100 --method both --jobs 2``
    (200 flights on two local worker processes, figures included): wall and CPU time of the
-   whole command (issue 14: under 60 s on 2 cores).
-6. ``formation view`` (issue 19, ``benchmarks/view_cost.py``): CPU of serving a 7-aircraft
+   whole command (under 60 s on 2 cores).
+6. ``formation view`` (the live view, ``benchmarks/view_cost.py``): CPU of serving a 7-aircraft
    real-time flight to one Foxglove client, and the flight's accuracy with and without it.
 
 Raw numbers go to benchmarks/results/latest.json. Timings on a shared machine are noisy:
@@ -766,7 +766,7 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
     add("python benchmarks/run.py              # full: 7 repeats, 40 steps per size, real time also at N = 50")
     add("python benchmarks/run.py --sections batch,scaling   # only some (batch, scaling, lockstep, realtime, sweep)")
     add("python benchmarks/run.py --sections realtime --realtime-sizes 50 --agents-per-process 25,50 --domain 150")
-    add("python benchmarks/run.py --sections view       # the Foxglove view's cost (issue 19; not in the default run)")
+    add("python benchmarks/run.py --sections view       # the Foxglove view's cost (the live view; not in the default run)")
     add("```")
     add("")
     add("It rewrites this file, `docs/benchmarks_scaling.png` and `benchmarks/results/latest.json`. The ROS")
@@ -1037,7 +1037,7 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
             )
     if "sweep" in res and "wall_s" in res["sweep"]:
         sw = res["sweep"]
-        add("## 5. Seed sweep (issue 14)")
+        add("## 5. Seed sweep")
         add("")
         add(f"Command: `{cmd} --sections sweep`, which times `{sw['command']}` as a whole (Python start-up,")
         add("the kernel load, 200 flights on two local worker processes, runs.csv, summary.json, the figures")

@@ -1,4 +1,4 @@
-"""A scenario's results as a distribution over its random seeds (issue 14, item 3).
+"""A scenario's results as a distribution over its random seeds (the every-seed work, item 3).
 
     python benchmarks/seed_spread.py SCENARIO [SCENARIO ...] [--seeds 100] [--first-seed 1000]
         [--method proposed|affine] [--jobs 2] [--set GAIN=VALUE ...] [--list SEED,SEED,...]

@@ -1,4 +1,4 @@
-"""Which seeds of a scenario start on a collision course no controller can resolve (issue 14).
+"""Which seeds of a scenario start on a collision course no controller can resolve.
 
     python benchmarks/start_feasibility.py SCENARIO [--seeds 100] [--first-seed 1000]
 

@@ -1,4 +1,4 @@
-"""Cost of ``formation view`` (issue 19): a 7-aircraft real-time flight served to one Foxglove client.
+"""Cost of ``formation view``: a 7-aircraft real-time flight served to one Foxglove client.
 
 Real-time flights of scenarios/contrast.yaml cut to ``duration`` seconds (its sudden obstacle
 kept): one plain, then one with ``--view PORT`` per client of :data:`CLIENTS` (a WebSocket
@@ -163,7 +163,7 @@ def report_view(v: dict, fmt) -> tuple[list[str], list[tuple[str, str, bool | No
     viewed = v["viewed"] if "layout" in v.get("viewed", {}) else {"everything": v["viewed"]}
     window = min((w.get("window_s", 0.0) for w in viewed.values()), default=0.0)
     lines = [
-        "## 5. Foxglove view: cost of serving a real-time flight (issue 19)",
+        "## 5. Foxglove view: cost of serving a real-time flight",
         "",
         "Command: `python benchmarks/run.py --sections view` (`benchmarks/view_cost.py`): scenarios/contrast.yaml",
         f"cut to {v['duration_s']:g} s, 7 aircraft, real time (10 Hz), flown plain and then with `--view PORT` and",

@@ -1,4 +1,4 @@
-"""A rogue participant on the swarm's ROS domain: the attacks of issue 18, each its own forger.
+"""A rogue participant on the swarm's ROS domain: the attacks of message authentication, each its own forger.
 
 Run next to a flight (``python rogue.py --keys DIR --out attacks.json --attacks a,b,...``); it
 listens to the genuine streams and, from the step ``--from-step`` on, publishes the forgeries:

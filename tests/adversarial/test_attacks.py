@@ -1,4 +1,4 @@
-"""The attacks of issue 18 against a signed lockstep swarm (``tests/adversarial/rogue.py``).
+"""The attacks of message authentication against a signed lockstep swarm (``tests/adversarial/rogue.py``).
 
 One rogue rclpy participant joins the flight's domain and, from step 10 on, runs every forgery
 of the issue's table at once, plus a replay of uav2's genuine signed stream 5 s late and uav3's

@@ -1,4 +1,4 @@
-"""Bags written by ``formation record`` open directly in Foxglove (issue 19): every channel of the
+"""Bags written by ``formation record`` open directly in Foxglove: every channel of the
 MCAP carries a complete ``ros2msg`` schema, dependencies included.
 
 The bag is the one ``formation launch --record`` wrote during the viewed flight (its recorder is

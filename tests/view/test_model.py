@@ -1,5 +1,5 @@
 """The view's model and scene without a swarm: messages serialized by the stack's own converters,
-fed in the orders DDS may deliver them (issue 19)."""
+fed in the orders DDS may deliver them."""
 
 from __future__ import annotations
 

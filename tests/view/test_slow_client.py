@@ -1,4 +1,4 @@
-"""A stalled client does not hold the view (issue 19): the SDK drops its oldest messages, the view
+"""A stalled client does not hold the view: the SDK drops its oldest messages, the view
 counts the episode, and a client that reads still gets the newest message."""
 
 from __future__ import annotations

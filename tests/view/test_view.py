@@ -1,4 +1,4 @@
-"""``formation view`` (issue 19): a Foxglove WebSocket client sees the flight as it was flown.
+"""``formation view``: a Foxglove WebSocket client sees the flight as it was flown.
 
 One lockstep flight of the contrast set-up (3 s, its sudden obstacle moved to 1.5-2.5 s) is
 flown with ``--view PORT --record BAG`` while a client (``websockets``, subprotocol

@@ -1,4 +1,4 @@
-"""``formation view`` on bad input (issue 19): a clear message, exit status 2 for misuse, and a server
+"""``formation view`` on bad input: a clear message, exit status 2 for misuse, and a server
 that keeps serving; the shipped layout is the generator's output; wss with --tls-cert/--tls-key."""
 
 from __future__ import annotations

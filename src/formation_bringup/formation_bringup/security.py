@@ -45,7 +45,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--insecure",
         action="store_true",
-        help="sign and verify nothing (today's behaviour before issue 18; experiments only)",
+        help="sign and verify nothing (today's behaviour before message authentication; experiments only)",
     )
     g.add_argument(
         "--keys",

@@ -1,4 +1,4 @@
-"""Sweeps over seeds: scenario variants, one flight -> one row, summary statistics (issue 14).
+"""Sweeps over seeds: scenario variants, one flight -> one row, summary statistics.
 
 One run's accuracy is a draw from its start, so results are reported as distributions over
 *variants* of a scenario. Variant ``K`` of a scenario is the scenario with every registered
@@ -40,6 +40,9 @@ both yield :class:`Outcome` objects as runs finish, so :class:`RunsWriter` appen
 ``runs.csv`` the moment it is known (an interrupted sweep keeps its rows) and rewrites the file
 sorted by (seed, method) when the sweep completes, so the same seeds give the same file
 whichever runner flew them (``wall_time_s`` aside, which is measured).
+
+Equations are those of "Affine Formation Maneuver Control for Multi-Agent Based on Optimal
+Flight System" (Appl. Sci. 2024, 14(6), 2292, DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations
@@ -105,7 +108,7 @@ VELOCITY_JITTER_MPS = 1.0
 MAX_JITTER_ATTEMPTS = 50
 """Jitter draws tried before a variant is given up (each one redrawn from its own stream)."""
 DEFAULT_FIRST_SEED = 1000
-"""First seed of a sweep by default (issue 14's sweeps: 1000, 1001, ...)."""
+"""First seed of a sweep by default (the every-seed work sweeps: 1000, 1001, ...)."""
 METHODS = ("proposed", "affine")
 WORST_COUNT = 3
 """Worst runs named per method in the summary."""

@@ -133,7 +133,7 @@ def test_virtual_leader_potential_only_gathers_stragglers() -> None:
     assert attraction_slope(np.array([31.0]), 30.0, 1.5)[0] > 0.0
 
 
-# --------------------------------------------------------------------------- issue 14 additions
+# --------------------------------------------------------------------------- the every-seed work additions
 
 WALL = Rectangle(-10.0, -5.0, 60.0, 6.0, id="wall")  # phase2's wall: x in [-10, 50], y in [-5, 1]
 

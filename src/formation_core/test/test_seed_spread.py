@@ -1,4 +1,4 @@
-"""Seeds on which the proposed controller used to fail (issue 14): collisions, pinned and lagging agents.
+"""Seeds on which the proposed controller used to fail: collisions, pinned and lagging agents.
 
 Each scenario is flown with its random start changed the way ``benchmarks/seed_spread.py``
 changes it (``initial.positions.random_box.seed`` and ``initial.velocities.seed`` both set to

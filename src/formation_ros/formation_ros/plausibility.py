@@ -16,6 +16,9 @@ scenario's flight limits cannot explain:
 
 The margins are generous (genuine samples must never be refused: lockstep must stay equal to
 the batch simulator); the point is that a forged 30 m jump or a 5 s clock jump is refused.
+
+Equations are those of "Affine Formation Maneuver Control for Multi-Agent Based on Optimal
+Flight System" (Appl. Sci. 2024, 14(6), 2292, DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations

@@ -23,6 +23,9 @@ numbers in the same order: ``tests/mavlink/test_jsbsim_swarm.py`` checks the tra
 
 Agents do not emulate crashes (an aircraft reports its own: JSBSim's ground contact, stall or
 upset); the record's collision count is geometric, as the launcher's report.
+
+Equations are those of "Affine Formation Maneuver Control for Multi-Agent Based on Optimal
+Flight System" (Appl. Sci. 2024, 14(6), 2292, DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations

@@ -20,6 +20,9 @@ on the wire and the batch simulator (:mod:`mavlink_bridge.batch`) flies the very
 The world state ``[x, y, h, V, gamma, chi]`` (the point-mass model's, for the telemetry) is
 derived from the ground velocity: ``V`` its magnitude, ``gamma`` its climb angle, ``chi`` its track.
 The airspeed goes out separately (VFR_HUD).
+
+Equations are those of "Affine Formation Maneuver Control for Multi-Agent Based on Optimal
+Flight System" (Appl. Sci. 2024, 14(6), 2292, DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations

@@ -9,6 +9,9 @@ its residuals, and writes the airframe file (``mavlink_bridge.airframe_id``).
 
 ``formation airframe check AIRFRAME.yaml --aircraft c172x`` warns (exit 1) when an airframe
 file's mass or wing area is far (> 20 %) from the JSBSim aircraft's.
+
+Equations are those of "Affine Formation Maneuver Control for Multi-Agent Based on Optimal
+Flight System" (Appl. Sci. 2024, 14(6), 2292, DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations

@@ -398,7 +398,7 @@ def run(args: argparse.Namespace) -> int:
         if why:
             print(f"formation launch: error: {why}", file=sys.stderr)
             return 2
-    try:  # signed messages (issue 18): a keystore per run unless --insecure / --keys
+    try:  # signed messages: a keystore per run unless --insecure / --keys
         keys = security.prepare(args, scenario.num_agents, scenario.name, domain, args.plant)
     except ValueError as exc:
         print(f"formation launch: error: {exc}", file=sys.stderr)
@@ -463,7 +463,7 @@ def run(args: argparse.Namespace) -> int:
     if args.record:  # formation record: started first, so it is subscribed before the flight
         report = {"mode": args.mode, "processes": len(specs) + 1, "plant": getattr(args, "plant", None)}
         start_recorder(group, args.record, scenario, method, args.mode, report, keys.bag_meta())
-    if getattr(args, "view", None) is not None:  # formation view (issue 19): not an observer, never waited for
+    if getattr(args, "view", None) is not None:  # formation view: not an observer, never waited for
         start_view(group, args.view, domain)
     group.start_all(specs)
     bar = tqdm(
@@ -626,7 +626,7 @@ def recorder_grace(monitor, seconds: float = RECORDER_GRACE) -> None:
         monitor.spin_for(0.05)
 
 
-# ----------------------------------------------------------------------------- --view (issue 19)
+# ----------------------------------------------------------------------------- --view
 VIEW_READY_TIMEOUT = 30.0  # [s] the view imports rclpy and the Foxglove SDK before it listens
 
 

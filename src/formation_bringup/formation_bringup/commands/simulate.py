@@ -12,6 +12,9 @@ Outputs in ``--out DIR`` (default ``runs/<scenario-name>-<method>``):
 random start and velocity seeds set to K, or an explicit start / explicit velocities jittered
 (``formation_core.sweep``; ``--vary`` picks the variations, default all). Default DIR then
 ``runs/<scenario-name>-<method>-seed<K>``.
+
+Equations are those of "Affine Formation Maneuver Control for Multi-Agent Based on Optimal
+Flight System" (Appl. Sci. 2024, 14(6), 2292, DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations
