@@ -766,7 +766,7 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
     add("python benchmarks/run.py              # full: 7 repeats, 40 steps per size, real time also at N = 50")
     add("python benchmarks/run.py --sections batch,scaling   # only some (batch, scaling, lockstep, realtime, sweep)")
     add("python benchmarks/run.py --sections realtime --realtime-sizes 50 --agents-per-process 25,50 --domain 150")
-    add("python benchmarks/run.py --sections view       # the Foxglove view's cost (the live view; not in the default run)")
+    add("python benchmarks/run.py --sections view       # the Foxglove view's cost (not in the default run)")
     add("```")
     add("")
     add("It rewrites this file, `docs/benchmarks_scaling.png` and `benchmarks/results/latest.json`. The ROS")

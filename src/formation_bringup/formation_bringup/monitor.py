@@ -46,7 +46,9 @@ class FlightMonitor(Node):
         auth.subscription(self, NominalFormation, names.NOMINAL, self._on_nominal, qos.LATCHED)
         auth.subscription(self, ObstacleArray, names.OBSTACLES, self._on_obstacles, qos.LATCHED)
         self._singletons = {  # topics only one process of a swarm publishes
-            names.VIRTUAL_LEADER: auth.subscription(self, VirtualLeaderState, names.VIRTUAL_LEADER, self._on_vl, stream_in),
+            names.VIRTUAL_LEADER: auth.subscription(
+                self, VirtualLeaderState, names.VIRTUAL_LEADER, self._on_vl, stream_in
+            ),
             names.AFFINE: auth.subscription(self, AffineTransform, names.AFFINE, self._on_affine, stream_in),
         }
         subscribe_agent_states(
