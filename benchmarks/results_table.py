@@ -115,12 +115,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="local worker processes (default: cores)")
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "results.md", help="markdown file to update")
     ap.add_argument("--json", type=Path, default=ROOT / "benchmarks" / "results" / "sweep_table.json")
+    ap.add_argument(
+        "--scenarios",
+        default=",".join(ORDER),
+        help="comma-separated scenario names (default: the paper's, in its order; 'all' = every scenarios/*.yaml)",
+    )
     args = ap.parse_args(argv)
     if args.seeds < 1 or args.first_seed < 0 or args.jobs < 1:
         ap.error("--seeds and --jobs must be >= 1, --first-seed >= 0")
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     paths = {p.stem: p for p in sorted((ROOT / "scenarios").glob("*.yaml"))}
-    names = [n for n in ORDER if n in paths] + sorted(n for n in paths if n not in ORDER)
+    if args.scenarios == "all":
+        names = [n for n in ORDER if n in paths] + sorted(n for n in paths if n not in ORDER)
+    else:
+        names = [n.strip() for n in args.scenarios.split(",") if n.strip()]
+        unknown = [n for n in names if n not in paths]
+        if unknown:
+            ap.error(f"--scenarios: unknown {', '.join(unknown)}; known: {', '.join(sorted(paths))}")
     summaries = {}
     t0 = time.perf_counter()
     for name in names:
