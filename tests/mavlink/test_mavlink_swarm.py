@@ -16,15 +16,17 @@ against the batch simulator's. In real time one run's accuracy is one draw of a 
 
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
+from formation_bringup.commands.launch import plant_spec
 from formation_core.scenario import load_scenario
-from formation_core.simulator import simulate
 from launch_support import SCENARIOS, domain_for, launch, write_scenario
+from mavlink_bridge.batch import simulate_plant
 
 pytestmark = pytest.mark.ros
 
@@ -44,13 +46,18 @@ def test_phase3_in_lockstep_meets_the_ideal_plant_through_mavlink(tmp_path: Path
         f"{metrics['ideal_track_accuracy_pct']:.2f} %" in run.stdout
     )
     assert "within 5 points without collision" in run.stdout and "NOT within" not in run.stdout
-    # the aircraft's measured track against the batch simulator's ideal plant (a second implementation)
+    # the aircraft's measured track against a second execution of the same chain: the batch run of
+    # bridges, MAVLink frames and vehicles in one process (mavlink_bridge.batch), to the bit
     flown = np.load(out / "trajectory.npz")["p"]
-    ideal = np.asarray(simulate(load_scenario(SCENARIOS / "phase3.yaml"), "proposed").p)
-    gap = np.linalg.norm(flown - ideal[: len(flown)], axis=2).max(axis=1)
-    assert gap[:10].max() < 0.2, f"the first second already {gap[:10].max():.3f} m off the ideal plant"
-    assert gap.max() < 4.0, f"up to {gap.max():.2f} m off the ideal plant (measured 2.53 m)"
-    assert gap[-1] < 0.1, f"{gap[-1]:.3f} m off the ideal plant at the end (measured 0.007 m)"
+    spec = plant_spec(
+        argparse.Namespace(fdm="point-mass", aircraft="c172x", airframe=None), str(SCENARIOS / "phase3.yaml")
+    )
+    batch, report = simulate_plant(load_scenario(SCENARIOS / "phase3.yaml"), "proposed", spec)
+    gap = np.abs(flown - batch.p).max(axis=(1, 2))
+    assert gap.max() <= 1e-6, (
+        f"launch and batch chain differ by {gap.max():.3g} m (first at step {int(np.argmax(gap > 1e-6))})"
+    )
+    assert report.metrics()["accel_realisation_rms_mps2"] < 0.05  # the point mass realises eq. 4 (measured 0.016)
     assert "Traceback" not in run.stderr
 
 

@@ -406,7 +406,6 @@ def run(args: argparse.Namespace) -> int:
     env.update(keys.environment())
     os.environ.update(keys.environment())  # the monitor verifies with the run's roster
     security.reset_context()
-    keys.keep_roster(out_dir)
     realtime = args.mode == "realtime"
     timeout = (
         args.timeout
@@ -486,7 +485,9 @@ def run(args: argparse.Namespace) -> int:
                     status = 2
             if status:
                 break
-            foreign = monitor.foreign_swarm()
+            # Signed runs refuse every message not signed with this run's roster, so another swarm
+            # (or a rogue) on the domain cannot mix into the log; only an insecure run must stop.
+            foreign = None if keys.secure else monitor.foreign_swarm()
             if foreign:
                 print(f"formation launch: ROS_DOMAIN_ID={domain}: {foreign}; stopping", file=sys.stderr)
                 status = 2
@@ -525,6 +526,8 @@ def run(args: argparse.Namespace) -> int:
         if args.record and status == 0:
             recorder_grace(monitor)
         codes = group.stop()
+        if flight_started is not None:  # the public roster beside the report (not for a run refused at start)
+            keys.keep_roster(out_dir)
         keys.close()
         monitor.destroy_node()
         security.forget(keys)

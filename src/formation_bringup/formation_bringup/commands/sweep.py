@@ -224,7 +224,12 @@ def run(args: argparse.Namespace) -> int:
             f"formation sweep: interrupted; {len(writer.rows)} of {len(tasks)} runs kept in {writer.path}",
             file=sys.stderr,
         )
-        return 130
+        # The rows are written and the workers terminated; concurrent.futures' exit hook would
+        # still join the pool's manager thread, which can wait on the killed workers' queue for a
+        # long time: leave at once.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(130)
     rows = writer.finish()
     summary = summarize(
         rows, methods, scenario=scenario.name, seeds=seeds, vary=vary, plant=args.plant, lost=lost
