@@ -47,16 +47,19 @@ def test_phase3_in_lockstep_meets_the_ideal_plant_through_mavlink(tmp_path: Path
     )
     assert "within 5 points without collision" in run.stdout and "NOT within" not in run.stdout
     # the aircraft's measured track against a second execution of the same chain: the batch run of
-    # bridges, MAVLink frames and vehicles in one process (mavlink_bridge.batch), to the bit
+    # bridges, MAVLink frames and vehicles in one process (mavlink_bridge.batch)
     flown = np.load(out / "trajectory.npz")["p"]
     spec = plant_spec(
         argparse.Namespace(fdm="point-mass", aircraft="c172x", airframe=None), str(SCENARIOS / "phase3.yaml")
     )
     batch, report = simulate_plant(load_scenario(SCENARIOS / "phase3.yaml"), "proposed", spec)
     gap = np.abs(flown - batch.p).max(axis=(1, 2))
-    assert gap.max() <= 1e-6, (
-        f"launch and batch chain differ by {gap.max():.3g} m (first at step {int(np.argmax(gap > 1e-6))})"
-    )
+    # LOCAL_POSITION_NED carries float32 positions: where the two executions differ by rounding in
+    # float64 (1e-13 m), the wire can round them one float32 step apart, 2^-14 m = 6.1e-5 m below
+    # 1024 m (measured: 6.1e-5 m at most, from step 55 on, not growing). Two steps are allowed.
+    ulp = 2.0**-14
+    first = int(np.argmax(gap > 2 * ulp))
+    assert gap.max() <= 2 * ulp, f"launch and batch chain differ by {gap.max():.3g} m (first at step {first})"
     assert report.metrics()["accel_realisation_rms_mps2"] < 0.05  # the point mass realises eq. 4 (measured 0.016)
     assert "Traceback" not in run.stderr
 
