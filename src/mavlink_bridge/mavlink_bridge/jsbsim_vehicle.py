@@ -34,7 +34,7 @@ import numpy as np
 from mavlink_bridge import frames
 from mavlink_bridge.autopilot import Autopilot, AutopilotGains
 from mavlink_bridge.jsbsim_fdm import FdmState, JsbsimAircraft
-from mavlink_bridge.vehicle_model import CRUISE, GUIDED, GuidedVehicle, HoldTarget, Setpoint
+from mavlink_bridge.vehicle_model import CRUISE, GuidedVehicle, HoldTarget, Setpoint
 
 #: Hold law: pitch per metre of altitude error [rad/m], limit [rad]; speed PI [1/(m/s)], [1/(m/s s)].
 K_ALT_PITCH = math.radians(0.5)
@@ -195,14 +195,7 @@ class JsbsimVehicleModel(GuidedVehicle):
         """Advance by ``dt`` s (a whole number of JSBSim steps) at time ``now``; returns the events."""
         if self.crashed is not None:
             return self._take_events()
-        if self.mode == GUIDED and self.setpoint is not None and not self.setpoint_fresh(now) and not self.failsafe:
-            self.failsafe = True
-            self.hold = self._capture_hold()
-            age = now - self.setpoint.received
-            self.events.append(
-                f"FAILSAFE: setpoint timeout, holding alt {self.hold.h:.0f} m (no setpoint for {age:.2f} s > "
-                f"{self.setpoint_timeout:.2f} s; speed {self.hold.V:.1f} m/s, wings level)"
-            )
+        self._check_setpoint_timeout(now)
         guided = self.guided_active(now)
         h = self.fdm.dt
         n = max(1, round(dt / h))

@@ -165,6 +165,18 @@ class GuidedVehicle(ABC):
         """Flying the GUIDED attitude setpoint (not the hold)."""
         return self.mode == GUIDED and self.setpoint_fresh(now) and self.crashed is None
 
+    def _check_setpoint_timeout(self, now: float) -> None:
+        """GUIDED without a fresh setpoint at ``now``: engage the failsafe hold (once) and say so."""
+        if self.mode == GUIDED and self.setpoint is not None and not self.setpoint_fresh(now) and not self.failsafe:
+            self.failsafe = True
+            self.hold = self._capture_hold()
+            age = now - self.setpoint.received
+            self.events.append(
+                f"FAILSAFE: setpoint timeout, holding alt {self.hold.h:.0f} m (no setpoint for {age:.2f} s > "
+                f"{self.setpoint_timeout:.2f} s; heading chi {math.degrees(self.hold.chi):.1f} deg, "
+                f"speed {self.hold.V:.1f} m/s, wings level)"
+            )
+
     def _take_events(self) -> list[str]:
         events, self.events = self.events, []
         return events
@@ -288,15 +300,7 @@ class VehicleModel(GuidedVehicle):
         """Advance the model by ``dt`` s (RK4) at wall-clock ``now``; returns the events to report."""
         if self.crashed is not None:
             return self._take_events()
-        if self.mode == GUIDED and self.setpoint is not None and not self.setpoint_fresh(now) and not self.failsafe:
-            self.failsafe = True
-            self.hold = self._capture_hold()
-            age = now - self.setpoint.received
-            self.events.append(
-                f"FAILSAFE: setpoint timeout, holding alt {self.hold.h:.0f} m (no setpoint for {age:.2f} s > "
-                f"{self.setpoint_timeout:.2f} s; heading chi {math.degrees(self.hold.chi):.1f} deg, "
-                f"speed {self.hold.V:.1f} m/s, wings level)"
-            )
+        self._check_setpoint_timeout(now)
         law = self.guided_controls if self.guided_active(now) else self.hold_controls
         if law is self.hold_controls:
             self.saturated = False
