@@ -85,11 +85,23 @@ def _session_processes() -> list[int]:
         if pid == os.getpid():
             continue
         try:
-            if mark in environ.read_bytes().split(b"\0"):
+            if mark in environ.read_bytes().split(b"\0") and not _own_helper(pid):
                 out.append(pid)
         except OSError:
             continue
     return out
+
+
+def _own_helper(pid: int) -> bool:
+    """A helper of this pytest process itself that ends with it: multiprocessing's resource
+    tracker (started by a test's process pool or Dask cluster in this process)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+        cmdline = Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return False
+    ppid = int(stat.rsplit(")", 1)[1].split()[1])
+    return ppid == os.getpid() and b"multiprocessing.resource_tracker" in cmdline
 
 
 _PORT = re.compile(r"fastrtps_port(\d+)")
@@ -159,12 +171,15 @@ def nothing_left_behind():
     while procs and time.monotonic() < deadline:
         time.sleep(0.2)
         shm, procs = leftovers()
+    names = {}
     for pid in procs:
+        with contextlib.suppress(OSError):
+            names[pid] = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()[:160]
         with contextlib.suppress(ProcessLookupError):
             os.kill(pid, signal.SIGKILL)
     if shm or procs:
         pytest.fail(
             f"the test session left behind: /dev/shm entries {shm[:20]}{' ...' if len(shm) > 20 else ''} "
-            f"({len(shm)}), processes {procs} (killed)",
+            f"({len(shm)}), processes {names or procs} (killed)",
             pytrace=False,
         )
