@@ -114,8 +114,23 @@ def _ours(name: str) -> bool:
     match = _PORT.search(name)
     if not match or int(match.group(1)) < 7400:
         return False
-    lo, _, hi = os.environ["FORMATION_TEST_DOMAINS"].partition("-")
-    return int(lo) <= (int(match.group(1)) - 7400) // 250 <= int(hi)
+    return (int(match.group(1)) - 7400) // 250 in _leased_domains()
+
+
+_LOCK = re.compile(r"formation-domains/(\d+)\.lock$")
+
+
+def _leased_domains() -> set[int]:
+    """The domains this pytest process holds a lease on (formation_bringup.domains: an open,
+    flock'ed ``formation-domains/<D>.lock``): its session domain and its launches'. Tests that
+    still pick a domain from their pid (not leased) are not judged by the segment check."""
+    out = set()
+    for fd in Path("/proc/self/fd").iterdir():
+        with contextlib.suppress(OSError):
+            match = _LOCK.search(os.readlink(fd))
+            if match:
+                out.add(int(match.group(1)))
+    return out
 
 
 def leftovers() -> tuple[list[str], list[int]]:
