@@ -19,6 +19,7 @@ forms used in scenario files (see ``docs/scenarios.md``).
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from difflib import get_close_matches
@@ -177,7 +178,7 @@ def _first_self_intersection(v: np.ndarray) -> tuple[int, int] | None:
 
 
 @dataclass(frozen=True, kw_only=True)
-class _TimedObstacle:
+class _TimedObstacle(ABC):
     """Identity and activity window shared by all shapes (keyword-only fields)."""
 
     id: str = ""
@@ -213,13 +214,13 @@ class _TimedObstacle:
         xy, single = _as_query(points)
         return _finish(self._closest_points_xy(xy), single)
 
+    @abstractmethod
     def _signed_distance_xy(self, xy: np.ndarray) -> np.ndarray:
         """:meth:`signed_distance` of a checked (M, 2) float array (the control law's hot path)."""
-        raise NotImplementedError
 
+    @abstractmethod
     def _closest_points_xy(self, xy: np.ndarray) -> np.ndarray:
         """:meth:`closest_points` of a checked (M, 2) float array."""
-        raise NotImplementedError
 
     def _timing_spec(self) -> dict[str, Any]:
         spec: dict[str, Any] = {"id": self.id} if self.id else {}
