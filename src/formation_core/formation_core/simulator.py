@@ -235,18 +235,26 @@ def simulate(
     if sensing is not None:
         meta["sensing"] = sensing.summary()
 
+    return flight_record(scenario, plan.leaders, nominal, rec_t, rec, meta)
+
+
+def flight_record(scenario, leaders, nominal: np.ndarray, t: np.ndarray, rec: tuple, meta: dict) -> FlightRecord:
+    """The :class:`FlightRecord` of a flown scenario from its per-tick arrays ``rec`` = (p, v, u,
+    p*, v*, crashed, virtual-leader p, v, speed scale), as :func:`simulate` fills them (also the
+    MAVLink chain's batch run, ``mavlink_bridge.batch``)."""
+    p, v, u, p_star, v_star, crashed, vl_p, vl_v, speed_scale = rec
     return FlightRecord(
-        t=rec_t,
-        p=rec_p,
-        v=rec_v,
-        u=rec_u,
-        p_star=rec_ps,
-        v_star=rec_vs,
-        crashed=rec_crashed,
-        leaders=list(plan.leaders),
-        vl_p=rec_vl_p,
-        vl_v=rec_vl_v,
-        speed_scale=rec_scale,
+        t=t,
+        p=p,
+        v=v,
+        u=u,
+        p_star=p_star,
+        v_star=v_star,
+        crashed=crashed,
+        leaders=list(leaders),
+        vl_p=vl_p,
+        vl_v=vl_v,
+        speed_scale=speed_scale,
         obstacles=list(scenario.obstacles),
         nominal=nominal.copy(),
         edges=list(scenario.edges),

@@ -41,7 +41,7 @@ from formation_core.agent import LocalAgent, NeighbourSample
 from formation_core.flight import Airframe
 from formation_core.obstacles import ObstacleField
 from formation_core.result import FlightRecord
-from formation_core.simulator import affine_targets, make_plan
+from formation_core.simulator import affine_targets, flight_record, make_plan
 from formation_core.virtual_leader import VirtualLeader
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -373,23 +373,6 @@ def simulate_plant(
         "backend": f"mavlink-lockstep:{spec.fdm}" + (f":{spec.aircraft}" if spec.fdm == "jsbsim" else ""),
         **report.metrics(),
     }
-    record = FlightRecord(
-        t=rec_t,
-        p=rec_p,
-        v=rec_v,
-        u=rec_u,
-        p_star=rec_ps,
-        v_star=rec_vs,
-        crashed=rec_crashed,
-        leaders=list(plan.leaders),
-        vl_p=rec_vl_p,
-        vl_v=rec_vl_v,
-        speed_scale=rec_scale,
-        obstacles=list(scenario.obstacles),
-        nominal=nominal.copy(),
-        edges=list(scenario.edges),
-        agent_radius=float(scenario.agent_radius),
-        tracking_tolerance=float(scenario.tracking_tolerance),
-        meta=meta,
-    )
+    rec = (rec_p, rec_v, rec_u, rec_ps, rec_vs, rec_crashed, rec_vl_p, rec_vl_v, rec_scale)
+    record = flight_record(scenario, plan.leaders, nominal, rec_t, rec, meta)
     return record, report
