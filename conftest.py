@@ -4,6 +4,11 @@
   pytest-xdist, every worker a slice of the domain range, ``FORMATION_TEST_DOMAINS=LO-HI`` or
   1..100), loopback-only discovery and UDP only without shared memory
   (formation_bringup.isolation), for the test process itself and every process it starts.
+* Real-time flights (marker ``realtime``) run alone: with pytest-xdist, the other workers wait
+  at their next test while one flies (:func:`machine_share`). A real-time swarm's accuracy and
+  clearances depend on getting its CPU on time; beside another worker's lockstep swarm or batch
+  sweep on 2 cores its ticks arrive late, and the test would measure the neighbour.
+* Leased domains for tests that start ROS processes themselves: the ``ros_domain`` fixture.
 * Clean-up check: at the end of the session, a ``fastrtps_port*`` segment of /dev/shm of one of
   the session's domains, created during the session, that no live process maps, or a live
   process started by the session (it carries ``FORMATION_TEST_SESSION`` in its environment),
@@ -13,10 +18,13 @@
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import os
 import re
 import signal
+import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -175,6 +183,50 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             continue
         if rel.startswith(FLIGHT_FILES):
             item.add_marker(pytest.mark.xdist_group("flights"))
+
+
+@contextlib.contextmanager
+def machine_share(exclusive: bool) -> Iterator[None]:
+    """This xdist run's CPU: shared by ordinary tests, held alone by a real-time one.
+
+    A readers-writer lock on two ``flock(2)`` files of the run (``PYTEST_XDIST_TESTRUNUID``): a
+    test takes the lock shared, a ``realtime`` test exclusive; everyone passes the turnstile
+    first, which the exclusive holder keeps, so a waiting real-time test is not starved by the
+    other workers' stream of short tests. Without xdist there is nobody to wait for."""
+    run = os.environ.get("PYTEST_XDIST_TESTRUNUID")
+    if not run:
+        yield
+        return
+    base = Path(tempfile.gettempdir()) / f"formation-tests-{run}"
+    with open(f"{base}.turnstile", "a") as gate, open(f"{base}.cpu", "a") as cpu:
+        fcntl.flock(gate, fcntl.LOCK_EX)
+        try:
+            fcntl.flock(cpu, fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH)
+        finally:
+            if not exclusive:
+                fcntl.flock(gate, fcntl.LOCK_UN)
+        yield  # closing the files drops both locks
+
+
+@pytest.fixture(autouse=True)
+def _cpu_share(request: pytest.FixtureRequest) -> Iterator[None]:
+    """Every test holds its share of the machine (:func:`machine_share`)."""
+    with machine_share(exclusive=request.node.get_closest_marker("realtime") is not None):
+        yield
+
+
+@pytest.fixture
+def ros_domain() -> Iterator[int]:
+    """A ROS domain of this session's range (``FORMATION_TEST_DOMAINS``), leased for the test
+    (formation_bringup.domains): no other run on the machine, nor another test, flies in it.
+    A ``formation`` command given ``--domain`` must also get ``FORMATION_DOMAIN_HELD``."""
+    from formation_bringup.domains import lease_free
+
+    lo, _, hi = os.environ["FORMATION_TEST_DOMAINS"].partition("-")
+    domains = range(int(lo), int(hi) + 1)
+    start = (os.getpid() + time.monotonic_ns() // 1000) % len(domains)
+    with lease_free(domains[(start + i) % len(domains)] for i in range(len(domains))) as held:
+        yield held.domain
 
 
 @pytest.fixture(scope="session", autouse=True)

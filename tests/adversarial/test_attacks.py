@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from formation_bringup.domains import HELD_ENV
 from launch_support import ROOT, SCENARIOS
 
 pytestmark = pytest.mark.ros
@@ -48,11 +49,7 @@ EXPECTED_REASON = {
 }
 
 
-def _domain() -> int:
-    return int(os.environ.get("FORMATION_TEST_DOMAIN") or 1 + (os.getpid() + 53) % 100)
-
-
-def _fly(tmp_path: Path, attacks: list[str], flood_rate: float = 1000.0) -> tuple[dict, dict, Path]:
+def _fly(tmp_path: Path, domain: int, attacks: list[str], flood_rate: float = 1000.0) -> tuple[dict, dict, Path]:
     """A signed lockstep flight of contrast.yaml cut to 12 s under ``attacks``: (what the rogue
     sent, the launcher's metrics.json, the scenario file)."""
     mapping = yaml.safe_load((SCENARIOS / "contrast.yaml").read_text())
@@ -60,7 +57,7 @@ def _fly(tmp_path: Path, attacks: list[str], flood_rate: float = 1000.0) -> tupl
     scenario_path = tmp_path / "contrast_attacked.yaml"
     scenario_path.write_text(yaml.safe_dump(mapping, sort_keys=False))
     keys = tmp_path / "keys"
-    env = {**os.environ, "ROS_DOMAIN_ID": str(_domain())}
+    env = {**os.environ, "ROS_DOMAIN_ID": str(domain), HELD_ENV: str(domain)}  # the ros_domain fixture's lease
     cli = [sys.executable, "-m", "formation_bringup.cli"]
     made = subprocess.run([*cli, "keys", "create", str(keys), "--scenario", str(scenario_path)], env=env)
     assert made.returncode == 0
@@ -123,9 +120,11 @@ def _latencies(sent: dict, alarms: list[dict]) -> dict[str, float]:
     return out
 
 
-def test_every_forgery_is_dropped_and_alarmed_and_the_flight_is_the_unattacked_one(tmp_path: Path) -> None:
+def test_every_forgery_is_dropped_and_alarmed_and_the_flight_is_the_unattacked_one(
+    tmp_path: Path, ros_domain: int
+) -> None:
     attacks = [a for a in ALL if a != "flood"]
-    sent, metrics, _ = _fly(tmp_path, attacks)
+    sent, metrics, _ = _fly(tmp_path, ros_domain, attacks)
     latencies = _latencies(sent, metrics["alarms"])
     print("alarm latency per attack [s]:", json.dumps({k: round(v, 3) for k, v in latencies.items()}))
     # measured on a loaded two-core machine; the issue's target is 1 s

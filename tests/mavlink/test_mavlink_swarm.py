@@ -64,6 +64,7 @@ def test_phase3_in_lockstep_meets_the_ideal_plant_through_mavlink(tmp_path: Path
     assert "Traceback" not in run.stderr
 
 
+@pytest.mark.realtime
 def test_phase3_flies_through_mavlink_in_real_time(tmp_path: Path) -> None:
     """Real time (a real aircraft cannot wait): the first 12 s of phase 3, through the same 12 processes."""
     mapping = yaml.safe_load((SCENARIOS / "phase3.yaml").read_text())

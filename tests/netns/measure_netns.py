@@ -111,7 +111,7 @@ def recovery(case: Case, flight) -> str:
     return "; ".join(parts) or "-"
 
 
-def run_case(case: Case, out: Path, domain: int, seed: int) -> dict:
+def run_case(case: Case, out: Path, seed: int) -> dict:
     with Topology.create(["ground", *agent_hosts(7)], seed=seed) as topo:
         if case.links:
             impair_agents(topo, **case.links)
@@ -119,7 +119,6 @@ def run_case(case: Case, out: Path, domain: int, seed: int) -> dict:
             topo,
             CONTRAST,
             out,
-            domain,
             faults=case.faults,
             discovery=case.discovery,
             watch=[6, 7],
@@ -158,7 +157,7 @@ def main() -> int:
     rows = []
     for name in args.cases:
         for k in range(args.repeat):
-            row = run_case(CASES[name], out / f"{name}-{k}", domain=40 + len(rows), seed=100 + len(rows))
+            row = run_case(CASES[name], out / f"{name}-{k}", seed=100 + len(rows))
             rows.append(row)
             acc = row["track_accuracy_pct"]
             dist = row["min_interagent_distance_m"]

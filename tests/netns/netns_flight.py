@@ -124,7 +124,7 @@ def fly(
     topo: Topology,
     scenario: Path,
     out: Path,
-    domain: int,
+    domain: int | None = None,
     *,
     faults: list[Fault] = (),
     discovery: str = "subnet",
@@ -141,9 +141,48 @@ def fly(
         extra: more ``formation launch`` arguments (e.g. ``--kill uav7@30``).
         separate: start the agents here, each on its host, and the launcher with ``--external``
             (as on real machines) instead of letting the launcher start them with ``--netns``.
+        domain: the run's ROS_DOMAIN_ID; by default a free one, leased for the flight
+            (formation_bringup.domains), so that no other run on this machine takes it.
     """
+    with _flight_lease(domain) as held:
+        return _fly(topo, scenario, out, held, faults, discovery, watch, extra, separate, timeout)
+
+
+@contextlib.contextmanager
+def _flight_lease(domain: int | None):
+    """The flight's domain, leased by this process for the flight (``domain`` itself, or the first
+    free one of the test session's range)."""
+    from formation_bringup.domains import lease, lease_free
+
+    lo, _, hi = (os.environ.get("FORMATION_TEST_DOMAINS") or "1-100").partition("-")
+    candidates = range(int(lo), int(hi) + 1)
+    start = os.getpid() % len(candidates)
+    held = (
+        lease(domain)
+        if domain is not None
+        else lease_free(candidates[(start + i) % len(candidates)] for i in range(len(candidates)))
+    )
+    with held:
+        yield held.domain
+
+
+def _fly(
+    topo: Topology,
+    scenario: Path,
+    out: Path,
+    domain: int,
+    faults: list[Fault],
+    discovery: str,
+    watch: list[int],
+    extra: list[str],
+    separate: bool,
+    timeout: float,
+) -> Flight:
+    from formation_bringup.domains import HELD_ENV
+
     out.mkdir(parents=True, exist_ok=True)
     env = flight_env(topo, domain, discovery)
+    env[HELD_ENV] = str(domain)  # _flight_lease holds it
     ground = topo.exec_prefix("ground")
     agents = [h for h in topo.hosts if h != "ground"]
     argv = [*ground, sys.executable, "-m", "formation_bringup.cli", "launch", str(scenario), "--mode", "realtime"]

@@ -33,6 +33,7 @@ KILL = "uav7@33"  # wall seconds after the flight starts (about scenario time 33
 pytestmark = [
     pytest.mark.ros,
     pytest.mark.slow,
+    pytest.mark.realtime,
     pytest.mark.skipif(netns_available() is not None, reason=f"several hosts: {netns_available()}"),
 ]
 
@@ -49,7 +50,7 @@ def _check_links(flight, loss: float) -> None:
 def test_contrast_across_namespaces_with_30pct_loss_has_no_collision(topology_factory, tmp_path: Path) -> None:
     topo = topology_factory(HOSTS, seed=30)
     impair_agents(topo, loss=0.3)
-    flight = fly(topo, CONTRAST, tmp_path / "loss30", domain=30, discovery="subnet")
+    flight = fly(topo, CONTRAST, tmp_path / "loss30", discovery="subnet")
     assert flight.returncode == 0, flight.log[-4000:]
     metrics = flight.metrics
     print(f"30 % loss: {metrics['collisions']} collision(s), track accuracy {metrics['track_accuracy_pct']:.1f} %")
@@ -68,7 +69,6 @@ def test_delay_loss_partition_and_kill_across_namespaces(topology_factory, tmp_p
         topo,
         CONTRAST,
         tmp_path / "faults",
-        domain=31,
         faults=faults,
         discovery="peers",
         watch=[6],

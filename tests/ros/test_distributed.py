@@ -256,6 +256,7 @@ def test_graph_sudden_obstacle_and_killed_follower(tmp_path: Path) -> None:
     assert "uav6 exited with status -9" in run.stderr
 
 
+@pytest.mark.realtime
 def test_realtime_contrast_flies_and_reports(tmp_path: Path) -> None:
     """Real time (10 Hz wall-clock timers) on contrast.yaml: the real-time acceptance criterion, no collision
     and a track accuracy within 3 points of the batch run.

@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import pytest
+from launch_support import domain_for
 
 ROOT = Path(__file__).resolve().parents[2]
 pytestmark = pytest.mark.ros
@@ -24,7 +25,7 @@ def _cli(*args: str, domain: int, timeout: float = 60.0) -> subprocess.Completed
 
 @pytest.fixture(scope="module")
 def server():
-    domain = 1 + (os.getpid() + 61) % 100
+    domain = domain_for(61)  # leased for the session: no other run flies in it
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
     proc = subprocess.Popen(
         [

@@ -48,6 +48,7 @@ def _ids(text: str | None) -> list[int]:
     return [int(x) for x in text.split(",")] if text else []
 
 
+@pytest.mark.realtime
 def test_killed_leader_is_replaced_and_the_maneuver_goes_on(tmp_path: Path) -> None:
     from formation_core.record_io import load_trajectory
 

@@ -46,9 +46,15 @@ def viewed_flight(tmp_path_factory) -> ViewedFlight:
         text=True,
     )
     client = FoxgloveClient(f"ws://127.0.0.1:{port}", lambda topic: True)
+    out = ""
     try:
         client.connect(timeout=40)
         out, _ = proc.communicate(timeout=90)
+    except OSError as exc:  # the view never listened: what the launch said is the diagnosis
+        if proc.poll() is None:
+            proc.kill()
+        out = proc.communicate()[0]
+        pytest.fail(f"no Foxglove server on port {port} ({exc}); formation launch printed:\n{out[-4000:]}")
     finally:
         if proc.poll() is None:
             proc.kill()

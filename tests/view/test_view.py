@@ -58,7 +58,8 @@ def test_live_view_shows_the_flown_trajectory(viewed_flight):
             np.testing.assert_allclose([msg.position.x, msg.position.y], rec.p[k, i - 1], rtol=0, atol=1e-9)
             seen.add(k)
         missing = sorted(set(range(steps)) - seen)
-        assert not missing, f"uav{i}: steps missing {missing}; server said {client.statuses}"
+        view_lines = [x for x in viewed_flight.launch_output.splitlines() if "view" in x]
+        assert not missing, f"uav{i}: steps missing {missing}; server said {client.statuses}; {view_lines}"
     # the scene: every aircraft where the trajectory has it, at the scene's stamp
     scene = client.decoded("/view/scene")
     assert client.channel_of("/view/scene")["schemaName"] == "foxglove.SceneUpdate"
@@ -147,7 +148,10 @@ def test_bag_view_replays_in_stamp_order_and_seeks(viewed_flight):
         live = viewed_flight.client
         for topic in (f"/uav{i}/state" for i in range(1, 8)):
             live_payloads = {m.payload for m in live.messages if m.topic == topic}
-            assert live_payloads == {m.payload for m in got if m.topic == topic}, topic
+            bag_payloads = {m.payload for m in got if m.topic == topic}
+            order = [m.payload for m in got if m.topic == topic]
+            missing = [order.index(x) for x in bag_payloads - live_payloads]
+            assert live_payloads == bag_payloads, (topic, len(live_payloads - bag_payloads), missing, len(order))
         live_scene = {_scene_time(u): u for _, u in live.decoded("/view/scene") if u["entities"]}
         bag_scene = {_scene_time(u): u for _, u in client.decoded("/view/scene") if u["entities"]}
         common = sorted(set(live_scene) & set(bag_scene))

@@ -25,10 +25,17 @@ def free_port() -> int:
 
 
 def view_env(offset: int = 0) -> dict[str, str]:
-    """An isolated ROS environment; VIEW_TEST_DOMAIN picks the domain (default from the pid, 1..100)."""
+    """A ROS environment in a domain leased for this test session (launch_support.domain_for:
+    no other run on the machine, nor another test of this session, flies in it); loopback-only
+    discovery, UDP without shared memory. ``VIEW_TEST_DOMAIN`` pins the domain instead."""
+    from formation_bringup.domains import HELD_ENV
+    from launch_support import domain_for
+
     env = dict(os.environ)
-    base = int(os.environ.get("VIEW_TEST_DOMAIN", 1 + (os.getpid() + 41) % 90))
-    env["ROS_DOMAIN_ID"] = str(base + offset)
+    pinned = os.environ.get("VIEW_TEST_DOMAIN")
+    domain = int(pinned) + offset if pinned else domain_for(40 + offset)
+    env["ROS_DOMAIN_ID"] = str(domain)
+    env[HELD_ENV] = str(domain)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")

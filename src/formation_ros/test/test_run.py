@@ -39,8 +39,8 @@ sys.exit(spin_node(Busy, "busy"))
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
-def test_a_busy_node_stops_cleanly_on_a_signal(signum: int) -> None:
-    env = {**os.environ, "ROS_DOMAIN_ID": str(60 + os.getpid() % 30)}
+def test_a_busy_node_stops_cleanly_on_a_signal(signum: int, ros_domain: int) -> None:
+    env = {**os.environ, "ROS_DOMAIN_ID": str(ros_domain)}
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # the repository's conftest.py chose already
     for delay in (0.0, 0.013, 0.031, 0.077):
         proc = subprocess.Popen(
@@ -67,8 +67,8 @@ print("context down" if not rclpy.ok() else "context still up", flush=True)
 """
 
 
-def test_a_signal_shuts_the_context_down_without_raising_keyboard_interrupt() -> None:
-    env = {**os.environ, "ROS_DOMAIN_ID": str(60 + os.getpid() % 30)}
+def test_a_signal_shuts_the_context_down_without_raising_keyboard_interrupt(ros_domain: int) -> None:
+    env = {**os.environ, "ROS_DOMAIN_ID": str(ros_domain)}
     cmd = [sys.executable, "-c", SIGNAL_OUTSIDE_SPIN]
     run = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=20)
     assert run.returncode == 0, run.stderr

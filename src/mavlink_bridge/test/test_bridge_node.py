@@ -30,7 +30,8 @@ AGENT = 42  # an id no other test uses: its topics cannot collide with theirs
 
 @pytest.fixture(scope="module")
 def ros_env():
-    """Isolated discovery for this test and its children (kept if the session already chose)."""
+    """Isolated discovery for this test and its children: the session's leased domain and
+    transports (the repository's conftest.py), or these defaults when run without it."""
     with pytest.MonkeyPatch.context() as mp:
         for key, value in (
             ("ROS_DOMAIN_ID", str(100 + os.getpid() % 100)),

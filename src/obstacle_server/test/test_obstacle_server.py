@@ -32,7 +32,8 @@ from formation_ros import names, qos  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
-DOMAIN_ID = 150 + os.getpid() % 80
+# The session's own domain, leased for it by the repository's conftest.py (no other run flies in it).
+DOMAIN_ID = int(os.environ["ROS_DOMAIN_ID"])
 WAIT = 10.0  # s, longest wait for any one event (discovery included)
 # The server's LATCHED QoS with a deeper history: no sample is overwritten before we read it.
 LATCHED_DEEP = QoSProfile(

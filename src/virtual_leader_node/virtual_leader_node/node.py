@@ -96,6 +96,7 @@ class VirtualLeaderNode(Node):
         self.maneuver: Maneuver | None = None
         self.revision = -1
         self.step_k = 0
+        self.started_at = 0.0  # real time: the monotonic time of step 0
         self.waiting_since = time.monotonic()
         self.states = StepInbox()
         self.status: dict[int, int] = {}  # real time: each agent's latest reported status (ready or not)
@@ -211,7 +212,14 @@ class VirtualLeaderNode(Node):
     def realtime_tick(self) -> None:
         """Real time: tick at 1/dt with the freshest forces. The clock starts (t = 0) once every
         agent is heard reporting OK, i.e. ready (or ``startup_timeout`` has passed), so no
-        aircraft starts late."""
+        aircraft starts late.
+
+        Scenario time is wall time since that start: step k is published at t0 + k dt. A tick
+        the loaded machine delivered late publishes the step that is due, after advancing the
+        maneuver through the steps it missed (unpublished). Counting ticks instead would slow
+        the reference below the aircraft, which fly in wall time whatever the CPU does: the
+        followers would chase a leader frame that lags their own physics.
+        """
         now = time.monotonic()
         fresh = self.states.fresh(now, self.neighbour_timeout)
         if self.step_k == 0:
@@ -224,8 +232,17 @@ class VirtualLeaderNode(Node):
                 return
         if not self._ensure_core(fresh.values()):
             return
-        forces = [s.apf_force for s in fresh.values() if not s.crashed]
-        sample = self.core.tick(self.step_k * self.dt, self.dt, np.asarray(forces, dtype=float))
+        forces = np.asarray([s.apf_force for s in fresh.values() if not s.crashed], dtype=float)
+        if self.step_k == 0:
+            self.started_at = now
+        else:
+            due = round((now - self.started_at) / self.dt)  # the timer fires on its dt grid
+            if due < self.step_k:
+                return  # an early tick: that step is published already
+            while self.step_k < due:  # late: the missed steps' reference, not published
+                self.core.tick(self.step_k * self.dt, self.dt, forces)
+                self.step_k += 1
+        sample = self.core.tick(self.step_k * self.dt, self.dt, forces)
         self._publish(sample, self.step_k, sorted(fresh))
         self.step_k += 1
 
