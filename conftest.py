@@ -215,6 +215,13 @@ def _cpu_share(request: pytest.FixtureRequest) -> Iterator[None]:
         yield
 
 
+@pytest.fixture(scope="session")
+def machine_alone():
+    """For a session-scoped fixture that flies in wall-clock time (set up before any test's own
+    share): ``with machine_alone(): ...`` holds the machine alone (:func:`machine_share`)."""
+    return lambda: machine_share(exclusive=True)
+
+
 @pytest.fixture
 def ros_domain() -> Iterator[int]:
     """A ROS domain of this session's range (``FORMATION_TEST_DOMAINS``), leased for the test

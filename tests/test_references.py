@@ -11,16 +11,7 @@ ROOT = Path(__file__).resolve().parents[1]
 CITES = re.compile(r"\b(?:eqs?\.|Eq\.|Lemma|Algorithm) ?\d")
 NAMED = re.compile(r"10\.3390/app14062292|IEEE Transactions on Automatic Control|IEEE TAC")
 #: Modules other work is changing at the moment; their reference line is still to be added.
-PENDING = {
-    "src/formation_core/formation_core/tune.py",
-    "src/formation_core/formation_core/kernels.py",
-    "src/formation_core/formation_core/potentials.py",
-    "src/formation_bringup/formation_bringup/commands/launch.py",
-    "src/mavlink_bridge/mavlink_bridge/vehicle_model.py",
-    "src/mavlink_bridge/mavlink_bridge/frames.py",
-    "src/mavlink_bridge/mavlink_bridge/bridge.py",
-    "src/mavlink_bridge/mavlink_bridge/node.py",
-}
+PENDING: set[str] = set()  # modules still to cite the paper (none left)
 
 
 def _modules() -> list[Path]:

@@ -26,8 +26,17 @@ class ViewedFlight:
 
 
 @pytest.fixture(scope="session")
-def viewed_flight(tmp_path_factory) -> ViewedFlight:
-    """``formation launch SCENARIO --view PORT --record BAG`` with a client subscribed to everything."""
+def viewed_flight(tmp_path_factory, machine_alone) -> ViewedFlight:
+    """``formation launch SCENARIO --view PORT --record BAG`` with a client subscribed to everything.
+
+    The flight holds the machine alone (the root conftest's ``machine_alone``): the live client
+    in this process must keep up with a lockstep flight at full speed, or the SDK drops the
+    oldest messages of its queue, as it is meant to for a slow client."""
+    with machine_alone():
+        return _viewed_flight(tmp_path_factory)
+
+
+def _viewed_flight(tmp_path_factory) -> ViewedFlight:
     from foxglove_client import FoxgloveClient
 
     tmp = tmp_path_factory.mktemp("viewed_flight")

@@ -37,6 +37,18 @@ def _scene_time(update: dict) -> float:
     return ts.get("seconds", 0) + ts.get("nanos", 0) * 1e-9
 
 
+def _entity_diff(live: dict, bag: dict) -> list[str]:
+    """Which entities of two scene updates differ, and in which fields (an assertion's message)."""
+    a = {e["id"]: e for e in live["entities"]}
+    b = {e["id"]: e for e in bag["entities"]}
+    out = [f"only live: {sorted(set(a) - set(b))}", f"only bag: {sorted(set(b) - set(a))}"]
+    for key in sorted(set(a) & set(b)):
+        fields = sorted(f for f in set(a[key]) | set(b[key]) if a[key].get(f) != b[key].get(f))
+        if fields:
+            out.append(f"{key}: {fields} live {[a[key].get(f) for f in fields]} bag {[b[key].get(f) for f in fields]}")
+    return out[:6]
+
+
 def test_live_view_shows_the_flown_trajectory(viewed_flight):
     rec = _trajectory(viewed_flight.run_dir)
     client = viewed_flight.client
@@ -150,14 +162,24 @@ def test_bag_view_replays_in_stamp_order_and_seeks(viewed_flight):
             live_payloads = {m.payload for m in live.messages if m.topic == topic}
             bag_payloads = {m.payload for m in got if m.topic == topic}
             order = [m.payload for m in got if m.topic == topic]
+            live_order = [m.payload for m in live.messages if m.topic == topic]
             missing = [order.index(x) for x in bag_payloads - live_payloads]
-            assert live_payloads == bag_payloads, (topic, len(live_payloads - bag_payloads), missing, len(order))
+            extra = [live_order.index(x) for x in live_payloads - bag_payloads]
+            assert live_payloads == bag_payloads, (
+                topic,
+                "not in the bag",
+                extra,
+                len(live_order),
+                "not live",
+                missing,
+                len(order),
+            )
         live_scene = {_scene_time(u): u for _, u in live.decoded("/view/scene") if u["entities"]}
         bag_scene = {_scene_time(u): u for _, u in client.decoded("/view/scene") if u["entities"]}
         common = sorted(set(live_scene) & set(bag_scene))
         assert len(common) >= 10
         for t in common:
-            assert live_scene[t]["entities"] == bag_scene[t]["entities"], t
+            assert live_scene[t]["entities"] == bag_scene[t]["entities"], (t, _entity_diff(live_scene[t], bag_scene[t]))
         # seek to the middle: from there on, the bag's messages from the seek time
         client.playback(False, 20.0)
         time.sleep(0.5)

@@ -124,10 +124,33 @@ class ProcessGroup:
         if m.proc.poll() is None:
             os.killpg(m.proc.pid, sig)
 
-    def stop(self, grace: float = 5.0, term_grace: float = 3.0) -> dict[str, int]:
-        """SIGINT every group, then SIGTERM, then SIGKILL; returns each process's exit status."""
+    def stop(
+        self, grace: float = 5.0, term_grace: float = 3.0, last: tuple[str, ...] = (), drain: float = 0.5
+    ) -> dict[str, int]:
+        """SIGINT every group, then SIGTERM, then SIGKILL; returns each process's exit status.
+
+        The processes named in ``last`` (the spectators: recorder, view) are stopped the same
+        way after every other one has exited, and ``drain`` seconds later: what the swarm
+        published up to its end (a lockstep agent re-sends its last state until it stops) is
+        still recorded and served."""
+        first = [m for m in self.procs if m.spec.name not in last]
+        spectators = [m for m in self.procs if m.spec.name in last]
+        self._stop_these(first, grace, term_grace)
+        if spectators and any(m.proc.poll() is None for m in spectators):
+            if first:
+                time.sleep(drain)
+            self._stop_these(spectators, grace, term_grace)
+        for m in self.procs:
+            with contextlib.suppress(ProcessLookupError, PermissionError):  # strays of an exited process
+                os.killpg(m.proc.pid, signal.SIGKILL)
+            m.proc.wait()
+            m.reader.join(timeout=2.0)
+        return {m.spec.name: m.proc.returncode for m in self.procs}
+
+    @staticmethod
+    def _stop_these(procs: list[Managed], grace: float, term_grace: float) -> None:
         for sig, wait in ((signal.SIGINT, grace), (signal.SIGTERM, term_grace), (signal.SIGKILL, 5.0)):
-            alive = [m for m in self.procs if m.proc.poll() is None]
+            alive = [m for m in procs if m.proc.poll() is None]
             if not alive:
                 break
             for m in alive:
@@ -136,9 +159,3 @@ class ProcessGroup:
             deadline = time.monotonic() + wait
             while time.monotonic() < deadline and any(m.proc.poll() is None for m in alive):
                 time.sleep(0.05)
-        for m in self.procs:
-            with contextlib.suppress(ProcessLookupError, PermissionError):  # strays of an exited process
-                os.killpg(m.proc.pid, signal.SIGKILL)
-            m.proc.wait()
-            m.reader.join(timeout=2.0)
-        return {m.spec.name: m.proc.returncode for m in self.procs}

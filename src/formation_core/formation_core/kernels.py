@@ -37,6 +37,9 @@ steps (its flight is that sensitive to rounding, on either backend).
 Compiled with ``cache=True``: the machine code is kept in ``__pycache__`` next to this file
 (ignored by git), so only the first run on a machine, or after this file changes, pays the
 compilation (10-30 s on the 2-core benchmark machine); later processes load it in about 0.3 s.
+
+Equation numbers are those of "Affine Formation Maneuver Control for Multi-Agent Based on
+Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292, DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations

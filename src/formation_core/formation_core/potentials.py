@@ -22,6 +22,9 @@ without bound as ``d -> 0`` (the ``U_0`` of Theorem 1). Used
   attractive outside, so it only gathers stragglers and leaves the formation shape alone.
 
 All functions are vectorised over agents; none loops in Python over agents.
+
+Equation numbers are those of "Affine Formation Maneuver Control for Multi-Agent Based on
+Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292, DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations

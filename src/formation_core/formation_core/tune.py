@@ -32,6 +32,9 @@ so a gain set that collides on any one seed loses to every collision-free one.
 Every evaluation is kept; the result is the best one seen, so it is never worse than
 the start point (the scenario's own gains, which are evaluated first).  The other points
 tried are rounded to 6 significant digits, so the reported gains are exactly those flown.
+
+Equation numbers are those of "Affine Formation Maneuver Control for Multi-Agent Based on
+Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292, DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations

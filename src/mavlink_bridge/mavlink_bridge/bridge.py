@@ -15,6 +15,9 @@ from telemetry:
 position, velocity and acceleration (finite difference of successive velocity samples).
 :class:`Startup` runs the GUIDED request and the arming, each waiting for its COMMAND_ACK
 with a timeout and retrying, without ever blocking its caller.
+
+Equation numbers are those of "Affine Formation Maneuver Control for Multi-Agent Based on
+Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292, DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations

@@ -20,6 +20,9 @@ towards east).  Hence:
   when wings are level); the vehicle decodes with the same relation, so the pair is an exact
   inverse (test_roundtrip.py).
 * thrust: ``T / T_max`` clipped to [0, 1] (SET_ATTITUDE_TARGET.thrust).
+
+Equation numbers are those of "Affine Formation Maneuver Control for Multi-Agent Based on
+Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292, DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations

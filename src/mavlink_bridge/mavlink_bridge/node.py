@@ -25,6 +25,9 @@ state twice a second, which tells the agent it may join the swarm's clock.
 
 AttitudeSetpoint.bank_angle is the MAVLink roll, positive right wing down as the message
 says; in this x-east / y-north frame that is ``-phi`` of eq. 2 (see mavlink_bridge.frames).
+
+Equation numbers are those of "Affine Formation Maneuver Control for Multi-Agent Based on
+Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292, DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations

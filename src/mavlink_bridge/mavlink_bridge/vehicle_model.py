@@ -23,6 +23,9 @@ Autopilot, in the spirit of ArduPilot Plane:
   trades height for speed instead of stalling (a minimal TECS).
 * disarmed: no thrust.  Hitting the ground (``h < ground_alt``) or leaving the model's
   envelope (V <= 0, |gamma| >= 90 deg, ISA range) ends the flight: the state freezes.
+
+Equation numbers are those of "Affine Formation Maneuver Control for Multi-Agent Based on
+Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292, DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations

@@ -7,9 +7,13 @@ through its own subscriber node; stops everything cleanly when the scenario ends
 (SIGINT, then SIGTERM and SIGKILL after a grace period); and writes the same ``metrics.json``,
 trajectory and figures as ``formation simulate``, computed from what the nodes published.
 
-Every run gets its own ROS domain (``--domain``, default: derived from the process id) with
+Every run gets its own ROS domain (``--domain``, default: a free one, leased for the run by
+:mod:`formation_bringup.domains`) with
 loopback-only discovery and UDP transport, so parallel runs never see each other and a killed
 process leaves no shared-memory segment behind.
+
+Equation numbers are those of "Affine Formation Maneuver Control for Multi-Agent Based on
+Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292, DOI 10.3390/app14062292).
 """
 
 from __future__ import annotations
@@ -434,7 +438,8 @@ def run(args: argparse.Namespace) -> int:
     aggregate = aggregates_states(args.mode, getattr(args, "agents_per_process", 1)) and not keys.secure
     monitor = FlightMonitor(scenario.num_agents, scenario.dim, realtime, aggregate)
     group = ProcessGroup(env, echo=echo)
-    observers = 1 + (1 if args.record else 0)  # the monitor (and the recorder) must see step 0
+    # the monitor, the recorder and the view must see step 0: the clock waits for their subscriptions
+    observers = 1 + (1 if args.record else 0) + (1 if getattr(args, "view", None) is not None else 0)
     specs = node_specs(
         scenario_path,
         scenario.num_agents,
@@ -462,7 +467,7 @@ def run(args: argparse.Namespace) -> int:
     if args.record:  # formation record: started first, so it is subscribed before the flight
         report = {"mode": args.mode, "processes": len(specs) + 1, "plant": getattr(args, "plant", None)}
         start_recorder(group, args.record, scenario, method, args.mode, report, keys.bag_meta())
-    if getattr(args, "view", None) is not None:  # formation view: not an observer, never waited for
+    if getattr(args, "view", None) is not None:  # formation view: waited for at step 0 only
         start_view(group, args.view, domain)
     group.start_all(specs)
     bar = tqdm(
@@ -476,7 +481,10 @@ def run(args: argparse.Namespace) -> int:
             monitor.spin_for(0.05)
             for name, code in group.poll():
                 print(f"formation launch: process {name} exited with status {code}", file=sys.stderr)
-                if name == "view":
+                if name == "view" and flight_started is None:
+                    print("formation launch: --view: the view exited before the flight started", file=sys.stderr)
+                    status = 2  # the clock would wait for its subscription for ever
+                elif name == "view":
                     continue  # the view is a spectator: the flight goes on without it
                 if name == "planner" and code != 0:
                     status = 2
@@ -525,7 +533,7 @@ def run(args: argparse.Namespace) -> int:
         wall = time.monotonic() - (flight_started or started)
         if args.record and status == 0:
             recorder_grace(monitor)
-        codes = group.stop()
+        codes = group.stop(last=SPECTATORS)
         if flight_started is not None:  # the public roster beside the report (not for a run refused at start)
             keys.keep_roster(out_dir)
         keys.close()
@@ -630,15 +638,18 @@ def recorder_grace(monitor, seconds: float = RECORDER_GRACE) -> None:
 
 
 # ----------------------------------------------------------------------------- --view
+#: Processes stopped after the swarm (ProcessGroup.stop): they record and serve its last messages.
+SPECTATORS = ("recorder", "view")
 VIEW_READY_TIMEOUT = 30.0  # [s] the view imports rclpy and the Foxglove SDK before it listens
 
 
 def start_view(group: ProcessGroup, port: int, domain: int) -> None:
     """Start ``formation view`` on the run's domain (loopback, ``port``) and print its address.
 
-    The port is checked first (a clear error, exit 2, before any node starts); the view is not
-    counted among the virtual leader's subscribers, so a lockstep flight does not wait for it,
-    and its exit never stops the flight."""
+    The port is checked first (a clear error, exit 2, before any node starts). The view counts
+    among the subscribers the virtual leader waits for before step 0 (a lockstep flight of a few
+    seconds would otherwise be over before the view matched its topics), never after: it cannot
+    slow the flight, and once the flight has started its exit never stops it."""
     import socket
 
     if not 0 < port < 65536:

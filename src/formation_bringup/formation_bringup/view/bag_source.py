@@ -47,7 +47,7 @@ class BagPlayer:
         self.types = types
         self.start, self.end = self.times[0], self.times[-1]
         self.trail_seconds = trail_seconds
-        self.model = SwarmModel(trail_seconds=trail_seconds)
+        self.model = self._new_model()
         self.view: ViewServer | None = None
         self.cond = threading.Condition()
         self.playing = False
@@ -57,6 +57,11 @@ class BagPlayer:
         self.pending_seek: int | None = None
         self.stopped = False
         self.sent = 0
+
+    def _new_model(self) -> SwarmModel:
+        """A model that knows the run's mode from the bag's topics (a lockstep run records
+        /clock): its first frames wait for their step's states, as live."""
+        return SwarmModel(trail_seconds=self.trail_seconds, lockstep="/clock" in self.types)
 
     # ------------------------------------------------------------------ control (SDK thread)
     def on_playback(self, request):
@@ -103,7 +108,7 @@ class BagPlayer:
         self.sent += 1
 
     def _seek(self, target: int) -> None:
-        self.model = SwarmModel(trail_seconds=self.trail_seconds)
+        self.model = self._new_model()
         self.view.reset_derived(target)
         index = bisect.bisect_left(self.times, target)
         last_latched: dict[str, int] = {}

@@ -3,8 +3,9 @@
 The node discovers topics every ``discovery_period`` seconds (``get_topic_names_and_types``)
 and, once a topic has a publisher, serves every topic ``formation record`` records by default
 (formation_msgs types, Vector3Stamped, MarkerArray, Clock): it advertises the topic's Foxglove
-channel at once and subscribes one discovery period later, so that the clients connected at
-that moment are subscribed to the channel when the publishers' history arrives. Subscriptions are
+channel at once and subscribes to the topic once a client has subscribed to the channel (or
+``CLIENT_WAIT`` seconds later), so that the clients connected at that moment are subscribed to
+the channel when the publishers' history arrives. Subscriptions are
 ``raw=True``: the callback gets the serialized CDR bytes, which go out on the topic's Foxglove
 channel untouched (``ViewServer.forward``). The topics the scene decodes (agent states, virtual
 leader, affine transform, plan, obstacles) and the latched ones are always read; the others
@@ -17,8 +18,8 @@ stream topics' 100-step history reach a view started late), keep-last. In real t
 topics are read best effort, volatile, keep-last 10, as the swarm's own real-time readers do:
 the freshest samples, and no publisher ever retransmits for the view. A keep-last reader never
 makes a DDS writer wait, and the SDK drops instead of queueing without bound for a slow
-WebSocket client, so the swarm never waits on the view; in lockstep the virtual leader does not
-count the view among the subscribers it waits for. The executor is rclpy's EventsExecutor when
+WebSocket client, so the swarm never waits on the view in flight (``formation launch --view``
+has the lockstep clock wait for the view's subscription before step 0 only). The executor is rclpy's EventsExecutor when
 installed (less than half the CPU of the SingleThreadedExecutor per message, measured).
 
 The few types the scene needs are also decoded (:class:`..model.SwarmModel`); each completed
@@ -35,6 +36,10 @@ from formation_bringup.view.channels import ViewServer
 from formation_bringup.view.model import SwarmModel
 
 DISCOVERY_PERIOD = 0.5  # [s]
+#: [s] how long a new channel waits for a first client subscription before the view subscribes
+#: to its topic anyway (a client on a loaded machine may take seconds to subscribe; the history
+#: forwarded before it does is not sent to it again)
+CLIENT_WAIT = 5.0
 
 
 def _realtime_stream_qos():
@@ -74,6 +79,7 @@ def make_view_node(
             self.subscribed: dict[str, object] = {}
             self.skipped: set[str] = set()
             self.advertised: set[str] = set()
+            self.advertised_at: dict[str, float] = {}  # topic -> monotonic time of its advertisement
             self.types: dict[str, str] = {}
             self.started = time.monotonic()
             self.next_warning = self.started + no_topics_warning
@@ -89,6 +95,8 @@ def make_view_node(
                 self.destroy_subscription(self.subscribed.pop(topic))  # its last client left
             graph = self.get_topic_names_and_types()
             lockstep = any(topic == "/clock" for topic, _ in graph)
+            if lockstep:  # known from the graph before /clock's first sample: the first frames wait
+                self.model.lockstep = True  # for their step's states, as they do replayed from a bag
             for topic, types in graph:
                 if topic in self.subscribed or topic in self.skipped:
                     continue
@@ -108,11 +116,15 @@ def make_view_node(
                     self.skipped.add(topic)
                     continue
                 if topic not in self.advertised:
-                    # advertise now, subscribe at the next round: the clients connected now subscribe
-                    # to the new channel before the publishers' transient-local history arrives
+                    # advertise now, subscribe once a client subscribed to the channel (or after
+                    # CLIENT_WAIT): the clients connected now get the publishers' transient-local
+                    # history, which arrives at once when the subscription matches
                     self.view.add_topic(topic, msgtype)
                     self.advertised.add(topic)
+                    self.advertised_at[topic] = time.monotonic()
                     self.types[topic] = msgtype
+                    continue
+                if not self.view.watched(topic) and time.monotonic() - self.advertised_at[topic] < CLIENT_WAIT:
                     continue
                 qos = adapted_qos([i.qos_profile for i in infos], min_depth=10)
                 if not lockstep and msgtype not in LATCHED_TYPES:
