@@ -327,6 +327,7 @@ class VirtualLeaderMsgSample:
     p: np.ndarray
     v: np.ndarray
     a: np.ndarray
+    agents: tuple[int, ...] = ()  # the agents the virtual leader counted at this step
 
 
 def virtual_leader_from_msg(msg: VirtualLeaderState, dim: int, max_id: int | None = None) -> VirtualLeaderMsgSample:
@@ -343,6 +344,7 @@ def virtual_leader_from_msg(msg: VirtualLeaderState, dim: int, max_id: int | Non
         p=_check("position", _vec(msg.position, dim), MAX_ABS_POSITION),
         v=_check("velocity", _vec(msg.velocity, dim), MAX_ABS_VELOCITY),
         a=_check("acceleration", _vec(msg.acceleration, dim), MAX_ABS_ACCELERATION),
+        agents=tuple(agents),
     )
 
 

@@ -107,6 +107,11 @@ def _vec3(values) -> np.ndarray:
     return out
 
 
+#: Lockstep: how many steps a frame waits for its states at most (the stream topics' transient-local
+#: history, formation_ros.qos.STREAM: a state not in it never arrives).
+LOCKSTEP_WAIT_STEPS = 100
+
+
 @dataclass
 class SwarmModel:
     """Accumulates decoded messages and turns each step into a :class:`Frame`."""
@@ -160,15 +165,18 @@ class SwarmModel:
         return out
 
     def _ready_frames(self) -> list[Frame]:
-        """Lockstep (``/clock`` seen): a frame waits for its step's states up to ``lost_after``
-        seconds of steps; real time (agents count their own steps): until the next transform."""
+        """Lockstep (``/clock`` seen): a frame waits for the states of its step of every agent the
+        virtual leader counted at that step (it published the step once it had them all), for up to
+        ``LOCKSTEP_WAIT_STEPS`` steps: the topics' histories reach a late subscriber in any order
+        across topics. Real time (agents count their own steps): until the next transform."""
         frames = []
-        dt = self.plan.dt if self.plan is not None and self.plan.dt > 0 else 0.1
-        depth = max(2, math.ceil(self.lost_after / dt)) if self.lockstep else 2
+        depth = LOCKSTEP_WAIT_STEPS if self.lockstep else 2
         while self.pending:
             affine = self.pending[0]
             states = self.by_step.get(affine.step, {})
-            complete = affine.step in self.vl and all(aid in states for aid in self._expected(affine.t))
+            vl = self.vl.get(affine.step)
+            wanted = vl.agents if self.lockstep and vl is not None and vl.agents else self._expected(affine.t)
+            complete = vl is not None and all(aid in states for aid in wanted)
             if not complete and len(self.pending) < depth:
                 break
             self.pending.pop(0)
