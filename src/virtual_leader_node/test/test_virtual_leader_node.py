@@ -84,3 +84,39 @@ def test_lockstep_ticks_once_every_agent_reported_and_matches_the_core() -> None
         assert got.speed_scale == pytest.approx(want.speed_scale, abs=1e-12)
     assert samples[1].speed_scale < 1.0, "a 2 m/s^2 force slows the proposed method's clock"
     assert clocks[0] == pytest.approx(0.0) and max(clocks) == pytest.approx(sc.dt)
+
+
+@pytest.mark.ros
+def test_real_time_late_tick_publishes_the_due_step_on_the_wall_clock(monkeypatch) -> None:
+    """Real time: scenario time is wall time since step 0. A tick that comes 0.32 s after step 0
+    (three periods: the loaded machine skipped two ticks) publishes step 3, with the maneuver
+    advanced through steps 1 and 2 as the core does tick by tick; an early tick publishes nothing."""
+    import virtual_leader_node.node as vl_module
+    from virtual_leader_node.node import VirtualLeaderNode
+
+    sc = load_scenario(SCENARIO)
+    params = {"scenario": str(SCENARIO), "mode": "realtime", "method": "proposed"}
+    with node_under_test(VirtualLeaderNode, params) as (node, probe, spin_until):
+        published: list = []
+        node._publish = lambda sample, step, agents: published.append((step, sample))
+        probe.create_publisher(ManeuverPlan, names.MANEUVER, qos.LATCHED).publish(_maneuver_msg(sc))
+        states = {i: probe.create_publisher(AgentState, names.agent_state(i), qos.STREAM) for i in range(1, 8)}
+        for i in range(1, 8):
+            states[i].publish(_state(sc, i, 0))
+        assert spin_until(lambda: published)  # the node's own timer started the clock: step 0
+        assert published[0][0] == 0
+        start = node.started_at
+        monkeypatch.setattr(vl_module.time, "monotonic", lambda: start + 0.32)
+        node.realtime_tick()
+        monkeypatch.setattr(vl_module.time, "monotonic", lambda: start + 0.31)
+        node.realtime_tick()  # early for step 4 (due: 3, published): nothing
+        steps = [k for k, _ in published]
+
+    assert steps[-1] == 3 and steps.count(3) == 1 and node.step_k == 4
+    leaders = np.mean([sc.p0[i] for i in sc.leaders], axis=0)
+    core = VirtualLeader(Maneuver(sc.keyframes), sc.nominal, sc.gains, leaders, adaptive=sc.virtual_leader)
+    for k in range(4):
+        want = core.tick(k * sc.dt, sc.dt, np.array(FORCES))
+    got = published[-1][1]
+    assert got.t == pytest.approx(3 * sc.dt, abs=1e-12) and got.tau == pytest.approx(want.tau, abs=1e-12)
+    np.testing.assert_allclose(got.p, want.p, atol=1e-9)
