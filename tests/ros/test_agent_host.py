@@ -193,10 +193,14 @@ def test_real_time_tick_steps_every_local_agent(ros_context, monkeypatch, steppi
     try:
         for n in nodes:
             n.undiscovered = []  # discovery is not what this test is about (see ready_to_fly)
+        # A fake steady clock: the first tick comes at the instant the virtual leader's sample
+        # arrived (on a loaded machine a real one can come 0.02 s later, and that tick steps too)
+        clock = [1000.0]
+        monkeypatch.setattr(time, "monotonic", lambda: clock[0])
         _feed_flight(inputs)
         start = [n.core.p.copy() for n in nodes]
         inputs.tick()  # starts the flight clock of each agent
-        time.sleep(0.1)
+        clock[0] += 0.1
         views = []
         for n in nodes:
             monkeypatch.setattr(n, "_neighbours", lambda *a, n=n, **k: views.append(n.agent_id) or {})

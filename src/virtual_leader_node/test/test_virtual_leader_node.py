@@ -70,7 +70,7 @@ def test_lockstep_ticks_once_every_agent_reported_and_matches_the_core() -> None
         assert spin_until(lambda: 0 in samples)
         for i in range(1, 8):
             states[i].publish(_state(sc, i, 1))
-        assert spin_until(lambda: 1 in samples and len(clocks) >= 2)
+        assert spin_until(lambda: 1 in samples and max(clocks, default=-1.0) >= sc.dt - 1e-9)  # /clock after the sample
 
     leaders = np.mean([sc.p0[i] for i in sc.leaders], axis=0)
     core = VirtualLeader(Maneuver(sc.keyframes), sc.nominal, sc.gains, leaders, adaptive=sc.virtual_leader)
