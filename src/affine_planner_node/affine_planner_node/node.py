@@ -32,7 +32,7 @@ from formation_core.maneuver import Keyframe, Maneuver
 from formation_core.obstacles import ObstacleField
 from formation_core.replan import ContingencyPlans
 from formation_core.scenario import load_scenario
-from formation_ros.agent_states import declare_aggregate, subscribe_agent_states
+from formation_ros.agent_states import subscribe_agent_states
 from formation_ros.convert import (
     BadMessage,
     affine_to_msg,
@@ -44,10 +44,11 @@ from formation_ros.convert import (
     virtual_leader_from_msg,
 )
 from formation_ros.inbox import StepInbox
-from formation_ros.params import declare, reject_changes
+from formation_ros.params import declare_all, reject_changes
 from formation_ros.run import spin_node
 from rclpy.node import Node
 
+from affine_planner_node.parameters import PlannerParameters
 from formation_msgs.msg import (
     AffineKeyframe,
     AffineTransform,
@@ -65,24 +66,9 @@ from formation_ros import auth, names, qos
 class AffinePlannerNode(Node):
     def __init__(self) -> None:
         super().__init__(names.PLANNER_NODE)
-        scenario_path = declare(self, "scenario", "", "scenario YAML file (formation, leaders, maneuver)")
-        self.method = declare(self, "method", "proposed", "control law the agents run", choices=("proposed", "affine"))
-        self.mode = declare(self, "mode", "lockstep", "time mode", choices=("lockstep", "realtime"))
-        self.loss_timeout = declare(
-            self,
-            "loss_timeout",
-            1.0,
-            "real time: re-plan without an agent silent for this long; it rejoins when heard again [s]",
-            min_value=0.1,
-        )
-        precompute_max = declare(
-            self,
-            "contingency_max_agents",
-            32,
-            "solve the re-plan of every single-agent loss at start-up up to this many agents (0: never)",
-            min_value=0,
-        )
-        self.aggregate_states = declare_aggregate(self)
+        p = self.params = declare_all(self, PlannerParameters)
+        scenario_path, self.method, self.mode, self.loss_timeout = p.scenario, p.method, p.mode, p.loss_timeout
+        precompute_max, self.aggregate_states = p.contingency_max_agents, p.aggregate_states
         reject_changes(self)
         if not scenario_path:
             raise FormationError("parameter scenario: a scenario file is required")

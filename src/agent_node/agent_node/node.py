@@ -56,7 +56,7 @@ from formation_ros.convert import (
     virtual_leader_from_msg,
 )
 from formation_ros.inbox import StepInbox
-from formation_ros.params import declare, reject_changes
+from formation_ros.params import declare_all, reject_changes
 from formation_ros.plan import law_from_plan
 from formation_ros.plausibility import ClockPlausibility, plausible_states
 from formation_ros.reception import with_reception
@@ -66,6 +66,7 @@ from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 
+from agent_node.parameters import AgentParameters
 from formation_msgs.msg import AffineTransform, AgentState, NominalFormation, ObstacleArray, VirtualLeaderState
 from formation_ros import auth, names, qos
 
@@ -126,36 +127,10 @@ class AgentNode(Node):
         None (one agent per process): this node subscribes and ticks on its own. ``node_args``
         go to :class:`rclpy.node.Node` (``cli_args`` with this agent's namespace and id)."""
         super().__init__(names.AGENT_NODE, **node_args)
-        self.agent_id = declare(self, "agent_id", 1, "1-based id of this UAV (namespace /uav<id>)", min_value=1)
-        scenario_path = declare(self, "scenario", "", "scenario YAML file: initial state, limits, gains, dt")
-        self.method = declare(
-            self,
-            "method",
-            "proposed",
-            "control law: proposed (eq. 19) or affine (baseline)",
-            choices=("proposed", "affine"),
-        )
-        self.mode = declare(self, "mode", "lockstep", "time mode", choices=("lockstep", "realtime"))
-        self.plant = declare(
-            self,
-            "plant",
-            "ideal",
-            "ideal: integrate the double integrator with RK4; external: state from /uav<id>/vehicle_state",
-            choices=("ideal", "external"),
-        )
-        self.role_param = declare(
-            self,
-            "role",
-            "auto",
-            "auto: from the planner's leaders; leader/follower: expected role (checked)",
-            choices=("auto", "leader", "follower"),
-        )
-        self.neighbour_timeout = declare(
-            self, "neighbour_timeout", 1.0, "real time: drop a neighbour silent for this long [s]", min_value=0.0
-        )
-        self.resend_period = declare(
-            self, "resend_period", 0.25, "lockstep: re-send the current state while waiting [s]", min_value=0.01
-        )
+        p = self.params = declare_all(self, AgentParameters)
+        self.agent_id, self.method, self.mode, self.plant = p.agent_id, p.method, p.mode, p.plant
+        self.role_param, self.neighbour_timeout, self.resend_period = p.role, p.neighbour_timeout, p.resend_period
+        scenario_path = p.scenario
         reject_changes(self)
         # Steady-clock timers: they must fire while sim time (/clock) stands still waiting for a step.
         self.wall = RosClock(clock_type=ClockType.STEADY_TIME)

@@ -16,13 +16,14 @@ Real time only; in lockstep the per-agent topics are read (the hosts publish no 
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
 from formation_msgs.msg import AgentState, AgentStateArray
 from formation_ros import auth, names, qos
-from formation_ros.params import declare
+from formation_ros.params import param
 
 #: What the ``aggregate_states`` parameter of the swarm-wide nodes says.
 PARAMETER_DESCRIPTION = (
@@ -31,9 +32,10 @@ PARAMETER_DESCRIPTION = (
 )
 
 
-def declare_aggregate(node: Node) -> bool:
-    """Declare the ``aggregate_states`` parameter (default false) and return it."""
-    return bool(declare(node, "aggregate_states", False, PARAMETER_DESCRIPTION))
+def aggregate_states_param() -> Any:
+    """The ``aggregate_states`` field (default false) of a swarm-wide node's parameter table
+    (:func:`formation_ros.params.node_parameters`)."""
+    return param(False, PARAMETER_DESCRIPTION)
 
 
 def subscribe_agent_states(

@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 from formation_core.flight import default_airframe
 from formation_ros.convert import agent_state_to_msg, to_time
-from formation_ros.params import declare, reject_changes
+from formation_ros.params import declare_all, reject_changes
 from formation_ros.run import spin_node
 from geometry_msgs.msg import Vector3Stamped
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -46,10 +46,7 @@ from rclpy.node import Node
 
 from formation_msgs.msg import AgentState, AttitudeSetpoint
 from formation_ros import auth, names, qos
-from mavlink_bridge import frames
 from mavlink_bridge.bridge import (
-    PITCH_MAX_DEFAULT,
-    PITCH_MIN_DEFAULT,
     Limits,
     LockstepStepper,
     MismatchCorrector,
@@ -61,6 +58,7 @@ from mavlink_bridge.bridge import (
     guided_and_armed,
 )
 from mavlink_bridge.link import MavlinkLink, load_signing_key
+from mavlink_bridge.parameters import BridgeParameters, LimitParameters
 
 #: Telemetry older than this makes the vehicle state DEGRADED and stops the setpoints [s].
 TELEMETRY_TIMEOUT = 0.5
@@ -73,124 +71,38 @@ class BridgeNode(Node):
 
     def __init__(self, **node_args: Any) -> None:
         super().__init__(names.BRIDGE_NODE, **node_args)
-        self.agent_id = declare(self, "agent_id", 1, "1-based id of this UAV (namespace /uav<id>)", min_value=1)
-        sysid = declare(
-            self,
-            "sysid",
-            0,
-            "MAVLink system id of the vehicle and this companion; 0 = agent_id",
-            min_value=0,
-            max_value=255,
-        )
-        self.sysid = sysid or self.agent_id
+        p = self.params = declare_all(self, BridgeParameters)
+        self.agent_id = p.agent_id
+        self.sysid = p.sysid or self.agent_id
         if self.sysid > 255:
             raise ValueError(f"parameter sysid: agent_id {self.agent_id} > 255; set sysid explicitly")
-        connection = declare(
-            self, "connection", "", "MAVLink URL: udpout:HOST:PORT or udpin:HOST:PORT; '' = udpout:127.0.0.1:<14550+id>"
-        )
-        self.connection = connection or f"udpout:127.0.0.1:{14550 + self.agent_id}"
-        self.rate = declare(
-            self, "rate", 50.0, "SET_ATTITUDE_TARGET / AttitudeSetpoint rate [Hz]", min_value=1.0, max_value=500.0
-        )
-        airframe_path = declare(
-            self,
-            "airframe",
-            "",
-            "airframe YAML; '' = formation_core's default airframe; an identified one (formation airframe identify) "
-            "also gives the engine's throttle map",
-        )
+        self.connection = p.connection or f"udpout:127.0.0.1:{14550 + self.agent_id}"
+        self.rate = p.rate
         self.throttle_map = None
-        if airframe_path:
+        if p.airframe:
             from mavlink_bridge.airframe_id import load_bridge_airframe
 
-            self.airframe, self.throttle_map = load_bridge_airframe(airframe_path)
+            self.airframe, self.throttle_map = load_bridge_airframe(p.airframe)
         else:
             self.airframe = default_airframe()
-        af = self.airframe
+        lim = self.limit_params = declare_all(self, LimitParameters, context=self.airframe)
         self.limits = Limits(
-            bank_max=declare(
-                self,
-                "bank_max",
-                af.bank_max,
-                "bank limit [rad] (<= the airframe's)",
-                min_value=0.01,
-                max_value=af.bank_max,
-            ),
-            n_max=declare(
-                self, "load_factor_max", af.n_max, "load factor upper limit [-]", min_value=0.0, max_value=af.n_max
-            ),
-            n_min=declare(
-                self, "load_factor_min", af.n_min, "load factor lower limit [-]", min_value=af.n_min, max_value=1.0
-            ),
-            pitch_max=declare(
-                self, "pitch_max", PITCH_MAX_DEFAULT, "pitch limit, nose up [rad]", min_value=0.0, max_value=1.5
-            ),
-            pitch_min=declare(
-                self, "pitch_min", PITCH_MIN_DEFAULT, "pitch limit, nose down [rad]", min_value=-1.5, max_value=0.0
-            ),
-            throttle_max=declare(
-                self, "throttle_max", 1.0, "throttle upper limit [0..1]", min_value=0.0, max_value=1.0
-            ),
-            throttle_min=declare(
-                self,
-                "throttle_min",
-                frames.throttle_floor(af),
-                "throttle lower limit [-1..1] (< 0: reverse thrust; default: the airframe's thrust_min / thrust_max)",
-                min_value=frames.throttle_floor(af),
-                max_value=1.0,
-            ),
+            bank_max=lim.bank_max,
+            n_max=lim.load_factor_max,
+            n_min=lim.load_factor_min,
+            pitch_max=lim.pitch_max,
+            pitch_min=lim.pitch_min,
+            throttle_max=lim.throttle_max,
+            throttle_min=lim.throttle_min,
         )
         self.limits.validate()
-        key_path = declare(self, "signing_key", "", "MAVLink 2 signing key file (32 bytes or 64 hex); '' = no signing")
-        self.setpoint_timeout = declare(
-            self,
-            "setpoint_timeout",
-            0.5,
-            "cmd_accel older than this: stop sending setpoints (vehicle failsafe) [s]",
-            min_value=0.01,
-        )
-        self.ack_timeout = declare(self, "ack_timeout", 2.0, "wait this long for each COMMAND_ACK [s]", min_value=0.1)
-        self.vertical = declare(
-            self,
-            "vertical",
-            "command",
-            "command: fly u_h; hold: hold the start altitude (2-D scenarios)",
-            choices=("command", "hold"),
-        )
-        self.accel_source = declare(
-            self,
-            "acceleration_source",
-            "telemetry",
-            "vehicle_state.acceleration: telemetry (difference of velocity samples) or command (last cmd_accel)",
-            choices=("telemetry", "command"),
-        )
-        self.arm_on_mission = declare(
-            self,
-            "arm_on_mission",
-            False,
-            "request GUIDED and arm only once the agent commands its first flight step (cmd_accel stamp > 0): "
-            "with a vehicle frozen until armed, the aircraft leave their start points when the swarm's clock starts",
-            read_only=True,
-        )
+        key_path = p.signing_key
+        self.setpoint_timeout, self.ack_timeout = p.setpoint_timeout, p.ack_timeout
+        self.vertical, self.accel_source = p.vertical, p.acceleration_source
+        self.arm_on_mission, self.setpoints_on_mission = p.arm_on_mission, p.setpoints_on_mission
         self._mission = not self.arm_on_mission
-        self.setpoints_on_mission = declare(
-            self,
-            "setpoints_on_mission",
-            False,
-            "send no setpoint before the agent's first flight step (cmd_accel stamp > 0): with a vehicle frozen "
-            "until its first setpoint, armed aircraft leave their start points on the swarm's first commands",
-            read_only=True,
-        )
         self._flying = False  # a cmd_accel stamped > 0 arrived: the swarm's clock runs
-        self.lockstep_period = declare(
-            self,
-            "lockstep_period",
-            0.0,
-            "> 0: fly in lockstep with the swarm's steps of this period [s] (the vehicle runs --lockstep); each "
-            "step in round(period * rate) substeps, each re-linearised at its telemetry; 0: real time",
-            min_value=0.0,
-            read_only=True,
-        )
+        self.lockstep_period = p.lockstep_period
         self.stepper: LockstepStepper | None = None
         if self.lockstep_period > 0.0:
             period_ms = round(self.lockstep_period * 1000.0)
@@ -203,35 +115,9 @@ class BridgeNode(Node):
         self._republish = False  # lockstep: the agent asked again for a step flown already
         self._finished: tuple[int, VehicleSample] | None = None  # lockstep: the last step flown, its end state
         self._ready_sent = -math.inf  # lockstep: when the ready state (before the first step) was last published
-        self.mismatch_ki = declare(
-            self,
-            "mismatch_ki",
-            0.0,
-            "integrator gain on (commanded - realised) acceleration, per axis [1/s]; 0 = off (a point-mass "
-            "vehicle realises eq. 4 exactly); also estimates the wind from airspeed and attitude",
-            min_value=0.0,
-            max_value=20.0,
-        )
-        self.mismatch_ki_along = declare(
-            self,
-            "mismatch_ki_along",
-            -1.0,
-            "integrator gain along the velocity (thrust) [1/s]; < 0 = mismatch_ki",
-            min_value=-1.0,
-            max_value=20.0,
-        )
-        self.mismatch_limit = declare(
-            self, "mismatch_limit", 3.0, "clamp of the mismatch integrators [m/s^2]", min_value=0.0, max_value=50.0
-        )
-        self.estimate_wind = declare(
-            self,
-            "estimate_wind",
-            False,
-            "solve eq. 4 for the air-relative velocity, the wind estimated from VFR_HUD airspeed and ATTITUDE yaw",
-            read_only=True,
-        )
-        role = declare(self, "role", "follower", "role written into vehicle_state", choices=("follower", "leader"))
-        self.role = AgentState.ROLE_LEADER if role == "leader" else AgentState.ROLE_FOLLOWER
+        self.mismatch_ki, self.mismatch_ki_along = p.mismatch_ki, p.mismatch_ki_along
+        self.mismatch_limit, self.estimate_wind = p.mismatch_limit, p.estimate_wind
+        self.role = AgentState.ROLE_LEADER if p.role == "leader" else AgentState.ROLE_FOLLOWER
         reject_changes(self)
 
         key = load_signing_key(key_path) if key_path else None
@@ -280,7 +166,7 @@ class BridgeNode(Node):
         self.get_logger().info(
             f"uav{self.agent_id}: MAVLink {self.connection} as system {self.sysid} component "
             f"{mavlink.MAV_COMP_ID_ONBOARD_COMPUTER}, {timing}, signing {'on' if key else 'off'}, "
-            f"airframe {af.name}, vertical {self.vertical}"
+            f"airframe {self.airframe.name}, vertical {self.vertical}"
         )
         self._running = True
         self._thread = threading.Thread(target=self._io_loop, name=f"mavlink-uav{self.agent_id}", daemon=True)

@@ -49,7 +49,7 @@ from formation_core.errors import FormationError
 from formation_core.obstacles import Circle, Rectangle
 from formation_core.obstacles import Obstacle as CoreObstacle
 from formation_core.scenario import load_scenario
-from formation_ros.agent_states import declare_aggregate, subscribe_agent_states
+from formation_ros.agent_states import subscribe_agent_states
 from formation_ros.convert import (
     AgentSample,
     BadMessage,
@@ -58,7 +58,7 @@ from formation_ros.convert import (
     obstacle_to_msg,
     obstacles_to_msg,
 )
-from formation_ros.params import declare, reject_changes
+from formation_ros.params import declare_all, reject_changes
 from formation_ros.run import spin_node
 from geometry_msgs.msg import Point
 from rclpy.clock import Clock, ClockType
@@ -69,6 +69,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from formation_msgs.msg import AgentState, Obstacle, ObstacleArray
 from formation_msgs.srv import AddObstacle, ListObstacles, RemoveObstacle
 from formation_ros import auth, names, qos
+from obstacle_server.parameters import ObstacleServerParameters
 
 FRAME_ID = "map"
 #: Prefix of generated ids (the paper's "sudden obstacles").
@@ -117,32 +118,9 @@ class ObstacleServer(Node):
 
     def __init__(self) -> None:
         super().__init__(names.OBSTACLE_SERVER_NODE)
-        scenario_path = declare(self, "scenario", "", "scenario YAML file: its obstacles are the static/scripted ones")
-        self.marker_rate = declare(
-            self,
-            "marker_rate",
-            2.0,
-            "greatest rate of MarkerArray updates for moving agents [Hz, wall clock]; 0 = only on obstacle changes",
-            min_value=0.0,
-        )
-        self.publish_period = declare(
-            self,
-            "publish_period",
-            1.0,
-            "how often to re-check the appear/vanish windows of scripted obstacles [s, run time]",
-            min_value=0.01,
-        )
-        self.marker_height = declare(
-            self, "marker_height", 10.0, "height of the obstacle prisms drawn around z = 0 [m]", min_value=0.01
-        )
-        self.max_obstacles = declare(
-            self,
-            "max_obstacles",
-            1000,
-            "largest number of obstacles kept (add requests beyond it are refused)",
-            min_value=1,
-        )
-        aggregate = declare_aggregate(self)
+        p = self.params = declare_all(self, ObstacleServerParameters)
+        scenario_path, self.marker_rate, self.publish_period = p.scenario, p.marker_rate, p.publish_period
+        self.marker_height, self.max_obstacles, aggregate = p.marker_height, p.max_obstacles, p.aggregate_states
         reject_changes(self)
         if not scenario_path:
             raise FormationError("parameter scenario: a scenario file is required")

@@ -26,10 +26,10 @@ from formation_core.errors import FormationError
 from formation_core.maneuver import Maneuver
 from formation_core.scenario import load_scenario
 from formation_core.virtual_leader import VirtualLeader
-from formation_ros.agent_states import declare_aggregate, subscribe_agent_states
+from formation_ros.agent_states import subscribe_agent_states
 from formation_ros.convert import BadMessage, agent_state_from_msg, keyframes_from_msgs, to_time, virtual_leader_to_msg
 from formation_ros.inbox import StepInbox
-from formation_ros.params import declare, reject_changes
+from formation_ros.params import declare_all, reject_changes
 from formation_ros.run import spin_node
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
@@ -38,48 +38,17 @@ from rosgraph_msgs.msg import Clock
 
 from formation_msgs.msg import AgentState, ManeuverPlan, VirtualLeaderState
 from formation_ros import auth, names, qos
+from virtual_leader_node.parameters import VirtualLeaderParameters
 
 
 class VirtualLeaderNode(Node):
     def __init__(self) -> None:
         super().__init__(names.VIRTUAL_LEADER_NODE)
-        scenario_path = declare(self, "scenario", "", "scenario YAML file (gains, dt, duration, agents)")
-        self.method = declare(
-            self,
-            "method",
-            "proposed",
-            "proposed: adaptive speed scale; affine: never slows",
-            choices=("proposed", "affine"),
-        )
-        self.mode = declare(self, "mode", "lockstep", "time mode", choices=("lockstep", "realtime"))
-        self.startup_timeout = declare(
-            self, "startup_timeout", 120.0, "lockstep: wait this long for every agent's first state [s]", min_value=0.1
-        )
-        self.agent_timeout = declare(
-            self, "agent_timeout", 3.0, "lockstep: drop an agent silent for this long during a step [s]", min_value=0.01
-        )
-        self.resend_period = declare(
-            self, "resend_period", 0.25, "lockstep: re-send the current sample while waiting [s]", min_value=0.01
-        )
-        self.neighbour_timeout = declare(
-            self, "neighbour_timeout", 1.0, "real time: ignore an agent's force when older than this [s]", min_value=0.0
-        )
-        self.max_rate = declare(
-            self,
-            "max_rate",
-            0.0,
-            "lockstep: at most this many steps per wall second (0 = as fast as possible)",
-            min_value=0.0,
-        )
-        self.wait_for_subscribers = declare(
-            self,
-            "wait_for_subscribers",
-            0,
-            "do not start the clock before this many subscriptions match /formation/virtual_leader (the "
-            "launcher counts its agents, the planner and its recorders, so nobody misses the first steps)",
-            min_value=0,
-        )
-        self.aggregate_states = declare_aggregate(self)
+        p = self.params = declare_all(self, VirtualLeaderParameters)
+        scenario_path, self.method, self.mode = p.scenario, p.method, p.mode
+        self.startup_timeout, self.agent_timeout = p.startup_timeout, p.agent_timeout
+        self.resend_period, self.neighbour_timeout, self.max_rate = p.resend_period, p.neighbour_timeout, p.max_rate
+        self.wait_for_subscribers, self.aggregate_states = p.wait_for_subscribers, p.aggregate_states
         reject_changes(self)
         # Steady-clock timers: they must fire while sim time (/clock) stands still waiting for a step.
         self.wall = RosClock(clock_type=ClockType.STEADY_TIME)

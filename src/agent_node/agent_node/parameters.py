@@ -1,0 +1,36 @@
+"""The ``agent`` node's parameters (namespace ``/uav<id>``), declared by one
+:func:`formation_ros.params.declare_all` in :class:`agent_node.node.AgentNode`.
+
+docs/architecture.md shows this table (``python benchmarks/param_tables.py`` regenerates it).
+The control law "proposed (eq. 19)" is that of the seed paper, "Affine Formation Maneuver
+Control for Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
+DOI 10.3390/app14062292).
+"""
+
+from __future__ import annotations
+
+from formation_ros.params import node_parameters, param
+
+
+@node_parameters
+class AgentParameters:
+    """What ``formation launch`` (or ``--ros-args -p name:=value``) sets on one agent."""
+
+    agent_id: int = param(1, "1-based id of this UAV (namespace /uav<id>)", min_value=1)
+    scenario: str = param("", "scenario YAML file: initial state, limits, gains, dt")
+    method: str = param(
+        "proposed", "control law: proposed (eq. 19) or affine (baseline)", choices=("proposed", "affine")
+    )
+    mode: str = param("lockstep", "time mode", choices=("lockstep", "realtime"))
+    plant: str = param(
+        "ideal",
+        "ideal: integrate the double integrator with RK4; external: state from /uav<id>/vehicle_state",
+        choices=("ideal", "external"),
+    )
+    role: str = param(
+        "auto",
+        "auto: from the planner's leaders; leader/follower: expected role (checked)",
+        choices=("auto", "leader", "follower"),
+    )
+    neighbour_timeout: float = param(1.0, "real time: drop a neighbour silent for this long [s]", min_value=0.0)
+    resend_period: float = param(0.25, "lockstep: re-send the current state while waiting [s]", min_value=0.01)
