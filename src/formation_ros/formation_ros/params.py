@@ -156,7 +156,7 @@ class ParamSpec:
         where = f"parameter {self.name}"
         expected = (int, float) if self.type is float else self.type
         if isinstance(default, bool) is not (self.type is bool) or not isinstance(default, expected):
-            raise TypeError(f"{where}: default {default!r} is not a {self.type.__name__}")
+            raise TypeError(f"{where}: default {default!r} is not of type {self.type.__name__}")
         if self.choices is not None and default not in self.choices:
             raise TypeError(f"{where}: default {default!r} is not one of {list(self.choices)}")
         if (lo is not None and default < lo) or (hi is not None and default > hi):
@@ -252,14 +252,16 @@ def _fmt(value: Any, context: Any, context_label: str) -> str:
 
 
 def _cell(text: str) -> str:
-    return text.replace("|", "\\|").replace("\n", " ")
+    """``text`` safe in a markdown table cell (no column break, no HTML tag such as ``<id>``)."""
+    return text.replace("|", "\\|").replace("<", "&lt;").replace("\n", " ")
 
 
-def markdown_table(cls: type, context: Any = None, context_label: str = "default") -> str:
-    """A markdown table of ``cls``'s parameters: name, type, default, range or choices,
-    description (``context``: shows the :class:`Derived` values for it, as ``context_label``)."""
+def markdown_table(classes: type | Sequence[type], context: Any = None, context_label: str = "default") -> str:
+    """One markdown table of the parameters of ``classes`` (one :func:`node_parameters` class or
+    several, in order): name, ROS type, default, range or choices, description. ``context``
+    shows each :class:`Derived` value for it too, called ``context_label``."""
     lines = ["| parameter | type | default | range / choices | description |", "|---|---|---|---|---|"]
-    for s in specs(cls):
+    for s in (s for cls in ([classes] if isinstance(classes, type) else classes) for s in specs(cls)):
         if s.choices is not None:
             allowed = ", ".join(f"`{c}`" for c in s.choices)
         elif s.min_value is not None or s.max_value is not None:
