@@ -122,13 +122,33 @@ def test_the_bridge_limits_follow_its_airframe(probe) -> None:
     import dataclasses
 
     from formation_core.flight import default_airframe
+    from mavlink_bridge.bridge import PITCH_MAX_DEFAULT, PITCH_MIN_DEFAULT, Limits
     from mavlink_bridge.parameters import LimitParameters
     from rclpy.exceptions import ParameterException
 
     tight = dataclasses.replace(default_airframe(), bank_max=0.5)
     node = probe("bridge")
-    assert declare_all(node, LimitParameters, context=tight).bank_max == 0.5
+    values = declare_all(node, LimitParameters, context=tight)
+    assert values.limits() == Limits(
+        bank_max=0.5,
+        n_max=tight.n_max,
+        n_min=tight.n_min,
+        pitch_max=PITCH_MAX_DEFAULT,
+        pitch_min=PITCH_MIN_DEFAULT,
+        throttle_max=1.0,
+        throttle_min=tight.thrust_min / tight.thrust_max,
+    )
     (bank,) = node.describe_parameters(["bank_max"])
     assert (bank.floating_point_range[0].from_value, bank.floating_point_range[0].to_value) == (0.01, 0.5)
     with pytest.raises(ParameterException, match="Parameter bank_max out of range"):
         declare_all(probe("bridge_wide", bank_max=0.6), LimitParameters, context=tight)
+
+
+def test_contradictory_bridge_limits_are_refused_naming_them(probe) -> None:
+    from formation_core.flight import default_airframe
+    from mavlink_bridge.parameters import LimitParameters
+
+    node = probe("bridge_crossed", load_factor_max=0.5, load_factor_min=0.8)
+    values = declare_all(node, LimitParameters, context=default_airframe())
+    with pytest.raises(ValueError, match=r"load_factor_min \(0.8\) must be < load_factor_max \(0.5\)"):
+        values.limits()

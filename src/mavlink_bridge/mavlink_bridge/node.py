@@ -47,7 +47,6 @@ from rclpy.node import Node
 from formation_msgs.msg import AgentState, AttitudeSetpoint
 from formation_ros import auth, names, qos
 from mavlink_bridge.bridge import (
-    Limits,
     LockstepStepper,
     MismatchCorrector,
     SetpointResult,
@@ -85,17 +84,7 @@ class BridgeNode(Node):
             self.airframe, self.throttle_map = load_bridge_airframe(p.airframe)
         else:
             self.airframe = default_airframe()
-        lim = self.limit_params = declare_all(self, LimitParameters, context=self.airframe)
-        self.limits = Limits(
-            bank_max=lim.bank_max,
-            n_max=lim.load_factor_max,
-            n_min=lim.load_factor_min,
-            pitch_max=lim.pitch_max,
-            pitch_min=lim.pitch_min,
-            throttle_max=lim.throttle_max,
-            throttle_min=lim.throttle_min,
-        )
-        self.limits.validate()
+        self.limits = declare_all(self, LimitParameters, context=self.airframe).limits()
         key_path = p.signing_key
         self.setpoint_timeout, self.ack_timeout = p.setpoint_timeout, p.ack_timeout
         self.vertical, self.accel_source = p.vertical, p.acceleration_source

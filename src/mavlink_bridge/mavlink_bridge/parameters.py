@@ -14,7 +14,7 @@ from __future__ import annotations
 from formation_ros.params import Derived, node_parameters, param
 
 from mavlink_bridge import frames
-from mavlink_bridge.bridge import PITCH_MAX_DEFAULT, PITCH_MIN_DEFAULT
+from mavlink_bridge.bridge import PITCH_MAX_DEFAULT, PITCH_MIN_DEFAULT, Limits
 
 
 @node_parameters
@@ -106,3 +106,17 @@ class LimitParameters:
         min_value=THROTTLE_FLOOR,
         max_value=1.0,
     )
+
+    def limits(self) -> Limits:
+        """These limits as the setpoint solver takes them (checked: :meth:`Limits.validate`)."""
+        limits = Limits(
+            bank_max=self.bank_max,
+            n_max=self.load_factor_max,
+            n_min=self.load_factor_min,
+            pitch_max=self.pitch_max,
+            pitch_min=self.pitch_min,
+            throttle_max=self.throttle_max,
+            throttle_min=self.throttle_min,
+        )
+        limits.validate()
+        return limits
