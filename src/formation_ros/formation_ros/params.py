@@ -149,18 +149,19 @@ class ParamSpec:
         if self.type is int and isinstance(default, float) and default.is_integer():
             default = int(default)
         lo, hi = value(self.min_value, True), value(self.max_value, True)
-        self._check(default, lo, hi)
+        self._check(default, lo, hi, ParameterError)  # the context's fault, not the table's
         return dataclasses.replace(self, default=default, min_value=lo, max_value=hi)
 
-    def _check(self, default: Any, lo: Any, hi: Any) -> None:
+    def _check(self, default: Any, lo: Any, hi: Any, error: type[Exception] = TypeError) -> None:
+        """Raise ``error`` (TypeError: a wrong table) unless ``default`` fits the type, choices, [lo, hi]."""
         where = f"parameter {self.name}"
         expected = (int, float) if self.type is float else self.type
         if isinstance(default, bool) is not (self.type is bool) or not isinstance(default, expected):
-            raise TypeError(f"{where}: default {default!r} is not of type {self.type.__name__}")
+            raise error(f"{where}: default {default!r} is not of type {self.type.__name__}")
         if self.choices is not None and default not in self.choices:
-            raise TypeError(f"{where}: default {default!r} is not one of {list(self.choices)}")
+            raise error(f"{where}: default {default!r} is not one of {list(self.choices)}")
         if (lo is not None and default < lo) or (hi is not None and default > hi):
-            raise TypeError(f"{where}: default {default!r} is outside [{lo}, {hi}]")
+            raise error(f"{where}: default {default!r} is outside [{lo}, {hi}]")
 
     def declare(self, node: Node, context: Any = None) -> Value:
         """Declare this parameter on ``node`` (:func:`declare`) and return its value."""

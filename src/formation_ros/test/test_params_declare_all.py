@@ -127,6 +127,15 @@ def test_a_derived_parameter_without_a_context_is_refused(make_node) -> None:
         declare_all(make_node(), DerivedProbe)
 
 
+def test_a_context_that_puts_a_default_outside_its_range_is_a_parameter_error(make_node) -> None:
+    @node_parameters
+    class Floor:
+        floor: float = param(TOP, "at least 1", min_value=1.0)
+
+    with pytest.raises(ParameterError, match=r"parameter floor: default 0.5 is outside \[1.0, None\]"):
+        declare_all(make_node(), Floor, context=Limits(top=0.5))
+
+
 def test_an_integral_context_value_is_a_double_for_a_float_parameter(make_node) -> None:
     node = make_node()
     value = declare_all(node, DerivedProbe, context=Limits(top=2)).ceiling  # type: ignore[arg-type]
