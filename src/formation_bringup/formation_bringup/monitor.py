@@ -40,6 +40,7 @@ class FlightMonitor(Node):
         self.log = FlightLog(realtime=realtime)
         self.bad = 0
         self.vl_agents: dict[int, list[int]] = {}
+        self.vl_heard: float | None = None  # monotonic time of the newest virtual-leader message (re-sends too)
         # The recorder wants every message, in either time mode: reliable, with the publishers'
         # transient-local history (qos.STREAM), never the freshest-only real-time profile.
         stream_in = qos.STREAM
@@ -79,6 +80,7 @@ class FlightMonitor(Node):
             sample = virtual_leader_from_msg(m, self.dim)
             self.vl_agents.setdefault(sample.step, [int(a) for a in m.agents])
             self.log.add_virtual_leader(sample)
+            self.vl_heard = time.monotonic()
 
         self._guard(add, msg)
 
@@ -99,6 +101,14 @@ class FlightMonitor(Node):
         """The report's security part (:func:`formation_bringup.alarms.alarm_report`)."""
         own = auth.alarm_sink(self).counts() if secure else {}
         return alarm_report("ed25519" if secure else "insecure", self.alarms, self.first_heard, own)
+
+    def scenario_time(self) -> float | None:
+        """Scenario time of the newest virtual-leader sample [s], or None before the first."""
+        return self.log.vl[max(self.log.vl)].t if self.log.vl else None
+
+    def vl_silent_for(self) -> float:
+        """Wall seconds since the virtual leader was last heard (0 before it ever was)."""
+        return 0.0 if self.vl_heard is None else time.monotonic() - self.vl_heard
 
     def lockstep_done(self, steps: int) -> bool:
         """True once every agent the virtual leader counted at the last step reported it."""

@@ -63,14 +63,24 @@ def format_metrics(metrics: Mapping[str, Any], extra_keys: Iterable[str] = ()) -
 
 
 def write_outputs(
-    record: FlightRecord, out_dir: Path, figures: bool = True, extra: dict[str, Any] | None = None, quiet: bool = False
+    record: FlightRecord,
+    out_dir: Path,
+    figures: bool = True,
+    extra: dict[str, Any] | None = None,
+    quiet: bool = False,
+    truth: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Write metrics.json, trajectory.npz and (optionally) the figures; print the table."""
+    """Write metrics.json, trajectory.npz and (optionally) the figures; print the table.
+
+    ``truth`` (``formation launch``, :mod:`formation_bringup.faults`): whether the flight covered
+    the scenario, the window of the metrics, the faults seen; written into metrics.json and
+    printed below the table."""
     from formation_core.record_io import save_trajectory
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     metrics = metrics_with_context(record, extra)
+    metrics.update(truth or {})
     (out_dir / "metrics.json").write_text(metrics_json(metrics) + "\n")
     save_trajectory(record, out_dir / "trajectory.npz")
     if figures:
@@ -80,5 +90,9 @@ def write_outputs(
     if not quiet:
         print(f"{record.meta.get('scenario')} [{record.meta.get('method')}] -> {out_dir}/metrics.json")
         print(format_metrics(metrics, extra_keys=sorted(extra or {})))
+        if truth is not None:
+            from formation_bringup.faults import report_lines
+
+            print("\n".join(report_lines(truth)))
         sys.stdout.flush()
     return json.loads(metrics_json(metrics))

@@ -32,6 +32,7 @@ from formation_ros.ids import uav_cli_args
 
 from formation_bringup import security
 from formation_bringup.domains import lease_for_run
+from formation_bringup.faults import VL_SILENCE_LIMIT, FaultWatch, coverage, report_lines, truth_report
 from formation_bringup.isolation import isolate_this_process, isolated
 from formation_bringup.processes import ProcessGroup, ProcessSpec
 from formation_bringup.report import write_outputs
@@ -115,7 +116,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         action="append",
         default=[],
         metavar="NAME@SECONDS",
-        help="kill process NAME (e.g. uav5) with SIGKILL that many wall seconds after the flight starts (testing)",
+        help="kill process NAME (e.g. uav5, planner, virtual_leader) with SIGKILL that many wall seconds after the "
+        "flight starts (testing); the flight goes on, and the report lists the death",
+    )
+    p.add_argument(
+        "--vl-silence",
+        type=_positive_float,
+        default=VL_SILENCE_LIMIT,
+        metavar="SECONDS",
+        help=f"end the flight as cut short (exit status 1) once the virtual leader has been silent this long "
+        f"(default {VL_SILENCE_LIMIT:g} s; a lockstep virtual leader re-sends every 0.25 s while it waits)",
     )
     p.add_argument(
         "--netns",
@@ -171,6 +181,14 @@ def _int_at_least(low: int):
 
 _positive_int = _int_at_least(1)
 _non_negative_int = _int_at_least(0)
+
+
+def _positive_float(text: str) -> float:
+    """An argparse type: a finite number > 0."""
+    value = float(text)
+    if not 0.0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value
 
 
 def agent_groups(n: int, per_process: int) -> list[list[int]]:
@@ -370,14 +388,20 @@ def _interrupt(signum: int, frame) -> None:
     raise KeyboardInterrupt(f"signal {signum}")
 
 
-def _parse_kills(kills: list[str]) -> list[tuple[str, float]]:
+def _parse_kills(kills: list[str], known: list[str] | None = None) -> list[tuple[str, float]]:
+    """``--kill NAME@SECONDS`` items; with ``known`` (the run's process names), NAME must be one."""
     out = []
     for item in kills:
         name, _, when = item.partition("@")
         try:
-            out.append((name, float(when)))
+            seconds = float(when)
         except ValueError:
             raise ValueError(f"--kill: expected NAME@SECONDS, got {item!r}") from None
+        if not seconds >= 0.0:
+            raise ValueError(f"--kill: SECONDS must be >= 0, got {item!r}")
+        if known is not None and name not in known:
+            raise ValueError(f"--kill: no process {name!r} in this run; known: {', '.join(known)}")
+        out.append((name, seconds))
     return out
 
 
@@ -464,6 +488,16 @@ def run(args: argparse.Namespace) -> int:
         )
         specs = vehicles + specs
     specs = keys.give_keys(place_specs(specs, args.netns, args.external))
+    try:
+        kills = _parse_kills(args.kill, [s.name for s in specs])
+    except ValueError as exc:
+        print(f"formation launch: error: {exc}", file=sys.stderr)
+        keys.close()
+        security.forget(keys)
+        rclpy.try_shutdown()
+        if domain_lease is not None:
+            domain_lease.release()
+        return 2
     if args.record:  # formation record: started first, so it is subscribed before the flight
         report = {"mode": args.mode, "processes": len(specs) + 1, "plant": getattr(args, "plant", None)}
         start_recorder(group, args.record, scenario, method, args.mode, report, keys.bag_meta())
@@ -476,6 +510,9 @@ def run(args: argparse.Namespace) -> int:
     status = 0
     started = time.monotonic()
     flight_started: float | None = None
+    watch = FaultWatch()
+    cut_reason: str | None = None  # why the launcher ended the flight before the scenario's end
+    silence = getattr(args, "vl_silence", VL_SILENCE_LIMIT)
     try:
         while True:
             monitor.spin_for(0.05)
@@ -486,9 +523,9 @@ def run(args: argparse.Namespace) -> int:
                     status = 2  # the clock would wait for its subscription for ever
                 elif name == "view":
                     continue  # the view is a spectator: the flight goes on without it
-                if name == "planner" and code != 0:
-                    status = 2
-                elif code not in (0, -9) and flight_started is None:
+                if flight_started is not None:  # a fault of the flight, in the report; the flight goes on
+                    watch.process_exited(name, code, monitor.scenario_time(), time.monotonic() - flight_started)
+                elif code not in (0, -9):
                     print(f"formation launch: {name} failed to start: stopping", file=sys.stderr)
                     status = 2
             if status:
@@ -510,23 +547,34 @@ def run(args: argparse.Namespace) -> int:
                 for name, when in list(kills):
                     if time.monotonic() - flight_started >= when:
                         print(f"formation launch: killing {name} (--kill)", file=sys.stderr)
+                        watch.kill(name)
                         group.signal(name, 9)
                         kills.remove((name, when))
+                if monitor.vl_silent_for() > silence:
+                    cut_reason = f"virtual leader silent for more than {silence:g} s (wall time)"
+                    print(f"formation launch: {cut_reason}: ending the flight", file=sys.stderr)
+                    status = 1
+                    break
             if realtime:
                 if monitor.log.vl and monitor.log.vl[max(monitor.log.vl)].t >= scenario.duration:
                     break
-            elif monitor.lockstep_done(scenario.steps) and scenario.steps in monitor.log.affine:
+            elif monitor.lockstep_done(scenario.steps) and (
+                scenario.steps in monitor.log.affine or "planner" in watch.dead()
+            ):
                 break
             if not group.running():
                 print("formation launch: every process has exited", file=sys.stderr)
+                cut_reason = "every process of the swarm exited"
                 status = status or 1
                 break
             if time.monotonic() - started > timeout:
                 print(f"formation launch: wall-clock limit {timeout:.0f} s reached", file=sys.stderr)
+                cut_reason = f"wall-clock limit {timeout:.0f} s reached"
                 status = 1
                 break
     except KeyboardInterrupt:
         print("formation launch: interrupted, stopping the swarm", file=sys.stderr)
+        cut_reason = "interrupted"
         status = 130
     finally:
         bar.close()
@@ -551,11 +599,21 @@ def run(args: argparse.Namespace) -> int:
     if status == 2:
         return 2
     monitor.log.meta.update({"wall_time_s": wall, "mode": args.mode, "domain": domain})
+    from formation_core.maneuver import Maneuver
+
+    truth, filled = truth_report(
+        monitor.log, monitor.vl_agents, watch, scenario.steps, scenario.dt, Maneuver(scenario.keyframes), cut_reason
+    )
     try:
         record = monitor.log.record()
     except ValueError as exc:
         print(f"formation launch: no report: {exc}", file=sys.stderr)
+        for line in report_lines(truth):
+            print(f"formation launch: {line}", file=sys.stderr)
         return status or 1
+    truth.update(coverage(monitor.log.steps(), scenario.steps, scenario.dt, _accuracy(record), filled))
+    if not truth["complete"] and status == 0:
+        status = 1  # a flight cut short is never a success
     extra = {"mode": args.mode, "processes": len(codes), "plant": args.plant}
     if args.plant == "mavlink":
         extra["fdm"] = args.fdm
@@ -564,7 +622,7 @@ def run(args: argparse.Namespace) -> int:
     extra.update(monitor.alarm_report(keys.secure))
     if args.plant == "mavlink":
         extra.update(_ideal_comparison(scenario, method, record))
-    write_outputs(record, out_dir, figures=not args.no_figures, extra=extra)
+    write_outputs(record, out_dir, figures=not args.no_figures, extra=extra, truth=truth)
     if args.plant == "mavlink":
         met = extra["collisions_mavlink"] == 0 and abs(extra["accuracy_gap_pts"]) <= 5.0
         print(
@@ -574,6 +632,12 @@ def run(args: argparse.Namespace) -> int:
             f"collision; the ideal plant itself scores {extra['ideal_spread']}"
         )
     return status
+
+
+def _accuracy(record) -> float | None:
+    from formation_core.metrics import compute_metrics
+
+    return compute_metrics(record)["track_accuracy_pct"]
 
 
 def _ideal_comparison(scenario, method: str, record) -> dict:

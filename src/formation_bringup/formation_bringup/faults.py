@@ -1,0 +1,237 @@
+"""What went wrong during a flight, for a report that tells the truth about it.
+
+``formation launch`` used to report "100 %" over whatever steps it happened to receive: a
+flight whose virtual leader died was scored over the seconds before the death, and the steps
+the planner never published were left out silently. This module makes the report say
+
+* whether the flight covered the scenario's whole duration, and if not where and why it was
+  cut short (:func:`coverage`);
+* over which window the accuracy was computed, which steps are missing, and the accuracy over
+  the whole scenario with every missing sample counted as out of tolerance (a lower bound);
+* every fault it saw (:class:`FaultWatch` for what the launcher sees happen to its processes,
+  :func:`faults_from_log` for what the swarm's own messages show: agents the virtual leader
+  stopped listing, followers that report the leader role, steps without a planner sample).
+
+Steps without an affine sample while the virtual leader ran (the planner dead or silent) are
+scored against the reference the planner would have sent: the scenario's maneuver at the
+virtual leader's maneuver time, ``Maneuver.time_warped(tau_k, s_k)`` — the planner's own
+computation of A(t), b(t) (eqs. 8-9 of "Affine Formation Maneuver Control for Multi-Agent
+Based on Optimal Flight System", Appl. Sci. 2024, 14(6), 2292, DOI 10.3390/app14062292),
+:func:`fill_affine_from_maneuver`. A maneuver replaced at run time (``set_maneuver``) is not
+known to the launcher; the report lists the filled steps.
+
+Pure Python on :class:`formation_ros.flight_log.FlightLog`; no ROS calls.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from formation_ros.convert import AffineMsgSample
+from formation_ros.flight_log import FlightLog
+from formation_ros.ids import format_ids
+
+#: Default bound [s] on the virtual leader's silence (no sample, not even a lockstep re-send,
+#: which comes every 0.25 s while it waits) before the launcher ends the flight as cut short.
+VL_SILENCE_LIMIT = 5.0
+
+#: AgentState.ROLE_LEADER (formation_msgs), kept here so the report builder needs no messages.
+ROLE_LEADER = 0
+
+
+@dataclass
+class Fault:
+    """One fault: ``kind`` (process_exited, agent_dropped, agent_listed_again, leader_promoted,
+    virtual_leader_silent, planner_silent), who it concerns, scenario time [s] it started (and
+    ended, for a silence; None: to the end of the flight) and a human-readable detail."""
+
+    kind: str
+    who: str
+    t_s: float | None
+    detail: str
+    until_s: float | None = None
+
+    def as_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"kind": self.kind, "who": self.who, "t_s": self.t_s}
+        if self.kind.endswith("_silent"):
+            out["until_s"] = self.until_s
+        out["detail"] = self.detail
+        return out
+
+    def line(self) -> str:
+        when = "t = ?" if self.t_s is None else f"t = {self.t_s:.2f} s"
+        if self.kind.endswith("_silent"):
+            end = "the end" if self.until_s is None else f"{self.until_s:.2f} s"
+            when = f"t = {self.t_s:.2f} s to {end}"
+        return f"{when}: {self.who} {self.detail}"
+
+
+@dataclass
+class FaultWatch:
+    """The launcher's own observations: its processes' deaths and the kills it was asked for."""
+
+    faults: list[Fault] = field(default_factory=list)
+    killed: set[str] = field(default_factory=set)
+
+    def kill(self, name: str) -> None:
+        """``--kill NAME@T`` was carried out."""
+        self.killed.add(name)
+
+    def process_exited(self, name: str, code: int, t_s: float | None, wall_s: float | None) -> None:
+        """Process ``name`` exited with ``code`` (negative: killed by that signal) while the newest
+        virtual-leader sample was at scenario time ``t_s``, ``wall_s`` after the flight started."""
+        how = f"signal {-code}" if code < 0 else f"status {code}"
+        why = " (--kill)" if name in self.killed else ""
+        wall = "" if wall_s is None else f", {wall_s:.2f} s wall time into the flight"
+        self.faults.append(Fault("process_exited", name, t_s, f"exited with {how}{why}{wall}"))
+
+    def dead(self) -> set[str]:
+        return {f.who for f in self.faults if f.kind == "process_exited"}
+
+
+def ranges(steps: Iterable[int]) -> list[tuple[int, int]]:
+    """Sorted steps as inclusive runs: ``[3, 4, 5, 9]`` -> ``[(3, 5), (9, 9)]``."""
+    out: list[tuple[int, int]] = []
+    for k in sorted(steps):
+        if out and k == out[-1][1] + 1:
+            out[-1] = (out[-1][0], k)
+        else:
+            out.append((k, k))
+    return out
+
+
+def fill_affine_from_maneuver(log: FlightLog, maneuver) -> list[int]:
+    """Give every virtual-leader step without an affine sample the planner's reference for it
+    (``maneuver.time_warped(tau_k, s_k)``, as the planner computes it); returns those steps."""
+    filled = []
+    for k, vl in sorted(log.vl.items()):
+        if k in log.affine:
+            continue
+        s = maneuver.time_warped(vl.tau, vl.speed_scale)
+        log.affine[k] = AffineMsgSample(
+            step=k, t=vl.t, tau=vl.tau, speed_scale=vl.speed_scale, A=s.A, b=s.b, dA=s.dA, db=s.db, ddA=s.ddA, ddb=s.ddb
+        )
+        filled.append(k)
+    return filled
+
+
+def faults_from_log(log: FlightLog, vl_agents: Mapping[int, list[int]], last_step: int, dt: float) -> list[Fault]:
+    """The faults the swarm's messages show, in scenario time.
+
+    * ``virtual_leader_silent``: runs of steps 0..``last_step`` with no virtual-leader sample
+      (from the first missing step's time; ``until_s`` None when the run reaches the end);
+    * ``planner_silent``: runs of virtual-leader steps with no affine sample (call this before
+      :func:`fill_affine_from_maneuver`);
+    * ``agent_dropped`` / ``agent_listed_again``: an agent the virtual leader's sample stops
+      (or starts again) listing among those it counted (``vl_agents``: step -> ids);
+    * ``leader_promoted``: an agent whose states switch from the follower to the leader role.
+    """
+    out: list[Fault] = []
+    for a, b in ranges(set(range(last_step + 1)) - set(log.vl)):
+        until = None if b == last_step else (b + 1) * dt
+        steps = f"step {a}" if a == b else f"steps {a}-{b}"
+        out.append(Fault("virtual_leader_silent", "virtual_leader", a * dt, f"published no sample ({steps})", until))
+    for a, b in ranges(set(log.vl) - set(log.affine)):
+        until = None if b == max(log.vl) else log.vl[b + 1].t if b + 1 in log.vl else (b + 1) * dt
+        steps = f"step {a}" if a == b else f"steps {a}-{b}"
+        detail = f"published no affine sample ({steps}); the leaders flew on their last one"
+        out.append(Fault("planner_silent", "planner", log.vl[a].t, detail, until))
+    previous: set[int] | None = None
+    for k in sorted(vl_agents):
+        listed = set(vl_agents[k])
+        if previous is not None:
+            t = log.vl[k].t if k in log.vl else k * dt
+            for agent in sorted(previous - listed):
+                out.append(Fault("agent_dropped", f"uav{agent}", t, f"dropped by the virtual leader at step {k}"))
+            for agent in sorted(listed - previous):
+                out.append(Fault("agent_listed_again", f"uav{agent}", t, f"listed again at step {k}"))
+        previous = listed
+    role: dict[int, int] = {}
+    for k in sorted(log.states):
+        for agent, s in sorted(log.states[k].items()):
+            if role.get(agent, s.role) != ROLE_LEADER and s.role == ROLE_LEADER:
+                out.append(Fault("leader_promoted", f"uav{agent}", s.t, f"flies as a leader from step {k}"))
+            role[agent] = s.role
+    return out
+
+
+def coverage(
+    reported: list[int], last_step: int, dt: float, accuracy_pct: float | None, filled: list[int]
+) -> dict[str, Any]:
+    """The window the metrics cover: ``reported`` steps out of 0..``last_step``.
+
+    ``track_accuracy_pct_of_scenario`` counts every missing sample as out of tolerance (the
+    accuracy is a share of (agent, sample) pairs, so it scales by reported / expected samples)."""
+    expected = last_step + 1
+    missing = sorted(set(range(expected)) - set(reported))
+    of_scenario = None if accuracy_pct is None else accuracy_pct * len(reported) / expected
+    return {
+        "samples_expected": expected,
+        "samples_reported": len(reported),
+        "missing_samples": len(missing),
+        "missing_steps": format_ids(missing),
+        "accuracy_window_s": [reported[0] * dt, reported[-1] * dt] if reported else None,
+        "track_accuracy_pct_of_scenario": of_scenario,
+        "affine_from_scenario_steps": format_ids(filled),
+    }
+
+
+def truth_report(
+    log: FlightLog,
+    vl_agents: Mapping[int, list[int]],
+    watch: FaultWatch,
+    last_step: int,
+    dt: float,
+    maneuver,
+    cut_reason: str | None,
+) -> tuple[dict[str, Any], list[int]]:
+    """Faults and cut-short verdict of a flight; fills the planner's missing affine samples into
+    ``log`` (:func:`fill_affine_from_maneuver`) so that ``log.record()`` then covers every step
+    the virtual leader published. ``cut_reason``: why the launcher ended the flight early (None:
+    it ended normally; a flight whose last virtual-leader step is before ``last_step`` is cut
+    short all the same). Returns the report's part and the filled steps; complete it with
+    :func:`coverage` once the metrics are known."""
+    seen = faults_from_log(log, vl_agents, last_step, dt)
+    filled = fill_affine_from_maneuver(log, maneuver) if log.vl else []
+    newest = max(log.vl) if log.vl else -1
+    if cut_reason is None and newest < last_step:
+        cut_reason = f"the virtual leader's last sample is step {newest} of {last_step}"
+    t_cut = (log.vl[newest].t if log.vl else 0.0) if cut_reason else None
+    faults = sorted([*watch.faults, *seen], key=lambda f: (f.t_s is None, f.t_s or 0.0))
+    report = {
+        "complete": cut_reason is None,
+        "cut_short": {"t_s": t_cut, "reason": cut_reason} if cut_reason else None,
+        "faults": [f.as_dict() for f in faults],
+    }
+    return report, filled
+
+
+def report_lines(truth: Mapping[str, Any]) -> list[str]:
+    """The printed part of the truth report: cut short or not, the window, the faults."""
+    lines = []
+    cut = truth.get("cut_short")
+    if cut:
+        lines.append(f"FLIGHT CUT SHORT at t = {cut['t_s']:.2f} s: {cut['reason']}")
+    window = truth.get("accuracy_window_s")
+    if truth.get("missing_samples"):
+        span = "-" if window is None else f"t = {window[0]:.2f}-{window[1]:.2f} s"
+        lines.append(
+            f"track accuracy over {span} only: {truth['samples_reported']} of {truth['samples_expected']} samples "
+            f"(missing steps {truth['missing_steps']}); over the whole scenario, missing samples counted as out of "
+            f"tolerance: {_pct(truth.get('track_accuracy_pct_of_scenario'))}"
+        )
+    if truth.get("affine_from_scenario_steps"):
+        lines.append(
+            f"planner silent: steps {truth['affine_from_scenario_steps']} scored against the scenario's maneuver "
+            "(the reference the planner would have sent)"
+        )
+    faults = truth.get("faults") or []
+    lines.append(f"faults seen: {len(faults)}" if faults else "faults seen: none")
+    lines += [f"  {Fault(**f).line()}" for f in faults]
+    return lines
+
+
+def _pct(value: float | None) -> str:
+    return "-" if value is None else f"{value:.2f} %"
