@@ -10,12 +10,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from formation_bringup.faults import FaultWatch, coverage, report_lines, truth_report
 from formation_core.maneuver import Keyframe, Maneuver
 from formation_core.metrics import compute_metrics
 from formation_ros.convert import AffineMsgSample, AgentSample, NominalPlan, VirtualLeaderMsgSample
 from formation_ros.flight_log import FlightLog
-
-from formation_bringup.faults import FaultWatch, coverage, report_lines, truth_report
 
 DT, LAST_STEP, VL_LAST, SILENT = 0.1, 20, 10, (5, 6, 7)
 NOMINAL = np.array([[1.0, 0.0], [-1.0, 0.0]])
@@ -24,7 +23,8 @@ FOLLOWER, LEADER = 1, 0  # formation_msgs/AgentState ROLE_FOLLOWER, ROLE_LEADER
 
 
 def _maneuver() -> Maneuver:
-    return Maneuver([Keyframe(t=0.0, A=np.eye(2), b=np.zeros(2)), Keyframe(t=2.0, A=np.eye(2), b=np.array([80.0, 0.0]))])
+    start, end = Keyframe(t=0.0, A=np.eye(2), b=np.zeros(2)), Keyframe(t=2.0, A=np.eye(2), b=np.array([80.0, 0.0]))
+    return Maneuver([start, end])
 
 
 def _targets(maneuver: Maneuver, t: float) -> np.ndarray:
@@ -51,7 +51,7 @@ def _log(maneuver: Maneuver) -> tuple[FlightLog, dict[int, list[int]]]:
             s = maneuver.time_warped(t, 1.0)
             log.add_affine(AffineMsgSample(k, t, t, 1.0, s.A, s.b, s.dA, s.db, s.ddA, s.ddb))
     for k in range(VL_LAST + 2):  # the agents' states, one step past the virtual leader's last
-        flown = _targets(maneuver, (min(k, 4) if k in SILENT else k) * DT)  # frozen on step 4's sample
+        flown = _targets(maneuver, (4 if k in SILENT else k) * DT)  # frozen on step 4's sample
         for i in (1, 2):
             role = LEADER if i == 1 or k >= 8 else FOLLOWER
             log.add_state(AgentSample(i, role, 0, k, k * DT, flown[i - 1], np.zeros(2), np.zeros(2), 0.0))
@@ -72,7 +72,10 @@ def test_a_flight_cut_short_is_reported_with_its_window_missing_steps_and_faults
     truth.update(coverage(log.steps(), LAST_STEP, DT, accuracy, filled))
 
     # Oracle: the scenario's targets at every reported step against where the agents were.
-    errors = [np.linalg.norm(_targets(maneuver, (min(k, 4) if k in SILENT else k) * DT) - _targets(maneuver, k * DT), axis=1) for k in range(VL_LAST + 1)]  # fmt: skip
+    errors = [
+        np.linalg.norm(_targets(maneuver, (4 if k in SILENT else k) * DT) - _targets(maneuver, k * DT), axis=1)
+        for k in range(VL_LAST + 1)
+    ]
     within = sum(int((e <= TOL).sum()) for e in errors)
     assert within < 2 * (VL_LAST + 1), "the frozen steps must leave some samples out of tolerance"
     assert accuracy == pytest.approx(100.0 * within / (2 * (VL_LAST + 1)))
@@ -106,7 +109,7 @@ def test_a_flight_cut_short_is_reported_with_its_window_missing_steps_and_faults
 
 def test_a_complete_flight_says_so() -> None:
     maneuver = _maneuver()
-    log, vl_agents = _log(maneuver)
+    log, _ = _log(maneuver)
     truth, filled = truth_report(log, {}, FaultWatch(), VL_LAST, DT, maneuver, None)
     truth.update(coverage(log.steps(), VL_LAST, DT, 100.0, filled))
     assert truth["complete"] is True and truth["cut_short"] is None and truth["missing_samples"] == 0
