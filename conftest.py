@@ -157,6 +157,7 @@ def leftovers() -> tuple[list[str], list[int]]:
 FLIGHT_FILES = (
     "tests/ros/test_distributed.py",
     "tests/ros/test_leader_loss.py",
+    "tests/ros/test_ground_faults.py",
     "tests/ros/test_introspection.py",
     "tests/ros/test_agent_host.py",
     "tests/mavlink/",
