@@ -65,7 +65,7 @@ def test_killed_virtual_leader_cuts_the_flight_short_and_says_so(tmp_path: Path)
     assert KILL_AT <= wall < KILL_AT + 1.0, died
     # ended by the silence bound, not by the wall-clock limit (a loaded machine: 3 s of slack)
     assert metrics["wall_time_s"] < KILL_AT + SILENCE + 3.0, metrics["wall_time_s"]
-    assert 0.0 < cut["t_s"] and abs(cut["t_s"] - died["t_s"]) <= 0.3, (cut, died)
+    assert cut["t_s"] > 0.0 and abs(cut["t_s"] - died["t_s"]) <= 0.3, (cut, died)
     (silent,) = _faults(metrics, "virtual_leader_silent", "virtual_leader")
     assert silent["until_s"] is None and silent["t_s"] == pytest.approx(cut["t_s"] + 0.1)
 

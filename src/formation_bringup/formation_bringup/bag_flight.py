@@ -125,9 +125,11 @@ def flight_log_from_bag(
     vl_times: dict[int, int] = {}
 
     def on_vl(raw: bytes, ts: int) -> None:
-        sample = virtual_leader_from_msg(deserialize_message(raw, VirtualLeaderState), dim)
+        msg = deserialize_message(raw, VirtualLeaderState)
+        sample = virtual_leader_from_msg(msg, dim)
         if until is not None and sample.t > until + 1e-9:
             return
+        log.vl_agents.setdefault(sample.step, [int(a) for a in msg.agents])
         vl_times.setdefault(sample.step, ts)
         log.add_virtual_leader(sample)
 

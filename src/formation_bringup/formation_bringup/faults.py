@@ -191,10 +191,11 @@ def truth_report(
     ``log`` (:func:`fill_affine_from_maneuver`) so that ``log.record()`` then covers every step
     the virtual leader published. ``cut_reason``: why the launcher ended the flight early (None:
     it ended normally; a flight whose last virtual-leader step is before ``last_step`` is cut
-    short all the same). Returns the report's part and the filled steps; complete it with
+    short all the same); ``maneuver`` None (not known): the planner's missing steps stay missing.
+    Returns the report's part and the filled steps; complete it with
     :func:`coverage` once the metrics are known."""
     seen = faults_from_log(log, vl_agents, last_step, dt)
-    filled = fill_affine_from_maneuver(log, maneuver) if log.vl else []
+    filled = fill_affine_from_maneuver(log, maneuver) if log.vl and maneuver is not None else []
     newest = max(log.vl) if log.vl else -1
     if cut_reason is None and newest < last_step:
         cut_reason = f"the virtual leader's last sample is step {newest} of {last_step}"

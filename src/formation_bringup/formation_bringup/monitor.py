@@ -79,6 +79,7 @@ class FlightMonitor(Node):
         def add(m: VirtualLeaderState) -> None:
             sample = virtual_leader_from_msg(m, self.dim)
             self.vl_agents.setdefault(sample.step, [int(a) for a in m.agents])
+            self.log.vl_agents.setdefault(sample.step, self.vl_agents[sample.step])
             self.log.add_virtual_leader(sample)
             self.vl_heard = time.monotonic()
 

@@ -40,6 +40,7 @@ class FlightLog:
     latest: dict[int, AgentSample] = field(default_factory=dict)
     series: dict[int, list[AgentSample]] = field(default_factory=dict)  # real time: id -> samples by time
     meta: dict = field(default_factory=dict)
+    vl_agents: dict[int, list[int]] = field(default_factory=dict)  # step -> the agents the sample lists
     extrapolate: float = 1.0  # real time: largest gap [s] bridged past an agent's newest sample
 
     def add_plan(self, plan: NominalPlan) -> None:

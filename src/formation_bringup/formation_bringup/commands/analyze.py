@@ -63,11 +63,13 @@ def extra_from_bag(custom: dict[str, str], mode: str) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
+    from formation_core.metrics import compute_metrics
     from formation_ros.keys import KeystoreError
 
     from formation_bringup.alarms import alarm_report
     from formation_bringup.bag_auth import BagVerifier, recorded_alarms, roster_from_custom
     from formation_bringup.bag_reader import BagError, flight_log_from_bag, open_bag
+    from formation_bringup.faults import FaultWatch, coverage, truth_report
     from formation_bringup.report import write_outputs
 
     bag = Path(args.bag)
@@ -83,8 +85,13 @@ def run(args: argparse.Namespace) -> int:
             progress=not args.no_progress,
             accept=verifier.accept if verifier is not None else None,
         )
+        # the truth report (formation_bringup.faults) from the swarm's messages; process deaths
+        # are known to the launcher only
+        last_step, dt = _scenario_span(opened.custom, log)
+        truth, filled = truth_report(log, log.vl_agents, FaultWatch(), last_step, dt, _bag_maneuver(opened, log), None)
         record = log.record()
-    except (BagError, KeystoreError) as exc:
+        truth.update(coverage(log.steps(), last_step, dt, compute_metrics(record)["track_accuracy_pct"], filled))
+    except (BagError, KeystoreError, ValueError) as exc:
         print(f"formation analyze: error: {exc}", file=sys.stderr)
         return 2
     print(
@@ -105,5 +112,33 @@ def run(args: argparse.Namespace) -> int:
             f"{a['topic']} from {a['sender'] or '(unsigned)'} ({a['publisher_gid'] or 'publisher unknown'})",
             file=sys.stderr,
         )
-    write_outputs(record, out_dir, figures=not args.no_figures, extra=extra)
-    return 0
+    write_outputs(record, out_dir, figures=not args.no_figures, extra=extra, truth=truth)
+    return 0  # a flight cut short is reported as such (metrics.json "complete", "cut_short"); the bag was read
+
+
+def _scenario_span(custom: dict[str, str], log) -> tuple[int, float]:
+    """The scenario's last step and dt from the bag's metadata (``formation launch --record``),
+    else the plan's dt and the last virtual-leader step recorded."""
+    dt = log.plan.dt if log.plan is not None else 0.1
+    with contextlib.suppress(KeyError, ValueError):
+        dt = float(custom["dt"])
+    last = max(log.vl) if log.vl else 0
+    with contextlib.suppress(KeyError, ValueError):
+        last = round(float(custom["duration"]) / dt)
+    return last, dt
+
+
+def _bag_maneuver(opened, log):
+    """The first ``/formation/maneuver`` of the bag (the plan the flight started with), or None."""
+    from formation_core.maneuver import Maneuver
+    from formation_ros.convert import keyframes_from_msgs
+    from rclpy.serialization import deserialize_message
+
+    from formation_msgs.msg import ManeuverPlan
+    from formation_ros import names
+
+    if names.MANEUVER not in opened.topics or opened.topics[names.MANEUVER].count == 0 or log.plan is None:
+        return None
+    raw = next(opened.messages([names.MANEUVER]))[2]
+    msg = deserialize_message(raw, ManeuverPlan)
+    return Maneuver(keyframes_from_msgs(msg.keyframes, log.plan.nominal.shape[1]))
