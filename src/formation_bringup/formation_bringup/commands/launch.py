@@ -7,6 +7,13 @@ through its own subscriber node; stops everything cleanly when the scenario ends
 (SIGINT, then SIGTERM and SIGKILL after a grace period); and writes the same ``metrics.json``,
 trajectory and figures as ``formation simulate``, computed from what the nodes published.
 
+The report tells the truth about faults (:mod:`formation_bringup.faults`): whether the flight
+covered the scenario's whole duration (a flight cut short says when and why, and exits 1), the
+window of its metrics and the missing steps, and every fault seen (processes that died, the
+virtual leader's or the planner's silence, agents dropped, promotions). ``--kill NAME@T`` kills
+any process of the run, the planner and the virtual leader included, without ending the run;
+a virtual leader silent for ``--vl-silence`` seconds ends it as cut short.
+
 Every run gets its own ROS domain (``--domain``, default: a free one, leased for the run by
 :mod:`formation_bringup.domains`) with
 loopback-only discovery and UDP transport, so parallel runs never see each other and a killed
