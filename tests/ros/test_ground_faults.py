@@ -62,7 +62,7 @@ def test_killed_virtual_leader_cuts_the_flight_short_and_says_so(tmp_path: Path)
     (died,) = _faults(metrics, "process_exited", "virtual_leader")
     assert "signal 9 (--kill)" in died["detail"]
     wall = float(re.search(r"([\d.]+) s wall time", died["detail"])[1])
-    assert KILL_AT <= wall < KILL_AT + 1.0, died
+    assert KILL_AT <= wall < KILL_AT + 2.0, died  # seen at the launcher's next poll (loaded machine)
     # ended by the silence bound, not by the wall-clock limit (a loaded machine: 3 s of slack)
     assert metrics["wall_time_s"] < KILL_AT + SILENCE + 3.0, metrics["wall_time_s"]
     assert cut["t_s"] > 0.0 and abs(cut["t_s"] - died["t_s"]) <= 0.3, (cut, died)
