@@ -11,7 +11,11 @@ registry, :data:`VARIATIONS`, so later ones (wind, sensor noise) are added in on
   agent within ``agent_radius`` of an obstacle or ``2 agent_radius`` of another);
 * ``velocity``: a seeded velocity spec (``speed``/``heading_range`` or ``mean``/``std``) gets
   ``initial.velocities.seed = K``; explicit velocities are jittered by a uniform draw in
-  ``[-VELOCITY_JITTER_MPS, +VELOCITY_JITTER_MPS]`` m/s per component (1 m/s).
+  ``[-VELOCITY_JITTER_MPS, +VELOCITY_JITTER_MPS]`` m/s per component (1 m/s);
+* ``turbulence``: a scenario with ``environment.turbulence`` gets ``turbulence.seed = K`` (its
+  gusts are drawn anew: JSBSim's atmosphere seed, :mod:`formation_core.environment`);
+* ``sensors``: a scenario with a ``sensors`` block gets ``sensors.seed = K`` (the navigation
+  noise is drawn anew, :mod:`formation_core.sensors`). Both leave other scenarios alone.
 
 The jitter draws come from ``numpy.random.default_rng([K, crc32(name), attempt])``: the same
 ``K`` always gives the same variant, and the variations draw independent streams.
@@ -34,6 +38,12 @@ with ``collisions == 0``), ``all_rejoined`` (runs with ``rejoined``), the distri
 interpolation) and those of ``min_interagent_distance_m`` and ``min_obstacle_clearance_m``, and
 the worst seeds (:func:`worst_rows`: collisions first, then runs that do not rejoin, then the
 lowest accuracy).
+
+A run flies the batch simulator (the plant ``ideal``, :data:`PLANTS`) or a :class:`Plant` the
+caller injects: formation_core knows no flight dynamics model, so the ``formation`` CLI passes
+e.g. the lockstep MAVLink chain through JSBSim (``mavlink_bridge.batch``) as a picklable
+callable, and the plant's own metrics (``Plant.extra_keys``, read from the record's ``meta``)
+become extra columns of the rows.
 
 Runs go to local processes (:class:`LocalRunner`) or a Dask cluster (:class:`DaskRunner`);
 both yield :class:`Outcome` objects as runs finish, so :class:`RunsWriter` appends each row to
@@ -78,6 +88,7 @@ __all__ = [
     "DaskRunner",
     "LocalRunner",
     "Outcome",
+    "Plant",
     "RunsWriter",
     "SweepError",
     "SweepJob",
@@ -114,11 +125,40 @@ WORST_COUNT = 3
 """Worst runs named per method in the summary."""
 
 PLANTS: dict[str, dict[str, Any]] = {"ideal": {}}
-"""Plants a sweep can fly: name -> keyword arguments of :func:`formation_core.simulator.simulate`.
+"""Plants formation_core flies itself: name -> keyword arguments of :func:`formation_core.simulator.simulate`.
 
-``ideal`` is the batch simulator's point mass (eqs. 16-18). Plants the simulator gains later
-(airframe models) are added here with the arguments that select them.
+``ideal`` is the batch simulator's point mass (eqs. 16-18). Plants built above formation_core
+(flight dynamics models behind the MAVLink bridge) are injected as a :class:`Plant` instead.
 """
+
+
+@dataclass(frozen=True)
+class Plant:
+    """A plant injected by a caller above formation_core: what flies each variant.
+
+    Attributes:
+        name: the plant's name in the summary and the messages (e.g. ``jsbsim``).
+        fly: ``fly(scenario, method) -> FlightRecord``. It travels to the workers with the job,
+            so it must pickle: a module-level function or an instance of a module-level class
+            (e.g. ``mavlink_bridge.batch.BatchFlight``), importable on every worker.
+        extra_keys: keys of the record's ``meta`` copied into each row as extra columns (None
+            when a record lacks one), after the metrics and before ``wall_time_s``.
+        options: the command-line options that select this plant (``--plant jsbsim --aircraft
+            c172x``), for the rerun command a sweep prints.
+    """
+
+    name: str
+    fly: Callable[[Scenario, str], FlightRecord]
+    extra_keys: tuple[str, ...] = ()
+    options: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.name or self.name in PLANTS:
+            known = ", ".join(PLANTS)
+            raise ValueError(f"Plant.name: must be a new nonempty name (not one of {known}), got {self.name!r}")
+        clash = [k for k in self.extra_keys if k in ROW_KEYS]
+        if clash:
+            raise ValueError(f"Plant.extra_keys: {', '.join(clash)} is a column already")
 
 
 class SweepError(FormationError):
@@ -194,6 +234,25 @@ register_variation(
         _vary_velocity,
     )
 )
+
+
+def _vary_turbulence(mapping: dict[str, Any], seed: int, rng: np.random.Generator) -> bool:
+    environment = mapping.get("environment")
+    if isinstance(environment, Mapping) and isinstance(environment.get("turbulence"), Mapping):
+        environment["turbulence"]["seed"] = int(seed)
+    return False
+
+
+def _vary_sensors(mapping: dict[str, Any], seed: int, rng: np.random.Generator) -> bool:
+    if isinstance(mapping.get("sensors"), Mapping):
+        mapping["sensors"]["seed"] = int(seed)
+    return False
+
+
+register_variation(
+    Variation("turbulence", "environment.turbulence.seed = K (scenarios with turbulence)", _vary_turbulence)
+)
+register_variation(Variation("sensors", "sensors.seed = K (scenarios with a sensors block)", _vary_sensors))
 
 
 def parse_vary(text: str | Sequence[str] | None) -> tuple[str, ...]:
@@ -314,20 +373,38 @@ def final_tracking(record: FlightRecord) -> tuple[int, float | None]:
 
 @dataclass(frozen=True)
 class SweepJob:
-    """What every run of a sweep shares: the base scenario mapping, the variations and the plant."""
+    """What every run of a sweep shares: the base scenario mapping, the variations and the plant.
+
+    ``plant`` names it; ``model`` is the injected :class:`Plant` (None: ``plant`` is one of
+    :data:`PLANTS`, flown by the batch simulator).
+    """
 
     base: dict[str, Any]
     vary: tuple[str, ...]
     plant: str = "ideal"
+    model: Plant | None = None
 
     @classmethod
     def of(
-        cls, base: Scenario | Mapping[str, Any], vary: Sequence[str] | None = None, plant: str = "ideal"
+        cls, base: Scenario | Mapping[str, Any], vary: Sequence[str] | None = None, plant: str | Plant = "ideal"
     ) -> SweepJob:
-        """A checked job (names validated, the base mapping copied)."""
+        """A checked job (names validated, the base mapping copied); ``plant``: a name of
+        :data:`PLANTS` or an injected :class:`Plant`."""
+        if isinstance(plant, Plant):
+            return cls(base=_base_mapping(base), vary=parse_vary(vary), plant=plant.name, model=plant)
         if plant not in PLANTS:
             raise SweepError(f"--plant: unknown plant {plant!r}; known: {', '.join(PLANTS)}")
         return cls(base=_base_mapping(base), vary=parse_vary(vary), plant=plant)
+
+    @property
+    def extra_keys(self) -> tuple[str, ...]:
+        """The plant's extra row columns (:attr:`Plant.extra_keys`; none for :data:`PLANTS`)."""
+        return () if self.model is None else tuple(self.model.extra_keys)
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        """The columns of this job's rows: :data:`ROW_KEYS` with the plant's extra keys before ``wall_time_s``."""
+        return (*ROW_KEYS[:-1], *self.extra_keys, ROW_KEYS[-1])
 
 
 @dataclass(frozen=True, order=True)
@@ -343,16 +420,23 @@ def tasks_of(seeds: Iterable[int], methods: Sequence[str]) -> list[Task]:
     return [Task(int(s), m) for s in seeds for m in methods]
 
 
-def fly(job: SweepJob, task: Task) -> tuple[Scenario, FlightRecord]:
-    """The variant of ``task`` and its flight (the batch simulator with the job's plant)."""
+def _fly_plant(job: SweepJob, scenario: Scenario, method: str) -> FlightRecord:
+    if job.model is not None:
+        return job.model.fly(scenario, method)
     from formation_core.simulator import simulate
 
+    return simulate(scenario, method=method, **PLANTS[job.plant])
+
+
+def fly(job: SweepJob, task: Task) -> tuple[Scenario, FlightRecord]:
+    """The variant of ``task`` and its flight (the batch simulator, or the job's injected plant)."""
     scenario = variant(job.base, task.seed, job.vary)
-    return scenario, simulate(scenario, method=task.method, **PLANTS[job.plant])
+    return scenario, _fly_plant(job, scenario, task.method)
 
 
-def row_of(task: Task, scenario: Scenario, record: FlightRecord) -> dict[str, Any]:
-    """The ``runs.csv`` row (:data:`ROW_KEYS`) of one flight."""
+def row_of(task: Task, scenario: Scenario, record: FlightRecord, extra_keys: Sequence[str] = ()) -> dict[str, Any]:
+    """The ``runs.csv`` row of one flight: :data:`ROW_KEYS`, with ``extra_keys`` of the record's
+    ``meta`` (a plant's own metrics, :attr:`Plant.extra_keys`) before ``wall_time_s``."""
     metrics = compute_metrics(record)
     survivors, final_err = final_tracking(record)
     row: dict[str, Any] = {
@@ -365,13 +449,16 @@ def row_of(task: Task, scenario: Scenario, record: FlightRecord) -> dict[str, An
         "final_max_tracking_error_m": final_err,
         "rejoined": final_err is not None and final_err <= float(record.tracking_tolerance),
     }
-    return {k: row[k] for k in ROW_KEYS}
+    for key in extra_keys:
+        value = record.meta.get(key)
+        row[key] = value.item() if isinstance(value, np.generic) else value
+    return {k: row[k] for k in (*ROW_KEYS[:-1], *extra_keys, ROW_KEYS[-1])}
 
 
 def run_task(job: SweepJob, task: Task) -> dict[str, Any]:
     """Fly ``task`` and return its row (the function a runner's workers execute)."""
     scenario, record = fly(job, task)
-    return row_of(task, scenario, record)
+    return row_of(task, scenario, record, job.extra_keys)
 
 
 def warm_up(job: SweepJob) -> None:
@@ -380,18 +467,18 @@ def warm_up(job: SweepJob) -> None:
     Run in the parent before local workers fork, the loaded code is inherited: every worker
     starts warm, and a stale cache is compiled once, not once per worker. The SDP solver of the
     re-planning after a collision (cvxpy, imported lazily by formation_core.affine, about 1.5 s)
-    is imported here too, so a run's ``wall_time_s`` does not include it.
+    is imported here too, so a run's ``wall_time_s`` does not include it. An injected plant
+    flies the same one-step flight (its start-up errors, e.g. an aircraft that does not trim,
+    surface here, before any worker starts).
     """
     import importlib.util
-
-    from formation_core.simulator import simulate
 
     if importlib.util.find_spec("cvxpy") is not None:
         import cvxpy  # noqa: F401
 
     base = load_scenario(job.base)
     short = base.with_changes(duration=float(base.dt))
-    simulate(short, method=METHODS[0], **PLANTS[job.plant])
+    _fly_plant(job, short, METHODS[0])
 
 
 # =========================================================================== runners
@@ -606,29 +693,34 @@ def _parse_cell(key: str, text: str) -> Any:
         return int(text)
     if key in _STR_KEYS:
         return text
-    return float(text)
+    try:
+        return float(text)
+    except ValueError:  # a plant's own non-numeric column (Plant.extra_keys)
+        return text
 
 
 class RunsWriter:
     """``runs.csv``: each row appended (and flushed) as it comes; :meth:`finish` rewrites it sorted.
 
-    Opening it checks that ``path`` can be written (:class:`SweepError` naming ``--out``).
+    ``columns``: the header (:data:`ROW_KEYS`, or a job's :attr:`SweepJob.columns`). Opening it
+    checks that ``path`` can be written (:class:`SweepError` naming ``--out``).
     """
 
-    def __init__(self, path: str | os.PathLike[str]) -> None:
+    def __init__(self, path: str | os.PathLike[str], columns: Sequence[str] = ROW_KEYS) -> None:
         self.path = os.fspath(path)
+        self.columns = tuple(columns)
         self.rows: list[dict[str, Any]] = []
         try:
             self._handle = open(self.path, "w", encoding="utf-8", newline="")  # noqa: SIM115 - closed in finish/close
         except OSError as exc:
             raise SweepError(f"--out: cannot write {self.path}: {exc.strerror or exc}") from None
         self._csv = csv.writer(self._handle)
-        self._csv.writerow(ROW_KEYS)
+        self._csv.writerow(self.columns)
         self._handle.flush()
 
     def append(self, row: Mapping[str, Any]) -> None:
         self.rows.append(dict(row))
-        self._csv.writerow([_cell(k, row.get(k)) for k in ROW_KEYS])
+        self._csv.writerow([_cell(k, row.get(k)) for k in self.columns])
         self._handle.flush()
 
     def close(self) -> None:
@@ -643,15 +735,16 @@ class RunsWriter:
         tmp = self.path + ".tmp"
         with open(tmp, "w", encoding="utf-8", newline="") as handle:
             writer = csv.writer(handle)
-            writer.writerow(ROW_KEYS)
+            writer.writerow(self.columns)
             for row in self.rows:
-                writer.writerow([_cell(k, row.get(k)) for k in ROW_KEYS])
+                writer.writerow([_cell(k, row.get(k)) for k in self.columns])
         os.replace(tmp, self.path)
         return self.rows
 
 
 def read_runs_csv(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
-    """The rows of a ``runs.csv``, typed back (ints, floats, bools, None for empty cells)."""
+    """The rows of a ``runs.csv``, typed back (ints, floats, bools, None for empty cells; a plant's
+    extra columns as floats, or the text when it is not a number)."""
     with open(path, encoding="utf-8", newline="") as handle:
         return [{k: _parse_cell(k, v) for k, v in row.items()} for row in csv.DictReader(handle)]
 

@@ -73,6 +73,9 @@ class PlantSpec:
         physics_rate: the vehicle's integration rate [Hz]; ``substep_rate``: the bridge's [Hz].
         mismatch_ki, mismatch_limit, estimate_wind: the bridge's mismatch correction.
         environment: scenario file whose ``environment`` section sets wind and turbulence (None: still air).
+        environment_from_scenario: batch only (:func:`simulate_plant`): the vehicles fly the
+            ``environment`` and ``sensors`` of the scenario being flown (a sweep's seeded
+            variant, ``formation simulate --seed K``) instead of the ``environment`` file's.
         seed: the vehicles' random seed base (vehicle i gets ``seed + i``).
     """
 
@@ -87,6 +90,7 @@ class PlantSpec:
     mismatch_limit: float = 3.0
     estimate_wind: bool = False
     environment: str | None = None
+    environment_from_scenario: bool = False
     seed: int = 1
     altitude: float = FLIGHT_ALTITUDE
 
@@ -153,8 +157,8 @@ class PlantReport:
 class _CapturedVehicle(vehicle_mod.VehicleServer):
     """A :class:`~mavlink_bridge.vehicle.VehicleServer` whose datagrams go to a list, not a socket."""
 
-    def __init__(self, args: argparse.Namespace) -> None:
-        super().__init__(args, out=_Discard())
+    def __init__(self, args: argparse.Namespace, conditions=None) -> None:
+        super().__init__(args, out=_Discard(), conditions=conditions)
         self.sock.close()
         self.outbox: list[bytes] = []
 
@@ -177,11 +181,20 @@ class _Aircraft:
     """One bridge + vehicle pair of the chain (step 3 of the module docstring)."""
 
     def __init__(
-        self, i: int, spec: PlantSpec, p0, v0, airframe: Airframe, throttle_map, substeps: int, period_ms: int
+        self,
+        i: int,
+        spec: PlantSpec,
+        p0,
+        v0,
+        airframe: Airframe,
+        throttle_map,
+        substeps: int,
+        period_ms: int,
+        conditions=None,
     ) -> None:
         parser = vehicle_mod.build_parser()
         args = parser.parse_args([*spec.vehicle_options(i, p0, v0), "--listen", "udp:127.0.0.1:0"])
-        self.vehicle = _CapturedVehicle(args)
+        self.vehicle = _CapturedVehicle(args, conditions)
         self.vehicle.model.set_mode(GUIDED)  # the bridge's start-up: GUIDED, then armed (COMMAND_ACK'd)
         self.vehicle.model.set_armed(True)
         self.vehicle.model._take_events()
@@ -274,6 +287,33 @@ class _Aircraft:
         return self.vehicle.model.crashed
 
 
+REPORT_KEYS: tuple[str, ...] = (
+    "accel_realisation_rms_mps2",
+    "accel_realisation_p99_mps2",
+    "attitude_error_rms_deg",
+    "attitude_error_p99_deg",
+    "aircraft_crashes",
+)
+"""The keys of :meth:`PlantReport.metrics`, which :func:`simulate_plant` also puts in the record's ``meta``."""
+
+
+@dataclass(frozen=True)
+class BatchFlight:
+    """:func:`simulate_plant` with a fixed :class:`PlantSpec` as a picklable ``(scenario, method) -> FlightRecord``.
+
+    What ``formation sweep --plant jsbsim|point-mass`` injects into ``formation_core.sweep`` (a
+    ``Plant``'s ``fly``): each worker process (local or Dask) unpickles it and flies its variant
+    through the whole lockstep chain; the :class:`PlantReport` metrics travel in
+    ``record.meta`` (:data:`REPORT_KEYS`).
+    """
+
+    spec: PlantSpec
+
+    def __call__(self, scenario, method: str) -> FlightRecord:
+        record, _ = simulate_plant(scenario, method, self.spec)
+        return record
+
+
 def simulate_plant(
     scenario,
     method: str = "proposed",
@@ -309,9 +349,14 @@ def simulate_plant(
         adaptive=law.proposed and scenario.virtual_leader,
     )
     report = PlantReport()
+    conditions = None
+    if spec.environment_from_scenario:
+        conditions = (getattr(scenario, "environment", None), getattr(scenario, "sensors", None))
     aircraft = []
     for i in range(n):
-        ac = _Aircraft(i + 1, spec, scenario.p0[i], scenario.v0[i], airframe, throttle_map, substeps, period_ms)
+        ac = _Aircraft(
+            i + 1, spec, scenario.p0[i], scenario.v0[i], airframe, throttle_map, substeps, period_ms, conditions
+        )
         ac.report = report
         aircraft.append(ac)
     agents = []

@@ -285,9 +285,13 @@ def default_autopilot_gains(aircraft: str) -> Path:
     return base / "scenarios" / "airframes" / f"{aircraft.lower()}_autopilot.yaml"
 
 
-def build_model(args: argparse.Namespace):
+def build_model(args: argparse.Namespace, conditions=None):
     """The vehicle's flight model from its options: :class:`VehicleModel` (``--fdm point-mass``)
     or :class:`mavlink_bridge.jsbsim_vehicle.JsbsimVehicleModel` (``--fdm jsbsim``).
+
+    ``conditions``: ``(environment, sensors)`` (``formation_core.environment.Environment`` /
+    ``formation_core.sensors.SensorSpec``, either None) flown instead of ``--environment``'s;
+    the batch chain passes those of the scenario it flies (a sweep's seeded variant).
 
     Raises:
         ValueError: an unknown aircraft (listing those available), a gains file that is missing or
@@ -314,7 +318,9 @@ def build_model(args: argparse.Namespace):
         raise ValueError(f"--autopilot: no gains file {path} for aircraft {aircraft} (write one, see docs/jsbsim.md)")
     gains = AutopilotGains.from_yaml(path)
     environment = sensors = None
-    if getattr(args, "environment", None) is not None:
+    if conditions is not None:
+        environment, sensors = conditions
+    elif getattr(args, "environment", None) is not None:
         environment, sensors = environment_of(args.environment)
     return JsbsimVehicleModel(
         aircraft,
@@ -353,13 +359,14 @@ def environment_of(path: Path):
 class VehicleServer:
     """UDP MAVLink 2 front end of one flight model (:class:`VehicleModel` or the JSBSim one)."""
 
-    def __init__(self, args: argparse.Namespace, out=None) -> None:
+    def __init__(self, args: argparse.Namespace, out=None, conditions=None) -> None:
+        """``conditions``: ``(environment, sensors)`` instead of ``--environment``'s (:func:`build_model`)."""
         self.out = out or sys.stdout
         self.sysid = int(args.sysid)
         if not 1 <= self.sysid <= 255:
             raise ValueError(f"--sysid: must be in 1..255, got {self.sysid}")
         key = load_signing_key(args.signing_key) if args.signing_key else None
-        self.model = build_model(args)
+        self.model = build_model(args, conditions)
         self.codec = MavCodec(self.sysid, mavlink.MAV_COMP_ID_AUTOPILOT1, key=key, link_id=0, log=self.log)
         self.mav = self.codec.mav
         self.accept = set(args.accept_sysid)

@@ -22,7 +22,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from formation_bringup.report import SUMMARY_ROWS, format_metrics  # noqa: F401  (re-exported: one formatter)
@@ -170,6 +170,8 @@ def run(args: argparse.Namespace) -> int:
             plant = plant_spec(
                 argparse.Namespace(fdm=args.plant, aircraft=args.aircraft, airframe=args.airframe), args.scenario
             )
+            # the vehicles fly the flown scenario's environment and sensors (with --seed K: variant K's)
+            plant = replace(plant, environment_from_scenario=True)
         except ValueError as exc:
             print(f"formation simulate: error: {exc}", file=sys.stderr)
             return 2

@@ -3,7 +3,15 @@
 Variant K of the scenario sets its random start and velocity seeds to K (an explicit start or
 explicit velocities are jittered instead: formation_core.sweep, "variations"); the variants of
 seeds S, S+1, ..., S+N-1 are flown with each method on local worker processes (--jobs) or on a
-Dask cluster (--scheduler tcp://HOST:8786).
+Dask cluster (--scheduler tcp://HOST:8786). A scenario with turbulence or sensors gets their
+seeds set to K too (variations turbulence, sensors).
+
+--plant ideal (default) flies the batch simulator; --plant jsbsim (--aircraft, default c172x)
+and --plant point-mass fly each variant through the whole lockstep MAVLink chain in one process
+(mavlink_bridge.batch.simulate_plant: agents, bridges, MAVLink frames, the simulated vehicle),
+exactly what formation simulate SCENARIO --plant jsbsim --seed K flies, with the variant's wind,
+turbulence and sensor noise; its rows gain the chain's realisation metrics
+(accel_realisation_*, attitude_error_*, aircraft_crashes).
 
 Outputs in --out DIR (default runs/<scenario-name>-sweep):
 
@@ -19,7 +27,7 @@ Outputs in --out DIR (default runs/<scenario-name>-sweep):
 * worst/<method>-seed<K>.yaml: the worst runs' variant scenarios, each flyable as it is.
 
 The worst seeds are printed with the command that reruns one
-(formation simulate SCENARIO --method M --seed K).
+(formation simulate SCENARIO --method M --seed K [--plant ... --aircraft ...]).
 """
 
 from __future__ import annotations
@@ -35,6 +43,9 @@ from formation_bringup.commands.simulate import default_out_dir, plain_doc, prog
 
 DEFAULT_SEEDS = 20
 CONNECT_TIMEOUT_S = 10.0
+CHAIN_PLANTS = ("point-mass", "jsbsim")
+"""Plants flown through the lockstep MAVLink chain (mavlink_bridge.batch), injected into formation_core.sweep."""
+DEFAULT_AIRCRAFT = "c172x"
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -67,7 +78,25 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         + f" (default {','.join(VARIATIONS)})",
     )
     p.add_argument(
-        "--plant", default="ideal", metavar="PLANT", help=f"plant model: {', '.join(PLANTS)} (default ideal)"
+        "--plant",
+        default="ideal",
+        metavar="PLANT",
+        help=f"plant model: {', '.join((*PLANTS, *CHAIN_PLANTS))} (default ideal); "
+        + ", ".join(CHAIN_PLANTS)
+        + ": the lockstep MAVLink chain in one process per run (formation simulate --plant)",
+    )
+    p.add_argument(
+        "--aircraft",
+        default=None,
+        metavar="NAME",
+        help=f"--plant jsbsim: JSBSim aircraft (default {DEFAULT_AIRCRAFT}; its identified airframe and "
+        "autopilot gains come from scenarios/airframes/)",
+    )
+    p.add_argument(
+        "--airframe",
+        default=None,
+        metavar="YAML",
+        help="--plant point-mass/jsbsim: the bridge's airframe YAML (default: as formation simulate)",
     )
     p.add_argument(
         "--jobs",
@@ -96,8 +125,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def _check_args(args: argparse.Namespace) -> None:
-    from formation_core.sweep import SweepError
+    from formation_core.sweep import PLANTS, SweepError
 
+    known = (*PLANTS, *CHAIN_PLANTS)
+    if args.plant not in known:
+        raise SweepError(f"--plant: unknown plant {args.plant!r}; known: {', '.join(known)}")
     if args.seeds < 1:
         raise SweepError(f"--seeds: must be >= 1, got {args.seeds}")
     if args.first_seed < 0:
@@ -106,6 +138,55 @@ def _check_args(args: argparse.Namespace) -> None:
         raise SweepError(f"--jobs: must be >= 1, got {args.jobs}")
     if not args.connect_timeout > 0:
         raise SweepError(f"--connect-timeout: must be > 0, got {args.connect_timeout:g}")
+    if args.aircraft is not None and args.plant != "jsbsim":
+        raise SweepError(f"--aircraft: only with --plant jsbsim (got --plant {args.plant})")
+    if args.airframe is not None and args.plant not in CHAIN_PLANTS:
+        raise SweepError(f"--airframe: only with --plant {' or '.join(CHAIN_PLANTS)} (got --plant {args.plant})")
+
+
+def chain_plant(args: argparse.Namespace, scenario_path: str) -> Any:
+    """The ``formation_core.sweep.Plant`` of ``--plant point-mass|jsbsim``: the lockstep MAVLink
+    chain of ``formation simulate --plant`` (the same :class:`mavlink_bridge.batch.PlantSpec`),
+    each vehicle flying its variant's environment and sensors.
+
+    Raises:
+        SweepError: an unknown ``--aircraft`` (listing those JSBSim ships), an aircraft with no
+            identified airframe or autopilot gains, a missing ``--airframe``.
+    """
+    from dataclasses import replace
+    from pathlib import Path
+
+    from formation_core.sweep import Plant, SweepError
+    from mavlink_bridge.batch import REPORT_KEYS, BatchFlight
+    from mavlink_bridge.vehicle import default_autopilot_gains
+
+    from formation_bringup.commands.launch import plant_spec
+
+    aircraft = args.aircraft or DEFAULT_AIRCRAFT
+    options = f"--plant {args.plant}"
+    if args.plant == "jsbsim":
+        from mavlink_bridge.jsbsim_fdm import UnknownAircraft, check_aircraft
+
+        try:
+            check_aircraft(aircraft)
+        except UnknownAircraft as exc:
+            raise SweepError(f"--aircraft: {str(exc).removeprefix('aircraft: ')}") from None
+        gains = default_autopilot_gains(aircraft)
+        if not gains.is_file():
+            raise SweepError(f"--aircraft: no autopilot gains {gains} for {aircraft} (write one, see docs/jsbsim.md)")
+        options += f" --aircraft {aircraft}"
+    if args.airframe is not None:
+        if not Path(args.airframe).is_file():
+            raise SweepError(f"--airframe: no such file {args.airframe}")
+        options += f" --airframe {args.airframe}"
+    spec = plant_spec(argparse.Namespace(fdm=args.plant, aircraft=aircraft, airframe=args.airframe), scenario_path)
+    if not Path(spec.airframe).is_file():
+        raise SweepError(
+            f"--aircraft: no identified airframe {spec.airframe} for {aircraft} "
+            f"(formation airframe identify --aircraft {aircraft} -o {spec.airframe}, or pass --airframe)"
+        )
+    spec = replace(spec, environment_from_scenario=True)
+    return Plant(name=args.plant, fly=BatchFlight(spec), extra_keys=REPORT_KEYS, options=options)
 
 
 def _prepare_out(out_dir: str) -> None:
@@ -141,11 +222,14 @@ def format_summary(summary: Mapping[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def rerun_command(scenario_path: str, method: str, seed: int, vary: Sequence[str]) -> str:
-    """The ``formation simulate`` command line that flies variant ``seed`` with ``method``."""
+def rerun_command(scenario_path: str, method: str, seed: int, vary: Sequence[str], plant_options: str = "") -> str:
+    """The ``formation simulate`` command line that flies variant ``seed`` with ``method``
+    (``plant_options``: e.g. ``--plant jsbsim --aircraft c172x``)."""
     from formation_core.sweep import VARIATIONS
 
     extra = "" if tuple(vary) == tuple(VARIATIONS) else f" --vary {','.join(vary)}"
+    if plant_options:
+        extra += f" {plant_options}"
     return f"formation simulate {scenario_path} --method {method} --seed {seed}{extra}"
 
 
@@ -191,12 +275,13 @@ def run(args: argparse.Namespace) -> int:
     methods = parse_methods(args.method)
     vary = parse_vary(args.vary)
     scenario = load_scenario(args.scenario)
-    job = SweepJob.of(scenario, vary, args.plant)
+    plant = chain_plant(args, args.scenario) if args.plant in CHAIN_PLANTS else args.plant
+    job = SweepJob.of(scenario, vary, plant)
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     tasks = tasks_of(seeds, methods)
     out_dir = args.out if args.out is not None else default_out_dir(scenario.name, "sweep")
     _prepare_out(out_dir)
-    writer = RunsWriter(os.path.join(out_dir, "runs.csv"))  # checks that --out can be written
+    writer = RunsWriter(os.path.join(out_dir, "runs.csv"), job.columns)  # checks that --out can be written
     try:
         if args.scheduler is not None:
             runner: Any = DaskRunner(args.scheduler, job, timeout=args.connect_timeout)
@@ -254,7 +339,7 @@ def run(args: argparse.Namespace) -> int:
 
     print(
         f"scenario {scenario.name}, {len(seeds)} seeds ({seeds[0]}-{seeds[-1]}), vary {','.join(vary)}, "
-        f"plant {args.plant}, on {where}"
+        f"plant {job.model.options.removeprefix('--plant ') if job.model is not None else args.plant}, on {where}"
     )
     print(format_summary(summary))
     for method, m in summary["methods"].items():
@@ -267,7 +352,8 @@ def run(args: argparse.Namespace) -> int:
             for w in m["worst"]
         )
         print(f"worst {method} seeds: {named}")
-        print(f"  rerun: {rerun_command(args.scenario, method, m['worst'][0]['seed'], vary)}")
+        options = job.model.options if job.model is not None else ""
+        print(f"  rerun: {rerun_command(args.scenario, method, m['worst'][0]['seed'], vary, options)}")
     for item in summary["lost"]:
         print(f"lost: seed {item['seed']} [{item['method']}]: {item['error']}")
     print(f"wrote {out_dir}/ ({', '.join(files)})")
