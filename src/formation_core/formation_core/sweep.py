@@ -3,7 +3,7 @@
 One run's accuracy is a draw from its start, so results are reported as distributions over
 *variants* of a scenario. Variant ``K`` of a scenario is the scenario with every registered
 variation in ``vary`` applied with seed ``K`` (:func:`variant`); the variations live in one
-registry, :data:`VARIATIONS`, so later ones (wind, sensor noise) are added in one place:
+registry, :data:`VARIATIONS`, so new ones are added in one place:
 
 * ``start``: a ``random_box`` start gets ``initial.positions.random_box.seed = K``; an
   explicit start is jittered by a uniform draw in ``[-START_JITTER_M, +START_JITTER_M]`` m
