@@ -24,6 +24,9 @@ It measures, on the machine it runs on:
    whole command (under 60 s on 2 cores).
 6. ``formation view`` (the live view, ``benchmarks/view_cost.py``): CPU of serving a 7-aircraft
    real-time flight to one Foxglove client, and the flight's accuracy with and without it.
+7. JSBSim (``benchmarks/jsbsim_cost.py``): the batch ``--plant jsbsim`` run of
+   scenarios/c172x_obstacles.yaml as a real-time factor, and a 7-aircraft lockstep MAVLink launch
+   through JSBSim against the same launch on the point-mass vehicle (wall-time ratio, target <= 2).
 
 Raw numbers go to benchmarks/results/latest.json. Timings on a shared machine are noisy:
 every figure is a median, CPU time (time.process_time) is reported next to wall time, and the
@@ -767,6 +770,7 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
     add("python benchmarks/run.py --sections batch,scaling   # only some (batch, scaling, lockstep, realtime, sweep)")
     add("python benchmarks/run.py --sections realtime --realtime-sizes 50 --agents-per-process 25,50 --domain 150")
     add("python benchmarks/run.py --sections view       # the Foxglove view's cost (not in the default run)")
+    add("python benchmarks/run.py --sections jsbsim   # JSBSim: batch RTF, launch vs point-mass (domains 230-231)")
     add("```")
     add("")
     add("It rewrites this file, `docs/benchmarks_scaling.png` and `benchmarks/results/latest.json`. The ROS")
@@ -1071,6 +1075,12 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
         view_lines, view_targets = report_view(res["view"], fmt)
         lines += view_lines
         targets += view_targets
+    if "jsbsim" in res:
+        from jsbsim_cost import report_jsbsim
+
+        jsbsim_lines, jsbsim_targets = report_jsbsim(res["jsbsim"], fmt)
+        lines += jsbsim_lines
+        targets += jsbsim_targets
     add("## Targets")
     add("")
     add("| target | measured | |")
@@ -1108,7 +1118,7 @@ def int_list(text: str) -> list[int]:
     return values
 
 
-SECTIONS = ("batch", "scaling", "lockstep", "realtime", "sweep", "view", "auth")
+SECTIONS = ("batch", "scaling", "lockstep", "realtime", "sweep", "view", "auth", "jsbsim")
 
 
 def keep_sections(res: dict, ran: set[str], previous: Path) -> None:
@@ -1132,8 +1142,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer repeats, steps and agents (about 3 minutes)")
     ap.add_argument(
         "--sections",
-        default="batch,scaling,lockstep,realtime,sweep,auth",
-        help="comma-separated subset of batch,scaling,lockstep,realtime,sweep,view,auth (default: all but view)",
+        default="batch,scaling,lockstep,realtime,sweep,auth,jsbsim",
+        help="comma-separated subset of batch,scaling,lockstep,realtime,sweep,view,auth,jsbsim (default: all but view)",
     )
     ap.add_argument("--out", type=Path, default=DOCS / "benchmarks.md", help="report to write")
     ap.add_argument("--domain", type=int, default=None, help="first ROS_DOMAIN_ID of the ROS runs (default 180)")
@@ -1194,6 +1204,10 @@ def main(argv: list[str] | None = None) -> int:
 
             res["view"] = bench_view(formation_cmd(), ros_env, 20.0, base + 30, work, proc_cpu, loadavg)
             log(f"view: {res['view']}")
+        if "jsbsim" in sections:
+            from jsbsim_cost import bench_jsbsim
+
+            res["jsbsim"] = bench_jsbsim(formation_cmd(), run_launch, loadavg, base + 50, work, quick, log)
         if "auth" in sections:
             res["auth"] = {"messages": auth_cost.bench_messages(500 if quick else 2000)}
             res["auth"]["flights"] = auth_cost.bench_flights(
