@@ -562,7 +562,9 @@ class LocalRunner:
             for task in tasks:
                 try:
                     yield Outcome(task, row=self.func(self.job, task))
-                except FormationError as exc:  # the flight itself failed (e.g. a non-finite state)
+                except (ValueError, RuntimeError) as exc:
+                    # the flight itself failed (a non-finite state; an injected plant's aircraft that does not
+                    # trim at this variant's start): reported lost, as a worker process's exception is
                     yield Outcome(task, error=_describe(exc))
             return
         pending: dict[Future, Task] = {self._pool.submit(_local_task, t): t for t in tasks}

@@ -94,6 +94,22 @@ def test_an_injected_plant_flies_every_run_and_its_metrics_become_columns(tmp_pa
     }
 
 
+def failing_on_1002(scenario: Scenario, method: str) -> FlightRecord:
+    """A stand-in plant whose aircraft 'does not trim' at variant 1002 (a plant's own ValueError)."""
+    if "variant seed 1002" in scenario.description:
+        raise ValueError("aircraft: JSBSim could not trim c172x at 12 m/s")
+    return halved_speed_plant(scenario, method)
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_a_run_whose_plant_raises_is_lost_and_the_sweep_goes_on(jobs: int) -> None:
+    job = sw.SweepJob.of(weather(duration=0.3), plant=sw.Plant("flaky", failing_on_1002))
+    with sw.LocalRunner(job, jobs) as runner:
+        outcomes = sorted(runner.outcomes(sw.tasks_of([1001, 1002, 1003], ["proposed"])), key=lambda o: o.task)
+    assert [o.row is not None for o in outcomes] == [True, False, True]
+    assert outcomes[1].error == "ValueError: aircraft: JSBSim could not trim c172x at 12 m/s"
+
+
 def test_a_plant_name_or_column_may_not_clash() -> None:
     with pytest.raises(ValueError, match=r"Plant\.name"):
         sw.Plant("ideal", halved_speed_plant)
