@@ -528,7 +528,8 @@ def run(args: argparse.Namespace) -> int:
                 if name == "view" and flight_started is None:
                     print("formation launch: --view: the view exited before the flight started", file=sys.stderr)
                     status = 2  # the clock would wait for its subscription for ever
-                elif name == "view":
+                    continue
+                if name == "view":
                     continue  # the view is a spectator: the flight goes on without it
                 if flight_started is not None:  # a fault of the flight, in the report; the flight goes on
                     watch.process_exited(name, code, monitor.scenario_time(), time.monotonic() - flight_started)
