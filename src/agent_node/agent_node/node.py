@@ -45,6 +45,7 @@ from formation_core.control import FormationLaw
 from formation_core.errors import FormationError
 from formation_core.obstacles import ObstacleField
 from formation_core.scenario import load_scenario
+from formation_core.tracking import PlanTracking
 from formation_ros.convert import (
     BadMessage,
     affine_from_msg,
@@ -143,6 +144,21 @@ class AgentNode(Node):
             "ideal: integrate the double integrator with RK4; external: state from /uav<id>/vehicle_state",
             choices=("ideal", "external"),
         )
+        track_kp = declare(
+            self,
+            "track_kp",
+            0.0,
+            "plant: external, lockstep: plan tracking (deviation D20): fly the plan as on the ideal plant and "
+            "command its acceleration plus kp (p_plan - p) + kv (v_plan - v) [1/s^2]; 0 with track_kv 0: off",
+            min_value=0.0,
+            max_value=100.0,
+        )
+        track_kv = declare(
+            self, "track_kv", 0.0, "plan tracking: velocity gain kv [1/s]", min_value=0.0, max_value=100.0
+        )
+        track_limit = declare(
+            self, "track_limit", 3.0, "plan tracking: bound on the correction [m/s^2]", min_value=1e-6, max_value=1e3
+        )
         self.role_param = declare(
             self,
             "role",
@@ -177,6 +193,11 @@ class AgentNode(Node):
         )
         # An external plant (the MAVLink bridge) reports its aircraft's own crash.
         self.core.simulate_crashes = self.plant != "external"
+        self.tracking = PlanTracking(track_kp, track_kv, track_limit)
+        if self.tracking.active and (self.plant != "external" or self.mode != "lockstep"):
+            raise FormationError("parameter track_kp/track_kv: plan tracking needs plant external and mode lockstep")
+        #: plan tracking: the aircraft's measured state (p, v) at the step being planned
+        self.measured = (self.core.p.copy(), self.core.v.copy())
         self.is_leader = self.index in self.scenario.leaders
         self.law: FormationLaw | None = None
         self.obstacles = ObstacleField(self.scenario.obstacles)
@@ -339,6 +360,11 @@ class AgentNode(Node):
             return
         if not self.vehicle_ready and sample.status == AgentState.STATUS_OK and self.step_k == 0:
             self.vehicle_ready = True
+            if self.tracking.active:  # D20: the aircraft's state at the start, as the telemetry has it
+                self.measured = (
+                    np.array(sample.p[: self.dim], dtype=float),
+                    np.array(sample.v[: self.dim], dtype=float),
+                )
             self.get_logger().info(f"uav{self.agent_id}: aircraft armed in GUIDED: joining the swarm's clock")
             self.publish_state()
         elif sample.step == self.awaiting_vehicle:
@@ -347,8 +373,11 @@ class AgentNode(Node):
     def accept_flown_step(self, sample: AgentSample) -> None:
         """Lockstep, plant: external: the aircraft's state at the end of the step it flew (k + 1)
         replaces the plan's; published as this agent's state k + 1, and the next step may run."""
-        self.core.p = np.array(sample.p[: self.dim], dtype=float)
-        self.core.v = np.array(sample.v[: self.dim], dtype=float)
+        p, v = np.array(sample.p[: self.dim], dtype=float), np.array(sample.v[: self.dim], dtype=float)
+        if self.tracking.active:  # D20: the agent's own state stays its plan
+            self.measured = (p, v)
+        else:
+            self.core.p, self.core.v = p, v
         if sample.crashed and not self.core.crashed:
             self.get_logger().error(f"uav{self.agent_id}: the aircraft reports a crash")
             self.core.crash()
@@ -409,13 +438,17 @@ class AgentNode(Node):
             return
         bucket = self.states.at(k)
         others = self._neighbours(bucket[a] for a in expected)
-        v_k = self.core.v.copy()
+        p_k, v_k = self.core.p.copy(), self.core.v.copy()
         self.core.step(self.law, others, affine, vl.p, vl.v, vl.a, self.obstacles, k * self.dt, self.dt)
         if self.plant == "external" and not self.core.crashed:
             # The aircraft flies the step: command the acceleration that takes it to the plan's
             # velocity, and publish state k + 1 once its measured state arrives (accept_flown_step).
+            # With plan tracking (D20) the plan's acceleration plus the pull onto the plan.
             self.awaiting_vehicle = k + 1
-            self._command = ((self.core.v - v_k) / self.dt, k * self.dt)
+            u = (self.core.v - v_k) / self.dt
+            if self.tracking.active:
+                u = self.tracking.command(u, p_k, v_k, *self.measured)
+            self._command = (u, k * self.dt)
             self.publish_command()
             return
         self._enter_step(k + 1)

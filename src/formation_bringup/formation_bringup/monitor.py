@@ -31,9 +31,13 @@ from formation_ros import auth, names, qos
 class FlightMonitor(Node):
     """Feeds a :class:`formation_ros.flight_log.FlightLog` from the swarm's topics."""
 
-    def __init__(self, num_agents: int, dim: int, realtime: bool, aggregate: bool = False) -> None:
+    def __init__(
+        self, num_agents: int, dim: int, realtime: bool, aggregate: bool = False, vehicle_states: bool = False
+    ) -> None:
         """``aggregate``: real time, read the agents' states from ``/formation/agent_states`` (the
-        agent hosts' one message per tick) instead of every ``/uav<i>/state``."""
+        agent hosts' one message per tick) instead of every ``/uav<i>/state``. ``vehicle_states``:
+        the track is the aircraft's, ``/uav<i>/vehicle_state`` (the MAVLink bridges' measured
+        states), not the agents' own states (plan tracking, deviation D20: those are the plans)."""
         super().__init__("formation_monitor")
         self.n = num_agents
         self.dim = dim
@@ -51,9 +55,13 @@ class FlightMonitor(Node):
             ),
             names.AFFINE: auth.subscription(self, AffineTransform, names.AFFINE, self._on_affine, stream_in),
         }
-        subscribe_agent_states(
-            self, num_agents, self._on_state, stream_in, aggregate, realtime, aggregate_qos=stream_in
-        )
+        if vehicle_states:
+            for j in range(1, num_agents + 1):
+                auth.subscription(self, AgentState, names.vehicle_state(j), self._on_state, stream_in)
+        else:
+            subscribe_agent_states(
+                self, num_agents, self._on_state, stream_in, aggregate, realtime, aggregate_qos=stream_in
+            )
         self.alarms: dict[tuple[str, str, str, int], Alarm] = {}  # (receiver, topic, sender, reason) -> latest
         self.first_alarm: float | None = None  # wall time of the first alarm heard [s since epoch]
         self.first_heard: dict[tuple[str, str, str, int], float] = {}  # per alarm key, wall time [s]

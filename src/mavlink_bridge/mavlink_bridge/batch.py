@@ -42,6 +42,7 @@ from formation_core.flight import Airframe
 from formation_core.obstacles import ObstacleField
 from formation_core.result import FlightRecord
 from formation_core.simulator import affine_targets, flight_record, make_plan
+from formation_core.tracking import PlanTracking
 from formation_core.virtual_leader import VirtualLeader
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -72,6 +73,10 @@ class PlantSpec:
         aircraft: JSBSim aircraft; ``autopilot``: its gains YAML (None: the shipped default).
         physics_rate: the vehicle's integration rate [Hz]; ``substep_rate``: the bridge's [Hz].
         mismatch_ki, mismatch_limit, estimate_wind: the bridge's mismatch correction.
+        track_kp, track_kv, track_limit: plan tracking (deviation D20,
+            :class:`formation_core.tracking.PlanTracking`): the agents fly their plans as on the
+            ideal plant and command the aircraft the plan's acceleration plus a bounded PD pull
+            onto it; 0, 0: off (the agents re-plan from the measured state).
         environment: scenario file whose ``environment`` section sets wind and turbulence (None: still air).
         seed: the vehicles' random seed base (vehicle i gets ``seed + i``).
     """
@@ -89,6 +94,20 @@ class PlantSpec:
     environment: str | None = None
     seed: int = 1
     altitude: float = FLIGHT_ALTITUDE
+    track_kp: float = 0.0
+    track_kv: float = 0.0
+    track_limit: float = 3.0
+
+    @property
+    def tracking(self) -> PlanTracking:
+        """The agents' plan tracking (D20) of this plant."""
+        return PlanTracking(self.track_kp, self.track_kv, self.track_limit)
+
+    def agent_parameters(self) -> dict[str, object]:
+        """The agent nodes' parameters for this plant: plan tracking when it is on, else none."""
+        if not self.tracking.active:
+            return {}
+        return {"track_kp": self.track_kp, "track_kv": self.track_kv, "track_limit": self.track_limit}
 
     def vehicle_options(self, i: int, p0: Sequence[float], v0: Sequence[float], lockstep: bool = True) -> list[str]:
         """``formation vehicle`` options of aircraft ``i`` (1-based), as the launcher passes them
@@ -331,6 +350,15 @@ def simulate_plant(
     rec_vl_p = np.empty((k_total, d))
     rec_vl_v = np.empty((k_total, d))
     rec_scale = np.empty(k_total)
+    tracking = spec.tracking
+    # The aircraft's measured states, from their first telemetry on (with plan tracking the
+    # agents' own states are their plans; without, the scenario's start is state 0, as an agent
+    # node publishes it).
+    first = [ac.sample for ac in aircraft]
+    if tracking.active and any(s is None for s in first):
+        raise RuntimeError("lockstep batch: an aircraft sent no telemetry at the start")
+    meas_p = [np.array(first[i].p[:d]) if tracking.active else np.array(scenario.p0[i], dtype=float) for i in range(n)]
+    meas_v = [np.array(first[i].v[:d]) if tracking.active else np.array(scenario.v0[i], dtype=float) for i in range(n)]
     wall0 = time.perf_counter()
     for k in range(k_total):
         t = float(rec_t[k])
@@ -339,8 +367,8 @@ def simulate_plant(
         vls = vl.tick(t, dt, forces[alive])
         affine = plan.maneuver.time_warped(vls.tau, vls.speed_scale)
         p_star, v_star, _ = affine_targets(nominal, affine)
-        rec_p[k] = [a.p for a in agents]
-        rec_v[k] = [a.v for a in agents]
+        rec_p[k] = meas_p if tracking.active else [a.p for a in agents]
+        rec_v[k] = meas_v if tracking.active else [a.v for a in agents]
         rec_ps[k], rec_vs[k] = p_star, v_star
         rec_crashed[k] = ~alive
         rec_vl_p[k], rec_vl_v[k], rec_scale[k] = vls.p, vls.v, vls.speed_scale
@@ -351,13 +379,18 @@ def simulate_plant(
             if agent.crashed:
                 continue
             others = {j: s for j, s in enumerate(samples) if j != i and alive[j]}
-            v_k = agent.v.copy()
+            p_k, v_k = agent.p.copy(), agent.v.copy()
             agent.step(law, others, affine, vls.p, vls.v, vls.a, field_, t, dt)
             u = (agent.v - v_k) / dt
+            if tracking.active:
+                u = tracking.command(u, p_k, v_k, meas_p[i], meas_v[i])
             rec_u[k, i] = u
             end = aircraft[i].fly(k, np.concatenate((u, np.zeros(3 - d))))
-            agent.p, agent.v = np.array(end.p[:d]), np.array(end.v[:d])
-            report.accel_error.append(float(np.linalg.norm((agent.v - v_k) / dt - u)))
+            v_before = meas_v[i]
+            meas_p[i], meas_v[i] = np.array(end.p[:d]), np.array(end.v[:d])
+            if not tracking.active:
+                agent.p, agent.v = meas_p[i], meas_v[i]
+            report.accel_error.append(float(np.linalg.norm((meas_v[i] - v_before) / dt - u)))
             if aircraft[i].crashed is not None and not agent.crashed:
                 report.crashes.append(f"uav{i + 1} at t = {t + dt:.1f} s: {aircraft[i].crashed}")
                 agent.crash()

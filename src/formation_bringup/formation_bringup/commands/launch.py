@@ -199,6 +199,7 @@ def node_specs(
     observers: int = 0,
     agents_per_process: int = 1,
     aggregate: bool | None = None,
+    agent_parameters: dict[str, object] | None = None,
 ) -> list[ProcessSpec]:
     """The processes of one swarm: planner, virtual leader, obstacle server, one per agent.
 
@@ -207,7 +208,8 @@ def node_specs(
     ``agents_per_process`` > 1: ``agent_node.host`` processes of that many agents each (one
     virtual-leader subscription per process) instead of one ``agent_node.node`` per agent; in
     real time they also publish ``/formation/agent_states``, which the planner, the virtual
-    leader and the obstacle server then read (:func:`aggregates_states`)."""
+    leader and the obstacle server then read (:func:`aggregates_states`). ``agent_parameters``:
+    further parameters of every agent (the plant's, :meth:`mavlink_bridge.batch.PlantSpec.agent_parameters`)."""
     py = sys.executable
     sim_time = "true" if mode == "lockstep" else "false"
     groups = agent_groups(n, agents_per_process) if agents_per_process > 1 else []
@@ -228,16 +230,17 @@ def node_specs(
         ProcessSpec("obstacles", [py, "-m", "obstacle_server.node", "--ros-args", *common, *swarm]),
     ]
     agent_plant = "external" if plant == "mavlink" else "ideal"
+    extra = [a for name, value in (agent_parameters or {}).items() for a in ("-p", f"{name}:={_param(value)}")]
     if groups:
         for ids in groups:
             host = [py, "-m", "agent_node.host", "--agents", f"{ids[0]}-{ids[-1]}"]
             host += ["--aggregate-states"] if aggregate else []
             host += ["--ros-args", *common, *mm]
-            specs.append(ProcessSpec(f"agents{ids[0]}-{ids[-1]}", [*host, "-p", f"plant:={agent_plant}"]))
+            specs.append(ProcessSpec(f"agents{ids[0]}-{ids[-1]}", [*host, "-p", f"plant:={agent_plant}", *extra]))
         return specs
     for i in range(1, n + 1):
         agent = [py, "-m", "agent_node.node", "--ros-args", "-r", f"__ns:=/uav{i}", *common, *mm]
-        agent += ["-p", f"agent_id:={i}", "-p", f"plant:={agent_plant}"]
+        agent += ["-p", f"agent_id:={i}", "-p", f"plant:={agent_plant}", *extra]
         specs.append(ProcessSpec(f"uav{i}", agent))
     return specs
 
@@ -263,8 +266,10 @@ def plant_spec(args: argparse.Namespace, scenario_path: str):
     ``--fdm point-mass`` flies ``--airframe`` (default the aerobatic airframe) on both ends;
     ``--fdm jsbsim`` flies JSBSim's ``--aircraft`` behind its autopilot, the bridges inverting
     eq. 4 with the aircraft's identified airframe (``scenarios/airframes/<aircraft>.yaml``,
-    ``formation airframe identify``) and closing the loop on the realised acceleration; the
-    scenario's ``environment`` section sets the wind and turbulence."""
+    ``formation airframe identify``) with the wind estimated from the telemetry; the agents fly
+    their plans and the aircraft track them (plan tracking, deviation D20: ``JSBSIM_TRACK_KP``,
+    ``JSBSIM_TRACK_KV``, the bridges' mismatch integrators off); the scenario's ``environment``
+    section sets the wind and turbulence."""
     from mavlink_bridge.batch import PlantSpec
 
     airframes = repo_root() / "scenarios" / "airframes"
@@ -278,6 +283,9 @@ def plant_spec(args: argparse.Namespace, scenario_path: str):
             substep_rate=LOCKSTEP_SUBSTEP_RATE,
             mismatch_ki=JSBSIM_MISMATCH_KI,
             estimate_wind=True,
+            track_kp=JSBSIM_TRACK_KP,
+            track_kv=JSBSIM_TRACK_KV,
+            track_limit=JSBSIM_TRACK_LIMIT,
             environment=str(Path(scenario_path).resolve()),
         )
     airframe = args.airframe or airframes / "aerobatic.yaml"
@@ -286,7 +294,13 @@ def plant_spec(args: argparse.Namespace, scenario_path: str):
 
 #: --fdm jsbsim: JSBSim's integration rate (divides the 20 ms substep) and the bridges' mismatch integrator.
 JSBSIM_PHYSICS_RATE = 100.0
-JSBSIM_MISMATCH_KI = 1.0
+JSBSIM_MISMATCH_KI = 0.0
+#: --fdm jsbsim: plan tracking (deviation D20, formation_core.tracking): kp [1/s^2], kv [1/s], the
+#: correction's bound [m/s^2]. kv > (tau + dead time) kp with the c172x's along-track lag of about
+#: 1.3 s (Routh); measured on the JSBSim scenarios (docs/jsbsim.md).
+JSBSIM_TRACK_KP = 0.3
+JSBSIM_TRACK_KV = 1.0
+JSBSIM_TRACK_LIMIT = 3.0
 
 
 def mavlink_specs(
@@ -432,7 +446,11 @@ def run(args: argparse.Namespace) -> int:
     # A signed state inside an aggregate is not its signed bytes (formation_ros.auth): signed runs
     # read every /uav<i>/state.
     aggregate = aggregates_states(args.mode, getattr(args, "agents_per_process", 1)) and not keys.secure
-    monitor = FlightMonitor(scenario.num_agents, scenario.dim, realtime, aggregate)
+    plant = plant_spec(args, scenario_path) if args.plant == "mavlink" else None
+    # Plan tracking (deviation D20, lockstep only): the agents' states are their plans, the
+    # aircraft's measured states are the track
+    agent_parameters = plant.agent_parameters() if plant is not None and not realtime else {}
+    monitor = FlightMonitor(scenario.num_agents, scenario.dim, realtime, aggregate, bool(agent_parameters))
     group = ProcessGroup(env, echo=echo)
     observers = 1 + (1 if args.record else 0)  # the monitor (and the recorder) must see step 0
     specs = node_specs(
@@ -445,13 +463,14 @@ def run(args: argparse.Namespace) -> int:
         observers,
         getattr(args, "agents_per_process", 1),
         aggregate,
+        agent_parameters,
     )
-    if args.plant == "mavlink":
+    if plant is not None:
         key = str(Path(args.signing_key).resolve()) if args.signing_key else None
         vehicles = mavlink_specs(
             scenario,
             domain,
-            plant_spec(args, scenario_path),
+            plant,
             key,
             getattr(args, "vehicles_per_process", 0),
             getattr(args, "bridges_per_process", 0),
