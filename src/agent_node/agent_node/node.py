@@ -159,6 +159,12 @@ class AgentNode(Node):
         track_limit = declare(
             self, "track_limit", 3.0, "plan tracking: bound on the correction [m/s^2]", min_value=1e-6, max_value=1e3
         )
+        self.track_clip_along = declare(
+            self,
+            "track_clip_along",
+            False,
+            "plan tracking: clip the command's along-track part to the scenario's limits.u_along (D19)",
+        )
         self.role_param = declare(
             self,
             "role",
@@ -447,7 +453,8 @@ class AgentNode(Node):
             self.awaiting_vehicle = k + 1
             u = (self.core.v - v_k) / self.dt
             if self.tracking.active:
-                u = self.tracking.command(u, p_k, v_k, *self.measured)
+                along = self.law.u_along if self.track_clip_along else None
+                u = self.tracking.command(u, p_k, v_k, *self.measured, along)
             self._command = (u, k * self.dt)
             self.publish_command()
             return

@@ -75,7 +75,23 @@ class PlanTracking:
         return c * (self.limit / norm) if norm > self.limit else c
 
     def command(
-        self, a_plan: np.ndarray, p_plan: np.ndarray, v_plan: np.ndarray, p: np.ndarray, v: np.ndarray
+        self,
+        a_plan: np.ndarray,
+        p_plan: np.ndarray,
+        v_plan: np.ndarray,
+        p: np.ndarray,
+        v: np.ndarray,
+        u_along: tuple[float, float] | None = None,
     ) -> np.ndarray:
-        """The acceleration to command: ``a_plan`` plus :meth:`correction` at the step's start."""
-        return np.asarray(a_plan, dtype=float) + self.correction(p_plan, v_plan, p, v)
+        """The acceleration to command: ``a_plan`` plus :meth:`correction` at the step's start.
+
+        ``u_along``: the law's along-track envelope (brake, accelerate) of deviation D19: the
+        command's component along the aircraft's velocity ``v`` is clipped to it, as the plan's
+        is (an engine gives no more; asking more only keeps the throttle at a stop longer)."""
+        u = np.asarray(a_plan, dtype=float) + self.correction(p_plan, v_plan, p, v)
+        speed = float(np.linalg.norm(v))
+        if u_along is None or speed < 1e-9:
+            return u
+        e = np.asarray(v, dtype=float) / speed
+        along = float(u @ e)
+        return u + (min(max(along, u_along[0]), u_along[1]) - along) * e

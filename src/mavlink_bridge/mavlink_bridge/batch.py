@@ -76,7 +76,8 @@ class PlantSpec:
         track_kp, track_kv, track_limit: plan tracking (deviation D20,
             :class:`formation_core.tracking.PlanTracking`): the agents fly their plans as on the
             ideal plant and command the aircraft the plan's acceleration plus a bounded PD pull
-            onto it; 0, 0: off (the agents re-plan from the measured state).
+            onto it; 0, 0: off (the agents re-plan from the measured state). ``track_clip_along``:
+            the command's along-track part clipped to the scenario's ``limits.u_along`` too.
         environment: scenario file whose ``environment`` section sets wind and turbulence (None: still air).
         seed: the vehicles' random seed base (vehicle i gets ``seed + i``).
     """
@@ -89,6 +90,7 @@ class PlantSpec:
     substep_rate: float = 50.0
     mismatch_ki: float = 0.0
     mismatch_ki_along: float = -1.0
+    mismatch_ki_vertical: float = -1.0
     mismatch_limit: float = 3.0
     estimate_wind: bool = False
     environment: str | None = None
@@ -97,6 +99,7 @@ class PlantSpec:
     track_kp: float = 0.0
     track_kv: float = 0.0
     track_limit: float = 3.0
+    track_clip_along: bool = False
 
     @property
     def tracking(self) -> PlanTracking:
@@ -107,7 +110,12 @@ class PlantSpec:
         """The agent nodes' parameters for this plant: plan tracking when it is on, else none."""
         if not self.tracking.active:
             return {}
-        return {"track_kp": self.track_kp, "track_kv": self.track_kv, "track_limit": self.track_limit}
+        return {
+            "track_kp": self.track_kp,
+            "track_kv": self.track_kv,
+            "track_limit": self.track_limit,
+            "track_clip_along": self.track_clip_along,
+        }
 
     def vehicle_options(self, i: int, p0: Sequence[float], v0: Sequence[float], lockstep: bool = True) -> list[str]:
         """``formation vehicle`` options of aircraft ``i`` (1-based), as the launcher passes them
@@ -138,6 +146,7 @@ class PlantSpec:
             "vertical": "hold",
             "mismatch_ki": self.mismatch_ki,
             "mismatch_ki_along": self.mismatch_ki_along,
+            "mismatch_ki_vertical": self.mismatch_ki_vertical,
             "mismatch_limit": self.mismatch_limit,
             "estimate_wind": self.estimate_wind,
         }
@@ -213,6 +222,7 @@ class _Aircraft:
             spec.mismatch_limit,
             estimate_wind=spec.estimate_wind,
             ki_along=None if spec.mismatch_ki_along < 0.0 else spec.mismatch_ki_along,
+            ki_vertical=None if spec.mismatch_ki_vertical < 0.0 else spec.mismatch_ki_vertical,
         )
         self.solver = SetpointSolver(
             airframe, Limits.from_airframe(airframe), "hold", corrector, throttle_map=throttle_map
@@ -383,7 +393,7 @@ def simulate_plant(
             agent.step(law, others, affine, vls.p, vls.v, vls.a, field_, t, dt)
             u = (agent.v - v_k) / dt
             if tracking.active:
-                u = tracking.command(u, p_k, v_k, meas_p[i], meas_v[i])
+                u = tracking.command(u, p_k, v_k, meas_p[i], meas_v[i], law.u_along if spec.track_clip_along else None)
             rec_u[k, i] = u
             end = aircraft[i].fly(k, np.concatenate((u, np.zeros(3 - d))))
             v_before = meas_v[i]

@@ -184,7 +184,10 @@ class MismatchCorrector:
       for ``u + c``. Along track (gain ``ki_along``, default ``ki``) this integrates on the
       thrust; across track (``ki``) on the load factor and bank. Across track the aircraft's
       attitude lag makes (u_cmd - a_realised) mostly a phase error, which a fast integrator
-      turns into an oscillation: keep ``ki`` small there. ``ki = ki_along = 0`` switches it off.
+      turns into an oscillation: keep ``ki`` small there. ``ki_vertical`` (default ``ki``) is the
+      gain of the across-track error's vertical (world up) part alone: the load factor's bias,
+      e.g. the JSBSim c172x's lift at idle, which no feedback but the altitude hold's sees.
+      ``ki = ki_along = ki_vertical = 0`` switches it off.
     """
 
     def __init__(
@@ -194,15 +197,17 @@ class MismatchCorrector:
         wind_tau: float = 2.0,
         estimate_wind: bool = False,
         ki_along: float | None = None,
+        ki_vertical: float | None = None,
     ) -> None:
         ki_along = ki if ki_along is None else ki_along
-        gains_ok = all(math.isfinite(g) and g >= 0.0 for g in (ki, ki_along))
+        ki_vertical = ki if ki_vertical is None else ki_vertical
+        gains_ok = all(math.isfinite(g) and g >= 0.0 for g in (ki, ki_along, ki_vertical))
         if not (gains_ok and math.isfinite(limit) and limit >= 0.0 and wind_tau > 0.0):
             raise ValueError(
-                f"mismatch correction: needs ki, ki_along >= 0, limit >= 0, wind_tau > 0; "
-                f"got {ki}, {ki_along}, {limit}, {wind_tau}"
+                f"mismatch correction: needs ki, ki_along, ki_vertical >= 0, limit >= 0, wind_tau > 0; "
+                f"got {ki}, {ki_along}, {ki_vertical}, {limit}, {wind_tau}"
             )
-        self.ki, self.ki_along, self.limit = ki, ki_along, limit
+        self.ki, self.ki_along, self.ki_vertical, self.limit = ki, ki_along, ki_vertical, limit
         self.wind_tau, self.estimate_wind = wind_tau, bool(estimate_wind)
         self.c = np.zeros(3)
         self.wind = np.zeros(3)
@@ -219,12 +224,15 @@ class MismatchCorrector:
             v_air = np.array((horizontal * math.cos(chi_h), horizontal * math.sin(chi_h), vz))
             w = min(1.0, dt / self.wind_tau)
             self.wind += w * ((sample.v - v_air) - self.wind)
-        if (self.ki > 0.0 or self.ki_along > 0.0) and self._last_u is not None and dt > 0.0:
+        gains = (self.ki, self.ki_along, self.ki_vertical)
+        if any(g > 0.0 for g in gains) and self._last_u is not None and dt > 0.0:
             speed = float(np.linalg.norm(sample.v))
             e = sample.v / speed if speed > V_MIN_CONTROL else np.zeros(3)
             err = self._last_u - sample.a
             along = float(err @ e)
             step = self.ki * (err - along * e) + self.ki_along * along * e
+            if self.ki_vertical != self.ki:  # the across-track error's vertical part at its own gain
+                step[2] += (self.ki_vertical - self.ki) * (err[2] - along * e[2])
             self.c = np.clip(self.c + step * dt, -self.limit, self.limit)
 
     def corrected(self, u: np.ndarray) -> np.ndarray:

@@ -220,6 +220,14 @@ class BridgeNode(Node):
             min_value=-1.0,
             max_value=20.0,
         )
+        self.mismatch_ki_vertical = declare(
+            self,
+            "mismatch_ki_vertical",
+            -1.0,
+            "integrator gain of the across-track error's vertical part (load factor) [1/s]; < 0 = mismatch_ki",
+            min_value=-1.0,
+            max_value=20.0,
+        )
         self.mismatch_limit = declare(
             self, "mismatch_limit", 3.0, "clamp of the mismatch integrators [m/s^2]", min_value=0.0, max_value=50.0
         )
@@ -257,6 +265,7 @@ class BridgeNode(Node):
                 limit=self.mismatch_limit,
                 estimate_wind=self.estimate_wind,
                 ki_along=None if self.mismatch_ki_along < 0.0 else self.mismatch_ki_along,
+                ki_vertical=None if self.mismatch_ki_vertical < 0.0 else self.mismatch_ki_vertical,
             ),
             log=lambda text: self.get_logger().warning(text, throttle_duration_sec=5.0),
             throttle_map=self.throttle_map,

@@ -268,7 +268,7 @@ def plant_spec(args: argparse.Namespace, scenario_path: str):
     eq. 4 with the aircraft's identified airframe (``scenarios/airframes/<aircraft>.yaml``,
     ``formation airframe identify``) with the wind estimated from the telemetry; the agents fly
     their plans and the aircraft track them (plan tracking, deviation D20: ``JSBSIM_TRACK_KP``,
-    ``JSBSIM_TRACK_KV``, the bridges' mismatch integrators off); the scenario's ``environment``
+    ``JSBSIM_TRACK_KV``; the bridges' mismatch integrator on the load factor only); the scenario's ``environment``
     section sets the wind and turbulence."""
     from mavlink_bridge.batch import PlantSpec
 
@@ -282,6 +282,7 @@ def plant_spec(args: argparse.Namespace, scenario_path: str):
             physics_rate=JSBSIM_PHYSICS_RATE,
             substep_rate=LOCKSTEP_SUBSTEP_RATE,
             mismatch_ki=JSBSIM_MISMATCH_KI,
+            mismatch_ki_vertical=JSBSIM_MISMATCH_KI_VERTICAL,
             estimate_wind=True,
             track_kp=JSBSIM_TRACK_KP,
             track_kv=JSBSIM_TRACK_KV,
@@ -295,6 +296,9 @@ def plant_spec(args: argparse.Namespace, scenario_path: str):
 #: --fdm jsbsim: JSBSim's integration rate (divides the 20 ms substep) and the bridges' mismatch integrator.
 JSBSIM_PHYSICS_RATE = 100.0
 JSBSIM_MISMATCH_KI = 0.0
+#: --fdm jsbsim: the mismatch integrator on the load factor alone (the vertical part): the c172x's
+#: lift at idle is below the identified model's, and without it the aircraft dives in weather.
+JSBSIM_MISMATCH_KI_VERTICAL = 1.0
 #: --fdm jsbsim: plan tracking (deviation D20, formation_core.tracking): kp [1/s^2], kv [1/s], the
 #: correction's bound [m/s^2]. kv > (tau + dead time) kp with the c172x's along-track lag of about
 #: 1.3 s (Routh); measured on the JSBSim scenarios (docs/jsbsim.md).
