@@ -4,8 +4,9 @@ The control law of "Affine Formation Maneuver Control for Multi-Agent Based on O
 System" (Appl. Sci. 2024, 14(6), 2292, DOI 10.3390/app14062292) is designed for the double
 integrator of eq. 5: the commanded acceleration is realised at once. A real aircraft realises
 it through its attitude (roll to the bank of eq. 4) and its engine (thrust), with lags: the
-JSBSim c172x behind its autopilot answers a lateral step with a 0.3 s dead time and a 0.4 s
-time constant, an along-track step with 0.3 s and about 1 s (docs/jsbsim.md). Re-planning every
+JSBSim c172x behind its autopilot and the bridge realises 10 % of a lateral step after 0.4 s and
+63 % after 0.9 s, of an along-track step 10 % after 0.5-0.6 s and 63 % after 1.3-1.4 s
+(docs/jsbsim.md, "Acceleration step responses"). Re-planning every
 step from the *measured* state closes the formation's loop (eqs. 15-23: every agent reacts to
 its neighbours' states) through those lags, at the law's gains: the followers' commands swing
 between the along-track limits of D19 and the formation falls apart (c172x_contrast: 58.9 %
@@ -27,9 +28,9 @@ acceleration a = u / (1 + tau s) (a first-order lag), the error obeys
     tau e''' + e'' + kv e' + kp e = tau a_plan'   (from tau a' + a = u, p'' = a, e'' = a_plan - a)
 
 whose characteristic polynomial tau s^3 + s^2 + kv s + kp is stable (Routh) iff kv > tau kp:
-with the c172x's along-track tau + dead time of about 1.3 s, kp = 0.3 /s^2 and kv = 1.0 /s
-leave a factor 2.6; the tracking error of a plan whose acceleration changes at rate j is
-about tau j / kp in steady state.
+with the c172x's along-track lag (dead time included) of 1.3-1.4 s, kp = 0.3 /s^2 and
+kv = 1.0 /s leave a factor 2.4; behind a plan whose acceleration changes at the rate j the
+tracking error settles at tau j / kp.
 
 ``kp = kv = 0`` is no tracking: the caller re-plans from the measured state as before.
 """

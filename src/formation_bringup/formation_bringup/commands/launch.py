@@ -300,8 +300,8 @@ JSBSIM_MISMATCH_KI = 0.0
 #: lift at idle is below the identified model's, and without it the aircraft dives in weather.
 JSBSIM_MISMATCH_KI_VERTICAL = 1.0
 #: --fdm jsbsim: plan tracking (deviation D20, formation_core.tracking): kp [1/s^2], kv [1/s], the
-#: correction's bound [m/s^2]. kv > (tau + dead time) kp with the c172x's along-track lag of about
-#: 1.3 s (Routh); measured on the JSBSim scenarios (docs/jsbsim.md).
+#: correction's bound [m/s^2]. kv > tau kp (Routh) with the c172x's along-track lag, dead time
+#: included, of 1.3-1.4 s; measured on the JSBSim scenarios (docs/jsbsim.md).
 JSBSIM_TRACK_KP = 0.3
 JSBSIM_TRACK_KV = 1.0
 JSBSIM_TRACK_LIMIT = 3.0
