@@ -268,13 +268,26 @@ def plant_spec(args: argparse.Namespace, scenario_path: str):
     eq. 4 with the aircraft's identified airframe (``scenarios/airframes/<aircraft>.yaml``,
     ``formation airframe identify``) with the wind estimated from the telemetry; the agents fly
     their plans and the aircraft track them (plan tracking, deviation D20: ``JSBSIM_TRACK_KP``,
-    ``JSBSIM_TRACK_KV``; the bridges' mismatch integrator on the load factor only); the scenario's ``environment``
-    section sets the wind and turbulence."""
+    ``JSBSIM_TRACK_KV``; the bridges' mismatch integrator on the load factor only). Plan
+    tracking is lockstep only: with ``args.mode`` "realtime" the agents re-plan from the measured
+    state and the bridges integrate on every axis (``JSBSIM_REALTIME_MISMATCH_KI``), as before
+    D20. The scenario's ``environment`` section sets the wind and turbulence."""
     from mavlink_bridge.batch import PlantSpec
 
     airframes = repo_root() / "scenarios" / "airframes"
     if args.fdm == "jsbsim":
         airframe = args.airframe or airframes / f"{args.aircraft.lower()}.yaml"
+        if getattr(args, "mode", "lockstep") == "realtime":
+            return PlantSpec(
+                fdm="jsbsim",
+                airframe=str(Path(airframe).resolve()),
+                aircraft=args.aircraft,
+                physics_rate=JSBSIM_PHYSICS_RATE,
+                substep_rate=LOCKSTEP_SUBSTEP_RATE,
+                mismatch_ki=JSBSIM_REALTIME_MISMATCH_KI,
+                estimate_wind=True,
+                environment=str(Path(scenario_path).resolve()),
+            )
         return PlantSpec(
             fdm="jsbsim",
             airframe=str(Path(airframe).resolve()),
@@ -296,6 +309,8 @@ def plant_spec(args: argparse.Namespace, scenario_path: str):
 #: --fdm jsbsim: JSBSim's integration rate (divides the 20 ms substep) and the bridges' mismatch integrator.
 JSBSIM_PHYSICS_RATE = 100.0
 JSBSIM_MISMATCH_KI = 0.0
+#: --fdm jsbsim --mode realtime (no plan tracking): the mismatch integrators on every axis.
+JSBSIM_REALTIME_MISMATCH_KI = 1.0
 #: --fdm jsbsim: the mismatch integrator on the load factor alone (the vertical part): the c172x's
 #: lift at idle is below the identified model's, and without it the aircraft dives in weather.
 JSBSIM_MISMATCH_KI_VERTICAL = 1.0

@@ -1,0 +1,34 @@
+"""The launcher's plant for --fdm jsbsim: plan tracking (deviation D20) in lockstep only."""
+
+from __future__ import annotations
+
+import argparse
+
+from formation_bringup.commands.launch import node_specs, plant_spec, repo_root
+
+
+def _spec(mode: str | None, fdm: str = "jsbsim"):
+    args = argparse.Namespace(fdm=fdm, aircraft="c172x", airframe=None)
+    if mode is not None:
+        args.mode = mode
+    return plant_spec(args, str(repo_root() / "scenarios" / "c172x_contrast.yaml"))
+
+
+def test_lockstep_and_batch_track_the_plan_real_time_and_the_point_mass_do_not() -> None:
+    for spec in (_spec(None), _spec("lockstep")):  # formation simulate has no mode: lockstep
+        assert spec.tracking.active and (spec.track_kp, spec.track_kv) == (0.3, 1.0)
+        assert (spec.mismatch_ki, spec.mismatch_ki_vertical) == (0.0, 1.0)
+        assert spec.agent_parameters()["track_kv"] == 1.0
+    realtime = _spec("realtime")
+    assert not realtime.tracking.active and realtime.agent_parameters() == {} and realtime.mismatch_ki == 1.0
+    point_mass = _spec("lockstep", fdm="point-mass")
+    assert not point_mass.tracking.active and point_mass.agent_parameters() == {}
+
+
+def test_the_agents_get_the_tracking_parameters_and_only_those() -> None:
+    params = _spec("lockstep").agent_parameters()
+    argv = [a for s in node_specs("s.yaml", 3, "proposed", "lockstep", plant="mavlink", agent_parameters=params)
+            if s.name.startswith("uav") for a in s.argv]  # fmt: skip
+    assert argv.count("track_kp:=0.3") == 3 and argv.count("track_clip_along:=false") == 3
+    plain = [a for s in node_specs("s.yaml", 3, "proposed", "lockstep", plant="mavlink") for a in s.argv]
+    assert not any(a.startswith("track_") for a in plain)
