@@ -45,6 +45,7 @@ from formation_core.control import FormationLaw
 from formation_core.errors import FormationError
 from formation_core.obstacles import ObstacleField
 from formation_core.scenario import load_scenario
+from formation_core.tracking import PlanTracking
 from formation_ros.convert import (
     BadMessage,
     affine_from_msg,
@@ -131,6 +132,8 @@ class AgentNode(Node):
         self.agent_id, self.method, self.mode, self.plant = p.agent_id, p.method, p.mode, p.plant
         self.role_param, self.neighbour_timeout, self.resend_period = p.role, p.neighbour_timeout, p.resend_period
         scenario_path = p.scenario
+        track_kp, track_kv, track_limit = p.track_kp, p.track_kv, p.track_limit
+        self.track_clip_along = p.track_clip_along
         reject_changes(self)
         # Steady-clock timers: they must fire while sim time (/clock) stands still waiting for a step.
         self.wall = RosClock(clock_type=ClockType.STEADY_TIME)
@@ -152,6 +155,11 @@ class AgentNode(Node):
         )
         # An external plant (the MAVLink bridge) reports its aircraft's own crash.
         self.core.simulate_crashes = self.plant != "external"
+        self.tracking = PlanTracking(track_kp, track_kv, track_limit)
+        if self.tracking.active and (self.plant != "external" or self.mode != "lockstep"):
+            raise FormationError("parameter track_kp/track_kv: plan tracking needs plant external and mode lockstep")
+        #: plan tracking: the aircraft's measured state (p, v) at the step being planned
+        self.measured = (self.core.p.copy(), self.core.v.copy())
         self.is_leader = self.index in self.scenario.leaders
         self.law: FormationLaw | None = None
         self.obstacles = ObstacleField(self.scenario.obstacles)
@@ -314,6 +322,11 @@ class AgentNode(Node):
             return
         if not self.vehicle_ready and sample.status == AgentState.STATUS_OK and self.step_k == 0:
             self.vehicle_ready = True
+            if self.tracking.active:  # D20: the aircraft's state at the start, as the telemetry has it
+                self.measured = (
+                    np.array(sample.p[: self.dim], dtype=float),
+                    np.array(sample.v[: self.dim], dtype=float),
+                )
             self.get_logger().info(f"uav{self.agent_id}: aircraft armed in GUIDED: joining the swarm's clock")
             self.publish_state()
         elif sample.step == self.awaiting_vehicle:
@@ -322,8 +335,11 @@ class AgentNode(Node):
     def accept_flown_step(self, sample: AgentSample) -> None:
         """Lockstep, plant: external: the aircraft's state at the end of the step it flew (k + 1)
         replaces the plan's; published as this agent's state k + 1, and the next step may run."""
-        self.core.p = np.array(sample.p[: self.dim], dtype=float)
-        self.core.v = np.array(sample.v[: self.dim], dtype=float)
+        p, v = np.array(sample.p[: self.dim], dtype=float), np.array(sample.v[: self.dim], dtype=float)
+        if self.tracking.active:  # D20: the agent's own state stays its plan
+            self.measured = (p, v)
+        else:
+            self.core.p, self.core.v = p, v
         if sample.crashed and not self.core.crashed:
             self.get_logger().error(f"uav{self.agent_id}: the aircraft reports a crash")
             self.core.crash()
@@ -384,13 +400,18 @@ class AgentNode(Node):
             return
         bucket = self.states.at(k)
         others = self._neighbours(bucket[a] for a in expected)
-        v_k = self.core.v.copy()
+        p_k, v_k = self.core.p.copy(), self.core.v.copy()
         self.core.step(self.law, others, affine, vl.p, vl.v, vl.a, self.obstacles, k * self.dt, self.dt)
         if self.plant == "external" and not self.core.crashed:
             # The aircraft flies the step: command the acceleration that takes it to the plan's
             # velocity, and publish state k + 1 once its measured state arrives (accept_flown_step).
+            # With plan tracking (D20) the plan's acceleration plus the pull onto the plan.
             self.awaiting_vehicle = k + 1
-            self._command = ((self.core.v - v_k) / self.dt, k * self.dt)
+            u = (self.core.v - v_k) / self.dt
+            if self.tracking.active:
+                along = self.law.u_along if self.track_clip_along else None
+                u = self.tracking.command(u, p_k, v_k, *self.measured, along)
+            self._command = (u, k * self.dt)
             self.publish_command()
             return
         self._enter_step(k + 1)

@@ -27,6 +27,18 @@ class AgentParameters:
         "ideal: integrate the double integrator with RK4; external: state from /uav<id>/vehicle_state",
         choices=("ideal", "external"),
     )
+    track_kp: float = param(
+        0.0,
+        "plant: external, lockstep: plan tracking (deviation D20): fly the plan as on the ideal plant and "
+        "command its acceleration plus kp (p_plan - p) + kv (v_plan - v) [1/s^2]; 0 with track_kv 0: off",
+        min_value=0.0,
+        max_value=100.0,
+    )
+    track_kv: float = param(0.0, "plan tracking: velocity gain kv [1/s]", min_value=0.0, max_value=100.0)
+    track_limit: float = param(3.0, "plan tracking: bound on the correction [m/s^2]", min_value=1e-6, max_value=1e3)
+    track_clip_along: bool = param(
+        False, "plan tracking: clip the command's along-track part to the scenario's limits.u_along (D19)"
+    )
     role: str = param(
         "auto",
         "auto: from the planner's leaders; leader/follower: expected role (checked)",

@@ -108,6 +108,7 @@ class BridgeNode(Node):
         self._finished: tuple[int, VehicleSample] | None = None  # lockstep: the last step flown, its end state
         self._ready_sent = -math.inf  # lockstep: when the ready state (before the first step) was last published
         self.mismatch_ki, self.mismatch_ki_along = p.mismatch_ki, p.mismatch_ki_along
+        self.mismatch_ki_vertical = p.mismatch_ki_vertical
         self.mismatch_limit, self.estimate_wind = p.mismatch_limit, p.estimate_wind
         self.role = AgentState.ROLE_LEADER if p.role == "leader" else AgentState.ROLE_FOLLOWER
         reject_changes(self)
@@ -135,6 +136,7 @@ class BridgeNode(Node):
                 limit=self.mismatch_limit,
                 estimate_wind=self.estimate_wind,
                 ki_along=None if self.mismatch_ki_along < 0.0 else self.mismatch_ki_along,
+                ki_vertical=None if self.mismatch_ki_vertical < 0.0 else self.mismatch_ki_vertical,
             ),
             log=lambda text: self.get_logger().warning(text, throttle_duration_sec=5.0),
             throttle_map=self.throttle_map,

@@ -74,6 +74,12 @@ class BridgeParameters:
         min_value=-1.0,
         max_value=20.0,
     )
+    mismatch_ki_vertical: float = param(
+        -1.0,
+        "integrator gain of the across-track error's vertical part (load factor) [1/s]; < 0 = mismatch_ki",
+        min_value=-1.0,
+        max_value=20.0,
+    )
     mismatch_limit: float = param(3.0, "clamp of the mismatch integrators [m/s^2]", min_value=0.0, max_value=50.0)
     estimate_wind: bool = param(
         False,
