@@ -331,7 +331,18 @@ class VehicleModel(GuidedVehicle):
         return self._take_events()
 
     def _controls_key(self, law) -> tuple:
-        return (self.state.tobytes(), law.__name__, id(self.setpoint), id(self.hold), self.armed)
+        """What the controls of ``law`` at the current state depend on, by value.
+
+        Values, not object identities: CPython reuses the id of a freed object, so when two
+        setpoints arrive between two steps (a lockstep SET_ATTITUDE_TARGET re-sent after a late
+        answer, then the next substep's), the second one can get the id of the setpoint the last
+        step flew, and an ``id()`` key would reuse that step's controls for a different setpoint.
+        The setpoint's arrival time is left out: it picks the law (fresh or failsafe), not its output.
+        """
+        sp = self.setpoint
+        setpoint = None if sp is None else (sp.q, sp.throttle)
+        hold = (self.hold.h, self.hold.V, self.hold.chi)
+        return (self.state.tobytes(), law.__name__, setpoint, hold, self.armed)
 
     def _rates(self, xs: list[float], c: Controls) -> tuple[float, ...]:
         """Eqs. 1-2 at state ``xs`` under controls ``c``; outside the envelope the checked model

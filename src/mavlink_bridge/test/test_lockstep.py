@@ -15,11 +15,14 @@ import numpy as np
 import pytest
 from formation_core.flight import Airframe
 from mavlink_bridge.bridge import LockstepStepper
-from mavlink_bridge.link import GUIDED, MavlinkLink
+from mavlink_bridge.link import GUIDED, MavCodec, MavlinkLink
 from mavlink_bridge.lockstep_check import one_step_errors
 from mavlink_bridge.process import VehicleProcess
 from mavlink_bridge.vehicle import VehicleServer, build_parser
 from mavlink_bridge.vehicle_model import VehicleModel
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from mavlink_bridge import frames
 
 AEROBATIC = Path(__file__).resolve().parents[3] / "scenarios" / "airframes" / "aerobatic.yaml"
 
@@ -99,6 +102,41 @@ def test_system_time_advances_the_model_exactly_as_stepping_it_directly() -> Non
         assert server.sim_ms == 250 and server.stats()["invalid"] == 1
     finally:
         server.sock.close()
+
+
+def test_a_substep_asked_again_does_not_change_the_flight() -> None:
+    """The bridge re-sends a substep's SET_ATTITUDE_TARGET + SYSTEM_TIME when the answer is late
+    (a loaded machine): the vehicle then holds two setpoints between two physics steps. The
+    flight must be that of the same setpoints sent once (oracle: a twin vehicle that got each
+    substep once), to the bit, or a lockstep launch is not a function of its inputs."""
+    start = "10,-20,300,38,0.7"
+    once, twice = (lockstep_server(start, "--armed", "--mode", str(GUIDED)) for _ in range(2))
+    companion = MavCodec(1, mavlink.MAV_COMP_ID_ONBOARD_COMPUTER, key=None, link_id=1)
+    rng = np.random.default_rng(3)
+
+    def deliver(server: VehicleServer, *msgs) -> None:
+        for msg in msgs:
+            for decoded in server.codec.decode_datagram(companion.encode(msg)):
+                server.handle(decoded, ("companion", 1), 0.0)
+
+    try:
+        last = None
+        for k in range(60):  # 60 substeps of 20 ms, each setpoint a new bank / pitch / throttle
+            roll, pitch = rng.uniform(-0.4, 0.4), rng.uniform(-0.05, 0.12)
+            q = frames.euler_to_quaternion(roll, pitch, 0.0)
+            sp = companion.mav.set_attitude_target_encode(20 * k, 1, 1, 0, q, 0, 0, 0, float(rng.uniform(0.3, 0.8)))
+            st = companion.mav.system_time_encode(0, 20 * (k + 1))
+            if last is not None:
+                deliver(twice, *last)  # the previous substep asked again: its time is reached, no advance
+            deliver(once, sp, st)
+            deliver(twice, sp, st)
+            last = (sp, companion.mav.system_time_encode(0, 20 * k))
+        assert once.sim_ms == twice.sim_ms == 1200
+        assert twice.counters["setpoints"] == once.counters["setpoints"] + 59
+        np.testing.assert_array_equal(twice.model.state, once.model.state)
+    finally:
+        once.sock.close()
+        twice.sock.close()
 
 
 # --------------------------------------------------------------------------- the vehicle on loopback
