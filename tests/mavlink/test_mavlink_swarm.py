@@ -54,9 +54,10 @@ def test_phase3_in_lockstep_meets_the_ideal_plant_through_mavlink(tmp_path: Path
     )
     batch, report = simulate_plant(load_scenario(SCENARIOS / "phase3.yaml"), "proposed", spec)
     gap = np.abs(flown - batch.p).max(axis=(1, 2))
-    # LOCAL_POSITION_NED carries float32 positions: where the two executions differ by rounding in
-    # float64 (1e-13 m), the wire can round them one float32 step apart, 2^-14 m = 6.1e-5 m below
-    # 1024 m (measured: 6.1e-5 m at most, from step 55 on, not growing). Two steps are allowed.
+    # The same code in the same order: measured 0.0 m since the vehicle's held-controls cache keys
+    # on values (a key on id() let a re-sent setpoint's successor fly the previous substep's
+    # controls: 6e-5 m to 16 m on a loaded machine). Two float32 steps of LOCAL_POSITION_NED
+    # (2^-14 m below 1024 m) are allowed for a rounding difference in float64.
     ulp = 2.0**-14
     first = int(np.argmax(gap > 2 * ulp))
     assert gap.max() <= 2 * ulp, f"launch and batch chain differ by {gap.max():.3g} m (first at step {first})"
