@@ -169,6 +169,19 @@ def _module_file(module: str) -> Path:
     return path
 
 
+def _declared(module: str) -> set[str]:
+    """The parameters a node module declares: the tables of its package's ``parameters`` module
+    (formation_ros.params.node_parameters classes, declared by declare_all)."""
+    import dataclasses
+    import importlib
+
+    from formation_ros.params import specs
+
+    tables = importlib.import_module(f"{module.split('.')[0]}.parameters")
+    classes = [c for c in vars(tables).values() if isinstance(c, type) and dataclasses.is_dataclass(c)]
+    return {spec.name for cls in classes for spec in specs(cls)}
+
+
 def test_commands_exist_and_set_declared_parameters(compose):
     for name, svc in compose["services"].items():
         argv = [expand(a) for a in svc["command"]]
@@ -180,7 +193,7 @@ def test_commands_exist_and_set_declared_parameters(compose):
             for p in params:
                 if p == "use_sim_time":  # every rclpy node has it
                     continue
-                assert re.search(rf'declare\(\s*self,\s*"{p}"', source), f"{name}: {argv[2]} declares no {p!r}"
+                assert p in _declared(argv[2]), f"{name}: {argv[2]} declares no {p!r}"
         elif argv[0] == "formation":
             setup = (ROOT / "src" / "formation_bringup" / "setup.py").read_text()
             assert "formation = formation_bringup.cli:main" in setup
