@@ -71,6 +71,7 @@ def _fly(tmp_path: Path, domain: int, attacks: list[str], flood_rate: float = 10
             launch = [*cli, "launch", str(scenario_path), "--out", str(tmp_path / "run")]
             launch += ["--domain", env["ROS_DOMAIN_ID"], "--no-figures", "--keys", str(keys), "--max-rate", "12"]
             run = subprocess.run(launch, env=env, capture_output=True, text=True, timeout=240, cwd=ROOT)
+            (tmp_path / "launch.log").write_text(run.stdout + run.stderr)  # for a failure's diagnosis
         finally:
             os.killpg(rogue.pid, signal.SIGTERM)
             try:

@@ -47,7 +47,7 @@ class FlightMonitor(Node):
         self.vl_heard: float | None = None  # monotonic time of the newest virtual-leader message (re-sends too)
         # The recorder wants every message, in either time mode: reliable, with the publishers'
         # transient-local history (qos.STREAM), never the freshest-only real-time profile.
-        stream_in = qos.STREAM
+        stream_in = qos.STREAM_OBSERVED  # a deep reader history: a flood of forgeries evicts nothing
         auth.subscription(self, NominalFormation, names.NOMINAL, self._on_nominal, qos.LATCHED)
         auth.subscription(self, ObstacleArray, names.OBSTACLES, self._on_obstacles, qos.LATCHED)
         self._singletons = {  # topics only one process of a swarm publishes

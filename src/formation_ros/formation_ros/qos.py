@@ -10,6 +10,12 @@
   recorder needs every step. A lockstep run nevertheless never *waits* on one message:
   publishers re-send the current sample while a step is pending and receivers de-duplicate by
   step number, so a message dropped on a lossy link only costs one resend period.
+* ``STREAM_OBSERVED`` — what the launcher's monitor reads the stream topics with: ``STREAM``
+  with a reader history of 1000. A keep-last reader's history holds every writer's samples,
+  forged ones included, until its callback takes them, and a signature is checked only then:
+  a monitor busy refusing a flood of forgeries (hundreds a second on one topic) fell more than
+  100 samples behind on a loaded machine and lost genuine steps from its record. 1000 samples
+  of every topic cost a few MB.
 * ``STREAM_FRESHEST`` — what real-time subscribers use for the same topics: best effort,
   keep-last 1. Compatible with the reliable publishers; on a lossy radio link the freshest
   sample wins and a stale retransmission is never waited for.
@@ -40,6 +46,13 @@ LATCHED = QoSProfile(
 STREAM = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
+STREAM_OBSERVED = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
