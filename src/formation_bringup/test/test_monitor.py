@@ -44,7 +44,7 @@ def test_monitor_reads_the_aggregate_in_real_time_only(default_context, realtime
         states = [s for s in monitor.subscriptions if "state" in s.topic_name]
         if realtime and aggregate:
             assert [s.topic_name for s in states] == ["/formation/agent_states"]
-            assert states[0].qos_profile == qos.STREAM  # the monitor wants every message, as per agent
+            assert states[0].qos_profile == qos.STREAM_OBSERVED  # the monitor wants every message, as per agent
             states[0].callback(_states([1, 2, 3, 4], 3))
             bad = _states([2], 4)
             bad.states[0].position.x = float("nan")

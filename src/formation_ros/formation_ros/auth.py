@@ -395,9 +395,14 @@ class Guard:
         self.last: dict[str, tuple[int, bytes]] = {}  # sender -> (sequence, signature) last accepted
         self.accepted = 0
 
-    def refuse(self, msg: Any, wire: bytes | None) -> tuple[int, str] | None:
+    def refuse(self, msg: Any, wire: bytes | None, received_ns: int | None = None) -> tuple[int, str] | None:
         """(reason, detail) if ``msg`` (deserialised from ``wire``) must be dropped, else None
-        (and its sequence is recorded). Without the wire bytes no signature can be checked."""
+        (and its sequence is recorded). Without the wire bytes no signature can be checked.
+
+        The stamp's age is judged at ``received_ns`` (the middleware's reception time, system
+        clock ns: :func:`reception_ns`), not when the callback runs: a receiver whose queue lags
+        seconds behind a flood of forgeries must not refuse the genuine messages queued behind
+        them as stale, while a message an attacker delays on the wire still arrives late."""
         auth = msg.auth
         sender = auth.sender
         signature = bytes(auth.signature)
@@ -422,7 +427,7 @@ class Guard:
             if auth.sequence == previous[0] and signature == previous[1]:
                 return -1, "duplicate"  # the very message again (a re-matched latched topic): silent
             return Alarm.REASON_REPLAY, f"sequence {auth.sequence} not above {previous[0]} already accepted"
-        now = time.time_ns()
+        now = time.time_ns() if received_ns is None else received_ns
         age = now - auth.stamp_ns
         if age < -self.max_future_ns:
             return Alarm.REASON_FUTURE, f"signed {-age * 1e-9:.3f} s in the future"
@@ -440,7 +445,7 @@ class Guard:
 
     def admit(self, msg: Any, wire: bytes | None, info: Any = None) -> bool:
         """Whether ``msg``, received as ``wire``, may reach the node's logic (a refusal is reported)."""
-        refused = self.refuse(msg, wire)
+        refused = self.refuse(msg, wire, reception_ns(info))
         if refused is None:
             return True
         reason, detail = refused
@@ -455,6 +460,19 @@ class Guard:
         if len(kept) != len(msg.states):
             msg.states = kept
         return bool(kept)
+
+
+def reception_ns(info: Any, now_ns: int | None = None) -> int | None:
+    """The DDS reception time of the message of rclpy's message ``info`` (system clock, ns),
+    or None without a usable one (none, or not within MAX_AGE before now: a stepped clock)."""
+    try:
+        stamp = int((info or {}).get("received_timestamp") or 0)
+    except (AttributeError, TypeError, ValueError):
+        return None
+    now_ns = time.time_ns() if now_ns is None else now_ns
+    if stamp <= 0 or not 0 <= now_ns - stamp <= int(MAX_AGE * 1e9):
+        return None
+    return stamp
 
 
 def _takes_info(callback: Callable[..., Any]) -> bool:

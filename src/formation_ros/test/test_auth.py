@@ -26,6 +26,7 @@ from formation_ros.keys import (
 from rclpy.serialization import deserialize_message, serialize_message
 
 from formation_msgs.msg import AffineTransform, AgentState, AgentStateArray, Alarm, ObstacleArray
+from formation_ros import auth as auth_module
 from formation_ros import names
 
 
@@ -241,3 +242,25 @@ def test_plausibility_check_sees_only_validly_signed_messages(store: Path) -> No
     assert not admit(g, unsigned(AffineTransform()))
     assert seen == [1, 9]
     assert [r[2] for r in sink.reports] == [Alarm.REASON_IMPLAUSIBLE, Alarm.REASON_UNSIGNED]
+
+
+def test_staleness_is_judged_at_the_reception_time_not_when_the_callback_runs(store: Path) -> None:
+    """A receiver whose queue lags behind a flood: a genuine message received 0.5 s after it was
+    signed is admitted even when its callback runs 5 s later; one that arrived 5 s late (held
+    back on the wire) is stale. The reception time is rclpy's message info's, system clock ns."""
+    g, sink = guard(store, names.agent_state(3), max_age=2.0, max_future=0.5)
+    uav3 = signer(store, "uav3")
+    assert admit(g, wire(uav3, state(3, step=1)))  # first contact
+    real_ns = time.time_ns
+    signed_at = real_ns() - 5_000_000_000
+    try:
+        time.time_ns = lambda: signed_at
+        queued = wire(uav3, state(3, step=2))
+        held_back = wire(uav3, state(3, step=3))
+    finally:
+        time.time_ns = real_ns
+    assert g.admit(*queued, {"received_timestamp": signed_at + 500_000_000})
+    assert not g.admit(*held_back, {"received_timestamp": real_ns()})
+    assert sink.reports[-1][2] == Alarm.REASON_STALE
+    assert auth_module.reception_ns({"received_timestamp": 0}) is None  # no reception time: the callback's
+    assert auth_module.reception_ns({"received_timestamp": real_ns() - 60_000_000_000}) is None  # a stepped clock
