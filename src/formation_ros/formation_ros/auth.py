@@ -74,6 +74,8 @@ ENV_MAX_AGE = "FORMATION_AUTH_MAX_AGE"
 #: leader timed agents out. Replay within the window is caught by the sequence numbers; the
 #: window bounds what a receiver that never heard the sender before accepts.
 MAX_AGE = 10.0
+#: A reception time this long before the callback is taken for a stepped clock, not a queue [s].
+RECEPTION_MAX_LAG = 60.0
 #: A signed stamp this far ahead of the receiver's clock is from the future [s].
 MAX_FUTURE = 0.5
 #: Per topic, sender and reason: a log line at most this often [s] ...
@@ -464,13 +466,14 @@ class Guard:
 
 def reception_ns(info: Any, now_ns: int | None = None) -> int | None:
     """The DDS reception time of the message of rclpy's message ``info`` (system clock, ns),
-    or None without a usable one (none, or not within MAX_AGE before now: a stepped clock)."""
+    or None without a usable one (none, or not within RECEPTION_MAX_LAG before now: a stepped
+    clock; a callback that lags its reception by more than MAX_AGE is what this is for)."""
     try:
         stamp = int((info or {}).get("received_timestamp") or 0)
     except (AttributeError, TypeError, ValueError):
         return None
     now_ns = time.time_ns() if now_ns is None else now_ns
-    if stamp <= 0 or not 0 <= now_ns - stamp <= int(MAX_AGE * 1e9):
+    if stamp <= 0 or not 0 <= now_ns - stamp <= int(RECEPTION_MAX_LAG * 1e9):
         return None
     return stamp
 

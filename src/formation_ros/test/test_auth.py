@@ -263,4 +263,5 @@ def test_staleness_is_judged_at_the_reception_time_not_when_the_callback_runs(st
     assert not g.admit(*held_back, {"received_timestamp": real_ns()})
     assert sink.reports[-1][2] == Alarm.REASON_STALE
     assert auth_module.reception_ns({"received_timestamp": 0}) is None  # no reception time: the callback's
-    assert auth_module.reception_ns({"received_timestamp": real_ns() - 60_000_000_000}) is None  # a stepped clock
+    assert auth_module.reception_ns({"received_timestamp": real_ns() - 30_000_000_000}) is not None  # a long queue
+    assert auth_module.reception_ns({"received_timestamp": real_ns() - 120_000_000_000}) is None  # a stepped clock
