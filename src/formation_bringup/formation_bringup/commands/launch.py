@@ -306,30 +306,24 @@ def plant_spec(args: argparse.Namespace, scenario_path: str):
     airframes = repo_root() / "scenarios" / "airframes"
     if args.fdm == "jsbsim":
         airframe = args.airframe or airframes / f"{args.aircraft.lower()}.yaml"
+        common = {
+            "fdm": "jsbsim",
+            "airframe": str(Path(airframe).resolve()),
+            "aircraft": args.aircraft,
+            "physics_rate": JSBSIM_PHYSICS_RATE,
+            "substep_rate": LOCKSTEP_SUBSTEP_RATE,
+            "estimate_wind": True,
+            "environment": str(Path(scenario_path).resolve()),
+        }
         if getattr(args, "mode", "lockstep") == "realtime":
-            return PlantSpec(
-                fdm="jsbsim",
-                airframe=str(Path(airframe).resolve()),
-                aircraft=args.aircraft,
-                physics_rate=JSBSIM_PHYSICS_RATE,
-                substep_rate=LOCKSTEP_SUBSTEP_RATE,
-                mismatch_ki=JSBSIM_REALTIME_MISMATCH_KI,
-                estimate_wind=True,
-                environment=str(Path(scenario_path).resolve()),
-            )
+            return PlantSpec(**common, mismatch_ki=JSBSIM_REALTIME_MISMATCH_KI)
         return PlantSpec(
-            fdm="jsbsim",
-            airframe=str(Path(airframe).resolve()),
-            aircraft=args.aircraft,
-            physics_rate=JSBSIM_PHYSICS_RATE,
-            substep_rate=LOCKSTEP_SUBSTEP_RATE,
+            **common,
             mismatch_ki=JSBSIM_MISMATCH_KI,
             mismatch_ki_vertical=JSBSIM_MISMATCH_KI_VERTICAL,
-            estimate_wind=True,
             track_kp=JSBSIM_TRACK_KP,
             track_kv=JSBSIM_TRACK_KV,
             track_limit=JSBSIM_TRACK_LIMIT,
-            environment=str(Path(scenario_path).resolve()),
         )
     airframe = args.airframe or airframes / "aerobatic.yaml"
     return PlantSpec(fdm="point-mass", airframe=str(Path(airframe).resolve()), physics_rate=LOCKSTEP_PHYSICS_RATE)
