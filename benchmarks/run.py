@@ -295,11 +295,9 @@ def formation_cmd() -> list[str]:
 
 
 def ros_env(domain: int) -> dict[str, str]:
-    env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(domain)
-    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    env.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
-    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    from formation_bringup.isolation import isolated
+
+    env = isolated(os.environ, domain)  # loopback UDP, no shared memory
     env["PYTHONUNBUFFERED"] = "1"
     return env
 

@@ -214,9 +214,8 @@ def report_view(v: dict, fmt) -> tuple[list[str], list[tuple[str, str, bool | No
 
 
 def env_default(domain: int) -> dict[str, str]:
-    env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(domain)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"
+    from formation_bringup.isolation import isolated
+
+    env = isolated(os.environ, domain)  # loopback UDP, no shared memory
     env["PYTHONUNBUFFERED"] = "1"
     return env

@@ -57,3 +57,39 @@ def _wait(predicate, timeout: float) -> bool:
             return True
         time.sleep(0.05)
     return predicate()
+
+
+def test_frame_rate_cap_holds_the_newest_frame_and_shows_it(monkeypatch):
+    """Over ``max_frame_rate`` a burst of frames (a lockstep flight's last steps) is not cut off:
+    the newest is held and published once the rate allows; the ones it replaced are counted."""
+    import numpy as np
+    from formation_bringup.view.channels import ViewServer
+    from formation_bringup.view.model import AgentView, Frame
+
+    def frame(k: int) -> Frame:
+        p = np.array([float(k), 0.0, 0.0])
+        agent = AgentView(1, "leader", "OK", k, 0.1 * k, p, np.array([1.0, 0.0, 0.0]), p, [p])
+        return Frame(k, 0.1 * k, [agent], None, None, [], [], 0.5, 10.0)
+
+    from formation_bringup.view import channels
+
+    clock = [100.0]  # the view's wall clock, stepped by the test
+    fake = type("FakeTime", (), {"monotonic": staticmethod(lambda: clock[0]), "time": staticmethod(time.time)})
+    monkeypatch.setattr(channels, "time", fake)
+    view = ViewServer("127.0.0.1", 0, max_frame_rate=2.0)
+    try:
+        client = FoxgloveClient(f"ws://127.0.0.1:{view.port}", lambda topic: topic == "/view/scene")
+        client.connect()
+        assert _wait(lambda: client._subs, 10), "the client never subscribed to the scene"
+        published = [view.publish_frame(frame(k), log_time=1000 + k) for k in range(10)]
+        assert published == [True] + [False] * 9
+        clock[0] += 0.4
+        assert not view.flush_held(), "flushed before the rate allows"
+        clock[0] += 0.2
+        assert view.flush_held(), "the held frame was not published once the rate allowed"
+        assert (view.stats.frames, view.stats.frames_skipped) == (2, 8)
+        assert _wait(lambda: [m.log_time for m in client.messages if m.topic == "/view/scene"] == [1000, 1009], 10)
+        assert not view.flush_held(force=True), "nothing is held any more"
+        client.close()
+    finally:
+        view.stop()

@@ -29,16 +29,15 @@ def view_env(offset: int = 0) -> dict[str, str]:
     no other run on the machine, nor another test of this session, flies in it); loopback-only
     discovery, UDP without shared memory. ``VIEW_TEST_DOMAIN`` pins the domain instead."""
     from formation_bringup.domains import HELD_ENV
+    from formation_bringup.isolation import isolated
     from launch_support import domain_for
 
-    env = dict(os.environ)
     pinned = os.environ.get("VIEW_TEST_DOMAIN")
     domain = int(pinned) + offset if pinned else domain_for(40 + offset)
-    env["ROS_DOMAIN_ID"] = str(domain)
+    # not ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: with it, rmw_fastrtps adds shared memory, and a
+    # view stopped uncleanly left its /dev/shm segments (formation_bringup.isolation)
+    env = isolated(os.environ, domain)
     env[HELD_ENV] = str(domain)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"
-    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     env["PYTHONUNBUFFERED"] = "1"
     return env
 

@@ -143,8 +143,10 @@ def run(args: argparse.Namespace) -> int:
     except (ViewError, BagError) as exc:
         print(f"formation view: error: {exc}", file=sys.stderr)
         return 2
+    from formation_bringup.isolation import isolate_this_process
     from formation_bringup.view.ros_source import serve_live
 
+    isolate_this_process(domain)  # before rclpy.init: as the launcher's runs, loopback UDP, no shared memory
     print(f"formation view: serving ROS_DOMAIN_ID={domain} at {view.address}", file=sys.stderr, flush=True)
     try:
         serve_live(view, domain, stop, trail_seconds=args.trail, no_topics_warning=args.no_topics_warning)

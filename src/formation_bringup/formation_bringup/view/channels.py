@@ -115,6 +115,7 @@ class ViewServer:
         self.metrics = MetricsAccumulator()
         self.max_frame_rate = max_frame_rate
         self._last_frame_wall = 0.0
+        self._held: tuple | None = None  # (frame, log time, metrics message) held back by max_frame_rate
         self._ros_channels: dict[str, Channel] = {}
         self._on_playback = on_playback
         self.definitions = dict(definitions or {})  # topic -> recorded ros2msg text (bags)
@@ -201,24 +202,48 @@ class ViewServer:
         return topic in self._ros_channels
 
     def publish_frame(self, frame: Frame, log_time: int, force: bool = False) -> bool:
-        """Scene, transforms and metrics of a frame (metrics accumulate every frame, published or not)."""
+        """Scene, transforms and metrics of a frame (metrics accumulate every frame, published or not).
+
+        Over ``max_frame_rate`` the frame is held, not dropped: a newer frame replaces it (the
+        replaced one is counted as skipped), and :meth:`flush_held` publishes it once the rate
+        allows, so the newest step of a burst (the end of a flight) is always shown."""
         message = self.metrics.update(frame)
         now = time.monotonic()
         if not force and self.max_frame_rate > 0 and now - self._last_frame_wall < 1.0 / self.max_frame_rate:
-            self.stats.frames_skipped += 1
+            if self._held is not None:
+                self.stats.frames_skipped += 1
+            self._held = (frame, log_time, message)
             return False
+        if self._held is not None:
+            self.stats.frames_skipped += 1  # superseded by this frame
+        self._send_frame(frame, log_time, message, now)
+        return True
+
+    def flush_held(self, force: bool = False) -> bool:
+        """Publish the frame held back by ``max_frame_rate`` once the rate allows (or now, when
+        ``force``: the view is stopping). Returns whether one was published."""
+        if self._held is None:
+            return False
+        now = time.monotonic()
+        if not force and now - self._last_frame_wall < 1.0 / self.max_frame_rate:
+            return False
+        self._send_frame(*self._held, now)
+        return True
+
+    def _send_frame(self, frame: Frame, log_time: int, message, now: float) -> None:
+        self._held = None
         self._last_frame_wall = now
         self.scene.log(self.scene_builder.update(frame), log_time=log_time)
         self.transforms.log(self.scene_builder.transforms(frame), log_time=log_time)
         self.metrics_channel.log(message, log_time=log_time)
         self.stats.frames += 1
-        return True
 
     def reset_derived(self, log_time: int) -> None:
         """Forget what the scene, the metrics and the latched topics held, and clear the clients'
         scene (a seek in a bag); ``log_time`` stamps the clearing update."""
         self.scene_builder.reset()
         self.metrics.reset()
+        self._held = None
         with self.lock:
             self._latched.clear()
         everything = foxglove.messages.SceneEntityDeletion(type=foxglove.messages.SceneEntityDeletionType.All)

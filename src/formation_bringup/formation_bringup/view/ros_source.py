@@ -195,6 +195,7 @@ def serve_live(
     try:
         while stop["why"] is None:
             executor.spin_once(timeout_sec=0.1)
+            view.flush_held()
             view.resend_latched()
             if model.bad_messages > reported_bad:
                 if reported_bad < 5:
@@ -203,6 +204,7 @@ def serve_live(
                     )
                 reported_bad = model.bad_messages
     finally:
+        view.flush_held(force=True)  # the newest step (the end of a flight) is shown
         executor.remove_node(node)
         node.destroy_node()
         rclpy.try_shutdown()
