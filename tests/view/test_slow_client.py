@@ -63,6 +63,7 @@ def test_frame_rate_cap_holds_the_newest_frame_and_shows_it(monkeypatch):
     """Over ``max_frame_rate`` a burst of frames (a lockstep flight's last steps) is not cut off:
     the newest is held and published once the rate allows; the ones it replaced are counted."""
     import numpy as np
+    from formation_bringup.view import channels
     from formation_bringup.view.channels import ViewServer
     from formation_bringup.view.model import AgentView, Frame
 
@@ -71,8 +72,6 @@ def test_frame_rate_cap_holds_the_newest_frame_and_shows_it(monkeypatch):
         agent = AgentView(1, "leader", "OK", k, 0.1 * k, p, np.array([1.0, 0.0, 0.0]), p, [p])
         return Frame(k, 0.1 * k, [agent], None, None, [], [], 0.5, 10.0)
 
-    from formation_bringup.view import channels
-
     clock = [100.0]  # the view's wall clock, stepped by the test
     fake = type("FakeTime", (), {"monotonic": staticmethod(lambda: clock[0]), "time": staticmethod(time.time)})
     monkeypatch.setattr(channels, "time", fake)
@@ -80,15 +79,26 @@ def test_frame_rate_cap_holds_the_newest_frame_and_shows_it(monkeypatch):
     try:
         client = FoxgloveClient(f"ws://127.0.0.1:{view.port}", lambda topic: topic == "/view/scene")
         client.connect()
-        assert _wait(lambda: client._subs, 10), "the client never subscribed to the scene"
+
+        def scene_times() -> list[int]:
+            with client.lock:
+                return [m.log_time for m in client.messages if m.topic == "/view/scene"]
+
+        deadline = time.monotonic() + 10  # until the server has the client's subscription
+        while not scene_times() and time.monotonic() < deadline:
+            view.publish_frame(frame(0), log_time=1, force=True)
+            time.sleep(0.05)
+        assert scene_times(), "the client never got a scene"
+        clock[0] += 1.0
+        warm_up = view.stats.frames
         published = [view.publish_frame(frame(k), log_time=1000 + k) for k in range(10)]
         assert published == [True] + [False] * 9
         clock[0] += 0.4
         assert not view.flush_held(), "flushed before the rate allows"
         clock[0] += 0.2
         assert view.flush_held(), "the held frame was not published once the rate allowed"
-        assert (view.stats.frames, view.stats.frames_skipped) == (2, 8)
-        assert _wait(lambda: [m.log_time for m in client.messages if m.topic == "/view/scene"] == [1000, 1009], 10)
+        assert (view.stats.frames - warm_up, view.stats.frames_skipped) == (2, 8)
+        assert _wait(lambda: [t for t in scene_times() if t != 1] == [1000, 1009], 10), scene_times()
         assert not view.flush_held(force=True), "nothing is held any more"
         client.close()
     finally:

@@ -5,7 +5,10 @@ and, once a topic has a publisher, serves every topic ``formation record`` recor
 (formation_msgs types, Vector3Stamped, MarkerArray, Clock): it advertises the topic's Foxglove
 channel at once and subscribes to the topic once a client has subscribed to the channel (or
 ``CLIENT_WAIT`` seconds later), so that the clients connected at that moment are subscribed to
-the channel when the publishers' history arrives. Subscriptions are
+the channel when the publishers' history arrives. The virtual leader's topic is subscribed only
+once the plan is known and every agent-state topic is read (or ``2 CLIENT_WAIT`` after its
+advertisement): in lockstep that
+subscription lets the clock start, and the view then sees the flight step by step. Subscriptions are
 ``raw=True``: the callback gets the serialized CDR bytes, which go out on the topic's Foxglove
 channel untouched (``ViewServer.forward``). The topics the scene decodes (agent states, virtual
 leader, affine transform, plan, obstacles) and the latched ones are always read; the others
@@ -14,7 +17,8 @@ channel (as ``foxglove_bridge`` does): subscribed at the next discovery round af
 client subscribes, dropped at the round after the last one leaves. The QoS of the latched topics, and of every topic in
 lockstep (``/clock`` exists), is the recorder's (``bag_reader.adapted_qos``): reliable only if
 every publisher is, transient-local only if every publisher is (the plan, the obstacles and the
-stream topics' 100-step history reach a view started late), keep-last. In real time the stream
+stream topics' 100-step history reach a view started late), keep-last with the stream topics'
+depth (100: the whole history a publisher sends when the view matches). In real time the stream
 topics are read best effort, volatile, keep-last 10, as the swarm's own real-time readers do:
 the freshest samples, and no publisher ever retransmits for the view. A keep-last reader never
 makes a DDS writer wait, and the SDK drops instead of queueing without bound for a slow
@@ -33,7 +37,8 @@ import sys
 import time
 
 from formation_bringup.view.channels import ViewServer
-from formation_bringup.view.model import SwarmModel
+from formation_bringup.view.model import AGENT_STATE_TOPIC, SwarmModel
+from formation_ros import names
 
 DISCOVERY_PERIOD = 0.5  # [s]
 #: [s] how long a new channel waits for a first client subscription before the view subscribes
@@ -64,6 +69,7 @@ def make_view_node(
     no_topics_warning: float = NO_TOPICS_WARNING,
 ):
     """The view's rclpy node (built here so that importing this module needs no rclpy)."""
+    from formation_ros.qos import STREAM
     from rclpy.node import Node
 
     from formation_bringup.bag_reader import BagError, adapted_qos, is_default_type, message_class
@@ -126,7 +132,13 @@ def make_view_node(
                     continue
                 if not self.view.watched(topic) and time.monotonic() - self.advertised_at[topic] < CLIENT_WAIT:
                     continue
-                qos = adapted_qos([i.qos_profile for i in infos], min_depth=10)
+                waited = time.monotonic() - self.advertised_at[topic]
+                if topic == names.VIRTUAL_LEADER and waited < 2 * CLIENT_WAIT and not self.states_subscribed(graph):
+                    continue  # the clock's start signal last (see states_subscribed)
+                # the reader holds a whole history: discovery does not carry a writer's depth
+                # (the graph reports 0), and a keep-last 10 reader kept only the newest 10 of the
+                # transient-local burst a lockstep publisher sends when the view matches
+                qos = adapted_qos([i.qos_profile for i in infos], min_depth=STREAM.depth)
                 if not lockstep and msgtype not in LATCHED_TYPES:
                     qos = REALTIME_STREAM  # real time: the freshest samples, no retransmission for the view
                 self.subscribed[topic] = self.create_subscription(
@@ -141,6 +153,21 @@ def make_view_node(
                 print(f"formation view: {text}", file=sys.stderr, flush=True)
                 self.view.status(text, "warning")  # the Foxglove app shows it too
                 self.next_warning = time.monotonic() + 30.0
+
+        def states_subscribed(self, graph) -> bool:
+            """Whether the plan is known and every agent-state topic of the graph and of the plan
+            is read (the aggregated states topic stands for the agents' own).
+
+            In lockstep the virtual leader starts the clock once its topic has the subscribers it
+            waits for, the view among them: subscribed to it before the states, the view got the
+            flight's first steps as one history burst, and the frame-rate cap skipped their scenes
+            (an agent's topic may also reach the view's graph after the leader heard the agent)."""
+            if self.model.plan is None:
+                return False
+            states = {t for t, _ in graph if AGENT_STATE_TOPIC.match(t) or t == names.AGENT_STATES}
+            if names.AGENT_STATES not in states:
+                states |= {f"/uav{i}/state" for i in self.model.plan.agent_ids}
+            return all(t in self.subscribed for t in states)
 
         def _callback(self, topic: str, msgtype: str):
             forward, ingest, publish = self.view.forward, self.model.ingest, self.view.publish_frame
