@@ -33,3 +33,4 @@ class ScenarioError(FormationError):
     def __init__(self, field: str, message: str) -> None:
         super().__init__(f"{field}: {message}")
         self.field = field
+        self.reason = message

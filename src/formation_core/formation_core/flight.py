@@ -59,6 +59,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from formation_core.atmosphere import G0, H_MAX, H_MIN, density, density_unchecked
 from formation_core.errors import FormationError, ScenarioError
+from formation_core.validation import number, string, suggest
 
 #: Gravitational acceleration used by the model [m/s^2].
 G = G0
@@ -191,21 +192,19 @@ class Airframe:
         known = {*required, "name", "description", "identified"}
         for key in data:
             if key not in known:
-                raise ScenarioError(f"{where}.{key}", f"unknown airframe field; known: {', '.join(required)}{suffix}")
+                hint = suggest(key, sorted(known))
+                raise ScenarioError(
+                    f"{where}.{key}", f"unknown airframe field{hint}; known: {', '.join(required)}{suffix}"
+                )
         values: dict[str, Any] = {}
-        for key in required:
-            if key not in data and key in OPTIONAL_FIELDS:
-                continue
-            if key not in data:
-                raise ScenarioError(f"{where}.{key}", f"missing required airframe field{suffix}")
-            value = data[key]
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ScenarioError(f"{where}.{key}", f"must be a number, got {value!r}{suffix}")
-            values[key] = float(value)
-        name = data.get("name", "unnamed")
-        if not isinstance(name, str):
-            raise ScenarioError(f"{where}.name", f"must be a string, got {name!r}{suffix}")
         try:
+            for key in required:
+                if key not in data and key in OPTIONAL_FIELDS:
+                    continue
+                if key not in data:
+                    raise ScenarioError(f"{where}.{key}", "missing required airframe field")
+                values[key] = number(data[key], f"{where}.{key}")
+            name = string(data.get("name", "unnamed"), f"{where}.name")
             return cls(**values, name=name)
         except ScenarioError as exc:
             key = exc.field.rsplit(".", 1)[-1]

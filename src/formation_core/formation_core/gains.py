@@ -14,7 +14,6 @@ IEEE Transactions on Automatic Control 63(12), 2018.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
@@ -114,21 +113,15 @@ class ControllerGains:
                 NaN/inf, or a value outside its physical range.
         """
         from formation_core.errors import ScenarioError
+        from formation_core.validation import number, suggest
 
-        known = set(self.names())
+        known = sorted(self.names())
         clean: dict[str, float] = {}
         for key, value in overrides.items():
             field_path = f"{where}.{key}"
             if key not in known:
-                raise ScenarioError(field_path, f"unknown gain; known gains: {', '.join(sorted(known))}")
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ScenarioError(field_path, f"must be a number, got {value!r}")
-            value = float(value)
-            if not math.isfinite(value):
-                raise ScenarioError(field_path, f"must be finite, got {value!r}")
-            if value < 0.0:
-                raise ScenarioError(field_path, f"must be >= 0, got {value!r}")
-            clean[key] = value
+                raise ScenarioError(field_path, f"unknown gain{suggest(key, known)}; known gains: {', '.join(known)}")
+            clean[key] = number(value, field_path, ge=0.0)
         result = replace(self, **clean)
         if not 0.0 < result.vl_s_min <= 1.0:
             raise ScenarioError(f"{where}.vl_s_min", f"must be in (0, 1], got {result.vl_s_min!r}")

@@ -22,12 +22,12 @@ import math
 from abc import ABC, abstractmethod
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from difflib import get_close_matches
 from typing import Any, TypeAlias
 
 import numpy as np
 
 from formation_core.errors import FormationError, ScenarioError
+from formation_core.validation import unknown_key
 
 __all__ = [
     "Circle",
@@ -442,13 +442,6 @@ _SHAPE_KEYS = ("rect", "circle", "polygon")
 _COMMON_KEYS = ("id", "appear_at", "vanish_at")
 
 
-def _unknown_key(key: Any, allowed: Sequence[str], where: str) -> ScenarioError:
-    by_lower = {name.lower(): name for name in allowed}
-    hint = get_close_matches(str(key).lower(), list(by_lower), n=1)
-    suggestion = f"; did you mean {by_lower[hint[0]]!r}?" if hint else ""
-    return ScenarioError(f"{where}.{key}", f"unknown key{suggestion} (allowed: {', '.join(allowed)})")
-
-
 def obstacle_from_spec(spec: Any, where: str, *, default_id: str | None = None) -> Obstacle:
     """Build an obstacle from its YAML form.
 
@@ -471,7 +464,7 @@ def obstacle_from_spec(spec: Any, where: str, *, default_id: str | None = None) 
         raise ScenarioError(where, f"obstacle must be a mapping with one of {', '.join(_SHAPE_KEYS)}, got {spec!r}")
     for key in spec:
         if key not in _SHAPE_KEYS + _COMMON_KEYS:
-            raise _unknown_key(key, _SHAPE_KEYS + _COMMON_KEYS, where)
+            raise unknown_key(key, _SHAPE_KEYS + _COMMON_KEYS, where)
     shapes = [key for key in _SHAPE_KEYS if key in spec]
     if len(shapes) != 1:
         found = f"found {', '.join(shapes)}" if shapes else "found none"
@@ -497,7 +490,7 @@ def obstacle_from_spec(spec: Any, where: str, *, default_id: str | None = None) 
                 raise ScenarioError("circle", f"must be {{center: [x, y], radius: r}}, got {body!r}")
             for key in body:
                 if key not in ("center", "radius"):
-                    raise _unknown_key(key, ("center", "radius"), "circle")
+                    raise unknown_key(key, ("center", "radius"), "circle")
             for key in ("center", "radius"):
                 if key not in body:
                     raise ScenarioError(f"circle.{key}", "is required")

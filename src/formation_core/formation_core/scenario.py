@@ -17,15 +17,11 @@ import importlib
 import inspect
 import math
 import os
-import re
-import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
-from difflib import get_close_matches
 from typing import Any
 
 import numpy as np
-import yaml
 from scipy.spatial import cKDTree
 
 from formation_core.environment import MAX_WIND, SEVERITIES, TURBULENCE_MODELS, Environment, Gust, Turbulence
@@ -39,6 +35,22 @@ from formation_core.sensors import (
     MAX_VELOCITY_SIGMA,
     MIN_RATE,
     SensorSpec,
+)
+from formation_core.validation import (
+    boolean,
+    check_keys,
+    choice,
+    describe,
+    integer,
+    mapping,
+    number,
+    read_yaml,
+    reject_huge_integers,
+    rows,
+    sequence,
+    string,
+    suggest,
+    vector,
 )
 
 __all__ = ["MAX_STEPS", "Scenario", "load_scenario", "scenario_to_mapping"]
@@ -75,7 +87,6 @@ _TOP_KEYS = (
 _REQUIRED_TOP = ("name", "duration", "formation", "initial", "maneuver")
 _SAMPLE_BATCH = 256
 _MAX_TRIES_PER_AGENT = 10_000
-_FLOAT_MAX = sys.float_info.max  # a Python float: int > float compares exactly, never overflows
 
 
 # =========================================================================== dataclass
@@ -172,203 +183,14 @@ class Scenario:
             if key in ("steps", "raw"):
                 raise ScenarioError(key, "is derived; change duration/dt or the other fields instead")
             if key not in names:
-                raise ScenarioError(key, f"unknown Scenario field{_suggest(key, names)}")
+                raise ScenarioError(key, f"unknown Scenario field{suggest(key, names)}")
         candidate = replace(self, **changes)
-        mapping = scenario_to_mapping(candidate)
-        rebuilt = load_scenario(mapping)
+        rebuilt = load_scenario(scenario_to_mapping(candidate))
         return replace(rebuilt, source=candidate.source)
 
 
-# =========================================================================== YAML reading
-
-
-class _StrictLoader(yaml.SafeLoader):
-    """SafeLoader that rejects duplicate keys and reads ``1e-3`` as a float (YAML 1.2 style)."""
-
-    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
-        seen: set[Any] = set()
-        for key_node, _ in node.value:
-            key = self.construct_object(key_node, deep=deep)
-            try:
-                duplicate = key in seen
-            except TypeError:  # unhashable key: let the base class complain
-                break
-            if duplicate:
-                raise yaml.constructor.ConstructorError(
-                    "while constructing a mapping", node.start_mark, f"duplicate key {key!r}", key_node.start_mark
-                )
-            seen.add(key)
-        return super().construct_mapping(node, deep=deep)
-
-
-_StrictLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(
-        r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
-        |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
-        |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
-        |[-+]?\.(?:inf|Inf|INF)
-        |\.(?:nan|NaN|NAN))$""",
-        re.X,
-    ),
-    list("-+0123456789."),
-)
-
-
-def _read_yaml(path: str) -> Any:
-    try:
-        with open(path, encoding="utf-8") as handle:
-            text = handle.read()
-    except OSError as exc:
-        raise ScenarioError(path, f"cannot read scenario file: {exc.strerror or exc}") from None
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(path, f"not UTF-8 text: {exc.reason} at byte {exc.start}") from None
-    try:
-        return yaml.load(text, Loader=_StrictLoader)  # _StrictLoader derives from SafeLoader
-    except RecursionError:
-        raise ScenarioError(path, "YAML nested too deeply") from None
-    except ValueError as exc:  # e.g. an integer literal beyond Python's int_max_str_digits
-        raise ScenarioError(path, f"unreadable value: {exc}") from None
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        line = mark.line + 1 if mark is not None else "?"
-        column = f" (column {mark.column + 1})" if mark is not None else ""
-        problem = exc.problem or exc.context or "malformed YAML"
-        raise ScenarioError(path, f"YAML syntax error at line {line}: {problem}{column}") from None
-    except yaml.YAMLError as exc:
-        raise ScenarioError(path, f"YAML syntax error at line ?: {exc}") from None
-
-
-# =========================================================================== primitive checks
-
-
-def _suggest(key: Any, allowed: Sequence[str]) -> str:
-    """``"; did you mean 'x'?"`` for the closest allowed name (case-insensitive), or ``""``."""
-    by_lower = {name.lower(): name for name in allowed}
-    hint = get_close_matches(str(key).lower(), list(by_lower), n=1, cutoff=0.6)
-    return f"; did you mean {by_lower[hint[0]]!r}?" if hint else ""
-
-
-def _mapping(value: Any, where: str) -> Mapping[str, Any]:
-    if not isinstance(value, Mapping):
-        raise ScenarioError(where, f"must be a mapping, got {_describe(value)}")
-    return value
-
-
-def _check_keys(m: Mapping[str, Any], where: str, allowed: Sequence[str], required: Sequence[str] = ()) -> None:
-    for key in m:
-        if not isinstance(key, str) or key not in allowed:
-            path = f"{where}.{key}" if where else str(key)
-            raise ScenarioError(path, f"unknown key{_suggest(key, allowed)} (allowed: {', '.join(allowed)})")
-    for key in required:
-        if key not in m:
-            raise ScenarioError(f"{where}.{key}" if where else key, "is required")
-
-
-def _reject_huge_integers(value: Any, where: str, seen: set[int] | None = None) -> None:
-    """An integer beyond the float range (a 400-digit literal) would overflow ``float()``: name it.
-
-    Containers are visited once each (YAML aliases share them), so the walk is linear in the file.
-    """
-    seen = set() if seen is None else seen
-    if isinstance(value, (Mapping, list, tuple)):
-        if id(value) in seen:
-            return
-        seen.add(id(value))
-        if isinstance(value, Mapping):
-            items = [(f"{where}.{key}" if where else str(key), item) for key, item in value.items()]
-        else:
-            items = [(f"{where}[{k}]", item) for k, item in enumerate(value)]
-        for path, item in items:
-            _reject_huge_integers(item, path, seen)
-    elif isinstance(value, int) and not isinstance(value, bool) and abs(value) > _FLOAT_MAX:
-        raise ScenarioError(where, f"must be finite, got an integer of {value.bit_length()} bits (beyond float range)")
-
-
-def _describe(value: Any) -> str:
-    text = repr(value)
-    if len(text) > 60:
-        text = text[:57] + "..."
-    return f"{type(value).__name__} {text}"
-
-
-def _num(value: Any, where: str, *, gt: float | None = None, ge: float | None = None) -> float:
-    """A finite float, optionally > gt or >= ge."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ScenarioError(where, f"must be a number, got {_describe(value)}")
-    out = float(value)
-    if math.isnan(out):
-        raise ScenarioError(where, "must be a number, got NaN")
-    if not math.isfinite(out):
-        raise ScenarioError(where, f"must be finite, got {out}")
-    if gt is not None and not out > gt:
-        raise ScenarioError(where, f"must be > {gt:g}, got {out:g}")
-    if ge is not None and not out >= ge:
-        raise ScenarioError(where, f"must be >= {ge:g}, got {out:g}")
-    return out
-
-
-def _int(value: Any, where: str, *, ge: int | None = None) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ScenarioError(where, f"must be an integer, got {_describe(value)}")
-    out = int(value)
-    if ge is not None and out < ge:
-        raise ScenarioError(where, f"must be >= {ge}, got {out}")
-    return out
-
-
-def _str(value: Any, where: str, *, nonempty: bool = True) -> str:
-    if not isinstance(value, str):
-        raise ScenarioError(where, f"must be a string, got {_describe(value)}")
-    if nonempty and not value.strip():
-        raise ScenarioError(where, "must not be empty")
-    return value
-
-
-def _bool(value: Any, where: str) -> bool:
-    if not isinstance(value, bool):
-        raise ScenarioError(where, f"must be true or false, got {_describe(value)}")
-    return value
-
-
-def _list(value: Any, where: str, *, nonempty: bool = False) -> Sequence[Any]:
-    if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, (Sequence, np.ndarray)):
-        raise ScenarioError(where, f"must be a list, got {_describe(value)}")
-    if nonempty and len(value) == 0:
-        raise ScenarioError(where, "must not be empty")
-    return value
-
-
-def _vector(value: Any, where: str, length: int | None = None) -> np.ndarray:
-    items = _list(value, where)
-    if length is not None and len(items) != length:
-        raise ScenarioError(where, f"must have {length} components, got {len(items)}")
-    return np.array([_num(x, f"{where}[{k}]") for k, x in enumerate(items)], dtype=float)
-
-
-def _rows(
-    value: Any, where: str, *, count: int | None = None, dim: int | None = None, what: str = "rows"
-) -> np.ndarray:
-    items = _list(value, where, nonempty=True)
-    if count is not None and len(items) != count:
-        raise ScenarioError(where, f"expected {count} {what} (one per agent in formation.nominal), got {len(items)}")
-    first = dim
-    out = []
-    for k, row in enumerate(items):
-        vec = _vector(row, f"{where}[{k}]")
-        if first is None:
-            if len(vec) not in (2, 3):
-                raise ScenarioError(f"{where}[{k}]", f"must be [x, y] or [x, y, z], got {len(vec)} components")
-            first = len(vec)
-        elif len(vec) != first:
-            why = f"d = {dim} as in formation.nominal" if dim is not None else "like the rows before it"
-            raise ScenarioError(f"{where}[{k}]", f"must have {first} components ({why}), got {len(vec)}")
-        out.append(vec)
-    return np.array(out, dtype=float)
-
-
 def _seed(m: Mapping[str, Any], where: str) -> int:
-    return _int(m.get("seed", 0), f"{where}.seed", ge=0)
+    return integer(m.get("seed", 0), f"{where}.seed", ge=0)
 
 
 def _frozen(arr: np.ndarray) -> np.ndarray:
@@ -381,8 +203,8 @@ def _frozen(arr: np.ndarray) -> np.ndarray:
 
 
 def _parse_time(data: Mapping[str, Any]) -> tuple[float, float, int]:
-    dt = _num(data.get("dt", DEFAULT_DT), "dt", gt=0.0)
-    duration = _num(data["duration"], "duration", gt=0.0)
+    dt = number(data.get("dt", DEFAULT_DT), "dt", gt=0.0)
+    duration = number(data["duration"], "duration", gt=0.0)
     ratio = duration / dt
     if not math.isfinite(ratio):  # e.g. dt = 5e-324: round() would overflow
         raise ScenarioError("duration", f"duration / dt = {ratio:g} steps exceeds the limit of {MAX_STEPS}")
@@ -397,17 +219,17 @@ def _parse_time(data: Mapping[str, Any]) -> tuple[float, float, int]:
 
 
 def _parse_limits(data: Mapping[str, Any]) -> dict[str, Any]:
-    limits = _mapping(data.get("limits", {}), "limits")
-    _check_keys(limits, "limits", (*DEFAULT_LIMITS, "u_along"))
+    limits = mapping(data.get("limits", {}), "limits")
+    check_keys(limits, "limits", (*DEFAULT_LIMITS, "u_along"))
     out: dict[str, Any] = {
-        key: _num(limits.get(key, default), f"limits.{key}", gt=0.0) for key, default in DEFAULT_LIMITS.items()
+        key: number(limits.get(key, default), f"limits.{key}", gt=0.0) for key, default in DEFAULT_LIMITS.items()
     }
     if "u_along" in limits:
         along = limits["u_along"]
         if not isinstance(along, (list, tuple)) or len(along) != 2:
             raise ScenarioError("limits.u_along", f"must be [brake, accelerate] (two numbers, m/s^2), got {along!r}")
-        lo = _num(along[0], "limits.u_along[0]")
-        hi = _num(along[1], "limits.u_along[1]")
+        lo = number(along[0], "limits.u_along[0]")
+        hi = number(along[1], "limits.u_along[1]")
         if not -out["u_max"] <= lo <= 0.0 <= hi <= out["u_max"] or lo == hi:
             raise ScenarioError(
                 "limits.u_along",
@@ -422,7 +244,7 @@ def _parse_limits(data: Mapping[str, Any]) -> dict[str, Any]:
 
 def _agent_id(value: Any, where: str, n: int) -> int:
     """1-based id in the file -> 0-based index."""
-    ident = _int(value, where)
+    ident = integer(value, where)
     if not 1 <= ident <= n:
         raise ScenarioError(where, f"agent id {ident} out of range 1..{n} (formation.nominal has {n} agents)")
     return ident - 1
@@ -438,9 +260,9 @@ def _zero_based_hint(ids: list[tuple[str, Any]], n: int) -> None:
 
 
 def _parse_formation(data: Mapping[str, Any]) -> tuple[np.ndarray, list[tuple[int, int]], list[int]]:
-    form = _mapping(data["formation"], "formation")
-    _check_keys(form, "formation", ("nominal", "edges", "leaders"), required=("nominal", "edges", "leaders"))
-    nominal = _rows(form["nominal"], "formation.nominal", what="positions")
+    form = mapping(data["formation"], "formation")
+    check_keys(form, "formation", ("nominal", "edges", "leaders"), required=("nominal", "edges", "leaders"))
+    nominal = rows(form["nominal"], "formation.nominal", what="positions")
     n, d = nominal.shape
     if n < d + 1:
         raise ScenarioError("formation.nominal", f"needs at least d + 1 = {d + 1} agents in {d}-D, got {n}")
@@ -453,11 +275,11 @@ def _parse_formation(data: Mapping[str, Any]) -> tuple[np.ndarray, list[tuple[in
             )
         first_at[key] = i
 
-    raw_edges = _list(form["edges"], "formation.edges", nonempty=True)
+    raw_edges = sequence(form["edges"], "formation.edges", nonempty=True)
     pairs: list[tuple[str, Any]] = []
     for k, edge in enumerate(raw_edges):
         where = f"formation.edges[{k}]"
-        items = _list(edge, where)
+        items = sequence(edge, where)
         if len(items) != 2:
             raise ScenarioError(where, f"must be a pair [i, j] of agent ids, got {len(items)} items")
         pairs += [(where, items[0]), (where, items[1])]
@@ -483,7 +305,7 @@ def _parse_formation(data: Mapping[str, Any]) -> tuple[np.ndarray, list[tuple[in
         shown = "; ".join(str([i + 1 for i in c]) for c in components)
         raise ScenarioError("formation.edges", f"graph is disconnected: components {shown}")
 
-    raw_leaders = _list(form["leaders"], "formation.leaders", nonempty=True)
+    raw_leaders = sequence(form["leaders"], "formation.leaders", nonempty=True)
     _zero_based_hint([(f"formation.leaders[{k}]", v) for k, v in enumerate(raw_leaders)], n)
     leaders: list[int] = []
     for k, value in enumerate(raw_leaders):
@@ -521,7 +343,7 @@ def _parse_obstacles(data: Mapping[str, Any]) -> list[Obstacle]:
     specs = data.get("obstacles")
     if specs is None:
         return []
-    items = _list(specs, "obstacles")
+    items = sequence(specs, "obstacles")
     out: list[Obstacle] = []
     first_at: dict[str, int] = {}
     for k, spec in enumerate(items):
@@ -601,19 +423,19 @@ def _parse_positions(
     where = "initial.positions"
     spec = initial["positions"]
     if isinstance(spec, Mapping):
-        _check_keys(spec, where, ("random_box",), required=("random_box",))
+        check_keys(spec, where, ("random_box",), required=("random_box",))
         box_where = f"{where}.random_box"
-        box = _mapping(spec["random_box"], box_where)
-        _check_keys(box, box_where, ("min", "max", "seed", "min_separation"), required=("min", "max"))
-        lo = _vector(box["min"], f"{box_where}.min", d)
-        hi = _vector(box["max"], f"{box_where}.max", d)
+        box = mapping(spec["random_box"], box_where)
+        check_keys(box, box_where, ("min", "max", "seed", "min_separation"), required=("min", "max"))
+        lo = vector(box["min"], f"{box_where}.min", d)
+        hi = vector(box["max"], f"{box_where}.max", d)
         for k in range(d):
             if lo[k] > hi[k]:
                 raise ScenarioError(f"{box_where}.min", f"min[{k}] = {lo[k]:g} exceeds max[{k}] = {hi[k]:g}")
             if not math.isfinite(float(hi[k]) - float(lo[k])):
                 raise ScenarioError(f"{box_where}.max", f"max[{k}] - min[{k}] overflows ({hi[k]:g} - {lo[k]:g})")
         seed = _seed(box, box_where)
-        min_sep = _num(box.get("min_separation", 3.0 * radius), f"{box_where}.min_separation")
+        min_sep = number(box.get("min_separation", 3.0 * radius), f"{box_where}.min_separation")
         if min_sep < 2.0 * radius:
             raise ScenarioError(
                 f"{box_where}.min_separation",
@@ -622,7 +444,7 @@ def _parse_positions(
         p0 = _sample_box(lo, hi, n, seed, min_sep, field_, radius, box_where)
         raw = {"random_box": {"min": lo.tolist(), "max": hi.tolist(), "seed": seed, "min_separation": min_sep}}
         return p0, raw
-    p0 = _rows(spec, where, count=n, dim=d, what="positions")
+    p0 = rows(spec, where, count=n, dim=d, what="positions")
     _check_positions(p0, where, field_, radius)
     return p0, p0.tolist()
 
@@ -635,14 +457,14 @@ def _parse_velocities(initial: Mapping[str, Any], n: int, d: int, v_min: float) 
         v0[:, 0] = v_min
         return v0, v0.tolist()
     if not isinstance(spec, Mapping):
-        v0 = _rows(spec, where, count=n, dim=d, what="velocities")
+        v0 = rows(spec, where, count=n, dim=d, what="velocities")
         return v0, v0.tolist()
     heading_keys = ("speed", "heading_range", "seed")
     normal_keys = ("mean", "std", "seed")
     if "speed" in spec or "heading_range" in spec:
-        _check_keys(spec, where, heading_keys, required=("speed",))
-        speed = _num(spec["speed"], f"{where}.speed", ge=0.0)
-        rng_lohi = _vector(spec.get("heading_range", [0.0, 0.0]), f"{where}.heading_range", 2)
+        check_keys(spec, where, heading_keys, required=("speed",))
+        speed = number(spec["speed"], f"{where}.speed", ge=0.0)
+        rng_lohi = vector(spec.get("heading_range", [0.0, 0.0]), f"{where}.heading_range", 2)
         if rng_lohi[0] > rng_lohi[1]:
             raise ScenarioError(f"{where}.heading_range", f"lo = {rng_lohi[0]:g} exceeds hi = {rng_lohi[1]:g}")
         if not math.isfinite(float(rng_lohi[1]) - float(rng_lohi[0])):
@@ -654,9 +476,9 @@ def _parse_velocities(initial: Mapping[str, Any], n: int, d: int, v_min: float) 
         v0[:, 1] = speed * np.sin(heading)
         return v0, {"speed": speed, "heading_range": rng_lohi.tolist(), "seed": seed}
     if "mean" in spec or "std" in spec:
-        _check_keys(spec, where, normal_keys, required=("mean",))
-        mean = _vector(spec["mean"], f"{where}.mean", d)
-        std = _num(spec.get("std", 1.0), f"{where}.std", ge=0.0)
+        check_keys(spec, where, normal_keys, required=("mean",))
+        mean = vector(spec["mean"], f"{where}.mean", d)
+        std = number(spec.get("std", 1.0), f"{where}.std", ge=0.0)
         seed = _seed(spec, where)
         with np.errstate(over="ignore", invalid="ignore"):
             v0 = mean + std * np.random.default_rng(seed).standard_normal((n, d))
@@ -665,7 +487,7 @@ def _parse_velocities(initial: Mapping[str, Any], n: int, d: int, v_min: float) 
         return v0, {"mean": mean.tolist(), "std": std, "seed": seed}
     for key in spec:
         if key not in heading_keys + normal_keys:
-            raise ScenarioError(f"{where}.{key}", f"unknown key{_suggest(key, heading_keys + normal_keys)}")
+            raise ScenarioError(f"{where}.{key}", f"unknown key{suggest(key, heading_keys + normal_keys)}")
     raise ScenarioError(where, "needs either {speed, heading_range, seed} or {mean, std, seed}, or an explicit list")
 
 
@@ -673,31 +495,24 @@ def _parse_velocities(initial: Mapping[str, Any], n: int, d: int, v_min: float) 
 
 
 def _parse_gust(item: Any, where: str) -> Gust:
-    g = _mapping(item, where)
+    g = mapping(item, where)
     keys = ("start_s", "amplitude_mps", "direction", "rise_s", "hold_s", "fall_s")
-    _check_keys(g, where, keys, required=("start_s", "amplitude_mps", "direction", "rise_s"))
-    start = _num(g["start_s"], f"{where}.start_s", ge=0.0)
-    amplitude = _num(g["amplitude_mps"], f"{where}.amplitude_mps", gt=0.0)
+    check_keys(g, where, keys, required=("start_s", "amplitude_mps", "direction", "rise_s"))
+    start = number(g["start_s"], f"{where}.start_s", ge=0.0)
+    amplitude = number(g["amplitude_mps"], f"{where}.amplitude_mps", gt=0.0)
     if amplitude > MAX_WIND:
         raise ScenarioError(f"{where}.amplitude_mps", f"must be <= {MAX_WIND:g} m/s, got {amplitude:g}")
-    direction = _vector(g["direction"], f"{where}.direction", 3)
+    direction = vector(g["direction"], f"{where}.direction", 3)
     norm = float(np.linalg.norm(direction))
     if not norm > 1e-9 or not math.isfinite(norm):
         raise ScenarioError(
             f"{where}.direction", f"must be a nonzero finite vector [east, north, up], got {direction.tolist()}"
         )
-    rise = _num(g["rise_s"], f"{where}.rise_s", gt=0.0)
-    hold = _num(g.get("hold_s", 0.0), f"{where}.hold_s", ge=0.0)
-    fall = _num(g.get("fall_s", rise), f"{where}.fall_s", gt=0.0)
+    rise = number(g["rise_s"], f"{where}.rise_s", gt=0.0)
+    hold = number(g.get("hold_s", 0.0), f"{where}.hold_s", ge=0.0)
+    fall = number(g.get("fall_s", rise), f"{where}.fall_s", gt=0.0)
     unit = tuple(float(c) for c in direction / norm)
     return Gust(start_s=start, amplitude_mps=amplitude, direction=unit, rise_s=rise, hold_s=hold, fall_s=fall)
-
-
-def _choice(value: Any, where: str, allowed: Sequence[str]) -> str:
-    text = _str(value, where)
-    if text not in allowed:
-        raise ScenarioError(where, f"must be one of {', '.join(allowed)}{_suggest(text, allowed)}, got {text!r}")
-    return text
 
 
 def _parse_environment(data: Mapping[str, Any]) -> Environment | None:
@@ -705,24 +520,24 @@ def _parse_environment(data: Mapping[str, Any]) -> Environment | None:
     if data.get("environment") is None:
         return None
     where = "environment"
-    env = _mapping(data["environment"], where)
-    _check_keys(env, where, ("wind", "gusts", "turbulence"))
-    wind = _vector(env.get("wind", [0.0, 0.0, 0.0]), f"{where}.wind", 3)
+    env = mapping(data["environment"], where)
+    check_keys(env, where, ("wind", "gusts", "turbulence"))
+    wind = vector(env.get("wind", [0.0, 0.0, 0.0]), f"{where}.wind", 3)
     speed = float(np.linalg.norm(wind))
     if not speed <= MAX_WIND:
         raise ScenarioError(f"{where}.wind", f"magnitude must be <= {MAX_WIND:g} m/s, got {speed:g} ({wind.tolist()})")
-    gust_items = _list([] if env.get("gusts") is None else env["gusts"], f"{where}.gusts")
+    gust_items = sequence([] if env.get("gusts") is None else env["gusts"], f"{where}.gusts")
     gusts = tuple(_parse_gust(item, f"{where}.gusts[{k}]") for k, item in enumerate(gust_items))
     turbulence = Turbulence()
     if env.get("turbulence") is not None:
         tw = f"{where}.turbulence"
-        turb = _mapping(env["turbulence"], tw)
-        _check_keys(turb, tw, ("model", "severity", "windspeed_at_20ft_mps", "seed"), required=("model",))
-        model = _choice(turb["model"], f"{tw}.model", tuple(TURBULENCE_MODELS))
-        severity = _choice(turb.get("severity", "moderate"), f"{tw}.severity", tuple(SEVERITIES))
+        turb = mapping(env["turbulence"], tw)
+        check_keys(turb, tw, ("model", "severity", "windspeed_at_20ft_mps", "seed"), required=("model",))
+        model = choice(turb["model"], f"{tw}.model", tuple(TURBULENCE_MODELS))
+        severity = choice(turb.get("severity", "moderate"), f"{tw}.severity", tuple(SEVERITIES))
         w20 = turb.get("windspeed_at_20ft_mps")
         if w20 is not None:
-            w20 = _num(w20, f"{tw}.windspeed_at_20ft_mps", ge=0.0)
+            w20 = number(w20, f"{tw}.windspeed_at_20ft_mps", ge=0.0)
             if w20 > MAX_WIND:
                 raise ScenarioError(f"{tw}.windspeed_at_20ft_mps", f"must be <= {MAX_WIND:g} m/s, got {w20:g}")
         seed = _seed(turb, tw)
@@ -735,12 +550,12 @@ def _parse_sensors(data: Mapping[str, Any], dt: float) -> SensorSpec | None:
     if data.get("sensors") is None:
         return None
     where = "sensors"
-    spec = _mapping(data["sensors"], where)
+    spec = mapping(data["sensors"], where)
     keys = ("position_sigma_m", "velocity_sigma_mps", "rate_hz", "latency_s", "seed", "accel_sigma_mps2")
-    _check_keys(spec, where, keys)
+    check_keys(spec, where, keys)
 
     def bounded(key: str, top: float, unit: str) -> float:
-        value = _num(spec.get(key, 0.0), f"{where}.{key}", ge=0.0)
+        value = number(spec.get(key, 0.0), f"{where}.{key}", ge=0.0)
         if value > top:
             raise ScenarioError(f"{where}.{key}", f"must be <= {top:g} {unit}, got {value:g}")
         return value
@@ -751,7 +566,7 @@ def _parse_sensors(data: Mapping[str, Any], dt: float) -> SensorSpec | None:
     latency = bounded("latency_s", MAX_LATENCY, "s")
     rate = None
     if spec.get("rate_hz") is not None:
-        rate = _num(spec["rate_hz"], f"{where}.rate_hz", gt=0.0)
+        rate = number(spec["rate_hz"], f"{where}.rate_hz", gt=0.0)
         if rate * dt > 1.0 + 1e-9:
             raise ScenarioError(
                 f"{where}.rate_hz", f"must be <= the telemetry rate 1 / dt = {1.0 / dt:g} Hz, got {rate:g}"
@@ -784,27 +599,27 @@ def _kf_parts(kf: Any) -> tuple[Any, Any, Any]:
 
 
 def _parse_keyframe(item: Any, where: str, d: int) -> tuple[float, np.ndarray, np.ndarray]:
-    kf = _mapping(item, where)
-    _check_keys(kf, where, ("t", "A", "b"), required=("t",))
-    t = _num(kf["t"], f"{where}.t", ge=0.0)
+    kf = mapping(item, where)
+    check_keys(kf, where, ("t", "A", "b"), required=("t",))
+    t = number(kf["t"], f"{where}.t", ge=0.0)
     if kf.get("A") is None:
         A = np.eye(d)
     else:
-        rows = _list(kf["A"], f"{where}.A")
-        if len(rows) != d:
-            raise ScenarioError(f"{where}.A", f"must be a {d}x{d} matrix, got {len(rows)} rows")
-        A = np.array([_vector(r, f"{where}.A[{k}]", d) for k, r in enumerate(rows)])
+        a_rows = sequence(kf["A"], f"{where}.A")
+        if len(a_rows) != d:
+            raise ScenarioError(f"{where}.A", f"must be a {d}x{d} matrix, got {len(a_rows)} rows")
+        A = np.array([vector(r, f"{where}.A[{k}]", d) for k, r in enumerate(a_rows)])
         rank = int(np.linalg.matrix_rank(A))
         if rank < d:
             raise ScenarioError(f"{where}.A", f"is singular (rank {rank} < {d}): the formation would collapse")
-    b = np.zeros(d) if kf.get("b") is None else _vector(kf["b"], f"{where}.b", d)
+    b = np.zeros(d) if kf.get("b") is None else vector(kf["b"], f"{where}.b", d)
     return t, A, b
 
 
 def _preset_keyframes(spec: Mapping[str, Any], nominal: np.ndarray, duration: float) -> tuple[list[Any], Any]:
-    name = _str(spec["preset"], "maneuver.preset")
+    name = string(spec["preset"], "maneuver.preset")
     if name not in PRESETS:
-        raise ScenarioError("maneuver.preset", f"unknown preset {name!r}{_suggest(name, list(PRESETS))}")
+        raise ScenarioError("maneuver.preset", f"unknown preset {name!r}{suggest(name, list(PRESETS))}")
     module = _maneuver_module()
     func = getattr(module, PRESETS[name], None) if module is not None else None
     if func is None:
@@ -824,7 +639,7 @@ def _preset_keyframes(spec: Mapping[str, Any], nominal: np.ndarray, duration: fl
                 if key not in accepted:
                     raise ScenarioError(
                         f"maneuver.{key}",
-                        f"unknown parameter of preset {name!r}{_suggest(key, accepted)}"
+                        f"unknown parameter of preset {name!r}{suggest(key, accepted)}"
                         f" (accepted: {', '.join(accepted)})",
                     )
         context = {"nominal": np.array(nominal), "dim": nominal.shape[1], "duration": duration}
@@ -865,7 +680,7 @@ def _parse_maneuver(data: Mapping[str, Any], nominal: np.ndarray, duration: floa
                 )
             )
     else:
-        items = _list(spec, "maneuver", nonempty=True)
+        items = sequence(spec, "maneuver", nonempty=True)
         parts = [_parse_keyframe(item, f"maneuver[{k}]", d) for k, item in enumerate(items)]
         raw = [{"t": t, "A": A.tolist(), "b": b.tolist()} for t, A, b in parts]
     for k in range(1, len(parts)):
@@ -905,45 +720,45 @@ def load_scenario(path_or_mapping: str | os.PathLike[str] | Mapping[str, Any]) -
             raise ScenarioError("<scenario>", "mapping nested too deeply") from None
     elif isinstance(path_or_mapping, (str, os.PathLike)):
         source = os.fspath(path_or_mapping)
-        data = _read_yaml(source)
+        data = read_yaml(source)
         if data is None:
             raise ScenarioError(source, "file is empty; expected a mapping with name, duration, formation, ...")
         if not isinstance(data, Mapping):
-            raise ScenarioError(source, f"top level must be a mapping of scenario fields, got {_describe(data)}")
+            raise ScenarioError(source, f"top level must be a mapping of scenario fields, got {describe(data)}")
     else:
-        raise ScenarioError("<scenario>", f"expected a file path or a mapping, got {_describe(path_or_mapping)}")
+        raise ScenarioError("<scenario>", f"expected a file path or a mapping, got {describe(path_or_mapping)}")
 
-    _check_keys(data, "", _TOP_KEYS, required=_REQUIRED_TOP)
-    _reject_huge_integers(data, "")
-    name = _str(data["name"], "name")
-    description = _str(data.get("description", ""), "description", nonempty=False)
+    check_keys(data, "", _TOP_KEYS, required=_REQUIRED_TOP)
+    reject_huge_integers(data, "")
+    name = string(data["name"], "name")
+    description = string(data.get("description", ""), "description", nonempty=False)
     dt, duration, steps = _parse_time(data)
     limits = _parse_limits(data)
-    radius = _num(data.get("agent_radius", DEFAULT_AGENT_RADIUS), "agent_radius", gt=0.0)
-    tolerance = _num(data.get("tracking_tolerance", DEFAULT_TRACKING_TOLERANCE), "tracking_tolerance", gt=0.0)
+    radius = number(data.get("agent_radius", DEFAULT_AGENT_RADIUS), "agent_radius", gt=0.0)
+    tolerance = number(data.get("tracking_tolerance", DEFAULT_TRACKING_TOLERANCE), "tracking_tolerance", gt=0.0)
 
     nominal, edges, leaders = _parse_formation(data)
     n, d = nominal.shape
     obstacles = _parse_obstacles(data)
     field_ = ObstacleField(obstacles)
 
-    initial = _mapping(data["initial"], "initial")
-    _check_keys(initial, "initial", ("positions", "velocities"), required=("positions",))
+    initial = mapping(data["initial"], "initial")
+    check_keys(initial, "initial", ("positions", "velocities"), required=("positions",))
     p0, raw_positions = _parse_positions(initial, n, d, field_, radius)
     v0, raw_velocities = _parse_velocities(initial, n, d, limits["v_min"])
 
     keyframes, raw_maneuver = _parse_maneuver(data, nominal, duration)
 
-    controller = _mapping({} if data.get("controller") is None else data["controller"], "controller")
+    controller = mapping({} if data.get("controller") is None else data["controller"], "controller")
     gains = ControllerGains().with_overrides(controller, where="controller")
 
-    vl = _mapping({} if data.get("virtual_leader") is None else data["virtual_leader"], "virtual_leader")
-    _check_keys(vl, "virtual_leader", ("enabled",))
-    vl_enabled = _bool(vl.get("enabled", True), "virtual_leader.enabled")
-    method = _str(data.get("method_default", "proposed"), "method_default")
+    vl = mapping({} if data.get("virtual_leader") is None else data["virtual_leader"], "virtual_leader")
+    check_keys(vl, "virtual_leader", ("enabled",))
+    vl_enabled = boolean(vl.get("enabled", True), "virtual_leader.enabled")
+    method = string(data.get("method_default", "proposed"), "method_default")
     if method not in METHODS:
         raise ScenarioError(
-            "method_default", f"must be one of {', '.join(METHODS)}{_suggest(method, METHODS)}, got {method!r}"
+            "method_default", f"must be one of {', '.join(METHODS)}{suggest(method, METHODS)}, got {method!r}"
         )
     environment = _parse_environment(data)
     sensors = _parse_sensors(data, dt)

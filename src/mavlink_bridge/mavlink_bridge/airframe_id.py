@@ -58,6 +58,7 @@ import yaml
 from formation_core.errors import ScenarioError
 from formation_core.flight import Airframe, G, angle_of_attack, drag
 
+from formation_core import validation
 from mavlink_bridge.jsbsim_fdm import LBF, JsbsimAircraft, TrimError, _quiet_output, check_aircraft
 
 #: Default identification altitude [m AMSL]: where ``formation launch`` starts its vehicles.
@@ -295,15 +296,19 @@ def _r(value: float) -> float:
 
 
 def _mapping(data: Any, where: str, suffix: str) -> Mapping[str, Any]:
-    if not isinstance(data, Mapping):
-        raise ScenarioError(where, f"must be a mapping, got {type(data).__name__}{suffix}")
-    return data
+    """formation_core.validation.mapping, naming the file (``suffix``)."""
+    try:
+        return validation.mapping(data, where)
+    except ScenarioError as exc:
+        raise validation.in_source(exc, suffix) from None
 
 
 def _number(value: Any, where: str, suffix: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ScenarioError(where, f"must be a finite number, got {value!r}{suffix}")
-    return float(value)
+    """formation_core.validation.number, naming the file (``suffix``)."""
+    try:
+        return validation.number(value, where)
+    except ScenarioError as exc:
+        raise validation.in_source(exc, suffix) from None
 
 
 def _curve(data: Any, name: str, where: str, suffix: str) -> Curve:

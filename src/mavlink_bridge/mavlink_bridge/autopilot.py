@@ -34,7 +34,9 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from formation_core.errors import ScenarioError
 
+from formation_core import validation
 from mavlink_bridge.jsbsim_fdm import FdmState
 
 G = 9.80665
@@ -69,23 +71,24 @@ class AutopilotGains:
         """Gains from a mapping (a parsed YAML file); unknown, non-numeric or non-positive values
         raise ValueError naming ``<where>.<key>`` and the file."""
         suffix = f" (in {source})" if source else ""
-        if not isinstance(data, dict):
-            raise ValueError(f"{where}: must be a mapping of autopilot gains, got {type(data).__name__}{suffix}")
-        known = {f.name for f in fields(cls)}
+        known = sorted(f.name for f in fields(cls))
         values: dict[str, Any] = {}
-        for key, value in data.items():
-            if key in ("description", "step_responses"):
-                continue
-            if key not in known:
-                raise ValueError(f"{where}.{key}: unknown autopilot gain; known: {', '.join(sorted(known))}{suffix}")
-            if key == "name":
-                values[key] = str(value)
-                continue
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f"{where}.{key}: must be a finite number, got {value!r}{suffix}")
-            if value < 0.0 or (value == 0.0 and key.endswith(("_tau", "_rate_max", "scaling_speed"))):
-                raise ValueError(f"{where}.{key}: must be > 0, got {value!r}{suffix}")
-            values[key] = float(value)
+        try:
+            validation.mapping(data, where)
+            for key, value in data.items():
+                if key in ("description", "step_responses"):
+                    continue
+                if key not in known:
+                    hint = validation.suggest(key, known)
+                    raise ScenarioError(f"{where}.{key}", f"unknown autopilot gain{hint}; known: {', '.join(known)}")
+                if key == "name":
+                    values[key] = validation.string(value, f"{where}.{key}")
+                elif key.endswith(("_tau", "_rate_max", "scaling_speed")):
+                    values[key] = validation.number(value, f"{where}.{key}", gt=0.0)
+                else:
+                    values[key] = validation.number(value, f"{where}.{key}", ge=0.0)
+        except ScenarioError as exc:
+            raise validation.in_source(exc, suffix) from None
         return cls(**values)
 
     @classmethod

@@ -198,7 +198,9 @@ def test_identified_file_errors_name_the_field(tmp_path: Path) -> None:
         Airframe.from_yaml(bad)
     del data["identified"]["limits"]["v_max_mps"]
     bad.write_text(yaml.safe_dump(data), encoding="utf-8")
-    with pytest.raises(ScenarioError, match=r"identified\.limits\.v_max_mps: must be a finite number"):
+    with pytest.raises(
+        ScenarioError, match=r"identified\.limits\.v_max_mps: must be a number, got NoneType None \(in "
+    ):
         load_identified(bad)
     data = yaml.safe_load(SHIPPED["c172x"].read_text(encoding="utf-8"))
     data["identified"]["thrust_curve"]["thrust_n"].pop()
