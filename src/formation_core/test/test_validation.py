@@ -7,9 +7,9 @@ import math
 
 import numpy as np
 import pytest
+from formation_core.errors import ScenarioError
 
 from formation_core import validation as v
-from formation_core.errors import ScenarioError
 
 
 @pytest.mark.parametrize(

@@ -32,9 +32,10 @@ import shlex
 import signal
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
-from formation_core.scenario import load_scenario
+from formation_core.scenario import Scenario, load_scenario
 from formation_ros.ids import uav_cli_args
 
 from formation_bringup import security
@@ -439,17 +440,76 @@ def _parse_kills(kills: list[str], known: list[str] | None = None) -> list[tuple
     return out
 
 
+@dataclass
+class LaunchRun:
+    """What the phases of one ``formation launch`` share: the scenario, the domain and the keys."""
+
+    args: argparse.Namespace
+    scenario_path: str
+    scenario: Scenario
+    method: str
+    domain: int
+    domain_lease: object | None  # formation_bringup.domains lease, released at the end
+    env: dict[str, str]
+    out_dir: Path
+    keys: security.RunKeys
+    realtime: bool
+    timeout: float
+
+    def release(self) -> None:
+        """The keys, the monitor's rclpy context and the domain lease (after the swarm stopped)."""
+        import rclpy
+
+        self.keys.close()
+        security.forget(self.keys)
+        rclpy.try_shutdown()
+        if self.domain_lease is not None:
+            self.domain_lease.release()
+
+
+@dataclass
+class Flight:
+    """How the flight loop ended: the exit status so far and, for a flight cut short, why."""
+
+    status: int = 0
+    started: float = field(default_factory=time.monotonic)  # the processes' start [monotonic s]
+    flight_started: float | None = None  # the first step's arrival [monotonic s]
+    cut_reason: str | None = None
+    watch: FaultWatch = field(default_factory=FaultWatch)
+    wall: float = 0.0  # the flight's wall time, from its first step (or the start) to the stop [s]
+
+    def end(self, status: int, reason: str | None = None) -> None:
+        self.status, self.cut_reason = status, reason or self.cut_reason
+
+
 def run(args: argparse.Namespace) -> int:
+    """``formation launch``: prepare the run, start the swarm, fly, stop, report (one phase each)."""
+    ctx = _prepare(args)
+    if isinstance(ctx, int):
+        return ctx
+    started = _start_swarm(ctx)
+    if isinstance(started, int):
+        ctx.release()
+        return started
+    monitor, group, kills = started
+    flight = Flight()
+    try:
+        _fly(ctx, monitor, group, kills, flight)
+    finally:
+        codes = _stop(ctx, monitor, group, flight)
+    return _report(ctx, monitor, flight, codes)
+
+
+def _prepare(args: argparse.Namespace) -> LaunchRun | int:
+    """The scenario, a leased domain, the isolated environment, the run's keys and the monitor's
+    rclpy context with the launcher's signal handling; an exit status on a refused run."""
     import rclpy
     import rclpy.signals
-    from tqdm import tqdm
-
-    from formation_bringup.monitor import FlightMonitor
 
     scenario_path = str(Path(args.scenario).resolve())
     scenario = load_scenario(scenario_path)
     method = args.method or scenario.method_default
-    kills = _parse_kills(args.kill)
+    _parse_kills(args.kill)  # the syntax, before anything starts (the names once the specs exist)
     domain_lease = lease_for_run(args.domain, os.getpid() + random.randrange(100))  # one swarm per domain
     domain = args.domain if domain_lease is None else domain_lease.domain
     env = run_environment(domain)
@@ -474,38 +534,47 @@ def run(args: argparse.Namespace) -> int:
         if args.timeout is not None
         else (scenario.duration * 3 + 120 if realtime else 600 + 2 * scenario.steps)
     )
-
-    def echo(line: str) -> bool:
-        tags = ("[WARN]", "[ERROR]", "[FATAL]", "Traceback", "Error", "error:")
-        return args.verbose or any(tag in line for tag in tags)
-
     print(
         f"formation launch: {scenario.name} ({scenario.num_agents} agents, {method}, {args.mode}) "
         f"on ROS_DOMAIN_ID={domain}",
         file=sys.stderr,
     )
-    # No rclpy signal handler: Ctrl-C must reach this loop as KeyboardInterrupt, so the swarm is
-    # stopped in order (SIGINT to every process group, then SIGTERM, then SIGKILL).
+    # No rclpy signal handler: Ctrl-C must reach the flight loop as KeyboardInterrupt, so the swarm
+    # is stopped in order (SIGINT to every process group, then SIGTERM, then SIGKILL).
     rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     # SIGINT may arrive ignored (a background job of a script); SIGTERM (a supervisor, CI) stops
     # the swarm the same way.
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, _interrupt)
+    return LaunchRun(args, scenario_path, scenario, method, domain, domain_lease, env, out_dir, keys, realtime, timeout)
+
+
+def _start_swarm(ctx: LaunchRun):
+    """The monitor, then the recorder and the view (so they see step 0), then every process of
+    the swarm: ``(monitor, group, kills)``, or exit status 2 for a ``--kill`` of no process."""
+    from formation_bringup.monitor import FlightMonitor
+
+    args, scenario = ctx.args, ctx.scenario
     # A signed state inside an aggregate is not its signed bytes (formation_ros.auth): signed runs
     # read every /uav<i>/state.
-    aggregate = aggregates_states(args.mode, getattr(args, "agents_per_process", 1)) and not keys.secure
-    plant = plant_spec(args, scenario_path) if args.plant == "mavlink" else None
+    aggregate = aggregates_states(args.mode, getattr(args, "agents_per_process", 1)) and not ctx.keys.secure
+    plant = plant_spec(args, ctx.scenario_path) if args.plant == "mavlink" else None
     # Plan tracking (deviation D20, lockstep only): the agents' states are their plans, the
     # aircraft's measured states are the track
-    agent_parameters = plant.agent_parameters() if plant is not None and not realtime else {}
-    monitor = FlightMonitor(scenario.num_agents, scenario.dim, realtime, aggregate, bool(agent_parameters))
-    group = ProcessGroup(env, echo=echo)
+    agent_parameters = plant.agent_parameters() if plant is not None and not ctx.realtime else {}
+    monitor = FlightMonitor(scenario.num_agents, scenario.dim, ctx.realtime, aggregate, bool(agent_parameters))
+
+    def echo(line: str) -> bool:
+        tags = ("[WARN]", "[ERROR]", "[FATAL]", "Traceback", "Error", "error:")
+        return args.verbose or any(tag in line for tag in tags)
+
+    group = ProcessGroup(ctx.env, echo=echo)
     # the monitor, the recorder and the view must see step 0: the clock waits for their subscriptions
     observers = 1 + (1 if args.record else 0) + (1 if getattr(args, "view", None) is not None else 0)
     specs = node_specs(
-        scenario_path,
+        ctx.scenario_path,
         scenario.num_agents,
-        method,
+        ctx.method,
         args.mode,
         args.max_rate,
         args.plant,
@@ -518,7 +587,7 @@ def run(args: argparse.Namespace) -> int:
         key = str(Path(args.signing_key).resolve()) if args.signing_key else None
         vehicles = mavlink_specs(
             scenario,
-            domain,
+            ctx.domain,
             plant,
             key,
             getattr(args, "vehicles_per_process", 0),
@@ -526,110 +595,123 @@ def run(args: argparse.Namespace) -> int:
             lockstep=args.mode == "lockstep",
         )
         specs = vehicles + specs
-    specs = keys.give_keys(place_specs(specs, args.netns, args.external))
+    specs = ctx.keys.give_keys(place_specs(specs, args.netns, args.external))
     try:
         kills = _parse_kills(args.kill, [s.name for s in specs])
     except ValueError as exc:
         print(f"formation launch: error: {exc}", file=sys.stderr)
-        keys.close()
-        security.forget(keys)
-        rclpy.try_shutdown()
-        if domain_lease is not None:
-            domain_lease.release()
+        monitor.destroy_node()
         return 2
     if args.record:  # formation record: started first, so it is subscribed before the flight
         report = {"mode": args.mode, "processes": len(specs) + 1, "plant": getattr(args, "plant", None)}
-        start_recorder(group, args.record, scenario, method, args.mode, report, keys.bag_meta())
+        start_recorder(group, args.record, scenario, ctx.method, args.mode, report, ctx.keys.bag_meta())
     if getattr(args, "view", None) is not None:  # formation view: waited for at step 0 only
-        start_view(group, args.view, domain)
+        start_view(group, args.view, ctx.domain)
     group.start_all(specs)
+    return monitor, group, kills
+
+
+def _fly(ctx: LaunchRun, monitor, group: ProcessGroup, kills: list[tuple[str, float]], flight: Flight) -> None:
+    """Watch the flight until the scenario's end, a fault that ends it, the wall-clock limit or
+    Ctrl-C; ``flight`` says which. Faults that do not end it (a process killed or dead in flight)
+    go into ``flight.watch`` for the report."""
+    from tqdm import tqdm
+
+    args, scenario = ctx.args, ctx.scenario
     bar = tqdm(
         total=scenario.steps, desc=f"{scenario.name} [{args.mode}]", unit="step", file=sys.stderr, mininterval=1.0
     )
-    status = 0
-    started = time.monotonic()
-    flight_started: float | None = None
-    watch = FaultWatch()
-    cut_reason: str | None = None  # why the launcher ended the flight before the scenario's end
     silence = getattr(args, "vl_silence", VL_SILENCE_LIMIT)
     try:
-        while True:
-            monitor.spin_for(0.05)
-            for name, code in group.poll():
-                print(f"formation launch: process {name} exited with status {code}", file=sys.stderr)
-                if name == "view" and flight_started is None:
-                    print("formation launch: --view: the view exited before the flight started", file=sys.stderr)
-                    status = 2  # the clock would wait for its subscription for ever
-                    continue
-                if name == "view":
-                    continue  # the view is a spectator: the flight goes on without it
-                if flight_started is not None:  # a fault of the flight, in the report; the flight goes on
-                    watch.process_exited(name, code, monitor.scenario_time(), time.monotonic() - flight_started)
-                elif code not in (0, -9):
-                    print(f"formation launch: {name} failed to start: stopping", file=sys.stderr)
-                    status = 2
-            if status:
-                break
-            # Signed runs refuse every message not signed with this run's roster, so another swarm
-            # (or a rogue) on the domain cannot mix into the log; only an insecure run must stop.
-            foreign = None if keys.secure else monitor.foreign_swarm()
-            if foreign:
-                print(f"formation launch: ROS_DOMAIN_ID={domain}: {foreign}; stopping", file=sys.stderr)
-                status = 2
-                break
-            done_steps = max(monitor.log.vl) if monitor.log.vl else -1
-            if done_steps >= 0 and flight_started is None:
-                flight_started = time.monotonic()
-                bar.reset()  # the rate (and ETA) counts from step 0, not from the processes' start-up
-            if done_steps > bar.n:
-                bar.update(done_steps - bar.n)
-            if flight_started is not None:
-                for name, when in list(kills):
-                    if time.monotonic() - flight_started >= when:
-                        print(f"formation launch: killing {name} (--kill)", file=sys.stderr)
-                        watch.kill(name)
-                        group.signal(name, 9)
-                        kills.remove((name, when))
-                if monitor.vl_silent_for() > silence:
-                    cut_reason = f"virtual leader silent for more than {silence:g} s (wall time)"
-                    print(f"formation launch: {cut_reason}: ending the flight", file=sys.stderr)
-                    status = 1
-                    break
-            if realtime:
-                if monitor.log.vl and monitor.log.vl[max(monitor.log.vl)].t >= scenario.duration:
-                    break
-            elif monitor.lockstep_done(scenario.steps) and (
-                scenario.steps in monitor.log.affine or "planner" in watch.dead()
-            ):
-                break
-            if not group.running():
-                print("formation launch: every process has exited", file=sys.stderr)
-                cut_reason = "every process of the swarm exited"
-                status = status or 1
-                break
-            if time.monotonic() - started > timeout:
-                print(f"formation launch: wall-clock limit {timeout:.0f} s reached", file=sys.stderr)
-                cut_reason = f"wall-clock limit {timeout:.0f} s reached"
-                status = 1
-                break
+        while not _fly_one_round(ctx, monitor, group, kills, flight, bar, silence):
+            pass
     except KeyboardInterrupt:
         print("formation launch: interrupted, stopping the swarm", file=sys.stderr)
-        cut_reason = "interrupted"
-        status = 130
+        flight.end(130, "interrupted")
     finally:
         bar.close()
-        wall = time.monotonic() - (flight_started or started)
-        if args.record and status == 0:
-            recorder_grace(monitor)
-        codes = group.stop(last=SPECTATORS)
-        if flight_started is not None:  # the public roster beside the report (not for a run refused at start)
-            keys.keep_roster(out_dir)
-        keys.close()
-        monitor.destroy_node()
-        security.forget(keys)
-        rclpy.try_shutdown()
-        if domain_lease is not None:
-            domain_lease.release()
+
+
+def _fly_one_round(ctx: LaunchRun, monitor, group, kills, flight: Flight, bar, silence: float) -> bool:
+    """One 50 ms round of the flight loop; True when the flight has ended."""
+    scenario, watch = ctx.scenario, flight.watch
+    monitor.spin_for(0.05)
+    for name, code in group.poll():
+        print(f"formation launch: process {name} exited with status {code}", file=sys.stderr)
+        if name == "view" and flight.flight_started is None:
+            print("formation launch: --view: the view exited before the flight started", file=sys.stderr)
+            flight.status = 2  # the clock would wait for its subscription for ever
+            continue
+        if name == "view":
+            continue  # the view is a spectator: the flight goes on without it
+        if flight.flight_started is not None:  # a fault of the flight, in the report; the flight goes on
+            watch.process_exited(name, code, monitor.scenario_time(), time.monotonic() - flight.flight_started)
+        elif code not in (0, -9):
+            print(f"formation launch: {name} failed to start: stopping", file=sys.stderr)
+            flight.status = 2
+    if flight.status:
+        return True
+    # Signed runs refuse every message not signed with this run's roster, so another swarm (or a
+    # rogue) on the domain cannot mix into the log; only an insecure run must stop.
+    foreign = None if ctx.keys.secure else monitor.foreign_swarm()
+    if foreign:
+        print(f"formation launch: ROS_DOMAIN_ID={ctx.domain}: {foreign}; stopping", file=sys.stderr)
+        flight.status = 2
+        return True
+    done_steps = max(monitor.log.vl) if monitor.log.vl else -1
+    if done_steps >= 0 and flight.flight_started is None:
+        flight.flight_started = time.monotonic()
+        bar.reset()  # the rate (and ETA) counts from step 0, not from the processes' start-up
+    if done_steps > bar.n:
+        bar.update(done_steps - bar.n)
+    if flight.flight_started is not None:
+        for name, when in list(kills):
+            if time.monotonic() - flight.flight_started >= when:
+                print(f"formation launch: killing {name} (--kill)", file=sys.stderr)
+                watch.kill(name)
+                group.signal(name, 9)
+                kills.remove((name, when))
+        if monitor.vl_silent_for() > silence:
+            reason = f"virtual leader silent for more than {silence:g} s (wall time)"
+            print(f"formation launch: {reason}: ending the flight", file=sys.stderr)
+            flight.end(1, reason)
+            return True
+    if ctx.realtime:
+        if monitor.log.vl and monitor.log.vl[max(monitor.log.vl)].t >= scenario.duration:
+            return True
+    elif monitor.lockstep_done(scenario.steps) and (scenario.steps in monitor.log.affine or "planner" in watch.dead()):
+        return True
+    if not group.running():
+        print("formation launch: every process has exited", file=sys.stderr)
+        flight.end(flight.status or 1, "every process of the swarm exited")
+        return True
+    if time.monotonic() - flight.started > ctx.timeout:
+        print(f"formation launch: wall-clock limit {ctx.timeout:.0f} s reached", file=sys.stderr)
+        flight.end(1, f"wall-clock limit {ctx.timeout:.0f} s reached")
+        return True
+    return False
+
+
+def _stop(ctx: LaunchRun, monitor, group: ProcessGroup, flight: Flight) -> dict[str, int]:
+    """Stop the swarm (the recorder and the view last), keep the roster, release the run; the
+    processes' exit codes."""
+    flight.wall = time.monotonic() - (flight.flight_started or flight.started)
+    if ctx.args.record and flight.status == 0:
+        recorder_grace(monitor)
+    codes = group.stop(last=SPECTATORS)
+    if flight.flight_started is not None:  # the public roster beside the report (not for a run refused at start)
+        ctx.keys.keep_roster(ctx.out_dir)
+    monitor.destroy_node()
+    ctx.release()
+    return codes
+
+
+def _report(ctx: LaunchRun, monitor, flight: Flight, codes: dict[str, int]) -> int:
+    """metrics.json, the trajectory and the figures from what the monitor saw, with the truth
+    about faults (formation_bringup.faults); the exit status."""
+    from formation_core.maneuver import Maneuver
+
+    args, scenario, status = ctx.args, ctx.scenario, flight.status
     if args.record and Path(args.record).exists():
         bag = Path(args.record).resolve()
         print(f"formation launch: recorded the flight into {bag} (formation analyze {bag})", file=sys.stderr)
@@ -638,11 +720,15 @@ def run(args: argparse.Namespace) -> int:
         print(f"formation launch: processes that did not exit cleanly: {abnormal}", file=sys.stderr)
     if status == 2:
         return 2
-    monitor.log.meta.update({"wall_time_s": wall, "mode": args.mode, "domain": domain})
-    from formation_core.maneuver import Maneuver
-
+    monitor.log.meta.update({"wall_time_s": flight.wall, "mode": args.mode, "domain": ctx.domain})
     truth, filled = truth_report(
-        monitor.log, monitor.vl_agents, watch, scenario.steps, scenario.dt, Maneuver(scenario.keyframes), cut_reason
+        monitor.log,
+        monitor.vl_agents,
+        flight.watch,
+        scenario.steps,
+        scenario.dt,
+        Maneuver(scenario.keyframes),
+        flight.cut_reason,
     )
     try:
         record = monitor.log.record()
@@ -659,10 +745,10 @@ def run(args: argparse.Namespace) -> int:
         extra["fdm"] = args.fdm
         if args.fdm == "jsbsim":
             extra["aircraft"] = args.aircraft
-    extra.update(monitor.alarm_report(keys.secure))
+    extra.update(monitor.alarm_report(ctx.keys.secure))
     if args.plant == "mavlink":
-        extra.update(_ideal_comparison(scenario, method, record))
-    write_outputs(record, out_dir, figures=not args.no_figures, extra=extra, truth=truth)
+        extra.update(_ideal_comparison(scenario, ctx.method, record))
+    write_outputs(record, ctx.out_dir, figures=not args.no_figures, extra=extra, truth=truth)
     if args.plant == "mavlink":
         met = extra["collisions_mavlink"] == 0 and abs(extra["accuracy_gap_pts"]) <= 5.0
         print(
