@@ -74,17 +74,6 @@ _SESSION_LEASE = _isolate_session()
 _SHM_BEFORE = {p.name for p in SHM.glob("*fastrtps*")} if SHM.is_dir() else set()
 
 
-def _mapped_shm() -> set[str]:
-    names = set()
-    for maps in Path("/proc").glob("[0-9]*/maps"):
-        try:
-            text = maps.read_text()
-        except OSError:
-            continue
-        names.update(line.rsplit("/", 1)[-1] for line in text.splitlines() if "/dev/shm/" in line)
-    return names
-
-
 def _session_processes() -> list[int]:
     mark = f"{SESSION_ENV}={os.getpid()}".encode()
     out = []
@@ -112,17 +101,13 @@ def _own_helper(pid: int) -> bool:
     return ppid == os.getpid() and b"multiprocessing.resource_tracker" in cmdline
 
 
-_PORT = re.compile(r"fastrtps_port(\d+)")
-
-
 def _ours(name: str) -> bool:
     """Whether a Fast DDS segment belongs to one of the session's domains: its name carries the
-    RTPS port (7400 + 250 domain + offset); the machine is shared, and other users' processes
-    leave segments of their own domains."""
-    match = _PORT.search(name)
-    if not match or int(match.group(1)) < 7400:
-        return False
-    return (int(match.group(1)) - 7400) // 250 in _leased_domains()
+    RTPS port (formation_bringup.shm.domain_of); the machine is shared, and other users'
+    processes leave segments of their own domains."""
+    from formation_bringup.shm import domain_of
+
+    return domain_of(name) in _leased_domains()
 
 
 _LOCK = re.compile(r"formation-domains/(\d+)\.lock$")
@@ -147,7 +132,9 @@ def leftovers() -> tuple[list[str], list[int]]:
     live processes of this session."""
     new = {p.name for p in SHM.glob("*fastrtps*") if _ours(p.name)} - _SHM_BEFORE if SHM.is_dir() else set()
     if new:
-        mapped = _mapped_shm()
+        from formation_bringup.shm import mapped_segments
+
+        mapped = mapped_segments()
         new = {n for n in new if n not in mapped and n.removeprefix("sem.") not in mapped}
     return sorted(new), _session_processes()
 

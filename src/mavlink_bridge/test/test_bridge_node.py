@@ -90,6 +90,7 @@ class Probe:
         return False
 
 
+@pytest.mark.realtime  # the vehicle, the bridge and this probe run in wall-clock time: alone on the machine
 def test_bridge_flies_the_vehicle(ros_env, tmp_path):
     key = tmp_path / "uav.key"
     key.write_bytes(bytes(range(100, 132)))  # both ends sign: the bridge's signing_key parameter is exercised

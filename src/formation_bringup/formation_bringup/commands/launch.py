@@ -44,6 +44,7 @@ from formation_bringup.faults import VL_SILENCE_LIMIT, FaultWatch, coverage, rep
 from formation_bringup.isolation import isolate_this_process, isolated
 from formation_bringup.processes import ProcessGroup, ProcessSpec
 from formation_bringup.report import write_outputs
+from formation_bringup.shm import remove_zombies
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -455,6 +456,7 @@ class LaunchRun:
     keys: security.RunKeys
     realtime: bool
     timeout: float
+    began: float = field(default_factory=time.time)  # wall clock [s]: the run's segments are newer
 
     def release(self) -> None:
         """The keys, the monitor's rclpy context and the domain lease (after the swarm stopped)."""
@@ -703,6 +705,13 @@ def _stop(ctx: LaunchRun, monitor, group: ProcessGroup, flight: Flight) -> dict[
         ctx.keys.keep_roster(ctx.out_dir)
     monitor.destroy_node()
     ctx.release()
+    removed = remove_zombies(ctx.domain, ctx.began)  # a caller's own discovery may bring shared memory
+    if removed:
+        print(
+            f"formation launch: removed {len(removed)} shared-memory segment(s) of killed processes "
+            f"from /dev/shm ({', '.join(removed[:3])}{', ...' if len(removed) > 3 else ''})",
+            file=sys.stderr,
+        )
     return codes
 
 
