@@ -479,6 +479,7 @@ class Flight:
     cut_reason: str | None = None
     watch: FaultWatch = field(default_factory=FaultWatch)
     wall: float = 0.0  # the flight's wall time, from its first step (or the start) to the stop [s]
+    reached_end: float | None = None  # real time: when the virtual leader's sample reached the end [monotonic s]
 
     def end(self, status: int, reason: str | None = None) -> None:
         self.status, self.cut_reason = status, reason or self.cut_reason
@@ -679,8 +680,14 @@ def _fly_one_round(ctx: LaunchRun, monitor, group, kills, flight: Flight, bar, s
             flight.end(1, reason)
             return True
     if ctx.realtime:
-        if monitor.log.vl and monitor.log.vl[max(monitor.log.vl)].t >= scenario.duration:
-            return True
+        last = max(monitor.log.vl) if monitor.log.vl else None
+        if last is not None and monitor.log.vl[last].t >= scenario.duration:
+            # the planner answers the last sample a moment later: ended before it, the report
+            # would show a planner silent at the end of a flight without fault
+            flight.reached_end = flight.reached_end or time.monotonic()
+            answered = max(monitor.log.affine, default=-1) >= last or "planner" in watch.dead()
+            if answered or time.monotonic() - flight.reached_end > END_GRACE:
+                return True
     elif monitor.lockstep_done(scenario.steps) and (scenario.steps in monitor.log.affine or "planner" in watch.dead()):
         return True
     if not group.running():
@@ -839,6 +846,9 @@ def recorder_grace(monitor, seconds: float = RECORDER_GRACE) -> None:
 # ----------------------------------------------------------------------------- --view
 #: Processes stopped after the swarm (ProcessGroup.stop): they record and serve its last messages.
 SPECTATORS = ("recorder", "view")
+#: [s] real time: how long the flight waits after the virtual leader's last sample for the
+#: planner's answer to it
+END_GRACE = 1.0
 VIEW_READY_TIMEOUT = 30.0  # [s] the view imports rclpy and the Foxglove SDK before it listens
 
 
