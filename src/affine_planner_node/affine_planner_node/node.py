@@ -13,6 +13,14 @@ which the leaders track, and ``/formation/metrics`` for the step. When agents cr
 dropped it re-plans over the survivors (formation_core.replan: new stress, promoted leaders)
 and re-latches the plan. ``/formation/set_maneuver`` replaces the maneuver at run time.
 
+Replicas (``replicas`` > 1): rank 0 starts active; a standby (rank r > 0) subscribes to the same
+virtual-leader samples, agent states and obstacles and runs the same deterministic computation
+(losses, re-plans, the affine sample and the metrics of every step) without publishing. It hears
+the active's ``/formation/affine`` and its maneuver revisions; when a virtual-leader step has gone
+unanswered by the active for ``replica x takeover_timeout`` it takes over: it latches the plan and
+the maneuver it holds (the active's, by construction), publishes the pending step's sample and
+serves ``/formation/set_maneuver`` from then on.
+
 Equations and lemmas are those of the seed paper, "Affine Formation Maneuver Control for
 Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
 DOI 10.3390/app14062292).
@@ -46,6 +54,8 @@ from formation_ros.convert import (
 from formation_ros.inbox import StepInbox
 from formation_ros.params import declare_all, reject_changes
 from formation_ros.run import spin_node
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 
 from affine_planner_node.parameters import PlannerParameters
@@ -69,7 +79,16 @@ class AffinePlannerNode(Node):
         p = self.params = declare_all(self, PlannerParameters)
         scenario_path, self.method, self.mode, self.loss_timeout = p.scenario, p.method, p.mode, p.loss_timeout
         precompute_max, self.aggregate_states = p.contingency_max_agents, p.aggregate_states
+        self.replicas, self.replica, self.takeover_timeout = p.replicas, p.replica, p.takeover_timeout
         reject_changes(self)
+        if self.replica >= self.replicas:
+            raise FormationError(f"parameter replica: {self.replica} must be below replicas ({self.replicas})")
+        self.active = self.replica == 0
+        self.answered = -1  # standby: the newest step the active published a sample of
+        self.answered_at = time.monotonic()
+        self.pending_since: float | None = None  # standby: when the oldest unanswered step arrived
+        self.vl_step = -1
+        self._metrics_msg: FormationMetrics | None = None
         if not scenario_path:
             raise FormationError("parameter scenario: a scenario file is required")
         self.scenario = load_scenario(scenario_path)
@@ -101,7 +120,14 @@ class AffinePlannerNode(Node):
         auth.subscription(self, VirtualLeaderState, names.VIRTUAL_LEADER, self.on_virtual_leader, stream_in)
         auth.subscription(self, ObstacleArray, names.OBSTACLES, self.on_obstacles, qos.LATCHED)
         subscribe_agent_states(self, self.n, self.on_state, stream_in, self.aggregate_states, self.realtime)
-        self.create_service(SetManeuver, names.SET_MANEUVER, self.on_set_maneuver)
+        if self.active:
+            self.create_service(SetManeuver, names.SET_MANEUVER, self.on_set_maneuver)
+        if self.replicas > 1:
+            auth.subscription(self, AffineTransform, names.AFFINE, self.on_replica, stream_in)
+            auth.subscription(self, ManeuverPlan, names.MANEUVER, self.on_replica_maneuver, qos.LATCHED)
+            # a steady-clock timer: it must fire while sim time (/clock) stands still in lockstep
+            wall = RosClock(clock_type=ClockType.STEADY_TIME)
+            self.create_timer(min(0.25, self.takeover_timeout / 4), self.take_over_if_silent, clock=wall)
         self.contingency = ContingencyPlans(sc.nominal, sc.edges)
         if 0 < self.n <= precompute_max:
             t0 = time.monotonic()
@@ -112,15 +138,65 @@ class AffinePlannerNode(Node):
             )
         self.publish_plan()
         self.publish_maneuver()
+        role = "" if self.replicas == 1 else f"replica {self.replica} of {self.replicas} ({self.role}), "
         self.get_logger().info(
-            f"plan '{sc.name}': {self.n} agents, leaders {[i + 1 for i in self.leaders]}, "
+            f"{role}plan '{sc.name}': {self.n} agents, leaders {[i + 1 for i in self.leaders]}, "
             f"Lemma 1 rank {report.lemma1_rank}, Lemma 2 rank {report.lemma2_rank} "
             f"(min nontrivial eigenvalue {report.lemma2_min_nontrivial_eigenvalue:.3g}), "
             f"Lemma 3 cond(Omega_ff) {report.lemma3_condition_number:.3g}"
         )
 
+    @property
+    def role(self) -> str:
+        return "active" if self.active else "standby"
+
+    # ------------------------------------------------------------------ replicas
+    def on_replica(self, msg: AffineTransform) -> None:
+        """Standby: the active answered a step (its own echo is ignored once active)."""
+        if self.active:
+            return
+        self.answered = max(self.answered, int(msg.step))
+        self.answered_at = time.monotonic()
+        if self.answered >= self.vl_step:
+            self.pending_since = None
+
+    def on_replica_maneuver(self, msg: ManeuverPlan) -> None:
+        """Standby: adopt a newer maneuver revision the active latched (``set_maneuver``)."""
+        if self.active or msg.revision <= self.revision:
+            return
+        try:
+            self.maneuver = Maneuver(keyframes_from_msgs(msg.keyframes, self.dim))
+        except (BadMessage, FormationError) as exc:
+            self.get_logger().error(f"ignoring the active's maneuver revision {msg.revision}: {exc}")
+            return
+        self.revision = msg.revision
+
+    def take_over_if_silent(self) -> None:
+        """Standby: a virtual-leader step unanswered by the active for rank x ``takeover_timeout``
+        (measured from the later of the step's arrival and the active's last sample): take over."""
+        if self.active or self.pending_since is None:
+            return
+        now = time.monotonic()
+        silent = now - max(self.pending_since, self.answered_at)
+        if silent < self.replica * self.takeover_timeout:
+            return
+        self.active = True
+        self.create_service(SetManeuver, names.SET_MANEUVER, self.on_set_maneuver)
+        self.publish_plan()
+        self.publish_maneuver()
+        self.pub_affine.publish(self._affine_msg)
+        if self._metrics_msg is not None:
+            self.pub_metrics.publish(self._metrics_msg)
+        self.get_logger().warning(
+            f"takeover: step {self.vl_step} unanswered for {silent:.2f} s (the active's last sample: step "
+            f"{self.answered}); replica {self.replica} active, leaders {[i + 1 for i in self.leaders]} "
+            f"(wall clock {time.time():.3f})"
+        )
+
     # ------------------------------------------------------------------ latched plan
     def publish_plan(self) -> None:
+        if not self.active:
+            return
         msg = nominal_to_msg(
             NominalFormation(),
             scenario=self.scenario.name,
@@ -138,6 +214,8 @@ class AffinePlannerNode(Node):
         self.pub_nominal.publish(msg)
 
     def publish_maneuver(self) -> None:
+        if not self.active:
+            return
         msg = ManeuverPlan()
         msg.header.stamp = to_time(self.last_tau)
         msg.header.frame_id = "map"
@@ -228,7 +306,11 @@ class AffinePlannerNode(Node):
         sample = self.maneuver.time_warped(vl.tau, vl.speed_scale)
         self.last_tau = vl.tau
         affine_to_msg(self._affine_msg, step=vl.step, t=vl.t, tau=vl.tau, speed_scale=vl.speed_scale, sample=sample)
-        self.pub_affine.publish(self._affine_msg)
+        if self.active:
+            self.pub_affine.publish(self._affine_msg)
+        elif vl.step > self.answered and self.pending_since is None:
+            self.pending_since = time.monotonic()
+        self.vl_step = max(self.vl_step, vl.step)
         self.publish_metrics(vl.step, vl.t, sample, sorted(listed))
 
     def publish_metrics(self, step: int, t: float, sample, listed: list[int]) -> None:
@@ -260,7 +342,9 @@ class AffinePlannerNode(Node):
         msg.min_obstacle_clearance = float(np.min(clearance)) if clearance.size else math.inf
         msg.collisions = int((~self.alive).sum())
         msg.agents_alive = len(got)
-        self.pub_metrics.publish(msg)
+        self._metrics_msg = msg
+        if self.active:
+            self.pub_metrics.publish(msg)
 
     # ------------------------------------------------------------------ services
     def on_set_maneuver(self, request: SetManeuver.Request, response: SetManeuver.Response) -> SetManeuver.Response:

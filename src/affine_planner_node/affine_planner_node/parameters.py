@@ -28,3 +28,16 @@ class PlannerParameters:
         min_value=0,
     )
     aggregate_states: bool = aggregate_states_param()
+    replicas: int = param(
+        1, "planner replicas of the run (1: a single node, no standby logic, as before replication)", min_value=1
+    )
+    replica: int = param(
+        0,
+        "this replica's rank: 0 starts active, r > 0 starts as a standby that plans in shadow, unpublished",
+        min_value=0,
+    )
+    takeover_timeout: float = param(
+        1.0,
+        "standby: take over once the active has not answered a virtual-leader step for rank x this long [s]",
+        min_value=0.05,
+    )

@@ -215,8 +215,10 @@ def sign_wire(msg: Any, key: Ed25519PrivateKey) -> bytes:
 
 
 class Signer:
-    """Signs messages as one roster member. Sequence numbers start at the microseconds since the
-    epoch, so a restarted node continues above what receivers already accepted from it."""
+    """Signs messages as one roster member. Sequence numbers are the microseconds since the epoch
+    (or one above the last, when faster), so a restarted node, or a replica that took over from
+    another holding the same key (``formation launch --replicas``), continues above what receivers
+    already accepted from that member."""
 
     def __init__(self, name: str, key: Ed25519PrivateKey) -> None:
         self.name = name
@@ -228,7 +230,7 @@ class Signer:
         """Fill ``msg.auth`` in place (sender, next sequence, now, signature) and return the
         serialised signed message to publish."""
         with self._lock:
-            self._sequence += 1
+            self._sequence = max(self._sequence + 1, time.time_ns() // 1000)
             auth = msg.auth
             auth.sender = self.name
             auth.sequence = self._sequence

@@ -306,8 +306,13 @@ def keys_for_process(process: str, num_agents: int) -> list[str]:
     """Roster names whose private keys the launcher's process ``process`` gets (and no others).
 
     ``planner`` / ``virtual_leader`` / ``obstacles``, ``uav<i>``, ``agents<a>-<b>`` (an agent
-    host), ``bridge<i>``, ``bridges<a>-<b>``; anything else (vehicles, the recorder) none."""
+    host), ``bridge<i>``, ``bridges<a>-<b>``; anything else (vehicles, the recorder) none.
+    A replica (``planner_b``, ``virtual_leader_c``, ...: ``formation launch --replicas``) is the
+    same roster member as its first: the same node, so the same key."""
     fixed = {"planner": ["affine_planner"], "virtual_leader": ["virtual_leader"], "obstacles": ["obstacle_server"]}
+    base, sep, letter = process.rpartition("_")
+    if sep and base in ("planner", "virtual_leader") and len(letter) == 1 and "b" <= letter <= "z":
+        process = base
     if process in fixed:
         return fixed[process]
     for prefix, key in (("agents", "uav"), ("bridges", "bridge"), ("uav", "uav"), ("bridge", "bridge")):

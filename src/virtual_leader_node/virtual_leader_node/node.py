@@ -11,6 +11,16 @@ from the expected set and the swarm goes on without it; the sample lists the age
 so the agents know whose states to wait for. In ``realtime`` mode a wall-clock timer ticks at
 1/dt with the freshest forces.
 
+Replicas (``replicas`` > 1, lockstep): every replica subscribes to the same agent states and to
+``/formation/virtual_leader``. Rank 0 starts active; a standby (rank r > 0) publishes nothing and
+runs the same deterministic computation in shadow: it ticks its own
+:class:`~formation_core.virtual_leader.VirtualLeader` for step k once it has heard the active's
+sample of step k (with the agents it listed) and holds those agents' states of step k, so its core
+is the active's after every completed step. When no sample has come from the active for
+``replica x takeover_timeout`` (the active re-sends every ``resend_period`` while it waits), the
+standby takes over: it continues from the last completed step, publishing step k (and ``/clock``)
+once every agent's state of step k is in, exactly as the dead active would have.
+
 Equations and lemmas are those of the seed paper, "Affine Formation Maneuver Control for
 Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
 DOI 10.3390/app14062292).
@@ -49,7 +59,10 @@ class VirtualLeaderNode(Node):
         self.startup_timeout, self.agent_timeout = p.startup_timeout, p.agent_timeout
         self.resend_period, self.neighbour_timeout, self.max_rate = p.resend_period, p.neighbour_timeout, p.max_rate
         self.wait_for_subscribers, self.aggregate_states = p.wait_for_subscribers, p.aggregate_states
+        self.replicas, self.replica, self.takeover_timeout = p.replicas, p.replica, p.takeover_timeout
         reject_changes(self)
+        if self.replica >= self.replicas:
+            raise FormationError(f"parameter replica: {self.replica} must be below replicas ({self.replicas})")
         # Steady-clock timers: they must fire while sim time (/clock) stands still waiting for a step.
         self.wall = RosClock(clock_type=ClockType.STEADY_TIME)
         if not scenario_path:
@@ -61,6 +74,11 @@ class VirtualLeaderNode(Node):
         self.expected: set[int] = set(range(1, n + 1))
         self.lost: list[int] = []
         self.realtime = self.mode == "realtime"
+        if self.realtime and self.replicas > 1:
+            raise FormationError("parameter replicas: replicated virtual leaders run in lockstep only (so far)")
+        self.active = self.replica == 0
+        self.followed: dict[int, list[int]] = {}  # standby: the active's steps heard, and whom each listed
+        self.heard_at: float | None = None  # standby: monotonic time of the active's last sample
         self.core: VirtualLeader | None = None
         self.maneuver: Maneuver | None = None
         self.revision = -1
@@ -77,6 +95,8 @@ class VirtualLeaderNode(Node):
         auth.subscription(self, ManeuverPlan, names.MANEUVER, self.on_maneuver, qos.LATCHED)
         stream_in = qos.stream_subscription(self.realtime)
         subscribe_agent_states(self, n, self.on_state, stream_in, self.aggregate_states, self.realtime)
+        if self.replicas > 1:
+            auth.subscription(self, VirtualLeaderState, names.VIRTUAL_LEADER, self.on_replica, stream_in)
         if self.realtime:
             self.create_timer(self.dt, self.realtime_tick, clock=self.wall)
         else:
@@ -84,7 +104,14 @@ class VirtualLeaderNode(Node):
             if self.max_rate > 0.0:
                 self.create_timer(1.0 / self.max_rate, self.try_tick, clock=self.wall)
         self.last_tick = 0.0
-        self.get_logger().info(f"virtual leader: {self.method}, {self.mode}, {n} agents, {self.scenario.steps} steps")
+        role = "" if self.replicas == 1 else f", replica {self.replica} of {self.replicas} ({self.role})"
+        self.get_logger().info(
+            f"virtual leader: {self.method}, {self.mode}, {n} agents, {self.scenario.steps} steps{role}"
+        )
+
+    @property
+    def role(self) -> str:
+        return "active" if self.active else "standby"
 
     # ------------------------------------------------------------------ inputs
     def on_maneuver(self, msg: ManeuverPlan) -> None:
@@ -98,6 +125,16 @@ class VirtualLeaderNode(Node):
         if self.core is not None:
             self.core.maneuver = maneuver
         self.try_tick()
+
+    def on_replica(self, msg: VirtualLeaderState) -> None:
+        """Standby: the active's sample of a step (and whom it counted); its own echo is ignored."""
+        if self.active:
+            return
+        self.heard_at = time.monotonic()
+        step = int(msg.step)
+        if step >= self.step_k and step not in self.followed:
+            self.followed[step] = sorted(int(a) for a in msg.agents)
+            self.try_tick()
 
     def on_state(self, msg: AgentState) -> None:
         try:
@@ -134,30 +171,71 @@ class VirtualLeaderNode(Node):
             self.pub_clock.publish(self._clock)
 
     def try_tick(self) -> None:
-        """Lockstep: publish the sample of step k once every expected agent reported state k."""
+        """Lockstep: publish the sample of step k once every expected agent reported state k.
+
+        A standby ticks, unpublished, every step the active completed (as far as it holds the
+        states), with the agents the active listed for it; see the module's docstring."""
+        while self._tick_once():
+            if self.active:
+                return
+
+    def _tick_once(self) -> bool:
+        """One lockstep step if it is due and its states are in; True when one was taken."""
         if self.realtime or self.step_k > self.scenario.steps:
-            return
+            return False
         k = self.step_k
-        if k == 0 and self.pub.get_subscription_count() < self.wait_for_subscribers:
-            return  # the watchdog calls again
-        if self.max_rate > 0.0 and time.monotonic() - self.last_tick < 0.999 / self.max_rate:
-            return  # the rate timer calls again
-        if not self.states.have_all(k, self.expected):
-            return
+        followed = self.followed.pop(k, None) if not self.active else None
+        if not self.active and followed is None:
+            return False  # a standby never runs ahead of the active
+        if self.active and k == 0 and self.pub.get_subscription_count() < self.wait_for_subscribers:
+            return False  # the watchdog calls again
+        if self.active and self.max_rate > 0.0 and time.monotonic() - self.last_tick < 0.999 / self.max_rate:
+            return False  # the rate timer calls again
+        agents = followed if followed is not None else sorted(self.expected)
+        if not self.states.have_all(k, agents) or not self._ensure_core([self.states.at(k)[a] for a in agents]):
+            if followed is not None:
+                self.followed[k] = followed
+            return False
+        if followed is not None:  # the active counted these: so does the standby from now on
+            for a in sorted(self.expected - set(agents)):
+                self.expected.discard(a)
+                self.lost.append(a)
         bucket = self.states.at(k)
-        samples = [bucket[a] for a in sorted(self.expected)]
-        if not self._ensure_core(samples):
-            return
+        samples = [bucket[a] for a in agents]
         forces = [s.apf_force for s in samples if not s.crashed]
         self.last_sample = self.core.tick(k * self.dt, self.dt, np.asarray(forces, dtype=float))
-        self.last_agents = sorted(self.expected)
-        self._publish(self.last_sample, k, self.last_agents)
+        self.last_agents = agents
+        if self.active:
+            self._publish(self.last_sample, k, self.last_agents)
         self.step_k = k + 1
         self.waiting_since = self.last_tick = time.monotonic()
         self.states.forget_before(k)
+        return True
+
+    def take_over_if_silent(self) -> bool:
+        """Standby: become active once the active has been silent for rank x ``takeover_timeout``
+        (only after its first sample: before step 0 the active legitimately waits)."""
+        if self.active or self.heard_at is None:
+            return False
+        silent = time.monotonic() - self.heard_at
+        if silent < self.replica * self.takeover_timeout:
+            return False
+        self.active = True
+        self.followed.clear()
+        self.waiting_since = time.monotonic()
+        self.get_logger().warning(
+            f"takeover: no virtual-leader sample for {silent:.2f} s; replica {self.replica} active from step "
+            f"{self.step_k} (last completed step {self.step_k - 1}, wall clock {time.time():.3f})"
+        )
+        return True
 
     def watchdog(self) -> None:
-        """Lockstep: re-send the last sample, and drop agents that stay silent past the timeout."""
+        """Lockstep: re-send the last sample, and drop agents that stay silent past the timeout.
+        A standby only checks whether the active is still heard (and takes over if not)."""
+        if not self.active:
+            if not self.take_over_if_silent():
+                return
+            self.try_tick()
         if self.step_k > 0 and self.step_k <= self.scenario.steps + 1:
             self._publish(self.last_sample, self.step_k - 1, self.last_agents)
         if self.step_k > self.scenario.steps:

@@ -33,3 +33,19 @@ class VirtualLeaderParameters:
         min_value=0,
     )
     aggregate_states: bool = aggregate_states_param()
+    replicas: int = param(
+        1,
+        "virtual-leader replicas of the run (1: a single node, no standby logic, as before replication)",
+        min_value=1,
+    )
+    replica: int = param(
+        0,
+        "this replica's rank: 0 starts active, r > 0 starts as a standby that shadows the active's steps",
+        min_value=0,
+    )
+    takeover_timeout: float = param(
+        1.0,
+        "lockstep standby: take over once no sample came from the active for rank x this long [s] "
+        "(the active re-sends every resend_period while it waits, so silence means death)",
+        min_value=0.05,
+    )

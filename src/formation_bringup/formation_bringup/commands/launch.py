@@ -128,6 +128,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "flight starts (testing); the flight goes on, and the report lists the death",
     )
     p.add_argument(
+        "--replicas",
+        type=_positive_int,
+        default=1,
+        metavar="N",
+        help="run N planners and N virtual leaders (planner, planner_b, ...; virtual_leader, virtual_leader_b, "
+        "...): the first active, the others standbys that take over when it falls silent, the flight continuing "
+        "from the last completed step (lockstep only so far; default 1: the single nodes)",
+    )
+    p.add_argument(
         "--vl-silence",
         type=_positive_float,
         default=VL_SILENCE_LIMIT,
@@ -230,6 +239,7 @@ def node_specs(
     agents_per_process: int = 1,
     aggregate: bool | None = None,
     agent_parameters: dict[str, object] | None = None,
+    replicas: int = 1,
 ) -> list[ProcessSpec]:
     """The processes of one swarm: planner, virtual leader, obstacle server, one per agent.
 
@@ -239,7 +249,9 @@ def node_specs(
     virtual-leader subscription per process) instead of one ``agent_node.node`` per agent; in
     real time they also publish ``/formation/agent_states``, which the planner, the virtual
     leader and the obstacle server then read (:func:`aggregates_states`). ``agent_parameters``:
-    further parameters of every agent (the plant's, :meth:`mavlink_bridge.batch.PlantSpec.agent_parameters`)."""
+    further parameters of every agent (the plant's, :meth:`mavlink_bridge.batch.PlantSpec.agent_parameters`).
+    ``replicas`` > 1: that many planners and virtual leaders (``planner``, ``planner_b``, ...; rank 0
+    active, the others standbys, see the nodes' docstrings); 1: the single nodes, exactly as before."""
     py = sys.executable
     sim_time = "true" if mode == "lockstep" else "false"
     groups = agent_groups(n, agents_per_process) if agents_per_process > 1 else []
@@ -248,15 +260,30 @@ def node_specs(
     aggregate = aggregates_states(mode, agents_per_process) if aggregate is None else aggregate
     swarm = ["-p", "aggregate_states:=true"] if aggregate else []  # the nodes that hear every agent
     mm = ["-p", f"method:={method}", "-p", f"mode:={mode}"]
+    # of /formation/virtual_leader besides the agents: every planner, the observers and, replicated,
+    # every virtual leader (each hears the others)
+    listeners = subscribers + replicas + observers + (replicas if replicas > 1 else 0)
+    planners, leaders = [], []
+    for rank in range(replicas):
+        rep = [] if replicas == 1 else ["-p", f"replicas:={replicas}", "-p", f"replica:={rank}"]
+        planners.append(
+            ProcessSpec(
+                replica_name("planner", rank),
+                [py, "-m", "affine_planner_node.node", "--ros-args", *common, *mm, *swarm, *rep],
+            )
+        )
+        leaders.append(
+            ProcessSpec(
+                replica_name("virtual_leader", rank),
+                [
+                    *(py, "-m", "virtual_leader_node.node", "--ros-args", *common, *mm, *swarm),
+                    *("-p", f"max_rate:={float(max_rate)}", "-p", f"wait_for_subscribers:={listeners}", *rep),
+                ],
+            )
+        )
     specs = [
-        ProcessSpec("planner", [py, "-m", "affine_planner_node.node", "--ros-args", *common, *mm, *swarm]),
-        ProcessSpec(
-            "virtual_leader",
-            [
-                *(py, "-m", "virtual_leader_node.node", "--ros-args", *common, *mm, *swarm),
-                *("-p", f"max_rate:={float(max_rate)}", "-p", f"wait_for_subscribers:={subscribers + 1 + observers}"),
-            ],
-        ),
+        *planners,
+        *leaders,
         ProcessSpec("obstacles", [py, "-m", "obstacle_server.node", "--ros-args", *common, *swarm]),
     ]
     agent_plant = "external" if plant == "mavlink" else "ideal"
@@ -273,6 +300,11 @@ def node_specs(
         agent += ["-p", f"agent_id:={i}", "-p", f"plant:={agent_plant}", *extra]
         specs.append(ProcessSpec(f"uav{i}", agent))
     return specs
+
+
+def replica_name(process: str, rank: int) -> str:
+    """The process name of replica ``rank`` of ``process``: ``planner``, ``planner_b``, ``planner_c``, ..."""
+    return process if rank == 0 else f"{process}_{chr(ord('a') + rank)}"
 
 
 def _param(value: object) -> str:
@@ -456,6 +488,11 @@ class LaunchRun:
     realtime: bool
     timeout: float
 
+    @property
+    def planners(self) -> list[str]:
+        """The run's planner processes (``--replicas``)."""
+        return [replica_name("planner", r) for r in range(getattr(self.args, "replicas", 1))]
+
     def release(self) -> None:
         """The keys, the monitor's rclpy context and the domain lease (after the swarm stopped)."""
         import rclpy
@@ -510,6 +547,10 @@ def _prepare(args: argparse.Namespace) -> LaunchRun | int:
     scenario = load_scenario(scenario_path)
     method = args.method or scenario.method_default
     _parse_kills(args.kill)  # the syntax, before anything starts (the names once the specs exist)
+    if getattr(args, "replicas", 1) > 1 and args.mode != "lockstep":
+        why = "--replicas: replicated ground nodes run in lockstep only (so far)"
+        print(f"formation launch: error: {why}", file=sys.stderr)
+        return 2
     domain_lease = lease_for_run(args.domain, os.getpid() + random.randrange(100))  # one swarm per domain
     domain = args.domain if domain_lease is None else domain_lease.domain
     env = run_environment(domain)
@@ -582,6 +623,7 @@ def _start_swarm(ctx: LaunchRun):
         getattr(args, "agents_per_process", 1),
         aggregate,
         agent_parameters,
+        getattr(args, "replicas", 1),
     )
     if plant is not None:
         key = str(Path(args.signing_key).resolve()) if args.signing_key else None
@@ -679,7 +721,9 @@ def _fly_one_round(ctx: LaunchRun, monitor, group, kills, flight: Flight, bar, s
     if ctx.realtime:
         if monitor.log.vl and monitor.log.vl[max(monitor.log.vl)].t >= scenario.duration:
             return True
-    elif monitor.lockstep_done(scenario.steps) and (scenario.steps in monitor.log.affine or "planner" in watch.dead()):
+    elif monitor.lockstep_done(scenario.steps) and (
+        scenario.steps in monitor.log.affine or all(p in watch.dead() for p in ctx.planners)
+    ):
         return True
     if not group.running():
         print("formation launch: every process has exited", file=sys.stderr)
