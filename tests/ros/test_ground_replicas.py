@@ -2,11 +2,13 @@
 
 ``formation launch --replicas 2`` starts ``planner``, ``planner_b``, ``virtual_leader`` and
 ``virtual_leader_b``; the first of each is active, the ``_b`` ones shadow it unpublished. One
-lockstep flight kills the active planner and, later, the active virtual leader (the clock): each
-standby takes over (a ``takeover`` log line from ``planner_b`` and from ``virtual_leader_b``),
-the flight covers the scenario's whole duration, exits 0, and its track is the no-fault batch
-simulator's (``formation simulate``) to 1e-6 m at every step: the standbys continued from the
-last completed step with the active's state.
+lockstep flight kills the active planner and, later, pauses the active virtual leader (the
+clock) for 3 s (SIGSTOP, then SIGCONT: a hung active that comes back). Each standby takes over
+(a ``takeover`` log line from ``planner_b`` and from ``virtual_leader_b``, in term 1); the paused
+virtual leader, resumed, hears the newer term and stands down (no split brain: what it sent in
+its stale term 0 is ignored by every receiver). The flight covers the scenario's whole duration,
+exits 0, and its track is the no-fault batch simulator's (``formation simulate``) to 1e-6 m at
+every step: the standbys continued from the last completed step with the active's state.
 
 contrast.yaml cut to 8 s, one process for the seven agents, as tests/ros/test_ground_faults.py.
 """
@@ -30,7 +32,7 @@ def _short_contrast(tmp_path: Path) -> Path:
     return write_scenario(tmp_path, "contrast_short", mapping)
 
 
-def test_killed_active_planner_and_virtual_leader_are_replaced_and_the_track_is_the_batch_one(
+def test_killed_planner_and_paused_virtual_leader_are_replaced_without_split_brain_batch_track(
     tmp_path: Path,
 ) -> None:
     from formation_core.record_io import load_trajectory
@@ -40,7 +42,7 @@ def test_killed_active_planner_and_virtual_leader_are_replaced_and_the_track_is_
     path = _short_contrast(tmp_path)
     out = tmp_path / "run"
     extra = ("--max-rate", "10", "--agents-per-process", "7", "--replicas", "2")
-    kills = ("--kill", "planner@2", "--kill", "virtual_leader@4")
+    kills = ("--kill", "planner@2", "--pause", "virtual_leader@4+3")
     run = launch(path, out, domain_for(71), *extra, *kills, timeout=240)
     assert run.returncode == 0, run.stderr[-3000:]
     metrics = json.loads((out / "metrics.json").read_text())
@@ -48,10 +50,13 @@ def test_killed_active_planner_and_virtual_leader_are_replaced_and_the_track_is_
     assert metrics["complete"] is True and metrics["cut_short"] is None
     assert metrics["samples_reported"] == metrics["samples_expected"] == 81
     died = {f["who"] for f in metrics["faults"] if f["kind"] == "process_exited"}
-    assert died == {"planner", "virtual_leader"}, metrics["faults"]
-    took_over = [line for line in run.stderr.splitlines() if "takeover:" in line]
+    assert died == {"planner"}, metrics["faults"]
+    lines = run.stderr.splitlines()
+    took_over = [line for line in lines if "takeover:" in line and "active in term 1" in line]
     assert any(line.startswith("[planner_b]") for line in took_over), run.stderr[-3000:]
     assert any(line.startswith("[virtual_leader_b]") for line in took_over), run.stderr[-3000:]
+    stood_down = [line for line in lines if line.startswith("[virtual_leader]") and "standing down" in line]
+    assert stood_down and "replica term 1 is active" in stood_down[0], run.stderr[-3000:]
 
     record = load_trajectory(out / "trajectory.npz")
     batch = simulate(load_scenario(path), "proposed")

@@ -19,7 +19,10 @@ virtual-leader samples, agent states and obstacles and runs the same determinist
 the active's ``/formation/affine`` and its maneuver revisions; when a virtual-leader step has gone
 unanswered by the active for ``replica x takeover_timeout`` it takes over: it latches the plan and
 the maneuver it holds (the active's, by construction), publishes the pending step's sample and
-serves ``/formation/set_maneuver`` from then on.
+serves ``/formation/set_maneuver`` from then on. Terms (``epoch``, :mod:`formation_ros.epoch`) as
+the virtual leader's: the affine samples carry the publisher's term, a takeover publishes above
+every term heard, older terms are ignored and logged (virtual-leader samples too), and an active
+that hears a newer term stands down.
 
 Equations and lemmas are those of the seed paper, "Affine Formation Maneuver Control for
 Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
@@ -51,6 +54,7 @@ from formation_ros.convert import (
     to_time,
     virtual_leader_from_msg,
 )
+from formation_ros.epoch import EpochGate, next_epoch, takeover_rank
 from formation_ros.inbox import StepInbox
 from formation_ros.params import declare_all, reject_changes
 from formation_ros.run import spin_node
@@ -89,6 +93,9 @@ class AffinePlannerNode(Node):
         self.pending_since: float | None = None  # standby: when the oldest unanswered step arrived
         self.vl_step = -1
         self._metrics_msg: FormationMetrics | None = None
+        self.epoch = 0  # the replica term of the affine samples this node publishes
+        self.affine_gate = EpochGate(names.AFFINE, self._warn_stale)
+        self.vl_gate = EpochGate(names.VIRTUAL_LEADER, self._warn_stale)
         if not scenario_path:
             raise FormationError("parameter scenario: a scenario file is required")
         self.scenario = load_scenario(scenario_path)
@@ -120,8 +127,9 @@ class AffinePlannerNode(Node):
         auth.subscription(self, VirtualLeaderState, names.VIRTUAL_LEADER, self.on_virtual_leader, stream_in)
         auth.subscription(self, ObstacleArray, names.OBSTACLES, self.on_obstacles, qos.LATCHED)
         subscribe_agent_states(self, self.n, self.on_state, stream_in, self.aggregate_states, self.realtime)
-        if self.active:
-            self.create_service(SetManeuver, names.SET_MANEUVER, self.on_set_maneuver)
+        self.service = (
+            self.create_service(SetManeuver, names.SET_MANEUVER, self.on_set_maneuver) if self.active else None
+        )
         if self.replicas > 1:
             auth.subscription(self, AffineTransform, names.AFFINE, self.on_replica, stream_in)
             auth.subscription(self, ManeuverPlan, names.MANEUVER, self.on_replica_maneuver, qos.LATCHED)
@@ -150,11 +158,24 @@ class AffinePlannerNode(Node):
     def role(self) -> str:
         return "active" if self.active else "standby"
 
+    def _warn_stale(self, line: str) -> None:
+        self.get_logger().warning(line, throttle_duration_sec=2.0)
+
     # ------------------------------------------------------------------ replicas
     def on_replica(self, msg: AffineTransform) -> None:
-        """Standby: the active answered a step (its own echo is ignored once active)."""
-        if self.active:
+        """Standby: the active answered a step. An active ignores its own echo and stands down on
+        hearing a newer term; any replica ignores an older term (logged)."""
+        if self.active and int(msg.epoch) == self.epoch:
             return
+        if not self.affine_gate.accept(msg.epoch):
+            return
+        if self.active:
+            self.active = False
+            self.pending_since = None
+            self.get_logger().warning(
+                f"replica term {msg.epoch} is active (step {msg.step}), above this replica's term {self.epoch}: "
+                f"standing down to standby (wall clock {time.time():.3f})"
+            )
         self.answered = max(self.answered, int(msg.step))
         self.answered_at = time.monotonic()
         if self.answered >= self.vl_step:
@@ -178,10 +199,14 @@ class AffinePlannerNode(Node):
             return
         now = time.monotonic()
         silent = now - max(self.pending_since, self.answered_at)
-        if silent < self.replica * self.takeover_timeout:
+        if silent < takeover_rank(self.affine_gate.newest, self.replicas, self.replica) * self.takeover_timeout:
             return
         self.active = True
-        self.create_service(SetManeuver, names.SET_MANEUVER, self.on_set_maneuver)
+        self.epoch = next_epoch(self.affine_gate.newest, self.replicas, self.replica)
+        self.affine_gate.accept(self.epoch)
+        self._affine_msg.epoch = self.epoch
+        if self.service is None:
+            self.service = self.create_service(SetManeuver, names.SET_MANEUVER, self.on_set_maneuver)
         self.publish_plan()
         self.publish_maneuver()
         self.pub_affine.publish(self._affine_msg)
@@ -189,7 +214,8 @@ class AffinePlannerNode(Node):
             self.pub_metrics.publish(self._metrics_msg)
         self.get_logger().warning(
             f"takeover: step {self.vl_step} unanswered for {silent:.2f} s (the active's last sample: step "
-            f"{self.answered}); replica {self.replica} active, leaders {[i + 1 for i in self.leaders]} "
+            f"{self.answered}); replica {self.replica} active in term {self.epoch}, "
+            f"leaders {[i + 1 for i in self.leaders]} "
             f"(wall clock {time.time():.3f})"
         )
 
@@ -292,6 +318,8 @@ class AffinePlannerNode(Node):
             self.rejoin(back)
 
     def on_virtual_leader(self, msg: VirtualLeaderState) -> None:
+        if not self.vl_gate.accept(msg.epoch):
+            return  # a stale virtual-leader replica: logged by the gate
         try:
             vl = virtual_leader_from_msg(msg, self.dim)
         except BadMessage as exc:
@@ -306,6 +334,7 @@ class AffinePlannerNode(Node):
         sample = self.maneuver.time_warped(vl.tau, vl.speed_scale)
         self.last_tau = vl.tau
         affine_to_msg(self._affine_msg, step=vl.step, t=vl.t, tau=vl.tau, speed_scale=vl.speed_scale, sample=sample)
+        self._affine_msg.epoch = self.epoch
         if self.active:
             self.pub_affine.publish(self._affine_msg)
         elif vl.step > self.answered and self.pending_since is None:

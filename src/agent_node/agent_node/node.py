@@ -56,6 +56,7 @@ from formation_ros.convert import (
     to_time,
     virtual_leader_from_msg,
 )
+from formation_ros.epoch import EpochGate
 from formation_ros.inbox import StepInbox
 from formation_ros.params import declare_all, reject_changes
 from formation_ros.plan import law_from_plan
@@ -172,6 +173,9 @@ class AgentNode(Node):
         self.states = StepInbox()
         self.vl_inbox = StepInbox()
         self.affine_inbox = StepInbox()
+        # replica terms (formation_ros.epoch): a sample of an older term than heard is a stale replica's
+        self.vl_gate = EpochGate(names.VIRTUAL_LEADER, self._warn_stale)
+        self.affine_gate = EpochGate(names.AFFINE, self._warn_stale)
         self.realtime = self.mode == "realtime"
         stream_in = qos.stream_subscription(self.realtime)
 
@@ -223,6 +227,9 @@ class AgentNode(Node):
         )
 
     # ------------------------------------------------------------------ inputs
+    def _warn_stale(self, line: str) -> None:
+        self.get_logger().warning(line, throttle_duration_sec=5.0)
+
     def _drop(self, what: str, exc: Exception) -> None:
         self.dropped[what] = self.dropped.get(what, 0) + 1
         self.get_logger().warning(
@@ -273,6 +280,8 @@ class AgentNode(Node):
         self.obstacles = field
 
     def on_virtual_leader(self, msg: VirtualLeaderState, arrival: float | None = None) -> None:
+        if not self.vl_gate.accept(msg.epoch):
+            return
         try:
             sample = virtual_leader_from_msg(msg, self.dim)
         except BadMessage as exc:
@@ -295,6 +304,8 @@ class AgentNode(Node):
     def on_affine(self, msg: AffineTransform, arrival: float | None = None) -> None:
         # Kept by followers too: a follower promoted to leader (or left out of a re-plan) needs
         # the sample of the very step on which the new plan reaches it.
+        if not self.affine_gate.accept(msg.epoch):
+            return
         try:
             sample = affine_from_msg(msg, self.dim)
         except BadMessage as exc:

@@ -61,6 +61,7 @@ from formation_ros.convert import (
     obstacles_from_msg,
     virtual_leader_from_msg,
 )
+from formation_ros.epoch import EpochGate
 from formation_ros.inbox import StepInbox
 from formation_ros.plan import law_from_plan
 from formation_ros.plausibility import ClockPlausibility, plausible_states
@@ -123,6 +124,8 @@ class SharedInputs:
         self.agents: list[AgentNode] = []
         self.owner: AgentNode | None = None
         self.dropped: dict[str, int] = {}
+        self._vl_gate = EpochGate(names.VIRTUAL_LEADER, self._warn_stale)  # replica terms (formation_ros.epoch)
+        self._affine_gate = EpochGate(names.AFFINE, self._warn_stale)
         self.latest_local: dict[int, AgentSample] = {}
         self._nominal: NominalFormation | None = None
         self._obstacles: ObstacleField | None = None
@@ -339,7 +342,12 @@ class SharedInputs:
         for agent in self.agents:
             agent.accept_obstacles(field)
 
+    def _warn_stale(self, line: str) -> None:
+        self._node.get_logger().warning(line, throttle_duration_sec=5.0)
+
     def on_virtual_leader(self, msg: VirtualLeaderState, arrival: float | None = None) -> None:
+        if not self._vl_gate.accept(msg.epoch):
+            return
         try:
             sample = virtual_leader_from_msg(msg, self._node.dim)
         except BadMessage as exc:
@@ -351,6 +359,8 @@ class SharedInputs:
             agent.accept_virtual_leader(sample, listed, arrival)
 
     def on_affine(self, msg: AffineTransform, arrival: float | None = None) -> None:
+        if not self._affine_gate.accept(msg.epoch):
+            return
         try:
             sample = affine_from_msg(msg, self._node.dim)
         except BadMessage as exc:

@@ -19,6 +19,7 @@ from formation_ros.convert import (
     obstacles_from_msg,
     virtual_leader_from_msg,
 )
+from formation_ros.epoch import EpochGate
 from formation_ros.flight_log import FlightLog
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -45,6 +46,9 @@ class FlightMonitor(Node):
         self.bad = 0
         self.vl_agents: dict[int, list[int]] = {}
         self.vl_heard: float | None = None  # monotonic time of the newest virtual-leader message (re-sends too)
+        self.replicas = 1  # publishers of each singleton topic this swarm has (formation launch --replicas)
+        # replica terms (formation_ros.epoch): messages of a stale replica stay out of the log
+        self.vl_gate, self.affine_gate = EpochGate(names.VIRTUAL_LEADER), EpochGate(names.AFFINE)
         # The recorder wants every message, in either time mode: reliable, with the publishers'
         # transient-local history (qos.STREAM), never the freshest-only real-time profile.
         stream_in = qos.STREAM_OBSERVED  # a deep reader history: a flood of forgeries evicts nothing
@@ -84,6 +88,9 @@ class FlightMonitor(Node):
         self._guard(lambda m: self.log.add_obstacles(obstacles_from_msg(m)), msg)
 
     def _on_vl(self, msg: VirtualLeaderState) -> None:
+        if not self.vl_gate.accept(msg.epoch):
+            return
+
         def add(m: VirtualLeaderState) -> None:
             sample = virtual_leader_from_msg(m, self.dim)
             self.vl_agents.setdefault(sample.step, [int(a) for a in m.agents])
@@ -94,6 +101,8 @@ class FlightMonitor(Node):
         self._guard(add, msg)
 
     def _on_affine(self, msg: AffineTransform) -> None:
+        if not self.affine_gate.accept(msg.epoch):
+            return
         self._guard(lambda m: self.log.add_affine(affine_from_msg(m, self.dim)), msg)
 
     def _on_state(self, msg: AgentState) -> None:
@@ -128,12 +137,12 @@ class FlightMonitor(Node):
         return all(a in got for a in listed)
 
     def foreign_swarm(self) -> str | None:
-        """Why another swarm shares this ROS domain (a second publisher of the virtual leader's or
-        the planner's topic), or None. Its transient-local history would mix into this run's log
-        (formation_bringup.domains)."""
+        """Why another swarm shares this ROS domain (more publishers of the virtual leader's or the
+        planner's topic than the swarm's ``replicas``), or None. Its transient-local history would
+        mix into this run's log (formation_bringup.domains)."""
         for topic, sub in self._singletons.items():
             count = sub.get_publisher_count()
-            if count > 1:
+            if count > self.replicas:
                 return f"{count} publishers of {topic}: another swarm runs in this ROS domain"
         return None
 

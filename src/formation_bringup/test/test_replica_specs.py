@@ -38,3 +38,24 @@ def test_a_replica_holds_its_first_ones_key_and_no_other() -> None:
     assert keys_for_process("obstacles_b", 7) == []
     assert keys_for_process("planner_bb", 7) == []
     assert keys_for_process("uav3", 7) == ["uav3"]
+
+
+def test_pause_is_a_stop_then_a_continue_and_bad_items_name_the_option() -> None:
+    import signal
+
+    import pytest
+    from formation_bringup.commands.launch import _parse_pauses, signal_events
+
+    known = ["planner", "virtual_leader", "virtual_leader_b"]
+    pauses = _parse_pauses(["virtual_leader@4+3"], known)
+    assert pauses == [("virtual_leader", 4.0, 3.0)]
+    assert signal_events([("planner", 5.0)], pauses) == [
+        ("virtual_leader", 4.0, signal.SIGSTOP),
+        ("planner", 5.0, signal.SIGKILL),
+        ("virtual_leader", 7.0, signal.SIGCONT),
+    ]
+    for bad in ("virtual_leader@4", "virtual_leader@4+0", "virtual_leader@-1+2", "virtual_leader@x+1"):
+        with pytest.raises(ValueError, match=r"--pause: .*SECONDS"):
+            _parse_pauses([bad], known)
+    with pytest.raises(ValueError, match="--pause: no process 'uav9'"):
+        _parse_pauses(["uav9@1+1"], known)

@@ -13,4 +13,6 @@ float64[] a_ddot             # d2A/dt2, row-major [1/s^2]
 float64[] b_ddot             # d2b/dt2 [m/s^2]
 float64 maneuver_time        # maneuver time tau at which A, b were evaluated [s] (the virtual leader's clock)
 float64 speed_scale          # dtau/dt applied to the derivatives above [-]
+uint32 epoch                 # replica term (formation launch --replicas): receivers accept only the newest
+                             # term heard; 0 = the first active (and a single, unreplicated node)
 Auth auth                    # sender, sequence, stamp and Ed25519 signature (formation_ros.auth); empty signature = unsigned

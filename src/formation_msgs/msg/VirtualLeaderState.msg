@@ -12,4 +12,6 @@ float64 maneuver_time        # maneuver time tau [s]
 float64 max_apf_force        # largest |f_i^p| reported by the agents that set speed_scale [m/s^2]
 uint32[] agents             # 1-based ids of the agents whose state for this step was received (lockstep:
                              # the agents expected to step; an agent missing here timed out and is dropped)
+uint32 epoch                 # replica term (formation launch --replicas): receivers accept only the newest
+                             # term heard; 0 = the first active (and a single, unreplicated node)
 Auth auth                    # sender, sequence, stamp and Ed25519 signature (formation_ros.auth); empty signature = unsigned

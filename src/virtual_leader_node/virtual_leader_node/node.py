@@ -21,6 +21,11 @@ is the active's after every completed step. When no sample has come from the act
 standby takes over: it continues from the last completed step, publishing step k (and ``/clock``)
 once every agent's state of step k is in, exactly as the dead active would have.
 
+No split brain: every sample carries the publisher's replica term (``epoch``,
+:mod:`formation_ros.epoch`); the replica that takes over publishes in a term above every term it
+heard. A message of an older term is ignored and logged, and an active that hears a newer term
+stands down to standby (a paused or partitioned active that comes back).
+
 Equations and lemmas are those of the seed paper, "Affine Formation Maneuver Control for
 Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
 DOI 10.3390/app14062292).
@@ -28,6 +33,7 @@ DOI 10.3390/app14062292).
 
 from __future__ import annotations
 
+import copy
 import sys
 import time
 
@@ -38,6 +44,7 @@ from formation_core.scenario import load_scenario
 from formation_core.virtual_leader import VirtualLeader
 from formation_ros.agent_states import subscribe_agent_states
 from formation_ros.convert import BadMessage, agent_state_from_msg, keyframes_from_msgs, to_time, virtual_leader_to_msg
+from formation_ros.epoch import EpochGate, next_epoch, takeover_rank
 from formation_ros.inbox import StepInbox
 from formation_ros.params import declare_all, reject_changes
 from formation_ros.run import spin_node
@@ -49,6 +56,11 @@ from rosgraph_msgs.msg import Clock
 from formation_msgs.msg import AgentState, ManeuverPlan, VirtualLeaderState
 from formation_ros import auth, names, qos
 from virtual_leader_node.parameters import VirtualLeaderParameters
+
+#: Replicated: how many recent steps' states a replica keeps to rewind to when it stands down.
+SNAPSHOTS = 200
+#: Replicated: a watchdog round this many resend periods late means the process was not scheduled.
+STARVED = 4.0
 
 
 class VirtualLeaderNode(Node):
@@ -79,6 +91,11 @@ class VirtualLeaderNode(Node):
         self.active = self.replica == 0
         self.followed: dict[int, list[int]] = {}  # standby: the active's steps heard, and whom each listed
         self.heard_at: float | None = None  # standby: monotonic time of the active's last sample
+        self.epoch = 0  # the replica term this node publishes in (rank 0 starts active in term 0)
+        self.gate = EpochGate(names.VIRTUAL_LEADER, self._warn_stale)
+        # replicated: the state before each recent step, to rewind a replica that stands down
+        self.snapshots: dict[int, tuple[VirtualLeader | None, set[int], list[int]]] = {}
+        self.last_watchdog = time.monotonic()
         self.core: VirtualLeader | None = None
         self.maneuver: Maneuver | None = None
         self.revision = -1
@@ -113,6 +130,9 @@ class VirtualLeaderNode(Node):
     def role(self) -> str:
         return "active" if self.active else "standby"
 
+    def _warn_stale(self, line: str) -> None:
+        self.get_logger().warning(line, throttle_duration_sec=2.0)
+
     # ------------------------------------------------------------------ inputs
     def on_maneuver(self, msg: ManeuverPlan) -> None:
         try:
@@ -127,14 +147,42 @@ class VirtualLeaderNode(Node):
         self.try_tick()
 
     def on_replica(self, msg: VirtualLeaderState) -> None:
-        """Standby: the active's sample of a step (and whom it counted); its own echo is ignored."""
+        """The active's sample of a step (and whom it counted), for a standby; an active ignores its
+        own echo and stands down on hearing a newer term; any replica ignores an older term."""
+        if self.active and int(msg.epoch) == self.epoch:
+            return  # our own
+        if not self.gate.accept(msg.epoch):
+            return  # a stale replica: logged by the gate
         if self.active:
-            return
+            self.active = False
+            self.followed.clear()
+            at = self.step_k
+            self._rewind(int(msg.step))
+            self.get_logger().warning(
+                f"replica term {msg.epoch} is active (step {msg.step}), above this replica's term {self.epoch}: "
+                f"standing down to standby at step {at}, rewound to step {self.step_k} (wall clock {time.time():.3f})"
+            )
         self.heard_at = time.monotonic()
         step = int(msg.step)
         if step >= self.step_k and step not in self.followed:
             self.followed[step] = sorted(int(a) for a in msg.agents)
             self.try_tick()
+
+    def _copy_core(self) -> VirtualLeader | None:
+        """A copy of the core's state sharing its (immutable) maneuver."""
+        if self.core is None:
+            return None
+        return copy.deepcopy(self.core, {id(self.core.maneuver): self.core.maneuver})
+
+    def _rewind(self, step: int) -> None:
+        """Back to the state before ``step`` (a replica standing down follows the active from there)."""
+        if step >= self.step_k or step not in self.snapshots:
+            return
+        core, expected, lost = self.snapshots[step]
+        self.core, self.expected, self.lost = core, set(expected), list(lost)
+        self.step_k = step
+        for k in [k for k in self.snapshots if k >= step]:
+            del self.snapshots[k]
 
     def on_state(self, msg: AgentState) -> None:
         try:
@@ -165,6 +213,7 @@ class VirtualLeaderNode(Node):
     def _publish(self, sample, step: int, agents: list[int]) -> None:
         virtual_leader_to_msg(self._msg, step=step, sample=sample)
         self._msg.agents = agents
+        self._msg.epoch = self.epoch
         self.pub.publish(self._msg)
         if self.pub_clock is not None:
             self._clock.clock = to_time(sample.t)
@@ -196,6 +245,9 @@ class VirtualLeaderNode(Node):
             if followed is not None:
                 self.followed[k] = followed
             return False
+        if self.replicas > 1:
+            self.snapshots[k] = (self._copy_core(), set(self.expected), list(self.lost))
+            self.snapshots.pop(k - SNAPSHOTS, None)
         if followed is not None:  # the active counted these: so does the standby from now on
             for a in sorted(self.expected - set(agents)):
                 self.expected.discard(a)
@@ -209,7 +261,7 @@ class VirtualLeaderNode(Node):
             self._publish(self.last_sample, k, self.last_agents)
         self.step_k = k + 1
         self.waiting_since = self.last_tick = time.monotonic()
-        self.states.forget_before(k)
+        self.states.forget_before(k if self.replicas == 1 else k - SNAPSHOTS)  # replicated: rewindable
         return True
 
     def take_over_if_silent(self) -> bool:
@@ -218,13 +270,16 @@ class VirtualLeaderNode(Node):
         if self.active or self.heard_at is None:
             return False
         silent = time.monotonic() - self.heard_at
-        if silent < self.replica * self.takeover_timeout:
+        if silent < takeover_rank(self.gate.newest, self.replicas, self.replica) * self.takeover_timeout:
             return False
         self.active = True
+        self.epoch = next_epoch(self.gate.newest, self.replicas, self.replica)
+        self.gate.accept(self.epoch)
         self.followed.clear()
         self.waiting_since = time.monotonic()
         self.get_logger().warning(
-            f"takeover: no virtual-leader sample for {silent:.2f} s; replica {self.replica} active from step "
+            f"takeover: no virtual-leader sample for {silent:.2f} s; replica {self.replica} active in term "
+            f"{self.epoch} from step "
             f"{self.step_k} (last completed step {self.step_k - 1}, wall clock {time.time():.3f})"
         )
         return True
@@ -232,6 +287,13 @@ class VirtualLeaderNode(Node):
     def watchdog(self) -> None:
         """Lockstep: re-send the last sample, and drop agents that stay silent past the timeout.
         A standby only checks whether the active is still heard (and takes over if not)."""
+        now = time.monotonic()
+        starved = self.replicas > 1 and now - self.last_watchdog > STARVED * self.resend_period
+        self.last_watchdog = now
+        if starved:  # this process was not scheduled (paused, a loaded machine): nobody was silent
+            self.waiting_since = now
+            if self.heard_at is not None:
+                self.heard_at = now
         if not self.active:
             if not self.take_over_if_silent():
                 return

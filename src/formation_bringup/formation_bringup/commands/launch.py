@@ -128,6 +128,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "flight starts (testing); the flight goes on, and the report lists the death",
     )
     p.add_argument(
+        "--pause",
+        action="append",
+        default=[],
+        metavar="NAME@SECONDS+DURATION",
+        help="stop process NAME (SIGSTOP) that many wall seconds after the flight starts and resume it (SIGCONT) "
+        "DURATION seconds later (testing: a hung or partitioned process that comes back, e.g. a stale replica)",
+    )
+    p.add_argument(
         "--replicas",
         type=_positive_int,
         default=1,
@@ -455,6 +463,34 @@ def _interrupt(signum: int, frame) -> None:
     raise KeyboardInterrupt(f"signal {signum}")
 
 
+def _parse_pauses(pauses: list[str], known: list[str] | None = None) -> list[tuple[str, float, float]]:
+    """``--pause NAME@SECONDS+DURATION`` items: (name, when, how long); NAME one of ``known``."""
+    out = []
+    for item in pauses:
+        name, _, when = item.partition("@")
+        start, plus, length = when.partition("+")
+        try:
+            seconds, duration = float(start), float(length)
+        except ValueError:
+            raise ValueError(f"--pause: expected NAME@SECONDS+DURATION, got {item!r}") from None
+        if not plus or not seconds >= 0.0 or not 0.0 < duration < float("inf"):
+            raise ValueError(f"--pause: SECONDS must be >= 0 and DURATION > 0, got {item!r}")
+        if known is not None and name not in known:
+            raise ValueError(f"--pause: no process {name!r} in this run; known: {', '.join(known)}")
+        out.append((name, seconds, duration))
+    return out
+
+
+def signal_events(
+    kills: list[tuple[str, float]], pauses: list[tuple[str, float, float]]
+) -> list[tuple[str, float, int]]:
+    """What the flight loop sends when: SIGKILL for ``--kill``, SIGSTOP then SIGCONT for ``--pause``."""
+    events = [(name, when, int(signal.SIGKILL)) for name, when in kills]
+    for name, when, duration in pauses:
+        events += [(name, when, int(signal.SIGSTOP)), (name, when + duration, int(signal.SIGCONT))]
+    return sorted(events, key=lambda e: e[1])
+
+
 def _parse_kills(kills: list[str], known: list[str] | None = None) -> list[tuple[str, float]]:
     """``--kill NAME@SECONDS`` items; with ``known`` (the run's process names), NAME must be one."""
     out = []
@@ -547,6 +583,7 @@ def _prepare(args: argparse.Namespace) -> LaunchRun | int:
     scenario = load_scenario(scenario_path)
     method = args.method or scenario.method_default
     _parse_kills(args.kill)  # the syntax, before anything starts (the names once the specs exist)
+    _parse_pauses(getattr(args, "pause", []))
     if getattr(args, "replicas", 1) > 1 and args.mode != "lockstep":
         why = "--replicas: replicated ground nodes run in lockstep only (so far)"
         print(f"formation launch: error: {why}", file=sys.stderr)
@@ -604,6 +641,7 @@ def _start_swarm(ctx: LaunchRun):
     # aircraft's measured states are the track
     agent_parameters = plant.agent_parameters() if plant is not None and not ctx.realtime else {}
     monitor = FlightMonitor(scenario.num_agents, scenario.dim, ctx.realtime, aggregate, bool(agent_parameters))
+    monitor.replicas = getattr(args, "replicas", 1)
 
     def echo(line: str) -> bool:
         tags = ("[WARN]", "[ERROR]", "[FATAL]", "Traceback", "Error", "error:")
@@ -639,7 +677,8 @@ def _start_swarm(ctx: LaunchRun):
         specs = vehicles + specs
     specs = ctx.keys.give_keys(place_specs(specs, args.netns, args.external))
     try:
-        kills = _parse_kills(args.kill, [s.name for s in specs])
+        known = [s.name for s in specs]
+        kills = signal_events(_parse_kills(args.kill, known), _parse_pauses(getattr(args, "pause", []), known))
     except ValueError as exc:
         print(f"formation launch: error: {exc}", file=sys.stderr)
         monitor.destroy_node()
@@ -653,7 +692,7 @@ def _start_swarm(ctx: LaunchRun):
     return monitor, group, kills
 
 
-def _fly(ctx: LaunchRun, monitor, group: ProcessGroup, kills: list[tuple[str, float]], flight: Flight) -> None:
+def _fly(ctx: LaunchRun, monitor, group: ProcessGroup, kills: list[tuple[str, float, int]], flight: Flight) -> None:
     """Watch the flight until the scenario's end, a fault that ends it, the wall-clock limit or
     Ctrl-C; ``flight`` says which. Faults that do not end it (a process killed or dead in flight)
     go into ``flight.watch`` for the report."""
@@ -707,12 +746,18 @@ def _fly_one_round(ctx: LaunchRun, monitor, group, kills, flight: Flight, bar, s
     if done_steps > bar.n:
         bar.update(done_steps - bar.n)
     if flight.flight_started is not None:
-        for name, when in list(kills):
+        for event in list(kills):
+            name, when, sig = event
             if time.monotonic() - flight.flight_started >= when:
-                print(f"formation launch: killing {name} (--kill)", file=sys.stderr)
-                watch.kill(name)
-                group.signal(name, 9)
-                kills.remove((name, when))
+                what = {signal.SIGKILL: "killing", signal.SIGSTOP: "pausing", signal.SIGCONT: "resuming"}[sig]
+                print(
+                    f"formation launch: {what} {name} (--{'kill' if sig == signal.SIGKILL else 'pause'})",
+                    file=sys.stderr,
+                )
+                if sig == signal.SIGKILL:
+                    watch.kill(name)
+                group.signal(name, sig)
+                kills.remove(event)
         if monitor.vl_silent_for() > silence:
             reason = f"virtual leader silent for more than {silence:g} s (wall time)"
             print(f"formation launch: {reason}: ending the flight", file=sys.stderr)
