@@ -44,7 +44,8 @@ ROLE_LEADER = 0
 @dataclass
 class Fault:
     """One fault: ``kind`` (process_exited, agent_dropped, agent_listed_again, leader_promoted,
-    virtual_leader_silent, planner_silent), who it concerns, scenario time [s] it started (and
+    virtual_leader_silent, planner_silent, takeover: a replica's first sample in a newer term,
+    ``formation launch --replicas``), who it concerns, scenario time [s] it started (and
     ended, for a silence; None: to the end of the flight) and a human-readable detail."""
 
     kind: str

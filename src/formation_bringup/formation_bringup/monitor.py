@@ -25,6 +25,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from formation_bringup.alarms import alarm_report
+from formation_bringup.faults import Fault
 from formation_msgs.msg import AffineTransform, AgentState, Alarm, NominalFormation, ObstacleArray, VirtualLeaderState
 from formation_ros import auth, names, qos
 
@@ -49,6 +50,7 @@ class FlightMonitor(Node):
         self.replicas = 1  # publishers of each singleton topic this swarm has (formation launch --replicas)
         # replica terms (formation_ros.epoch): messages of a stale replica stay out of the log
         self.vl_gate, self.affine_gate = EpochGate(names.VIRTUAL_LEADER), EpochGate(names.AFFINE)
+        self.takeovers: list[Fault] = []  # a replica's first sample in a newer term, for the report
         # The recorder wants every message, in either time mode: reliable, with the publishers'
         # transient-local history (qos.STREAM), never the freshest-only real-time profile.
         stream_in = qos.STREAM_OBSERVED  # a deep reader history: a flood of forgeries evicts nothing
@@ -87,7 +89,15 @@ class FlightMonitor(Node):
     def _on_obstacles(self, msg: ObstacleArray) -> None:
         self._guard(lambda m: self.log.add_obstacles(obstacles_from_msg(m)), msg)
 
+    def _note_takeover(self, gate: EpochGate, who: str, msg) -> None:
+        """A message in a newer term than the one heard so far (not the first): a takeover."""
+        if gate.newest >= 0 and int(msg.epoch) > gate.newest:
+            t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+            detail = f"replica took over in term {msg.epoch} (was {gate.newest}) from step {msg.step}"
+            self.takeovers.append(Fault("takeover", who, t, detail))
+
     def _on_vl(self, msg: VirtualLeaderState) -> None:
+        self._note_takeover(self.vl_gate, "virtual_leader", msg)
         if not self.vl_gate.accept(msg.epoch):
             return
 
@@ -101,6 +111,7 @@ class FlightMonitor(Node):
         self._guard(add, msg)
 
     def _on_affine(self, msg: AffineTransform) -> None:
+        self._note_takeover(self.affine_gate, "planner", msg)
         if not self.affine_gate.accept(msg.epoch):
             return
         self._guard(lambda m: self.log.add_affine(affine_from_msg(m, self.dim)), msg)

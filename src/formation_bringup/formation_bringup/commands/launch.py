@@ -810,6 +810,7 @@ def _report(ctx: LaunchRun, monitor, flight: Flight, codes: dict[str, int]) -> i
     if status == 2:
         return 2
     monitor.log.meta.update({"wall_time_s": flight.wall, "mode": args.mode, "domain": ctx.domain})
+    flight.watch.faults.extend(monitor.takeovers)  # --replicas: who took over, when, from which step
     truth, filled = truth_report(
         monitor.log,
         monitor.vl_agents,
