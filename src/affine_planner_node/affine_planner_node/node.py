@@ -16,13 +16,14 @@ and re-latches the plan. ``/formation/set_maneuver`` replaces the maneuver at ru
 Replicas (``replicas`` > 1): rank 0 starts active; a standby (rank r > 0) subscribes to the same
 virtual-leader samples, agent states and obstacles and runs the same deterministic computation
 (losses, re-plans, the affine sample and the metrics of every step) without publishing. It hears
-the active's ``/formation/affine`` and its maneuver revisions; when a virtual-leader step has gone
-unanswered by the active for ``replica x takeover_timeout`` it takes over: it latches the plan and
-the maneuver it holds (the active's, by construction), publishes the pending step's sample and
-serves ``/formation/set_maneuver`` from then on. Terms (``epoch``, :mod:`formation_ros.epoch`) as
-the virtual leader's: the affine samples carry the publisher's term, a takeover publishes above
-every term heard, older terms are ignored and logged (virtual-leader samples too), and an active
-that hears a newer term stands down.
+the active's ``/formation/affine`` and its maneuver revisions; when a virtual-leader step has
+gone unanswered by the active for ``k x takeover_timeout`` (k = 1, 2, ...: the standby's place
+after the active's rank, :func:`formation_ros.epoch.takeover_rank`) it takes over: it latches
+the plan and the maneuver it holds (the active's, by construction), publishes the pending step's
+sample and serves ``/formation/set_maneuver`` from then on. Terms (``epoch``,
+:mod:`formation_ros.epoch`) as the virtual leader's: the affine samples carry the publisher's
+term, a takeover publishes above every term heard, older terms are ignored and logged
+(virtual-leader samples too), and an active that hears a newer term stands down.
 
 Equations and lemmas are those of the seed paper, "Affine Formation Maneuver Control for
 Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
@@ -193,7 +194,7 @@ class AffinePlannerNode(Node):
         self.revision = msg.revision
 
     def take_over_if_silent(self) -> None:
-        """Standby: a virtual-leader step unanswered by the active for rank x ``takeover_timeout``
+        """Standby: a virtual-leader step unanswered by the active for k x ``takeover_timeout`` (k: ``takeover_rank``)
         (measured from the later of the step's arrival and the active's last sample): take over."""
         if self.active or self.pending_since is None:
             return

@@ -38,6 +38,7 @@ class PlannerParameters:
     )
     takeover_timeout: float = param(
         1.0,
-        "standby: take over once the active has not answered a virtual-leader step for rank x this long [s]",
+        "standby: take over once the active has not answered a virtual-leader step for this long, times "
+        "the standby's place after the active's rank (1, 2, ...) [s]",
         min_value=0.05,
     )

@@ -12,14 +12,16 @@ so the agents know whose states to wait for. In ``realtime`` mode a wall-clock t
 1/dt with the freshest forces.
 
 Replicas (``replicas`` > 1, lockstep): every replica subscribes to the same agent states and to
-``/formation/virtual_leader``. Rank 0 starts active; a standby (rank r > 0) publishes nothing and
-runs the same deterministic computation in shadow: it ticks its own
+``/formation/virtual_leader``. Rank 0 starts active; a standby (rank r > 0) publishes nothing
+and runs the same deterministic computation in shadow: it ticks its own
 :class:`~formation_core.virtual_leader.VirtualLeader` for step k once it has heard the active's
-sample of step k (with the agents it listed) and holds those agents' states of step k, so its core
-is the active's after every completed step. When no sample has come from the active for
-``replica x takeover_timeout`` (the active re-sends every ``resend_period`` while it waits), the
-standby takes over: it continues from the last completed step, publishing step k (and ``/clock``)
-once every agent's state of step k is in, exactly as the dead active would have.
+sample of step k (with the agents it listed) and holds those agents' states of step k, so its
+core is the active's after every completed step. When no sample has come from the active for ``k
+x takeover_timeout`` (k = 1, 2, ...: the standby's place after the active's rank,
+:func:`formation_ros.epoch.takeover_rank`) (the active re-sends every ``resend_period`` while it
+waits), the standby takes over: it continues from the last completed step, publishing step k
+(and ``/clock``) once every agent's state of step k is in, exactly as the dead active would
+have.
 
 No split brain: every sample carries the publisher's replica term (``epoch``,
 :mod:`formation_ros.epoch`); the replica that takes over publishes in a term above every term it
@@ -265,7 +267,7 @@ class VirtualLeaderNode(Node):
         return True
 
     def take_over_if_silent(self) -> bool:
-        """Standby: become active once the active has been silent for rank x ``takeover_timeout``
+        """Standby: become active once the active has been silent for k x ``takeover_timeout`` (k: ``takeover_rank``)
         (only after its first sample: before step 0 the active legitimately waits)."""
         if self.active or self.heard_at is None:
             return False

@@ -45,7 +45,8 @@ class VirtualLeaderParameters:
     )
     takeover_timeout: float = param(
         1.0,
-        "lockstep standby: take over once no sample came from the active for rank x this long [s] "
+        "lockstep standby: take over once no sample came from the active for this long, times the "
+        "standby's place after the active's rank (1, 2, ...) [s] "
         "(the active re-sends every resend_period while it waits, so silence means death)",
         min_value=0.05,
     )
