@@ -12,7 +12,10 @@ covered the scenario's whole duration (a flight cut short says when and why, and
 window of its metrics and the missing steps, and every fault seen (processes that died, the
 virtual leader's or the planner's silence, agents dropped, promotions). ``--kill NAME@T`` kills
 any process of the run, the planner and the virtual leader included, without ending the run;
-a virtual leader silent for ``--vl-silence`` seconds ends it as cut short.
+a virtual leader silent for ``--vl-silence`` seconds ends it as cut short. ``--pause NAME@T+D``
+stops a process for D seconds (a hung replica that comes back). ``--replicas N`` (lockstep) runs N
+planners and N virtual leaders, one active, the others standbys that take over from the last
+completed step (docs/reliability.md, "Replicated planner and virtual leader").
 
 Every run gets its own ROS domain (``--domain``, default: a free one, leased for the run by
 :mod:`formation_bringup.domains`) with
