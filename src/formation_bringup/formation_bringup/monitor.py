@@ -19,11 +19,13 @@ from formation_ros.convert import (
     obstacles_from_msg,
     virtual_leader_from_msg,
 )
+from formation_ros.epoch import EpochGate
 from formation_ros.flight_log import FlightLog
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from formation_bringup.alarms import alarm_report
+from formation_bringup.faults import Fault
 from formation_msgs.msg import AffineTransform, AgentState, Alarm, NominalFormation, ObstacleArray, VirtualLeaderState
 from formation_ros import auth, names, qos
 
@@ -45,6 +47,10 @@ class FlightMonitor(Node):
         self.bad = 0
         self.vl_agents: dict[int, list[int]] = {}
         self.vl_heard: float | None = None  # monotonic time of the newest virtual-leader message (re-sends too)
+        self.replicas = 1  # publishers of each singleton topic this swarm has (formation launch --replicas)
+        # replica terms (formation_ros.epoch): messages of a stale replica stay out of the log
+        self.vl_gate, self.affine_gate = EpochGate(names.VIRTUAL_LEADER), EpochGate(names.AFFINE)
+        self.takeovers: list[Fault] = []  # a replica's first sample in a newer term, for the report
         # The recorder wants every message, in either time mode: reliable, with the publishers'
         # transient-local history (qos.STREAM), never the freshest-only real-time profile.
         stream_in = qos.STREAM_OBSERVED  # a deep reader history: a flood of forgeries evicts nothing
@@ -83,7 +89,18 @@ class FlightMonitor(Node):
     def _on_obstacles(self, msg: ObstacleArray) -> None:
         self._guard(lambda m: self.log.add_obstacles(obstacles_from_msg(m)), msg)
 
+    def _note_takeover(self, gate: EpochGate, who: str, msg) -> None:
+        """A message in a newer term than the one heard so far (not the first): a takeover."""
+        if gate.newest >= 0 and int(msg.epoch) > gate.newest:
+            t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+            detail = f"replica took over in term {msg.epoch} (was {gate.newest}) from step {msg.step}"
+            self.takeovers.append(Fault("takeover", who, t, detail))
+
     def _on_vl(self, msg: VirtualLeaderState) -> None:
+        self._note_takeover(self.vl_gate, "virtual_leader", msg)
+        if not self.vl_gate.accept(msg.epoch):
+            return
+
         def add(m: VirtualLeaderState) -> None:
             sample = virtual_leader_from_msg(m, self.dim)
             self.vl_agents.setdefault(sample.step, [int(a) for a in m.agents])
@@ -94,6 +111,9 @@ class FlightMonitor(Node):
         self._guard(add, msg)
 
     def _on_affine(self, msg: AffineTransform) -> None:
+        self._note_takeover(self.affine_gate, "planner", msg)
+        if not self.affine_gate.accept(msg.epoch):
+            return
         self._guard(lambda m: self.log.add_affine(affine_from_msg(m, self.dim)), msg)
 
     def _on_state(self, msg: AgentState) -> None:
@@ -128,12 +148,12 @@ class FlightMonitor(Node):
         return all(a in got for a in listed)
 
     def foreign_swarm(self) -> str | None:
-        """Why another swarm shares this ROS domain (a second publisher of the virtual leader's or
-        the planner's topic), or None. Its transient-local history would mix into this run's log
-        (formation_bringup.domains)."""
+        """Why another swarm shares this ROS domain (more publishers of the virtual leader's or the
+        planner's topic than the swarm's ``replicas``), or None. Its transient-local history would
+        mix into this run's log (formation_bringup.domains)."""
         for topic, sub in self._singletons.items():
             count = sub.get_publisher_count()
-            if count > 1:
+            if count > self.replicas:
                 return f"{count} publishers of {topic}: another swarm runs in this ROS domain"
         return None
 

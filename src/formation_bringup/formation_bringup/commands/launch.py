@@ -12,7 +12,10 @@ covered the scenario's whole duration (a flight cut short says when and why, and
 window of its metrics and the missing steps, and every fault seen (processes that died, the
 virtual leader's or the planner's silence, agents dropped, promotions). ``--kill NAME@T`` kills
 any process of the run, the planner and the virtual leader included, without ending the run;
-a virtual leader silent for ``--vl-silence`` seconds ends it as cut short.
+a virtual leader silent for ``--vl-silence`` seconds ends it as cut short. ``--pause NAME@T+D``
+stops a process for D seconds (a hung replica that comes back). ``--replicas N`` (lockstep) runs N
+planners and N virtual leaders, one active, the others standbys that take over from the last
+completed step (docs/reliability.md, "Replicated planner and virtual leader").
 
 Every run gets its own ROS domain (``--domain``, default: a free one, leased for the run by
 :mod:`formation_bringup.domains`) with
@@ -129,6 +132,23 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "flight starts (testing); the flight goes on, and the report lists the death",
     )
     p.add_argument(
+        "--pause",
+        action="append",
+        default=[],
+        metavar="NAME@SECONDS+DURATION",
+        help="stop process NAME (SIGSTOP) that many wall seconds after the flight starts and resume it (SIGCONT) "
+        "DURATION seconds later (testing: a hung or partitioned process that comes back, e.g. a stale replica)",
+    )
+    p.add_argument(
+        "--replicas",
+        type=_positive_int,
+        default=1,
+        metavar="N",
+        help="run N planners and N virtual leaders (planner, planner_b, ...; virtual_leader, virtual_leader_b, "
+        "...): the first active, the others standbys that take over when it falls silent, the flight continuing "
+        "from the last completed step (lockstep only so far; default 1: the single nodes)",
+    )
+    p.add_argument(
         "--vl-silence",
         type=_positive_float,
         default=VL_SILENCE_LIMIT,
@@ -231,6 +251,7 @@ def node_specs(
     agents_per_process: int = 1,
     aggregate: bool | None = None,
     agent_parameters: dict[str, object] | None = None,
+    replicas: int = 1,
 ) -> list[ProcessSpec]:
     """The processes of one swarm: planner, virtual leader, obstacle server, one per agent.
 
@@ -240,7 +261,9 @@ def node_specs(
     virtual-leader subscription per process) instead of one ``agent_node.node`` per agent; in
     real time they also publish ``/formation/agent_states``, which the planner, the virtual
     leader and the obstacle server then read (:func:`aggregates_states`). ``agent_parameters``:
-    further parameters of every agent (the plant's, :meth:`mavlink_bridge.batch.PlantSpec.agent_parameters`)."""
+    further parameters of every agent (the plant's, :meth:`mavlink_bridge.batch.PlantSpec.agent_parameters`).
+    ``replicas`` > 1: that many planners and virtual leaders (``planner``, ``planner_b``, ...; rank 0
+    active, the others standbys, see the nodes' docstrings); 1: the single nodes, exactly as before."""
     py = sys.executable
     sim_time = "true" if mode == "lockstep" else "false"
     groups = agent_groups(n, agents_per_process) if agents_per_process > 1 else []
@@ -249,15 +272,30 @@ def node_specs(
     aggregate = aggregates_states(mode, agents_per_process) if aggregate is None else aggregate
     swarm = ["-p", "aggregate_states:=true"] if aggregate else []  # the nodes that hear every agent
     mm = ["-p", f"method:={method}", "-p", f"mode:={mode}"]
+    # of /formation/virtual_leader besides the agents: every planner, the observers and, replicated,
+    # every virtual leader (each hears the others)
+    listeners = subscribers + replicas + observers + (replicas if replicas > 1 else 0)
+    planners, leaders = [], []
+    for rank in range(replicas):
+        rep = [] if replicas == 1 else ["-p", f"replicas:={replicas}", "-p", f"replica:={rank}"]
+        planners.append(
+            ProcessSpec(
+                replica_name("planner", rank),
+                [py, "-m", "affine_planner_node.node", "--ros-args", *common, *mm, *swarm, *rep],
+            )
+        )
+        leaders.append(
+            ProcessSpec(
+                replica_name("virtual_leader", rank),
+                [
+                    *(py, "-m", "virtual_leader_node.node", "--ros-args", *common, *mm, *swarm),
+                    *("-p", f"max_rate:={float(max_rate)}", "-p", f"wait_for_subscribers:={listeners}", *rep),
+                ],
+            )
+        )
     specs = [
-        ProcessSpec("planner", [py, "-m", "affine_planner_node.node", "--ros-args", *common, *mm, *swarm]),
-        ProcessSpec(
-            "virtual_leader",
-            [
-                *(py, "-m", "virtual_leader_node.node", "--ros-args", *common, *mm, *swarm),
-                *("-p", f"max_rate:={float(max_rate)}", "-p", f"wait_for_subscribers:={subscribers + 1 + observers}"),
-            ],
-        ),
+        *planners,
+        *leaders,
         ProcessSpec("obstacles", [py, "-m", "obstacle_server.node", "--ros-args", *common, *swarm]),
     ]
     agent_plant = "external" if plant == "mavlink" else "ideal"
@@ -274,6 +312,11 @@ def node_specs(
         agent += ["-p", f"agent_id:={i}", "-p", f"plant:={agent_plant}", *extra]
         specs.append(ProcessSpec(f"uav{i}", agent))
     return specs
+
+
+def replica_name(process: str, rank: int) -> str:
+    """The process name of replica ``rank`` of ``process``: ``planner``, ``planner_b``, ``planner_c``, ..."""
+    return process if rank == 0 else f"{process}_{chr(ord('a') + rank)}"
 
 
 def _param(value: object) -> str:
@@ -424,6 +467,34 @@ def _interrupt(signum: int, frame) -> None:
     raise KeyboardInterrupt(f"signal {signum}")
 
 
+def _parse_pauses(pauses: list[str], known: list[str] | None = None) -> list[tuple[str, float, float]]:
+    """``--pause NAME@SECONDS+DURATION`` items: (name, when, how long); NAME one of ``known``."""
+    out = []
+    for item in pauses:
+        name, _, when = item.partition("@")
+        start, plus, length = when.partition("+")
+        try:
+            seconds, duration = float(start), float(length)
+        except ValueError:
+            raise ValueError(f"--pause: expected NAME@SECONDS+DURATION, got {item!r}") from None
+        if not plus or not seconds >= 0.0 or not 0.0 < duration < float("inf"):
+            raise ValueError(f"--pause: SECONDS must be >= 0 and DURATION > 0, got {item!r}")
+        if known is not None and name not in known:
+            raise ValueError(f"--pause: no process {name!r} in this run; known: {', '.join(known)}")
+        out.append((name, seconds, duration))
+    return out
+
+
+def signal_events(
+    kills: list[tuple[str, float]], pauses: list[tuple[str, float, float]]
+) -> list[tuple[str, float, int]]:
+    """What the flight loop sends when: SIGKILL for ``--kill``, SIGSTOP then SIGCONT for ``--pause``."""
+    events = [(name, when, int(signal.SIGKILL)) for name, when in kills]
+    for name, when, duration in pauses:
+        events += [(name, when, int(signal.SIGSTOP)), (name, when + duration, int(signal.SIGCONT))]
+    return sorted(events, key=lambda e: e[1])
+
+
 def _parse_kills(kills: list[str], known: list[str] | None = None) -> list[tuple[str, float]]:
     """``--kill NAME@SECONDS`` items; with ``known`` (the run's process names), NAME must be one."""
     out = []
@@ -457,6 +528,11 @@ class LaunchRun:
     realtime: bool
     timeout: float
     began: float = field(default_factory=time.time)  # wall clock [s]: the run's segments are newer
+
+    @property
+    def planners(self) -> list[str]:
+        """The run's planner processes (``--replicas``)."""
+        return [replica_name("planner", r) for r in range(getattr(self.args, "replicas", 1))]
 
     def release(self) -> None:
         """The keys, the monitor's rclpy context and the domain lease (after the swarm stopped)."""
@@ -513,6 +589,11 @@ def _prepare(args: argparse.Namespace) -> LaunchRun | int:
     scenario = load_scenario(scenario_path)
     method = args.method or scenario.method_default
     _parse_kills(args.kill)  # the syntax, before anything starts (the names once the specs exist)
+    _parse_pauses(getattr(args, "pause", []))
+    if getattr(args, "replicas", 1) > 1 and args.mode != "lockstep":
+        why = "--replicas: replicated ground nodes run in lockstep only (so far)"
+        print(f"formation launch: error: {why}", file=sys.stderr)
+        return 2
     domain_lease = lease_for_run(args.domain, os.getpid() + random.randrange(100))  # one swarm per domain
     domain = args.domain if domain_lease is None else domain_lease.domain
     env = run_environment(domain)
@@ -566,6 +647,7 @@ def _start_swarm(ctx: LaunchRun):
     # aircraft's measured states are the track
     agent_parameters = plant.agent_parameters() if plant is not None and not ctx.realtime else {}
     monitor = FlightMonitor(scenario.num_agents, scenario.dim, ctx.realtime, aggregate, bool(agent_parameters))
+    monitor.replicas = getattr(args, "replicas", 1)
 
     def echo(line: str) -> bool:
         tags = ("[WARN]", "[ERROR]", "[FATAL]", "Traceback", "Error", "error:")
@@ -585,6 +667,7 @@ def _start_swarm(ctx: LaunchRun):
         getattr(args, "agents_per_process", 1),
         aggregate,
         agent_parameters,
+        getattr(args, "replicas", 1),
     )
     if plant is not None:
         key = str(Path(args.signing_key).resolve()) if args.signing_key else None
@@ -600,7 +683,8 @@ def _start_swarm(ctx: LaunchRun):
         specs = vehicles + specs
     specs = ctx.keys.give_keys(place_specs(specs, args.netns, args.external))
     try:
-        kills = _parse_kills(args.kill, [s.name for s in specs])
+        known = [s.name for s in specs]
+        kills = signal_events(_parse_kills(args.kill, known), _parse_pauses(getattr(args, "pause", []), known))
     except ValueError as exc:
         print(f"formation launch: error: {exc}", file=sys.stderr)
         monitor.destroy_node()
@@ -614,7 +698,7 @@ def _start_swarm(ctx: LaunchRun):
     return monitor, group, kills
 
 
-def _fly(ctx: LaunchRun, monitor, group: ProcessGroup, kills: list[tuple[str, float]], flight: Flight) -> None:
+def _fly(ctx: LaunchRun, monitor, group: ProcessGroup, kills: list[tuple[str, float, int]], flight: Flight) -> None:
     """Watch the flight until the scenario's end, a fault that ends it, the wall-clock limit or
     Ctrl-C; ``flight`` says which. Faults that do not end it (a process killed or dead in flight)
     go into ``flight.watch`` for the report."""
@@ -668,12 +752,18 @@ def _fly_one_round(ctx: LaunchRun, monitor, group, kills, flight: Flight, bar, s
     if done_steps > bar.n:
         bar.update(done_steps - bar.n)
     if flight.flight_started is not None:
-        for name, when in list(kills):
+        for event in list(kills):
+            name, when, sig = event
             if time.monotonic() - flight.flight_started >= when:
-                print(f"formation launch: killing {name} (--kill)", file=sys.stderr)
-                watch.kill(name)
-                group.signal(name, 9)
-                kills.remove((name, when))
+                what = {signal.SIGKILL: "killing", signal.SIGSTOP: "pausing", signal.SIGCONT: "resuming"}[sig]
+                print(
+                    f"formation launch: {what} {name} (--{'kill' if sig == signal.SIGKILL else 'pause'})",
+                    file=sys.stderr,
+                )
+                if sig == signal.SIGKILL:
+                    watch.kill(name)
+                group.signal(name, sig)
+                kills.remove(event)
         if monitor.vl_silent_for() > silence:
             reason = f"virtual leader silent for more than {silence:g} s (wall time)"
             print(f"formation launch: {reason}: ending the flight", file=sys.stderr)
@@ -685,10 +775,13 @@ def _fly_one_round(ctx: LaunchRun, monitor, group, kills, flight: Flight, bar, s
             # the planner answers the last sample a moment later: ended before it, the report
             # would show a planner silent at the end of a flight without fault
             flight.reached_end = flight.reached_end or time.monotonic()
-            answered = max(monitor.log.affine, default=-1) >= last or "planner" in watch.dead()
+            planners_dead = all(p in watch.dead() for p in ctx.planners)
+            answered = max(monitor.log.affine, default=-1) >= last or planners_dead
             if answered or time.monotonic() - flight.reached_end > END_GRACE:
                 return True
-    elif monitor.lockstep_done(scenario.steps) and (scenario.steps in monitor.log.affine or "planner" in watch.dead()):
+    elif monitor.lockstep_done(scenario.steps) and (
+        scenario.steps in monitor.log.affine or all(p in watch.dead() for p in ctx.planners)
+    ):
         return True
     if not group.running():
         print("formation launch: every process has exited", file=sys.stderr)
@@ -737,6 +830,7 @@ def _report(ctx: LaunchRun, monitor, flight: Flight, codes: dict[str, int]) -> i
     if status == 2:
         return 2
     monitor.log.meta.update({"wall_time_s": flight.wall, "mode": args.mode, "domain": ctx.domain})
+    flight.watch.faults.extend(monitor.takeovers)  # --replicas: who took over, when, from which step
     truth, filled = truth_report(
         monitor.log,
         monitor.vl_agents,
