@@ -5,7 +5,9 @@ inverting eq. 4 with the identified airframe and its throttle map, 7 agents, the
 the first seconds of scenarios/c172x_contrast.yaml in lockstep. The oracle is a second,
 independent execution of the same chain: ``formation simulate --plant jsbsim`` (mavlink_bridge.batch,
 one process, no ROS, no sockets), which must give the same track at every step (measured:
-identical to the last bit).
+identical to the last bit). uav4 starts 18 m from uav2, inside the 24 m at which the separation
+between the aircraft on their measured states (deviation D21) acts, so the agents' use of their
+neighbours' ``vehicle_state`` is part of what must agree.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ pytestmark = pytest.mark.ros
 def test_lockstep_jsbsim_swarm_equals_the_batch_chain(tmp_path: Path) -> None:
     mapping = yaml.safe_load((SCENARIOS / "c172x_contrast.yaml").read_text())
     mapping["duration"] = 5.0
+    mapping["initial"]["positions"][3] = [10.2, 31.6]  # 18 m from uav2 at [28.2, 32.1]: D21 acts
     scenario_path = write_scenario(tmp_path, "c172x_short", mapping)
     out = tmp_path / "run"
     run = launch(scenario_path, out, domain_for(17), "--plant", "mavlink", "--fdm", "jsbsim", "--no-figures")
@@ -42,7 +45,9 @@ def test_lockstep_jsbsim_swarm_equals_the_batch_chain(tmp_path: Path) -> None:
     assert metrics["processes"] == 12 and metrics["steps"] == 50
     flown = np.load(out / "trajectory.npz")["p"]
     spec = plant_spec(argparse.Namespace(fdm="jsbsim", aircraft="c172x", airframe=None), str(scenario_path))
-    batch, report = simulate_plant(load_scenario(scenario_path), "proposed", spec)
+    scenario = load_scenario(scenario_path)
+    assert spec.separation(scenario.agent_radius, 3.0).d_act > np.linalg.norm(scenario.p0[3] - scenario.p0[1])
+    batch, report = simulate_plant(scenario, "proposed", spec)
     gap = np.abs(flown - batch.p).max(axis=(1, 2))
     first = int(np.argmax(gap > 1e-6))
     assert gap.max() <= 1e-6, f"launch and batch differ by {gap.max():.3g} m (first at step {first})"

@@ -43,6 +43,7 @@ import numpy as np
 from formation_core.agent import LocalAgent, NeighbourSample, advance_affine, advance_point
 from formation_core.control import FormationLaw
 from formation_core.errors import FormationError
+from formation_core.measured_separation import MeasuredSeparation
 from formation_core.obstacles import ObstacleField
 from formation_core.scenario import load_scenario
 from formation_core.tracking import PlanTracking
@@ -133,6 +134,7 @@ class AgentNode(Node):
         self.role_param, self.neighbour_timeout, self.resend_period = p.role, p.neighbour_timeout, p.resend_period
         scenario_path = p.scenario
         track_kp, track_kv, track_limit = p.track_kp, p.track_kv, p.track_limit
+        sep_distance, sep_lag = p.track_sep_distance, p.track_sep_lag
         self.track_clip_along = p.track_clip_along
         reject_changes(self)
         # Steady-clock timers: they must fire while sim time (/clock) stands still waiting for a step.
@@ -160,6 +162,15 @@ class AgentNode(Node):
             raise FormationError("parameter track_kp/track_kv: plan tracking needs plant external and mode lockstep")
         #: plan tracking: the aircraft's measured state (p, v) at the step being planned
         self.measured = (self.core.p.copy(), self.core.v.copy())
+        #: D21: the separation between the aircraft, on the neighbours' measured vehicle_state
+        #: (u_max: the law's, set with the plan); their samples by step
+        radius = float(self.scenario.agent_radius)
+        try:
+            d_act = sep_distance if self.tracking.active else 0.0
+            self.separation = MeasuredSeparation(d_act, 2.0 * radius, sep_lag, 1.0)
+        except ValueError as exc:
+            raise FormationError(f"parameter track_sep_distance: {exc}") from None
+        self.neighbour_vehicles = StepInbox()
         self.is_leader = self.index in self.scenario.leaders
         self.law: FormationLaw | None = None
         self.obstacles = ObstacleField(self.scenario.obstacles)
@@ -210,6 +221,12 @@ class AgentNode(Node):
                 with_reception(self.on_vehicle_state),
                 qos.STREAM_FRESHEST if self.realtime else stream_in,
             )
+        if self.separation.active:  # D21: the neighbours' aircraft as their bridges measure them
+            for j in range(1, n + 1):
+                if j != self.agent_id:
+                    auth.subscription(
+                        self, AgentState, names.vehicle_state(j), with_reception(self.on_neighbour_vehicle), stream_in
+                    )
         if inputs is not None:
             inputs.attach(self)  # its subscriptions feed this node; its timer calls on_timer
         elif self.realtime:
@@ -332,6 +349,21 @@ class AgentNode(Node):
         elif sample.step == self.awaiting_vehicle:
             self.accept_flown_step(sample)
 
+    def on_neighbour_vehicle(self, msg: AgentState, arrival: float | None = None) -> None:
+        """D21, lockstep: a neighbour's aircraft as its bridge measures it (``vehicle_state`` step k)."""
+        try:
+            sample = agent_state_from_msg(msg, self.dim, self.scenario.num_agents)
+        except BadMessage as exc:
+            self._drop("neighbour vehicle_state", exc)
+            return
+        if sample.agent_id == self.agent_id:
+            self._drop("neighbour vehicle_state", BadMessage("agent_id", "this agent's own aircraft"))
+            return
+        arrival = time.monotonic() if arrival is None else arrival
+        self.neighbour_vehicles.put(sample.step, sample.agent_id, sample, arrival)
+        if sample.step == self.step_k:
+            self.try_advance()
+
     def accept_flown_step(self, sample: AgentSample) -> None:
         """Lockstep, plant: external: the aircraft's state at the end of the step it flew (k + 1)
         replaces the plan's; published as this agent's state k + 1, and the next step may run."""
@@ -399,6 +431,13 @@ class AgentNode(Node):
         if self.is_leader and affine is None:
             return
         bucket = self.states.at(k)
+        measured = None
+        if self.separation.active:  # D21: the live neighbours' aircraft at k too, in id order
+            flying = sorted(a for a in expected if not bucket[a].crashed)
+            if not self.neighbour_vehicles.have_all(k, flying):
+                return
+            ships = (self.neighbour_vehicles.get(k, a) for a in flying)
+            measured = [(np.array(s.p[: self.dim], dtype=float), np.array(s.v[: self.dim], dtype=float)) for s in ships]
         others = self._neighbours(bucket[a] for a in expected)
         p_k, v_k = self.core.p.copy(), self.core.v.copy()
         self.core.step(self.law, others, affine, vl.p, vl.v, vl.a, self.obstacles, k * self.dt, self.dt)
@@ -410,7 +449,11 @@ class AgentNode(Node):
             u = (self.core.v - v_k) / self.dt
             if self.tracking.active:
                 along = self.law.u_along if self.track_clip_along else None
-                u = self.tracking.command(u, p_k, v_k, *self.measured, along)
+                u_sep = None
+                if measured is not None:
+                    sep = dataclasses.replace(self.separation, u_max=float(self.law.u_max))
+                    u_sep = sep.command(*self.measured, measured)
+                u = self.tracking.command(u, p_k, v_k, *self.measured, along, u_sep, float(self.law.u_max))
             self._command = (u, k * self.dt)
             self.publish_command()
             return
@@ -422,6 +465,7 @@ class AgentNode(Node):
         self.states.forget_before(k)
         self.vl_inbox.forget_before(k)
         self.affine_inbox.forget_before(k)
+        self.neighbour_vehicles.forget_before(k)
         self.publish_state()
 
     def ready_to_fly(self, now: float) -> bool:

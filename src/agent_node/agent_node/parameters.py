@@ -39,6 +39,19 @@ class AgentParameters:
     track_clip_along: bool = param(
         False, "plan tracking: clip the command's along-track part to the scenario's limits.u_along (D19)"
     )
+    track_sep_distance: float = param(
+        0.0,
+        "plan tracking: separation between the aircraft on the neighbours' measured vehicle_state "
+        "(deviation D21): the distance it starts to act at [m]; it stops pairs at 2 agent_radius; 0: off",
+        min_value=0.0,
+        max_value=1e4,
+    )
+    track_sep_lag: float = param(
+        0.0,
+        "plan tracking, D21: the aircraft's acceleration lag the separation allows for [s]",
+        min_value=0.0,
+        max_value=10.0,
+    )
     role: str = param(
         "auto",
         "auto: from the planner's leaders; leader/follower: expected role (checked)",

@@ -19,10 +19,14 @@ def test_lockstep_and_batch_track_the_plan_real_time_and_the_point_mass_do_not()
         assert spec.tracking.active and (spec.track_kp, spec.track_kv) == (0.3, 1.0)
         assert (spec.mismatch_ki, spec.mismatch_ki_vertical) == (0.0, 1.0)
         assert spec.agent_parameters()["track_kv"] == 1.0
+        # D21: the aircraft kept apart from 2 x the collision distance (2 x 2 x agent_radius 6 m) in
+        assert (spec.agent_parameters()["track_sep_distance"], spec.track_sep_lag) == (24.0, 0.9)
+        assert spec.separation(6.0, 3.0).active
     realtime = _spec("realtime")
     assert not realtime.tracking.active and realtime.agent_parameters() == {} and realtime.mismatch_ki == 1.0
     point_mass = _spec("lockstep", fdm="point-mass")
     assert not point_mass.tracking.active and point_mass.agent_parameters() == {}
+    assert not point_mass.separation(6.0, 3.0).active and not realtime.separation(6.0, 3.0).active
 
 
 def test_the_agents_get_the_tracking_parameters_and_only_those() -> None:
@@ -30,5 +34,6 @@ def test_the_agents_get_the_tracking_parameters_and_only_those() -> None:
     argv = [a for s in node_specs("s.yaml", 3, "proposed", "lockstep", plant="mavlink", agent_parameters=params)
             if s.name.startswith("uav") for a in s.argv]  # fmt: skip
     assert argv.count("track_kp:=0.3") == 3 and argv.count("track_clip_along:=false") == 3
+    assert argv.count("track_sep_distance:=24.0") == 3 and argv.count("track_sep_lag:=0.9") == 3
     plain = [a for s in node_specs("s.yaml", 3, "proposed", "lockstep", plant="mavlink") for a in s.argv]
     assert not any(a.startswith("track_") for a in plain)

@@ -42,6 +42,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from formation_core.measured_separation import prioritised
+
 
 @dataclass(frozen=True)
 class PlanTracking:
@@ -83,13 +85,22 @@ class PlanTracking:
         p: np.ndarray,
         v: np.ndarray,
         u_along: tuple[float, float] | None = None,
+        u_sep: np.ndarray | None = None,
+        u_max: float = 0.0,
     ) -> np.ndarray:
         """The acceleration to command: ``a_plan`` plus :meth:`correction` at the step's start.
 
         ``u_along``: the law's along-track envelope (brake, accelerate) of deviation D19: the
         command's component along the aircraft's velocity ``v`` is clipped to it, as the plan's
-        is (an engine gives no more; asking more only keeps the throttle at a stop longer)."""
+        is (an engine gives no more; asking more only keeps the throttle at a stop longer).
+        ``u_sep``: the separation between the aircraft of deviation D21
+        (:class:`formation_core.measured_separation.MeasuredSeparation`), given priority over
+        the rest (:func:`~formation_core.measured_separation.prioritised`) within the bound
+        ``u_max + limit`` the command has without it (eq. 18's ``u_max`` for the plan's part,
+        ``limit`` for the pull); None or zero: the D20 command unchanged."""
         u = np.asarray(a_plan, dtype=float) + self.correction(p_plan, v_plan, p, v)
+        if u_sep is not None:
+            u = prioritised(np.asarray(u_sep, dtype=float), u, u_max + self.limit)
         speed = float(np.linalg.norm(v))
         if u_along is None or speed < 1e-9:
             return u

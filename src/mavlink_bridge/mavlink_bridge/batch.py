@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from formation_core.agent import LocalAgent, NeighbourSample
 from formation_core.flight import Airframe
+from formation_core.measured_separation import MeasuredSeparation
 from formation_core.obstacles import ObstacleField
 from formation_core.result import FlightRecord
 from formation_core.simulator import affine_targets, flight_record, make_plan
@@ -78,6 +79,11 @@ class PlantSpec:
             ideal plant and command the aircraft the plan's acceleration plus a bounded PD pull
             onto it; 0, 0: off (the agents re-plan from the measured state). ``track_clip_along``:
             the command's along-track part clipped to the scenario's ``limits.u_along`` too.
+        track_sep_distance, track_sep_lag: with plan tracking, the separation between the
+            aircraft on their measured states (deviation D21,
+            :class:`formation_core.measured_separation.MeasuredSeparation`): the distance it
+            starts to act at [m] (0: off) and the aircraft lag it allows for [s]; it stops pairs
+            at two agent radii and is bounded by the scenario's u_max.
         environment: scenario file whose ``environment`` section sets wind and turbulence (None: still air).
         environment_from_scenario: batch only (:func:`simulate_plant`): the vehicles fly the
             ``environment`` and ``sensors`` of the scenario being flown (a sweep's seeded
@@ -104,11 +110,19 @@ class PlantSpec:
     track_kv: float = 0.0
     track_limit: float = 3.0
     track_clip_along: bool = False
+    track_sep_distance: float = 0.0
+    track_sep_lag: float = 0.0
 
     @property
     def tracking(self) -> PlanTracking:
         """The agents' plan tracking (D20) of this plant."""
         return PlanTracking(self.track_kp, self.track_kv, self.track_limit)
+
+    def separation(self, agent_radius: float, u_max: float) -> MeasuredSeparation:
+        """The aircraft-on-aircraft separation (D21) of this plant for a scenario's agent radius
+        and eq. 18's ``u_max`` (off unless plan tracking is on and ``track_sep_distance`` > 0)."""
+        on = self.tracking.active and self.track_sep_distance > 0.0
+        return MeasuredSeparation(self.track_sep_distance if on else 0.0, 2.0 * agent_radius, self.track_sep_lag, u_max)
 
     def agent_parameters(self) -> dict[str, object]:
         """The agent nodes' parameters for this plant: plan tracking when it is on, else none."""
@@ -119,6 +133,11 @@ class PlantSpec:
             "track_kv": self.track_kv,
             "track_limit": self.track_limit,
             "track_clip_along": self.track_clip_along,
+            **(
+                {"track_sep_distance": self.track_sep_distance, "track_sep_lag": self.track_sep_lag}
+                if self.track_sep_distance > 0.0
+                else {}
+            ),
         }
 
     def vehicle_options(self, i: int, p0: Sequence[float], v0: Sequence[float], lockstep: bool = True) -> list[str]:
@@ -406,6 +425,7 @@ def simulate_plant(
     rec_vl_v = np.empty((k_total, d))
     rec_scale = np.empty(k_total)
     tracking = spec.tracking
+    separation = spec.separation(float(scenario.agent_radius), float(law.u_max))
     # The aircraft's measured states, from their first telemetry on (with plan tracking the
     # agents' own states are their plans; without, the scenario's start is state 0, as an agent
     # node publishes it).
@@ -430,6 +450,9 @@ def simulate_plant(
         if k == steps:
             break
         samples = [NeighbourSample(p=a.p.copy(), v=a.v.copy(), a=a.a.copy(), crashed=a.crashed) for a in agents]
+        # D21: the aircraft's measured states at the step's start, as each agent hears its
+        # neighbours' vehicle_state k (the loop below replaces meas_* by the states at k + 1)
+        measured = list(zip(meas_p, meas_v, strict=True)) if separation.active else []
         for i, agent in enumerate(agents):
             if agent.crashed:
                 continue
@@ -438,7 +461,11 @@ def simulate_plant(
             agent.step(law, others, affine, vls.p, vls.v, vls.a, field_, t, dt)
             u = (agent.v - v_k) / dt
             if tracking.active:
-                u = tracking.command(u, p_k, v_k, meas_p[i], meas_v[i], law.u_along if spec.track_clip_along else None)
+                u_sep = None
+                if separation.active:
+                    u_sep = separation.command(meas_p[i], meas_v[i], (measured[j] for j in others))
+                along = law.u_along if spec.track_clip_along else None
+                u = tracking.command(u, p_k, v_k, meas_p[i], meas_v[i], along, u_sep, law.u_max)
             rec_u[k, i] = u
             end = aircraft[i].fly(k, np.concatenate((u, np.zeros(3 - d))))
             v_before = meas_v[i]

@@ -297,7 +297,9 @@ def plant_spec(args: argparse.Namespace, scenario_path: str):
     eq. 4 with the aircraft's identified airframe (``scenarios/airframes/<aircraft>.yaml``,
     ``formation airframe identify``) with the wind estimated from the telemetry; the agents fly
     their plans and the aircraft track them (plan tracking, deviation D20: ``JSBSIM_TRACK_KP``,
-    ``JSBSIM_TRACK_KV``; the bridges' mismatch integrator on the load factor only). Plan
+    ``JSBSIM_TRACK_KV``; the bridges' mismatch integrator on the load factor only), the
+    aircraft kept apart on their measured states (deviation D21: from ``JSBSIM_SEP_FACTOR`` x 2
+    agent radii of the scenario, allowing for ``JSBSIM_SEP_LAG``). Plan
     tracking is lockstep only: with ``args.mode`` "realtime" the agents re-plan from the measured
     state and the bridges integrate on every axis (``JSBSIM_REALTIME_MISMATCH_KI``), as before
     D20. The scenario's ``environment`` section sets the wind and turbulence."""
@@ -324,6 +326,8 @@ def plant_spec(args: argparse.Namespace, scenario_path: str):
             track_kp=JSBSIM_TRACK_KP,
             track_kv=JSBSIM_TRACK_KV,
             track_limit=JSBSIM_TRACK_LIMIT,
+            track_sep_distance=JSBSIM_SEP_FACTOR * 2.0 * _agent_radius(scenario_path),
+            track_sep_lag=JSBSIM_SEP_LAG,
         )
     airframe = args.airframe or airframes / "aerobatic.yaml"
     return PlantSpec(fdm="point-mass", airframe=str(Path(airframe).resolve()), physics_rate=LOCKSTEP_PHYSICS_RATE)
@@ -343,6 +347,17 @@ JSBSIM_MISMATCH_KI_VERTICAL = 1.0
 JSBSIM_TRACK_KP = 0.3
 JSBSIM_TRACK_KV = 1.0
 JSBSIM_TRACK_LIMIT = 3.0
+#: --fdm jsbsim, lockstep: the separation between the aircraft on their measured states
+#: (deviation D21, formation_core.measured_separation): it acts from this multiple of the
+#: collision distance (2 agent radii) in, and allows for the c172x's lateral acceleration lag
+#: (63 % of a step after 0.9 s, docs/jsbsim.md) [s]; measured over 20 seeds (docs/jsbsim.md).
+JSBSIM_SEP_FACTOR = 2.0
+JSBSIM_SEP_LAG = 0.9
+
+
+def _agent_radius(scenario_path: str) -> float:
+    """The scenario's ``agent_radius`` [m] (its default when the file does not set one)."""
+    return float(load_scenario(scenario_path).agent_radius)
 
 
 def mavlink_specs(
