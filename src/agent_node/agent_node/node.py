@@ -452,7 +452,7 @@ class AgentNode(Node):
                 u_sep = None
                 if measured is not None:
                     sep = dataclasses.replace(self.separation, u_max=float(self.law.u_max))
-                    u_sep = sep.command(*self.measured, measured)
+                    u_sep = sep.command(*self.measured, measured, self.obstacles, k * self.dt)
                 u = self.tracking.command(u, p_k, v_k, *self.measured, along, u_sep, float(self.law.u_max))
             self._command = (u, k * self.dt)
             self.publish_command()

@@ -44,6 +44,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from formation_core.obstacles import ObstacleField
+
 #: Room below which the braking part is taken as unbounded (then saturated) [m].
 MIN_ROOM = 1e-3
 
@@ -101,9 +103,20 @@ class MeasuredSeparation:
         brake = self.u_max if room <= MIN_ROOM else 0.25 * closing * closing * (1.0 / room - 1.0 / full)
         return min(brake + ramp, self.u_max)
 
-    def command(self, p: np.ndarray, v: np.ndarray, others: Iterable[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+    def command(
+        self,
+        p: np.ndarray,
+        v: np.ndarray,
+        others: Iterable[tuple[np.ndarray, np.ndarray]],
+        obstacles: ObstacleField | None = None,
+        t: float = 0.0,
+    ) -> np.ndarray:
         """``sat(sum_j pair_j n_j, u_max)``: the separation command of the aircraft at (p, v)
-        from its neighbours' measured (p_j, v_j) [m/s^2] (zeros when off or far apart)."""
+        from its neighbours' measured (p_j, v_j) [m/s^2] (zeros when off or far apart).
+
+        ``obstacles`` (those active at ``t``): within ``d_act`` of the nearest one (clearance:
+        signed distance less one agent radius, ``d_min / 2``) the command's component towards
+        it is removed, so that one neighbour never pushes an aircraft into an obstacle."""
         p, v = np.asarray(p, dtype=float), np.asarray(v, dtype=float)
         out = np.zeros_like(p)
         if not self.active:
@@ -123,8 +136,24 @@ class MeasuredSeparation:
             else:
                 n_hat = r / d
             out = out + push * n_hat
+        if obstacles is not None and len(obstacles) and out.any():
+            out = self._off_obstacles(out, p, obstacles, t)
         norm = float(np.linalg.norm(out))
         return out * (self.u_max / norm) if norm > self.u_max else out
+
+    def _off_obstacles(self, u: np.ndarray, p: np.ndarray, obstacles: ObstacleField, t: float) -> np.ndarray:
+        """``u`` without its component into the nearest obstacle within reach (see :meth:`command`)."""
+        closest, sd, index = obstacles.nearest(p[None, :2], t)
+        if index[0] < 0 or float(sd[0]) - 0.5 * self.d_min >= self.d_act:
+            return u
+        towards = closest[0] - p[:2]
+        dist = float(np.linalg.norm(towards))
+        if dist < 1e-9:
+            return u
+        inward = np.zeros_like(u)
+        inward[:2] = towards / dist if float(sd[0]) >= 0.0 else -towards / dist
+        into = float(u @ inward)
+        return u - into * inward if into > 0.0 else u
 
 
 def prioritised(u_sep: np.ndarray, rest: np.ndarray, bound: float) -> np.ndarray:

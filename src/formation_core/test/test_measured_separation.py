@@ -15,6 +15,7 @@ import math
 import numpy as np
 import pytest
 from formation_core.measured_separation import MeasuredSeparation, prioritised
+from formation_core.obstacles import ObstacleField, Rectangle
 from formation_core.tracking import PlanTracking
 from scipy.linalg import expm
 
@@ -78,6 +79,21 @@ def test_bounded_by_u_max_and_prioritised_over_the_pull_within_the_command_bound
     assert float(u @ u_sep) == pytest.approx(9.0, rel=1e-12)
     assert float(np.linalg.norm(u - u_sep)) == pytest.approx(3.0, rel=1e-12)
     assert float(np.linalg.norm(u)) == pytest.approx(math.hypot(3.0, 3.0), rel=1e-12)
+
+
+def test_a_neighbour_never_pushes_an_aircraft_into_a_nearby_obstacle() -> None:
+    # a wall whose face is y = 20; the aircraft 10 m below it (clearance 10 - 6 = 4 m < d_act)
+    wall = ObstacleField([Rectangle(0.0, 20.0, 200.0, 50.0)])
+    p, v = np.array((100.0, 10.0)), np.array((45.0, 0.0))
+    n = np.array((0.6, 0.8))  # the neighbour below-left: the push points up-right, into the wall
+    neighbour = [(p - 18.0 * n, v)]
+    free = SEP.command(p, v, neighbour)
+    np.testing.assert_allclose(free, 1.5 * n, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(SEP.command(p, v, neighbour, wall, 0.0), (1.5 * 0.6, 0.0), rtol=0, atol=1e-12)
+    # pushed away from the wall: kept whole; the wall out of reach (clearance >= d_act): ignored
+    np.testing.assert_allclose(SEP.command(p, v, [(p + 18.0 * n, v)], wall, 0.0), -1.5 * n, rtol=0, atol=1e-12)
+    far = np.array((100.0, -30.0))
+    np.testing.assert_allclose(SEP.command(far, v, [(far - 18.0 * n, v)], wall, 0.0), free, rtol=0, atol=1e-12)
 
 
 def _closest_approach(sep: MeasuredSeparation | None, tau: float, w: float, d0: float) -> float:

@@ -463,7 +463,7 @@ def simulate_plant(
             if tracking.active:
                 u_sep = None
                 if separation.active:
-                    u_sep = separation.command(meas_p[i], meas_v[i], (measured[j] for j in others))
+                    u_sep = separation.command(meas_p[i], meas_v[i], (measured[j] for j in others), field_, t)
                 along = law.u_along if spec.track_clip_along else None
                 u = tracking.command(u, p_k, v_k, meas_p[i], meas_v[i], along, u_sep, law.u_max)
             rec_u[k, i] = u
