@@ -39,3 +39,5 @@ controller:
   obstacle_brake: 0.5   # stopping-distance constraint at the wall (docs/algorithm.md, section 5)
   detour: 0.3           # boundary following round the nearer end of the wall
   lambda_iv: 10.0       # stragglers pulled back towards the virtual leader (held-peak attraction)
+  follower_recall: 3.0  # followers fall back to their own affine target after the split (D21)
+  recall_limit: 10.0    # eq. 21's position error bounded: no saturated overshoot on the way back

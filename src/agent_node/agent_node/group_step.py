@@ -95,9 +95,9 @@ def step_together(
     n, dim = world.p.shape
     p_star, v_star, a_star = np.zeros((n, dim)), np.zeros((n, dim)), np.zeros((n, dim))
     for agent, affine in rows:
-        if law.leader_mask[agent.index]:
+        if control.needs_affine(law, agent.index):
             if affine is None:
-                raise ValueError("affine: a leader needs the affine sample of the step")
+                raise ValueError("affine: the agent needs the affine sample of the step (a leader, or follower_recall)")
             r = agent.nominal[agent.index]
             p_star[agent.index] = affine.A @ r + affine.b
             v_star[agent.index] = affine.dA @ r + affine.db

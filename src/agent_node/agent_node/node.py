@@ -41,7 +41,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 from formation_core.agent import LocalAgent, NeighbourSample, advance_affine, advance_point
-from formation_core.control import FormationLaw
+from formation_core.control import FormationLaw, needs_affine
 from formation_core.errors import FormationError
 from formation_core.obstacles import ObstacleField
 from formation_core.scenario import load_scenario
@@ -238,6 +238,12 @@ class AgentNode(Node):
             return
         self.accept_nominal(plan, law)
 
+    @property
+    def uses_affine(self) -> bool:
+        """Whether this agent's law reads the affine sample of each step: a leader (eq. 21), or a
+        follower of a law with ``follower_recall`` (formation_core.control.needs_affine)."""
+        return self.is_leader if self.law is None else needs_affine(self.law, self.index)
+
     def accept_nominal(self, plan: NominalPlan, law: FormationLaw) -> None:
         """A validated plan and the law built from it (shared by the agents of one process)."""
         excluded = not np.any(plan.stress[self.index])
@@ -395,8 +401,9 @@ class AgentNode(Node):
         expected = [a for a in listed if a != self.agent_id]
         if not self.states.have_all(k, expected):
             return
-        affine = self.affine_inbox.get(k, "affine") if self.is_leader else None
-        if self.is_leader and affine is None:
+        wants_affine = self.uses_affine
+        affine = self.affine_inbox.get(k, "affine") if wants_affine else None
+        if wants_affine and affine is None:
             return
         bucket = self.states.at(k)
         others = self._neighbours(bucket[a] for a in expected)
@@ -437,7 +444,7 @@ class AgentNode(Node):
         aircraft that never shows up must not ground the swarm.
         """
         if self.undiscovered is None:
-            self.undiscovered = [names.VIRTUAL_LEADER] + ([names.AFFINE] if self.is_leader else [])
+            self.undiscovered = [names.VIRTUAL_LEADER] + ([names.AFFINE] if self.uses_affine else [])
         if self.undiscovered:
             self.undiscovered = [t for t in self.undiscovered if self.count_publishers(t) == 0]
         others = range(1, self.scenario.num_agents + 1)
@@ -511,7 +518,7 @@ class AgentNode(Node):
             fresh = self.states.fresh(now, self.neighbour_timeout)
             others = self._neighbours(fresh.values(), at=self.last_stamp)
         affine = None
-        if self.is_leader:
+        if self.uses_affine:
             latest = self.affine_inbox.latest.get("affine")
             if latest is None:
                 # No transform sample yet (the first ones lost, or the planner's writer has not

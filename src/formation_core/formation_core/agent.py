@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from formation_core.control import FormationLaw, Reference, WorldSample, step_agents
+from formation_core.control import FormationLaw, Reference, WorldSample, needs_affine, step_agents
 from formation_core.metrics import detect_collisions
 from formation_core.obstacles import ObstacleField
 
@@ -152,9 +152,9 @@ class LocalAgent:
         p_star = np.zeros((self.n, self.dim))
         v_star = np.zeros((self.n, self.dim))
         a_star = np.zeros((self.n, self.dim))
-        if law.leader_mask[self.index]:
+        if needs_affine(law, self.index):
             if affine is None:
-                raise ValueError("affine: a leader needs the affine sample of the step")
+                raise ValueError("affine: the agent needs the affine sample of the step (a leader, or follower_recall)")
             p_star[self.index] = affine.A @ r + affine.b
             v_star[self.index] = affine.dA @ r + affine.db
             a_star[self.index] = affine.ddA @ r + affine.ddb

@@ -259,8 +259,11 @@ class _Frame:
         "detour",
         "diag",
         "discs",
+        "fa_star",
         "feed",
+        "fp_star",
         "frows",
+        "fv_star",
         "g",
         "half_a",
         "half_vl_a",
@@ -275,6 +278,8 @@ class _Frame:
         "others",
         "p_star",
         "radius",
+        "recall",
+        "recall_limit",
         "steer",
         "v_star",
         "vl_a",
@@ -307,6 +312,12 @@ def _frame(law: FormationLaw, idx: np.ndarray, world: WorldSample, ref: Referenc
         f.diag = law._diag[fi][:, None]
         f.off_wv = f.off @ world.v
         f.feed = zhao_feed_forward(law, fi, world.a) if ff is None else ff[frows]
+    # The followers' fallback to their own affine target and the bounded recall (proposed only).
+    f.recall = law.proposed and g.follower_recall > 0.0 and frows.size > 0
+    f.recall_limit = g.recall_limit if law.proposed and g.recall_limit > 0.0 else 0.0
+    if f.recall:
+        fi = idx[frows]
+        f.fp_star, f.fv_star, f.fa_star = ref.p_star[fi], ref.v_star[fi], ref.a_star[fi]
     if law.proposed:
         f.vl_a = ref.vl_a
         f.vl_v = ref.vl_v
@@ -359,7 +370,11 @@ def _accelerations(f: _Frame, p: np.ndarray, v: np.ndarray, tau: float) -> tuple
         a_ref = f.a_ref
         v_ref = f.v_star + a_ref * tau
         p_ref = f.p_star + f.v_star * tau + f.half_a * tau * tau
-        u[lrows] = a_ref + g.kp_leader * (p_ref - p[lrows]) + g.kv_leader * (v_ref - v[lrows])
+        if f.recall_limit:
+            e_ref = _saturate_rows(p_ref - p[lrows], f.recall_limit)
+            u[lrows] = a_ref + g.kp_leader * e_ref + g.kv_leader * (v_ref - v[lrows])
+        else:
+            u[lrows] = a_ref + g.kp_leader * (p_ref - p[lrows]) + g.kv_leader * (v_ref - v[lrows])
         goal[lrows] = p_ref
 
     # Zhao's double-integrator stress law for the followers.
@@ -371,6 +386,8 @@ def _accelerations(f: _Frame, p: np.ndarray, v: np.ndarray, tau: float) -> tuple
         e_v = diag * v[frows] + f.off_wv
         u[frows] = f.feed - (g.kp_follower * e_p + g.kv_follower * e_v) / diag
         goal[frows] = -e_off / diag  # the point where the stress term (Omega p)_i vanishes
+        if f.recall:
+            _recall_followers(f, frows, p, v, tau, u, goal)
 
     if not law.proposed:
         return _along_track(_saturate_rows(u, law.u_max), v, law.u_along), np.zeros(f.m)
@@ -461,6 +478,48 @@ def _accelerations(f: _Frame, p: np.ndarray, v: np.ndarray, tau: float) -> tuple
             u_out, p, v, obstacles, law.agent_radius, g.steer_margin, g.obstacle_brake, law.u_max, known, gap
         )
     return _along_track(u_out, v, law.u_along), apf
+
+
+def _recall_followers(
+    f: _Frame, frows, p: np.ndarray, v: np.ndarray, tau: float, u: np.ndarray, goal: np.ndarray
+) -> None:
+    """The followers' fallback to their own affine target (gain ``follower_recall``, not in the paper).
+
+    Zhao's stress law has no absolute reference: it carries follower i to the point where its
+    stress term vanishes, the affine image of its neighbours (eq. 22 for the neighbours' current
+    positions). When the leaders are displaced or split (phase2: round both ends of a wall),
+    that image extrapolates their spread (Zhao's 7-agent example weights some leaders by -2) and
+    the followers fly off, tens to hundreds of metres. Every agent knows the broadcast A(t), b(t)
+    (eq. 22), so a follower can compute its own target p_i* = A r_i + b: with e = |rest_i - p_i*|
+    and d_r = ``follower_recall``, its command is blended towards eq. 21's navigational feedback
+    on p_i* (as a leader's, with ``recall_limit``) with weight w = clip((e - d_r) / d_r, 0, 1),
+    and so is the goal its detour steers round obstacles for. Rows with w = 0 keep Zhao's law
+    bit for bit (in formation, where the rest point is the target, nothing changes).
+    """
+    g = f.g
+    ps = f.fp_star + f.fv_star * tau + (0.5 * f.fa_star) * tau * tau
+    vs = f.fv_star + f.fa_star * tau
+    d_r = g.follower_recall
+    w = np.clip((_row_norm(goal[frows] - ps) - d_r) / d_r, 0.0, 1.0)
+    rows = w > 0.0
+    if not rows.any():
+        return
+    e_ref = ps[rows] - p[frows][rows]
+    if f.recall_limit:
+        e_ref = _saturate_rows(e_ref, f.recall_limit)
+    nav = f.fa_star[rows] + g.kp_leader * e_ref + g.kv_leader * (vs[rows] - v[frows][rows])
+    sel = np.arange(p.shape[0])[frows][rows]
+    wr = w[rows][:, None]
+    u[sel] = u[sel] + wr * (nav - u[sel])
+    goal[sel] = goal[sel] + wr * (ps[rows] - goal[sel])
+
+
+def needs_affine(law: FormationLaw, index: int) -> bool:
+    """Whether agent ``index`` needs the affine sample (A, b and derivatives) of each step.
+
+    Leaders always (eq. 21); followers when the proposed law's ``follower_recall`` is on.
+    """
+    return bool(law.leader_mask[index]) or (law.proposed and law.gains.follower_recall > 0.0)
 
 
 def _along_track(u: np.ndarray, v: np.ndarray, limits: tuple[float, float] | None) -> np.ndarray:

@@ -63,6 +63,17 @@ class ControllerGains:
         detour: gain of the boundary following around an obstacle between an agent and its goal:
             within ``d_react``, the velocity along the boundary is driven towards the shorter way
             round at the larger of the agent's and the virtual leader's speed (0 disables) [1/s].
+        follower_recall: distance d_r of the followers' fallback to their own affine target
+            p_i* = A r_i + b (eq. 22): when the point where Zhao's stress term vanishes lies more
+            than d_r from p_i* (the leaders displaced or split, so the stress law would carry the
+            follower to an affine image that extrapolates their spread), the follower's command
+            is blended towards eq. 21's navigational feedback on p_i*, with weight
+            clip((e - d_r) / d_r, 0, 1) for that distance e (0 disables; the followers then need
+            the affine sample of each step, as leaders do) [m].
+        recall_limit: largest position error eq. 21's navigational feedback acts on (leaders and
+            recalled followers): the error is limited in norm to it, so an agent far from its
+            target closes on it at most at kp / kv * recall_limit relative speed instead of
+            arriving saturated and overshooting (0 disables) [m].
         vl_s_min: lowest maneuver speed scale the virtual leader applies [-].
         vl_force_ref: APF force at which the speed scale is halfway between
             1 and ``vl_s_min`` [m/s^2].
@@ -96,6 +107,8 @@ class ControllerGains:
     separation_distance: float = 6.6
     obstacle_brake: float = 0.0
     detour: float = 0.0
+    follower_recall: float = 0.0
+    recall_limit: float = 0.0
     vl_s_min: float = 0.925
     vl_force_ref: float = 14.0
     vl_rate: float = 0.3

@@ -145,6 +145,12 @@ def encode_obstacles(obstacles: Sequence) -> tuple[np.ndarray, np.ndarray, np.nd
     return kind, geom, disc, window
 
 
+def recall_law(law) -> bool:
+    """Whether ``law`` is the proposed law with ``follower_recall`` or ``recall_limit`` on (D21),
+    which the kernels do not implement (the simulator flies it on numpy and says so)."""
+    return law.proposed and (law.gains.follower_recall > 0.0 or law.gains.recall_limit > 0.0)
+
+
 def supported(law, n_self: int, n_world: int, dim: int, obstacles: Sequence) -> bool:
     """Whether the kernels compute this step (else the numpy code does, see the module docstring)."""
     from formation_core.control import _BRUTE_FORCE_PAIRS, _limits_ok
@@ -156,6 +162,7 @@ def supported(law, n_self: int, n_world: int, dim: int, obstacles: Sequence) -> 
         and isinstance(law._offdiag, np.ndarray)
         and _limits_ok(law)
         and law.u_along is None  # the along-track envelope (D19) is numpy-only
+        and not recall_law(law)  # the followers' fallback and the bounded recall (D21) are numpy-only
         and all(isinstance(o, (Circle, Rectangle)) for o in obstacles)
     )
 

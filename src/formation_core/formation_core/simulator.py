@@ -139,7 +139,9 @@ def simulate(
             "numpy" runs the reference implementation only; None: :func:`default_backend`.
             ``record.meta["backend"]`` tells which one flew. A scenario with ``sensors``
             always flies "numpy" (the kernels do not model sensors; ``meta["backend"]`` says
-            ``"numpy (sensors)"``) and ``meta["sensing"]`` holds the RMS estimation errors.
+            ``"numpy (sensors)"``) and ``meta["sensing"]`` holds the RMS estimation errors; so
+            does the proposed law with ``follower_recall`` or ``recall_limit`` (D21,
+            ``"numpy (recall)"``) and a law with ``limits.u_along`` (D19).
     """
     backend = default_backend() if backend is None else backend
     if backend not in BACKENDS:
@@ -186,6 +188,8 @@ def simulate(
         flown = "numpy (sensors)"
     elif law.u_along is not None:  # the kernels do not model the along-track envelope (D19)
         flown = "numpy (along-track envelope)"
+    elif _recall_law(law):  # nor the followers' fallback and the bounded recall (D21)
+        flown = "numpy (recall)"
     else:
         flown = "compiled" if backend == "compiled" and _compiled_supported(law, field, d) else "numpy"
     if flown == "compiled":  # loaded (or compiled) before the clock starts, as the numpy code is imported
@@ -321,6 +325,11 @@ class _Sensing:
             "position_rms_m": float(np.sqrt(self._sq[0] / count)),
             "velocity_rms_mps": float(np.sqrt(self._sq[1] / count)),
         }
+
+
+def _recall_law(law: FormationLaw) -> bool:
+    """formation_core.kernels.recall_law without importing the kernels (numba may be missing)."""
+    return law.proposed and (law.gains.follower_recall > 0.0 or law.gains.recall_limit > 0.0)
 
 
 def _compiled_supported(law: FormationLaw, field: ObstacleField, dim: int) -> bool:

@@ -12,6 +12,7 @@ from formation_core.control import (
     Reference,
     WorldSample,
     accelerations,
+    needs_affine,
     sensed_pairs,
     step_agents,
 )
@@ -170,3 +171,78 @@ def test_along_track_envelope_clips_only_the_component_along_the_velocity(method
     np.testing.assert_allclose(boxed - along[:, None] * e, free - along_free[:, None] * e, atol=1e-9)
     same, _ = accelerations(dataclasses.replace(law, u_along=None), np.arange(7), p, v, world, ref, 0.0)
     np.testing.assert_array_equal(same, free)
+
+
+def _tracking_only(**gains) -> tuple[FormationLaw, np.ndarray]:
+    """The proposed law with every term but the navigational feedback f^d switched off."""
+    off = dict(lambda_ij=0.0, lambda_io=0.0, lambda_iv=0.0, c1=0.0, c_vl=0.0, k_damp=0.0)
+    off.update(separation_horizon=0.0, steer_horizon=0.0)
+    off.update(gains)
+    return _law("proposed", **off)
+
+
+def _as_leader(law: FormationLaw, index: int) -> FormationLaw:
+    mask = law.leader_mask.copy()
+    mask[index] = True
+    return dataclasses.replace(law, leader_mask=mask)
+
+
+def test_follower_recall_blends_towards_the_followers_own_affine_target() -> None:
+    """follower_recall: Zhao's law where its rest point is the target, eq. 21 where it is far off."""
+    rng = np.random.default_rng(5)
+    law, nominal = _tracking_only(follower_recall=2.0)
+    plain, _ = _tracking_only()
+    p_star, v_star, a_star = _affine_state(nominal, rng)
+    alive = np.ones(7, dtype=bool)
+    ref = Reference(p_star, v_star, a_star, p_star.mean(0), v_star.mean(0), a_star.mean(0), ())
+    followers = np.flatnonzero(~law.leader_mask)
+    stress = np.asarray(law.stress)
+
+    def rest(i: int, p: np.ndarray) -> np.ndarray:  # where Zhao's stress term of i vanishes
+        return -(stress[i] @ p - stress[i, i] * p[i]) / stress[i, i]
+
+    # In formation (followers off by up to a metre, their rest points within d_r of their
+    # targets) the command is Zhao's, bit for bit.
+    p = p_star + rng.uniform(-0.5, 0.5, size=p_star.shape)
+    assert all(np.linalg.norm(rest(i, p) - p_star[i]) < 2.0 for i in followers)
+    world = WorldSample(p, v_star, a_star, alive)
+    u, _ = accelerations(law, followers, p[followers], v_star[followers], world, ref, 0.0)
+    u0, _ = accelerations(plain, followers, p[followers], v_star[followers], world, ref, 0.0)
+    np.testing.assert_array_equal(u, u0)
+    # A leader 30 m off: the followers' rest points move away from their targets.
+    p = p_star.copy()
+    p[0] += [30.0, 0.0]
+    world = WorldSample(p, v_star, a_star, alive)
+    for i in followers:
+        w = np.clip((np.linalg.norm(rest(i, p) - p_star[i]) - 2.0) / 2.0, 0.0, 1.0)
+        zhao, _ = accelerations(plain, np.array([i]), p[[i]], v_star[[i]], world, ref, 0.0)
+        nav, _ = accelerations(_as_leader(plain, i), np.array([i]), p[[i]], v_star[[i]], world, ref, 0.0)
+        u, _ = accelerations(law, np.array([i]), p[[i]], v_star[[i]], world, ref, 0.0)
+        np.testing.assert_allclose(u, zhao + w * (nav - zhao), atol=1e-9)
+    assert any(np.linalg.norm(rest(i, p) - p_star[i]) > 4.0 for i in followers)  # some with w = 1
+
+
+def test_recall_limit_bounds_the_position_error_of_eq_21() -> None:
+    law, nominal = _tracking_only(recall_limit=10.0)
+    g = law.gains
+    rng = np.random.default_rng(6)
+    p_star, v_star, a_star = _affine_state(nominal, rng)
+    ref = Reference(p_star, v_star, a_star, p_star.mean(0), v_star.mean(0), a_star.mean(0), ())
+    p = p_star.copy()
+    p[1] += [60.0, -80.0]  # 100 m off: the feedback sees 10 m along the same direction
+    p[2] += [3.0, 4.0]  # 5 m off: within the limit, eq. 21 as printed
+    world = WorldSample(p, v_star, a_star, np.ones(7, dtype=bool))
+    u, _ = accelerations(law, np.array([1, 2]), p[[1, 2]], v_star[[1, 2]], world, ref, 0.0)
+    np.testing.assert_allclose(u[0], a_star[1] + g.kp_leader * np.array([-6.0, 8.0]), atol=1e-9)
+    np.testing.assert_allclose(u[1], a_star[2] + g.kp_leader * np.array([-3.0, -4.0]), atol=1e-9)
+
+
+def test_followers_need_the_affine_sample_only_with_follower_recall() -> None:
+    law, _ = _law("proposed")
+    recall, _ = _law("proposed", follower_recall=2.0)
+    baseline, _ = _law("affine", follower_recall=2.0)
+    leader, follower = int(np.flatnonzero(law.leader_mask)[0]), int(np.flatnonzero(~law.leader_mask)[0])
+    assert needs_affine(law, leader) and needs_affine(recall, leader)
+    assert not needs_affine(law, follower)
+    assert needs_affine(recall, follower)
+    assert not needs_affine(baseline, follower)  # the affine baseline is Zhao's law alone

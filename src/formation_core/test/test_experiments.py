@@ -5,6 +5,7 @@ These are the batch simulator's acceptance checks (docs/results.md): they run th
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -85,11 +86,19 @@ def test_obstacle_free_maneuvers_converge_after_each_keyframe(method: str) -> No
         assert err[k] < 0.01 * size, f"t = {f['t']} s: error {err[k]:.3f} m >= 1 % of {size:.1f} m"
 
 
-def test_lockstep_protocol_in_process_reproduces_the_batch_run() -> None:
+@pytest.mark.parametrize(("name", "duration"), [("contrast", 8.0), ("phase2", 12.0)])
+def test_lockstep_protocol_in_process_reproduces_the_batch_run(name: str, duration: float) -> None:
     """Each agent as its own LocalAgent, seeing only the others' published samples (what the
-    distributed nodes do), reproduces simulate() step by step (a second implementation)."""
-    sc = load_scenario(SCENARIOS / "contrast.yaml").with_changes(duration=8.0)
+    distributed nodes do), reproduces simulate() step by step (a second implementation).
+
+    phase2 flies the followers' fallback to their affine targets (D21) round its wall: the
+    followers read the affine sample as the leaders do."""
+    sc = load_scenario(SCENARIOS / f"{name}.yaml").with_changes(duration=duration)
     batch = simulate(sc, "proposed")
+    if name == "phase2":  # the fallback is on and changes the flight within these 12 s (by 19 m)
+        assert sc.gains.follower_recall > 0.0
+        plain = sc.with_changes(gains=dataclasses.replace(sc.gains, follower_recall=0.0))
+        assert np.max(np.abs(simulate(plain, "proposed").p - batch.p)) > 1.0
     plan = make_plan(sc, "proposed")
     agents = [LocalAgent(i, sc.nominal, sc.p0[i], sc.v0[i], sc.agent_radius) for i in range(7)]
     vl = VirtualLeader(plan.maneuver, sc.nominal, sc.gains, sc.p0[sc.leaders].mean(axis=0), adaptive=True)

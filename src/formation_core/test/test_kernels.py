@@ -46,6 +46,9 @@ def test_shipped_scenarios_fly_the_same_on_both_backends(path: Path, method: str
         assert fast.meta["backend"] == ref.meta["backend"] == "numpy (sensors)"
     elif scenario.u_along is not None:  # nor the along-track envelope (D19)
         assert fast.meta["backend"] == ref.meta["backend"] == "numpy (along-track envelope)"
+    elif method == "proposed" and (scenario.gains.follower_recall > 0 or scenario.gains.recall_limit > 0):
+        assert fast.meta["backend"] == ref.meta["backend"] == "numpy (recall)"  # nor the recall (D21)
+        assert not kernels.supported(make_plan(scenario, method).law, 7, 7, 2, scenario.obstacles)
     else:
         assert fast.meta["backend"] == "compiled" and ref.meta["backend"] == "numpy"
     for name in ("p", "v", "u", "p_star", "v_star", "vl_p", "vl_v", "speed_scale"):

@@ -6,12 +6,15 @@ the seed), on the compiled backend. The seeds are the failures of the controller
 stopping-distance constraint, the boundary following and the follower gains of
 docs/algorithm.md section 5: phase2 1000, 1003, 1004, 1006-1008 flew agents into the wall
 (1-3 collisions each), phase1 1025, 1067 and phase3 1024, 1029, 1012 kept followers 30-60 m off
-their places for most of the flight (53.6-60.8 % accuracy).
+their places for most of the flight (53.6-60.8 % accuracy). The same phase2 seeds then kept
+27.3-34.7 % accuracy because the followers were carried off after the split at the wall; the
+followers' fallback to their own affine targets (D21) lifts them to 38.6-49.8 %.
 """
 
 from __future__ import annotations
 
 import copy
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -57,10 +60,24 @@ def _best_possible_gap(p0: np.ndarray, v0: np.ndarray, u_max: float) -> np.ndarr
     return bound
 
 
-@pytest.mark.parametrize("seed", [1000, 1003, 1004, 1006, 1007, 1008])
+PHASE2_SEEDS = (1000, 1003, 1004, 1006, 1007, 1008)
+
+
+@functools.lru_cache(maxsize=len(PHASE2_SEEDS))
+def _fly_phase2(seed: int):
+    return _fly("phase2", seed)
+
+
+@pytest.mark.parametrize("seed", PHASE2_SEEDS)
 def test_phase2_agents_no_longer_hit_the_wall_and_leave_it(seed: int) -> None:
-    scenario, record, metrics = _fly("phase2", seed)
+    scenario, record, metrics = _fly_phase2(seed)
     assert metrics["collisions"] == 0, metrics
+    # The followers' fallback to their affine targets (D21) flies on numpy, as the simulator says.
+    assert record.meta["backend"] == ("numpy (recall)" if kernels.AVAILABLE else "numpy")
+    # Without the fallback the followers were carried off after the split at the wall (Zhao's
+    # stress law tracks an affine image that extrapolates the split leaders' spread): 27.3-34.7 %
+    # on these seeds; with it 38.6-49.8 %.
+    assert metrics["track_accuracy_pct"] >= 36.0, metrics["track_accuracy_pct"]
     assert metrics["min_obstacle_clearance_m"] > 0.0
     # Nobody stays pinned: an agent held against the wall by its target rests where the barrier
     # of eq. 14 balances u_max (4.4 m with phase2's lambda_io, a, d_react); at the end every
@@ -68,6 +85,15 @@ def test_phase2_agents_no_longer_hit_the_wall_and_leave_it(seed: int) -> None:
     wall = scenario.obstacles[0]
     end_clearance = np.asarray(wall.signed_distance(record.p[-1])) - scenario.agent_radius
     assert np.all(end_clearance > 5.0), end_clearance
+
+
+def test_phase2_followers_are_not_carried_off_by_the_split_leaders() -> None:
+    """Over the six seeds, before D21: median accuracy 33.0 %, the worst agent ending 109-300 m off."""
+    flights = [_fly_phase2(seed) for seed in PHASE2_SEEDS]
+    accuracy = [metrics["track_accuracy_pct"] for _, _, metrics in flights]
+    assert np.median(accuracy) >= 40.0, accuracy
+    worst_end = [np.linalg.norm(rec.p[-1] - rec.p_star[-1], axis=1).max() for _, rec, _ in flights]
+    assert np.median(worst_end) < 120.0, worst_end  # before: median 214 m
 
 
 def test_phase2_seed_1009_starts_on_a_contact_no_controller_can_avoid() -> None:
