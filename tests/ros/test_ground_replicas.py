@@ -51,11 +51,12 @@ def test_killed_planner_and_paused_virtual_leader_are_replaced_without_split_bra
     assert metrics["samples_reported"] == metrics["samples_expected"] == 81
     died = {f["who"] for f in metrics["faults"] if f["kind"] == "process_exited"}
     assert died == {"planner"}, metrics["faults"]
+    # a node's line may follow the progress bar on the same line: search for its prefix, not startswith
     lines = run.stderr.splitlines()
     took_over = [line for line in lines if "takeover:" in line and "active in term 1" in line]
-    assert any(line.startswith("[planner_b]") for line in took_over), run.stderr[-3000:]
-    assert any(line.startswith("[virtual_leader_b]") for line in took_over), run.stderr[-3000:]
-    stood_down = [line for line in lines if line.startswith("[virtual_leader]") and "standing down" in line]
+    assert any("[planner_b] [" in line for line in took_over), run.stderr[-3000:]
+    assert any("[virtual_leader_b] [" in line for line in took_over), run.stderr[-3000:]
+    stood_down = [line for line in lines if "[virtual_leader] [" in line and "standing down" in line]
     assert stood_down and "replica term 1 is active" in stood_down[0], run.stderr[-3000:]
 
     record = load_trajectory(out / "trajectory.npz")

@@ -1,4 +1,4 @@
-"""Replica terms (epochs): accept only the newest term heard on a topic (issue 17, no split brain).
+"""Replica terms (epochs): accept only the newest term heard on a topic (no split brain between ground replicas).
 
 ``formation launch --replicas N`` runs N planners and N virtual leaders; one of each is active.
 What they publish on ``/formation/virtual_leader`` and ``/formation/affine`` carries an ``epoch``
