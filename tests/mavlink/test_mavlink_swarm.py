@@ -82,8 +82,8 @@ def test_phase3_flies_through_mavlink_in_real_time(tmp_path: Path) -> None:
     assert 0.0 <= spread[0] <= spread[1] <= spread[2] <= 100.0
     assert "Traceback" not in run.stderr
     if metrics["collisions_mavlink"]:
-        # A known defect, not a flake of the test: on a quiet machine this flight collided in 4 of
-        # 6 runs (2026-12-20: 1-3 collisions in the converging first seconds, 41 % against the ideal
+        # A known defect, not a flake of the test: on a quiet machine this flight collided in 6 of
+        # 8 runs (2026-12-20: 1-3 collisions in the converging first seconds, 41 % against the ideal
         # plant's 66 %); real time through MAVLink still re-plans from the lagging measured state
         # (plan tracking, D20, is lockstep-only). Reported as an expected failure, with the numbers.
         pytest.xfail(
