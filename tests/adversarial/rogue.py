@@ -111,7 +111,12 @@ class Rogue(Node):
         self.create_subscription(VirtualLeaderState, names.VIRTUAL_LEADER, self.on_vl, qos.STREAM, raw=True)
         self.create_subscription(ObstacleArray, names.OBSTACLES, self.on_obstacles, qos.LATCHED)
         self.create_timer(1.0, self.every_second)
-        self.create_timer(0.5, self.twice_a_second)
+        # The two obstacle forgeries share one latched (depth-1) topic: in a receiver whose
+        # callback lags, a second sample published at the same instant replaces the first in
+        # its one-slot history, so the first is never seen (nor alarmed). They are therefore
+        # sent a quarter period apart: the list at 2 Hz at ticks 0 and 2, the disc at tick 1.
+        self.obstacle_tick_count = 0
+        self.create_timer(0.25, self.obstacle_tick)
         self.create_timer(0.05, self.replay_tick)
         self.flood_batch = max(1, int(flood_rate / 100))
         self.create_timer(0.01, self.flood_tick)  # 100 Hz x flood_batch messages
@@ -201,6 +206,16 @@ class Rogue(Node):
             forged.position.x = six.position.x + 3.0
             forged.position.y = six.position.y
             self.publish("teleport", self.as_uav5.sign(forged))
+
+    def obstacle_tick(self) -> None:
+        tick = self.obstacle_tick_count % 4
+        self.obstacle_tick_count += 1
+        if tick in (0, 2) and self.active("obstacles_empty"):
+            self.publish("obstacles_empty", self.as_uav5.sign(ObstacleArray()))
+        if tick == 1:
+            self.extra_disc()
+
+    def extra_disc(self) -> None:
         if self.active("extra_disc") and self.obstacles is not None:
             forged = deserialize_message(serialize_message(self.obstacles), ObstacleArray)
             disc = Obstacle()
@@ -213,10 +228,6 @@ class Rogue(Node):
             forged.auth.signature = b""
             forged.auth.sender = ""
             self.publish("extra_disc", forged)
-
-    def twice_a_second(self) -> None:
-        if self.active("obstacles_empty"):
-            self.publish("obstacles_empty", self.as_uav5.sign(ObstacleArray()))
 
     def replay_tick(self) -> None:
         now = time.monotonic()

@@ -106,9 +106,10 @@ def _assert_unattacked(run: Path, scenario_path: Path, metrics: dict) -> None:
     assert metrics["authentication"] == "ed25519"
 
 
-def _latencies(sent: dict, alarms: list[dict]) -> dict[str, float]:
+def _latencies(sent: dict, alarms: list[dict], when: str = "first_heard_wall") -> dict[str, float]:
     """Per attack: its alarm under its topic, claimed sender and reason, the rogue node named;
-    returns the wall time from its first forgery to the first alarm the monitor heard [s]."""
+    returns the wall time from its first forgery to the first alarm (``when``: the monitor
+    heard it, ``first_raised_wall``: a receiver raised it) [s]."""
     out = {}
     for attack in sent:
         topic, sender = CLAIMS[attack]
@@ -116,7 +117,7 @@ def _latencies(sent: dict, alarms: list[dict]) -> dict[str, float]:
         assert hits, f"{attack}: no alarm on {topic} from {sender!r}: {alarms}"
         assert EXPECTED_REASON[attack] in {a["reason"] for a in hits}, (attack, hits)
         assert any("/rogue" in a["publisher_gid"] for a in hits), (attack, hits)
-        first = min(a["first_heard_wall"] for a in hits if a["first_heard_wall"] is not None)
+        first = min(a[when] for a in hits if a[when] is not None)
         out[attack] = first - sent[attack]["first_wall"]
     return out
 
@@ -127,8 +128,13 @@ def test_every_forgery_is_dropped_and_alarmed_and_the_flight_is_the_unattacked_o
     attacks = [a for a in ALL if a != "flood"]
     sent, metrics, _ = _fly(tmp_path, ros_domain, attacks)
     latencies = _latencies(sent, metrics["alarms"])
+    raised = _latencies(sent, metrics["alarms"], "first_raised_wall")
     print("alarm latency per attack [s]:", json.dumps({k: round(v, 3) for k, v in latencies.items()}))
-    # measured on a loaded two-core machine; the issue's target is 1 s
-    assert max(latencies.values()) < 5.0, latencies
+    print("raised after [s]:", json.dumps({k: round(v, 3) for k, v in raised.items()}))
+    # Raised: a receiver published the alarm within the issue's 1 s of the first forgery (at
+    # most 0.05 s measured, at load 22). Heard: the launcher's monitor verifies every message of
+    # the swarm, the forgeries too, in one Python process; on a loaded two-core machine its
+    # queue lagged up to 18 s (it reports at the end, after draining it), so that is only printed.
+    assert max(raised.values()) < 1.0, raised
     # no genuine message was refused: every alarm names the rogue among the topic's publishers
     assert all("/rogue" in a["publisher_gid"] for a in metrics["alarms"]), metrics["alarms"]

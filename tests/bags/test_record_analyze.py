@@ -108,4 +108,6 @@ def test_bag_opens_with_the_mcap_reference_reader(recorded_flight):
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             if channel.topic == "/formation/nominal":
                 assert decoded.scenario == "contrast_short" and list(decoded.agent_ids) == [1, 2, 3, 4, 5, 6, 7]
-    assert counts == {name: t.count for name, t in bag.topics.items()}
+    # a topic with no message (e.g. /formation/alarms of a flight nobody attacked) is a channel only
+    assert counts == {name: t.count for name, t in bag.topics.items() if t.count}
+    assert set(bag.topics) == {c.topic for c in summary.channels.values()}

@@ -15,12 +15,19 @@ AlarmKey = tuple[str, str, str, int]  # (receiver, topic, sender, reason)
 
 
 def alarm_report(
-    authentication: str, alarms: dict[AlarmKey, Any], first_heard: dict[AlarmKey, float], own: dict[str, int]
+    authentication: str,
+    alarms: dict[AlarmKey, Any],
+    first_heard: dict[AlarmKey, float],
+    own: dict[str, int],
+    first_raised: dict[AlarmKey, float] | None = None,
 ) -> dict:
     """``authentication`` ("ed25519" / "insecure"); ``refused_messages``: per topic and claimed
     sender, the largest count any receiver reported (every receiver of a topic refuses the same
     forged stream); ``refused_by_monitor``: the reporter's own refusals; ``alarms``: one entry
-    per receiver, topic, sender and reason (the latest Alarm message of each)."""
+    per receiver, topic, sender and reason (the latest Alarm message of each), with the wall
+    time the reporter first heard it (``first_heard_wall``) and the receiver's wall time in the
+    stamp of the first one (``first_raised_wall``: when the receiver raised it) [s]."""
+    raised = first_raised or {}
     per_stream: dict[str, int] = {}
     for (_, topic, sender, _), m in alarms.items():
         key = f"{topic} {sender or '(unsigned)'}"
@@ -39,6 +46,7 @@ def alarm_report(
                 "publisher_gid": m.publisher_gid,
                 "detail": m.detail,
                 "first_heard_wall": first_heard.get((r, t, s, reason)),
+                "first_raised_wall": raised.get((r, t, s, reason)),
             }
             for (r, t, s, reason), m in sorted(alarms.items())
         ],

@@ -97,15 +97,19 @@ class BagVerifier:
         return guard.admit(deserialize_message(raw, cls), bytes(raw))
 
 
-def recorded_alarms(bag: Any) -> tuple[dict, dict]:
-    """(latest Alarm per key, first log time per key [s]) of an open bag's ``/formation/alarms``."""
+def recorded_alarms(bag: Any) -> tuple[dict, dict, dict]:
+    """(latest Alarm per key, first log time per key [s], earliest stamp per key: when the
+    receiver raised it [s]) of an open bag's ``/formation/alarms``."""
     alarms: dict = {}
     first: dict = {}
+    raised: dict = {}
     if names.ALARMS not in bag.topics:
-        return alarms, first
+        return alarms, first, raised
     for _, ts, raw in bag.messages([names.ALARMS]):
         m = deserialize_message(raw, Alarm)
         key = (m.receiver, m.topic, m.sender, int(m.reason))
         alarms[key] = m
         first.setdefault(key, ts * 1e-9)
-    return alarms, first
+        stamp = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+        raised[key] = min(raised.get(key, stamp), stamp)
+    return alarms, first, raised

@@ -193,12 +193,17 @@ def qos_to_rosbags(profile) -> Any:
     )
 
 
+#: the deepest history :func:`adapted_qos` gives a recorder's reader
+MAX_DEPTH = 10000
+
+
 def adapted_qos(offered: Iterable[Any], min_depth: int = 100):
     """The QoSProfile that matches every offered profile (rclpy QoSProfile or rosbags Qos).
 
     Reliable only if every publisher is reliable, transient-local only if every publisher is
     (latched topics then reach late joiners), keep-last with a depth of at least ``min_depth``
-    and every publisher's depth.
+    and the publishers' depths summed (at most ``MAX_DEPTH``): a reader's history of a keyless
+    topic is shared by all its writers (``/formation/alarms`` has one per node).
     """
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -210,7 +215,7 @@ def adapted_qos(offered: Iterable[Any], min_depth: int = 100):
 
     reliable = bool(offered) and all(value(x, "reliability") == ReliabilityPolicy.RELIABLE.value for x in offered)
     latched = bool(offered) and all(value(x, "durability") == DurabilityPolicy.TRANSIENT_LOCAL.value for x in offered)
-    depth = max([min_depth, *[int(x.depth) for x in offered]])
+    depth = min(MAX_DEPTH, max(min_depth, sum(int(x.depth) for x in offered)))
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
         depth=depth,

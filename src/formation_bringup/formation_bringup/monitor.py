@@ -72,7 +72,9 @@ class FlightMonitor(Node):
         self.alarms: dict[tuple[str, str, str, int], Alarm] = {}  # (receiver, topic, sender, reason) -> latest
         self.first_alarm: float | None = None  # wall time of the first alarm heard [s since epoch]
         self.first_heard: dict[tuple[str, str, str, int], float] = {}  # per alarm key, wall time [s]
-        self.create_subscription(Alarm, names.ALARMS, self._on_alarm, qos.ALARMS)
+        #: per alarm key, the receiver's wall time [s] in the first alarm's stamp: when it was raised
+        self.first_raised: dict[tuple[str, str, str, int], float] = {}
+        self.create_subscription(Alarm, names.ALARMS, self._on_alarm, qos.ALARMS_OBSERVED)
         self._executor = SingleThreadedExecutor(context=self.context)
         self._executor.add_node(self)
 
@@ -123,13 +125,15 @@ class FlightMonitor(Node):
         key = (msg.receiver, msg.topic, msg.sender, int(msg.reason))
         self.alarms[key] = msg
         self.first_heard.setdefault(key, time.time())
+        raised = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        self.first_raised[key] = min(self.first_raised.get(key, raised), raised)
         if self.first_alarm is None:
             self.first_alarm = time.time()
 
     def alarm_report(self, secure: bool) -> dict:
         """The report's security part (:func:`formation_bringup.alarms.alarm_report`)."""
         own = auth.alarm_sink(self).counts() if secure else {}
-        return alarm_report("ed25519" if secure else "insecure", self.alarms, self.first_heard, own)
+        return alarm_report("ed25519" if secure else "insecure", self.alarms, self.first_heard, own, self.first_raised)
 
     def scenario_time(self) -> float | None:
         """Scenario time of the newest virtual-leader sample [s], or None before the first."""

@@ -12,7 +12,8 @@
 * subscribes to a topic once it has a publisher, with ``raw=True`` (the serialized CDR bytes
   are written untouched) and a QoS matching every publisher: reliable if all are, transient-local
   if all are (latched topics and the stream topics' 100-sample history reach it even when it
-  joins late), keep-last with at least the publishers' depth;
+  joins late), keep-last with at least the publishers' depths summed (one history holds all
+  their samples);
 * writes a rosbag2 bag (format version 9) with ``rosbags``: MCAP by default, SQLite 3 optionally;
   each connection carries the complete ``ros2msg`` definition built from the installed ``.msg``
   files and the RIHS01 type hash, and the publishers' QoS, as ``ros2 bag record`` writes them,

@@ -31,8 +31,9 @@ subscription's :class:`Guard` drops, before the node's callback runs, a message 
 
 Each drop is counted per topic, sender and reason, logged (one line naming the topic, the
 claimed sender and the publisher's DDS GID, then at most every 5 s per kind), and published
-on ``/formation/alarms`` (``formation_msgs/Alarm``, at most twice a second per kind, with the
-running count), so a flood costs the receiver a dictionary look-up per message, not a log line.
+on ``/formation/alarms`` (``formation_msgs/Alarm``, the first at once, then at most every 2 s
+per kind, with the running count), so a flood costs the receiver a dictionary look-up per
+message, not a log line.
 
 Configuration, read once per process from the environment (``formation launch`` sets it):
 
@@ -80,8 +81,11 @@ RECEPTION_MAX_LAG = 60.0
 MAX_FUTURE = 0.5
 #: Per topic, sender and reason: a log line at most this often [s] ...
 LOG_PERIOD = 5.0
-#: ... and an Alarm message at most this often [s].
-ALARM_PERIOD = 0.5
+#: ... and an Alarm message at most this often [s] (the first of a kind at once). Every receiver
+#: of a forged topic raises its own: at 0.5 s, the attack suite's twenty receivers sent 360
+#: alarms a second, more than the launcher's monitor drained on a loaded machine (it heard them
+#: up to 27 s late). A count in the report may therefore be up to this period behind.
+ALARM_PERIOD = 2.0
 
 REASON_NAMES = {
     Alarm.REASON_UNSIGNED: "unsigned",
@@ -297,7 +301,10 @@ class AlarmSink:
         self.node = node
         self.receiver = node.get_fully_qualified_name()
         self.drops: dict[tuple[str, str, int], Drop] = {}
-        self._pub: Any = None  # created at the first alarm: a clean run adds no entity to the graph
+        # Created now, not at the first alarm: a new writer takes the middleware's discovery
+        # (1-2 s measured) before the launcher's monitor matches it, which delayed every first
+        # alarm by as much (the attack suite's alarm latencies were 1.0-2.5 s).
+        self._pub = node.create_publisher(Alarm, names.ALARMS, qos_profiles.ALARMS)
         self._msg = Alarm()
 
     def total(self) -> int:
@@ -345,8 +352,6 @@ class AlarmSink:
             m.header.stamp.sec, m.header.stamp.nanosec = divmod(time.time_ns(), 1_000_000_000)
             m.receiver, m.topic, m.sender, m.publisher_gid = self.receiver, topic, sender, gid
             m.reason, m.detail, m.count = reason, detail, drop.count
-            if self._pub is None:
-                self._pub = self.node.create_publisher(Alarm, names.ALARMS, qos_profiles.ALARMS)
             self._pub.publish(m)
 
 

@@ -30,6 +30,13 @@
 * ``ALARMS`` — ``/formation/alarms`` (formation_ros.auth): reliable, transient-local, keep-last
   100, so the launcher's monitor and a recorder that match late still get the first alarms of
   an attack; alarms are rate-limited per topic, sender and reason, so 100 is minutes of them.
+  Every node of a secure swarm creates its alarm publisher when it starts, not at its first
+  alarm: a writer created mid-attack took seconds of discovery to match the monitor.
+* ``ALARMS_OBSERVED`` — what the launcher's monitor reads ``/formation/alarms`` with: ``ALARMS``
+  with a reader history of 10000. The reader's history is shared by every node's writer: in the
+  attack suite twenty receivers raised nine kinds at 2 Hz each (360 alarms a second), so a
+  monitor one second behind on a loaded machine lost the first alarms from a 100-deep history
+  and reported attacks seconds late.
 """
 
 from __future__ import annotations
@@ -81,6 +88,13 @@ CLOCK = QoSProfile(
 ALARMS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
+ALARMS_OBSERVED = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10000,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )

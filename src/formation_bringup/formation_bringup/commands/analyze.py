@@ -76,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         opened = open_bag(bag, warn=lambda text: None)
         roster = roster_from_custom(dict(opened.custom))
-        alarms, first_heard = recorded_alarms(opened)
+        alarms, first_heard, first_raised = recorded_alarms(opened)
         verifier = BagVerifier(roster) if roster is not None else None
         log, info = flight_log_from_bag(
             bag,
@@ -105,7 +105,8 @@ def run(args: argparse.Namespace) -> int:
     extra = extra_from_bag(info.custom, info.mode)
     # signed samples verified with the bag's roster; the swarm's alarms as the launcher reports them
     own = verifier.sink.counts if verifier is not None else {}
-    extra.update(alarm_report("ed25519" if verifier is not None else "insecure", alarms, first_heard, own))
+    authentication = "ed25519" if verifier is not None else "insecure"
+    extra.update(alarm_report(authentication, alarms, first_heard, own, first_raised))
     for a in extra["alarms"]:
         print(
             f"formation analyze: alarm: {a['receiver']} refused {a['count']} {a['reason']} message(s) on "
