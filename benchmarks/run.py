@@ -631,11 +631,10 @@ def bench_realtime(
 def observe_main(n: int, domain: int, out_file: Path, seconds: float) -> int:
     """Subscriber process: receive times of every /uav<i>/state and /uav<i>/cmd_accel message."""
     import rclpy
-    from geometry_msgs.msg import Vector3Stamped
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-    from formation_msgs.msg import AgentState
+    from formation_msgs.msg import AccelCommand, AgentState
     from formation_ros import names
 
     qos = QoSProfile(
@@ -653,7 +652,7 @@ def observe_main(n: int, domain: int, out_file: Path, seconds: float) -> int:
             AgentState, names.agent_state(i), lambda m, i=i: rec["state"][i].append((time.monotonic(), m.step)), qos
         )
         node.create_subscription(
-            Vector3Stamped, names.agent_command(i), lambda _m, i=i: rec["cmd"][i].append(time.monotonic()), qos
+            AccelCommand, names.agent_command(i), lambda _m, i=i: rec["cmd"][i].append(time.monotonic()), qos
         )
     # One executor holding the node: its spin_once runs every callback one wait found ready.
     # rclpy.spin_once(node) would add and remove the node each call and rebuild the wait set of

@@ -35,11 +35,11 @@ RUN source /opt/ros/jazzy/setup.bash \
 RUN source ros2_ws/activate.sh \
     && formation info \
     && python -c "from rclpy.serialization import serialize_message as s, deserialize_message as d; \
-from formation_msgs.msg import AgentState, AffineTransform, NominalFormation; \
+from formation_msgs.msg import AccelCommand, AgentState, AffineTransform, NominalFormation; \
 from geometry_msgs.msg import Vector3Stamped; from visualization_msgs.msg import MarkerArray; \
 from rosgraph_msgs.msg import Clock; \
 m = AffineTransform(a=[1.0, 0.0, 0.0, 1.0], b=[2.0, 3.0]); assert list(d(s(m), AffineTransform).b) == [2.0, 3.0]; \
-[d(s(c()), c) for c in (AgentState, NominalFormation, Vector3Stamped, MarkerArray, Clock)]; print('messages ok')"
+[d(s(c()), c) for c in (AccelCommand, AgentState, NominalFormation, Vector3Stamped, MarkerArray, Clock)]; print('messages ok')"
 
 # Containers of one swarm find each other over the compose network (multicast on its subnet);
 # UDP only: no shared-memory transport between containers.

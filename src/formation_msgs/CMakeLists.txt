@@ -20,6 +20,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ManeuverPlan.msg"
   "msg/Auth.msg"
   "msg/Alarm.msg"
+  "msg/AccelCommand.msg"
   "srv/AddObstacle.srv"
   "srv/RemoveObstacle.srv"
   "srv/ListObstacles.srv"

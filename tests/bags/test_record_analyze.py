@@ -77,7 +77,7 @@ def test_bag_is_self_describing(recorded_flight):
     expected |= {"/formation/obstacles", "/formation/markers", "/formation/metrics", "/clock"}
     expected |= {f"/uav{i}/state" for i in range(1, 8)} | {f"/uav{i}/cmd_accel" for i in range(1, 8)}
     assert expected <= set(bag.topics), expected - set(bag.topics)
-    assert bag.topics["/uav3/cmd_accel"].msgtype == "geometry_msgs/msg/Vector3Stamped"
+    assert bag.topics["/uav3/cmd_accel"].msgtype == "formation_msgs/msg/AccelCommand"
     assert bag.topics["/formation/markers"].msgtype == "visualization_msgs/msg/MarkerArray"
     assert bag.custom["mode"] == "lockstep"
     assert bag.custom["report.processes"] == "11"  # 3 swarm nodes + 7 agents + the recorder

@@ -124,7 +124,7 @@ EXPECTED_TOPICS = {
     "/formation/metrics": "formation_msgs/msg/FormationMetrics",
     "/clock": "rosgraph_msgs/msg/Clock",
     **{f"/uav{i}/state": "formation_msgs/msg/AgentState" for i in range(1, 8)},
-    **{f"/uav{i}/cmd_accel": "geometry_msgs/msg/Vector3Stamped" for i in range(1, 8)},
+    **{f"/uav{i}/cmd_accel": "formation_msgs/msg/AccelCommand" for i in range(1, 8)},
 }
 
 

@@ -64,13 +64,19 @@ from formation_ros.plan import law_from_plan
 from formation_ros.plausibility import ClockPlausibility, plausible_states
 from formation_ros.reception import with_reception
 from formation_ros.run import spin_node
-from geometry_msgs.msg import Vector3Stamped
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 
 from agent_node.parameters import AgentParameters
-from formation_msgs.msg import AffineTransform, AgentState, NominalFormation, ObstacleArray, VirtualLeaderState
+from formation_msgs.msg import (
+    AccelCommand,
+    AffineTransform,
+    AgentState,
+    NominalFormation,
+    ObstacleArray,
+    VirtualLeaderState,
+)
 from formation_ros import auth, names, qos
 
 if TYPE_CHECKING:
@@ -191,9 +197,9 @@ class AgentNode(Node):
         stream_in = qos.stream_subscription(self.realtime)
 
         self.pub_state = auth.publisher(self, AgentState, names.agent_state(self.agent_id), qos.STREAM)
-        self.pub_cmd = self.create_publisher(Vector3Stamped, names.agent_command(self.agent_id), qos.STREAM)
+        self.pub_cmd = auth.publisher(self, AccelCommand, names.agent_command(self.agent_id), qos.STREAM)
         self._state_msg = AgentState()
-        self._cmd_msg = Vector3Stamped()
+        self._cmd_msg = AccelCommand(agent_id=self.agent_id)
         self.inputs = inputs
         if inputs is None:
             auth.subscription(self, NominalFormation, names.NOMINAL, self.on_nominal, qos.LATCHED)
@@ -649,7 +655,8 @@ class AgentNode(Node):
         self._cmd_msg.header.stamp = to_time(t)
         self._cmd_msg.header.frame_id = "map"
         u = np.concatenate((u, np.zeros(3 - self.dim)))
-        self._cmd_msg.vector.x, self._cmd_msg.vector.y, self._cmd_msg.vector.z = (float(x) for x in u)
+        a = self._cmd_msg.acceleration
+        a.x, a.y, a.z = (float(x) for x in u)
         self.pub_cmd.publish(self._cmd_msg)
 
 

@@ -51,7 +51,7 @@ def agent_state(agent_id: int) -> str:
 
 
 def agent_command(agent_id: int) -> str:
-    """geometry_msgs/Vector3Stamped: the commanded (saturated) acceleration u_i [m/s^2]."""
+    """formation_msgs/AccelCommand (signed): the commanded (saturated) acceleration u_i [m/s^2]."""
     return f"{agent_namespace(agent_id)}/cmd_accel"
 
 

@@ -265,3 +265,25 @@ def test_staleness_is_judged_at_the_reception_time_not_when_the_callback_runs(st
     assert auth_module.reception_ns({"received_timestamp": 0}) is None  # no reception time: the callback's
     assert auth_module.reception_ns({"received_timestamp": real_ns() - 30_000_000_000}) is not None  # a long queue
     assert auth_module.reception_ns({"received_timestamp": real_ns() - 120_000_000_000}) is None  # a stepped clock
+
+
+def test_only_the_agent_may_command_its_aircraft(store: Path) -> None:
+    """/uav1/cmd_accel (the bridge's input): uav1's signed command passes; an unsigned one, one
+    signed by another agent, by uav1's bridge or by a key outside the roster is refused."""
+    from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
+
+    from formation_msgs.msg import AccelCommand, Alarm
+
+    def command(agent_id: int = 1) -> AccelCommand:
+        m = AccelCommand(agent_id=agent_id)
+        m.acceleration.x = 2.0
+        return m
+
+    g, sink = guard(store, names.agent_command(1))
+    assert admit(g, wire(signer(store, "uav1"), command()))
+    assert not admit(g, unsigned(command()))
+    assert not admit(g, wire(signer(store, "uav2"), command(2)))
+    assert not admit(g, wire(signer(store, "bridge1"), command()))
+    assert not admit(g, wire(Signer("uav1", Ed25519PrivateKey.generate()), command()))
+    reasons = [r for _, _, r, _ in sink.reports]
+    assert reasons == [Alarm.REASON_UNSIGNED, Alarm.REASON_ROLE, Alarm.REASON_ROLE, Alarm.REASON_BAD_SIGNATURE]

@@ -43,11 +43,10 @@ from formation_core.flight import default_airframe
 from formation_ros.convert import agent_state_to_msg, to_time
 from formation_ros.params import declare_all, reject_changes
 from formation_ros.run import spin_node
-from geometry_msgs.msg import Vector3Stamped
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from rclpy.node import Node
 
-from formation_msgs.msg import AgentState, AttitudeSetpoint
+from formation_msgs.msg import AccelCommand, AgentState, AttitudeSetpoint
 from formation_ros import auth, names, qos
 from mavlink_bridge.bridge import (
     LockstepStepper,
@@ -146,9 +145,8 @@ class BridgeNode(Node):
 
         self.pub_setpoint = self.create_publisher(AttitudeSetpoint, names.attitude_setpoint(self.agent_id), qos.STREAM)
         self.pub_state = auth.publisher(self, AgentState, names.vehicle_state(self.agent_id), qos.STREAM)
-        self.create_subscription(
-            Vector3Stamped, names.agent_command(self.agent_id), self.on_command, qos.STREAM_FRESHEST
-        )
+        # the agent's signed command: a forged or unsigned one never reaches the aircraft
+        auth.subscription(self, AccelCommand, names.agent_command(self.agent_id), self.on_command, qos.STREAM_FRESHEST)
         self._sp_msg = AttitudeSetpoint()
         self._state_msg = AgentState()
         self.create_timer(1.0 / self.rate, self.tick)
@@ -237,8 +235,9 @@ class BridgeNode(Node):
         self.link.send_system_time(target)
 
     # ------------------------------------------------------------------ ROS side
-    def on_command(self, msg: Vector3Stamped) -> None:
-        u = np.array((msg.vector.x, msg.vector.y, msg.vector.z), dtype=float)
+    def on_command(self, msg: AccelCommand) -> None:
+        a = msg.acceleration
+        u = np.array((a.x, a.y, a.z), dtype=float)
         if not np.all(np.isfinite(u)) or float(np.max(np.abs(u))) > 1e3:
             self.get_logger().warning(
                 f"dropped cmd_accel {u.tolist()}: not finite or absurd", throttle_duration_sec=5.0

@@ -17,10 +17,9 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy", reason="needs the sourced ROS workspace (source ros2_ws/activate.sh)")
 
-from geometry_msgs.msg import Vector3Stamped  # noqa: E402
 from mavlink_bridge.process import LoggedProcess, VehicleProcess  # noqa: E402
 
-from formation_msgs.msg import AgentState, AttitudeSetpoint  # noqa: E402
+from formation_msgs.msg import AccelCommand, AgentState, AttitudeSetpoint  # noqa: E402
 from formation_ros import names, qos  # noqa: E402
 
 pytestmark = pytest.mark.ros
@@ -56,7 +55,7 @@ class Probe:
 
     def __init__(self) -> None:
         self.node = rclpy.create_node("mavlink_bridge_probe")
-        self.pub = self.node.create_publisher(Vector3Stamped, names.agent_command(AGENT), qos.STREAM)
+        self.pub = self.node.create_publisher(AccelCommand, names.agent_command(AGENT), qos.STREAM)
         self.setpoints: list[tuple[float, AttitudeSetpoint]] = []
         self.states: list[tuple[float, AgentState]] = []
         self.node.create_subscription(
@@ -74,9 +73,9 @@ class Probe:
         next_pub = 0.0
         while time.monotonic() < end:
             if u is not None and time.monotonic() >= next_pub:
-                msg = Vector3Stamped()
+                msg = AccelCommand(agent_id=AGENT)
                 msg.header.frame_id = "map"
-                msg.vector.x, msg.vector.y, msg.vector.z = (float(c) for c in u)
+                msg.acceleration.x, msg.acceleration.y, msg.acceleration.z = (float(c) for c in u)
                 self.pub.publish(msg)
                 next_pub = time.monotonic() + 1.0 / rate
             rclpy.spin_once(self.node, timeout_sec=0.01)
