@@ -41,3 +41,4 @@ controller:
   lambda_iv: 10.0       # stragglers pulled back towards the virtual leader (held-peak attraction)
   follower_recall: 3.0  # followers fall back to their own affine target after the split (D22)
   recall_limit: 10.0    # eq. 21's position error bounded: no saturated overshoot on the way back
+  vl_detour: 2.0        # the virtual leader's centroid path re-planned round the wall's nearer end (D23)

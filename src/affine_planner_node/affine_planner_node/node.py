@@ -38,6 +38,7 @@ import time
 
 import numpy as np
 from formation_core.affine import check_formation
+from formation_core.centroid_detour import plan_keyframes
 from formation_core.errors import FormationError, InfeasibleFormation
 from formation_core.liveness import SilenceWatch
 from formation_core.maneuver import Keyframe, Maneuver
@@ -109,7 +110,9 @@ class AffinePlannerNode(Node):
         self.alive = np.ones(self.n, dtype=bool)
         self.watch = SilenceWatch(self.n, self.loss_timeout)  # real time: who is silent, who is back
         self.crashed = self.watch.crashed  # crashed agents never rejoin; silent ones may
-        self.maneuver = Maneuver(sc.keyframes)
+        # D23: the proposed method's virtual leader flies the detoured plan (the same keyframes as
+        # the batch simulator's make_plan); the virtual-leader node receives them latched
+        self.maneuver = Maneuver(plan_keyframes(sc, self.method))
         self.revision = 0
         self.obstacles = ObstacleField(sc.obstacles)
         self.states = StepInbox()

@@ -77,3 +77,28 @@ def test_plan_out_affine_per_sample_and_a_replan_without_a_dropped_agent() -> No
     assert all(6 not in edge for edge in replanned.edges), "no edge to the dropped uav7"
     np.testing.assert_allclose(replanned.stress, want.stress, atol=1e-9)
     assert replanned.leaders == list(want.leaders)
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("method", ["proposed", "affine"])
+def test_the_latched_plan_is_the_batch_simulators_detoured_plan(method: str) -> None:
+    """phase2 (``vl_detour``, D23): the planner latches the keyframes of the centroid path round the
+    wall, the very keyframes the batch simulator flies (make_plan), so the virtual-leader node, which
+    builds its maneuver from this message, flies them too; the affine baseline keeps the scenario's."""
+    from affine_planner_node.node import AffinePlannerNode
+    from formation_core.simulator import make_plan
+
+    path = SCENARIO.parent / "phase2.yaml"
+    sc = load_scenario(path)
+    params = {"scenario": str(path), "mode": "lockstep", "method": method, "contingency_max_agents": 0}
+    with node_under_test(AffinePlannerNode, params) as (_node, probe, spin_until):
+        maneuvers: list[ManeuverPlan] = []
+        probe.create_subscription(ManeuverPlan, names.MANEUVER, maneuvers.append, qos.LATCHED)
+        assert spin_until(lambda: maneuvers)
+    want = make_plan(sc, method).maneuver.keyframes
+    got = maneuvers[0].keyframes
+    assert len(got) == len(want)
+    assert (len(want) > len(sc.keyframes)) == (method == "proposed")
+    for frame, kf in zip(got, want, strict=True):
+        assert frame.t == kf.t
+        assert list(frame.a) == np.asarray(kf.A).ravel().tolist() and list(frame.b) == np.asarray(kf.b).tolist()

@@ -73,6 +73,11 @@ class ControllerGains:
             recalled followers): the error is limited in norm to it, so an agent far from its
             target closes on it at most at kp / kv * recall_limit relative speed instead of
             arriving saturated and overshooting (0 disables) [m].
+        vl_detour: clearance [m] that the virtual leader's planned centroid path keeps between the
+            formation's footprint (every agent's planned place, plus its radius) and the obstacles
+            known at the start: where eq. 12's path would run the formation into one, the path
+            is shifted sideways round its nearer end and flown with the original speed profile
+            (D23, ``formation_core.centroid_detour``; proposed method only; 0 disables) [m].
         vl_s_min: lowest maneuver speed scale the virtual leader applies [-].
         vl_force_ref: APF force at which the speed scale is halfway between
             1 and ``vl_s_min`` [m/s^2].
@@ -108,6 +113,7 @@ class ControllerGains:
     detour: float = 0.0
     follower_recall: float = 0.0
     recall_limit: float = 0.0
+    vl_detour: float = 0.0
     vl_s_min: float = 0.925
     vl_force_ref: float = 14.0
     vl_rate: float = 0.3

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from formation_core.affine import check_formation
+from formation_core.centroid_detour import plan_keyframes
 from formation_core.control import FormationLaw, Reference, WorldSample, step_agents
 from formation_core.errors import InfeasibleFormation
 from formation_core.integrate import _speed_within, saturate_speed
@@ -90,9 +91,8 @@ def make_plan(scenario, method: str, stress=None) -> Plan:
     """
     report = check_formation(scenario.nominal, scenario.edges, scenario.leaders, stress=stress)
     law = build_law(scenario, report.stress, scenario.leaders, method)
-    return Plan(
-        law=law, maneuver=Maneuver(scenario.keyframes), nominal=scenario.nominal, leaders=list(scenario.leaders)
-    )
+    keyframes = plan_keyframes(scenario, method)  # D23: the virtual leader's detour, if switched on
+    return Plan(law=law, maneuver=Maneuver(keyframes), nominal=scenario.nominal, leaders=list(scenario.leaders))
 
 
 def affine_targets(nominal: np.ndarray, sample) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

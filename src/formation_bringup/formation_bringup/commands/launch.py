@@ -833,6 +833,7 @@ def _stop(ctx: LaunchRun, monitor, group: ProcessGroup, flight: Flight) -> dict[
 def _report(ctx: LaunchRun, monitor, flight: Flight, codes: dict[str, int]) -> int:
     """metrics.json, the trajectory and the figures from what the monitor saw, with the truth
     about faults (formation_bringup.faults); the exit status."""
+    from formation_core.centroid_detour import plan_keyframes
     from formation_core.maneuver import Maneuver
 
     args, scenario, status = ctx.args, ctx.scenario, flight.status
@@ -852,7 +853,7 @@ def _report(ctx: LaunchRun, monitor, flight: Flight, codes: dict[str, int]) -> i
         flight.watch,
         scenario.steps,
         scenario.dt,
-        Maneuver(scenario.keyframes),
+        Maneuver(plan_keyframes(scenario, ctx.method)),  # the plan the planner flew (D23)
         flight.cut_reason,
     )
     try:
