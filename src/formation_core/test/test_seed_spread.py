@@ -8,7 +8,8 @@ docs/algorithm.md section 5: phase2 1000, 1003, 1004, 1006-1008 flew agents into
 (1-3 collisions each), phase1 1025, 1067 and phase3 1024, 1029, 1012 kept followers 30-60 m off
 their places for most of the flight (53.6-60.8 % accuracy). The same phase2 seeds then kept
 27.3-34.7 % accuracy because the followers were carried off after the split at the wall; the
-followers' fallback to their own affine targets (D22) lifts them to 38.6-49.8 %.
+followers' fallback to their own affine targets (D22) lifts them to 38.6-49.8 %, and the virtual
+leader's centroid path re-planned round the wall's nearer end (D23) to 87.7-98.0 %.
 """
 
 from __future__ import annotations
@@ -85,6 +86,22 @@ def test_phase2_agents_no_longer_hit_the_wall_and_leave_it(seed: int) -> None:
     wall = scenario.obstacles[0]
     end_clearance = np.asarray(wall.signed_distance(record.p[-1])) - scenario.agent_radius
     assert np.all(end_clearance > 5.0), end_clearance
+
+
+def test_phase2_formation_goes_round_the_wall_with_its_virtual_leader_and_keeps_its_places() -> None:
+    """D23: the plan itself goes round the wall's nearer end. Before, the plan crossed the wall at
+    7 m/s while the agents detoured on their own: 38.6-49.8 % on these seeds (median 42.1 % over
+    100 seeds, 2 of 100 rejoined); with the detoured plan 87.7-98.0 %, every agent back in place."""
+    flights = [_fly_phase2(seed) for seed in PHASE2_SEEDS]
+    accuracy = [metrics["track_accuracy_pct"] for _, _, metrics in flights]
+    assert np.median(accuracy) >= 85.0 and min(accuracy) >= 80.0, accuracy  # the issue's target: median 55 %
+    for scenario, record, _ in flights:
+        final_error = np.linalg.norm(record.p[-1] - record.p_star[-1], axis=1)
+        assert np.all(final_error <= scenario.tracking_tolerance), final_error  # all rejoined
+        # the planned places themselves keep off the wall (the plan goes round it)
+        wall = scenario.obstacles[0]
+        planned = np.asarray(wall.signed_distance(record.p_star.reshape(-1, 2))) - scenario.agent_radius
+        assert planned.min() >= scenario.gains.vl_detour - 1e-6
 
 
 def test_phase2_followers_are_not_carried_off_by_the_split_leaders() -> None:
