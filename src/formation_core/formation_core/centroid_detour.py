@@ -51,7 +51,7 @@ from scipy.ndimage import gaussian_filter1d
 from formation_core.errors import ScenarioError
 from formation_core.maneuver import Keyframe, Maneuver
 
-__all__ = ["DetourPlan", "detour_keyframes", "plan_keyframes"]
+__all__ = ["DetourPlan", "detour_keyframes", "plan_detour", "plan_keyframes"]
 
 #: Grid of the lateral shift search [m].
 SHIFT_STEP = 0.25
@@ -270,7 +270,8 @@ def plan_keyframes(scenario: Any, method: str) -> list[Any]:
 
 def plan_detour(scenario: Any, method: str) -> DetourPlan:
     """:func:`detour_keyframes` with the scenario's obstacles, radius, u_max and gains (see
-    :func:`plan_keyframes`); the plan is computed once per scenario and method."""
+    :func:`plan_keyframes`); computed on every call (about 0.1 s for phase2), the same
+    result for the same scenario and method (deterministic arithmetic, no state)."""
     gains = scenario.gains
     clearance = float(getattr(gains, "vl_detour", 0.0))
     if method != "proposed" or not scenario.virtual_leader or clearance <= 0.0:
