@@ -137,3 +137,31 @@ def report_lines(res: dict) -> list[str]:
             )
     add("")
     return lines
+
+
+def targets(res: dict) -> list[tuple[str, str, bool | None]]:
+    """The targets of signed messages (the same run's signed and ``--insecure`` flights):
+    < 10 % more agent CPU in real time, < 10 % fewer lockstep steps per second."""
+    flights = res.get("flights") or {}
+    out: list[tuple[str, str, bool | None]] = []
+    rt_s, rt_i = flights.get("realtime_signed", {}), flights.get("realtime_insecure", {})
+    if "agent_cores" in rt_s and rt_i.get("agent_cores"):
+        more = rt_s["agent_cores"] / rt_i["agent_cores"] - 1.0
+        out.append(
+            (
+                "signed real-time 7-agent flight: < 10 % more agent CPU than --insecure, same run",
+                f"{100 * more:+.0f} % ({rt_s['agent_cores']:.2f} vs {rt_i['agent_cores']:.2f} cores)",
+                more < 0.10,
+            )
+        )
+    ls_s, ls_i = flights.get("lockstep_signed", {}), flights.get("lockstep_insecure", {})
+    if "steps_per_s" in ls_s and ls_i.get("steps_per_s"):
+        fewer = 1.0 - ls_s["steps_per_s"] / ls_i["steps_per_s"]
+        out.append(
+            (
+                "signed lockstep 7-agent flight: < 10 % fewer steps/s than --insecure, same run",
+                f"{100 * fewer:.0f} % fewer ({ls_s['steps_per_s']:.1f} vs {ls_i['steps_per_s']:.1f} steps/s)",
+                fewer < 0.10,
+            )
+        )
+    return out

@@ -1078,6 +1078,8 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
         jsbsim_lines, jsbsim_targets = report_jsbsim(res["jsbsim"], fmt)
         lines += jsbsim_lines
         targets += jsbsim_targets
+    if "auth" in res:
+        targets += auth_cost.targets(res["auth"])
     add("## Targets")
     add("")
     add("| target | measured | |")
