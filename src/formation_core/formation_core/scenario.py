@@ -28,6 +28,9 @@ from formation_core.environment import MAX_WIND, SEVERITIES, TURBULENCE_MODELS, 
 from formation_core.errors import ScenarioError
 from formation_core.gains import ControllerGains
 from formation_core.obstacles import Obstacle, ObstacleField, obstacle_from_spec
+from formation_core.safe_end import KINDS as SAFE_END_KINDS
+from formation_core.safe_end import TURNS as SAFE_END_TURNS
+from formation_core.safe_end import SafeEnd
 from formation_core.sensors import (
     MAX_ACCEL_SIGMA,
     MAX_LATENCY,
@@ -83,6 +86,7 @@ _TOP_KEYS = (
     "method_default",
     "environment",
     "sensors",
+    "safe_end",
 )
 _REQUIRED_TOP = ("name", "duration", "formation", "initial", "maneuver")
 _SAMPLE_BATCH = 256
@@ -119,6 +123,9 @@ class Scenario:
             for still air (no ``environment:`` block).
         sensors: the navigation sensor model (``formation_core.sensors``), None for
             perfect knowledge of the state (no ``sensors:`` block).
+        safe_end: what the agents fly once no virtual-leader replica is left and the
+            dead-reckoning bound has passed (``formation_core.safe_end``; default straight
+            and level).
         source: the file it was read from (None for a mapping).
         raw: the validated mapping with every default filled in; feeding it
             back to :func:`load_scenario` reproduces this scenario exactly.
@@ -147,6 +154,7 @@ class Scenario:
     method_default: str = "proposed"
     environment: Environment | None = None
     sensors: SensorSpec | None = None
+    safe_end: SafeEnd = field(default_factory=SafeEnd)
     source: str | None = None
     raw: dict[str, Any] = field(default_factory=dict, repr=False)
 
@@ -545,6 +553,23 @@ def _parse_environment(data: Mapping[str, Any]) -> Environment | None:
     return Environment(wind=tuple(float(c) for c in wind), gusts=gusts, turbulence=turbulence)
 
 
+def _parse_safe_end(data: Mapping[str, Any]) -> SafeEnd:
+    """The optional ``safe_end:`` block (formation_core.safe_end): ``kind`` straight (default) or
+    loiter, with a loiter's ``radius`` [m] and ``turn`` (left / right)."""
+    if data.get("safe_end") is None:
+        return SafeEnd()
+    where = "safe_end"
+    spec = mapping(data["safe_end"], where)
+    check_keys(spec, where, ("kind", "radius", "turn"), required=("kind",))
+    kind = choice(spec["kind"], f"{where}.kind", SAFE_END_KINDS)
+    if kind == "straight" and ("radius" in spec or "turn" in spec):
+        extra = sorted(k for k in ("radius", "turn") if k in spec)
+        raise ScenarioError(f"{where}.{extra[0]}", "only a loiter circle has a radius and a turn direction")
+    radius = number(spec.get("radius", SafeEnd.radius), f"{where}.radius", gt=0.0)
+    turn = choice(spec.get("turn", SafeEnd.turn), f"{where}.turn", SAFE_END_TURNS)
+    return SafeEnd(kind=kind, radius=radius, turn=turn)
+
+
 def _parse_sensors(data: Mapping[str, Any], dt: float) -> SensorSpec | None:
     """The optional ``sensors:`` block (formation_core.sensors)."""
     if data.get("sensors") is None:
@@ -762,6 +787,7 @@ def load_scenario(path_or_mapping: str | os.PathLike[str] | Mapping[str, Any]) -
         )
     environment = _parse_environment(data)
     sensors = _parse_sensors(data, dt)
+    safe_end = _parse_safe_end(data)
 
     raw = {
         "name": name,
@@ -787,6 +813,8 @@ def load_scenario(path_or_mapping: str | os.PathLike[str] | Mapping[str, Any]) -
         raw["environment"] = environment.to_spec()
     if sensors is not None:
         raw["sensors"] = sensors.to_spec()
+    if data.get("safe_end") is not None:
+        raw["safe_end"] = safe_end.to_spec()
     return Scenario(
         name=name,
         dt=dt,
@@ -811,6 +839,7 @@ def load_scenario(path_or_mapping: str | os.PathLike[str] | Mapping[str, Any]) -
         method_default=method,
         environment=environment,
         sensors=sensors,
+        safe_end=safe_end,
         source=source,
         raw=raw,
     )
@@ -860,4 +889,6 @@ def scenario_to_mapping(scenario: Scenario) -> dict[str, Any]:
         out["environment"] = scenario.environment.to_spec()
     if scenario.sensors is not None:
         out["sensors"] = scenario.sensors.to_spec()
+    if scenario.safe_end != SafeEnd():
+        out["safe_end"] = scenario.safe_end.to_spec()
     return out
