@@ -21,6 +21,16 @@ Time modes (docs/architecture.md):
 * ``realtime`` — a wall-clock timer at 1/dt steps with the freshest data; a neighbour whose
   last message is older than ``neighbour_timeout`` s is dropped until it speaks again.
 
+With no virtual leader left (no message from any replica for ``vl_timeout`` wall seconds, lockstep
+re-sends included) an agent logs it at once, naming the silent topic, reports DEGRADED from then
+on and flies a :class:`formation_core.safe_end.LeaderlessReference`: the last plan with the
+virtual leader's last sample dead-reckoned for ``dead_reckon_time`` s, then the scenario's
+``safe_end`` (straight and level, or a loiter circle). In lockstep every agent computes that
+reference for step k itself and the swarm steps on, clocked by the agents' states alone (each
+waits for the states of the agents the last sample listed), deterministically, to the end of
+the scenario; the launcher ends the flight as cut short. A virtual leader heard again after that
+is ignored (logged): the agents never mix its samples with their own.
+
 Alone in its process (``python -m agent_node.node``) the node subscribes to every input itself
 and runs its own timer. Several agents in one process (``agent_node.host``, ``formation launch
 --agents-per-process K``) share one :class:`agent_node.shared_inputs.SharedInputs`: it holds the
@@ -45,6 +55,7 @@ from formation_core.control import FormationLaw, needs_affine
 from formation_core.errors import FormationError
 from formation_core.measured_separation import MeasuredSeparation
 from formation_core.obstacles import ObstacleField
+from formation_core.safe_end import LeaderlessReference
 from formation_core.scenario import load_scenario
 from formation_core.tracking import PlanTracking
 from formation_ros.convert import (
@@ -137,6 +148,7 @@ class AgentNode(Node):
         track_kp, track_kv, track_limit = p.track_kp, p.track_kv, p.track_limit
         sep_distance, sep_lag = p.track_sep_distance, p.track_sep_lag
         self.track_clip_along = p.track_clip_along
+        self.vl_timeout, self.dead_reckon_time = p.vl_timeout, p.dead_reckon_time
         reject_changes(self)
         # Steady-clock timers: they must fire while sim time (/clock) stands still waiting for a step.
         self.wall = RosClock(clock_type=ClockType.STEADY_TIME)
@@ -184,6 +196,12 @@ class AgentNode(Node):
         self.states = StepInbox()
         self.vl_inbox = StepInbox()
         self.affine_inbox = StepInbox()
+        self.vl_heard = time.monotonic()  # the newest virtual-leader message (re-sends too) [monotonic s]
+        #: with no virtual leader left: the reference this agent flies, and whom the last sample listed
+        self.leaderless: LeaderlessReference | None = None
+        self.leaderless_listed: list[int] = []
+        self.in_safe_end = False
+        self.ignored_vl = 0
         # replica terms (formation_ros.epoch): a sample of an older term than heard is a stale replica's
         self.vl_gate = EpochGate(names.VIRTUAL_LEADER, self._warn_stale)
         self.affine_gate = EpochGate(names.AFFINE, self._warn_stale)
@@ -316,6 +334,15 @@ class AgentNode(Node):
         self, sample: VirtualLeaderMsgSample, agents: list[int], arrival: float | None = None
     ) -> None:
         """The virtual-leader sample and the agents it counted (``arrival``: monotonic time, default now)."""
+        if self.leaderless is not None:  # the swarm flies on without it: never mix its samples in
+            self.ignored_vl += 1
+            if self.ignored_vl == 1:
+                self.get_logger().warning(
+                    f"uav{self.agent_id}: a virtual-leader sample (step {sample.step}) after flying on without one: "
+                    "ignored (the flight ends without a virtual leader)"
+                )
+            return
+        self.vl_heard = time.monotonic() if arrival is None else arrival
         first = not self.vl_inbox.latest
         self.vl_inbox.put(sample.step, "vl", (sample, agents), time.monotonic() if arrival is None else arrival)
         self.try_advance()
@@ -433,27 +460,39 @@ class AgentNode(Node):
         }
 
     def try_advance(self) -> None:
-        """Lockstep: run step k as soon as everything it needs for k has arrived."""
+        """Lockstep: run step k as soon as everything it needs for k has arrived.
+
+        With no virtual leader left nothing else triggers the next step (its sample is this
+        agent's own): step on while the inputs of the next one are in already."""
+        while self._advance_once() and self.leaderless is not None:
+            pass
+
+    def _advance_once(self) -> bool:
+        """One lockstep step if its inputs are in; True when it was taken."""
         if self.realtime or self.law is None or self.step_k >= self.scenario.steps or self.awaiting_vehicle is not None:
-            return
+            return False
         k = self.step_k
         entry = self.vl_inbox.get(k, "vl")
+        if entry is None and self.leaderless is not None:
+            entry = (self._leaderless_sample(k), self.leaderless_listed)
         if entry is None:
-            return
+            return False
         vl, listed = entry
         expected = [a for a in listed if a != self.agent_id]
         if not self.states.have_all(k, expected):
-            return
+            return False
         wants_affine = self.uses_affine
         affine = self.affine_inbox.get(k, "affine") if wants_affine else None
+        if wants_affine and affine is None and self.leaderless is not None:
+            affine = self.leaderless.affine_at(k * self.dt)
         if wants_affine and affine is None:
-            return
+            return False
         bucket = self.states.at(k)
         measured = None
         if self.separation.active:  # D21: the live neighbours' aircraft at k too, in id order
             flying = sorted(a for a in expected if not bucket[a].crashed)
             if not self.neighbour_vehicles.have_all(k, flying):
-                return
+                return False
             ships = (self.neighbour_vehicles.get(k, a) for a in flying)
             measured = [(np.array(s.p[: self.dim], dtype=float), np.array(s.v[: self.dim], dtype=float)) for s in ships]
         others = self._neighbours(bucket[a] for a in expected)
@@ -474,8 +513,9 @@ class AgentNode(Node):
                 u = self.tracking.command(u, p_k, v_k, *self.measured, along, u_sep, float(self.law.u_max))
             self._command = (u, k * self.dt)
             self.publish_command()
-            return
+            return True
         self._enter_step(k + 1)
+        return True
 
     def _enter_step(self, k: int) -> None:
         """Lockstep: this agent now holds its state k; the inputs of earlier steps go, and it says so."""
@@ -485,6 +525,58 @@ class AgentNode(Node):
         self.affine_inbox.forget_before(k)
         self.neighbour_vehicles.forget_before(k)
         self.publish_state()
+
+    # ------------------------------------------------------------------ no virtual leader left
+    def watch_virtual_leader(self, now: float) -> None:
+        """No message from any virtual-leader replica for ``vl_timeout``: say so and fly on without
+        it (the module's docstring). Lockstep: only while this agent waits for the sample of its
+        step (a flight under way, not ended)."""
+        if self.leaderless is not None or self.law is None or not self.vl_inbox.latest:
+            return
+        silent = now - self.vl_heard
+        if silent <= self.vl_timeout:
+            return
+        done = self.step_k >= self.scenario.steps or self.vl_inbox.get(self.step_k, "vl") is not None
+        if not self.realtime and done:
+            return
+        _, _, (vl, listed) = self.vl_inbox.latest["vl"]
+        latest_affine = self.affine_inbox.latest.get("affine")
+        affine = None if latest_affine is None else latest_affine[2]
+        self.leaderless = LeaderlessReference(
+            vl.t,
+            np.asarray(vl.p, dtype=float),
+            np.asarray(vl.v, dtype=float),
+            np.asarray(vl.a, dtype=float),
+            affine,
+            vl.t if affine is None else affine.t,
+            self.dead_reckon_time,
+            self.scenario.safe_end,
+        )
+        self.leaderless_listed = list(listed)
+        self.get_logger().warning(
+            f"uav{self.agent_id}: no virtual leader left: {names.VIRTUAL_LEADER} silent for {silent:.1f} s (its last "
+            f"sample: step {vl.step}, t = {vl.t:.2f} s); DEGRADED, flying the last plan with the virtual leader "
+            f"dead-reckoned to t = {self.leaderless.t_end:.2f} s, then the safe end: "
+            f"{self.scenario.safe_end.describe()}"
+        )
+        if not self.realtime:
+            self.try_advance()
+
+    def _leaderless_sample(self, k: int):
+        """Lockstep without a virtual leader: the sample of step k this agent computes itself."""
+        t = k * self.dt
+        self._note_safe_end(t)
+        p, v, a = self.leaderless.virtual_leader(t)
+        _, _, (last, _) = self.vl_inbox.latest["vl"]
+        return dataclasses.replace(last, step=k, t=t, p=p, v=v, a=a)
+
+    def _note_safe_end(self, t: float) -> None:
+        if not self.in_safe_end and self.leaderless.in_safe_end(t):
+            self.in_safe_end = True
+            self.get_logger().warning(
+                f"uav{self.agent_id}: t = {t:.2f} s: dead-reckoning bound of {self.dead_reckon_time:g} s reached; "
+                f"flying the safe end: {self.scenario.safe_end.describe()}, the last formation held"
+            )
 
     def ready_to_fly(self, now: float) -> bool:
         """Real time, before the flight: can this agent fly yet? (It reports DEGRADED until then.)
@@ -533,6 +625,7 @@ class AgentNode(Node):
                 self.publish_state(degraded=not self.ready_to_fly(now))
             return
         _, vl_arrival, (vl, _) = self.vl_inbox.latest["vl"]
+        self.watch_virtual_leader(now)
         t_now = vl.t + (now - vl_arrival)
         if not self.started:
             self.started = True
@@ -575,6 +668,8 @@ class AgentNode(Node):
         affine = None
         if self.uses_affine:
             latest = self.affine_inbox.latest.get("affine")
+            if self.leaderless is not None and self.leaderless.affine is not None and latest is not None:
+                latest = (latest[0], latest[1], self.leaderless.affine_at(self.last_stamp))
             if latest is None:
                 # No transform sample yet (the first ones lost, or the planner's writer has not
                 # matched this reader yet): a fixed-wing aircraft cannot wait in place for it
@@ -583,13 +678,20 @@ class AgentNode(Node):
                     self.core.p = self.core.p + self.core.v * h
                 self.publish_state(degraded=True, t=self.last_stamp + h)
                 return
-            affine = advance_affine(latest[2], self.last_stamp - latest[2].t)
+            # with no virtual leader left, latest[2] is the leaderless reference at this time already
+            affine = advance_affine(latest[2], self.last_stamp - latest[2].t) if self.leaderless is None else latest[2]
             stale = stale or now - latest[1] > self.neighbour_timeout
-        vl_p, vl_v = advance_point(vl.p, vl.v, vl.a, self.last_stamp - vl.t)
-        step = RealtimeStep(others, affine, vl_p, vl_v, vl.a, self.last_stamp, h, stale)
+        if self.leaderless is None:
+            vl_p, vl_v = advance_point(vl.p, vl.v, vl.a, self.last_stamp - vl.t)
+            vl_a = vl.a
+        else:  # no virtual leader left: the bounded dead reckoning, then the safe end
+            self._note_safe_end(self.last_stamp)
+            vl_p, vl_v, vl_a = self.leaderless.virtual_leader(self.last_stamp)
+            stale = True
+        step = RealtimeStep(others, affine, vl_p, vl_v, vl_a, self.last_stamp, h, stale)
         if self.inputs is not None and self.inputs.defer(self, step):
             return
-        self.core.step(self.law, others, affine, vl_p, vl_v, vl.a, self.obstacles, self.last_stamp, h)
+        self.core.step(self.law, others, affine, vl_p, vl_v, vl_a, self.obstacles, self.last_stamp, h)
         self.finish_realtime_step(step)
 
     def finish_realtime_step(self, step: RealtimeStep) -> None:
@@ -602,7 +704,9 @@ class AgentNode(Node):
         command of the step being flown, while its aircraft's state has not come back)."""
         if self.realtime:
             self.realtime_tick()
-        elif self._command is not None:
+            return
+        self.watch_virtual_leader(time.monotonic())
+        if self._command is not None:
             self.publish_command()
         else:
             self.publish_state()
@@ -615,7 +719,7 @@ class AgentNode(Node):
         c = self.core
         if c.crashed:
             status = AgentState.STATUS_CRASHED
-        elif degraded:
+        elif degraded or self.leaderless is not None:
             status = AgentState.STATUS_DEGRADED
         else:
             status = AgentState.STATUS_OK

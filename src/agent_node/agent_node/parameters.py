@@ -59,3 +59,16 @@ class AgentParameters:
     )
     neighbour_timeout: float = param(1.0, "real time: drop a neighbour silent for this long [s]", min_value=0.0)
     resend_period: float = param(0.25, "lockstep: re-send the current state while waiting [s]", min_value=0.01)
+    vl_timeout: float = param(
+        3.0,
+        "no virtual-leader message (lockstep re-sends included) for this long: no replica is left (longer "
+        "than the replicas' takeover, takeover_timeout x (replicas - 1)); the agent says so, reports DEGRADED "
+        "and flies on without it [s, wall clock]",
+        min_value=0.1,
+    )
+    dead_reckon_time: float = param(
+        3.0,
+        "with no virtual leader left: fly the last plan, the virtual leader dead-reckoned from its last sample, "
+        "for this long, then the scenario's safe_end (formation_core.safe_end) [s, scenario time]",
+        min_value=0.0,
+    )

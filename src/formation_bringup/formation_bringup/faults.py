@@ -10,7 +10,10 @@ the planner never published were left out silently. This module makes the report
   the whole scenario with every missing sample counted as out of tolerance (a lower bound);
 * every fault it saw (:class:`FaultWatch` for what the launcher sees happen to its processes,
   :func:`faults_from_log` for what the swarm's own messages show: agents the virtual leader
-  stopped listing, followers that report the leader role, steps without a planner sample).
+  stopped listing, followers that report the leader role, steps without a planner sample);
+* what the swarm flew after its last virtual-leader sample, with no replica left
+  (:func:`leaderless_flight`: the agents' states after that sample, their closest approach and
+  collisions; agent_node flies the bounded dead reckoning, then the scenario's safe end).
 
 Steps without an affine sample while the virtual leader ran (the planner dead or silent) are
 scored against the reference the planner would have sent: the scenario's maneuver at the
@@ -29,6 +32,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 from formation_ros.convert import AffineMsgSample
 from formation_ros.flight_log import FlightLog
 from formation_ros.ids import format_ids
@@ -45,7 +49,8 @@ ROLE_LEADER = 0
 class Fault:
     """One fault: ``kind`` (process_exited, agent_dropped, agent_listed_again, leader_promoted,
     virtual_leader_silent, planner_silent, takeover: a replica's first sample in a newer term,
-    ``formation launch --replicas``), who it concerns, scenario time [s] it started (and
+    ``formation launch --replicas``; respawned: ``--respawn`` restarted it; leaderless: the agents
+    flew on with no virtual leader left), who it concerns, scenario time [s] it started (and
     ended, for a silence; None: to the end of the flight) and a human-readable detail."""
 
     kind: str
@@ -88,8 +93,21 @@ class FaultWatch:
         wall = "" if wall_s is None else f", {wall_s:.2f} s wall time into the flight"
         self.faults.append(Fault("process_exited", name, t_s, f"exited with {how}{why}{wall}"))
 
+    def respawned(self, name: str, t_s: float | None, after_s: float) -> None:
+        """``--respawn`` restarted process ``name`` (as a standby) ``after_s`` wall seconds after it died."""
+        self.faults.append(
+            Fault("respawned", name, t_s, f"restarted as a standby (--respawn) {after_s:.2f} s after its exit")
+        )
+
     def dead(self) -> set[str]:
-        return {f.who for f in self.faults if f.kind == "process_exited"}
+        """The processes that exited and were not restarted since."""
+        out: set[str] = set()
+        for f in self.faults:
+            if f.kind == "process_exited":
+                out.add(f.who)
+            elif f.kind == "respawned":
+                out.discard(f.who)
+        return out
 
 
 def ranges(steps: Iterable[int]) -> list[tuple[int, int]]:
@@ -158,6 +176,49 @@ def faults_from_log(log: FlightLog, vl_agents: Mapping[int, list[int]], last_ste
     return out
 
 
+def leaderless_flight(log: FlightLog, dt: float, agent_radius: float) -> dict[str, Any] | None:
+    """What the agents flew after the virtual leader's last sample (none left: agent_node's
+    bounded dead reckoning, then the safe end), from their own states; None if nothing.
+
+    The states after that sample's time are grouped on the step grid (lockstep: the agents' own
+    steps; real time: each state dead-reckoned to the nearest multiple of ``dt``); the closest
+    approach is the smallest distance between two agents at one grid time, a collision a pair
+    closer than ``2 agent_radius`` (as :mod:`formation_core.metrics` counts them)."""
+    if not log.vl:
+        return None
+    last = log.vl[max(log.vl)]
+    grid: dict[int, dict[int, np.ndarray]] = {}
+    degraded: set[int] = set()
+    for bucket in log.states.values():
+        for agent, s in bucket.items():
+            if s.t <= last.t + 1e-9 or s.crashed:
+                continue
+            k = round(s.t / dt)
+            p = np.asarray(s.p, dtype=float) + np.asarray(s.v, dtype=float) * (k * dt - s.t)
+            grid.setdefault(k, {}).setdefault(agent, p)
+            if s.status == 1:  # AgentState.STATUS_DEGRADED
+                degraded.add(agent)
+    if not grid or max(grid) * dt - last.t < 2.0 * dt:  # real time: states run up to a step ahead anyway
+        return None
+    closest, collisions = float("inf"), 0
+    for positions in grid.values():
+        if len(positions) < 2:
+            continue
+        p = np.array(list(positions.values()))
+        d = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2)[np.triu_indices(len(p), 1)]
+        closest = min(closest, float(d.min()))
+        collisions += int(np.sum(d < 2.0 * agent_radius))
+    return {
+        "from_s": last.t,
+        "to_s": max(grid) * dt,
+        "steps": len(grid),
+        "agents": sorted({a for positions in grid.values() for a in positions}),
+        "agents_degraded": sorted(degraded),
+        "closest_approach_m": None if closest == float("inf") else closest,
+        "collisions": collisions,
+    }
+
+
 def coverage(
     reported: list[int], last_step: int, dt: float, accuracy_pct: float | None, filled: list[int]
 ) -> dict[str, Any]:
@@ -187,12 +248,15 @@ def truth_report(
     dt: float,
     maneuver,
     cut_reason: str | None,
+    agent_radius: float | None = None,
 ) -> tuple[dict[str, Any], list[int]]:
     """Faults and cut-short verdict of a flight; fills the planner's missing affine samples into
     ``log`` (:func:`fill_affine_from_maneuver`) so that ``log.record()`` then covers every step
     the virtual leader published. ``cut_reason``: why the launcher ended the flight early (None:
     it ended normally; a flight whose last virtual-leader step is before ``last_step`` is cut
     short all the same); ``maneuver`` None (not known): the planner's missing steps stay missing.
+    ``agent_radius`` given: a flight cut short also reports what the agents flew after the last
+    virtual-leader sample (``leaderless``, :func:`leaderless_flight`, and a ``leaderless`` fault).
     Returns the report's part and the filled steps; complete it with
     :func:`coverage` once the metrics are known."""
     seen = faults_from_log(log, vl_agents, last_step, dt)
@@ -201,11 +265,22 @@ def truth_report(
     if cut_reason is None and newest < last_step:
         cut_reason = f"the virtual leader's last sample is step {newest} of {last_step}"
     t_cut = (log.vl[newest].t if log.vl else 0.0) if cut_reason else None
+    flown = leaderless_flight(log, dt, agent_radius) if cut_reason and agent_radius is not None else None
+    if flown is not None:
+        closest = flown["closest_approach_m"]
+        detail = (
+            f"flew on without a virtual leader to t = {flown['to_s']:.2f} s ({flown['steps']} steps; "
+            f"degraded: {_uavs(flown['agents_degraded'])}): the last plan dead-reckoned, then "
+            f"the safe end; closest approach {'-' if closest is None else f'{closest:.2f} m'}, "
+            f"{flown['collisions']} collision(s)"
+        )
+        seen.append(Fault("leaderless", "agents", flown["from_s"], detail))
     faults = sorted([*watch.faults, *seen], key=lambda f: (f.t_s is None, f.t_s or 0.0))
     report = {
         "complete": cut_reason is None,
         "cut_short": {"t_s": t_cut, "reason": cut_reason} if cut_reason else None,
         "faults": [f.as_dict() for f in faults],
+        "leaderless": flown,
     }
     return report, filled
 
@@ -233,6 +308,10 @@ def report_lines(truth: Mapping[str, Any]) -> list[str]:
     lines.append(f"faults seen: {len(faults)}" if faults else "faults seen: none")
     lines += [f"  {Fault(**f).line()}" for f in faults]
     return lines
+
+
+def _uavs(ids: list[int]) -> str:
+    return f"uav{format_ids(ids)}" if ids else "none"
 
 
 def _pct(value: float | None) -> str:

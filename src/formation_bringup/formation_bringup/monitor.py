@@ -47,6 +47,8 @@ class FlightMonitor(Node):
         self.bad = 0
         self.vl_agents: dict[int, list[int]] = {}
         self.vl_heard: float | None = None  # monotonic time of the newest virtual-leader message (re-sends too)
+        self.newest_state_step = -1  # the newest step of any agent's state
+        self.state_progress: float | None = None  # monotonic time that step was first heard
         self.replicas = 1  # publishers of each singleton topic this swarm has (formation launch --replicas)
         # replica terms (formation_ros.epoch): messages of a stale replica stay out of the log
         self.vl_gate, self.affine_gate = EpochGate(names.VIRTUAL_LEADER), EpochGate(names.AFFINE)
@@ -117,7 +119,18 @@ class FlightMonitor(Node):
         self._guard(lambda m: self.log.add_affine(affine_from_msg(m, self.dim)), msg)
 
     def _on_state(self, msg: AgentState) -> None:
-        self._guard(lambda m: self.log.add_state(agent_state_from_msg(m, self.dim, self.n)), msg)
+        self._guard(self._add_state, msg)
+
+    def _add_state(self, msg: AgentState) -> None:
+        sample = agent_state_from_msg(msg, self.dim, self.n)
+        self.log.add_state(sample)
+        if sample.step > self.newest_state_step:
+            self.newest_state_step, self.state_progress = sample.step, time.monotonic()
+
+    def states_still_for(self) -> float:
+        """Wall seconds since an agent last reported a step newer than every one before (0 before
+        the first): lockstep agents flying on without a virtual leader stop at the scenario's end."""
+        return 0.0 if self.state_progress is None else time.monotonic() - self.state_progress
 
     def _on_alarm(self, msg: Alarm) -> None:
         key = (msg.receiver, msg.topic, msg.sender, int(msg.reason))

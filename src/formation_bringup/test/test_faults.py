@@ -126,3 +126,28 @@ def test_kill_names_must_be_processes_of_the_run() -> None:
         _parse_kills(["uav9@3"], known)
     with pytest.raises(ValueError, match="NAME@SECONDS"):
         _parse_kills(["planner"], known)
+
+
+def test_leaderless_flight_reports_what_the_agents_flew_after_the_last_sample() -> None:
+    """Steps 12-15 flown without the virtual leader, degraded: uav2 comes within 0.6 m of uav1 at
+    step 14 (2 agent radii of 0.5 m is 1 m: one collision), the smallest gap by hand."""
+    from formation_bringup.faults import leaderless_flight
+
+    log, vl_agents = _log(_maneuver())
+    for k in range(VL_LAST + 2, 16):
+        gap = {12: 5.0, 13: 3.0, 14: 0.6, 15: 1.5}[k]
+        for i, x in ((1, 0.0), (2, gap)):
+            log.add_state(AgentSample(i, LEADER, 1, k, k * DT, np.array([x, 7.0]), np.zeros(2), np.zeros(2), 0.0))
+    flown = leaderless_flight(log, DT, agent_radius=0.5)
+    assert flown is not None
+    assert flown["from_s"] == pytest.approx(VL_LAST * DT) and flown["to_s"] == pytest.approx(1.5)
+    assert flown["steps"] == 16 - (VL_LAST + 1) and flown["agents_degraded"] == [1, 2]
+    assert flown["closest_approach_m"] == pytest.approx(0.6) and flown["collisions"] == 1
+    truth, _ = truth_report(log, vl_agents, FaultWatch(), LAST_STEP, DT, _maneuver(), "virtual leader silent", 0.5)
+    assert truth["leaderless"] == flown
+    line = [f for f in truth["faults"] if f["kind"] == "leaderless"]
+    assert line and "1 collision(s)" in line[0]["detail"] and "closest approach 0.60 m" in line[0]["detail"]
+    # a flight that ended normally reports no leaderless part; nor one a step past its last sample
+    assert truth_report(log, vl_agents, FaultWatch(), VL_LAST, DT, _maneuver(), None, 0.5)[0]["leaderless"] is None
+    short, _ = _log(_maneuver())
+    assert leaderless_flight(short, DT, agent_radius=0.5) is None
