@@ -69,3 +69,79 @@ def test_replicas_need_lockstep(tmp_path: Path) -> None:
     path = _short_contrast(tmp_path)
     run = launch(path, tmp_path / "run", domain_for(72), "--mode", "realtime", "--replicas", "2", timeout=60)
     assert run.returncode == 2 and "--replicas: replicated ground nodes run in lockstep only" in run.stderr
+
+
+def test_no_replica_left_the_agents_fly_on_to_the_safe_end_and_the_report_says_so(tmp_path: Path) -> None:
+    """``--replicas 1``, the virtual leader killed mid-flight (lockstep): the agents say so (a log
+    line naming the silent topic), fly the last plan dead-reckoned for ``dead_reckon_time`` (3 s),
+    then the scenario's safe end (a loiter circle here), stepping on by themselves to the
+    scenario's end; the flight ends cut short, exit status 1, with what they flew in the report."""
+    mapping = yaml.safe_load((SCENARIOS / "contrast.yaml").read_text())
+    mapping.update(duration=8.0, safe_end={"kind": "loiter", "radius": 400.0, "turn": "left"})
+    path = write_scenario(tmp_path, "contrast_loiter", mapping)
+    out = tmp_path / "run"
+    extra = ("--max-rate", "10", "--agents-per-process", "7", "--kill", "virtual_leader@2")
+    run = launch(path, out, domain_for(73), *extra, timeout=240)
+    assert run.returncode == 1, run.stderr[-3000:]
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["complete"] is False
+    assert "virtual leader silent" in metrics["cut_short"]["reason"]
+    t_cut = metrics["cut_short"]["t_s"]
+    assert 0.5 < t_cut < 7.0, metrics["cut_short"]
+    died = {f["who"] for f in metrics["faults"] if f["kind"] == "process_exited"}
+    assert died == {"virtual_leader"}, metrics["faults"]
+    flown = metrics["leaderless"]
+    assert flown is not None and flown["from_s"] == pytest.approx(t_cut)
+    assert flown["to_s"] == pytest.approx(8.0)  # on to the scenario's end, never frozen
+    assert flown["agents"] == flown["agents_degraded"] == list(range(1, 8))
+    assert flown["collisions"] == 0 and flown["closest_approach_m"] > 2.0 * 1.0, flown
+    assert any(f["kind"] == "leaderless" for f in metrics["faults"])
+    lines = run.stderr.splitlines()
+    told = [line for line in lines if "no virtual leader left: /formation/virtual_leader silent" in line]
+    assert len(told) == 7, run.stderr[-3000:]  # every agent, once
+    assert any("flying the safe end: a loiter circle of 400 m to the left" in line for line in lines)
+    assert "FLIGHT CUT SHORT" in run.stdout + run.stderr
+
+
+def test_respawned_replicas_rejoin_as_standbys_and_take_over_again_batch_track(tmp_path: Path) -> None:
+    """``--respawn``: the active planner and virtual leader are killed, restarted as standbys that
+    take the current state from the new actives (a ``rejoined as a standby`` line each, never from
+    step 0), and then take over themselves when the others are killed in turn (term 2). The
+    track is still the no-fault batch run's to 1e-6 m, with 0 collisions."""
+    from formation_core.record_io import load_trajectory
+    from formation_core.scenario import load_scenario
+    from formation_core.simulator import simulate
+
+    mapping = yaml.safe_load((SCENARIOS / "contrast.yaml").read_text())
+    mapping["duration"] = 12.0
+    path = write_scenario(tmp_path, "contrast_respawn", mapping)
+    out = tmp_path / "run"
+    extra = ("--max-rate", "10", "--agents-per-process", "7", "--replicas", "2", "--respawn")
+    kills = ("planner@2", "virtual_leader@3", "planner_b@9", "virtual_leader_b@11")
+    run = launch(path, out, domain_for(74), *extra, *(a for k in kills for a in ("--kill", k)), timeout=300)
+    assert run.returncode == 0, run.stderr[-3000:]
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["complete"] is True and metrics["collisions"] == 0
+    died = [f["who"] for f in metrics["faults"] if f["kind"] == "process_exited"]
+    assert sorted(died) == ["planner", "planner_b", "virtual_leader", "virtual_leader_b"], metrics["faults"]
+    respawned = {f["who"] for f in metrics["faults"] if f["kind"] == "respawned"}
+    assert {"planner", "virtual_leader"} <= respawned, metrics["faults"]
+    lines = run.stderr.splitlines()
+    for name in ("planner", "virtual_leader"):
+        rejoined = [line for line in lines if f"[{name}] [" in line and "rejoined as a standby" in line]
+        assert rejoined, run.stderr[-3000:]
+        again = [line for line in lines if f"[{name}] [" in line and "takeover:" in line and "active in term 2" in line]
+        assert again, run.stderr[-3000:]  # the restarted replica took over itself
+    terms = sorted({f["detail"] for f in metrics["faults"] if f["kind"] == "takeover"})
+    assert any("term 2 (was 1)" in d for d in terms), terms
+
+    record = load_trajectory(out / "trajectory.npz")
+    batch = simulate(load_scenario(path), "proposed")
+    assert record.p.shape == batch.p.shape
+    np.testing.assert_allclose(record.p, batch.p, rtol=0, atol=1e-6)
+
+
+def test_respawn_needs_replicas(tmp_path: Path) -> None:
+    path = _short_contrast(tmp_path)
+    run = launch(path, tmp_path / "run", domain_for(75), "--respawn", timeout=60)
+    assert run.returncode == 2 and "--respawn: needs --replicas >= 2" in run.stderr

@@ -25,6 +25,12 @@ sample and serves ``/formation/set_maneuver`` from then on. Terms (``epoch``,
 term, a takeover publishes above every term heard, older terms are ignored and logged
 (virtual-leader samples too), and an active that hears a newer term stands down.
 
+Restarted (``rejoin``: ``formation launch --respawn``, or by hand with ``-p rejoin:=true``), a
+replica starts as a standby whatever its rank, latches nothing, and takes the current plan from
+the active's latched ``/formation/nominal`` (stress, leaders, edges; an agent with a zero stress
+row is not alive) and its maneuver revision from ``/formation/maneuver``, never the scenario's
+start; until it holds the plan it does not take over.
+
 Equations and lemmas are those of the seed paper, "Affine Formation Maneuver Control for
 Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
 DOI 10.3390/app14062292).
@@ -50,12 +56,13 @@ from formation_ros.convert import (
     affine_to_msg,
     agent_state_from_msg,
     keyframes_from_msgs,
+    nominal_from_msg,
     nominal_to_msg,
     obstacles_from_msg,
     to_time,
     virtual_leader_from_msg,
 )
-from formation_ros.epoch import EpochGate, next_epoch, takeover_rank
+from formation_ros.epoch import ReplicaNode
 from formation_ros.inbox import StepInbox
 from formation_ros.params import declare_all, reject_changes
 from formation_ros.run import spin_node
@@ -78,25 +85,26 @@ from formation_msgs.srv import SetManeuver
 from formation_ros import auth, names, qos
 
 
-class AffinePlannerNode(Node):
+class AffinePlannerNode(ReplicaNode, Node):
     def __init__(self) -> None:
         super().__init__(names.PLANNER_NODE)
         p = self.params = declare_all(self, PlannerParameters)
         scenario_path, self.method, self.mode, self.loss_timeout = p.scenario, p.method, p.mode, p.loss_timeout
         precompute_max, self.aggregate_states = p.contingency_max_agents, p.aggregate_states
-        self.replicas, self.replica, self.takeover_timeout = p.replicas, p.replica, p.takeover_timeout
         reject_changes(self)
-        if self.replica >= self.replicas:
-            raise FormationError(f"parameter replica: {self.replica} must be below replicas ({self.replicas})")
-        self.active = self.replica == 0
+        self.init_replica(p.replicas, p.replica, p.takeover_timeout)
+        self.rejoining = p.rejoin  # restarted: a standby without the current plan yet
+        if self.rejoining:
+            if self.replicas == 1:
+                raise FormationError("parameter rejoin: needs replicas > 1 (the plan comes from the active replica)")
+            self.active = False
         self.answered = -1  # standby: the newest step the active published a sample of
         self.answered_at = time.monotonic()
         self.pending_since: float | None = None  # standby: when the oldest unanswered step arrived
         self.vl_step = -1
         self._metrics_msg: FormationMetrics | None = None
-        self.epoch = 0  # the replica term of the affine samples this node publishes
-        self.affine_gate = EpochGate(names.AFFINE, self._warn_stale)
-        self.vl_gate = EpochGate(names.VIRTUAL_LEADER, self._warn_stale)
+        self.affine_gate = self.epoch_gate(names.AFFINE)
+        self.vl_gate = self.epoch_gate(names.VIRTUAL_LEADER)
         if not scenario_path:
             raise FormationError("parameter scenario: a scenario file is required")
         self.scenario = load_scenario(scenario_path)
@@ -134,6 +142,8 @@ class AffinePlannerNode(Node):
         if self.replicas > 1:
             auth.subscription(self, AffineTransform, names.AFFINE, self.on_replica, stream_in)
             auth.subscription(self, ManeuverPlan, names.MANEUVER, self.on_replica_maneuver, qos.LATCHED)
+            if self.rejoining:
+                auth.subscription(self, NominalFormation, names.NOMINAL, self.on_replica_plan, qos.LATCHED)
             # a steady-clock timer: it must fire while sim time (/clock) stands still in lockstep
             wall = RosClock(clock_type=ClockType.STEADY_TIME)
             self.create_timer(min(0.25, self.takeover_timeout / 4), self.take_over_if_silent, clock=wall)
@@ -147,20 +157,13 @@ class AffinePlannerNode(Node):
             )
         self.publish_plan()
         self.publish_maneuver()
-        role = "" if self.replicas == 1 else f"replica {self.replica} of {self.replicas} ({self.role}), "
+        role = f"{self.replica_banner()}, " if self.replicas > 1 else ""
         self.get_logger().info(
             f"{role}plan '{sc.name}': {self.n} agents, leaders {[i + 1 for i in self.leaders]}, "
             f"Lemma 1 rank {report.lemma1_rank}, Lemma 2 rank {report.lemma2_rank} "
             f"(min nontrivial eigenvalue {report.lemma2_min_nontrivial_eigenvalue:.3g}), "
             f"Lemma 3 cond(Omega_ff) {report.lemma3_condition_number:.3g}"
         )
-
-    @property
-    def role(self) -> str:
-        return "active" if self.active else "standby"
-
-    def _warn_stale(self, line: str) -> None:
-        self.get_logger().warning(line, throttle_duration_sec=2.0)
 
     # ------------------------------------------------------------------ replicas
     def on_replica(self, msg: AffineTransform) -> None:
@@ -193,18 +196,38 @@ class AffinePlannerNode(Node):
             return
         self.revision = msg.revision
 
+    def on_replica_plan(self, msg: NominalFormation) -> None:
+        """Restarted: the active's current plan (latched), instead of the scenario's."""
+        if self.active or not self.rejoining:
+            return
+        try:
+            plan = nominal_from_msg(msg)
+        except BadMessage as exc:
+            self.get_logger().error(f"rejoin: ignoring the active's plan: {exc}")
+            return
+        rows = [plan.row_of(i + 1) for i in range(self.n)]
+        self.stress = np.asarray(plan.stress, dtype=float)[np.ix_(rows, rows)]
+        index = [i - 1 for i in plan.agent_ids]  # the plan's rows as this node's 0-based agent indices
+        self.leaders = [index[r] for r in plan.leaders]
+        self.edges = [(index[a], index[b]) for a, b in plan.edges]
+        self.alive = np.any(self.stress != 0.0, axis=1)
+        self.rejoining = False
+        self.get_logger().warning(
+            f"rejoined as a standby: the active's plan, leaders {[i + 1 for i in self.leaders]}, alive "
+            f"uav{[i + 1 for i in range(self.n) if self.alive[i]]}, maneuver revision {self.revision} "
+            f"(wall clock {time.time():.3f})"
+        )
+
     def take_over_if_silent(self) -> None:
         """Standby: a virtual-leader step unanswered by the active for k x ``takeover_timeout`` (k: ``takeover_rank``)
         (measured from the later of the step's arrival and the active's last sample): take over."""
-        if self.active or self.pending_since is None:
+        if self.active or self.pending_since is None or self.rejoining:
             return
         now = time.monotonic()
         silent = now - max(self.pending_since, self.answered_at)
-        if silent < takeover_rank(self.affine_gate.newest, self.replicas, self.replica) * self.takeover_timeout:
+        if not self.takeover_due(self.affine_gate.newest, silent):
             return
-        self.active = True
-        self.epoch = next_epoch(self.affine_gate.newest, self.replicas, self.replica)
-        self.affine_gate.accept(self.epoch)
+        self.affine_gate.accept(self.become_active(self.affine_gate.newest))
         self._affine_msg.epoch = self.epoch
         if self.service is None:
             self.service = self.create_service(SetManeuver, names.SET_MANEUVER, self.on_set_maneuver)

@@ -42,3 +42,9 @@ class PlannerParameters:
         "the standby's place after the active's rank (1, 2, ...) [s]",
         min_value=0.05,
     )
+    rejoin: bool = param(
+        False,
+        "restarted (formation launch --respawn, or by hand): start as a standby whatever the rank and take the "
+        "current plan (stress, leaders, who is alive) and maneuver from the active's latched messages, never "
+        "the scenario's start (needs replicas > 1)",
+    )

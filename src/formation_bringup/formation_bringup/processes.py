@@ -114,7 +114,8 @@ class ProcessGroup:
         return [m.spec.name for m in self.procs if m.proc.poll() is None]
 
     def find(self, name: str) -> Managed:
-        for m in self.procs:
+        """The newest process started as ``name`` (a restarted one replaces its dead predecessor)."""
+        for m in reversed(self.procs):
             if m.spec.name == name:
                 return m
         raise KeyError(name)

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from formation_core.errors import FormationError
+
 
 def next_epoch(newest_heard: int, replicas: int, rank: int) -> int:
     """The term a replica of rank ``rank`` (of ``replicas``) takes over in: the smallest
@@ -59,3 +61,52 @@ class EpochGate:
                 f"{self.newest} ({self.stale} so far): a stale replica"
             )
         return False
+
+
+class ReplicaNode:
+    """What a replicated ground node (planner, virtual leader) adds to its :class:`rclpy.node.Node`:
+    its rank among ``replicas``, whether it is active, the term it publishes in, the stale-term
+    warning of its :class:`EpochGate` s and the takeover test. A mixin: ``class
+    VirtualLeaderNode(ReplicaNode, Node)``; the node calls :meth:`init_replica` from its
+    constructor, after declaring its parameters."""
+
+    replicas: int
+    replica: int
+    takeover_timeout: float
+    active: bool
+    epoch: int
+
+    def init_replica(self, replicas: int, replica: int, takeover_timeout: float) -> None:
+        """Rank ``replica`` of ``replicas`` (rank 0 starts active, in term 0); a rank out of range
+        is refused naming the parameter (FormationError)."""
+        if not 0 <= replica < replicas:
+            raise FormationError(f"parameter replica: {replica} must be below replicas ({replicas})")
+        self.replicas, self.replica, self.takeover_timeout = replicas, replica, takeover_timeout
+        self.active = replica == 0
+        self.epoch = 0
+
+    @property
+    def role(self) -> str:
+        return "active" if self.active else "standby"
+
+    def replica_banner(self) -> str:
+        """``replica r of N (active)`` for the start-up line; empty for a single node."""
+        return "" if self.replicas == 1 else f"replica {self.replica} of {self.replicas} ({self.role})"
+
+    def epoch_gate(self, topic: str) -> EpochGate:
+        """An :class:`EpochGate` for ``topic`` that warns through this node's logger (throttled)."""
+        return EpochGate(topic, self._warn_stale)
+
+    def _warn_stale(self, line: str) -> None:
+        self.get_logger().warning(line, throttle_duration_sec=2.0)  # type: ignore[attr-defined]
+
+    def takeover_due(self, newest_heard: int, silent: float) -> bool:
+        """Standby: has the active (of term ``newest_heard``) been silent ``silent`` seconds long
+        enough for this replica's turn (:func:`takeover_rank` x ``takeover_timeout``)?"""
+        return silent >= takeover_rank(newest_heard, self.replicas, self.replica) * self.takeover_timeout
+
+    def become_active(self, newest_heard: int) -> int:
+        """Take over in the next term of this rank above ``newest_heard`` (:func:`next_epoch`)."""
+        self.active = True
+        self.epoch = next_epoch(newest_heard, self.replicas, self.replica)
+        return self.epoch

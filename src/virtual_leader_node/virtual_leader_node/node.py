@@ -28,6 +28,15 @@ No split brain: every sample carries the publisher's replica term (``epoch``,
 heard. A message of an older term is ignored and logged, and an active that hears a newer term
 stands down to standby (a paused or partitioned active that comes back).
 
+Restarted (``rejoin``: ``formation launch --respawn``, or by hand with ``-p rejoin:=true``), a
+replica starts as a standby whatever its rank and takes the current state from the active's
+samples instead of ticking from step 0: after each sample of step k it holds the core's maneuver
+time ``tau_k + s_k dt`` (the very operation the active's tick did, bit for bit), the speed scale
+``s_k``, the agents the active counted and the step k + 1; the start offset is the leaders' start
+centroid of the scenario, as at step 0. (It cannot shadow by ticking: the agents' states of
+the steps before its start are gone.) When the active falls silent it takes over from there as any
+standby (never from step 0) and ticks on its own.
+
 Equations and lemmas are those of the seed paper, "Affine Formation Maneuver Control for
 Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
 DOI 10.3390/app14062292).
@@ -43,10 +52,17 @@ import numpy as np
 from formation_core.errors import FormationError
 from formation_core.maneuver import Maneuver
 from formation_core.scenario import load_scenario
-from formation_core.virtual_leader import VirtualLeader
+from formation_core.virtual_leader import VirtualLeader, VirtualLeaderSample
 from formation_ros.agent_states import subscribe_agent_states
-from formation_ros.convert import BadMessage, agent_state_from_msg, keyframes_from_msgs, to_time, virtual_leader_to_msg
-from formation_ros.epoch import EpochGate, next_epoch, takeover_rank
+from formation_ros.convert import (
+    BadMessage,
+    agent_state_from_msg,
+    keyframes_from_msgs,
+    to_time,
+    virtual_leader_from_msg,
+    virtual_leader_to_msg,
+)
+from formation_ros.epoch import ReplicaNode
 from formation_ros.inbox import StepInbox
 from formation_ros.params import declare_all, reject_changes
 from formation_ros.run import spin_node
@@ -65,7 +81,7 @@ SNAPSHOTS = 200
 STARVED = 4.0
 
 
-class VirtualLeaderNode(Node):
+class VirtualLeaderNode(ReplicaNode, Node):
     def __init__(self) -> None:
         super().__init__(names.VIRTUAL_LEADER_NODE)
         p = self.params = declare_all(self, VirtualLeaderParameters)
@@ -73,10 +89,14 @@ class VirtualLeaderNode(Node):
         self.startup_timeout, self.agent_timeout = p.startup_timeout, p.agent_timeout
         self.resend_period, self.neighbour_timeout, self.max_rate = p.resend_period, p.neighbour_timeout, p.max_rate
         self.wait_for_subscribers, self.aggregate_states = p.wait_for_subscribers, p.aggregate_states
-        self.replicas, self.replica, self.takeover_timeout = p.replicas, p.replica, p.takeover_timeout
         reject_changes(self)
-        if self.replica >= self.replicas:
-            raise FormationError(f"parameter replica: {self.replica} must be below replicas ({self.replicas})")
+        self.init_replica(p.replicas, p.replica, p.takeover_timeout)
+        self.rejoining = p.rejoin  # restarted: a standby that copies the active's state from its samples
+        self.synced = 0  # rejoining: samples copied so far
+        if self.rejoining:
+            if self.replicas == 1:
+                raise FormationError("parameter rejoin: needs replicas > 1 (the state comes from the active replica)")
+            self.active = False
         # Steady-clock timers: they must fire while sim time (/clock) stands still waiting for a step.
         self.wall = RosClock(clock_type=ClockType.STEADY_TIME)
         if not scenario_path:
@@ -90,11 +110,9 @@ class VirtualLeaderNode(Node):
         self.realtime = self.mode == "realtime"
         if self.realtime and self.replicas > 1:
             raise FormationError("parameter replicas: replicated virtual leaders run in lockstep only (so far)")
-        self.active = self.replica == 0
         self.followed: dict[int, list[int]] = {}  # standby: the active's steps heard, and whom each listed
         self.heard_at: float | None = None  # standby: monotonic time of the active's last sample
-        self.epoch = 0  # the replica term this node publishes in (rank 0 starts active in term 0)
-        self.gate = EpochGate(names.VIRTUAL_LEADER, self._warn_stale)
+        self.gate = self.epoch_gate(names.VIRTUAL_LEADER)
         # replicated: the state before each recent step, to rewind a replica that stands down
         self.snapshots: dict[int, tuple[VirtualLeader | None, set[int], list[int]]] = {}
         self.last_watchdog = time.monotonic()
@@ -123,17 +141,10 @@ class VirtualLeaderNode(Node):
             if self.max_rate > 0.0:
                 self.create_timer(1.0 / self.max_rate, self.try_tick, clock=self.wall)
         self.last_tick = 0.0
-        role = "" if self.replicas == 1 else f", replica {self.replica} of {self.replicas} ({self.role})"
+        role = f", {self.replica_banner()}" if self.replicas > 1 else ""
         self.get_logger().info(
             f"virtual leader: {self.method}, {self.mode}, {n} agents, {self.scenario.steps} steps{role}"
         )
-
-    @property
-    def role(self) -> str:
-        return "active" if self.active else "standby"
-
-    def _warn_stale(self, line: str) -> None:
-        self.get_logger().warning(line, throttle_duration_sec=2.0)
 
     # ------------------------------------------------------------------ inputs
     def on_maneuver(self, msg: ManeuverPlan) -> None:
@@ -164,11 +175,48 @@ class VirtualLeaderNode(Node):
                 f"replica term {msg.epoch} is active (step {msg.step}), above this replica's term {self.epoch}: "
                 f"standing down to standby at step {at}, rewound to step {self.step_k} (wall clock {time.time():.3f})"
             )
+        if self.rejoining and not self._rejoin_from(msg):
+            return  # no maneuver yet, or an old sample of the active's history
         self.heard_at = time.monotonic()
         step = int(msg.step)
         if step >= self.step_k and step not in self.followed:
             self.followed[step] = sorted(int(a) for a in msg.agents)
             self.try_tick()
+
+    def _rejoin_from(self, msg: VirtualLeaderState) -> bool:
+        """Restarted: take the active's state after its sample ``msg`` (see the module's docstring);
+        False while the latched maneuver has not arrived yet (the next sample or re-send retries)."""
+        if self.maneuver is None or int(msg.step) < self.step_k - 1:
+            return False
+        try:
+            vl = virtual_leader_from_msg(msg, self.dim)
+        except BadMessage as exc:
+            self.get_logger().warning(f"rejoin: dropped virtual-leader message: {exc}")
+            return False
+        sc = self.scenario
+        leaders = [sc.p0[i] for i in sorted(sc.leaders)]
+        adaptive = self.method == "proposed" and sc.virtual_leader
+        self.core = VirtualLeader(self.maneuver, sc.nominal, sc.gains, np.mean(leaders, axis=0), adaptive=adaptive)
+        self.core.s = float(vl.speed_scale)
+        self.core.tau = float(vl.tau)
+        self.core.tau += self.core.s * self.dt  # as the active's tick advanced it, bit for bit
+        self.expected = {int(a) for a in msg.agents}
+        self.lost = [a for a in range(1, sc.num_agents + 1) if a not in self.expected]
+        self.last_sample = VirtualLeaderSample(
+            t=vl.t, tau=vl.tau, speed_scale=vl.speed_scale, p=vl.p, v=vl.v, a=vl.a, max_force=float(msg.max_apf_force)
+        )
+        self.last_agents = sorted(self.expected)
+        self.step_k = vl.step + 1
+        self.followed = {k: v for k, v in self.followed.items() if k > vl.step}
+        self.synced += 1
+        if self.synced > 1:
+            return True
+        self.get_logger().warning(
+            f"rejoined as a standby: state from the active's sample of step {vl.step} (term {msg.epoch}, maneuver "
+            f"time {vl.tau:.3f} s, speed scale {vl.speed_scale:.4f}, agents {self.last_agents}); following from "
+            f"step {self.step_k} (wall clock {time.time():.3f})"
+        )
+        return True
 
     def _copy_core(self) -> VirtualLeader | None:
         """A copy of the core's state sharing its (immutable) maneuver."""
@@ -272,11 +320,10 @@ class VirtualLeaderNode(Node):
         if self.active or self.heard_at is None:
             return False
         silent = time.monotonic() - self.heard_at
-        if silent < takeover_rank(self.gate.newest, self.replicas, self.replica) * self.takeover_timeout:
+        if not self.takeover_due(self.gate.newest, silent):
             return False
-        self.active = True
-        self.epoch = next_epoch(self.gate.newest, self.replicas, self.replica)
-        self.gate.accept(self.epoch)
+        self.gate.accept(self.become_active(self.gate.newest))
+        self.rejoining = False  # from now on it ticks on its own
         self.followed.clear()
         self.waiting_since = time.monotonic()
         self.get_logger().warning(

@@ -50,3 +50,9 @@ class VirtualLeaderParameters:
         "(the active re-sends every resend_period while it waits, so silence means death)",
         min_value=0.05,
     )
+    rejoin: bool = param(
+        False,
+        "restarted (formation launch --respawn, or by hand): start as a standby whatever the rank and take the "
+        "current state (maneuver time, speed scale, step, the agents counted) from the active replica's samples, "
+        "never from step 0 (needs replicas > 1)",
+    )

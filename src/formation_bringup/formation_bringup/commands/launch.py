@@ -49,6 +49,9 @@ from formation_bringup.processes import ProcessGroup, ProcessSpec
 from formation_bringup.report import write_outputs
 from formation_bringup.shm import remove_zombies
 
+#: --respawn: how long after a replica's death it is restarted [s] (ros2 launch's respawn_delay)
+RESPAWN_DELAY = 0.5
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("launch", help="fly a scenario as separate ROS 2 processes (one per UAV) and report it")
@@ -147,6 +150,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="run N planners and N virtual leaders (planner, planner_b, ...; virtual_leader, virtual_leader_b, "
         "...): the first active, the others standbys that take over when it falls silent, the flight continuing "
         "from the last completed step (lockstep only so far; default 1: the single nodes)",
+    )
+    p.add_argument(
+        "--respawn",
+        action="store_true",
+        help="restart a planner or virtual-leader replica that dies during the flight (as ros2 launch's respawn, "
+        f"after {RESPAWN_DELAY:g} s): it comes back as a standby that takes the current state from the active "
+        "replica, never the clock or the plan from scratch (needs --replicas >= 2; agents, bridges, vehicles "
+        "and the obstacle server are not restarted)",
     )
     p.add_argument(
         "--vl-silence",
@@ -543,6 +554,7 @@ class LaunchRun:
     realtime: bool
     timeout: float
     began: float = field(default_factory=time.time)  # wall clock [s]: the run's segments are newer
+    respawnable: dict[str, ProcessSpec] = field(default_factory=dict)  # --respawn: name -> how to restart it
 
     @property
     def planners(self) -> list[str]:
@@ -571,6 +583,7 @@ class Flight:
     watch: FaultWatch = field(default_factory=FaultWatch)
     wall: float = 0.0  # the flight's wall time, from its first step (or the start) to the stop [s]
     reached_end: float | None = None  # real time: when the virtual leader's sample reached the end [monotonic s]
+    respawns: list[tuple[str, float, float]] = field(default_factory=list)  # --respawn: (name, due, died) [monotonic s]
 
     def end(self, status: int, reason: str | None = None) -> None:
         self.status, self.cut_reason = status, reason or self.cut_reason
@@ -605,6 +618,10 @@ def _prepare(args: argparse.Namespace) -> LaunchRun | int:
     method = args.method or scenario.method_default
     _parse_kills(args.kill)  # the syntax, before anything starts (the names once the specs exist)
     _parse_pauses(getattr(args, "pause", []))
+    if getattr(args, "respawn", False) and getattr(args, "replicas", 1) < 2:
+        why = "--respawn: needs --replicas >= 2 (a restarted replica takes the current state from an active one)"
+        print(f"formation launch: error: {why}", file=sys.stderr)
+        return 2
     if getattr(args, "replicas", 1) > 1 and args.mode != "lockstep":
         why = "--replicas: replicated ground nodes run in lockstep only (so far)"
         print(f"formation launch: error: {why}", file=sys.stderr)
@@ -697,6 +714,8 @@ def _start_swarm(ctx: LaunchRun):
         )
         specs = vehicles + specs
     specs = ctx.keys.give_keys(place_specs(specs, args.netns, args.external))
+    if getattr(args, "respawn", False):
+        ctx.respawnable = {s.name: s for s in specs if s.name.startswith(RESPAWNED)}
     try:
         known = [s.name for s in specs]
         kills = signal_events(_parse_kills(args.kill, known), _parse_pauses(getattr(args, "pause", []), known))
@@ -748,11 +767,14 @@ def _fly_one_round(ctx: LaunchRun, monitor, group, kills, flight: Flight, bar, s
             continue  # the view is a spectator: the flight goes on without it
         if flight.flight_started is not None:  # a fault of the flight, in the report; the flight goes on
             watch.process_exited(name, code, monitor.scenario_time(), time.monotonic() - flight.flight_started)
+            if name in ctx.respawnable:
+                flight.respawns.append((name, time.monotonic() + RESPAWN_DELAY, time.monotonic()))
         elif code not in (0, -9):
             print(f"formation launch: {name} failed to start: stopping", file=sys.stderr)
             flight.status = 2
     if flight.status:
         return True
+    _respawn_due(ctx, monitor, group, flight)
     # Signed runs refuse every message not signed with this run's roster, so another swarm (or a
     # rogue) on the domain cannot mix into the log; only an insecure run must stop.
     foreign = None if ctx.keys.secure else monitor.foreign_swarm()
@@ -779,7 +801,10 @@ def _fly_one_round(ctx: LaunchRun, monitor, group, kills, flight: Flight, bar, s
                     watch.kill(name)
                 group.signal(name, sig)
                 kills.remove(event)
-        if monitor.vl_silent_for() > silence:
+        # lockstep: agents with no virtual leader left fly on by themselves to the scenario's end
+        # (agent_node: the bounded dead reckoning, then the safe end): the report says what they flew
+        flying_on = not ctx.realtime and monitor.states_still_for() < LEADERLESS_GRACE
+        if monitor.vl_silent_for() > silence and not flying_on:
             reason = f"virtual leader silent for more than {silence:g} s (wall time)"
             print(f"formation launch: {reason}: ending the flight", file=sys.stderr)
             flight.end(1, reason)
@@ -807,6 +832,19 @@ def _fly_one_round(ctx: LaunchRun, monitor, group, kills, flight: Flight, bar, s
         flight.end(1, f"wall-clock limit {ctx.timeout:.0f} s reached")
         return True
     return False
+
+
+def _respawn_due(ctx: LaunchRun, monitor, group: ProcessGroup, flight: Flight) -> None:
+    """``--respawn``: restart the dead replicas whose delay has passed, as standbys (``rejoin:=true``)."""
+    now = time.monotonic()
+    for event in [e for e in flight.respawns if e[1] <= now]:
+        flight.respawns.remove(event)
+        name, _, died = event
+        spec = ctx.respawnable[name]
+        print(f"formation launch: respawning {name} as a standby (--respawn)", file=sys.stderr)
+        group.start(ProcessSpec(name, [*spec.argv, "-p", "rejoin:=true"], spec.env))
+        monitor.replicas += 1  # the dead one's publisher may linger in the graph until its lease ends
+        flight.watch.respawned(name, monitor.scenario_time(), now - died)
 
 
 def _stop(ctx: LaunchRun, monitor, group: ProcessGroup, flight: Flight) -> dict[str, int]:
@@ -854,6 +892,7 @@ def _report(ctx: LaunchRun, monitor, flight: Flight, codes: dict[str, int]) -> i
         scenario.dt,
         Maneuver(scenario.keyframes),
         flight.cut_reason,
+        scenario.agent_radius,
     )
     try:
         record = monitor.log.record()
@@ -958,6 +997,11 @@ SPECTATORS = ("recorder", "view")
 #: [s] real time: how long the flight waits after the virtual leader's last sample for the
 #: planner's answer to it
 END_GRACE = 1.0
+#: --respawn: the processes restarted when they die (replicas: planner, planner_b, virtual_leader, ...)
+RESPAWNED = ("planner", "virtual_leader")
+#: [s] lockstep, virtual leader silent: the flight ends once no agent has reported a new step for
+#: this long (the agents fly on without it to the scenario's end, agent_node's safe end)
+LEADERLESS_GRACE = 1.0
 VIEW_READY_TIMEOUT = 30.0  # [s] the view imports rclpy and the Foxglove SDK before it listens
 
 
