@@ -117,7 +117,9 @@ def test_respawned_replicas_rejoin_as_standbys_and_take_over_again_batch_track(t
     path = write_scenario(tmp_path, "contrast_respawn", mapping)
     out = tmp_path / "run"
     extra = ("--max-rate", "10", "--agents-per-process", "7", "--replicas", "2", "--respawn")
-    kills = ("planner@2", "virtual_leader@3", "planner_b@9", "virtual_leader_b@11")
+    # the second kills leave the restarted replicas 10 s to start (3.4 and 4.8 s measured at load 11-19, more
+    # than 8 s in a suite run at load 19: a replica not back by then is no standby, and the flight is cut short)
+    kills = ("planner@2", "virtual_leader@2.5", "planner_b@12", "virtual_leader_b@12.5")
     run = launch(path, out, domain_for(74), *extra, *(a for k in kills for a in ("--kill", k)), timeout=300)
     assert run.returncode == 0, run.stderr[-3000:]
     metrics = json.loads((out / "metrics.json").read_text())

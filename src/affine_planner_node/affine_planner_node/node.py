@@ -29,7 +29,9 @@ Restarted (``rejoin``: ``formation launch --respawn``, or by hand with ``-p rejo
 replica starts as a standby whatever its rank, latches nothing, and takes the current plan from
 the active's latched ``/formation/nominal`` (stress, leaders, edges; an agent with a zero stress
 row is not alive) and its maneuver revision from ``/formation/maneuver``, never the scenario's
-start; until it holds the plan it does not take over.
+start; until it holds the plan it does not take over. It skips the start-up's contingency
+re-plans (seconds on a loaded machine: it must be back as a standby quickly), so a loss after it
+took over is solved when it happens (an SDP solve instead of a cache hit; the same plan).
 
 Equations and lemmas are those of the seed paper, "Affine Formation Maneuver Control for
 Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
@@ -148,7 +150,8 @@ class AffinePlannerNode(ReplicaNode, Node):
             wall = RosClock(clock_type=ClockType.STEADY_TIME)
             self.create_timer(min(0.25, self.takeover_timeout / 4), self.take_over_if_silent, clock=wall)
         self.contingency = ContingencyPlans(sc.nominal, sc.edges)
-        if 0 < self.n <= precompute_max:
+        # restarted: back as a standby at once; a loss is then solved when it happens (no cache)
+        if 0 < self.n <= precompute_max and not self.rejoining:
             t0 = time.monotonic()
             feasible = self.contingency.precompute(self.leaders, self.alive)
             self.get_logger().info(

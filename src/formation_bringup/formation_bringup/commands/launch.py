@@ -15,7 +15,10 @@ any process of the run, the planner and the virtual leader included, without end
 a virtual leader silent for ``--vl-silence`` seconds ends it as cut short. ``--pause NAME@T+D``
 stops a process for D seconds (a hung replica that comes back). ``--replicas N`` (lockstep) runs N
 planners and N virtual leaders, one active, the others standbys that take over from the last
-completed step (docs/reliability.md, "Replicated planner and virtual leader").
+completed step (docs/reliability.md, "Replicated planner and virtual leader"); ``--respawn``
+restarts a dead replica as a standby that takes the current state from the active. With no
+virtual leader left the agents fly on by themselves (a bounded dead reckoning, then the
+scenario's safe end) and the report says what they flew (``leaderless``).
 
 Every run gets its own ROS domain (``--domain``, default: a free one, leased for the run by
 :mod:`formation_bringup.domains`) with
@@ -165,7 +168,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         default=VL_SILENCE_LIMIT,
         metavar="SECONDS",
         help=f"end the flight as cut short (exit status 1) once the virtual leader has been silent this long "
-        f"(default {VL_SILENCE_LIMIT:g} s; a lockstep virtual leader re-sends every 0.25 s while it waits)",
+        f"(default {VL_SILENCE_LIMIT:g} s; a lockstep virtual leader re-sends every 0.25 s while it waits); in "
+        "lockstep only once the agents, flying on without it to their safe end, have stopped stepping for 1 s",
     )
     p.add_argument(
         "--netns",
