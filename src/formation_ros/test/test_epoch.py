@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import pytest
-from formation_ros.epoch import EpochGate, next_epoch, takeover_rank
+from formation_core.errors import FormationError
+from formation_ros.epoch import EpochGate, ReplicaNode, next_epoch, takeover_rank
 
 
 @pytest.mark.parametrize("replicas", [1, 2, 3, 5])
@@ -40,3 +41,39 @@ def test_takeover_rank_orders_the_standbys_after_the_active_and_gives_each_its_o
         standbys = [r for r in range(replicas) if r != active]
         assert sorted(waits[r] for r in standbys) == list(range(1, replicas)), (heard, waits)
         assert waits[(active + 1) % replicas] == 1
+
+
+class _Logger:
+    def __init__(self) -> None:
+        self.lines: list[tuple[str, float]] = []
+
+    def warning(self, line: str, throttle_duration_sec: float = 0.0) -> None:
+        self.lines.append((line, throttle_duration_sec))
+
+
+class _Replica(ReplicaNode):
+    """ReplicaNode on a stand-in for rclpy's Node (only get_logger is used)."""
+
+    def __init__(self) -> None:
+        self.logger = _Logger()
+
+    def get_logger(self) -> _Logger:
+        return self.logger
+
+
+def test_replica_node_ranks_takes_over_in_its_own_turn_and_term() -> None:
+    node = _Replica()
+    node.init_replica(3, 2, 1.0)
+    assert not node.active and node.epoch == 0 and node.role == "standby"
+    assert node.replica_banner() == "replica 2 of 3 (standby)"
+    # active rank 0 (term 0): rank 2 waits two timeouts, as takeover_rank says
+    assert not node.takeover_due(0, 1.9) and node.takeover_due(0, 2.0)
+    assert node.become_active(4) == next_epoch(4, 3, 2) == 5 and node.active and node.role == "active"
+    gate = node.epoch_gate("/formation/affine")
+    assert gate.accept(5) and not gate.accept(3)
+    assert node.logger.lines and "term 3, older than the current term 5" in node.logger.lines[0][0]
+    single = _Replica()
+    single.init_replica(1, 0, 1.0)
+    assert single.active and single.replica_banner() == ""
+    with pytest.raises(FormationError, match="parameter replica: 2 must be below replicas"):
+        _Replica().init_replica(2, 2, 1.0)
