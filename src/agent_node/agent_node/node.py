@@ -29,7 +29,9 @@ virtual leader's last sample dead-reckoned for ``dead_reckon_time`` s, then the 
 reference for step k itself and the swarm steps on, clocked by the agents' states alone (each
 waits for the states of the agents the last sample listed), deterministically, to the end of
 the scenario; the launcher ends the flight as cut short. A virtual leader heard again after that
-is ignored (logged): the agents never mix its samples with their own.
+is ignored in lockstep (logged): the agents never mix its samples with the steps they took
+without it; in real time (no step to agree on) the agent follows it again (a starved or restarted
+virtual leader).
 
 Alone in its process (``python -m agent_node.node``) the node subscribes to every input itself
 and runs its own timer. Several agents in one process (``agent_node.host``, ``formation launch
@@ -334,7 +336,13 @@ class AgentNode(Node):
         self, sample: VirtualLeaderMsgSample, agents: list[int], arrival: float | None = None
     ) -> None:
         """The virtual-leader sample and the agents it counted (``arrival``: monotonic time, default now)."""
-        if self.leaderless is not None:  # the swarm flies on without it: never mix its samples in
+        if self.leaderless is not None and self.realtime:  # real time: no step to agree on, follow it again
+            self.get_logger().warning(
+                f"uav{self.agent_id}: the virtual leader is heard again (step {sample.step}, t = {sample.t:.2f} s): "
+                "following it again"
+            )
+            self.leaderless, self.in_safe_end = None, False
+        if self.leaderless is not None:  # lockstep: the swarm steps on without it: never mix its samples in
             self.ignored_vl += 1
             if self.ignored_vl == 1:
                 self.get_logger().warning(
