@@ -65,12 +65,6 @@ def test_killed_planner_and_paused_virtual_leader_are_replaced_without_split_bra
     np.testing.assert_allclose(record.p, batch.p, rtol=0, atol=1e-6)
 
 
-def test_replicas_need_lockstep(tmp_path: Path) -> None:
-    path = _short_contrast(tmp_path)
-    run = launch(path, tmp_path / "run", domain_for(72), "--mode", "realtime", "--replicas", "2", timeout=60)
-    assert run.returncode == 2 and "--replicas: replicated ground nodes run in lockstep only" in run.stderr
-
-
 def test_no_replica_left_the_agents_fly_on_to_the_safe_end_and_the_report_says_so(tmp_path: Path) -> None:
     """``--replicas 1``, the virtual leader killed mid-flight (lockstep): the agents say so (a log
     line naming the silent topic), fly the last plan dead-reckoned for ``dead_reckon_time`` (3 s),

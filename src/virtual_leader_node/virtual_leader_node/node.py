@@ -28,6 +28,12 @@ No split brain: every sample carries the publisher's replica term (``epoch``,
 heard. A message of an older term is ignored and logged, and an active that hears a newer term
 stands down to standby (a paused or partitioned active that comes back).
 
+In real time a standby cannot shadow by ticking (the active ticks on the freshest forces, which
+no other process sees alike): it copies the active's state from each sample as a restarted one
+does (below), with the active's clock (``started_at`` = arrival - t), and takes over when no
+sample came for ``takeover_rank x takeover_timeout`` (``formation launch`` passes 0.3 s in real
+time), continuing the clock from the step that is due.
+
 Restarted (``rejoin``: ``formation launch --respawn``, or by hand with ``-p rejoin:=true``), a
 replica starts as a standby whatever its rank and takes the current state from the active's
 samples instead of ticking from step 0: after each sample of step k it holds the core's maneuver
@@ -108,8 +114,6 @@ class VirtualLeaderNode(ReplicaNode, Node):
         self.expected: set[int] = set(range(1, n + 1))
         self.lost: list[int] = []
         self.realtime = self.mode == "realtime"
-        if self.realtime and self.replicas > 1:
-            raise FormationError("parameter replicas: replicated virtual leaders run in lockstep only (so far)")
         self.followed: dict[int, list[int]] = {}  # standby: the active's steps heard, and whom each listed
         self.heard_at: float | None = None  # standby: monotonic time of the active's last sample
         self.gate = self.epoch_gate(names.VIRTUAL_LEADER)
@@ -175,18 +179,18 @@ class VirtualLeaderNode(ReplicaNode, Node):
                 f"replica term {msg.epoch} is active (step {msg.step}), above this replica's term {self.epoch}: "
                 f"standing down to standby at step {at}, rewound to step {self.step_k} (wall clock {time.time():.3f})"
             )
-        if self.rejoining and not self._rejoin_from(msg):
+        if (self.rejoining or self.realtime) and not self._rejoin_from(msg):
             return  # no maneuver yet, or an old sample of the active's history
         self.heard_at = time.monotonic()
         step = int(msg.step)
-        if step >= self.step_k and step not in self.followed:
+        if not self.realtime and step >= self.step_k and step not in self.followed:
             self.followed[step] = sorted(int(a) for a in msg.agents)
             self.try_tick()
 
     def _rejoin_from(self, msg: VirtualLeaderState) -> bool:
         """Restarted: take the active's state after its sample ``msg`` (see the module's docstring);
         False while the latched maneuver has not arrived yet (the next sample or re-send retries)."""
-        if self.maneuver is None or int(msg.step) < self.step_k - 1:
+        if self.maneuver is None or (not self.realtime and int(msg.step) < self.step_k - 1):
             return False
         try:
             vl = virtual_leader_from_msg(msg, self.dim)
@@ -207,9 +211,10 @@ class VirtualLeaderNode(ReplicaNode, Node):
         )
         self.last_agents = sorted(self.expected)
         self.step_k = vl.step + 1
+        self.started_at = time.monotonic() - vl.t  # real time: the active's clock, as heard here
         self.followed = {k: v for k, v in self.followed.items() if k > vl.step}
         self.synced += 1
-        if self.synced > 1:
+        if self.synced > 1 or not self.rejoining:
             return True
         self.get_logger().warning(
             f"rejoined as a standby: state from the active's sample of step {vl.step} (term {msg.epoch}, maneuver "
@@ -379,6 +384,13 @@ class VirtualLeaderNode(ReplicaNode, Node):
         followers would chase a leader frame that lags their own physics.
         """
         now = time.monotonic()
+        if self.replicas > 1:
+            starved = now - self.last_watchdog > STARVED * self.dt
+            self.last_watchdog = now
+            if starved and self.heard_at is not None:  # this process was not scheduled: nobody was silent
+                self.heard_at = now
+            if not self.active and not self.take_over_if_silent():
+                return  # a standby copies the active's state from its samples (on_replica)
         fresh = self.states.fresh(now, self.neighbour_timeout)
         if self.step_k == 0:
             if self.pub.get_subscription_count() < self.wait_for_subscribers:

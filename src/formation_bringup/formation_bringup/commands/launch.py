@@ -54,6 +54,8 @@ from formation_bringup.shm import remove_zombies
 
 #: --respawn: how long after a replica's death it is restarted [s] (ros2 launch's respawn_delay)
 RESPAWN_DELAY = 0.5
+#: --replicas in real time: a standby takes over after this silence of the active [s] (samples come every dt)
+REALTIME_TAKEOVER = 0.3
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -152,7 +154,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         metavar="N",
         help="run N planners and N virtual leaders (planner, planner_b, ...; virtual_leader, virtual_leader_b, "
         "...): the first active, the others standbys that take over when it falls silent, the flight continuing "
-        "from the last completed step (lockstep only so far; default 1: the single nodes)",
+        f"from the last completed step (lockstep; in real time after {REALTIME_TAKEOVER:g} s of silence, from the "
+        "step that is due; default 1: the single nodes)",
     )
     p.add_argument(
         "--respawn",
@@ -293,6 +296,8 @@ def node_specs(
     planners, leaders = [], []
     for rank in range(replicas):
         rep = [] if replicas == 1 else ["-p", f"replicas:={replicas}", "-p", f"replica:={rank}"]
+        if replicas > 1 and mode == "realtime":  # the takeover <= 0.5 s after the last sample
+            rep += ["-p", f"takeover_timeout:={REALTIME_TAKEOVER}"]
         planners.append(
             ProcessSpec(
                 replica_name("planner", rank),
@@ -624,10 +629,6 @@ def _prepare(args: argparse.Namespace) -> LaunchRun | int:
     _parse_pauses(getattr(args, "pause", []))
     if getattr(args, "respawn", False) and getattr(args, "replicas", 1) < 2:
         why = "--respawn: needs --replicas >= 2 (a restarted replica takes the current state from an active one)"
-        print(f"formation launch: error: {why}", file=sys.stderr)
-        return 2
-    if getattr(args, "replicas", 1) > 1 and args.mode != "lockstep":
-        why = "--replicas: replicated ground nodes run in lockstep only (so far)"
         print(f"formation launch: error: {why}", file=sys.stderr)
         return 2
     domain_lease = lease_for_run(args.domain, os.getpid() + random.randrange(100))  # one swarm per domain
