@@ -36,6 +36,6 @@ def test_no_issue_numbers_and_no_paths_outside_the_repository() -> None:
         f"{p.relative_to(ROOT)}: {m.group(0)}"
         for p in texts
         if p.is_file() and p.name != "test_references.py"
-        for m in re.finditer(r"\bissues? \d+\b|\.\./shared/seeds", p.read_text())
+        for m in re.finditer(r"\bissues? \d+\b|\.\./shared/seeds", p.read_text(), re.IGNORECASE)
     ]
     assert bad == []

@@ -1,4 +1,4 @@
-"""Issue 17, item 5: a ground process killed in flight, and a report that tells the truth.
+"""A ground process killed in flight, and a report that tells the truth.
 
 * ``--kill virtual_leader@T`` (lockstep): the launcher ends the flight once the virtual leader
   has been silent for ``--vl-silence`` seconds, exits 1, and metrics.json says the flight was

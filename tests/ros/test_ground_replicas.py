@@ -1,4 +1,4 @@
-"""Issue 17, items 1-2: replicated planner and virtual leader, a deterministic takeover in lockstep.
+"""Replicated planner and virtual leader, a deterministic takeover in lockstep.
 
 ``formation launch --replicas 2`` starts ``planner``, ``planner_b``, ``virtual_leader`` and
 ``virtual_leader_b``; the first of each is active, the ``_b`` ones shadow it unpublished. One
