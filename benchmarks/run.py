@@ -54,6 +54,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import auth_cost  # benchmarks/auth_cost.py, section "auth"
+import replica_cost  # benchmarks/replica_cost.py, section "replicas"
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -768,6 +769,7 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
     add("python benchmarks/run.py --sections realtime --realtime-sizes 50 --agents-per-process 25,50 --domain 150")
     add("python benchmarks/run.py --sections view       # the Foxglove view's cost (not in the default run)")
     add("python benchmarks/run.py --sections jsbsim   # JSBSim: batch RTF, launch vs point-mass (domains 230-231)")
+    add("python benchmarks/run.py --sections replicas # --replicas 2 against 1 in real time, CPU (domains 225-226)")
     add("```")
     add("")
     add("It rewrites this file, `docs/benchmarks_scaling.png` and `benchmarks/results/latest.json`. The ROS")
@@ -1080,6 +1082,8 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
         targets += jsbsim_targets
     if "auth" in res:
         targets += auth_cost.targets(res["auth"])
+    if "replicas" in res:
+        targets += replica_cost.targets(res["replicas"])
     add("## Targets")
     add("")
     add("| target | measured | |")
@@ -1089,6 +1093,8 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
     add("")
     if "auth" in res:
         lines.extend(auth_cost.report_lines(res["auth"]))
+    if "replicas" in res:
+        lines.extend(replica_cost.report_lines(res["replicas"]))
     add("## Other commands")
     add("")
     add("* `python benchmarks/check_identical.py --save before.npz` on the old code, then `--check before.npz`")
@@ -1117,7 +1123,7 @@ def int_list(text: str) -> list[int]:
     return values
 
 
-SECTIONS = ("batch", "scaling", "lockstep", "realtime", "sweep", "view", "auth", "jsbsim")
+SECTIONS = ("batch", "scaling", "lockstep", "realtime", "sweep", "view", "auth", "jsbsim", "replicas")
 
 
 def keep_sections(res: dict, ran: set[str], previous: Path) -> None:
@@ -1141,8 +1147,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer repeats, steps and agents (about 3 minutes)")
     ap.add_argument(
         "--sections",
-        default="batch,scaling,lockstep,realtime,sweep,auth,jsbsim",
-        help="comma-separated subset of batch,scaling,lockstep,realtime,sweep,view,auth,jsbsim (default: all but view)",
+        default="batch,scaling,lockstep,realtime,sweep,auth,jsbsim,replicas",
+        help=f"comma-separated subset of {','.join(SECTIONS)} (default: all but view)",
     )
     ap.add_argument("--out", type=Path, default=DOCS / "benchmarks.md", help="report to write")
     ap.add_argument("--domain", type=int, default=None, help="first ROS_DOMAIN_ID of the ROS runs (default 180)")
@@ -1211,6 +1217,10 @@ def main(argv: list[str] | None = None) -> int:
             res["auth"] = {"messages": auth_cost.bench_messages(500 if quick else 2000)}
             res["auth"]["flights"] = auth_cost.bench_flights(
                 run_launch, write_generated, base + 40, work, 5.0 if quick else 10.0
+            )
+        if "replicas" in sections:
+            res["replicas"] = replica_cost.bench_replicas(
+                run_launch, write_generated, base + 45, work, 8.0 if quick else 20.0
             )
     res["load_after"] = loadavg()
     keep_sections(res, sections, args.results)
