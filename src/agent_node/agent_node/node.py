@@ -69,6 +69,7 @@ from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 
+from agent_node import realtime_tracking
 from agent_node.parameters import AgentParameters
 from formation_msgs.msg import AffineTransform, AgentState, NominalFormation, ObstacleArray, VirtualLeaderState
 from formation_ros import auth, names, qos
@@ -159,10 +160,15 @@ class AgentNode(Node):
         # An external plant (the MAVLink bridge) reports its aircraft's own crash.
         self.core.simulate_crashes = self.plant != "external"
         self.tracking = PlanTracking(track_kp, track_kv, track_limit)
-        if self.tracking.active and (self.plant != "external" or self.mode != "lockstep"):
-            raise FormationError("parameter track_kp/track_kv: plan tracking needs plant external and mode lockstep")
+        if self.tracking.active and self.plant != "external":
+            raise FormationError("parameter track_kp/track_kv: plan tracking needs plant external")
         #: plan tracking: the aircraft's measured state (p, v) at the step being planned
         self.measured = (self.core.p.copy(), self.core.v.copy())
+        #: plan tracking in real time: the plan's state at the start of the tick's step, and the
+        #: command of the latest tick (agent_node.realtime_tracking)
+        self._plan_before: tuple[np.ndarray, np.ndarray] | None = None
+        self._tracked_u: np.ndarray | None = None
+        self._held_at: np.ndarray | None = None  # ... and the position its vehicle holds before it flies
         #: D21: the separation between the aircraft, on the neighbours' measured vehicle_state
         #: (u_max: the law's, set with the plan); their samples by step
         radius = float(self.scenario.agent_radius)
@@ -367,7 +373,8 @@ class AgentNode(Node):
             self.accept_flown_step(sample)
 
     def on_neighbour_vehicle(self, msg: AgentState, arrival: float | None = None) -> None:
-        """D21, lockstep: a neighbour's aircraft as its bridge measures it (``vehicle_state`` step k)."""
+        """D21: a neighbour's aircraft as its bridge measures it (``vehicle_state``: lockstep step
+        k; real time its newest sample, received at monotonic time ``arrival``)."""
         try:
             sample = agent_state_from_msg(msg, self.dim, self.scenario.num_agents)
         except BadMessage as exc:
@@ -378,7 +385,9 @@ class AgentNode(Node):
             return
         arrival = time.monotonic() if arrival is None else arrival
         self.neighbour_vehicles.put(sample.step, sample.agent_id, sample, arrival)
-        if sample.step == self.step_k:
+        if self.realtime:  # the newest sample of each neighbour is all a tick reads (its latest)
+            self.neighbour_vehicles.forget_before(sample.step)
+        elif sample.step == self.step_k:
             self.try_advance()
 
     def accept_flown_step(self, sample: AgentSample) -> None:
@@ -558,8 +567,13 @@ class AgentNode(Node):
                     self.core.crash()
                 self.publish_state()
                 return
-            self.core.p, self.core.v = advance_point(meas.p, meas.v, meas.a, now - arrival)
-            self.last_stamp, h = t_now, self.dt  # plan one step ahead from the measured state
+            if self.tracking.active:  # D20 in real time: the plan flies on, the aircraft tracks it
+                h = self._realtime_plan_step(meas, now - arrival, t_now)
+                if h is None:
+                    return
+            else:
+                self.core.p, self.core.v = advance_point(meas.p, meas.v, meas.a, now - arrival)
+                self.last_stamp, h = t_now, self.dt  # plan one step ahead from the measured state
         else:
             h = min(t_now - self.last_stamp, 3.0 * self.dt)
             if h < 0.2 * self.dt:
@@ -579,7 +593,7 @@ class AgentNode(Node):
                 # No transform sample yet (the first ones lost, or the planner's writer has not
                 # matched this reader yet): a fixed-wing aircraft cannot wait in place for it
                 # (its followers would fly into it), so it coasts at its current velocity.
-                if self.plant != "external":
+                if self.plant != "external" or self.tracking.active:  # (with D20: the plan coasts)
                     self.core.p = self.core.p + self.core.v * h
                 self.publish_state(degraded=True, t=self.last_stamp + h)
                 return
@@ -592,9 +606,68 @@ class AgentNode(Node):
         self.core.step(self.law, others, affine, vl_p, vl_v, vl.a, self.obstacles, self.last_stamp, h)
         self.finish_realtime_step(step)
 
+    def _realtime_plan_step(self, meas: AgentSample, age: float, t_now: float) -> float | None:
+        """Plan tracking in real time (agent_node.realtime_tracking): the plan's step of this tick
+        (None: the plan is already a step ahead), the aircraft's newest measured state ``meas``
+        (received ``age`` s ago) extrapolated to the plan's time as ``self.measured``."""
+        p, v, a = (np.array(x[: self.dim], dtype=float) for x in (meas.p, meas.v, meas.a))
+        if self._plan_before is None:
+            self._held_at = p
+        if self._held_at is not None and np.array_equal(p, self._held_at):
+            # The vehicle holds its initial state until it flies its first setpoint (docs/mavlink.md,
+            # "Start (real time)"): until its telemetry shows it moving the plan starts over from it,
+            # not extrapolated (it stands still whatever its velocity says).
+            self.core.p, self.core.v = p, v
+            self.last_stamp = t_now
+        else:
+            self._held_at = None
+        h = realtime_tracking.plan_step(self.last_stamp, t_now, self.dt)
+        if h is None:
+            return None
+        self.measured = realtime_tracking.measured_at(p, v, a, age, self.last_stamp, t_now)
+        self._plan_before = (self.core.p.copy(), self.core.v.copy())
+        return h
+
+    def _neighbour_aircraft(self, t_plan: float) -> list[tuple[np.ndarray, np.ndarray]]:
+        """D21 in real time: the live neighbours' newest measured aircraft (within
+        ``neighbour_timeout``), extrapolated to the plan's time ``t_plan``, in id order."""
+        now = time.monotonic()
+        t_now = self.vl_clock(now)
+        out = []
+        for agent_id in sorted(self.neighbour_vehicles.latest):
+            _, arrival, s = self.neighbour_vehicles.latest[agent_id]
+            if s.crashed or now - arrival > self.neighbour_timeout:
+                continue
+            p, v, a = (np.array(x[: self.dim], dtype=float) for x in (s.p, s.v, s.a))
+            out.append(realtime_tracking.measured_at(p, v, a, now - arrival, t_plan, t_now))
+        return out
+
+    def vl_clock(self, now: float) -> float:
+        """Real time: the scenario time at monotonic ``now`` (the virtual leader's newest stamp plus its age)."""
+        _, vl_arrival, (vl, _) = self.vl_inbox.latest["vl"]
+        return vl.t + (now - vl_arrival)
+
     def finish_realtime_step(self, step: RealtimeStep) -> None:
-        """After the core stepped from ``step.t`` by ``step.h``: count it and publish the new state."""
+        """After the core stepped from ``step.t`` by ``step.h``: count it and publish the new state
+        (with plan tracking, D20, the plan's, and the aircraft's tracking command)."""
         self.step_k += 1
+        if self.tracking.active and self._plan_before is not None and self.law is not None and not self.core.crashed:
+            along = self.law.u_along if self.track_clip_along else None
+            sep = dataclasses.replace(self.separation, u_max=float(self.law.u_max))
+            neighbours = self._neighbour_aircraft(step.t) if sep.active else []
+            self._tracked_u = realtime_tracking.tracking_command(
+                self.tracking,
+                self._plan_before,
+                self.core.v,
+                step.h,
+                self.measured,
+                along,
+                sep,
+                neighbours,
+                self.obstacles,
+                step.t,
+                float(self.law.u_max),
+            )
         self.publish_state(degraded=step.stale, t=step.t + step.h)
 
     def on_timer(self) -> None:
@@ -638,7 +711,8 @@ class AgentNode(Node):
         if self.inputs is not None:  # the other agents of this process get it without DDS
             self.inputs.publish_local(self._state_msg)
         if self.realtime or self.plant != "external":  # lockstep external: publish_command only
-            self._send_command(c.u, t)
+            # real time with plan tracking (D20): the tracking command of the latest tick
+            self._send_command(c.u if self._tracked_u is None else self._tracked_u, t)
 
     def publish_command(self) -> None:
         """Lockstep, plant: external: the command of the step being flown, stamped with its start."""

@@ -9,6 +9,7 @@ a forged sample, and it collects the swarm's alarms for the report.
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 from formation_ros.agent_states import subscribe_agent_states
 from formation_ros.convert import (
@@ -30,6 +31,27 @@ from formation_msgs.msg import AffineTransform, AgentState, Alarm, NominalFormat
 from formation_ros import auth, names, qos
 
 
+class WallToScenario:
+    """Real time: the scenario time of a wall-clock stamp (``vehicle_state``: the bridges run on the
+    system clock, the swarm on the virtual leader's scenario time).
+
+    Each virtual-leader sample, stamped with its scenario time t and received at wall time w,
+    bounds the offset ``w - t`` from above by its delivery delay; the smallest seen is the
+    estimate (on one host the clocks are one, so the error is the fastest delivery's delay)."""
+
+    def __init__(self) -> None:
+        self.offset: float | None = None
+
+    def observe(self, wall: float, scenario_t: float) -> None:
+        """A virtual-leader sample of scenario time ``scenario_t`` received at ``wall``."""
+        off = wall - scenario_t
+        self.offset = off if self.offset is None else min(self.offset, off)
+
+    def scenario_time(self, wall: float) -> float | None:
+        """The scenario time of the wall-clock stamp ``wall`` (None before the first sample)."""
+        return None if self.offset is None else wall - self.offset
+
+
 class FlightMonitor(Node):
     """Feeds a :class:`formation_ros.flight_log.FlightLog` from the swarm's topics."""
 
@@ -44,6 +66,8 @@ class FlightMonitor(Node):
         self.n = num_agents
         self.dim = dim
         self.log = FlightLog(realtime=realtime)
+        # real time, the aircraft's track: vehicle_state is stamped on the wall clock
+        self.wall_clock = WallToScenario() if realtime and vehicle_states else None
         self.bad = 0
         self.vl_agents: dict[int, list[int]] = {}
         self.vl_heard: float | None = None  # monotonic time of the newest virtual-leader message (re-sends too)
@@ -63,8 +87,9 @@ class FlightMonitor(Node):
             names.AFFINE: auth.subscription(self, AffineTransform, names.AFFINE, self._on_affine, stream_in),
         }
         if vehicle_states:
+            on_vehicle = self._on_state if self.wall_clock is None else self._on_vehicle_state
             for j in range(1, num_agents + 1):
-                auth.subscription(self, AgentState, names.vehicle_state(j), self._on_state, stream_in)
+                auth.subscription(self, AgentState, names.vehicle_state(j), on_vehicle, stream_in)
         else:
             subscribe_agent_states(
                 self, num_agents, self._on_state, stream_in, aggregate, realtime, aggregate_qos=stream_in
@@ -107,6 +132,8 @@ class FlightMonitor(Node):
             self.log.vl_agents.setdefault(sample.step, self.vl_agents[sample.step])
             self.log.add_virtual_leader(sample)
             self.vl_heard = time.monotonic()
+            if self.wall_clock is not None:
+                self.wall_clock.observe(time.time(), sample.t)
 
         self._guard(add, msg)
 
@@ -118,6 +145,18 @@ class FlightMonitor(Node):
 
     def _on_state(self, msg: AgentState) -> None:
         self._guard(lambda m: self.log.add_state(agent_state_from_msg(m, self.dim, self.n)), msg)
+
+    def _on_vehicle_state(self, msg: AgentState) -> None:
+        """Real time, plan tracking: an aircraft's measured state, re-stamped in scenario time
+        (dropped before the swarm's clock is heard)."""
+
+        def add(m: AgentState) -> None:
+            sample = agent_state_from_msg(m, self.dim, self.n)
+            t = self.wall_clock.scenario_time(sample.t)
+            if t is not None:
+                self.log.add_state(replace(sample, t=t))
+
+        self._guard(add, msg)
 
     def _on_alarm(self, msg: Alarm) -> None:
         key = (msg.receiver, msg.topic, msg.sender, int(msg.reason))

@@ -344,10 +344,12 @@ def plant_spec(args: argparse.Namespace, scenario_path: str):
     their plans and the aircraft track them (plan tracking, deviation D20: ``JSBSIM_TRACK_KP``,
     ``JSBSIM_TRACK_KV``; the bridges' mismatch integrator on the load factor only), the
     aircraft kept apart on their measured states (deviation D21: from ``JSBSIM_SEP_FACTOR`` x 2
-    agent radii of the scenario, allowing for ``JSBSIM_SEP_LAG``). Plan
-    tracking is lockstep only: with ``args.mode`` "realtime" the agents re-plan from the measured
-    state and the bridges integrate on every axis (``JSBSIM_REALTIME_MISMATCH_KI``), as before
-    D20. The scenario's ``environment`` section sets the wind and turbulence."""
+    agent radii of the scenario, allowing for ``JSBSIM_SEP_LAG``), in lockstep and in real time
+    alike (``args.mode`` "realtime": the agents track from the newest telemetry,
+    agent_node.realtime_tracking). The point-mass vehicle tracks its plan in real time only
+    (``POINT_MASS_REALTIME_TRACK_KP``, ``POINT_MASS_REALTIME_TRACK_KV``: its lag is the chain's
+    latency); in lockstep it re-plans from its measured state, which equals the ideal plant's.
+    The scenario's ``environment`` section sets the wind and turbulence."""
     from mavlink_bridge.batch import PlantSpec
 
     airframes = repo_root() / "scenarios" / "airframes"
@@ -362,8 +364,6 @@ def plant_spec(args: argparse.Namespace, scenario_path: str):
             "estimate_wind": True,
             "environment": str(Path(scenario_path).resolve()),
         }
-        if getattr(args, "mode", "lockstep") == "realtime":
-            return PlantSpec(**common, mismatch_ki=JSBSIM_REALTIME_MISMATCH_KI)
         return PlantSpec(
             **common,
             mismatch_ki=JSBSIM_MISMATCH_KI,
@@ -375,14 +375,21 @@ def plant_spec(args: argparse.Namespace, scenario_path: str):
             track_sep_lag=JSBSIM_SEP_LAG,
         )
     airframe = args.airframe or airframes / "aerobatic.yaml"
-    return PlantSpec(fdm="point-mass", airframe=str(Path(airframe).resolve()), physics_rate=LOCKSTEP_PHYSICS_RATE)
+    tracking = {}
+    if getattr(args, "mode", "lockstep") == "realtime":
+        tracking = {
+            "track_kp": POINT_MASS_REALTIME_TRACK_KP,
+            "track_kv": POINT_MASS_REALTIME_TRACK_KV,
+            "track_limit": POINT_MASS_REALTIME_TRACK_LIMIT,
+        }
+    return PlantSpec(
+        fdm="point-mass", airframe=str(Path(airframe).resolve()), physics_rate=LOCKSTEP_PHYSICS_RATE, **tracking
+    )
 
 
 #: --fdm jsbsim: JSBSim's integration rate (divides the 20 ms substep) and the bridges' mismatch integrator.
 JSBSIM_PHYSICS_RATE = 100.0
 JSBSIM_MISMATCH_KI = 0.0
-#: --fdm jsbsim --mode realtime (no plan tracking): the mismatch integrators on every axis.
-JSBSIM_REALTIME_MISMATCH_KI = 1.0
 #: --fdm jsbsim: the mismatch integrator on the load factor alone (the vertical part): the c172x's
 #: lift at idle is below the identified model's, and without it the aircraft dives in weather.
 JSBSIM_MISMATCH_KI_VERTICAL = 1.0
@@ -398,6 +405,13 @@ JSBSIM_TRACK_LIMIT = 3.0
 #: (63 % of a step after 0.9 s, docs/jsbsim.md) [s]; measured over 20 seeds (docs/jsbsim.md).
 JSBSIM_SEP_FACTOR = 2.0
 JSBSIM_SEP_LAG = 0.9
+#: --fdm point-mass --mode realtime: plan tracking (D20) of the point-mass vehicle, whose attitude
+#: follows its setpoint at once: its lag is the chain's latency (telemetry at 20 Hz, the agents'
+#: 10 Hz ticks, DDS and UDP hops: 0.1-0.2 s), so the loop can be tighter than the c172x's
+#: (kv > tau kp with a factor 8 at tau 0.2 s); measured on phase3 (docs/mavlink.md).
+POINT_MASS_REALTIME_TRACK_KP = 1.0
+POINT_MASS_REALTIME_TRACK_KV = 2.0
+POINT_MASS_REALTIME_TRACK_LIMIT = 5.0
 
 
 def _agent_radius(scenario_path: str) -> float:
@@ -658,9 +672,9 @@ def _start_swarm(ctx: LaunchRun):
     # read every /uav<i>/state.
     aggregate = aggregates_states(args.mode, getattr(args, "agents_per_process", 1)) and not ctx.keys.secure
     plant = plant_spec(args, ctx.scenario_path) if args.plant == "mavlink" else None
-    # Plan tracking (deviation D20, lockstep only): the agents' states are their plans, the
-    # aircraft's measured states are the track
-    agent_parameters = plant.agent_parameters() if plant is not None and not ctx.realtime else {}
+    # Plan tracking (deviation D20): the agents' states are their plans, the aircraft's measured
+    # states are the track
+    agent_parameters = plant.agent_parameters() if plant is not None else {}
     monitor = FlightMonitor(scenario.num_agents, scenario.dim, ctx.realtime, aggregate, bool(agent_parameters))
     monitor.replicas = getattr(args, "replicas", 1)
 
