@@ -29,8 +29,9 @@ class AgentParameters:
     )
     track_kp: float = param(
         0.0,
-        "plant: external, lockstep: plan tracking (deviation D20): fly the plan as on the ideal plant and "
-        "command its acceleration plus kp (p_plan - p) + kv (v_plan - v) [1/s^2]; 0 with track_kv 0: off",
+        "plant: external: plan tracking (deviation D20): fly the plan as on the ideal plant and command its "
+        "acceleration plus kp (p_plan - p) + kv (v_plan - v) [1/s^2] (real time: from the newest vehicle_state "
+        "extrapolated to the plan's time); 0 with track_kv 0: off",
         min_value=0.0,
         max_value=100.0,
     )

@@ -83,6 +83,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         default="c172x",
         help="--fdm jsbsim: JSBSim aircraft (default c172x); bridges use scenarios/airframes/<aircraft>.yaml",
     )
+    p.add_argument(
+        "--no-plan-tracking",
+        dest="plan_tracking",
+        action="store_false",
+        help="--plant mavlink --mode realtime: the agents re-plan every tick from their aircraft's measured state "
+        "instead of tracking their plans (deviation D20), as before D20 in real time (a comparison)",
+    )
     p.add_argument("--signing-key", default=None, help="--plant mavlink: MAVLink 2 signing key file for every link")
     p.add_argument(
         "--vehicles-per-process",
@@ -353,6 +360,7 @@ def plant_spec(args: argparse.Namespace, scenario_path: str):
     from mavlink_bridge.batch import PlantSpec
 
     airframes = repo_root() / "scenarios" / "airframes"
+    realtime = getattr(args, "mode", "lockstep") == "realtime"
     if args.fdm == "jsbsim":
         airframe = args.airframe or airframes / f"{args.aircraft.lower()}.yaml"
         common = {
@@ -364,6 +372,8 @@ def plant_spec(args: argparse.Namespace, scenario_path: str):
             "estimate_wind": True,
             "environment": str(Path(scenario_path).resolve()),
         }
+        if realtime and not getattr(args, "plan_tracking", True):
+            return PlantSpec(**common, mismatch_ki=JSBSIM_REPLAN_MISMATCH_KI)
         return PlantSpec(
             **common,
             mismatch_ki=JSBSIM_MISMATCH_KI,
@@ -376,11 +386,13 @@ def plant_spec(args: argparse.Namespace, scenario_path: str):
         )
     airframe = args.airframe or airframes / "aerobatic.yaml"
     tracking = {}
-    if getattr(args, "mode", "lockstep") == "realtime":
+    if realtime and getattr(args, "plan_tracking", True):
         tracking = {
             "track_kp": POINT_MASS_REALTIME_TRACK_KP,
             "track_kv": POINT_MASS_REALTIME_TRACK_KV,
             "track_limit": POINT_MASS_REALTIME_TRACK_LIMIT,
+            "track_sep_distance": JSBSIM_SEP_FACTOR * 2.0 * _agent_radius(scenario_path),
+            "track_sep_lag": POINT_MASS_REALTIME_SEP_LAG,
         }
     return PlantSpec(
         fdm="point-mass", airframe=str(Path(airframe).resolve()), physics_rate=LOCKSTEP_PHYSICS_RATE, **tracking
@@ -390,6 +402,9 @@ def plant_spec(args: argparse.Namespace, scenario_path: str):
 #: --fdm jsbsim: JSBSim's integration rate (divides the 20 ms substep) and the bridges' mismatch integrator.
 JSBSIM_PHYSICS_RATE = 100.0
 JSBSIM_MISMATCH_KI = 0.0
+#: --fdm jsbsim --mode realtime --no-plan-tracking (re-planning from the measured state, as before
+#: D20 in real time): the mismatch integrators on every axis.
+JSBSIM_REPLAN_MISMATCH_KI = 1.0
 #: --fdm jsbsim: the mismatch integrator on the load factor alone (the vertical part): the c172x's
 #: lift at idle is below the identified model's, and without it the aircraft dives in weather.
 JSBSIM_MISMATCH_KI_VERTICAL = 1.0
@@ -409,9 +424,10 @@ JSBSIM_SEP_LAG = 0.9
 #: follows its setpoint at once: its lag is the chain's latency (telemetry at 20 Hz, the agents'
 #: 10 Hz ticks, DDS and UDP hops: 0.1-0.2 s), so the loop can be tighter than the c172x's
 #: (kv > tau kp with a factor 8 at tau 0.2 s); measured on phase3 (docs/mavlink.md).
-POINT_MASS_REALTIME_TRACK_KP = 1.0
-POINT_MASS_REALTIME_TRACK_KV = 2.0
-POINT_MASS_REALTIME_TRACK_LIMIT = 5.0
+POINT_MASS_REALTIME_TRACK_KP = 4.0
+POINT_MASS_REALTIME_TRACK_KV = 4.0
+POINT_MASS_REALTIME_TRACK_LIMIT = 10.0
+POINT_MASS_REALTIME_SEP_LAG = 0.2
 
 
 def _agent_radius(scenario_path: str) -> float:
@@ -621,6 +637,10 @@ def _prepare(args: argparse.Namespace) -> LaunchRun | int:
     _parse_pauses(getattr(args, "pause", []))
     if getattr(args, "replicas", 1) > 1 and args.mode != "lockstep":
         why = "--replicas: replicated ground nodes run in lockstep only (so far)"
+        print(f"formation launch: error: {why}", file=sys.stderr)
+        return 2
+    if not getattr(args, "plan_tracking", True) and (args.plant != "mavlink" or args.mode != "realtime"):
+        why = "--no-plan-tracking: only with --plant mavlink --mode realtime (lockstep tracks as the batch chain does)"
         print(f"formation launch: error: {why}", file=sys.stderr)
         return 2
     domain_lease = lease_for_run(args.domain, os.getpid() + random.randrange(100))  # one swarm per domain

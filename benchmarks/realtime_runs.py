@@ -1,0 +1,128 @@
+"""Repeated real-time flights through MAVLink, against the ideal plant (docs/mavlink.md, "Real-time runs").
+
+    python benchmarks/realtime_runs.py scenarios/phase3.yaml --runs 10
+    python benchmarks/realtime_runs.py scenarios/c172x_obstacles.yaml --runs 10 --fdm jsbsim --aircraft c172x
+
+Flies ``formation launch SCENARIO --plant mavlink --mode realtime`` (with ``--fdm``/``--aircraft``
+and any ``--launch-arg``) ``runs`` times, one flight at a time, each in its own ROS domain and
+output directory, and reads each run's ``metrics.json``: the aircraft's track accuracy (the
+bridges' measured ``vehicle_state``), the ideal plant's on the same scenario, the collisions and
+the closest approach. The machine's 1-minute load (``os.getloadavg``) before and after each run
+is printed with it: a real-time flight shares the cores with everything else running, so its
+numbers are only comparable between runs at like loads. The summary gives the accuracy's median,
+p10 and minimum, the median's gap to the ideal plant, the collision-free runs and the smallest
+closest approach; ``--json FILE`` also writes every run.
+
+Each run takes about a minute on 2 cores (the flight's 40 s, the swarm's start and the ideal
+plant's 20 perturbed batch runs of the launcher's report).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def flight(scenario: str, out: Path, domain: int, extra: list[str], timeout: float) -> dict:
+    """One real-time flight; its metrics with the machine's load around it (``error`` on failure)."""
+    cmd = [sys.executable, "-m", "formation_bringup.cli", "launch", scenario, "--plant", "mavlink"]
+    cmd += ["--mode", "realtime", "--out", str(out), "--domain", str(domain), "--no-figures", *extra]
+    load_before = os.getloadavg()[0]
+    try:
+        run = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+    except subprocess.TimeoutExpired:
+        return {"error": f"timed out after {timeout:g} s", "load_before": load_before}
+    row: dict = {"load_before": load_before, "load_after": os.getloadavg()[0], "returncode": run.returncode}
+    metrics_file = out / "metrics.json"
+    if run.returncode != 0 or not metrics_file.exists():
+        row["error"] = (run.stderr or run.stdout)[-800:]
+        return row
+    m = json.loads(metrics_file.read_text())
+    row.update(
+        accuracy=m["track_accuracy_pct_mavlink"],
+        ideal=m["ideal_track_accuracy_pct"],
+        collisions=m["collisions_mavlink"],
+        closest=m["min_interagent_distance_m"],
+        clearance=m.get("min_obstacle_clearance_m"),
+    )
+    return row
+
+
+def summary(rows: list[dict]) -> dict:
+    """Median, p10 and minimum accuracy, the median's gap to the ideal plant, collision-free runs."""
+    ok = [r for r in rows if "error" not in r]
+    if not ok:
+        return {"runs": len(rows), "flown": 0}
+    acc = np.array([r["accuracy"] for r in ok])
+    ideal = float(np.median([r["ideal"] for r in ok]))
+    return {
+        "runs": len(rows),
+        "flown": len(ok),
+        "median_pct": float(np.median(acc)),
+        "p10_pct": float(np.percentile(acc, 10)),
+        "min_pct": float(acc.min()),
+        "ideal_pct": ideal,
+        "median_gap_pts": ideal - float(np.median(acc)),
+        "collision_free": sum(1 for r in ok if r["collisions"] == 0),
+        "closest_min_m": float(min(r["closest"] for r in ok)),
+        "load_median": float(np.median([r["load_before"] for r in ok])),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("scenario", help="scenario YAML file")
+    ap.add_argument("--runs", type=int, default=10, help="flights (default 10)")
+    ap.add_argument("--fdm", choices=("point-mass", "jsbsim"), default="point-mass")
+    ap.add_argument("--aircraft", default=None, help="--fdm jsbsim: JSBSim aircraft (launcher default c172x)")
+    ap.add_argument("--launch-arg", action="append", default=[], help="a further `formation launch` argument")
+    ap.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "150")), help="ROS domain")
+    ap.add_argument("--timeout", type=float, default=600.0, help="wall-clock limit of one flight [s]")
+    ap.add_argument("--json", type=Path, default=None, help="also write every run and the summary here")
+    ap.add_argument("--keep", type=Path, default=None, help="keep each run's output directory under this one")
+    args = ap.parse_args(argv)
+    if args.runs < 1:
+        ap.error("--runs: must be >= 1")
+    if not Path(args.scenario).is_file():
+        ap.error(f"scenario: {args.scenario} is not a file")
+    extra = ["--fdm", args.fdm] + (["--aircraft", args.aircraft] if args.aircraft else []) + args.launch_arg
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="realtime_runs_") as tmp:
+        for i in range(args.runs):
+            out = (args.keep if args.keep is not None else Path(tmp)) / f"run{i}"
+            row = flight(args.scenario, out, args.domain, extra, args.timeout)
+            rows.append(row)
+            if "error" in row:
+                print(f"run {i + 1}: FAILED (load {row['load_before']:.1f}): {row['error']}", flush=True)
+                continue
+            print(
+                f"run {i + 1}: {row['accuracy']:.2f} % (ideal {row['ideal']:.2f} %), {row['collisions']} collision(s), "
+                f"closest {row['closest']:.2f} m, load {row['load_before']:.1f} -> {row['load_after']:.1f}",
+                flush=True,
+            )
+    s = summary(rows)
+    if s["flown"]:
+        print(
+            f"{args.scenario} ({args.fdm}), {s['flown']} of {s['runs']} flown: "
+            f"accuracy median {s['median_pct']:.2f} %, p10 {s['p10_pct']:.2f} %, min {s['min_pct']:.2f} % "
+            f"(ideal plant {s['ideal_pct']:.2f} %, median gap {s['median_gap_pts']:.2f} points); "
+            f"collision-free {s['collision_free']} of {s['flown']}; closest approach min {s['closest_min_m']:.2f} m; "
+            f"load median {s['load_median']:.1f}"
+        )
+    if args.json is not None:
+        record = {"scenario": args.scenario, "extra": extra, "runs": rows, "summary": s}
+        args.json.write_text(json.dumps(record, indent=1))
+    return 0 if s["flown"] == s["runs"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
