@@ -32,6 +32,19 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def kept_time(trajectory: Path) -> float:
+    """How much of the wall clock the vehicles flew: the distance the aircraft covered over the
+    distance their own velocities say they covered (sum over agents and steps of |p_k+1 - p_k|
+    over (|v_k| + |v_k+1|) dt / 2). 1.0: the vehicles kept real time; below: their physics fell
+    behind the wall clock (a loaded machine drops the backlog, docs/mavlink.md)."""
+    d = np.load(trajectory)
+    p, v, t = d["p"], d["v"], d["t"]
+    moved = np.linalg.norm(np.diff(p, axis=0), axis=2).sum()
+    speed = np.linalg.norm(v, axis=2)
+    said = (0.5 * (speed[1:] + speed[:-1]) * np.diff(t)[:, None]).sum()
+    return float(moved / said) if said > 0 else float("nan")
+
+
 def flight(scenario: str, out: Path, domain: int, extra: list[str], timeout: float) -> dict:
     """One real-time flight; its metrics with the machine's load around it (``error`` on failure)."""
     cmd = [sys.executable, "-m", "formation_bringup.cli", "launch", scenario, "--plant", "mavlink"]
@@ -53,6 +66,7 @@ def flight(scenario: str, out: Path, domain: int, extra: list[str], timeout: flo
         collisions=m["collisions_mavlink"],
         closest=m["min_interagent_distance_m"],
         clearance=m.get("min_obstacle_clearance_m"),
+        kept_time=kept_time(out / "trajectory.npz"),
     )
     return row
 
@@ -75,6 +89,7 @@ def summary(rows: list[dict]) -> dict:
         "collision_free": sum(1 for r in ok if r["collisions"] == 0),
         "closest_min_m": float(min(r["closest"] for r in ok)),
         "load_median": float(np.median([r["load_before"] for r in ok])),
+        "kept_time_min": float(min(r["kept_time"] for r in ok)),
     }
 
 
@@ -106,7 +121,8 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             print(
                 f"run {i + 1}: {row['accuracy']:.2f} % (ideal {row['ideal']:.2f} %), {row['collisions']} collision(s), "
-                f"closest {row['closest']:.2f} m, load {row['load_before']:.1f} -> {row['load_after']:.1f}",
+                f"closest {row['closest']:.2f} m, vehicles kept {row['kept_time']:.3f} of real time, "
+                f"load {row['load_before']:.1f} -> {row['load_after']:.1f}",
                 flush=True,
             )
     s = summary(rows)
@@ -116,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
             f"accuracy median {s['median_pct']:.2f} %, p10 {s['p10_pct']:.2f} %, min {s['min_pct']:.2f} % "
             f"(ideal plant {s['ideal_pct']:.2f} %, median gap {s['median_gap_pts']:.2f} points); "
             f"collision-free {s['collision_free']} of {s['flown']}; closest approach min {s['closest_min_m']:.2f} m; "
-            f"load median {s['load_median']:.1f}"
+            f"vehicles kept >= {s['kept_time_min']:.3f} of real time; load median {s['load_median']:.1f}"
         )
     if args.json is not None:
         record = {"scenario": args.scenario, "extra": extra, "runs": rows, "summary": s}
