@@ -82,10 +82,12 @@ def test_phase3_flies_through_mavlink_in_real_time(tmp_path: Path) -> None:
     assert 0.0 <= spread[0] <= spread[1] <= spread[2] <= 100.0
     assert "Traceback" not in run.stderr
     if metrics["collisions_mavlink"]:
-        # A known defect, not a flake of the test: on a quiet machine this flight collided in 6 of
-        # 8 runs (2026-12-20: 1-3 collisions in the converging first seconds, 41 % against the ideal
-        # plant's 66 %); real time through MAVLink still re-plans from the lagging measured state
-        # (plan tracking, D20, is lockstep-only). Reported as an expected failure, with the numbers.
+        # A known defect, not a flake of the test. Before real-time plan tracking this flight
+        # collided in 6 of 8 quiet-machine runs (2026-12-20: 1-3 collisions while converging, 41 %
+        # against the ideal plant's 66 %). With it (D20/D21 in real time, agent_node.realtime_tracking)
+        # the full phase3 reached 63-89 % against 88.4 % on a loaded machine, but still collided in
+        # most runs, with the machine's scheduling stalls (docs/mavlink.md, "Real time with plan
+        # tracking"). Reported as an expected failure, with the numbers.
         pytest.xfail(
             f"real time through MAVLink: {metrics['collisions_mavlink']} collision(s), closest approach "
             f"{metrics['min_interagent_distance_m']:.2f} m, {metrics['track_accuracy_pct_mavlink']:.1f} % vs ideal "

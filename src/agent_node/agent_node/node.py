@@ -19,7 +19,12 @@ Time modes (docs/architecture.md):
   publishes as its state k + 1. Its one-step prediction is never published: the swarm sees the
   aircraft.
 * ``realtime`` — a wall-clock timer at 1/dt steps with the freshest data; a neighbour whose
-  last message is older than ``neighbour_timeout`` s is dropped until it speaks again.
+  last message is older than ``neighbour_timeout`` s is dropped until it speaks again. With
+  ``plant: external`` the agent plans one step from its aircraft's measured state, dead-reckoned
+  to the tick; with plan tracking (``track_kp``/``track_kv``, deviation D20) it instead flies
+  its own plan one control step ahead of the clock and commands the plan's acceleration plus
+  the pull from the newest measured state extrapolated to the plan's time
+  (:mod:`agent_node.realtime_tracking`).
 
 Alone in its process (``python -m agent_node.node``) the node subscribes to every input itself
 and runs its own timer. Several agents in one process (``agent_node.host``, ``formation launch
