@@ -84,7 +84,7 @@ def test_every_recorded_schema_is_complete(viewed_flight):
         assert {s.name for s in schemas.values()} >= {
             "formation_msgs/msg/AgentState",
             "formation_msgs/msg/NominalFormation",
-            "geometry_msgs/msg/Vector3Stamped",
+            "formation_msgs/msg/AccelCommand",  # nests geometry_msgs/Vector3, std_msgs/Header, Auth
             "visualization_msgs/msg/MarkerArray",
         }
         hashed = 0
