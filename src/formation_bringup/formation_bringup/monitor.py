@@ -97,7 +97,6 @@ class FlightMonitor(Node):
                 self, num_agents, self._on_state, stream_in, aggregate, realtime, aggregate_qos=stream_in
             )
         self.alarms: dict[tuple[str, str, str, int], Alarm] = {}  # (receiver, topic, sender, reason) -> latest
-        self.first_alarm: float | None = None  # wall time of the first alarm heard [s since epoch]
         self.first_heard: dict[tuple[str, str, str, int], float] = {}  # per alarm key, wall time [s]
         #: per alarm key, the receiver's wall time [s] in the first alarm's stamp: when it was raised
         self.first_raised: dict[tuple[str, str, str, int], float] = {}
@@ -179,8 +178,6 @@ class FlightMonitor(Node):
         self.first_heard.setdefault(key, time.time())
         raised = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         self.first_raised[key] = min(self.first_raised.get(key, raised), raised)
-        if self.first_alarm is None:
-            self.first_alarm = time.time()
 
     def alarm_report(self, secure: bool) -> dict:
         """The report's security part (:func:`formation_bringup.alarms.alarm_report`)."""
