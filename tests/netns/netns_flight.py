@@ -51,6 +51,14 @@ class Flight:
     applied: list[tuple[float, float, Fault]] = field(default_factory=list)  # (wall, scenario t, fault)
     wall_s: float = 0.0
     switch: dict = field(default_factory=dict)
+    switch_trace: list[dict] = field(default_factory=list)  # (wall s, scenario t, per-port counters) each second
+
+    def drops_began(self, host: str) -> tuple[float, float] | None:
+        """(wall s, scenario t) of the first counter sample with kernel drops on ``host``'s port."""
+        for sample in self.switch_trace:
+            if sample["ports"].get(host, {}).get("kernel_drops", 0):
+                return sample["wall_s"], sample["t"]
+        return None
 
     def vl(self) -> list[dict]:
         return [e for e in self.observed if e["topic"] == "vl"]
@@ -202,6 +210,8 @@ def _fly(
     applied: list[tuple[float, float, Fault]] = []
     pos = 0
     started = time.monotonic()
+    trace: list[dict] = []  # the switch's counters once a second: when did a link misbehave?
+    next_sample = started
     with open(log_path, "wb") as log:
         popen = {"env": env, "cwd": ROOT, "stdout": log, "stderr": subprocess.STDOUT, "start_new_session": True}
         helpers = [subprocess.Popen(a, **popen) for a in side]
@@ -216,6 +226,9 @@ def _fly(
                     fault = pending.pop(0)
                     topo.impair(fault.host, **fault.changes)
                     applied.append((time.monotonic(), t_now, fault))
+                if time.monotonic() >= next_sample:
+                    next_sample += 1.0
+                    _sample_switch(topo, trace, time.monotonic() - started, t_now)
                 time.sleep(0.05)
         finally:
             _stop(launcher)
@@ -223,6 +236,9 @@ def _fly(
             for proc in reversed(helpers):
                 _stop(proc, grace=5.0)
     _read_new(observed_path, pos, observed)
+    switch = topo.stats()
+    trace.append({"wall_s": time.monotonic() - started, "t": None, "ports": _counters(switch)})
+    (out / "switch.jsonl").write_text("".join(json.dumps(x) + "\n" for x in trace))
     metrics_path = out / "run" / "metrics.json"
     metrics = json.loads(metrics_path.read_text()) if metrics_path.exists() else {}
     return Flight(
@@ -233,8 +249,20 @@ def _fly(
         observed=observed,
         applied=applied,
         wall_s=time.monotonic() - started,
-        switch=topo.stats(),
+        switch=switch,
+        switch_trace=trace,
     )
+
+
+def _counters(stats: dict) -> dict:
+    """The cumulative counters of each port of a switch snapshot (no impairment fields)."""
+    keys = ("rx", "tx", "lost_in", "lost_out", "partitioned", "send_errors", "kernel_drops")
+    return {name: {k: port[k] for k in keys} for name, port in stats.get("ports", {}).items()}
+
+
+def _sample_switch(topo: Topology, trace: list[dict], wall_s: float, t: float) -> None:
+    with contextlib.suppress(OSError, RuntimeError, ValueError):  # a busy switch: the next second tells
+        trace.append({"wall_s": wall_s, "t": t, "ports": _counters(topo.stats())})
 
 
 # ---------------------------------------------------------------------- reading a flight

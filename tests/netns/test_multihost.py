@@ -44,7 +44,8 @@ def _check_links(flight, loss: float) -> None:
         port = flight.switch["ports"][host]
         assert port["rx"] > 2000, f"{host}: only {port['rx']} frames crossed its link"
         assert abs(port["lost_in"] / port["rx"] - loss) < 0.03, (host, port)
-        assert port["kernel_drops"] == 0 and port["send_errors"] == 0, (host, port)
+        began = flight.drops_began(host)  # (wall s, scenario t) of the first second with drops
+        assert port["kernel_drops"] == 0 and port["send_errors"] == 0, (host, port, "drops from", began)
 
 
 def test_contrast_across_namespaces_with_30pct_loss_has_no_collision(topology_factory, tmp_path: Path) -> None:

@@ -250,7 +250,10 @@ def test_graph_sudden_obstacle_and_killed_follower(tmp_path: Path) -> None:
     # uav6 was killed: dropped (lost) while the six others flew to the end of the scenario.
     assert metrics["steps"] == 300
     assert record.crashed[-1, 5]
-    assert not record.crashed[-1, [0, 1, 2, 3, 4, 6]].any()
+    others = [0, 1, 2, 3, 4, 6]
+    lost_at = {f"uav{i + 1}": int(np.argmax(record.crashed[:, i])) for i in others if record.crashed[-1, i]}
+    why = {k: metrics.get(k) for k in ("faults", "leaderless", "missing_samples", "refused_by_monitor", "alarms")}
+    assert not lost_at, (f"lost from step {lost_at}", why, run.stderr[-6000:])
     final_error = np.linalg.norm(record.p[-1] - record.p_star[-1], axis=1)[[0, 1, 2, 3, 4, 6]]
     assert final_error.max() < record.tracking_tolerance
     assert "uav6 exited with status -9" in run.stderr

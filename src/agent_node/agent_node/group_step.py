@@ -76,7 +76,8 @@ def step_together(
     if not live:
         return
     first = live[0]
-    world = first.world(others)
+    # the silent agents at their places in the formation (LocalAgent.world): any local agent's sample of the step
+    world = first.world(others, next((a for a in affines if a is not None), None))
     for agent in live[1:]:  # what agent.world(others) remembers of the agents gone silent
         agent.last_seen.update((j, s) for j, s in others.items() if j != agent.index)
     for agent in live:

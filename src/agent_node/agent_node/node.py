@@ -699,10 +699,10 @@ class AgentNode(Node):
             fresh = self.states.fresh(now, self.neighbour_timeout)
             others = self._neighbours(fresh.values(), at=self.last_stamp)
         affine = None
+        latest = self.affine_inbox.latest.get("affine")
+        if self.leaderless is not None and self.leaderless.affine is not None and latest is not None:
+            latest = (latest[0], latest[1], self.leaderless.affine_at(self.last_stamp))
         if self.uses_affine:
-            latest = self.affine_inbox.latest.get("affine")
-            if self.leaderless is not None and self.leaderless.affine is not None and latest is not None:
-                latest = (latest[0], latest[1], self.leaderless.affine_at(self.last_stamp))
             if latest is None:
                 # No transform sample yet (the first ones lost, or the planner's writer has not
                 # matched this reader yet): a fixed-wing aircraft cannot wait in place for it
@@ -711,9 +711,12 @@ class AgentNode(Node):
                     self.core.p = self.core.p + self.core.v * h
                 self.publish_state(degraded=True, t=self.last_stamp + h)
                 return
-            # with no virtual leader left, latest[2] is the leaderless reference at this time already
-            affine = advance_affine(latest[2], self.last_stamp - latest[2].t) if self.leaderless is None else latest[2]
             stale = stale or now - latest[1] > self.neighbour_timeout
+        if latest is not None:
+            # A follower's law needs no transform, but its neighbours silent for longer than
+            # neighbour_timeout stand at their places in the formation (LocalAgent.world).
+            # With no virtual leader left, latest[2] is the leaderless reference at this time already.
+            affine = advance_affine(latest[2], self.last_stamp - latest[2].t) if self.leaderless is None else latest[2]
         if self.leaderless is None:
             vl_p, vl_v = advance_point(vl.p, vl.v, vl.a, self.last_stamp - vl.t)
             vl_a = vl.a

@@ -58,10 +58,20 @@ PACKET_MR_PROMISC = 1
 PACKET_STATISTICS = 6
 PACKET_AUXDATA = 8
 PACKET_OUTGOING = 4  # sll_pkttype of a frame this host sent: the switch's own transmissions
+SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33)
+PACKET_IGNORE_OUTGOING = 23  # Linux >= 4.20: the kernel queues no copy of what the socket's host sends
 TP_STATUS_CSUMNOTREADY = 1 << 3  # the sender left the L4 checksum to the (virtual) NIC
 AUX_SPACE = socket.CMSG_SPACE(struct.calcsize("IIIHHHH"))
 MAX_FRAME = 65536
 BATCH = 256  # frames read from one port per wake-up before the others get a turn
+#: [bytes] receive buffer of a port. A host whose link heals after a partition retransmits its
+#: writers' whole unacknowledged histories at once: thousands of frames in a second (measured:
+#: about 4000 after a 5 s cut of one aircraft), which a starved switch must buffer, as a
+#: hardware switch's port buffers do, instead of dropping them in the kernel.
+RECEIVE_BUFFER = 64 << 20
+#: Scheduling priority (nice) the switch asks for: it stands for hardware with a CPU of its own,
+#: so the hosts it emulates must not starve it (without the privilege it keeps its own).
+SWITCH_NICE = -10
 DISTRIBUTIONS = ("uniform", "normal")
 DIRECTIONS = ("both", "in", "out")
 
@@ -153,12 +163,18 @@ def open_port(ifname: str) -> socket.socket:
     """A non-blocking raw socket bound to ``ifname``, receiving every frame (promiscuous)."""
     sock = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.htons(ETH_P_ALL))
     try:
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+        _set_receive_buffer(sock, RECEIVE_BUFFER)
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4 << 20)
         sock.bind((ifname, ETH_P_ALL))
         mreq = struct.pack("iHH8s", socket.if_nametoindex(ifname), PACKET_MR_PROMISC, 0, b"")
         sock.setsockopt(SOL_PACKET, PACKET_ADD_MEMBERSHIP, mreq)
         sock.setsockopt(SOL_PACKET, PACKET_AUXDATA, 1)
+        # A packet socket also receives a copy of every frame sent out of its interface. A burst
+        # the switch forwards to one host (a healed partition's retransmissions) would fill the
+        # port's receive buffer with those copies and push out what the host itself sent (counted
+        # as kernel drops); the kernel can leave them out. (Older kernels: skipped in _drain.)
+        with contextlib.suppress(OSError):
+            sock.setsockopt(SOL_PACKET, PACKET_IGNORE_OUTGOING, 1)
         sock.setblocking(False)
     except OSError:
         sock.close()
@@ -405,6 +421,15 @@ def complete_checksum(frame: bytes) -> bytes:
     return frame[:l4] + bytes(segment) + frame[end:]
 
 
+def _set_receive_buffer(sock: socket.socket, size: int) -> None:
+    """``size`` bytes of receive buffer: past ``net.core.rmem_max`` where the process may
+    (SO_RCVBUFFORCE, CAP_NET_ADMIN), else as much as the limit allows."""
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, SO_RCVBUFFORCE, size)
+    except OSError:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, size)
+
+
 def kernel_drops(sock: socket.socket) -> int:
     """Frames the kernel dropped on this socket since the last call (its receive buffer was full)."""
     try:
@@ -519,6 +544,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
     print(f"netemu: switching {', '.join(f'{n}={i}' for n, i in ports.items())}", flush=True)
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, SWITCH_NICE)
+    except OSError:
+        print(
+            f"netemu: could not raise the switch's priority to nice {SWITCH_NICE}: it competes with the hosts",
+            flush=True,
+        )
     try:
         switch.serve_forever()
     finally:

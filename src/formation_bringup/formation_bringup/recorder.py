@@ -50,6 +50,7 @@ from formation_bringup.bag_reader import (
     message_definition,
     qos_to_rosbags,
 )
+from formation_bringup.spin_drain import drain
 
 DEFAULT_FLUSH_PERIOD = 0.2
 DEFAULT_DISCOVERY_PERIOD = 0.25
@@ -307,6 +308,7 @@ def record(args: argparse.Namespace) -> int:
             executor.spin_once(timeout_sec=0.05)
             if args.duration is not None and time.monotonic() - started >= args.duration:
                 stop["why"] = "duration"
+        drain(executor, lambda: sum(bag.counts.values()))  # what is already in the readers is recorded
     finally:
         executor.remove_node(node)
         node.destroy_node()

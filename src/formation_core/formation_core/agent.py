@@ -86,20 +86,33 @@ class LocalAgent:
         self.simulate_crashes = True
         self.last_seen: dict[int, NeighbourSample] = {}
 
-    def world(self, others: Mapping[int, NeighbourSample]) -> WorldSample:
+    def world(self, others: Mapping[int, NeighbourSample], affine=None) -> WorldSample:
         """Held samples of everyone as arrays.
 
-        Agents without a sample this step are not alive (not sensed, not avoided); their last
-        known sample stays in the arrays, frozen, until the planner's re-plan removes them from
-        the stress matrix — a silent neighbour never jumps to the origin.
+        Agents without a sample this step are not alive (not sensed, not avoided). Where they
+        stand in the arrays matters still: a follower's stress term (Zhao's law) sums over
+        them. With the step's affine sample ``affine`` they stand at their place in the
+        formation, ``p_j* = A r_j + b`` moving at ``v_j* = dA r_j + db`` (eq. 22 of "Affine
+        Formation Maneuver Control for Multi-Agent Based on Optimal Flight System"): the
+        position the formation expects, so a neighbour never heard (asymmetric discovery on a
+        lossy link) or silent for seconds cannot drag the follower away, until the planner's
+        re-plan removes it from the stress matrix. Without one (a follower whose law needs
+        no affine sample), its last known sample stays, frozen; one never heard stays at the
+        origin. In lockstep every neighbour has its sample: this fallback never applies there.
         """
         p = np.zeros((self.n, self.dim))
         v = np.zeros((self.n, self.dim))
         a = np.zeros((self.n, self.dim))
         alive = np.zeros(self.n, dtype=bool)
-        for j, s in self.last_seen.items():
-            if j not in others:
-                p[j] = s.p
+        silent = [j for j in range(self.n) if j != self.index and j not in others]
+        if silent and affine is not None:
+            r = self.nominal[silent]
+            p[silent] = r @ affine.A.T + affine.b
+            v[silent] = r @ affine.dA.T + affine.db
+        else:
+            for j in silent:
+                if j in self.last_seen:
+                    p[j] = self.last_seen[j].p
         for j, s in others.items():
             if j == self.index:
                 continue
@@ -139,7 +152,7 @@ class LocalAgent:
         """
         if self.crashed:
             return
-        world = self.world(others)
+        world = self.world(others, affine)
         if self.simulate_crashes:
             hit = self.collided(world, obstacles, t)
             if self.index in hit:

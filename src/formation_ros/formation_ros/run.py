@@ -1,9 +1,15 @@
 """The one ``main()`` every node of the stack shares: start, spin, stop cleanly.
 
 A configuration error (bad parameter, malformed scenario, infeasible formation) ends the process
-with exit status 2 and one line naming the node and the reason, never a traceback; SIGINT and
-an external shutdown end it with status 0. :func:`spin_nodes` does the same for several nodes
-in one process (``agent_node.host``: K agents, one executor).
+with exit status 2 and one line naming the node and the reason, never a traceback; SIGINT,
+SIGTERM and an external shutdown end it with status 0. :func:`spin_nodes` does the same for
+several nodes in one process (``agent_node.host``: K agents, one executor).
+
+A stop delivers what was published: the signal only asks the spin loop to end, the context
+stays up, and :func:`flush_publishers` stops the nodes' timers and lets every reliable writer
+wait (at most ``FLUSH_TIMEOUT`` s in all) until its matched readers acknowledged its samples.
+A process that exited right after its last sample took that sample away from a reader still
+catching up (a lagging recorder lost a lockstep agent's last re-send; the view had it).
 """
 
 from __future__ import annotations
@@ -18,9 +24,11 @@ from typing import TypeVar
 
 import rclpy
 from formation_core.errors import FormationError, InfeasibleFormation
+from rclpy.duration import Duration
 from rclpy.exceptions import NotInitializedException, ParameterException
 from rclpy.executors import Executor, ExternalShutdownException, ShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 #: Errors that mean "this node cannot start with this configuration".
 CONFIG_ERRORS: tuple[type[BaseException], ...] = (FormationError, ValueError, OSError, ParameterException)
@@ -29,24 +37,56 @@ T = TypeVar("T")
 
 #: After an RCL error, wait this long for a signal's shutdown to land before calling it a failure [s].
 SHUTDOWN_SETTLE = 1.0
+#: [s] a stopping process waits at most this long, over all its writers, for acknowledgements.
+FLUSH_TIMEOUT = 0.5
+#: [s] the spin loop looks at the stop request at least this often.
+STOP_POLL = 0.1
+
+#: Set by SIGINT / SIGTERM: the spin loops end at their next turn (the context stays up).
+STOP = threading.Event()
 
 
 def init_ros(args: list[str] | None) -> None:
-    """``rclpy.init`` behind quiet Python handlers for SIGINT and SIGTERM.
+    """``rclpy.init`` without rclpy's signal handlers; SIGINT and SIGTERM set :data:`STOP`.
 
-    rclpy's own handler shuts the context down from a helper thread and then chains to the
-    Python-level handler it found. Python's default SIGINT handler raises KeyboardInterrupt at
-    whatever bytecode the main thread is executing, e.g. half-way through the executor building
-    a Task; the half-built Task then prints "Exception ignored ... AttributeError" from its
-    ``__del__`` on the way out. With a handler that raises nothing, spin ends through the
-    context's shutdown (ExternalShutdownException) wherever the signal lands."""
+    rclpy's own handler shuts the context down from a helper thread at once, so nothing
+    published can be delivered any more, and Python's default SIGINT handler raises
+    KeyboardInterrupt at whatever bytecode the main thread is executing (e.g. half-way through
+    the executor building a Task, whose ``__del__`` then prints "Exception ignored ..."). Here
+    a signal raises nothing: the spin loop sees :data:`STOP` within ``STOP_POLL`` seconds and
+    the process stops through :func:`flush_publishers`."""
+    STOP.clear()
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, _quiet_signal)
-    rclpy.init(args=args)
+        signal.signal(sig, _request_stop)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
 
 
-def _quiet_signal(signum: int, frame: object) -> None:
-    """The Python-level half of a SIGINT / SIGTERM: rclpy's handler has shut the context down."""
+def _request_stop(signum: int, frame: object) -> None:
+    """SIGINT / SIGTERM: ask the spin loop to end (nothing else is safe in a signal handler)."""
+    STOP.set()
+
+
+def flush_publishers(nodes: Sequence[Node], timeout: float = FLUSH_TIMEOUT) -> None:
+    """A stopping process's last duty: no timer fires any more, and each reliable writer waits
+    until every matched reader acknowledged its samples, ``timeout`` seconds in all (a reader
+    that died keeps its match until its lease ends: it must not hold the stop up)."""
+    deadline = time.monotonic() + timeout
+    for node in nodes:
+        for timer in list(node.timers):
+            timer.cancel()
+    for node in nodes:
+        for pub in list(node.publishers):
+            left = deadline - time.monotonic()
+            if left <= 0.0:
+                return
+            with contextlib.suppress(RuntimeError, NotInitializedException):  # a context already gone
+                pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
+
+
+def spin_until_stop(executor: Executor) -> None:
+    """Spin ``executor`` until :data:`STOP` is set or the context shuts down."""
+    while not STOP.is_set() and executor.context.ok():
+        executor.spin_once(timeout_sec=STOP_POLL)
 
 
 def shutting_down(settle: float = SHUTDOWN_SETTLE) -> bool:
@@ -105,9 +145,13 @@ def spin_node(factory: Callable[[], Node], prog: str, args: list[str] | None = N
     node = _build(factory, prog)
     if isinstance(node, int):
         return node
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
     try:
-        _spin_until_stopped(lambda: rclpy.spin(node))
+        _spin_until_stopped(lambda: spin_until_stop(executor))
+        flush_publishers([node])
     finally:
+        executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
@@ -146,7 +190,8 @@ def spin_nodes(
     if idle.get_nodes():
         background.start()
     try:
-        _spin_until_stopped(busy.spin)
+        _spin_until_stopped(lambda: spin_until_stop(busy))
+        flush_publishers(nodes)
     finally:
         busy.shutdown(timeout_sec=1.0)
         idle.shutdown(timeout_sec=1.0)

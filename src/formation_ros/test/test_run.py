@@ -58,22 +58,66 @@ def test_a_busy_node_stops_cleanly_on_a_signal(signum: int, ros_domain: int) -> 
 SIGNAL_OUTSIDE_SPIN = """
 import os, signal, time
 import rclpy
-from formation_ros.run import init_ros
+from formation_ros.run import STOP, init_ros
 
 init_ros(None)
 os.kill(os.getpid(), signal.SIGINT)
 time.sleep(0.3)  # Python's default handler would raise KeyboardInterrupt here
-print("context down" if not rclpy.ok() else "context still up", flush=True)
+print("stop requested" if STOP.is_set() else "no stop", "context up" if rclpy.ok() else "context down", flush=True)
 """
 
 
-def test_a_signal_shuts_the_context_down_without_raising_keyboard_interrupt(ros_domain: int) -> None:
+def test_a_signal_requests_a_stop_and_keeps_the_context_up(ros_domain: int) -> None:
     env = {**os.environ, "ROS_DOMAIN_ID": str(ros_domain)}
     cmd = [sys.executable, "-c", SIGNAL_OUTSIDE_SPIN]
     run = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=20)
     assert run.returncode == 0, run.stderr
-    assert run.stdout.strip() == "context down", run.stdout + run.stderr
+    # the context must outlive the signal: the stop still delivers what was published (flush_publishers)
+    assert run.stdout.strip() == "stop requested context up", run.stdout + run.stderr
     assert "KeyboardInterrupt" not in run.stderr
+
+
+class _FakeTimer:
+    def __init__(self) -> None:
+        self.cancelled = False
+
+    def cancel(self) -> None:
+        self.cancelled = True
+
+
+class _FakePublisher:
+    """wait_for_all_acked as DDS answers it: True once acknowledged, or False at the timeout."""
+
+    def __init__(self, acked_after: float, calls: list) -> None:
+        self.acked_after, self.calls = acked_after, calls
+
+    def wait_for_all_acked(self, timeout) -> bool:
+        allowed = timeout.nanoseconds * 1e-9
+        self.calls.append(allowed)
+        time.sleep(min(allowed, self.acked_after))
+        return self.acked_after <= allowed
+
+
+class _FakeNode:
+    def __init__(self, publishers, timers) -> None:
+        self.publishers, self.timers = publishers, timers
+
+
+def test_flush_stops_the_timers_and_waits_for_acknowledgements_within_its_bound() -> None:
+    from formation_ros.run import flush_publishers
+
+    calls: list[float] = []
+    timers = [_FakeTimer(), _FakeTimer()]
+    quick = _FakeNode([_FakePublisher(0.01, calls), _FakePublisher(0.01, calls)], timers[:1])
+    stuck = _FakeNode([_FakePublisher(10.0, calls), _FakePublisher(0.0, calls)], timers[1:])  # a dead reader
+    started = time.monotonic()
+    flush_publishers([quick, stuck], timeout=0.3)
+    elapsed = time.monotonic() - started
+    assert all(t.cancelled for t in timers)  # nothing is published any more while the writers drain
+    assert calls[0] == pytest.approx(0.3, abs=0.02)  # each writer gets what is left of the bound
+    assert calls[1] == pytest.approx(0.29, abs=0.02)
+    assert calls[2] < calls[1] and len(calls) == 3  # the stuck writer used the rest: the last one is skipped
+    assert 0.3 <= elapsed < 0.5
 
 
 def test_shutting_down_waits_for_a_shutdown_in_flight(monkeypatch: pytest.MonkeyPatch) -> None:

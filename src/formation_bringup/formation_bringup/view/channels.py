@@ -38,6 +38,7 @@ SCENE = "/view/scene"
 TRANSFORMS = "/view/transforms"
 METRICS = "/view/metrics"
 DEFAULT_BACKLOG = 1024
+STOP_GRACE = 0.2  # [s] see ViewServer.stop
 #: types whose last message a late subscriber gets (the publishers' QoS is transient-local, keep-last 1)
 LATCHED_TYPES = frozenset(
     {
@@ -257,6 +258,9 @@ class ViewServer:
         self.server.publish_status(text, lvl)
 
     def stop(self) -> None:
+        """Stop serving, ``STOP_GRACE`` seconds after the last message: the SDK writes each
+        client's outbox from its own threads, and an immediate stop would cut the tail off."""
+        time.sleep(STOP_GRACE)
         self.server.stop()
         logging.getLogger("foxglove").removeHandler(self.slow)
 

@@ -36,6 +36,7 @@ from __future__ import annotations
 import sys
 import time
 
+from formation_bringup.spin_drain import drain
 from formation_bringup.view.channels import ViewServer
 from formation_bringup.view.model import AGENT_STATE_TOPIC, SwarmModel
 from formation_ros import names
@@ -230,6 +231,7 @@ def serve_live(
                         f"formation view: ignored a malformed message: {model.last_error}", file=sys.stderr, flush=True
                     )
                 reported_bad = model.bad_messages
+        drain(executor, lambda: view.stats.forwarded)  # the swarm's last messages are served too
     finally:
         view.flush_held(force=True)  # the newest step (the end of a flight) is shown
         executor.remove_node(node)
