@@ -192,6 +192,18 @@ class FlightMonitor(Node):
         """Wall seconds since the virtual leader was last heard (0 before it ever was)."""
         return 0.0 if self.vl_heard is None else time.monotonic() - self.vl_heard
 
+    def states_behind(self, t_end: float, silent_after: float) -> list[int]:
+        """Real time: the agents still flying whose newest state is stamped before ``t_end``:
+        their last samples are still on their way (a reliable repair on a lossy link takes
+        seconds), and without them the record would hold the agent still and call it lost.
+        Agents silent since before ``t_end - silent_after`` (dead, or lost) are not waited for."""
+        out = []
+        for agent_id, series in self.log.series.items():
+            newest = series[-1]
+            if not newest.crashed and t_end - silent_after <= newest.t < t_end - 1e-9:
+                out.append(agent_id)
+        return sorted(out)
+
     def lockstep_done(self, steps: int) -> bool:
         """True once every agent the virtual leader counted at the last step reported it."""
         listed = self.vl_agents.get(steps)

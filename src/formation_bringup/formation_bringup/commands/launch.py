@@ -856,7 +856,10 @@ def _fly_one_round(ctx: LaunchRun, monitor, group, kills, flight: Flight, bar, s
             flight.reached_end = flight.reached_end or time.monotonic()
             planners_dead = all(p in watch.dead() for p in ctx.planners)
             answered = max(monitor.log.affine, default=-1) >= last or planners_dead
-            if answered or time.monotonic() - flight.reached_end > END_GRACE:
+            waited = time.monotonic() - flight.reached_end
+            # every flying agent's states up to the end, repaired if lost (END_STATES_GRACE)
+            behind = monitor.states_behind(scenario.duration, STATES_SILENT_AFTER) if waited <= END_STATES_GRACE else []
+            if (answered or waited > END_GRACE) and not behind:
                 return True
     elif monitor.lockstep_done(scenario.steps) and (
         scenario.steps in monitor.log.affine or all(p in watch.dead() for p in ctx.planners)
@@ -1037,6 +1040,13 @@ SPECTATORS = ("recorder", "view")
 #: [s] real time: how long the flight waits after the virtual leader's last sample for the
 #: planner's answer to it
 END_GRACE = 1.0
+#: [s] real time: how long the flight also waits, after the last sample, for the flying agents'
+#: states up to the scenario's end. On a lossy link a lost sample comes back with the writer's
+#: next heartbeat, seconds later; a flight stopped before that recorded the agent standing still
+#: from its last sample on, lost, and "collided" with a neighbour flying past (30 % loss runs).
+END_STATES_GRACE = 5.0
+#: [s] an agent whose newest state is older than this at the end is dead or lost: not waited for
+STATES_SILENT_AFTER = 3.0
 #: --respawn: the processes restarted when they die (replicas: planner, planner_b, virtual_leader, ...)
 RESPAWNED = ("planner", "virtual_leader")
 #: [s] lockstep, virtual leader silent: the flight ends once no agent has reported a new step for
