@@ -70,3 +70,26 @@ def test_launch_aggregates_in_real_time_with_several_agents_per_process() -> Non
     for mode, k in (("lockstep", 25), ("realtime", 1)):
         argv = [a for s in node_specs("s.yaml", 50, "proposed", mode, agents_per_process=k) for a in s.argv]
         assert "aggregate_states:=true" not in argv and "--aggregate-states" not in argv
+
+
+def test_states_behind_names_the_flying_agents_whose_last_states_are_still_on_their_way(default_context) -> None:
+    from formation_bringup.monitor import FlightMonitor
+    from formation_ros.convert import AgentSample
+
+    def sample(i: int, t: float, status: int = AgentState.STATUS_OK) -> AgentSample:
+        zero = np.zeros(2)
+        return AgentSample(i, AgentState.ROLE_FOLLOWER, status, round(t / 0.1), t, zero, zero, zero, 0.0)
+
+    monitor = FlightMonitor(5, 2, True, False)
+    try:
+        monitor.log.add_state(sample(1, 40.0))  # reached the end
+        monitor.log.add_state(sample(2, 38.2))  # flying, its last samples held back by a lost one
+        monitor.log.add_state(sample(3, 39.9))
+        monitor.log.add_state(sample(4, 20.0))  # silent since t = 20 s: dead or lost, not waited for
+        monitor.log.add_state(sample(5, 39.0, AgentState.STATUS_CRASHED))  # crashed: nothing more comes
+        assert monitor.states_behind(40.0, silent_after=3.0) == [2, 3]
+        monitor.log.add_state(sample(2, 38.1))  # a repaired older sample does not count as news
+        monitor.log.add_state(sample(3, 40.1))
+        assert monitor.states_behind(40.0, silent_after=3.0) == [2]
+    finally:
+        monitor.destroy_node()
