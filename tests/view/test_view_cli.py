@@ -16,7 +16,8 @@ from view_support import ROOT, formation, free_port, view_env
 pytestmark = pytest.mark.ros
 
 
-def _run(*args: str, timeout: float = 30, offset: int = 2) -> subprocess.CompletedProcess:
+# a hang guard, not a speed check: on a loaded machine the interpreter, rclpy and scipy take 15-30 s to start
+def _run(*args: str, timeout: float = 120, offset: int = 2) -> subprocess.CompletedProcess:
     return subprocess.run(
         formation(*args), env=view_env(offset), cwd=ROOT, capture_output=True, text=True, timeout=timeout
     )

@@ -32,13 +32,16 @@ SUBCOMMANDS: tuple[str, ...] = (
 )
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The ``formation`` parser with every subcommand, or with subcommand ``only`` alone: each
+    subcommand module imports what its parser needs (numpy, scipy, rclpy, ...), and a command
+    run pays only for its own (``formation launch`` does not import matplotlib)."""
     parser = argparse.ArgumentParser(
         prog="formation",
         description="Affine formation maneuver stack for fixed-wing UAV swarms (ROS 2 Jazzy).",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in SUBCOMMANDS:
+    for module in SUBCOMMANDS if only is None else (only,):
         mod = importlib.import_module(f"formation_bringup.commands.{module}")
         mod.add_parser(sub)
     return parser
@@ -55,7 +58,8 @@ def parse(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> argpar
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(argv[0] if argv and argv[0] in SUBCOMMANDS else None)
     args = parse(parser, argv)
     try:
         return int(args.func(args) or 0)

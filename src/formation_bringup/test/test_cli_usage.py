@@ -68,3 +68,23 @@ def test_every_command_prints_the_same_labelled_table() -> None:
     assert ["RMS", "tracking", "error", "[m]", "-"] in lines  # undefined: a dash
     assert ["processes", "6"] in lines and sum(1 for line in lines if line[0] == "steps") == 1
     assert "track_accuracy_pct" not in text
+
+
+def test_the_parser_lists_the_figures_without_importing_matplotlib() -> None:
+    """``formation --help`` builds every subcommand's parser; the plot parser's figure names are
+    written out (no matplotlib, scipy or numba import for a usage line) and must stay
+    formation_core.figures' names."""
+    import subprocess
+    import sys
+
+    from formation_bringup.commands.plot import FIGURE_NAMES
+    from formation_core.figures import FIGURES
+
+    assert tuple(FIGURES) == FIGURE_NAMES
+    probe = (
+        "import sys; from formation_bringup.cli import build_parser; build_parser(); "
+        "print(sorted(m for m in ('matplotlib', 'scipy', 'numba') if m in sys.modules))"
+    )
+    loaded = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
+    assert loaded.returncode == 0, loaded.stderr
+    assert loaded.stdout.strip() == "[]", loaded.stdout

@@ -28,7 +28,6 @@ from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from formation_core.errors import FormationError
 from formation_core.obstacles import ObstacleField
@@ -101,6 +100,8 @@ def _close_pairs(points: np.ndarray, limit: float) -> tuple[np.ndarray, np.ndarr
         gaps = np.sqrt(np.add.reduce(diff * diff, axis=-1))  # np.linalg.norm(diff, axis=-1)
         keep = (gaps < limit).nonzero()[0]
         return np.stack((a[keep], b[keep]), axis=1), gaps[keep]
+    from scipy.spatial import cKDTree  # here, not at import: every `formation` command imports this module
+
     pairs = cKDTree(points).query_pairs(limit * (1.0 + _KD_SLACK), output_type="ndarray")
     if pairs.size == 0:
         return np.empty((0, 2), dtype=int), np.empty(0)
@@ -226,6 +227,8 @@ def _interagent(p: np.ndarray, present: np.ndarray, r: float) -> tuple[float, se
         if idx.size < 2:
             continue
         pts = p[k, idx]
+        from scipy.spatial import cKDTree
+
         tree = cKDTree(pts)
         dist, _ = tree.query(pts, k=2)
         best = min(best, float(np.min(dist[:, 1])))

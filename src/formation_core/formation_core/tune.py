@@ -47,11 +47,9 @@ from typing import Any
 
 import numpy as np
 import yaml
-from scipy.optimize import minimize
 
 from formation_core.errors import FormationError
 from formation_core.metrics import compute_metrics
-from formation_core.simulator import simulate
 
 __all__ = [
     "CLEARANCE_PENALTY",
@@ -179,6 +177,8 @@ def evaluate(
     "pQ"); ``rms_tracking_error_m`` is then their mean, ``collisions`` their sum and
     ``min_obstacle_clearance_m`` their least value.
     """
+    from formation_core.simulator import simulate  # here: `formation --help` must not load the kernels
+
     if variants is None:
         record = simulate(_with_gains(scenario, gains), method)
         metrics = compute_metrics(record)
@@ -301,6 +301,8 @@ def tune(
         simplex.append(np.clip(x0 + step, log_bounds[:, 0], log_bounds[:, 1]))
     message = "budget of one evaluation used by the start point"
     if int(max_evals) > 1:
+        from scipy.optimize import minimize  # here, not at import (see evaluate)
+
         res = minimize(
             objective,
             x0,

@@ -18,10 +18,15 @@ from pathlib import Path
 ALIASES = {"trajectories": "paths", "trajectory": "paths", "errors": "tracking_error", "distance": "min_distance"}
 
 
-def figure_names() -> list[str]:
-    from formation_core.figures import FIGURES
+#: formation_core.figures.FIGURES' names, written out: the parser must not import matplotlib
+#: (every `formation` command builds every subcommand's parser; test_cli_usage keeps them equal)
+FIGURE_NAMES = (
+    "paths", "velocities", "velocity_error", "tracking_error", "min_distance", "acceleration", "speed_scale",
+)  # fmt: skip
 
-    return [*FIGURES, *ALIASES]
+
+def figure_names() -> list[str]:
+    return [*FIGURE_NAMES, *ALIASES]
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

@@ -260,7 +260,7 @@ class ViewServer:
     def stop(self) -> None:
         """Stop serving, ``STOP_GRACE`` seconds after the last message: the SDK writes each
         client's outbox from its own threads, and an immediate stop would cut the tail off."""
-        time.sleep(STOP_GRACE)
+        threading.Event().wait(STOP_GRACE)  # real seconds (not the module's clock, which tests replace)
         self.server.stop()
         logging.getLogger("foxglove").removeHandler(self.slow)
 
