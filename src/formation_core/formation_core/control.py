@@ -63,8 +63,9 @@ from formation_core.potentials import (
 
 METHODS = ("proposed", "affine")
 
-#: Above this many candidate pairs the sensed-neighbour search uses KD-trees.
-_BRUTE_FORCE_PAIRS = 4096
+#: Above this many candidate pairs (agents stepped x agents sensed) the sensed-neighbour search
+#: uses KD-trees (the compiled kernels a uniform grid) instead of testing every pair.
+BRUTE_FORCE_PAIRS = 4096
 #: Above this many agents the stress products use a CSR copy of Omega (O(edges) per product
 #: instead of O(N^2)); below it they stay dense, bit for bit as before.
 _SPARSE_MIN_AGENTS = 256
@@ -148,6 +149,16 @@ class FormationLaw:
     def proposed(self) -> bool:
         return self.method == "proposed"
 
+    @property
+    def offdiag(self):
+        """Omega without its diagonal (eq. 10): dense (N, N) up to ``_SPARSE_MIN_AGENTS`` agents, else CSR."""
+        return self._offdiag
+
+    @property
+    def stress_diagonal(self) -> np.ndarray:
+        """(N,) the diagonal of Omega, gamma_i = sum_j w_ij (eq. 10)."""
+        return self._diag
+
 
 @dataclass(frozen=True)
 class WorldSample:
@@ -198,10 +209,11 @@ def sensed_pairs(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Pairs (row in p_self, index in p_world) closer than ``radius``: the neighbour sets N_i (eq. 6).
 
-    The agent itself and agents that are not alive are excluded.
+    Sorted by row, then by index (the order of every sum over N_i). The agent itself and agents
+    that are not alive are excluded.
     """
     m, n = p_self.shape[0], p_world.shape[0]
-    if m * n <= _BRUTE_FORCE_PAIRS:
+    if m * n <= BRUTE_FORCE_PAIRS:
         dist = np.linalg.norm(p_self[:, None, :] - p_world[None, :, :], axis=2)
         mask = (dist < radius) & alive[None, :]
         mask[np.arange(m), idx] = False
@@ -214,7 +226,11 @@ def sensed_pairs(
     found = tree_self.sparse_distance_matrix(tree_world, radius, output_type="ndarray")
     pi, pj = found["i"].astype(np.intp), alive_idx[found["j"]]
     keep = (pj != idx[pi]) & (found["v"] < radius)
-    return pi[keep], pj[keep]
+    pi, pj = pi[keep], pj[keep]
+    # In the brute force's order (by row, then neighbour index): every per-agent sum then adds
+    # its terms in neighbour order whatever the search, and the compiled grid search does too.
+    order = np.lexsort((pj, pi))
+    return pi[order], pj[order]
 
 
 def zhao_feed_forward(law: FormationLaw, followers: np.ndarray, a_world: np.ndarray) -> np.ndarray:
@@ -325,7 +341,7 @@ def _frame(law: FormationLaw, idx: np.ndarray, world: WorldSample, ref: Referenc
         f.half_vl_a = 0.5 * ref.vl_a
         f.obstacles = ref.obstacles
         f.radius = max(g.sensing_range, g.d_agent)
-        if f.m * world.p.shape[0] <= _BRUTE_FORCE_PAIRS:
+        if f.m * world.p.shape[0] <= BRUTE_FORCE_PAIRS:
             # The candidates of sensed_pairs' brute-force search: alive and not the agent itself.
             others = np.broadcast_to(world.alive, (f.m, world.p.shape[0])).copy()
             others[np.arange(f.m), idx] = False
@@ -536,7 +552,7 @@ def _along_track(u: np.ndarray, v: np.ndarray, limits: tuple[float, float] | Non
     return u + (clipped - along)[:, None] * e
 
 
-def _limits_ok(law: FormationLaw) -> bool:
+def limits_ok(law: FormationLaw) -> bool:
     """The law's limits pass the checks of saturate_norm / saturate_speed (else those raise)."""
     return law.u_max >= 0.0 and 0.0 <= law.v_min <= law.v_max and math.isfinite(law.v_min)
 
@@ -570,7 +586,7 @@ def accelerations(
     idx = np.asarray(idx, dtype=np.intp)
     p = np.asarray(p, dtype=float)
     v = np.asarray(v, dtype=float)
-    if not _limits_ok(law):
+    if not limits_ok(law):
         saturate_norm(np.zeros((1, p.shape[1])), law.u_max)  # raises the limit's error
     u, apf = _accelerations(_frame(law, idx, world, ref, ff), p, v, float(tau))
     if not _all_finite(u):
@@ -608,7 +624,7 @@ def step_agents(
     ff = filtered_feed_forward(law, idx, world.a, ff_prev)
     h = float(dt)
     x = _pair(p0, v0)
-    if _limits_ok(law) and math.isfinite(h) and _all_finite(x):
+    if limits_ok(law) and math.isfinite(h) and _all_finite(x):
         frame = _frame(law, idx, world, ref, ff)
         u0, apf0 = _accelerations(frame, p0, v0, 0.0)
         k1 = _pair(v0, u0)

@@ -5,38 +5,47 @@ The numpy implementation (:func:`formation_core.control.step_agents` and
 functions here redo its arithmetic, operation for operation, in compiled loops over the agents,
 without numpy's per-call overhead (7 agents cost microseconds, not a millisecond, per step):
 
-* :func:`_command` — one RK4 stage of the control law of every "self" agent: the leaders'
-  navigational feedback (eq. 21), Zhao's stress law for the followers, and for the proposed
-  method (eq. 19) the potential-field forces (eqs. 13-15), the obstacle steering, the approach
-  damping and predictive separation, the velocity consensus (eq. 15's f_i^v) and the
-  prioritised saturation ``|u_i| <= u_max`` (eq. 18);
+* :func:`_command` — one RK4 stage of the control law of every "self" agent, assembled from one
+  helper per numpy function (docs/algorithm.md, section 8, maps each to its numpy counterpart
+  and equation): :func:`_tracking` (the leaders' navigational feedback, eq. 21, and Zhao's stress
+  law for the followers), :func:`_pair_terms` over :func:`_sensed_neighbours` (the potentials of
+  eq. 13, approach damping, predictive separation, the velocity consensus of eq. 15's f_i^v),
+  :func:`_obstacle_forces` (eq. 14), :func:`_virtual_leader_forces` (eq. 15), :func:`_steering`,
+  :func:`_detour`, :func:`_prioritised_saturation` (``|u_i| <= u_max``, eq. 18) and
+  :func:`_brake_constraint`;
 * :func:`_step` — one local-planning step (Algorithm 1): the filtered feed-forward of Zhao's
   law, the classic RK4 stages (eqs. 16-17) and the speed limits ``v_min <= |v_i| <= v_max``
   (eq. 18);
 * :func:`_fly` — the batch simulator's tick loop: virtual leader (eq. 12), affine maneuver and
   targets (eq. 22), a collision screen, the agents' step and the recording.
 
-Everything the kernels cannot do is left to the numpy code, which raises the same errors as
-before: a step whose state or result is not finite is refused (status ``REFUSED``) and redone by
-:func:`formation_core.control.step_agents`; a possible collision stops the loop (status
-``SCREENED``) so that :func:`formation_core.metrics.detect_collisions` and the re-planning run
-in Python; polygons, 3-D states, sparse stress matrices and swarms large enough for the KD-tree
-neighbour search (:data:`formation_core.control._BRUTE_FORCE_PAIRS`) are not supported at all
-(:func:`supported`).
+Any number of agents: the sensed neighbours by brute force up to :data:`BRUTE_FORCE_PAIRS`
+candidate pairs, above by a uniform grid (:func:`_grid`, O(N) at bounded density); the stress
+rows dense or CSR as the law keeps them (:class:`StressRows`). The parameters come from public
+accessors only (:meth:`LawParameters.from_law`, :func:`law_arrays`, :func:`encode_obstacles`).
+What the kernels cannot compute at all (:func:`unsupported`: polygon obstacles, 3-D states, the
+along-track envelope D19, the followers' recall D22, invalid limits) ``simulate(...,
+backend="compiled")`` refuses by name. Inside a flight, what stays with the numpy code does so
+by design, with its results and errors: a step whose state or result is not finite is refused
+(status ``REFUSED``) and redone by :func:`formation_core.control.step_agents`; a possible
+collision stops the loop (status ``SCREENED``) so that
+:func:`formation_core.metrics.detect_collisions` and the re-planning run in Python.
 
-No fast-math: the arithmetic stays IEEE and follows numpy's order of operations and summation,
-and the few matrix products the reference hands to BLAS (the stress products, the affine
-targets, the virtual leader's centroid) are BLAS calls here too (``np.dot``, which numba sends
-to scipy's OpenBLAS; numpy's matmul uses its own copy, and the pinned wheels' OpenBLAS 0.3.30 and
-0.3.31 round these small products alike, fused multiply-adds included). So the two backends
-give the same results bit for bit; ``test/test_kernels.py`` checks every shipped scenario and
-random single steps. A numpy or scipy upgrade whose BLAS rounds differently would show there
-first: without the shared rounding, 1-ulp differences grow to about 1e-6 m over phase2's 400
-steps (its flight is that sensitive to rounding, on either backend).
+What holds: the two backends are bit-identical (``test/test_kernels.py`` asserts it with
+``assert_array_equal``). No fast-math: the arithmetic stays IEEE and follows numpy's order of
+operations and summation; every sum over the neighbours N_i runs in ascending neighbour index
+(numpy's brute-force order, and its KD-tree pairs are sorted the same way); CSR rows accumulate
+from zero in stored order as scipy's ``csr_matvecs``; and the matrix products the reference
+hands to BLAS (dense stress rows, the affine targets, the virtual leader's centroid) are BLAS
+calls here too (``np.dot``, which numba sends to scipy's OpenBLAS; numpy's matmul uses its own
+copy, and the pinned wheels' OpenBLAS 0.3.30 and 0.3.31 round these products alike, fused
+multiply-adds included). A numpy or scipy upgrade whose BLAS rounds differently would show in
+those tests first: without the shared rounding, 1-ulp differences grow to about 1e-6 m over
+phase2's 400 steps (its flight is that sensitive to rounding, on either backend).
 
 Compiled with ``cache=True``: the machine code is kept in ``__pycache__`` next to this file
 (ignored by git), so only the first run on a machine, or after this file changes, pays the
-compilation (10-30 s on the 2-core benchmark machine); later processes load it in about 0.3 s.
+compilation (10-80 s on the 2-core benchmark machine, by its load); later processes load it in about 0.3 s.
 
 Equation numbers are those of "Affine Formation Maneuver Control for Multi-Agent Based on
 Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292, DOI 10.3390/app14062292).
@@ -46,10 +55,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 
-from formation_core import virtual_leader
+from formation_core import control, virtual_leader
 from formation_core.obstacles import Circle, Rectangle
 from formation_core.potentials import D_FLOOR, VL_PEAK
 
@@ -71,11 +81,60 @@ OK, REFUSED, SCREENED, PAUSED, DONE = 0, 1, 2, 3, 4
 #: Obstacle kinds of the encoded arrays (:func:`encode_obstacles`).
 CIRCLE, RECTANGLE = 0, 1
 
-# Indices of the parameter vector ``fp`` (:func:`law_parameters`).
-KP_L, KV_L, KP_F, KV_F, K_FF, FF_BETA, C1, C_VL, APF_A, LAM_IJ, LAM_IO, LAM_IV = range(12)
-D_AGENT, D_REACT, D_VL, SENSING, K_DAMP, TANGENTIAL, INTENT_T, STEER_H, STEER_M = range(12, 21)
-SEP_H, SEP_D, U_MAX, V_MIN, V_MAX, AGENT_R, PROPOSED, BRAKE, DETOUR = range(21, 30)
-N_PARAMS = 30
+
+class LawParameters(NamedTuple):
+    """The gains and limits of a :class:`~formation_core.control.FormationLaw` the kernels read, by name.
+
+    Built by :meth:`from_law`; a named tuple numba compiles as a struct of floats, so the kernels
+    read ``fp.kp_leader`` and no field has a hand-kept index. The fields of
+    :class:`~formation_core.gains.ControllerGains` keep their names; ``u_max``, ``v_min``,
+    ``v_max`` (eq. 18) and ``agent_radius`` are the law's; ``proposed`` is 1.0 for eq. 19, 0.0
+    for the affine baseline.
+    """
+
+    kp_leader: float
+    kv_leader: float
+    kp_follower: float
+    kv_follower: float
+    k_ff: float
+    ff_filter: float
+    c1: float
+    c_vl: float
+    apf_a: float
+    lambda_ij: float
+    lambda_io: float
+    lambda_iv: float
+    d_agent: float
+    d_react: float
+    d_vl: float
+    sensing_range: float
+    k_damp: float
+    tangential: float
+    intent_time: float
+    steer_horizon: float
+    steer_margin: float
+    separation_horizon: float
+    separation_distance: float
+    obstacle_brake: float
+    detour: float
+    u_max: float
+    v_min: float
+    v_max: float
+    agent_radius: float
+    proposed: float
+
+    @classmethod
+    def from_law(cls, law) -> LawParameters:
+        """The parameters of ``law``: its gains by field name, its limits of eq. 18 and its method."""
+        g = law.gains
+        own = {"u_max": law.u_max, "v_min": law.v_min, "v_max": law.v_max, "agent_radius": law.agent_radius}
+        own["proposed"] = 1.0 if law.proposed else 0.0
+        return cls(**{name: float(own[name] if name in own else getattr(g, name)) for name in cls._fields})
+
+
+#: The brute-force neighbour search up to this many candidate pairs, the uniform grid above (as
+#: :data:`formation_core.control.BRUTE_FORCE_PAIRS`, where numpy switches to its KD-trees).
+BRUTE_FORCE_PAIRS = control.BRUTE_FORCE_PAIRS
 
 #: Path samples and sideways shift of the predictive obstacle steering (potentials._steering).
 _STEER_SAMPLES = 12
@@ -85,41 +144,55 @@ _STEER_SHIFT = 6.0
 # --------------------------------------------------------------------------- packing (Python)
 
 
-def law_parameters(law) -> np.ndarray:
-    """The gains and limits of a :class:`~formation_core.control.FormationLaw` as the kernels' vector ``fp``."""
-    g = law.gains
-    fp = np.empty(N_PARAMS)
-    fp[KP_L], fp[KV_L], fp[KP_F], fp[KV_F] = g.kp_leader, g.kv_leader, g.kp_follower, g.kv_follower
-    fp[K_FF], fp[FF_BETA], fp[C1], fp[C_VL] = g.k_ff, g.ff_filter, g.c1, g.c_vl
-    fp[APF_A], fp[LAM_IJ], fp[LAM_IO], fp[LAM_IV] = g.apf_a, g.lambda_ij, g.lambda_io, g.lambda_iv
-    fp[D_AGENT], fp[D_REACT], fp[D_VL], fp[SENSING] = g.d_agent, g.d_react, g.d_vl, g.sensing_range
-    fp[K_DAMP], fp[TANGENTIAL], fp[INTENT_T] = g.k_damp, g.tangential, g.intent_time
-    fp[STEER_H], fp[STEER_M], fp[SEP_H], fp[SEP_D] = (
-        g.steer_horizon,
-        g.steer_margin,
-        g.separation_horizon,
-        g.separation_distance,
+def law_parameters(law) -> LawParameters:
+    """:meth:`LawParameters.from_law` (the name the simulator and the agent hosts call)."""
+    return LawParameters.from_law(law)
+
+
+class StressRows(NamedTuple):
+    """Omega without its diagonal (eq. 10) as the kernels read it: dense or CSR, never both.
+
+    ``dense``: the (N, N) off-diagonal block, or (0, 0) when the law keeps Omega sparse
+    (:attr:`~formation_core.control.FormationLaw.offdiag` is CSR above
+    ``control._SPARSE_MIN_AGENTS`` agents); ``indptr``, ``indices``, ``data``: its CSR arrays,
+    or empty when dense. The products follow the numpy side's: BLAS (``np.dot``) for the dense
+    block, CSR rows accumulated in stored order (as scipy's ``csr_matvecs``) for the sparse one.
+    """
+
+    leader: np.ndarray
+    dense: np.ndarray
+    diag: np.ndarray
+    indptr: np.ndarray
+    indices: np.ndarray
+    data: np.ndarray
+
+
+def law_arrays(law) -> StressRows:
+    """The leader mask and stress rows of ``law`` (:class:`StressRows`) from its public accessors."""
+    off = law.offdiag
+    leader = np.ascontiguousarray(law.leader_mask, dtype=np.bool_)
+    diag = np.ascontiguousarray(law.stress_diagonal, dtype=float)
+    if isinstance(off, np.ndarray):
+        empty_i, empty_f = np.zeros(0, dtype=np.int64), np.zeros(0)
+        return StressRows(leader, np.ascontiguousarray(off, dtype=float), diag, empty_i, empty_i, empty_f)
+    csr = off.tocsr()
+    return StressRows(
+        leader,
+        np.zeros((0, 0)),
+        diag,
+        np.ascontiguousarray(csr.indptr, dtype=np.int64),
+        np.ascontiguousarray(csr.indices, dtype=np.int64),
+        np.ascontiguousarray(csr.data, dtype=float),
     )
-    fp[U_MAX], fp[V_MIN], fp[V_MAX], fp[AGENT_R] = law.u_max, law.v_min, law.v_max, law.agent_radius
-    fp[PROPOSED] = 1.0 if law.proposed else 0.0
-    fp[BRAKE] = g.obstacle_brake
-    fp[DETOUR] = g.detour
-    return fp
-
-
-def law_arrays(law) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(leader mask, dense off-diagonal stress, stress diagonal) of a law the kernels support."""
-    off = np.ascontiguousarray(law._offdiag, dtype=float)
-    return np.ascontiguousarray(law.leader_mask, dtype=np.bool_), off, np.ascontiguousarray(law._diag, dtype=float)
 
 
 def encode_obstacles(obstacles: Sequence) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
     """Circles and rectangles as arrays (kind (K,), geometry (K, 4), bounding disc (K, 3), window (K, 2)).
 
-    Geometry: circle (cx, cy, r, 0); rectangle (centre x, y, half width, half height), computed
-    as :class:`~formation_core.obstacles.Rectangle` does. Bounding disc as
+    Geometry: circle (cx, cy, r, 0); rectangle (centre x, y, half width, half height) from
+    :meth:`~formation_core.obstacles.Rectangle.half_and_center`. Bounding disc as
     ``potentials._bounding_disc``. Window: (appear_at, vanish_at), -inf / +inf when open.
-    None when an obstacle is of another kind (polygons stay with the numpy code).
+    None when an obstacle is of another kind (see :func:`unsupported`).
     """
     k = len(obstacles)
     kind = np.zeros(k, dtype=np.int64)
@@ -133,7 +206,7 @@ def encode_obstacles(obstacles: Sequence) -> tuple[np.ndarray, np.ndarray, np.nd
             disc[i] = (o.center[0], o.center[1], o.radius)
         elif isinstance(o, Rectangle):
             kind[i] = RECTANGLE
-            half, center = o._half_and_center()
+            half, center = o.half_and_center()
             geom[i] = (center[0], center[1], half[0], half[1])
             bhalf = 0.5 * np.array([o.width, o.height], dtype=float)
             bcentre = np.array([o.x, o.y], dtype=float) + bhalf
@@ -147,24 +220,39 @@ def encode_obstacles(obstacles: Sequence) -> tuple[np.ndarray, np.ndarray, np.nd
 
 def recall_law(law) -> bool:
     """Whether ``law`` is the proposed law with ``follower_recall`` or ``recall_limit`` on (D22),
-    which the kernels do not implement (the simulator flies it on numpy and says so)."""
+    which the kernels do not implement."""
     return law.proposed and (law.gains.follower_recall > 0.0 or law.gains.recall_limit > 0.0)
 
 
-def supported(law, n_self: int, n_world: int, dim: int, obstacles: Sequence) -> bool:
-    """Whether the kernels compute this step (else the numpy code does, see the module docstring)."""
-    from formation_core.control import _BRUTE_FORCE_PAIRS, _limits_ok
+def unsupported(law, dim: int, obstacles: Sequence) -> str | None:
+    """What the kernels cannot compute for this law, state dimension and obstacles; None: everything.
 
-    return (
-        AVAILABLE
-        and dim == 2
-        and n_self * n_world <= _BRUTE_FORCE_PAIRS
-        and isinstance(law._offdiag, np.ndarray)
-        and _limits_ok(law)
-        and law.u_along is None  # the along-track envelope (D19) is numpy-only
-        and not recall_law(law)  # the followers' fallback and the bounded recall (D22) are numpy-only
-        and all(isinstance(o, (Circle, Rectangle)) for o in obstacles)
-    )
+    Any number of agents is supported (brute-force or grid neighbour search, dense or CSR
+    stress rows). The reasons name the field: ``numba`` (not installed), ``dim`` (only d = 2),
+    ``limits`` (limits that :func:`formation_core.control.limits_ok` rejects: the numpy code
+    raises for them), ``limits.u_along`` (D19), ``gains.follower_recall`` / ``recall_limit``
+    (D22) and ``obstacles`` (a kind other than circle and rectangle).
+    """
+    if not AVAILABLE:
+        return "numba is not installed"
+    if dim != 2:
+        return f"dim: the kernels fly 2-D states only, got d = {dim}"
+    if not control.limits_ok(law):
+        return "limits: u_max >= 0 and 0 <= v_min <= v_max are required (the numpy code raises)"
+    if law.u_along is not None:
+        return "limits.u_along: the along-track envelope (D19) is numpy-only"
+    if recall_law(law):
+        return "gains.follower_recall / recall_limit: the followers' recall (D22) is numpy-only"
+    others = sorted({type(o).__name__ for o in obstacles if not isinstance(o, (Circle, Rectangle))})
+    if others:
+        return f"obstacles: only circles and rectangles are compiled, got {', '.join(others)}"
+    return None
+
+
+def supported(law, n_self: int, n_world: int, dim: int, obstacles: Sequence) -> bool:
+    """Whether the kernels compute this step (:func:`unsupported` is None; any ``n_self``, ``n_world``)."""
+    del n_self, n_world  # any number of agents
+    return unsupported(law, dim, obstacles) is None
 
 
 # --------------------------------------------------------------------------- obstacle geometry
@@ -234,7 +322,405 @@ def _clip_norm(x: float, y: float, limit: float) -> tuple[float, float]:
     return x, y
 
 
-# --------------------------------------------------------------------------- control law
+# --------------------------------------------------------------------------- neighbours and stress rows
+
+
+@_njit
+def _grid(wp: np.ndarray, alive: np.ndarray, radius: float):
+    """A uniform grid (cell list) of the live agents at positions ``wp``, for :func:`_sensed_neighbours`.
+
+    Cells of at least ``radius`` (doubled while the grid would have more than 4 N + 64 cells, so
+    a sparse swarm costs O(N) memory too); the agents are counting-sorted by cell, in index order
+    within a cell. Returns (x0, y0, cell, nx, ny, start, order): the agents of cell (cx, cy) are
+    ``order[start[c]:start[c + 1]]`` with c = cx * ny + cy. Agents with a non-finite position are
+    left out (no distance to them is below ``radius``, as in the brute force).
+    """
+    n = wp.shape[0]
+    x0 = y0 = math.inf
+    x1 = y1 = -math.inf
+    for j in range(n):
+        if alive[j] and math.isfinite(wp[j, 0]) and math.isfinite(wp[j, 1]):
+            x0, x1 = min(x0, wp[j, 0]), max(x1, wp[j, 0])
+            y0, y1 = min(y0, wp[j, 1]), max(y1, wp[j, 1])
+    if x0 > x1:  # nobody alive
+        x0 = y0 = x1 = y1 = 0.0
+    cell = radius
+    nx = int((x1 - x0) / cell) + 1
+    ny = int((y1 - y0) / cell) + 1
+    while nx * ny > 4 * n + 64:
+        cell *= 2.0
+        nx = int((x1 - x0) / cell) + 1
+        ny = int((y1 - y0) / cell) + 1
+    start = np.zeros(nx * ny + 1, dtype=np.int64)
+    home = np.full(n, -1, dtype=np.int64)
+    for j in range(n):
+        if alive[j] and math.isfinite(wp[j, 0]) and math.isfinite(wp[j, 1]):
+            cx = min(int((wp[j, 0] - x0) / cell), nx - 1)
+            cy = min(int((wp[j, 1] - y0) / cell), ny - 1)
+            home[j] = cx * ny + cy
+            start[home[j] + 1] += 1
+    for c in range(nx * ny):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    order = np.empty(start[nx * ny], dtype=np.int64)
+    for j in range(n):
+        if home[j] >= 0:
+            order[fill[home[j]]] = j
+            fill[home[j]] += 1
+    return x0, y0, cell, nx, ny, start, order
+
+
+@_njit
+def _sensed_neighbours(
+    i: int,
+    x: float,
+    y: float,
+    wp: np.ndarray,
+    alive: np.ndarray,
+    radius: float,
+    brute: bool,
+    grid,
+    out: np.ndarray,
+) -> int:
+    """``control.sensed_pairs`` of one agent: the live j != i with |p_i - p_j| < radius (eq. 6).
+
+    Written into ``out`` in ascending j (the order of every sum over N_i, as numpy lists its
+    pairs); returns their number. ``brute``: test every agent, else the 3 x 3 cells of ``grid``
+    (:func:`_grid`) round the agent's cell.
+    """
+    count = 0
+    if brute:
+        for j in range(wp.shape[0]):
+            if j == i or not alive[j]:
+                continue
+            dx, dy = x - wp[j, 0], y - wp[j, 1]
+            if math.sqrt(dx * dx + dy * dy) < radius:
+                out[count] = j
+                count += 1
+        return count
+    x0, y0, cell, nx, ny, start, order = grid
+    fx, fy = (x - x0) / cell, (y - y0) / cell
+    if not (fx >= -1.0 and fx < nx + 1.0 and fy >= -1.0 and fy < ny + 1.0):
+        return 0  # farther than a cell from every agent (or not finite)
+    cx, cy = math.floor(fx), math.floor(fy)
+    for gx in range(max(cx - 1, 0), min(cx + 2, nx)):
+        for gy in range(max(cy - 1, 0), min(cy + 2, ny)):
+            c = gx * ny + gy
+            for q in range(start[c], start[c + 1]):
+                j = order[q]
+                if j == i:
+                    continue
+                dx, dy = x - wp[j, 0], y - wp[j, 1]
+                if math.sqrt(dx * dx + dy * dy) < radius:
+                    out[count] = j
+                    count += 1
+    for a in range(1, count):  # insertion sort: a few dozen neighbours at bounded density
+        j = out[a]
+        b = a - 1
+        while b >= 0 and out[b] > j:
+            out[b + 1] = out[b]
+            b -= 1
+        out[b + 1] = j
+    return count
+
+
+@_njit
+def _stress_rows_dot(
+    off_f: np.ndarray, indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, fidx: np.ndarray, x: np.ndarray
+) -> np.ndarray:
+    """``law.offdiag_rows(fidx) @ x`` (the stress products of Zhao's law and its feed-forward).
+
+    Dense rows ``off_f`` through BLAS (``np.dot``, as numpy's matmul); CSR rows (``indptr``
+    non-empty) accumulated in stored order from zero, as scipy's ``csr_matvecs`` does.
+    """
+    n_f = fidx.shape[0]
+    if indptr.shape[0]:
+        out = np.empty((n_f, x.shape[1]))
+        for f in range(n_f):
+            i = fidx[f]
+            for c in range(x.shape[1]):
+                acc = 0.0
+                for q in range(indptr[i], indptr[i + 1]):
+                    acc += data[q] * x[indices[q], c]
+                out[f, c] = acc
+        return out
+    if n_f:
+        return np.dot(off_f, x)
+    return np.zeros((0, x.shape[1]))
+
+
+# --------------------------------------------------------------------------- control law: one agent's terms
+
+
+@_njit
+def _tracking(
+    idx: np.ndarray,
+    p: np.ndarray,
+    v: np.ndarray,
+    tau: float,
+    leader: np.ndarray,
+    frow: np.ndarray,
+    e_off: np.ndarray,
+    diag: np.ndarray,
+    off_wv: np.ndarray,
+    feed: np.ndarray,
+    p_star: np.ndarray,
+    v_star: np.ndarray,
+    a_star: np.ndarray,
+    fp: LawParameters,
+    u_out: np.ndarray,
+    goal: np.ndarray,
+) -> None:
+    """The tracking part of ``control._accelerations``: the leaders' navigational feedback (eq. 21)
+    on the references extrapolated over the step, Zhao's stress law for the followers; ``goal``:
+    where each agent's tracking term leads it (the detour's side)."""
+    for r in range(idx.shape[0]):
+        i = idx[r]
+        if leader[i]:
+            for c in range(2):
+                a_ref = a_star[i, c]
+                v_ref = v_star[i, c] + a_ref * tau
+                p_ref = p_star[i, c] + v_star[i, c] * tau + (0.5 * a_ref) * tau * tau
+                u_out[r, c] = a_ref + fp.kp_leader * (p_ref - p[r, c]) + fp.kv_leader * (v_ref - v[r, c])
+                goal[r, c] = p_ref
+        else:
+            dg = diag[i]
+            f = frow[r]
+            for c in range(2):
+                e_p = dg * p[r, c] + e_off[f, c]
+                e_v = dg * v[r, c] + off_wv[f, c]
+                u_out[r, c] = feed[r, c] - (fp.kp_follower * e_p + fp.kv_follower * e_v) / dg
+                goal[r, c] = -e_off[f, c] / dg  # the point where Zhao's stress term vanishes
+
+
+@_njit
+def _interagent(dx: float, dy: float, dist: float, fp: LawParameters) -> tuple[float, float]:
+    """``potentials._interagent`` of one close pair: -lambda_ij phi'(d; d_agent) p_ij / d (eq. 13)."""
+    safe = max(dist, D_FLOOR)
+    w = -fp.lambda_ij * _barrier_slope(dist, fp.d_agent, fp.apf_a) / safe
+    return w * dx, w * dy
+
+
+@_njit
+def _damping(dx: float, dy: float, dist: float, rvx: float, rvy: float, fp: LawParameters) -> tuple[float, float]:
+    """``potentials._damping`` of one close pair: the proximity-weighted approach damping."""
+    dd = max(dist, D_FLOOR)
+    n0, n1 = dx / dd, dy / dd
+    closing = rvx * n0 + rvy * n1
+    weight = min(max(1.0 - dd / fp.d_agent, 0.0), 1.0)
+    w = -fp.k_damp * weight * min(closing, 0.0)
+    return w * n0, w * n1
+
+
+@_njit
+def _separation(dx: float, dy: float, rvx: float, rvy: float, fp: LawParameters) -> tuple[float, float]:
+    """``potentials._separation`` of one sensed pair: the predictive separation at closest approach."""
+    sep_h, sep_d = fp.separation_horizon, fp.separation_distance
+    vv = rvx * rvx + rvy * rvy
+    t_ca = -(dx * rvx + dy * rvy) / max(vv, 1e-12)
+    if vv > 1e-12 and t_ca > 0.0 and t_ca < sep_h:
+        mx, my = dx + rvx * t_ca, dy + rvy * t_ca
+        d_ca = math.sqrt(mx * mx + my * my)
+        if d_ca < sep_d:
+            if d_ca > 1e-6:
+                dd = max(d_ca, 1e-12)
+                e0, e1 = mx / dd, my / dd
+            else:
+                lx, ly = -rvy, rvx
+                ln = max(math.sqrt(lx * lx + ly * ly), 1e-12)
+                e0, e1 = lx / ln, ly / ln
+            tc = max(t_ca, 0.05)
+            w = (sep_d - d_ca) / (tc * tc)
+            return w * e0, w * e1
+    return 0.0, 0.0
+
+
+@_njit
+def _pair_terms(
+    x: float,
+    y: float,
+    vx: float,
+    vy: float,
+    nbrs: np.ndarray,
+    count: int,
+    wp: np.ndarray,
+    wv: np.ndarray,
+    fp: LawParameters,
+) -> tuple[float, float, float, float, float, float, float, float]:
+    """The pair terms of ``control._accelerations`` over the sensed neighbours N_i (eq. 6), each
+    summed in neighbour order: (interagent potential eq. 13, approach damping, predictive
+    separation, velocity consensus sum of eq. 15's f_i^v), x and y of each."""
+    pot0 = pot1 = damp0 = damp1 = sep0 = sep1 = rel0 = rel1 = 0.0
+    for q in range(count):
+        j = nbrs[q]
+        dx, dy = x - wp[j, 0], y - wp[j, 1]
+        dist = math.sqrt(dx * dx + dy * dy)
+        rvx, rvy = vx - wv[j, 0], vy - wv[j, 1]
+        if max(dist, D_FLOOR) < fp.d_agent:
+            if fp.lambda_ij != 0.0:
+                f0, f1 = _interagent(dx, dy, dist, fp)
+                pot0 += f0
+                pot1 += f1
+            if fp.k_damp != 0.0:
+                f0, f1 = _damping(dx, dy, dist, rvx, rvy, fp)
+                damp0 += f0
+                damp1 += f1
+        if fp.separation_horizon > 0.0:
+            f0, f1 = _separation(dx, dy, rvx, rvy, fp)
+            sep0 += f0
+            sep1 += f1
+        if dist < fp.sensing_range:
+            rel0 += rvx
+            rel1 += rvy
+    return pot0, pot1, damp0, damp1, sep0, sep1, rel0, rel1
+
+
+@_njit
+def _disc_margins(x: float, y: float, odisc: np.ndarray, oactive: np.ndarray, gap: np.ndarray) -> None:
+    """``potentials._disc_margins`` of one agent: its (conservative) gap to each bounding disc."""
+    for k in range(odisc.shape[0]):
+        if oactive[k]:
+            gp = math.hypot(x - odisc[k, 0], y - odisc[k, 1]) - odisc[k, 2]
+            gap[k] = gp - 1e-6 * (1.0 + abs(gp) + odisc[k, 2])
+
+
+@_njit
+def _obstacle_forces(
+    x: float,
+    y: float,
+    vx: float,
+    vy: float,
+    u0: float,
+    u1: float,
+    okind: np.ndarray,
+    ogeom: np.ndarray,
+    gap: np.ndarray,
+    oactive: np.ndarray,
+    fp: LawParameters,
+) -> tuple[float, float]:
+    """``potentials._obstacle_forces`` of one agent: the obstacle potential (eq. 14) with its
+    tangential share, the heading taken from the intent v + intent_time u."""
+    agent_r = fp.agent_radius
+    wx, wy = vx + fp.intent_time * u0, vy + fp.intent_time * u1
+    speed = math.sqrt(wx * wx + wy * wy)
+    hx, hy = wx / max(speed, 1e-9), wy / max(speed, 1e-9)
+    ob0 = ob1 = 0.0
+    for k in range(okind.shape[0]):
+        if not oactive[k] or not gap[k] < agent_r + fp.d_react:
+            continue
+        sd = _signed_distance(okind[k], ogeom[k], x, y)
+        if not sd - agent_r < fp.d_react:
+            continue
+        cx, cy = _closest_point(okind[k], ogeom[k], x, y)
+        ax, ay = x - cx, y - cy
+        nn = max(math.sqrt(ax * ax + ay * ay), 1e-12)
+        n0, n1 = ax / nn, ay / nn
+        if sd < 0.0:
+            n0, n1 = -n0, -n1
+        mag = -fp.lambda_io * _barrier_slope(sd - agent_r, fp.d_react, fp.apf_a)
+        f0, f1 = mag * n0, mag * n1
+        if fp.tangential > 0.0:
+            t0, t1 = -n1, n0
+            side = _sign(t0 * hx + t1 * hy)
+            if side == 0.0:
+                side = 1.0
+            approach = max(0.0, -(n0 * hx + n1 * hy))
+            w = fp.tangential * mag * approach * side
+            f0, f1 = f0 + w * t0, f1 + w * t1
+        ob0 += f0
+        ob1 += f1
+    return ob0, ob1
+
+
+@_njit
+def _virtual_leader_forces(x: float, y: float, vlp0: float, vlp1: float, fp: LawParameters) -> tuple[float, float]:
+    """``potentials.virtual_leader_forces`` of one agent: the attraction beyond d_vl (eq. 15)."""
+    if fp.lambda_iv == 0.0:
+        return 0.0, 0.0
+    ex, ey = x - vlp0, y - vlp1
+    d = max(math.sqrt(ex * ex + ey * ey), D_FLOOR)
+    slope = 0.0
+    if d > fp.d_vl:
+        dc = min(d, VL_PEAK * fp.d_vl)  # held at the peak beyond sqrt(3) d_vl
+        slope = fp.apf_a * (dc * dc - fp.d_vl * fp.d_vl) / (dc * dc * dc)
+    w = -fp.lambda_iv * slope / d
+    return w * ex, w * ey
+
+
+@_njit
+def _steering(
+    x: float,
+    y: float,
+    vx: float,
+    vy: float,
+    vlp0: float,
+    vlp1: float,
+    okind: np.ndarray,
+    ogeom: np.ndarray,
+    gap: np.ndarray,
+    oactive: np.ndarray,
+    taus: np.ndarray,
+    fp: LawParameters,
+) -> tuple[float, float]:
+    """``potentials._steering`` of one agent: the predictive obstacle steering (not a potential)."""
+    st0 = st1 = 0.0
+    speed = math.sqrt(vx * vx + vy * vy)
+    if not speed > 1e-6:
+        return st0, st1
+    agent_r, margin = fp.agent_radius, fp.steer_margin
+    reach = agent_r + margin + speed * fp.steer_horizon
+    hx, hy = vx / max(speed, 1e-9), vy / max(speed, 1e-9)
+    nx, ny = -hy, hx
+    outward = -_sign((vlp0 - x) * nx + (vlp1 - y) * ny)
+    for k in range(okind.shape[0]):
+        if not oactive[k] or not gap[k] < reach:
+            continue
+        first = -1
+        for s_ in range(_STEER_SAMPLES):
+            clear = _signed_distance(okind[k], ogeom[k], x + taus[s_] * vx, y + taus[s_] * vy) - agent_r
+            if clear < margin:
+                first = s_
+                break
+        if first < 0:
+            continue
+        tf = taus[first]
+        ahead_x, ahead_y = x + tf * vx, y + tf * vy
+        clear = _signed_distance(okind[k], ogeom[k], ahead_x, ahead_y) - agent_r
+        need = 2.0 * (margin - clear) / (tf * tf)
+        best_p = best_m = math.inf
+        for s_ in range(_STEER_SAMPLES):
+            ax, ay = x + taus[s_] * vx, y + taus[s_] * vy
+            cp = _signed_distance(okind[k], ogeom[k], ax + _STEER_SHIFT * nx, ay + _STEER_SHIFT * ny)
+            cm = _signed_distance(okind[k], ogeom[k], ax + -_STEER_SHIFT * nx, ay + -_STEER_SHIFT * ny)
+            best_p = min(best_p, cp)
+            best_m = min(best_m, cm)
+        diff = best_p - best_m
+        side = _sign(diff) if abs(diff) > 0.25 * _STEER_SHIFT else outward
+        if side == 0.0:
+            side = 1.0
+        w = need * side
+        st0 += w * nx
+        st1 += w * ny
+    return st0, st1
+
+
+@_njit
+def _prioritised_saturation(fs0: float, fs1: float, fr0: float, fr1: float, u_max: float) -> tuple[float, float]:
+    """The saturation of ``control._accelerations`` (eq. 18 prioritised): the safety command
+    ``f_safe`` gets the budget first, the rest ``f_rest`` loses its part against it and shares
+    what is left."""
+    us0, us1 = _clip_norm(fs0, fs1, u_max)
+    safe_norm = math.sqrt(us0 * us0 + us1 * us1)
+    sn = max(safe_norm, 1e-12)
+    sh0, sh1 = us0 / sn, us1 / sn
+    against = min(fr0 * sh0 + fr1 * sh1, 0.0)
+    fr0, fr1 = fr0 - against * sh0, fr1 - against * sh1
+    budget = max(u_max - safe_norm, 0.0)
+    fr0, fr1 = _clip_norm(fr0, fr1, budget)
+    return us0 + fr0, us1 + fr1
+
+
+# --------------------------------------------------------------------------- control law: one RK4 stage
 
 
 @_njit
@@ -248,7 +734,7 @@ def _command(
     alive: np.ndarray,
     leader: np.ndarray,
     frow: np.ndarray,
-    off_f: np.ndarray,
+    stress,
     diag: np.ndarray,
     off_wv: np.ndarray,
     feed: np.ndarray,
@@ -262,17 +748,18 @@ def _command(
     ogeom: np.ndarray,
     odisc: np.ndarray,
     oactive: np.ndarray,
-    fp: np.ndarray,
+    fp: LawParameters,
     u_out: np.ndarray,
     apf_out: np.ndarray,
 ) -> None:
     """``control._accelerations`` of the agents ``idx`` at stage state (p, v), time t_k + tau.
 
     Writes the saturated command u_i (eqs. 19-21, 18) into ``u_out`` and |f_i^p| (eqs. 13-15)
-    into ``apf_out``. ``frow[r]``: the row of self agent r in the followers' block ``off_f`` of
-    Omega without its diagonal (-1 for leaders); ``off_wv``: that block times ``world.v``;
-    ``feed``: (M, 2) the (filtered) feed-forward; ``oactive``: the obstacles in force. The
-    stress products are BLAS calls (np.dot) as numpy's, so they round the same way.
+    into ``apf_out``. ``frow[r]``: the row of self agent r among the followers' stress rows
+    ``stress`` = (dense rows, indptr, indices, data, follower indices), see
+    :func:`_stress_rows_dot` (-1 for leaders); ``off_wv``: those rows times ``world.v``;
+    ``feed``: (M, 2) the (filtered) feed-forward; ``oactive``: the obstacles in force. Each
+    term is a helper named after its numpy function (docs/algorithm.md, section 8).
     """
     m = idx.shape[0]
     n = wp0.shape[0]
@@ -281,28 +768,12 @@ def _command(
     for j in range(n):
         wp[j, 0] = wp0[j, 0] + wv[j, 0] * tau
         wp[j, 1] = wp0[j, 1] + wv[j, 1] * tau
-    e_off = np.dot(off_f, wp) if off_f.shape[0] else np.zeros((0, 2))
-    goal = np.empty((m, 2))  # where each agent's tracking term leads it (detour side)
-    # Navigational feedback (eq. 21) of the leaders, Zhao's stress law for the followers.
-    for r in range(m):
-        i = idx[r]
-        if leader[i]:
-            for c in range(2):
-                a_ref = a_star[i, c]
-                v_ref = v_star[i, c] + a_ref * tau
-                p_ref = p_star[i, c] + v_star[i, c] * tau + (0.5 * a_ref) * tau * tau
-                u_out[r, c] = a_ref + fp[KP_L] * (p_ref - p[r, c]) + fp[KV_L] * (v_ref - v[r, c])
-                goal[r, c] = p_ref
-        else:
-            dg = diag[i]
-            f = frow[r]
-            for c in range(2):
-                e_p = dg * p[r, c] + e_off[f, c]
-                e_v = dg * v[r, c] + off_wv[f, c]
-                u_out[r, c] = feed[r, c] - (fp[KP_F] * e_p + fp[KV_F] * e_v) / dg
-                goal[r, c] = -e_off[f, c] / dg  # the point where Zhao's stress term vanishes
-    u_max = fp[U_MAX]
-    if fp[PROPOSED] == 0.0:  # the affine baseline: f_i^d alone, saturated
+    off_f, indptr, indices, data, fidx = stress
+    e_off = _stress_rows_dot(off_f, indptr, indices, data, fidx, wp)
+    goal = np.empty((m, 2))
+    _tracking(idx, p, v, tau, leader, frow, e_off, diag, off_wv, feed, p_star, v_star, a_star, fp, u_out, goal)
+    u_max = fp.u_max
+    if fp.proposed == 0.0:  # the affine baseline: f_i^d alone, saturated
         for r in range(m):
             u_out[r, 0], u_out[r, 1] = _clip_norm(u_out[r, 0], u_out[r, 1], u_max)
             apf_out[r] = 0.0
@@ -311,160 +782,40 @@ def _command(
     vlv0, vlv1 = vl_v0[0] + vl_a[0] * tau, vl_v0[1] + vl_a[1] * tau
     vlp0 = vl_p0[0] + vl_v0[0] * tau + (0.5 * vl_a[0]) * tau * tau
     vlp1 = vl_p0[1] + vl_v0[1] * tau + (0.5 * vl_a[1]) * tau * tau
-    d_agent, apf_a, lam_ij = fp[D_AGENT], fp[APF_A], fp[LAM_IJ]
-    radius = max(fp[SENSING], d_agent)
-    agent_r = fp[AGENT_R]
+    radius = max(fp.sensing_range, fp.d_agent)
     n_obs = okind.shape[0]
     any_obs = False
     for k in range(n_obs):
         any_obs = any_obs or oactive[k]
-    push = any_obs and fp[LAM_IO] != 0.0
-    steer = any_obs and fp[STEER_H] > 0.0
-    push_brake = any_obs and fp[BRAKE] > 0.0
-    detour = any_obs and fp[DETOUR] > 0.0
-    sep_h, sep_d = fp[SEP_H], fp[SEP_D]
+    push = any_obs and fp.lambda_io != 0.0
+    steer = any_obs and fp.steer_horizon > 0.0
+    push_brake = any_obs and fp.obstacle_brake > 0.0
+    detour = any_obs and fp.detour > 0.0
     taus = np.empty(_STEER_SAMPLES)
     for s_ in range(_STEER_SAMPLES):
-        taus[s_] = fp[STEER_H] * (s_ + 1) / _STEER_SAMPLES
+        taus[s_] = fp.steer_horizon * (s_ + 1) / _STEER_SAMPLES
     gap = np.empty(n_obs)
+    brute = m * n <= BRUTE_FORCE_PAIRS
+    grid = _grid(wp, alive, radius) if not brute else _grid(wp[:0], alive[:0], radius)
+    nbrs = np.empty(n, dtype=np.int64)
     for r in range(m):
         i = idx[r]
         x, y = p[r, 0], p[r, 1]
         vx, vy = v[r, 0], v[r, 1]
-        # Pair terms over the sensed neighbours N_i (eq. 6), each summed in neighbour order.
-        pot0 = pot1 = damp0 = damp1 = sep0 = sep1 = rel0 = rel1 = 0.0
-        for j in range(n):
-            if j == i or not alive[j]:
-                continue
-            dx, dy = x - wp[j, 0], y - wp[j, 1]
-            dist = math.sqrt(dx * dx + dy * dy)
-            if not dist < radius:
-                continue
-            rvx, rvy = vx - wv[j, 0], vy - wv[j, 1]
-            if max(dist, D_FLOOR) < d_agent:
-                if lam_ij != 0.0:  # inter-agent potential (eq. 13)
-                    safe = max(dist, D_FLOOR)
-                    w = -lam_ij * _barrier_slope(dist, d_agent, apf_a) / safe
-                    pot0 += w * dx
-                    pot1 += w * dy
-                if fp[K_DAMP] != 0.0:  # approach damping
-                    dd = max(dist, D_FLOOR)
-                    n0, n1 = dx / dd, dy / dd
-                    closing = rvx * n0 + rvy * n1
-                    weight = min(max(1.0 - dd / d_agent, 0.0), 1.0)
-                    w = -fp[K_DAMP] * weight * min(closing, 0.0)
-                    damp0 += w * n0
-                    damp1 += w * n1
-            if sep_h > 0.0:  # predictive separation
-                vv = rvx * rvx + rvy * rvy
-                t_ca = -(dx * rvx + dy * rvy) / max(vv, 1e-12)
-                if vv > 1e-12 and t_ca > 0.0 and t_ca < sep_h:
-                    mx, my = dx + rvx * t_ca, dy + rvy * t_ca
-                    d_ca = math.sqrt(mx * mx + my * my)
-                    if d_ca < sep_d:
-                        if d_ca > 1e-6:
-                            dd = max(d_ca, 1e-12)
-                            e0, e1 = mx / dd, my / dd
-                        else:
-                            lx, ly = -rvy, rvx
-                            ln = max(math.sqrt(lx * lx + ly * ly), 1e-12)
-                            e0, e1 = lx / ln, ly / ln
-                        tc = max(t_ca, 0.05)
-                        w = (sep_d - d_ca) / (tc * tc)
-                        sep0 += w * e0
-                        sep1 += w * e1
-            if dist < fp[SENSING]:  # velocity consensus
-                rel0 += rvx
-                rel1 += rvy
+        count = _sensed_neighbours(i, x, y, wp, alive, radius, brute, grid, nbrs)
+        pot0, pot1, damp0, damp1, sep0, sep1, rel0, rel1 = _pair_terms(x, y, vx, vy, nbrs, count, wp, wv, fp)
         u0, u1 = u_out[r, 0], u_out[r, 1]
-        # Obstacles: the bounding-disc margins shared by the push and the steering.
         if any_obs:
-            for k in range(n_obs):
-                if oactive[k]:
-                    gp = math.hypot(x - odisc[k, 0], y - odisc[k, 1]) - odisc[k, 2]
-                    gap[k] = gp - 1e-6 * (1.0 + abs(gp) + odisc[k, 2])
-        if push:  # obstacle potential (eq. 14) with its tangential share
-            wx, wy = vx + fp[INTENT_T] * u0, vy + fp[INTENT_T] * u1
-            speed = math.sqrt(wx * wx + wy * wy)
-            hx, hy = wx / max(speed, 1e-9), wy / max(speed, 1e-9)
-            ob0 = ob1 = 0.0
-            for k in range(n_obs):
-                if not oactive[k] or not gap[k] < agent_r + fp[D_REACT]:
-                    continue
-                sd = _signed_distance(okind[k], ogeom[k], x, y)
-                if not sd - agent_r < fp[D_REACT]:
-                    continue
-                cx, cy = _closest_point(okind[k], ogeom[k], x, y)
-                ax, ay = x - cx, y - cy
-                nn = max(math.sqrt(ax * ax + ay * ay), 1e-12)
-                n0, n1 = ax / nn, ay / nn
-                if sd < 0.0:
-                    n0, n1 = -n0, -n1
-                mag = -fp[LAM_IO] * _barrier_slope(sd - agent_r, fp[D_REACT], apf_a)
-                f0, f1 = mag * n0, mag * n1
-                if fp[TANGENTIAL] > 0.0:
-                    t0, t1 = -n1, n0
-                    side = _sign(t0 * hx + t1 * hy)
-                    if side == 0.0:
-                        side = 1.0
-                    approach = max(0.0, -(n0 * hx + n1 * hy))
-                    w = fp[TANGENTIAL] * mag * approach * side
-                    f0, f1 = f0 + w * t0, f1 + w * t1
-                ob0 += f0
-                ob1 += f1
+            _disc_margins(x, y, odisc, oactive, gap)
+        if push:
+            ob0, ob1 = _obstacle_forces(x, y, vx, vy, u0, u1, okind, ogeom, gap, oactive, fp)
             pot0, pot1 = pot0 + ob0, pot1 + ob1
-        # Attraction to the virtual leader beyond d_vl (eq. 15).
-        fv0 = fv1 = 0.0
-        if fp[LAM_IV] != 0.0:
-            ex, ey = x - vlp0, y - vlp1
-            d = max(math.sqrt(ex * ex + ey * ey), D_FLOOR)
-            slope = 0.0
-            if d > fp[D_VL]:
-                dc = min(d, VL_PEAK * fp[D_VL])  # held at the peak beyond sqrt(3) d_vl
-                slope = apf_a * (dc * dc - fp[D_VL] * fp[D_VL]) / (dc * dc * dc)
-            w = -fp[LAM_IV] * slope / d
-            fv0, fv1 = w * ex, w * ey
+        fv0, fv1 = _virtual_leader_forces(x, y, vlp0, vlp1, fp)
         q0, q1 = pot0 + fv0, pot1 + fv1
         apf_out[r] = math.sqrt(q0 * q0 + q1 * q1)
-        # Predictive obstacle steering (potentials._steering), not a potential.
         st0 = st1 = 0.0
         if steer:
-            speed = math.sqrt(vx * vx + vy * vy)
-            if speed > 1e-6:
-                reach = agent_r + fp[STEER_M] + speed * fp[STEER_H]
-                hx, hy = vx / max(speed, 1e-9), vy / max(speed, 1e-9)
-                nx, ny = -hy, hx
-                outward = -_sign((vlp0 - x) * nx + (vlp1 - y) * ny)
-                margin = fp[STEER_M]
-                for k in range(n_obs):
-                    if not oactive[k] or not gap[k] < reach:
-                        continue
-                    first = -1
-                    for s_ in range(_STEER_SAMPLES):
-                        clear = _signed_distance(okind[k], ogeom[k], x + taus[s_] * vx, y + taus[s_] * vy) - agent_r
-                        if clear < margin:
-                            first = s_
-                            break
-                    if first < 0:
-                        continue
-                    tf = taus[first]
-                    ahead_x, ahead_y = x + tf * vx, y + tf * vy
-                    clear = _signed_distance(okind[k], ogeom[k], ahead_x, ahead_y) - agent_r
-                    need = 2.0 * (margin - clear) / (tf * tf)
-                    best_p = best_m = math.inf
-                    for s_ in range(_STEER_SAMPLES):
-                        ax, ay = x + taus[s_] * vx, y + taus[s_] * vy
-                        cp = _signed_distance(okind[k], ogeom[k], ax + _STEER_SHIFT * nx, ay + _STEER_SHIFT * ny)
-                        cm = _signed_distance(okind[k], ogeom[k], ax + -_STEER_SHIFT * nx, ay + -_STEER_SHIFT * ny)
-                        best_p = min(best_p, cp)
-                        best_m = min(best_m, cm)
-                    diff = best_p - best_m
-                    side = _sign(diff) if abs(diff) > 0.25 * _STEER_SHIFT else outward
-                    if side == 0.0:
-                        side = 1.0
-                    w = need * side
-                    st0 += w * nx
-                    st1 += w * ny
+            st0, st1 = _steering(x, y, vx, vy, vlp0, vlp1, okind, ogeom, gap, oactive, taus, fp)
         if detour:
             st0, st1 = _detour(x, y, vx, vy, goal[r, 0], goal[r, 1], vlv0, vlv1, okind, ogeom, gap, oactive, fp,
                                st0, st1)  # fmt: skip
@@ -472,19 +823,11 @@ def _command(
         fs0, fs1 = fs0 + damp0, fs1 + damp1
         fs0, fs1 = fs0 + sep0, fs1 + sep1
         # Consensus with the neighbours and the virtual leader (f_i^v), then eq. 18 prioritised.
-        fr0 = u0 + fv0 - fp[C1] * rel0 - fp[C_VL] * (vx - vlv0)
-        fr1 = u1 + fv1 - fp[C1] * rel1 - fp[C_VL] * (vy - vlv1)
-        us0, us1 = _clip_norm(fs0, fs1, u_max)
-        safe_norm = math.sqrt(us0 * us0 + us1 * us1)
-        sn = max(safe_norm, 1e-12)
-        sh0, sh1 = us0 / sn, us1 / sn
-        against = min(fr0 * sh0 + fr1 * sh1, 0.0)
-        fr0, fr1 = fr0 - against * sh0, fr1 - against * sh1
-        budget = max(u_max - safe_norm, 0.0)
-        fr0, fr1 = _clip_norm(fr0, fr1, budget)
-        u0, u1 = us0 + fr0, us1 + fr1
+        fr0 = u0 + fv0 - fp.c1 * rel0 - fp.c_vl * (vx - vlv0)
+        fr1 = u1 + fv1 - fp.c1 * rel1 - fp.c_vl * (vy - vlv1)
+        u0, u1 = _prioritised_saturation(fs0, fs1, fr0, fr1, u_max)
         if push_brake:
-            u0, u1 = _brake(x, y, vx, vy, u0, u1, okind, ogeom, gap, oactive, fp)
+            u0, u1 = _brake_constraint(x, y, vx, vy, u0, u1, okind, ogeom, gap, oactive, fp)
         u_out[r, 0], u_out[r, 1] = u0, u1
 
 
@@ -530,13 +873,13 @@ def _detour(
     ogeom: np.ndarray,
     gap: np.ndarray,
     oactive: np.ndarray,
-    fp: np.ndarray,
+    fp: LawParameters,
     acc0: float,
     acc1: float,
 ) -> tuple[float, float]:
     """``potentials.detour`` of one agent added to (acc0, acc1): boundary following to the shorter side."""
-    agent_r, d_react, k = fp[AGENT_R], fp[D_REACT], fp[DETOUR]
-    want = max(math.sqrt(vx * vx + vy * vy), math.sqrt(vlv0 * vlv0 + vlv1 * vlv1), 0.5 * fp[V_MAX])
+    agent_r, d_react, k = fp.agent_radius, fp.d_react, fp.detour
+    want = max(math.sqrt(vx * vx + vy * vy), math.sqrt(vlv0 * vlv0 + vlv1 * vlv1), 0.5 * fp.v_max)
     for o in range(okind.shape[0]):
         if not oactive[o] or not gap[o] < agent_r + d_react:
             continue
@@ -549,7 +892,7 @@ def _detour(
         n0, n1 = ax / nn, ay / nn
         if sd < 0.0:
             n0, n1 = -n0, -n1
-        if not _blocked(okind[o], ogeom[o], x, y, gx, gy, agent_r + fp[STEER_M]):
+        if not _blocked(okind[o], ogeom[o], x, y, gx, gy, agent_r + fp.steer_margin):
             continue  # the straight way to the goal is free
         t0, t1 = -n1, n0
         side = _sign((0.5 * (x + gx) - ogeom[o, 0]) * t0 + (0.5 * (y + gy) - ogeom[o, 1]) * t1)
@@ -562,7 +905,7 @@ def _detour(
 
 
 @_njit
-def _brake(
+def _brake_constraint(
     x: float,
     y: float,
     vx: float,
@@ -573,11 +916,11 @@ def _brake(
     ogeom: np.ndarray,
     gap: np.ndarray,
     oactive: np.ndarray,
-    fp: np.ndarray,
+    fp: LawParameters,
 ) -> tuple[float, float]:
     """``potentials.brake_constraint`` of one agent: the command with the stopping-distance constraint."""
-    agent_r, margin, u_max = fp[AGENT_R], fp[STEER_M], fp[U_MAX]
-    a_b = fp[BRAKE] * u_max
+    agent_r, margin, u_max = fp.agent_radius, fp.steer_margin, fp.u_max
+    a_b = fp.obstacle_brake * u_max
     reach = agent_r + margin + (vx * vx + vy * vy) / (2.0 * a_b)  # no closing speed stops farther out
     best = 0.0
     b0 = b1 = 0.0
@@ -638,9 +981,12 @@ def _step(
     odisc: np.ndarray,
     oactive: np.ndarray,
     leader: np.ndarray,
-    off: np.ndarray,
+    dense: np.ndarray,
     diag: np.ndarray,
-    fp: np.ndarray,
+    indptr: np.ndarray,
+    indices: np.ndarray,
+    data: np.ndarray,
+    fp: LawParameters,
     h: float,
     p1: np.ndarray,
     v1: np.ndarray,
@@ -674,17 +1020,18 @@ def _step(
     for r in range(m):
         if frow[r] >= 0:
             fidx[frow[r]] = idx[r]
-    off_f = off[fidx]  # law.offdiag_rows: the followers' rows, contiguous
+    off_f = dense[fidx] if dense.shape[0] else np.zeros((0, 0))  # law.offdiag_rows (dense: contiguous)
+    stress = (off_f, indptr, indices, data, fidx)
     off_wv = np.zeros((n_f, 2))
     if n_f:
-        off_wv = np.dot(off_f, wv)
-        off_wa = np.dot(off_f, wa)
-        beta = fp[FF_BETA]
+        off_wv = _stress_rows_dot(off_f, indptr, indices, data, fidx, wv)
+        off_wa = _stress_rows_dot(off_f, indptr, indices, data, fidx, wa)
+        beta = fp.ff_filter
         for r in range(m):
             f = frow[r]
             if f >= 0:
                 for c in range(2):  # control.filtered_feed_forward
-                    target = -fp[K_FF] * off_wa[f, c] / diag[idx[r]]
+                    target = -fp.k_ff * off_wa[f, c] / diag[idx[r]]
                     ff[r, c] = ff_prev[r, c] + beta * (target - ff_prev[r, c])
     if not (math.isfinite(h) and _finite(p0) and _finite(v0)):
         return REFUSED
@@ -693,20 +1040,20 @@ def _step(
     k4 = np.empty((m, 2))
     scratch = np.empty(m)
     # fmt: off
-    _command(idx, p0, v0, 0.0, wp, wv, alive, leader, frow, off_f, diag, off_wv, ff, p_star, v_star, a_star,
+    _command(idx, p0, v0, 0.0, wp, wv, alive, leader, frow, stress, diag, off_wv, ff, p_star, v_star, a_star,
              vl_p, vl_v, vl_a, okind, ogeom, odisc, oactive, fp, u0, apf0)
     half = 0.5 * h
     p2 = p0 + half * v0  # x2 = x + h/2 k1 with k1 = (v0, u0)
     v2 = v0 + half * u0
-    _command(idx, p2, v2, half, wp, wv, alive, leader, frow, off_f, diag, off_wv, ff, p_star, v_star, a_star,
+    _command(idx, p2, v2, half, wp, wv, alive, leader, frow, stress, diag, off_wv, ff, p_star, v_star, a_star,
              vl_p, vl_v, vl_a, okind, ogeom, odisc, oactive, fp, k2, scratch)
     p3 = p0 + half * v2
     v3 = v0 + half * k2
-    _command(idx, p3, v3, half, wp, wv, alive, leader, frow, off_f, diag, off_wv, ff, p_star, v_star, a_star,
+    _command(idx, p3, v3, half, wp, wv, alive, leader, frow, stress, diag, off_wv, ff, p_star, v_star, a_star,
              vl_p, vl_v, vl_a, okind, ogeom, odisc, oactive, fp, k3, scratch)
     p4 = p0 + h * v3
     v4 = v0 + h * k3
-    _command(idx, p4, v4, h, wp, wv, alive, leader, frow, off_f, diag, off_wv, ff, p_star, v_star, a_star,
+    _command(idx, p4, v4, h, wp, wv, alive, leader, frow, stress, diag, off_wv, ff, p_star, v_star, a_star,
              vl_p, vl_v, vl_a, okind, ogeom, odisc, oactive, fp, k4, scratch)
     # fmt: on
     for r in range(m):
@@ -718,7 +1065,7 @@ def _step(
             a_eff[r, c] = sv
     if not (_finite(p1) and _finite(v1) and _finite(apf0)):
         return REFUSED
-    v_min, v_max = fp[V_MIN], fp[V_MAX]
+    v_min, v_max = fp.v_min, fp.v_max
     for r in range(m):  # integrate.saturate_speed (default zero_tol, fallback direction +x)
         norm = math.sqrt(v1[r, 0] * v1[r, 0] + v1[r, 1] * v1[r, 1])
         if norm <= 1e-9 and v_min > 0.0:  # stalled: no direction left
@@ -844,21 +1191,23 @@ def _screen(
     """True when ``metrics.detect_collisions`` may report an event (or raise) at this sample.
 
     A superset test (a relative slack of 1e-9 on every threshold): the exact decision, the events
-    and their order stay with the numpy function.
+    and their order stay with the numpy function. The agent pairs by brute force up to
+    ``BRUTE_FORCE_PAIRS``, else over the uniform grid (:func:`_grid`) of cells >= 2 r.
     """
     n = p.shape[0]
     limit = 2.0 * radius * (1.0 + 1e-9)
     for i in range(n):
+        if alive[i] and not (math.isfinite(p[i, 0]) and math.isfinite(p[i, 1])):
+            return True
+    brute = n * n <= BRUTE_FORCE_PAIRS
+    grid = _grid(p, alive, limit) if not brute else _grid(p[:0], alive[:0], limit)
+    nbrs = np.empty(n, dtype=np.int64)
+    for i in range(n):
         if not alive[i]:
             continue
         x, y = p[i, 0], p[i, 1]
-        if not (math.isfinite(x) and math.isfinite(y)):
+        if _sensed_neighbours(i, x, y, p, alive, limit, brute, grid, nbrs) > 0:
             return True
-        for j in range(i + 1, n):
-            if alive[j]:
-                dx, dy = x - p[j, 0], y - p[j, 1]
-                if math.sqrt(dx * dx + dy * dy) < limit:
-                    return True
         for k in range(okind.shape[0]):
             if oactive[k] and _signed_distance(okind[k], ogeom[k], x, y) < radius * (1.0 + 1e-9) + 1e-9:
                 return True
@@ -885,9 +1234,12 @@ def _fly(
     cur_as: np.ndarray,
     cur_vl: np.ndarray,
     leader: np.ndarray,
-    off: np.ndarray,
+    dense: np.ndarray,
     diag: np.ndarray,
-    fp: np.ndarray,
+    indptr: np.ndarray,
+    indices: np.ndarray,
+    data: np.ndarray,
+    fp: LawParameters,
     knots: np.ndarray,
     ys: np.ndarray,
     ms: np.ndarray,
@@ -943,7 +1295,7 @@ def _fly(
             rec_vs[k] = cur_vs
             phase = 1
         if phase == 1:
-            if _screen(p, alive, okind, ogeom, oactive, fp[AGENT_R]):
+            if _screen(p, alive, okind, ogeom, oactive, fp.agent_radius):
                 return k, 1, SCREENED
             phase = 2
         for i in range(n):
@@ -959,7 +1311,7 @@ def _fly(
             for r in range(m):
                 ff_prev[r] = ff[idx[r]]
             status = _step(idx, p, v, a, alive, ff_prev[:m], cur_ps, cur_vs, cur_as, cur_vl[0], cur_vl[1],
-                           cur_vl[2], okind, ogeom, odisc, oactive, leader, off, diag, fp, dt,
+                           cur_vl[2], okind, ogeom, odisc, oactive, leader, dense, diag, indptr, indices, data, fp, dt,
                            p1[:m], v1[:m], a1[:m], u1[:m], apf1[:m], ff1[:m])  # fmt: skip
             if status != OK:
                 return k, 2, REFUSED
@@ -1007,7 +1359,7 @@ def step_agents(law, idx, world, ref, dt: float, ff_prev: np.ndarray | None = No
     m = idx.size
     prev = np.zeros((m, 2)) if ff_prev is None else np.ascontiguousarray(ff_prev, dtype=float)
     kind, geom, disc, _ = encoded
-    leader, off, diag = law_arrays(law)
+    stress = law_arrays(law)
     out = [np.empty((m, 2)) for _ in range(4)]
     apf = np.empty(m)
     ff = np.empty((m, 2))
@@ -1029,9 +1381,7 @@ def step_agents(law, idx, world, ref, dt: float, ff_prev: np.ndarray | None = No
         geom,
         disc,
         np.ones(len(obstacles), dtype=np.bool_),
-        leader,
-        off,
-        diag,
+        *stress,
         law_parameters(law),
         float(dt),
         *out,

@@ -300,7 +300,8 @@ class Rectangle(_TimedObstacle):
         x0, y0, x1, y1 = self.x, self.y, self.x + self.width, self.y + self.height
         return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
 
-    def _half_and_center(self) -> tuple[np.ndarray, np.ndarray]:
+    def half_and_center(self) -> tuple[np.ndarray, np.ndarray]:
+        """(half extents (2,), centre (2,)) of the box [m], read-only: the geometry every distance uses."""
         # Computed once per rectangle (the fields are frozen); read-only so no caller can alter it.
         cached = self.__dict__.get("_geometry")
         if cached is None:
@@ -314,7 +315,7 @@ class Rectangle(_TimedObstacle):
 
     def _signed_distance_xy(self, xy: np.ndarray) -> np.ndarray:
         """Exact box distance (negative inside, depth to the nearest side) [m]."""
-        half, center = self._half_and_center()
+        half, center = self.half_and_center()
         q = np.abs(xy - center) - half
         q0, q1 = q[:, 0], q[:, 1]
         outside = np.hypot(np.maximum(q0, 0.0), np.maximum(q1, 0.0))
@@ -323,7 +324,7 @@ class Rectangle(_TimedObstacle):
 
     def _closest_points_xy(self, xy: np.ndarray) -> np.ndarray:
         """Clamp outside points onto the box; push inside points to the nearest side."""
-        half, center = self._half_and_center()
+        half, center = self.half_and_center()
         lo, hi = center - half, center + half
         out = np.clip(xy, lo, hi)
         rel = xy - center

@@ -512,7 +512,7 @@ def _centre_and_extent(obstacle) -> tuple[int, np.ndarray] | None:
     if isinstance(obstacle, Circle):
         return 0, np.array([obstacle.center[0], obstacle.center[1], obstacle.radius, 0.0], dtype=float)
     if isinstance(obstacle, Rectangle):
-        half, center = obstacle._half_and_center()
+        half, center = obstacle.half_and_center()
         return 1, np.array([center[0], center[1], half[0], half[1]], dtype=float)
     return None
 

@@ -34,7 +34,7 @@ import numpy as np
 from formation_core.affine import check_formation
 from formation_core.centroid_detour import plan_keyframes
 from formation_core.control import FormationLaw, Reference, WorldSample, step_agents
-from formation_core.errors import InfeasibleFormation
+from formation_core.errors import FormationError, InfeasibleFormation
 from formation_core.integrate import _speed_within, saturate_speed
 from formation_core.maneuver import Maneuver
 from formation_core.metrics import detect_collisions
@@ -134,17 +134,17 @@ def simulate(
         stress: optional precomputed stress matrix, see :func:`make_plan`. Re-planning after
             losses still computes the survivors' stress itself (formation_core.replan).
         backend: "compiled" runs the tick loop in the numba kernels of
-            :mod:`formation_core.kernels` (the same arithmetic and results, 50-100x faster for a
-            few agents; swarms or obstacles the kernels do not support fly with numpy anyway);
-            "numpy" runs the reference implementation only; None: :func:`default_backend`.
-            ``record.meta["backend"]`` tells which one flew. A scenario with ``sensors``
-            always flies "numpy" (the kernels do not model sensors; ``meta["backend"]`` says
-            ``"numpy (sensors)"``) and ``meta["sensing"]`` holds the RMS estimation errors; so
-            does the proposed law with ``follower_recall`` or ``recall_limit`` (D22,
-            ``"numpy (recall)"``) and a law with ``limits.u_along`` (D19).
+            :mod:`formation_core.kernels` (the same arithmetic and results, any number of
+            agents) or raises :class:`~formation_core.errors.FormationError` naming what they
+            cannot fly (never a silent fallback); "numpy" runs the reference implementation;
+            None (:func:`default_backend`): compiled when the kernels can fly the scenario, else
+            numpy, and ``record.meta["backend"]`` says which flew and why: ``"numpy (sensors)"``
+            (the kernels do not model sensors; ``meta["sensing"]`` holds the RMS estimation
+            errors), ``"numpy (recall)"`` (the proposed law with ``follower_recall`` or
+            ``recall_limit``, D22), ``"numpy (along-track envelope)"`` (``limits.u_along``,
+            D19), ``"numpy (obstacles)"`` (polygons), ``"numpy (dim)"`` (3-D states).
     """
-    backend = default_backend() if backend is None else backend
-    if backend not in BACKENDS:
+    if backend is not None and backend not in BACKENDS:
         raise ValueError(f"backend: must be one of {BACKENDS}, got {backend!r}")
     plan = make_plan(scenario, method, stress)
     law = plan.law
@@ -184,14 +184,7 @@ def simulate(
     rec = (rec_p, rec_v, rec_u, rec_ps, rec_vs, rec_crashed, rec_vl_p, rec_vl_v, rec_scale)
     state = (p, v, a, force, ff, alive)
     sensing = _Sensing(scenario.sensors, p, v, dt) if getattr(scenario, "sensors", None) is not None else None
-    if sensing is not None:
-        flown = "numpy (sensors)"
-    elif law.u_along is not None:  # the kernels do not model the along-track envelope (D19)
-        flown = "numpy (along-track envelope)"
-    elif _recall_law(law):  # nor the followers' fallback and the bounded recall (D22)
-        flown = "numpy (recall)"
-    else:
-        flown = "compiled" if backend == "compiled" and _compiled_supported(law, field, d) else "numpy"
+    flown = _backend_flown(backend, scenario, law, field, d, sensing is not None)
     if flown == "compiled":  # loaded (or compiled) before the clock starts, as the numpy code is imported
         fly = _CompiledFlight(scenario, law, leaders, nominal, plan.maneuver, vl, field, state, rec_t, rec)
     wall0 = time.perf_counter()
@@ -332,14 +325,40 @@ def _recall_law(law: FormationLaw) -> bool:
     return law.proposed and (law.gains.follower_recall > 0.0 or law.gains.recall_limit > 0.0)
 
 
-def _compiled_supported(law: FormationLaw, field: ObstacleField, dim: int) -> bool:
-    """Whether the compiled tick loop can fly this plan (formation_core.kernels.supported)."""
+def _numpy_only(law: FormationLaw, field: ObstacleField, dim: int, sensors: bool) -> tuple[str, str] | None:
+    """(short tag, reason) of what only the numpy loop flies, or None when the kernels fly it all."""
+    if sensors:
+        return "sensors", "sensors: the kernels do not model sensors"
+    if law.u_along is not None:
+        return "along-track envelope", "limits.u_along: the along-track envelope (D19) is numpy-only"
+    if _recall_law(law):
+        return "recall", "gains.follower_recall / recall_limit: the followers' recall (D22) is numpy-only"
     try:
         from formation_core import kernels
     except ImportError:  # pragma: no cover
-        return False
-    n = law.leader_mask.shape[0]
-    return kernels.supported(law, n, n, dim, field.obstacles)
+        return "numba", "numba is not installed"
+    reason = kernels.unsupported(law, dim, field.obstacles)
+    return None if reason is None else (reason.split(":")[0], reason)
+
+
+def _backend_flown(backend: str | None, scenario, law: FormationLaw, field: ObstacleField, dim: int, sensors: bool):
+    """``meta["backend"]`` of the flight: "compiled", "numpy" or "numpy (<why>)".
+
+    ``backend="compiled"`` flies compiled or raises :class:`FormationError` naming what the
+    kernels cannot do (never a silent fallback); None flies compiled when the kernels can and
+    says why not otherwise; "numpy" is the reference, asked for.
+    """
+    if backend == "numpy":
+        return "numpy (sensors)" if sensors else "numpy"
+    why = _numpy_only(law, field, dim, sensors)
+    if why is None:
+        return "compiled"
+    if backend == "compiled":
+        raise FormationError(
+            f"backend: 'compiled' cannot fly {getattr(scenario, 'name', 'this scenario')!r}: {why[1]} "
+            "(backend='numpy' or the default flies it on the numpy reference)"
+        )
+    return "numpy" if why[0] == "numba" else f"numpy ({why[0]})"
 
 
 class _CompiledFlight:

@@ -1,11 +1,13 @@
 """The compiled backend (formation_core.kernels) against the numpy reference.
 
 Every shipped scenario flies with both methods on both backends and must give the same record
-(the kernels do numpy's arithmetic in numpy's order and its matrix products through the same
-BLAS, so the records agree bit for bit here; the bound asserted is 1e-9 m). Single steps with
-random states, agents near and inside obstacles, saturated commands and speeds at and beyond the
-limits are compared field by field; what the kernels refuse or do not support must give exactly
-what the numpy code gives, errors included.
+bit for bit (``assert_array_equal``: the kernels do numpy's arithmetic in numpy's order, sum
+over the neighbours in index order as numpy lists its pairs, and send the matrix products to
+the same BLAS; docs/algorithm.md, section 8), and so must generated swarms beyond the
+brute-force neighbour search (N = 65, the grid search; N = 300, CSR stress rows; N = 1000).
+Single steps with random states, agents near and inside obstacles, saturated commands and speeds
+at and beyond the limits are compared field by field; what the kernels refuse must give exactly
+what the numpy code gives, errors included, and what they cannot fly is refused by name.
 """
 
 from __future__ import annotations
@@ -21,13 +23,12 @@ from formation_core.obstacles import Circle, Polygon, Rectangle
 from formation_core.scenario import load_scenario
 from formation_core.simulator import make_plan, simulate
 
-from formation_core import control, kernels
+from formation_core import control, generators, kernels
 
 pytestmark = pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed")
 
 SCENARIOS = sorted((Path(__file__).resolve().parents[3] / "scenarios").glob("*.yaml"))
-#: Bound on any backend difference of positions [m] (observed: 0, the records are identical).
-TOLERANCE_M = 1e-9
+RECORD_FIELDS = ("p", "v", "u", "p_star", "v_star", "vl_p", "vl_v", "speed_scale", "crashed")
 FIELDS = ("p", "v", "a_eff", "u", "apf_force", "ff")
 
 
@@ -36,29 +37,62 @@ def phase3():
     return load_scenario(next(p for p in SCENARIOS if p.stem == "phase3"))
 
 
+def _assert_same_record(fast, ref) -> None:
+    for name in RECORD_FIELDS:
+        np.testing.assert_array_equal(getattr(fast, name), getattr(ref, name), err_msg=name)
+
+
 @pytest.mark.parametrize("method", ["proposed", "affine"])
 @pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
 def test_shipped_scenarios_fly_the_same_on_both_backends(path: Path, method: str) -> None:
     scenario = load_scenario(path)
-    fast = simulate(scenario, method, backend="compiled")
     ref = simulate(scenario, method, backend="numpy")
-    if scenario.sensors is not None:  # the kernels do not model sensors: both fly the numpy loop
-        assert fast.meta["backend"] == ref.meta["backend"] == "numpy (sensors)"
+    numpy_only = None
+    if scenario.sensors is not None:  # the kernels do not model sensors
+        numpy_only = "sensors"
     elif scenario.u_along is not None:  # nor the along-track envelope (D19)
-        assert fast.meta["backend"] == ref.meta["backend"] == "numpy (along-track envelope)"
+        numpy_only = "along-track envelope"
     elif method == "proposed" and (scenario.gains.follower_recall > 0 or scenario.gains.recall_limit > 0):
-        assert fast.meta["backend"] == ref.meta["backend"] == "numpy (recall)"  # nor the recall (D22)
+        numpy_only = "recall"  # nor the followers' recall (D22)
         assert not kernels.supported(make_plan(scenario, method).law, 7, 7, 2, scenario.obstacles)
+    if numpy_only is not None:  # asked for, the compiled backend refuses by name; the default flies numpy
+        with pytest.raises(FormationError, match="backend: 'compiled' cannot fly"):
+            simulate(scenario, method, backend="compiled")
+        fast = simulate(scenario, method)
+        assert fast.meta["backend"] == f"numpy ({numpy_only})"
     else:
-        assert fast.meta["backend"] == "compiled" and ref.meta["backend"] == "numpy"
-    for name in ("p", "v", "u", "p_star", "v_star", "vl_p", "vl_v", "speed_scale"):
-        a, b = getattr(fast, name), getattr(ref, name)
-        assert a.shape == b.shape
-        assert np.max(np.abs(a - b)) <= TOLERANCE_M, name
-    np.testing.assert_array_equal(fast.crashed, ref.crashed)
+        fast = simulate(scenario, method, backend="compiled")
+        assert fast.meta["backend"] == "compiled" and ref.meta["backend"] in ("numpy", "numpy (sensors)")
+    _assert_same_record(fast, ref)
     m_fast, m_ref = compute_metrics(fast), compute_metrics(ref)
     assert m_fast["collisions"] == m_ref["collisions"]
-    assert abs(m_fast["track_accuracy_pct"] - m_ref["track_accuracy_pct"]) <= 1e-9
+    assert m_fast["track_accuracy_pct"] == m_ref["track_accuracy_pct"]
+
+
+@pytest.mark.parametrize(("n", "steps"), [(65, 30), (300, 8), (1000, 3)])
+def test_generated_swarms_beyond_the_brute_force_fly_compiled_and_the_same(n: int, steps: int) -> None:
+    """65 agents: the grid neighbour search (N^2 > BRUTE_FORCE_PAIRS); 300: CSR stress rows; 1000: both."""
+    scenario, stress = generators.load_generated(generators.large_scenario(n, jitter=1.0, seed=1))
+    scenario = dataclasses.replace(scenario, steps=steps, duration=steps * scenario.dt)
+    assert n * n > kernels.BRUTE_FORCE_PAIRS
+    law = make_plan(scenario, "proposed", stress).law
+    assert isinstance(law.offdiag, np.ndarray) == (n <= 256)  # dense rows up to 256 agents, CSR above
+    for method in ("proposed", "affine") if n < 1000 else ("proposed",):
+        fast = simulate(scenario, method, stress=stress, backend="compiled")
+        ref = simulate(scenario, method, stress=stress, backend="numpy")
+        assert fast.meta["backend"] == "compiled"
+        _assert_same_record(fast, ref)
+        assert np.any(fast.u != 0.0)
+
+
+def test_law_parameters_are_the_laws_fields_by_name(phase3) -> None:
+    law = make_plan(phase3, "proposed").law
+    fp = kernels.LawParameters.from_law(law)
+    for name in fp._fields:
+        owner = law if name in ("u_max", "v_min", "v_max", "agent_radius") else law.gains
+        expected = 1.0 if name == "proposed" else getattr(owner, name)
+        assert getattr(fp, name) == expected, name
+    assert kernels.LawParameters.from_law(make_plan(phase3, "affine").law).proposed == 0.0
 
 
 def test_progress_is_reported_once_per_step_and_changes_nothing(phase3) -> None:
@@ -73,12 +107,15 @@ def test_unknown_backend_is_rejected(phase3) -> None:
         simulate(phase3, backend="cuda")
 
 
-def test_unsupported_obstacles_fly_with_numpy(phase3) -> None:
-    """A polygon is outside the kernels: the compiled backend falls back to numpy as a whole."""
+def test_unsupported_obstacles_are_refused_by_name(phase3) -> None:
+    """A polygon is outside the kernels: asked for, the compiled backend raises naming it; the
+    default backend flies numpy and says why."""
     tri = Polygon([(-10.0, -60.0), (20.0, -60.0), (5.0, -45.0)], id="tri")
     scenario = dataclasses.replace(phase3, obstacles=[*phase3.obstacles, tri], duration=2.0, steps=20)
-    record = simulate(scenario, "proposed", backend="compiled")
-    assert record.meta["backend"] == "numpy"
+    with pytest.raises(FormationError, match="obstacles: only circles and rectangles are compiled, got Polygon"):
+        simulate(scenario, "proposed", backend="compiled")
+    record = simulate(scenario, "proposed")
+    assert record.meta["backend"] == "numpy (obstacles)"
     np.testing.assert_array_equal(record.p, simulate(scenario, "proposed", backend="numpy").p)
 
 
@@ -148,7 +185,7 @@ def test_one_step_matches_numpy_step_agents(phase3, method: str, case: str) -> N
         fast = kernels.step_agents(law, idx, world, ref, 0.1, ff_prev[idx])
         slow = control.step_agents(law, idx, world, ref, 0.1, ff_prev[idx])
         for name in FIELDS:
-            np.testing.assert_allclose(getattr(fast, name), getattr(slow, name), rtol=0, atol=1e-12, err_msg=name)
+            np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name), err_msg=name)
         saturated += int(np.sum(np.hypot(*slow.u.T) >= law.u_max * (1 - 1e-12)))
     if case == "saturated":
         assert saturated > 100  # the case does exercise the limit of eq. 18
@@ -166,10 +203,27 @@ def test_one_step_with_braking_and_detour_matches_numpy(phase3, case: str) -> No
         fast = kernels.step_agents(law, idx, world, ref, 0.1, ff_prev[idx])
         slow = control.step_agents(law, idx, world, ref, 0.1, ff_prev[idx])
         for name in FIELDS:
-            np.testing.assert_allclose(getattr(fast, name), getattr(slow, name), rtol=0, atol=1e-12, err_msg=name)
+            np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name), err_msg=name)
         without = control.step_agents(base, idx, world, ref, 0.1, ff_prev[idx])
         changed += int(np.sum(np.any(without.u != slow.u, axis=1)))
     assert changed > 20  # the two terms do act in these states
+
+
+@pytest.mark.parametrize("case", ["free", "crowded", "obstacles"])
+@pytest.mark.parametrize("n", [90, 300])
+def test_one_step_of_a_large_swarm_matches_numpy_step_agents(n: int, case: str) -> None:
+    """Beyond the brute force: the kernels' grid search against numpy's KD-trees (90 agents, dense
+    stress rows; 300 agents, CSR rows), both summing over the neighbours in index order."""
+    scenario, stress = generators.load_generated(generators.large_scenario(n, seed=2))
+    law = make_plan(scenario, "proposed", stress).law
+    rng = np.random.default_rng(n + len(case))
+    for _ in range(3):
+        world, ref, ff_prev, idx = _random_step(rng, n, case)
+        assert idx.size * n > kernels.BRUTE_FORCE_PAIRS
+        fast = kernels.step_agents(law, idx, world, ref, 0.1, ff_prev[idx])
+        slow = control.step_agents(law, idx, world, ref, 0.1, ff_prev[idx])
+        for name in FIELDS:
+            np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name), err_msg=name)
 
 
 def test_one_step_of_a_subset_without_feed_forward_history(phase3) -> None:
@@ -217,8 +271,8 @@ def test_invalid_limits_and_unsupported_cases_go_to_numpy(phase3) -> None:
     assert str(fast.value) == str(slow.value)
     square = Polygon([(0.0, 0.0), (5.0, 0.0), (5.0, 5.0), (0.0, 5.0)])
     assert not kernels.supported(law, 7, 7, 2, (square,))
-    assert not kernels.supported(law, 7, 7, 3, ())
-    assert not kernels.supported(law, 70, 70, 2, ())  # the KD-tree neighbour search
+    assert kernels.unsupported(law, 3, ()) == "dim: the kernels fly 2-D states only, got d = 3"
+    assert kernels.supported(law, 70, 70, 2, ())  # any N: the grid neighbour search
     ref = dataclasses.replace(ref, obstacles=(square,))
     fast = kernels.step_agents(law, idx, world, ref, 0.1, ff_prev[idx])
     slow = control.step_agents(law, idx, world, ref, 0.1, ff_prev[idx])

@@ -28,7 +28,7 @@ from formation_core.simulator import simulate
 from formation_core import kernels
 
 SCENARIOS = Path(__file__).resolve().parents[3] / "scenarios"
-BACKEND = "compiled" if kernels.AVAILABLE else "numpy"
+BACKEND = None  # the default: compiled where the kernels fly the scenario (meta["backend"] says)
 
 
 def _seeded(name: str, seed: int):

@@ -69,7 +69,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--backend",
         choices=("compiled", "numpy"),
         default=None,
-        help="batch simulator backend (default: compiled when numba is installed; both give the same record)",
+        help="batch simulator backend (default: compiled when the kernels fly the scenario, else numpy; compiled "
+        "refuses, naming why, what only numpy flies: sensors, polygons, 3-D, D19, D22; both give the same record)",
     )
     p.add_argument(
         "--plant",
