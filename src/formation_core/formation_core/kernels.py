@@ -386,7 +386,8 @@ def _sensed_neighbours(
 
     Written into ``out`` in ascending j (the order of every sum over N_i, as numpy lists its
     pairs); returns their number. ``brute``: test every agent, else the 3 x 3 cells of ``grid``
-    (:func:`_grid`) round the agent's cell.
+    (:func:`_grid`) round the agent's cell, whose ascending runs are merged (``out`` has 2 N
+    entries: its upper half is the merge's scratch).
     """
     count = 0
     if brute:
@@ -403,25 +404,35 @@ def _sensed_neighbours(
     if not (fx >= -1.0 and fx < nx + 1.0 and fy >= -1.0 and fy < ny + 1.0):
         return 0  # farther than a cell from every agent (or not finite)
     cx, cy = math.floor(fx), math.floor(fy)
+    # The neighbours of each of the (up to 9) cells, ascending within a cell, as runs of scratch.
+    scratch = out[out.shape[0] // 2 :]
+    heads = np.empty(9, dtype=np.int64)
+    ends = np.empty(9, dtype=np.int64)
+    runs = 0
+    found = 0
     for gx in range(max(cx - 1, 0), min(cx + 2, nx)):
         for gy in range(max(cy - 1, 0), min(cy + 2, ny)):
             c = gx * ny + gy
+            heads[runs] = found
             for q in range(start[c], start[c + 1]):
                 j = order[q]
                 if j == i:
                     continue
                 dx, dy = x - wp[j, 0], y - wp[j, 1]
                 if math.sqrt(dx * dx + dy * dy) < radius:
-                    out[count] = j
-                    count += 1
-    for a in range(1, count):  # insertion sort: a few dozen neighbours at bounded density
-        j = out[a]
-        b = a - 1
-        while b >= 0 and out[b] > j:
-            out[b + 1] = out[b]
-            b -= 1
-        out[b + 1] = j
-    return count
+                    scratch[found] = j
+                    found += 1
+            ends[runs] = found
+            if found > heads[runs]:
+                runs += 1
+    for count in range(found):  # merge the runs into ascending j
+        best = -1
+        for q in range(runs):
+            if heads[q] < ends[q] and (best < 0 or scratch[heads[q]] < scratch[heads[best]]):
+                best = q
+        out[count] = scratch[heads[best]]
+        heads[best] += 1
+    return found
 
 
 @_njit
@@ -797,7 +808,7 @@ def _command(
     gap = np.empty(n_obs)
     brute = m * n <= BRUTE_FORCE_PAIRS
     grid = _grid(wp, alive, radius) if not brute else _grid(wp[:0], alive[:0], radius)
-    nbrs = np.empty(n, dtype=np.int64)
+    nbrs = np.empty(2 * n, dtype=np.int64)
     for r in range(m):
         i = idx[r]
         x, y = p[r, 0], p[r, 1]
@@ -1201,7 +1212,7 @@ def _screen(
             return True
     brute = n * n <= BRUTE_FORCE_PAIRS
     grid = _grid(p, alive, limit) if not brute else _grid(p[:0], alive[:0], limit)
-    nbrs = np.empty(n, dtype=np.int64)
+    nbrs = np.empty(2 * n, dtype=np.int64)
     for i in range(n):
         if not alive[i]:
             continue
