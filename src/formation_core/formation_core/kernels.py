@@ -386,8 +386,8 @@ def _sensed_neighbours(
 
     Written into ``out`` in ascending j (the order of every sum over N_i, as numpy lists its
     pairs); returns their number. ``brute``: test every agent, else the 3 x 3 cells of ``grid``
-    (:func:`_grid`) round the agent's cell, whose ascending runs are merged (``out`` has 2 N
-    entries: its upper half is the merge's scratch).
+    (:func:`_grid`) round the agent's cell, whose ascending runs are merged (``out`` has
+    2 N + 18 entries: the rest is the merge's scratch, so that the search allocates nothing).
     """
     count = 0
     if brute:
@@ -405,9 +405,10 @@ def _sensed_neighbours(
         return 0  # farther than a cell from every agent (or not finite)
     cx, cy = math.floor(fx), math.floor(fy)
     # The neighbours of each of the (up to 9) cells, ascending within a cell, as runs of scratch.
-    scratch = out[out.shape[0] // 2 :]
-    heads = np.empty(9, dtype=np.int64)
-    ends = np.empty(9, dtype=np.int64)
+    n = wp.shape[0]
+    scratch = out[n : 2 * n]
+    heads = out[2 * n : 2 * n + 9]
+    ends = out[2 * n + 9 : 2 * n + 18]
     runs = 0
     found = 0
     for gx in range(max(cx - 1, 0), min(cx + 2, nx)):
@@ -433,6 +434,67 @@ def _sensed_neighbours(
         out[count] = scratch[heads[best]]
         heads[best] += 1
     return found
+
+
+@_njit
+def _candidates(
+    idx: np.ndarray,
+    p0: np.ndarray,
+    v0: np.ndarray,
+    wp: np.ndarray,
+    wv: np.ndarray,
+    alive: np.ndarray,
+    radius: float,
+    h: float,
+    u_max: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Candidate neighbours of every self agent for all four RK4 stages of a step, ascending.
+
+    Over a step of ``h`` an agent's stage position moves at most ``h |v0| + h^2 u_max / 2`` from
+    p0 (every stage command is within u_max, eq. 18) and a neighbour's dead-reckoned one
+    ``h |v_j|``: whoever is sensed (closer than ``radius``) at any stage is within ``radius +
+    margin`` at the start, with margin = h (max |v0| + max |v_j|) + h^2 u_max / 2 (plus a rounding
+    slack). One grid search per step then leaves each stage a filter of an already sorted list.
+    Returns (start (M + 1,), candidates): agent r's are ``candidates[start[r]:start[r + 1]]``;
+    both empty when the margin is not below ``radius`` (fast agents, u_max = inf, non-finite
+    speeds): the stages then search themselves.
+    """
+    m, n = idx.shape[0], wp.shape[0]
+    empty = np.zeros(0, dtype=np.int64)
+    v_self = v_world = big = 0.0
+    for r in range(m):
+        speed = math.sqrt(v0[r, 0] * v0[r, 0] + v0[r, 1] * v0[r, 1])
+        if not math.isfinite(speed):
+            return empty, empty
+        v_self = max(v_self, speed)
+    for j in range(n):
+        if alive[j]:
+            speed = math.sqrt(wv[j, 0] * wv[j, 0] + wv[j, 1] * wv[j, 1])
+            if not math.isfinite(speed):
+                return empty, empty
+            v_world = max(v_world, speed)
+            if math.isfinite(wp[j, 0]) and math.isfinite(wp[j, 1]):
+                big = max(big, abs(wp[j, 0]), abs(wp[j, 1]))
+    margin = h * (v_self + v_world) + 0.5 * h * h * u_max
+    margin = margin * (1.0 + 1e-6) + 1e-6 * (1.0 + big)
+    if not margin < radius:
+        return empty, empty
+    reach = radius + margin
+    grid = _grid(wp, alive, reach)
+    start = np.zeros(m + 1, dtype=np.int64)
+    cand = np.empty(max(16, 32 * m), dtype=np.int64)
+    nbrs = np.empty(2 * n + 18, dtype=np.int64)
+    total = 0
+    for r in range(m):
+        count = _sensed_neighbours(idx[r], p0[r, 0], p0[r, 1], wp, alive, reach, False, grid, nbrs)
+        if total + count > cand.shape[0]:
+            grown = np.empty(2 * (total + count), dtype=np.int64)
+            grown[:total] = cand[:total]
+            cand = grown
+        cand[total : total + count] = nbrs[:count]
+        total += count
+        start[r + 1] = total
+    return start, cand[:total]
 
 
 @_njit
@@ -746,6 +808,7 @@ def _command(
     leader: np.ndarray,
     frow: np.ndarray,
     stress,
+    cands,
     diag: np.ndarray,
     off_wv: np.ndarray,
     feed: np.ndarray,
@@ -768,7 +831,9 @@ def _command(
     Writes the saturated command u_i (eqs. 19-21, 18) into ``u_out`` and |f_i^p| (eqs. 13-15)
     into ``apf_out``. ``frow[r]``: the row of self agent r among the followers' stress rows
     ``stress`` = (dense rows, indptr, indices, data, follower indices), see
-    :func:`_stress_rows_dot` (-1 for leaders); ``off_wv``: those rows times ``world.v``;
+    :func:`_stress_rows_dot` (-1 for leaders); ``cands``: the step's candidate neighbours
+    (:func:`_candidates`; empty: this stage searches, brute force or grid); ``off_wv``: the
+    stress rows times ``world.v``;
     ``feed``: (M, 2) the (filtered) feed-forward; ``oactive``: the obstacles in force. Each
     term is a helper named after its numpy function (docs/algorithm.md, section 8).
     """
@@ -807,13 +872,24 @@ def _command(
         taus[s_] = fp.steer_horizon * (s_ + 1) / _STEER_SAMPLES
     gap = np.empty(n_obs)
     brute = m * n <= BRUTE_FORCE_PAIRS
-    grid = _grid(wp, alive, radius) if not brute else _grid(wp[:0], alive[:0], radius)
-    nbrs = np.empty(2 * n, dtype=np.int64)
+    cstart, cand = cands
+    listed = cstart.shape[0] > 0  # the step's candidates (_candidates): a filter, no search
+    grid = _grid(wp, alive, radius) if not (brute or listed) else _grid(wp[:0], alive[:0], radius)
+    nbrs = np.empty(2 * n + 18, dtype=np.int64)
     for r in range(m):
         i = idx[r]
         x, y = p[r, 0], p[r, 1]
         vx, vy = v[r, 0], v[r, 1]
-        count = _sensed_neighbours(i, x, y, wp, alive, radius, brute, grid, nbrs)
+        if listed:
+            count = 0
+            for q in range(cstart[r], cstart[r + 1]):
+                j = cand[q]
+                dx, dy = x - wp[j, 0], y - wp[j, 1]
+                if math.sqrt(dx * dx + dy * dy) < radius:
+                    nbrs[count] = j
+                    count += 1
+        else:
+            count = _sensed_neighbours(i, x, y, wp, alive, radius, brute, grid, nbrs)
         pot0, pot1, damp0, damp1, sep0, sep1, rel0, rel1 = _pair_terms(x, y, vx, vy, nbrs, count, wp, wv, fp)
         u0, u1 = u_out[r, 0], u_out[r, 1]
         if any_obs:
@@ -1050,21 +1126,24 @@ def _step(
     k3 = np.empty((m, 2))
     k4 = np.empty((m, 2))
     scratch = np.empty(m)
+    cands = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
+    if fp.proposed != 0.0 and m * wp.shape[0] > BRUTE_FORCE_PAIRS:
+        cands = _candidates(idx, p0, v0, wp, wv, alive, max(fp.sensing_range, fp.d_agent), h, fp.u_max)
     # fmt: off
-    _command(idx, p0, v0, 0.0, wp, wv, alive, leader, frow, stress, diag, off_wv, ff, p_star, v_star, a_star,
+    _command(idx, p0, v0, 0.0, wp, wv, alive, leader, frow, stress, cands, diag, off_wv, ff, p_star, v_star, a_star,
              vl_p, vl_v, vl_a, okind, ogeom, odisc, oactive, fp, u0, apf0)
     half = 0.5 * h
     p2 = p0 + half * v0  # x2 = x + h/2 k1 with k1 = (v0, u0)
     v2 = v0 + half * u0
-    _command(idx, p2, v2, half, wp, wv, alive, leader, frow, stress, diag, off_wv, ff, p_star, v_star, a_star,
+    _command(idx, p2, v2, half, wp, wv, alive, leader, frow, stress, cands, diag, off_wv, ff, p_star, v_star, a_star,
              vl_p, vl_v, vl_a, okind, ogeom, odisc, oactive, fp, k2, scratch)
     p3 = p0 + half * v2
     v3 = v0 + half * k2
-    _command(idx, p3, v3, half, wp, wv, alive, leader, frow, stress, diag, off_wv, ff, p_star, v_star, a_star,
+    _command(idx, p3, v3, half, wp, wv, alive, leader, frow, stress, cands, diag, off_wv, ff, p_star, v_star, a_star,
              vl_p, vl_v, vl_a, okind, ogeom, odisc, oactive, fp, k3, scratch)
     p4 = p0 + h * v3
     v4 = v0 + h * k3
-    _command(idx, p4, v4, h, wp, wv, alive, leader, frow, stress, diag, off_wv, ff, p_star, v_star, a_star,
+    _command(idx, p4, v4, h, wp, wv, alive, leader, frow, stress, cands, diag, off_wv, ff, p_star, v_star, a_star,
              vl_p, vl_v, vl_a, okind, ogeom, odisc, oactive, fp, k4, scratch)
     # fmt: on
     for r in range(m):
@@ -1212,7 +1291,7 @@ def _screen(
             return True
     brute = n * n <= BRUTE_FORCE_PAIRS
     grid = _grid(p, alive, limit) if not brute else _grid(p[:0], alive[:0], limit)
-    nbrs = np.empty(2 * n, dtype=np.int64)
+    nbrs = np.empty(2 * n + 18, dtype=np.int64)
     for i in range(n):
         if not alive[i]:
             continue

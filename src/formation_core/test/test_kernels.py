@@ -213,15 +213,17 @@ def test_one_step_with_braking_and_detour_matches_numpy(phase3, case: str) -> No
 @pytest.mark.parametrize("n", [90, 300])
 def test_one_step_of_a_large_swarm_matches_numpy_step_agents(n: int, case: str) -> None:
     """Beyond the brute force: the kernels' grid search against numpy's KD-trees (90 agents, dense
-    stress rows; 300 agents, CSR rows), both summing over the neighbours in index order."""
+    stress rows; 300 agents, CSR rows), both summing over the neighbours in index order. dt = 0.1:
+    one search per step (kernels._candidates, its margin at most about 18 m, below the 60 m radius); dt = 1:
+    the margin exceeds the radius and every RK4 stage searches the grid itself."""
     scenario, stress = generators.load_generated(generators.large_scenario(n, seed=2))
     law = make_plan(scenario, "proposed", stress).law
     rng = np.random.default_rng(n + len(case))
-    for _ in range(3):
+    for dt in (0.1, 0.1, 1.0):
         world, ref, ff_prev, idx = _random_step(rng, n, case)
         assert idx.size * n > kernels.BRUTE_FORCE_PAIRS
-        fast = kernels.step_agents(law, idx, world, ref, 0.1, ff_prev[idx])
-        slow = control.step_agents(law, idx, world, ref, 0.1, ff_prev[idx])
+        fast = kernels.step_agents(law, idx, world, ref, dt, ff_prev[idx])
+        slow = control.step_agents(law, idx, world, ref, dt, ff_prev[idx])
         for name in FIELDS:
             np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name), err_msg=name)
 
