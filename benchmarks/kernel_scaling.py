@@ -96,3 +96,132 @@ def _neighbours(scenario) -> float:
 
 if __name__ == "__main__":
     print(json.dumps(measure(int(sys.argv[1]))))
+
+
+# --------------------------------------------------------------------------- section "kernels" of run.py
+
+#: Swarm sizes of the section (each in its own process).
+SIZES = (50, 200, 1000, 2000, 5000, 10000)
+#: Targets of issue 15 (compiled backend at any N).
+PER_AGENT_RATIO_MAX = 2.0
+STEP_1000_MAX_MS = 10.0
+STEP_10000_MAX_MS = 150.0
+EXPONENT_MAX = 1.1
+
+
+def bench(sizes=SIZES, log=print) -> dict:
+    """Run :func:`measure` for every size in a fresh process; derived figures in ``"derived"``."""
+    import subprocess
+    from pathlib import Path
+
+    runs: dict = {}
+    for n in sizes:
+        done = subprocess.run(
+            [sys.executable, str(Path(__file__).resolve()), str(n)],
+            capture_output=True,
+            text=True,
+            check=True,
+            timeout=3600,
+        )
+        runs[str(n)] = json.loads(done.stdout.strip().splitlines()[-1])
+        e = runs[str(n)]
+        log(
+            f"kernels N={n}: step {e['step_ms']:.2f} ms wall / {e['step_cpu_ms']:.2f} ms CPU, "
+            f"tick {e.get('tick_ms')}, rss {e['maxrss_kb'] / 1024:.0f} MiB"
+        )
+    return {"sizes": list(sizes), "runs": runs, "derived": derive(runs, list(sizes))}
+
+
+def derive(runs: dict, sizes: list[int]) -> dict:
+    """Per-agent costs, the growth exponent over N = 200 ... 10,000 and the memory per agent."""
+    out: dict = {}
+    for kind, key in (("wall", "step_ms"), ("cpu", "step_cpu_ms")):
+        per = {n: 1e3 * runs[str(n)][key] / n for n in sizes}  # us per agent-step
+        out[f"us_per_agent_{kind}"] = {str(n): per[n] for n in sizes}
+        if 50 in per and 1000 in per:
+            out[f"ratio_1000_50_{kind}"] = per[1000] / per[50]
+        pts = [(n, runs[str(n)][key]) for n in sizes if 200 <= n <= 10000]
+        if len(pts) >= 2:
+            x, y = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
+            out[f"exponent_{kind}"] = float(np.polyfit(x, y, 1)[0])
+    lo, hi = min(sizes), max(sizes)
+    out["memory_per_agent_kb"] = (runs[str(hi)]["maxrss_kb"] - runs[str(lo)]["maxrss_kb"]) / (hi - lo)
+    return out
+
+
+def _fmt(x, digits: int = 2) -> str:
+    return "-" if x is None else f"{x:,.{digits}f}"
+
+
+def report_lines(res: dict, cmd: str) -> list[str]:
+    """The report's section on the compiled backend at any N."""
+    d = res["derived"]
+    lines = [
+        "## 2b. Compiled control step at any N",
+        "",
+        f"Command: `nice -n 19 {cmd} --sections kernels` (each N a fresh process running",
+        "`benchmarks/kernel_scaling.py N`). Scenario as section 2 (`large_scenario(N, jitter=1, seed=1)`,",
+        "proposed law, every obstacle active). *Step*: one `kernels.step_agents` call for all N agents from",
+        "the initial state (the compiled RK4 step, eqs. 16-18), median of 9 after a warm-up. *Tick*:",
+        '`simulate(..., backend="compiled")` per step from the `progress` callback (virtual leader,',
+        "targets, collision screen, step, recording); `-` where `simulate` refuses the formation: the",
+        "N = 10,000 grid's stress fails the Lemma 2 check (smallest nontrivial eigenvalue 8e-8 of the",
+        "diagonal, below `affine.PSD_TOL`) on either backend, so its step is timed on the law built",
+        "from the generated stress without the check. *numpy step*: `control.step_agents`, once. Peak",
+        "RSS: `ru_maxrss` of the process (numba and LLVM included, hence the memory per agent is the",
+        "difference between the largest and smallest N over their difference).",
+        "",
+        "| N | neighbours | step wall [ms] | step CPU [ms] | us per agent-step (CPU) | tick wall [ms] "
+        "| tick CPU [ms] | numpy step [ms] | peak RSS [MiB] |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for n in res["sizes"]:
+        e = res["runs"][str(n)]
+        lines.append(
+            f"| {n} | {e['neighbours']:.0f} | {_fmt(e['step_ms'])} | {_fmt(e['step_cpu_ms'])} "
+            f"| {_fmt(d['us_per_agent_cpu'][str(n)])} | {_fmt(e.get('tick_ms'))} | {_fmt(e.get('tick_cpu_ms'))} "
+            f"| {_fmt(e.get('numpy_step_ms'))} | {e['maxrss_kb'] / 1024:,.0f} |"
+        )
+    lines += [
+        "",
+        f"Per-agent step cost N = 1000 / N = 50: {_fmt(d.get('ratio_1000_50_wall'))} (wall), "
+        f"{_fmt(d.get('ratio_1000_50_cpu'))} (CPU). Growth exponent of the step time, N = 200 ... 10,000: "
+        f"{_fmt(d.get('exponent_wall'))} (wall), {_fmt(d.get('exponent_cpu'))} (CPU). Memory per agent: "
+        f"{_fmt(d['memory_per_agent_kb'], 1)} KiB (peak RSS, N = {min(res['sizes'])} ... {max(res['sizes'])}).",
+        "",
+    ]
+    return lines
+
+
+def targets(res: dict) -> list[tuple[str, str, bool | None]]:
+    """(target, measured, met) rows of the issue-15 targets, judged on CPU time (the machine is shared)."""
+    d, runs = res["derived"], res["runs"]
+    rows: list[tuple[str, str, bool | None]] = []
+    if "ratio_1000_50_cpu" in d:
+        rows.append(
+            (
+                f"compiled: per-agent step cost N = 1000 <= {PER_AGENT_RATIO_MAX:g}x N = 50",
+                f"{d['ratio_1000_50_cpu']:.2f}x (CPU), {d['ratio_1000_50_wall']:.2f}x (wall)",
+                d["ratio_1000_50_cpu"] <= PER_AGENT_RATIO_MAX,
+            )
+        )
+    for n, limit in ((1000, STEP_1000_MAX_MS), (10000, STEP_10000_MAX_MS)):
+        if str(n) in runs:
+            e = runs[str(n)]
+            rows.append(
+                (
+                    f"compiled: N = {n:,} step <= {limit:g} ms",
+                    f"{e['step_cpu_ms']:.1f} ms CPU, {e['step_ms']:.1f} ms wall",
+                    e["step_cpu_ms"] <= limit,
+                )
+            )
+    if "exponent_cpu" in d:
+        rows.append(
+            (
+                f"compiled: growth exponent <= {EXPONENT_MAX:g} (N = 200 ... 10,000)",
+                f"{d['exponent_cpu']:.2f} (CPU), {d['exponent_wall']:.2f} (wall)",
+                d["exponent_cpu"] <= EXPONENT_MAX,
+            )
+        )
+    rows.append(("compiled: memory per agent reported", f"{d['memory_per_agent_kb']:.1f} KiB", True))
+    return rows

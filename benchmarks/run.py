@@ -54,6 +54,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import auth_cost  # benchmarks/auth_cost.py, section "auth"
+import kernel_scaling  # benchmarks/kernel_scaling.py, section "kernels"
 import replica_cost  # benchmarks/replica_cost.py, section "replicas"
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -924,6 +925,9 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
                     exp["proposed"]["wall"] < 1.3,
                 )
             )
+    if "kernels" in res:
+        lines.extend(kernel_scaling.report_lines(res["kernels"], cmd))
+        targets += kernel_scaling.targets(res["kernels"])
     if "lockstep" in res:
         add("## 3. Distributed lockstep throughput and memory")
         add("")
@@ -1123,7 +1127,7 @@ def int_list(text: str) -> list[int]:
     return values
 
 
-SECTIONS = ("batch", "scaling", "lockstep", "realtime", "sweep", "view", "auth", "jsbsim", "replicas")
+SECTIONS = ("batch", "scaling", "kernels", "lockstep", "realtime", "sweep", "view", "auth", "jsbsim", "replicas")
 
 
 def keep_sections(res: dict, ran: set[str], previous: Path) -> None:
@@ -1147,7 +1151,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer repeats, steps and agents (about 3 minutes)")
     ap.add_argument(
         "--sections",
-        default="batch,scaling,lockstep,realtime,sweep,auth,jsbsim,replicas",
+        default="batch,scaling,kernels,lockstep,realtime,sweep,auth,jsbsim,replicas",
         help=f"comma-separated subset of {','.join(SECTIONS)} (default: all but view)",
     )
     ap.add_argument("--out", type=Path, default=DOCS / "benchmarks.md", help="report to write")
@@ -1192,6 +1196,8 @@ def main(argv: list[str] | None = None) -> int:
         steps[5000] = 6 if quick else 20
         res["scaling"] = bench_scaling(sizes, steps, warmup=2, methods=("proposed", "affine"))
         plot_scaling(res["scaling"], DOCS / "benchmarks_scaling.png")
+    if "kernels" in sections:
+        res["kernels"] = kernel_scaling.bench(log=log)
     base = args.domain if args.domain is not None else 180
     with tempfile.TemporaryDirectory(prefix="formation-bench-") as tmp:
         work = Path(tmp)
