@@ -182,7 +182,12 @@ def report_lines(res: dict, cmd: str) -> list[str]:
             f"| {_fmt(d['us_per_agent_cpu'][str(n)])} | {_fmt(e.get('tick_ms'))} | {_fmt(e.get('tick_cpu_ms'))} "
             f"| {_fmt(e.get('numpy_step_ms'))} | {e['maxrss_kb'] / 1024:,.0f} |"
         )
+    tick = _tick_ratio(res["runs"])
     lines += [
+        "",
+        "The N = 50 step includes `kernels.step_agents`' per-call packing (obstacles, stress rows,",
+        "parameters: a few tenths of a millisecond), which the tick loop does once per flight; the tick's",
+        f"per-agent cost N = 1000 / N = 50 is {_fmt(tick)} (CPU).",
         "",
         f"Per-agent step cost N = 1000 / N = 50: {_fmt(d.get('ratio_1000_50_wall'))} (wall), "
         f"{_fmt(d.get('ratio_1000_50_cpu'))} (CPU). Growth exponent of the step time, N = 200 ... 10,000: "
@@ -191,6 +196,12 @@ def report_lines(res: dict, cmd: str) -> list[str]:
         "",
     ]
     return lines
+
+
+def _tick_ratio(runs: dict) -> float | None:
+    """Per-agent tick CPU cost of N = 1000 over N = 50 (None without both)."""
+    a, b = runs.get("1000", {}).get("tick_cpu_ms"), runs.get("50", {}).get("tick_cpu_ms")
+    return None if a is None or b is None else (a / 1000.0) / (b / 50.0)
 
 
 def targets(res: dict) -> list[tuple[str, str, bool | None]]:
@@ -203,6 +214,15 @@ def targets(res: dict) -> list[tuple[str, str, bool | None]]:
                 f"compiled: per-agent step cost N = 1000 <= {PER_AGENT_RATIO_MAX:g}x N = 50",
                 f"{d['ratio_1000_50_cpu']:.2f}x (CPU), {d['ratio_1000_50_wall']:.2f}x (wall)",
                 d["ratio_1000_50_cpu"] <= PER_AGENT_RATIO_MAX,
+            )
+        )
+    tick = _tick_ratio(runs)
+    if tick is not None:
+        rows.append(
+            (
+                f"compiled: per-agent tick cost (simulate) N = 1000 <= {PER_AGENT_RATIO_MAX:g}x N = 50",
+                f"{tick:.2f}x (CPU)",
+                tick <= PER_AGENT_RATIO_MAX,
             )
         )
     for n, limit in ((1000, STEP_1000_MAX_MS), (10000, STEP_10000_MAX_MS)):
