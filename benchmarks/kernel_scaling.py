@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import resource
 import sys
 import time
@@ -115,6 +116,7 @@ def bench(sizes=SIZES, log=print) -> dict:
     from pathlib import Path
 
     runs: dict = {}
+    load_before = list(os.getloadavg())
     for n in sizes:
         done = subprocess.run(
             [sys.executable, str(Path(__file__).resolve()), str(n)],
@@ -129,7 +131,8 @@ def bench(sizes=SIZES, log=print) -> dict:
             f"kernels N={n}: step {e['step_ms']:.2f} ms wall / {e['step_cpu_ms']:.2f} ms CPU, "
             f"tick {e.get('tick_ms')}, rss {e['maxrss_kb'] / 1024:.0f} MiB"
         )
-    return {"sizes": list(sizes), "runs": runs, "derived": derive(runs, list(sizes))}
+    load = {"before": load_before, "after": list(os.getloadavg())}
+    return {"sizes": list(sizes), "runs": runs, "derived": derive(runs, list(sizes)), "load": load}
 
 
 def derive(runs: dict, sizes: list[int]) -> dict:
@@ -171,6 +174,16 @@ def report_lines(res: dict, cmd: str) -> list[str]:
         "RSS: `ru_maxrss` of the process (numba and LLVM included, hence the memory per agent is the",
         "difference between the largest and smallest N over their difference).",
         "",
+    ]
+    if "load" in res:
+        before, after = res["load"]["before"], res["load"]["after"]
+        lines += [
+            f"Measured on the shared 2-core machine at a 1-minute load of {before[0]:.1f} before and "
+            f"{after[0]:.1f} after: wall times are inflated by the other jobs (up to 8x here), so the",
+            "verdicts below use CPU time, itself slowed by the contention for caches and cores.",
+            "",
+        ]
+    lines += [
         "| N | neighbours | step wall [ms] | step CPU [ms] | us per agent-step (CPU) | tick wall [ms] "
         "| tick CPU [ms] | numpy step [ms] | peak RSS [MiB] |",
         "|---|---|---|---|---|---|---|---|---|",
