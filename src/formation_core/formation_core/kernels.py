@@ -23,7 +23,7 @@ Any number of agents: the sensed neighbours by brute force up to :data:`BRUTE_FO
 candidate pairs, above by a uniform grid (:func:`_grid`, O(N) at bounded density); the stress
 rows dense or CSR as the law keeps them (:class:`StressRows`). The parameters come from public
 accessors only (:meth:`LawParameters.from_law`, :func:`law_arrays`, :func:`encode_obstacles`).
-What the kernels cannot compute at all (:func:`unsupported`: polygon obstacles, 3-D states, the
+What the kernels cannot compute at all (:func:`unsupported`: 3-D states, the
 along-track envelope D19, the followers' recall D22, invalid limits) ``simulate(...,
 backend="compiled")`` refuses by name. Inside a flight, what stays with the numpy code does so
 by design, with its results and errors: a step whose state or result is not finite is refused
@@ -32,7 +32,12 @@ collision stops the loop (status ``SCREENED``) so that
 :func:`formation_core.metrics.detect_collisions` and the re-planning run in Python.
 
 What holds: the two backends are bit-identical (``test/test_kernels.py`` asserts it with
-``assert_array_equal``). No fast-math: the arithmetic stays IEEE and follows numpy's order of
+``assert_array_equal``), except with polygon obstacles whose edges are off the axes: numpy's
+edge projections (``rel @ seg``, ``seg @ seg`` in ``obstacles._segments_distance``) go to
+OpenBLAS, which rounds them with a fused multiply-add in an order that depends on the number of
+rows of the call, which a per-point kernel cannot know; :func:`_polygon_nearest` computes
+``x0 y0 + x1 y1`` and the results can differ by an ulp (asserted: 1e-10 per step, 1e-9 m per
+flight; observed 3.6e-15 and 5.7e-14 m). No fast-math: the arithmetic stays IEEE and follows numpy's order of
 operations and summation; every sum over the neighbours N_i runs in ascending neighbour index
 (numpy's brute-force order, and its KD-tree pairs are sorted the same way); CSR rows accumulate
 from zero in stored order as scipy's ``csr_matvecs``; and the matrix products the reference
@@ -60,7 +65,7 @@ from typing import NamedTuple
 import numpy as np
 
 from formation_core import control, virtual_leader
-from formation_core.obstacles import Circle, Rectangle
+from formation_core.obstacles import Circle, Polygon, Rectangle
 from formation_core.potentials import D_FLOOR, VL_PEAK
 
 try:  # numba is optional: without it the numpy backend is the only one
@@ -79,7 +84,7 @@ except ImportError:  # pragma: no cover - exercised only without numba
 OK, REFUSED, SCREENED, PAUSED, DONE = 0, 1, 2, 3, 4
 
 #: Obstacle kinds of the encoded arrays (:func:`encode_obstacles`).
-CIRCLE, RECTANGLE = 0, 1
+CIRCLE, RECTANGLE, POLYGON = 0, 1, 2
 
 
 class LawParameters(NamedTuple):
@@ -187,16 +192,22 @@ def law_arrays(law) -> StressRows:
 
 
 def encode_obstacles(obstacles: Sequence) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
-    """Circles and rectangles as arrays (kind (K,), geometry (K, 4), bounding disc (K, 3), window (K, 2)).
+    """Obstacles as arrays (kind (K,), geometry (K, G), bounding disc (K, 3), window (K, 2)).
 
-    Geometry: circle (cx, cy, r, 0); rectangle (centre x, y, half width, half height) from
-    :meth:`~formation_core.obstacles.Rectangle.half_and_center`. Bounding disc as
-    ``potentials._bounding_disc``. Window: (appear_at, vanish_at), -inf / +inf when open.
-    None when an obstacle is of another kind (see :func:`unsupported`).
+    Geometry: circle (cx, cy, r, 0, ...); rectangle (centre x, y, half width, half height, ...)
+    from :meth:`~formation_core.obstacles.Rectangle.half_and_center`; polygon (V, x0, y0, x1,
+    y1, ...) its V vertices as given (G = max(4, 1 + 2 V) over the polygons). Bounding disc as
+    ``potentials._bounding_disc``: polygons have none (radius +inf: every agent is a candidate,
+    as numpy's ``_rows_within`` takes all rows for them). Window: (appear_at, vanish_at), -inf /
+    +inf when open. None when an obstacle is of another kind (see :func:`unsupported`).
     """
     k = len(obstacles)
+    width = 4
+    for o in obstacles:
+        if isinstance(o, Polygon):
+            width = max(width, 1 + 2 * len(o.vertices))
     kind = np.zeros(k, dtype=np.int64)
-    geom = np.zeros((k, 4))
+    geom = np.zeros((k, width))
     disc = np.zeros((k, 3))
     window = np.empty((k, 2))
     for i, o in enumerate(obstacles):
@@ -207,10 +218,16 @@ def encode_obstacles(obstacles: Sequence) -> tuple[np.ndarray, np.ndarray, np.nd
         elif isinstance(o, Rectangle):
             kind[i] = RECTANGLE
             half, center = o.half_and_center()
-            geom[i] = (center[0], center[1], half[0], half[1])
+            geom[i, :4] = (center[0], center[1], half[0], half[1])
             bhalf = 0.5 * np.array([o.width, o.height], dtype=float)
             bcentre = np.array([o.x, o.y], dtype=float) + bhalf
             disc[i] = (bcentre[0], bcentre[1], float(np.hypot(bhalf[0], bhalf[1])))
+        elif isinstance(o, Polygon):
+            kind[i] = POLYGON
+            verts = np.asarray(o.vertices, dtype=float)
+            geom[i, 0] = verts.shape[0]
+            geom[i, 1 : 1 + verts.size] = verts.ravel()
+            disc[i] = (0.0, 0.0, math.inf)
         else:
             return None
         window[i, 0] = -math.inf if o.appear_at is None else o.appear_at
@@ -231,7 +248,7 @@ def unsupported(law, dim: int, obstacles: Sequence) -> str | None:
     stress rows). The reasons name the field: ``numba`` (not installed), ``dim`` (only d = 2),
     ``limits`` (limits that :func:`formation_core.control.limits_ok` rejects: the numpy code
     raises for them), ``limits.u_along`` (D19), ``gains.follower_recall`` / ``recall_limit``
-    (D22) and ``obstacles`` (a kind other than circle and rectangle).
+    (D22) and ``obstacles`` (a kind other than circle, rectangle and polygon).
     """
     if not AVAILABLE:
         return "numba is not installed"
@@ -243,9 +260,9 @@ def unsupported(law, dim: int, obstacles: Sequence) -> str | None:
         return "limits.u_along: the along-track envelope (D19) is numpy-only"
     if recall_law(law):
         return "gains.follower_recall / recall_limit: the followers' recall (D22) is numpy-only"
-    others = sorted({type(o).__name__ for o in obstacles if not isinstance(o, (Circle, Rectangle))})
+    others = sorted({type(o).__name__ for o in obstacles if not isinstance(o, (Circle, Rectangle, Polygon))})
     if others:
-        return f"obstacles: only circles and rectangles are compiled, got {', '.join(others)}"
+        return f"obstacles: only circles, rectangles and polygons are compiled, got {', '.join(others)}"
     return None
 
 
@@ -259,10 +276,51 @@ def supported(law, n_self: int, n_world: int, dim: int, obstacles: Sequence) -> 
 
 
 @_njit
+def _polygon_nearest(g: np.ndarray, x: float, y: float) -> tuple[float, float, float]:
+    """``obstacles._segments_distance`` of one point: (distance, closest x, y) to the polygon's edges.
+
+    The edges in vertex order, the first strictly nearest foot kept, as the numpy loop does.
+    """
+    nv = int(g[0])
+    best = math.inf
+    cx = cy = 0.0
+    for k in range(nv):
+        kk = (k + 1) % nv
+        ax, ay = g[1 + 2 * k], g[2 + 2 * k]
+        sx, sy = g[1 + 2 * kk] - ax, g[2 + 2 * kk] - ay
+        length2 = sx * sx + sy * sy
+        s = min(max(((x - ax) * sx + (y - ay) * sy) / length2, 0.0), 1.0)
+        fx, fy = ax + s * sx, ay + s * sy
+        ex, ey = x - fx, y - fy
+        d2 = ex * ex + ey * ey
+        if d2 < best:
+            best, cx, cy = d2, fx, fy
+    return math.sqrt(best), cx, cy
+
+
+@_njit
+def _polygon_inside(g: np.ndarray, x: float, y: float) -> bool:
+    """``obstacles._inside_even_odd`` of one point: the crossing-number test."""
+    nv = int(g[0])
+    inside = False
+    for k in range(nv):
+        kk = (k + 1) % nv
+        x1, y1, x2, y2 = g[1 + 2 * k], g[2 + 2 * k], g[1 + 2 * kk], g[2 + 2 * kk]
+        if (y1 > y) != (y2 > y):
+            x_cross = x1 + (y - y1) * (x2 - x1) / (y2 - y1)
+            if x < x_cross:
+                inside = not inside
+    return inside
+
+
+@_njit
 def _signed_distance(kind: int, g: np.ndarray, x: float, y: float) -> float:
-    """``Circle/Rectangle._signed_distance_xy`` of one point (negative inside) [m]."""
+    """``Circle/Rectangle/Polygon._signed_distance_xy`` of one point (negative inside) [m]."""
     if kind == CIRCLE:
         return math.hypot(x - g[0], y - g[1]) - g[2]
+    if kind == POLYGON:
+        d = _polygon_nearest(g, x, y)[0]
+        return -d if _polygon_inside(g, x, y) else d
     q0 = abs(x - g[0]) - g[2]
     q1 = abs(y - g[1]) - g[3]
     outside = math.hypot(max(q0, 0.0), max(q1, 0.0))
@@ -272,7 +330,7 @@ def _signed_distance(kind: int, g: np.ndarray, x: float, y: float) -> float:
 
 @_njit
 def _closest_point(kind: int, g: np.ndarray, x: float, y: float) -> tuple[float, float]:
-    """``Circle/Rectangle._closest_points_xy`` of one point."""
+    """``Circle/Rectangle/Polygon._closest_points_xy`` of one point."""
     if kind == CIRCLE:
         rx = x - g[0]
         ry = y - g[1]
@@ -280,6 +338,9 @@ def _closest_point(kind: int, g: np.ndarray, x: float, y: float) -> tuple[float,
         if norm == 0.0:
             rx, ry, norm = 1.0, 0.0, 1.0
         return g[0] + g[2] * rx / norm, g[1] + g[2] * ry / norm
+    if kind == POLYGON:
+        _, cx, cy = _polygon_nearest(g, x, y)
+        return cx, cy
     lo0, lo1 = g[0] - g[2], g[1] - g[3]
     hi0, hi1 = g[0] + g[2], g[1] + g[3]
     cx = min(max(x, lo0), hi0)
@@ -920,7 +981,9 @@ def _command(
 
 @_njit
 def _blocked(kind: int, g: np.ndarray, x: float, y: float, gx: float, gy: float, grow: float) -> bool:
-    """``potentials._blocked`` of one segment: it meets the obstacle grown by ``grow``."""
+    """``potentials.blocked`` of one segment: it meets the obstacle grown by ``grow`` (polygons: never)."""
+    if kind == POLYGON:
+        return False
     dx, dy = gx - x, gy - y
     if kind == CIRCLE:
         rx, ry = g[0] - x, g[1] - y

@@ -142,7 +142,7 @@ def simulate(
             (the kernels do not model sensors; ``meta["sensing"]`` holds the RMS estimation
             errors), ``"numpy (recall)"`` (the proposed law with ``follower_recall`` or
             ``recall_limit``, D22), ``"numpy (along-track envelope)"`` (``limits.u_along``,
-            D19), ``"numpy (obstacles)"`` (polygons), ``"numpy (dim)"`` (3-D states).
+            D19), ``"numpy (dim)"`` (3-D states).
     """
     if backend is not None and backend not in BACKENDS:
         raise ValueError(f"backend: must be one of {BACKENDS}, got {backend!r}")

@@ -30,11 +30,28 @@ pytestmark = pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not inst
 SCENARIOS = sorted((Path(__file__).resolve().parents[3] / "scenarios").glob("*.yaml"))
 RECORD_FIELDS = ("p", "v", "u", "p_star", "v_star", "vl_p", "vl_v", "speed_scale", "crashed")
 FIELDS = ("p", "v", "a_eff", "u", "apf_force", "ff")
+#: Polygons are the one exception to bit identity: numpy's ``rel @ seg`` and ``seg @ seg`` in
+#: ``obstacles._segments_distance`` go to OpenBLAS, whose gemv rounds with a fused multiply-add
+#: in an order that depends on the number of rows of the call (one row: fma(x1, y1, x0 y0); more:
+#: fma(x0, y0, x1 y1), on this CPU's kernel), which a per-point kernel cannot know; the kernels
+#: compute x0 y0 + x1 y1. The projection onto an edge differs by an ulp (observed: 3.6e-15 in a
+#: velocity of 18 m/s after one step). Bound per step, any field [m, m/s, m/s^2]:
+POLYGON_STEP_ATOL = 1e-10
+#: ... and per flight [m, m/s, m/s^2] (test_a_polygon_scenario_flies_compiled_and_the_same).
+POLYGON_FLIGHT_ATOL = 1e-9
 
 
 @pytest.fixture(scope="module")
 def phase3():
     return load_scenario(next(p for p in SCENARIOS if p.stem == "phase3"))
+
+
+def _assert_same_step(fast, slow, name: str, case: str) -> None:
+    if case == "polygons":
+        a, b = getattr(fast, name), getattr(slow, name)
+        np.testing.assert_allclose(a, b, rtol=0, atol=POLYGON_STEP_ATOL, err_msg=name)
+    else:
+        np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name), err_msg=name)
 
 
 def _assert_same_record(fast, ref) -> None:
@@ -107,16 +124,40 @@ def test_unknown_backend_is_rejected(phase3) -> None:
         simulate(phase3, backend="cuda")
 
 
-def test_unsupported_obstacles_are_refused_by_name(phase3) -> None:
-    """A polygon is outside the kernels: asked for, the compiled backend raises naming it; the
-    default backend flies numpy and says why."""
-    tri = Polygon([(-10.0, -60.0), (20.0, -60.0), (5.0, -45.0)], id="tri")
-    scenario = dataclasses.replace(phase3, obstacles=[*phase3.obstacles, tri], duration=2.0, steps=20)
-    with pytest.raises(FormationError, match="obstacles: only circles and rectangles are compiled, got Polygon"):
+def _turned(rect: Rectangle, degrees: float) -> Polygon:
+    """``rect`` as a polygon turned by ``degrees`` about its centre (edges off the axes)."""
+    corners = rect.corners
+    centre = corners.mean(axis=0)
+    t = np.radians(degrees)
+    rot = np.array([[np.cos(t), -np.sin(t)], [np.sin(t), np.cos(t)]])
+    return Polygon([tuple(c) for c in (corners - centre) @ rot.T + centre], id=f"turned-{rect.id}")
+
+
+def test_a_polygon_scenario_flies_compiled_and_the_same(phase3) -> None:
+    """phase3 with its three walls turned by 20 degrees into polygons flies compiled, both methods,
+    within POLYGON_FLIGHT_ATOL of numpy (observed 5.7e-14 m after 400 steps, the rounding of
+    POLYGON_STEP_ATOL grown by the flight) with the same crashes; the agents pass within 2.6 m."""
+    scenario = dataclasses.replace(phase3, obstacles=[_turned(o, 20.0) for o in phase3.obstacles])
+    for method in ("proposed", "affine"):
+        fast = simulate(scenario, method, backend="compiled")
+        ref = simulate(scenario, method, backend="numpy")
+        assert fast.meta["backend"] == "compiled"
+        for name in ("p", "v", "u", "p_star", "v_star", "vl_p", "vl_v", "speed_scale"):
+            a, b = getattr(fast, name), getattr(ref, name)
+            np.testing.assert_allclose(a, b, rtol=0, atol=POLYGON_FLIGHT_ATOL, err_msg=name)
+        np.testing.assert_array_equal(fast.crashed, ref.crashed)
+        clearance = min(float(np.min(o.signed_distance(ref.p.reshape(-1, 2)))) for o in scenario.obstacles)
+        assert clearance < 3.0  # the polygons are in play
+
+
+def test_what_the_kernels_cannot_fly_is_refused_by_name(phase3) -> None:
+    """Asked for, the compiled backend raises naming what it cannot do; the default flies numpy and says why."""
+    law = dataclasses.replace(make_plan(phase3, "proposed").law, u_along=(1.0, 1.0))
+    assert kernels.unsupported(law, 2, ()) == "limits.u_along: the along-track envelope (D19) is numpy-only"
+    scenario = dataclasses.replace(phase3, u_along=(2.0, 2.0), duration=1.0, steps=10)
+    with pytest.raises(FormationError, match=r"limits\.u_along"):
         simulate(scenario, "proposed", backend="compiled")
-    record = simulate(scenario, "proposed")
-    assert record.meta["backend"] == "numpy (obstacles)"
-    np.testing.assert_array_equal(record.p, simulate(scenario, "proposed", backend="numpy").p)
+    assert simulate(scenario, "proposed").meta["backend"] == "numpy (along-track envelope)"
 
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
@@ -138,6 +179,11 @@ OBSTACLES = (
     Rectangle(-10.0, -40.0, 30.0, 6.0, id="r2"),
     Circle((40.0, 20.0), 6.0, id="c1"),
 )
+#: A triangle and a concave L (clockwise), near the anchors of the "polygons" case.
+POLYGONS = (
+    Polygon([(-30.0, 10.0), (-10.0, 10.0), (-20.0, 25.0)], id="tri"),
+    Polygon([(50.0, -20.0), (50.0, -5.0), (56.0, -5.0), (56.0, -14.0), (66.0, -14.0), (66.0, -20.0)], id="L"),
+)
 
 
 def _random_step(rng: np.random.Generator, n: int, case: str):
@@ -145,6 +191,9 @@ def _random_step(rng: np.random.Generator, n: int, case: str):
     p = rng.uniform(-40.0, 60.0, (n, 2))
     if case == "obstacles":  # around, on and inside the obstacles (within d_react = 8.5 m)
         anchors = np.array([[5.0, -2.0], [-12.0, -37.0], [40.0, 27.0], [21.0, -4.0], [5.0, 1.5]])
+        p = anchors[rng.integers(0, len(anchors), n)] + rng.normal(0.0, 3.0, (n, 2))
+    if case == "polygons":  # around, on and inside the polygons (the L's notch included)
+        anchors = np.array([[-20.0, 15.0], [-10.0, 10.0], [53.0, -10.0], [60.0, -10.0], [58.0, -17.0]])
         p = anchors[rng.integers(0, len(anchors), n)] + rng.normal(0.0, 3.0, (n, 2))
     if case == "crowded":  # inside d_agent and separation distance of each other
         p = rng.normal(0.0, 3.0, (n, 2))
@@ -169,12 +218,14 @@ def _random_step(rng: np.random.Generator, n: int, case: str):
         vl_p=p.mean(axis=0) + rng.normal(0.0, 80.0, 2),
         vl_v=rng.normal(40.0, 5.0, 2),
         vl_a=rng.normal(0.0, 1.0, 2),
-        obstacles=OBSTACLES if case in ("obstacles", "saturated") else OBSTACLES[:1],
+        obstacles=(POLYGONS + OBSTACLES if case == "polygons" else OBSTACLES)
+        if case in ("obstacles", "saturated", "polygons")
+        else OBSTACLES[:1],
     )
     return world, ref, rng.normal(0.0, 2.0, (n, 2)), np.flatnonzero(alive)
 
 
-@pytest.mark.parametrize("case", ["free", "obstacles", "crowded", "saturated", "limits"])
+@pytest.mark.parametrize("case", ["free", "obstacles", "polygons", "crowded", "saturated", "limits"])
 @pytest.mark.parametrize("method", ["proposed", "affine"])
 def test_one_step_matches_numpy_step_agents(phase3, method: str, case: str) -> None:
     law = make_plan(phase3, method).law
@@ -185,13 +236,13 @@ def test_one_step_matches_numpy_step_agents(phase3, method: str, case: str) -> N
         fast = kernels.step_agents(law, idx, world, ref, 0.1, ff_prev[idx])
         slow = control.step_agents(law, idx, world, ref, 0.1, ff_prev[idx])
         for name in FIELDS:
-            np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name), err_msg=name)
+            _assert_same_step(fast, slow, name, case)
         saturated += int(np.sum(np.hypot(*slow.u.T) >= law.u_max * (1 - 1e-12)))
     if case == "saturated":
         assert saturated > 100  # the case does exercise the limit of eq. 18
 
 
-@pytest.mark.parametrize("case", ["obstacles", "saturated", "limits"])
+@pytest.mark.parametrize("case", ["obstacles", "polygons", "saturated", "limits"])
 def test_one_step_with_braking_and_detour_matches_numpy(phase3, case: str) -> None:
     """The stopping-distance constraint and the boundary following (phase2's gains) agree too."""
     base = make_plan(phase3, "proposed").law
@@ -203,7 +254,7 @@ def test_one_step_with_braking_and_detour_matches_numpy(phase3, case: str) -> No
         fast = kernels.step_agents(law, idx, world, ref, 0.1, ff_prev[idx])
         slow = control.step_agents(law, idx, world, ref, 0.1, ff_prev[idx])
         for name in FIELDS:
-            np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name), err_msg=name)
+            _assert_same_step(fast, slow, name, case)
         without = control.step_agents(base, idx, world, ref, 0.1, ff_prev[idx])
         changed += int(np.sum(np.any(without.u != slow.u, axis=1)))
     assert changed > 20  # the two terms do act in these states
@@ -271,10 +322,10 @@ def test_invalid_limits_and_unsupported_cases_go_to_numpy(phase3) -> None:
     with pytest.raises(FormationError) as fast:
         kernels.step_agents(bad, idx, world, ref, 0.1)
     assert str(fast.value) == str(slow.value)
-    square = Polygon([(0.0, 0.0), (5.0, 0.0), (5.0, 5.0), (0.0, 5.0)])
-    assert not kernels.supported(law, 7, 7, 2, (square,))
     assert kernels.unsupported(law, 3, ()) == "dim: the kernels fly 2-D states only, got d = 3"
     assert kernels.supported(law, 70, 70, 2, ())  # any N: the grid neighbour search
+    square = Polygon([(0.0, 0.0), (5.0, 0.0), (5.0, 5.0), (0.0, 5.0)])
+    assert kernels.supported(law, 7, 7, 2, (square,))
     ref = dataclasses.replace(ref, obstacles=(square,))
     fast = kernels.step_agents(law, idx, world, ref, 0.1, ff_prev[idx])
     slow = control.step_agents(law, idx, world, ref, 0.1, ff_prev[idx])

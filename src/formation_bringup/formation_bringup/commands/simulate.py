@@ -70,7 +70,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         choices=("compiled", "numpy"),
         default=None,
         help="batch simulator backend (default: compiled when the kernels fly the scenario, else numpy; compiled "
-        "refuses, naming why, what only numpy flies: sensors, polygons, 3-D, D19, D22; both give the same record)",
+        "refuses, naming why, what only numpy flies: sensors, 3-D, D19, D22; both give the same record)",
     )
     p.add_argument(
         "--plant",
