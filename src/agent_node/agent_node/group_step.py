@@ -9,9 +9,12 @@ the same law share everything that call needs but their own rows, so :func:`step
 evaluates them in one call, as the batch simulator evaluates a whole swarm.
 
 The call goes through the compiled kernel :func:`formation_core.kernels.step_agents` (the same
-interface and bit-identical results; 0.4 ms instead of 5 ms for 50 agents on the benchmark
-machine), which falls back to the numpy :func:`formation_core.control.step_agents` by itself for
-what it does not support (polygons, 3-D, big swarms) and when numba is missing;
+interface and results, bit-identical but for the ulp of polygon edges off the axes, see
+formation_core.kernels; 0.4 ms instead of 5 ms for 50 agents on the benchmark machine) for any
+number K of local agents (grid neighbour search and CSR stress rows beyond the brute force),
+which hands to the numpy :func:`formation_core.control.step_agents` by itself what it does not
+compute (:func:`formation_core.kernels.unsupported`: 3-D states, the envelope D19, the recall
+D22) and everything when numba is missing;
 ``backend="numpy"`` forces the reference. :func:`prepare` loads the kernel's machine code ahead
 of the flight (numba's cache; a compilation when the cache is cold), so the first real-time step
 does not pay it.

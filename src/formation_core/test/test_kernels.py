@@ -5,6 +5,7 @@ bit for bit (``assert_array_equal``: the kernels do numpy's arithmetic in numpy'
 over the neighbours in index order as numpy lists its pairs, and send the matrix products to
 the same BLAS; docs/algorithm.md, section 8), and so must generated swarms beyond the
 brute-force neighbour search (N = 65, the grid search; N = 300, CSR stress rows; N = 1000).
+Polygons with edges off the axes are the one exception, within the documented POLYGON_*_ATOL.
 Single steps with random states, agents near and inside obstacles, saturated commands and speeds
 at and beyond the limits are compared field by field; what the kernels refuse must give exactly
 what the numpy code gives, errors included, and what they cannot fly is refused by name.
