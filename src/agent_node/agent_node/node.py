@@ -9,8 +9,9 @@ Time modes (docs/architecture.md):
 * ``lockstep`` — step k runs once the virtual leader's sample for k has arrived (it lists the
   agents that reported state k), the states of all those agents for k and, for a leader, the
   affine sample for k. The agent then publishes its state k + 1. While it waits it re-sends
-  its current state every ``resend_period`` s, so a dropped message costs a resend, never a
-  deadlock. Deterministic: the run equals the batch simulator to rounding.
+  its current state, and its state of the step before (which a neighbour one step behind still
+  needs), every ``resend_period`` s, so a dropped message costs a resend, never a deadlock.
+  Deterministic: the run equals the batch simulator to rounding.
 * ``lockstep`` with ``plant: external`` (the MAVLink bridge, ``formation launch --plant
   mavlink``) — step k plans from the aircraft's measured state at k and commands the
   acceleration ``(v_{k+1} - v_k) / dt`` of its plan (eqs. 16-18: the velocity the RK4 step and
@@ -51,6 +52,7 @@ DOI 10.3390/app14062292).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import sys
 import time
@@ -230,6 +232,8 @@ class AgentNode(Node):
         self.pub_state = auth.publisher(self, AgentState, names.agent_state(self.agent_id), qos.STREAM)
         self.pub_cmd = auth.publisher(self, AccelCommand, names.agent_command(self.agent_id), qos.STREAM)
         self._state_msg = AgentState()
+        self._published_step: int | None = None  # lockstep: the step of the last state published
+        self._previous_state: AgentState | None = None  # lockstep: the last state of the step before
         self._cmd_msg = AccelCommand(agent_id=self.agent_id)
         self.inputs = inputs
         if inputs is None:
@@ -802,6 +806,8 @@ class AgentNode(Node):
             self.publish_command()
         else:
             self.publish_state()
+            if self._previous_state is not None:
+                self.pub_state.publish(self._previous_state)
 
     # ------------------------------------------------------------------ outputs
     def publish_state(self, degraded: bool = False, t: float | None = None) -> None:
@@ -818,6 +824,14 @@ class AgentNode(Node):
         if t is None:
             t = self.step_k * self.dt if not self.realtime else self.last_stamp
         self.last_stamp = t
+        if not self.realtime and self._published_step is not None and self._published_step != self.step_k:
+            # Lockstep: the state of the step before is re-sent with the current one. A neighbour
+            # still at that step needs it, and this agent, one step ahead, no longer sends it; if
+            # the neighbour's reader history lost it (a flood of forgeries on this keyless topic
+            # pushes genuine samples out), a re-send of the current state alone would never
+            # bring it back and the neighbour would wait until the virtual leader drops it.
+            self._previous_state = copy.deepcopy(self._state_msg)
+        self._published_step = self.step_k
         agent_state_to_msg(
             self._state_msg,
             agent_id=self.agent_id,

@@ -55,6 +55,7 @@ from pathlib import Path
 from typing import Any
 
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
+from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from rclpy.serialization import deserialize_message, serialize_message
@@ -86,6 +87,13 @@ LOG_PERIOD = 5.0
 #: alarms a second, more than the launcher's monitor drained on a loaded machine (it heard them
 #: up to 27 s late). A count in the report may therefore be up to this period behind.
 ALARM_PERIOD = 2.0
+#: Per subscription: the accepted messages whose exact copies are refused undecoded. A
+#: lockstep publisher re-sends every 0.25 s and every re-send is signed anew, so 64 covers the
+#: last seconds of a topic's senders; an older copy is still refused, as a replay, after decoding.
+RECENT = 64
+#: Per executor callback of a guarded subscription: at most this many further messages taken
+#: from the reader's history in the same callback (:func:`subscription`).
+DRAIN = 500
 
 REASON_NAMES = {
     Alarm.REASON_UNSIGNED: "unsigned",
@@ -403,6 +411,39 @@ class Guard:
         self.expected = frozenset(m.node for m in roster.members.values() if m.may_publish(topic))
         self.last: dict[str, tuple[int, bytes]] = {}  # sender -> (sequence, signature) last accepted
         self.accepted = 0
+        #: the data bytes of the last RECENT accepted messages -> (sender, sequence): an exact copy
+        #: of one is refused by a dictionary look-up, neither decoded nor verified (a copy flood)
+        self.recent: dict[bytes, tuple[str, int]] = {}
+        self._last_wire: dict[str, bytes] = {}  # sender -> data bytes of its last accepted message
+        #: messages refused before decoding (unsigned, or a copy of an accepted one)
+        self.refused_undecoded = 0
+
+    def refuse_undecoded(self, wire: bytes) -> tuple[int, str, str] | None:
+        """(reason, detail, sender) if ``wire`` is refused without decoding it, else None: no
+        64-byte signature at its end (unsigned), or the very bytes of a message this guard
+        already accepted (a copy: the sender's last message again is a silent duplicate, an
+        older one a replay). A refusal here costs a slice and a dictionary look-up, so a flood
+        of either kind cannot outrun the receiver (docs/reliability.md, "Denial of service")."""
+        if signed_part(wire) is None:
+            self.refused_undecoded += 1
+            return Alarm.REASON_UNSIGNED, "no signature", ""
+        seen = self.recent.get(wire[: _end(wire)])
+        if seen is None:
+            return None
+        self.refused_undecoded += 1
+        sender, sequence = seen
+        if self._last_wire.get(sender) == wire[: _end(wire)]:
+            return -1, "duplicate", sender
+        newest = self.last.get(sender, (sequence, b""))[0]
+        return Alarm.REASON_REPLAY, f"copy of accepted sequence {sequence} (newest {newest})", sender
+
+    def remember(self, wire: bytes, sender: str, sequence: int) -> None:
+        """Record the accepted message ``wire`` (see :meth:`refuse_undecoded`)."""
+        data = wire[: _end(wire)]
+        self.recent[data] = (sender, sequence)
+        self._last_wire[sender] = data
+        while len(self.recent) > RECENT:
+            del self.recent[next(iter(self.recent))]  # the oldest (dicts keep insertion order)
 
     def refuse(self, msg: Any, wire: bytes | None, received_ns: int | None = None) -> tuple[int, str] | None:
         """(reason, detail) if ``msg`` (deserialised from ``wire``) must be dropped, else None
@@ -450,6 +491,8 @@ class Guard:
                 return Alarm.REASON_IMPLAUSIBLE, why
         self.last[sender] = (auth.sequence, signature)
         self.accepted += 1
+        if wire is not None:
+            self.remember(wire, sender, int(auth.sequence))
         return None
 
     def admit(self, msg: Any, wire: bytes | None, info: Any = None) -> bool:
@@ -512,15 +555,27 @@ def guard(node: Node, topic: str, qos_profile: QoSProfile | None = None, check: 
     return Guard(topic, ctx.roster, alarm_sink(node), latched, check, ctx.max_age, ctx.max_future)
 
 
-def guarded(callback: Callable[..., None], g: Guard, msg_type: type) -> Callable[[bytes, Any], None]:
+def guarded(
+    callback: Callable[..., None], g: Guard, msg_type: type, take: Callable[[], Any] | None = None
+) -> Callable[[bytes, Any], None]:
     """A raw (serialised) two-argument subscription callback that deserialises, runs ``g`` and
-    calls ``callback`` (with the message info if it takes two arguments) for admitted messages."""
+    calls ``callback`` (with the message info if it takes two arguments) for admitted messages.
+
+    ``take`` (the subscription's own take: ``(wire, info)`` or None when its history is empty):
+    after the message the executor gave, the callback takes and handles up to :data:`DRAIN`
+    more from the reader's history itself. rclpy's executor hands a subscription one message
+    per wait-set round (a rebuilt wait set, a task: hundreds of microseconds of Python each on
+    the loaded test machine); under a flood on a keyless topic, whose one reader history all
+    writers share, the receiver took 2-22 % of what arrived and the genuine samples in the
+    history were pushed out as often (measured: docs/reliability.md, "Denial of service")."""
     with_info = _takes_info(callback)
 
-    def on_message(wire: bytes, info: Any) -> None:
-        if signed_part(wire) is None:  # no 64-byte signature at its end: refused undecoded (a flood's cost)
-            if g.sink is not None:
-                g.sink.report(g.topic, "", Alarm.REASON_UNSIGNED, "no signature", gid_hex(info), g.expected)
+    def handle(wire: bytes, info: Any) -> None:
+        early = g.refuse_undecoded(wire)
+        if early is not None:  # unsigned or a copy: refused undecoded (a flood's cost)
+            reason, detail, sender = early
+            if reason >= 0 and g.sink is not None:
+                g.sink.report(g.topic, sender, reason, detail, gid_hex(info), g.expected)
             return
         try:
             msg = deserialize_message(wire, msg_type)
@@ -535,7 +590,34 @@ def guarded(callback: Callable[..., None], g: Guard, msg_type: type) -> Callable
         else:
             callback(msg)
 
+    if take is None:
+        return handle
+
+    def on_message(wire: bytes, info: Any) -> None:
+        handle(wire, info)
+        for _ in range(DRAIN):
+            taken = take()
+            if taken is None:
+                return
+            handle(*taken)
+
     return on_message
+
+
+def _taker(holder: list[Any], msg_type: type) -> Callable[[], Any]:
+    """The take of the subscription in ``holder`` (set once it exists): ``(wire, info)`` or None."""
+
+    def take() -> Any:
+        if not holder:
+            return None
+        sub = holder[0]
+        try:
+            with sub.handle:
+                return sub.handle.take_message(msg_type, True)
+        except InvalidHandle:  # destroyed meanwhile
+            return None
+
+    return take
 
 
 def guarded_array(callback: Callable[..., None], g: Guard) -> Callable[[Any, Any], None]:
@@ -571,4 +653,9 @@ def subscription(
         return node.create_subscription(msg_type, topic, callback, qos_profile)
     if msg_type is AgentStateArray:
         return node.create_subscription(msg_type, topic, guarded_array(callback, g), qos_profile)
-    return node.create_subscription(msg_type, topic, guarded(callback, g, msg_type), qos_profile, raw=True)
+    holder: list[Any] = []
+    sub = node.create_subscription(
+        msg_type, topic, guarded(callback, g, msg_type, _taker(holder, msg_type)), qos_profile, raw=True
+    )
+    holder.append(sub)
+    return sub

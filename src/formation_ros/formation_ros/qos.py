@@ -16,6 +16,13 @@
   a monitor busy refusing a flood of forgeries (hundreds a second on one topic) fell more than
   100 samples behind on a loaded machine and lost genuine steps from its record. 1000 samples
   of every topic cost a few MB.
+* ``STREAM_RECEIVED`` — what lockstep subscribers of the stream topics read with: ``STREAM``
+  with a reader history of 1000. The topics are keyless, so a reader's one history holds every
+  writer's samples: a rogue flooding ``/uav4/state`` at 2 kHz (issues 17 and 18) pushed genuine
+  samples out of a 100-deep history whenever the receiver was not scheduled for 50 ms, common on
+  the loaded two-core machine; 1000 is half a second of such a flood (the receivers drain the
+  history in one callback, formation_ros.auth.DRAIN, so it empties whenever they run). The
+  writers keep ``STREAM``'s 100: the depth of what a late joiner gets.
 * ``STREAM_FRESHEST`` — what real-time subscribers use for the same topics: best effort,
   keep-last 1. Compatible with the reliable publishers; on a lossy radio link the freshest
   sample wins and a stale retransmission is never waited for.
@@ -64,6 +71,13 @@ STREAM_OBSERVED = QoSProfile(
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 
+STREAM_RECEIVED = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
 STREAM_FRESHEST = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=1,
@@ -102,7 +116,7 @@ ALARMS_OBSERVED = QoSProfile(
 
 def stream_subscription(realtime: bool) -> QoSProfile:
     """QoS a subscriber of per-step data uses in the given time mode."""
-    return STREAM_FRESHEST if realtime else STREAM
+    return STREAM_FRESHEST if realtime else STREAM_RECEIVED
 
 
 def aggregate_subscription(realtime: bool) -> QoSProfile:

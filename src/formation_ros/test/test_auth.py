@@ -287,3 +287,55 @@ def test_only_the_agent_may_command_its_aircraft(store: Path) -> None:
     assert not admit(g, wire(Signer("uav1", Ed25519PrivateKey.generate()), command()))
     reasons = [r for _, _, r, _ in sink.reports]
     assert reasons == [Alarm.REASON_UNSIGNED, Alarm.REASON_ROLE, Alarm.REASON_ROLE, Alarm.REASON_BAD_SIGNATURE]
+
+
+def test_copies_of_accepted_messages_and_unsigned_ones_are_refused_undecoded(store: Path, monkeypatch) -> None:
+    """A flood of copies (issue 17) or of unsigned states (issue 18) costs the receiver no
+    decoding and no signature check; a copy whose bytes were altered is still verified."""
+    g, sink = guard(store, names.agent_state(3))
+    uav3 = signer(store, "uav3")
+    decoded, verified = [], []
+    real_decode, real_verify = auth_module.deserialize_message, g.roster.verify
+    monkeypatch.setattr(auth_module, "deserialize_message", lambda raw, t: decoded.append(1) or real_decode(raw, t))
+    monkeypatch.setattr(g.roster, "verify", lambda *a: verified.append(1) or real_verify(*a))
+    got: list[int] = []
+    on_message = auth_module.guarded(lambda m: got.append(int(m.step)), g, AgentState)
+    first = uav3.sign(state(3, step=1))
+    second = uav3.sign(state(3, step=2))
+    on_message(first, {})
+    on_message(second, {})
+    assert got == [1, 2] and len(decoded) == len(verified) == 2
+    for _ in range(100):
+        on_message(second, {})  # the sender's latest again: a silent duplicate
+        on_message(first, {})  # an older accepted one: a replay, alarmed
+        on_message(serialize_message(state(3, step=3)), {})  # unsigned
+    assert got == [1, 2] and len(decoded) == len(verified) == 2  # none decoded, none verified
+    assert g.refused_undecoded == 300
+    reasons = [r[2] for r in sink.reports]
+    assert reasons.count(Alarm.REASON_REPLAY) == 100 and reasons.count(Alarm.REASON_UNSIGNED) == 100
+    assert all(r[1] == "uav3" for r in sink.reports if r[2] == Alarm.REASON_REPLAY)
+    # the genuine signature over other bytes (step + 1, as the state_ahead forger): verified, refused
+    msg = deserialize_message(second, AgentState)
+    msg.step += 1
+    forged = serialize_message(msg)
+    on_message(forged, {})
+    assert got == [1, 2] and len(verified) == 3 and sink.reports[-1][2] == Alarm.REASON_BAD_SIGNATURE
+
+
+def test_a_guarded_callback_drains_the_reader_history_and_finds_the_genuine_sample(store: Path) -> None:
+    """One executor callback takes what the history holds (up to DRAIN more): a genuine state
+    queued behind DRAIN - 1 unsigned ones reaches the node in the same callback."""
+    g, _ = guard(store, names.agent_state(3))
+    uav3 = signer(store, "uav3")
+    junk = serialize_message(state(3, step=9))
+    history = [(junk, {}) for _ in range(auth_module.DRAIN - 1)] + [(uav3.sign(state(3, step=7)), {})]
+    history += [(junk, {}) for _ in range(10)]
+    got: list[int] = []
+    on_message = auth_module.guarded(
+        lambda m: got.append(int(m.step)), g, AgentState, lambda: history.pop(0) if history else None
+    )
+    on_message(junk, {})  # what the executor took
+    assert got == [7]
+    assert len(history) == 10  # at most DRAIN taken per callback: the executor serves the others
+    on_message(junk, {})
+    assert not history and g.refused_undecoded == auth_module.DRAIN + 11

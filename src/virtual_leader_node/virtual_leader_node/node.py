@@ -83,7 +83,9 @@ from virtual_leader_node.parameters import VirtualLeaderParameters
 
 #: Replicated: how many recent steps' states a replica keeps to rewind to when it stands down.
 SNAPSHOTS = 200
-#: Replicated: a watchdog round this many resend periods late means the process was not scheduled.
+#: A watchdog round this many resend periods late means the process was not scheduled (a
+#: loaded machine, a flood the executor was busy with): the agents' silence is not counted
+#: for that gap, neither by a standby (the active's) nor in the lockstep agent timeout.
 STARVED = 4.0
 
 
@@ -120,6 +122,7 @@ class VirtualLeaderNode(ReplicaNode, Node):
         # replicated: the state before each recent step, to rewind a replica that stands down
         self.snapshots: dict[int, tuple[VirtualLeader | None, set[int], list[int]]] = {}
         self.last_watchdog = time.monotonic()
+        self.starved = 0  # watchdog rounds that came STARVED x resend_period late
         self.core: VirtualLeader | None = None
         self.maneuver: Maneuver | None = None
         self.revision = -1
@@ -342,9 +345,10 @@ class VirtualLeaderNode(ReplicaNode, Node):
         """Lockstep: re-send the last sample, and drop agents that stay silent past the timeout.
         A standby only checks whether the active is still heard (and takes over if not)."""
         now = time.monotonic()
-        starved = self.replicas > 1 and now - self.last_watchdog > STARVED * self.resend_period
+        starved = now - self.last_watchdog > STARVED * self.resend_period
         self.last_watchdog = now
         if starved:  # this process was not scheduled (paused, a loaded machine): nobody was silent
+            self.starved += 1
             self.waiting_since = now
             if self.heard_at is not None:
                 self.heard_at = now
@@ -368,7 +372,7 @@ class VirtualLeaderNode(ReplicaNode, Node):
                 self.lost.append(a)
             self.get_logger().warning(
                 f"step {self.step_k}: no state from uav{', uav'.join(map(str, missing))} for {limit:.1f} s: "
-                f"dropped; flying on with {len(self.expected)} agents"
+                f"dropped; flying on with {len(self.expected)} agents (watchdog rounds starved so far: {self.starved})"
             )
             self.try_tick()
 
