@@ -18,6 +18,7 @@ attack                  forged message                                          
 ``replay``              uav2's genuine signed states, replayed 5 s late            the genuine signatures
 ``stolen_key``          uav3's state signed with uav5's key as uav5                a stolen uav5 key
 ``flood``               1 kHz unsigned states of uav4                              unsigned
+``flood_copies``        1 kHz copies of uav4's latest genuine signed state         the genuine signature
 ======================  =========================================================  ==========================
 
 It writes, per attack, the topic, the sender it claims, the wall time of its first forgery and
@@ -39,7 +40,7 @@ from pathlib import Path
 import rclpy
 import rclpy.signals
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
-from formation_ros.auth import Signer
+from formation_ros.auth import Signer, signed_part
 from formation_ros.keys import load_private_key, private_key_path
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -59,6 +60,7 @@ ALL = (
     "replay",
     "stolen_key",
     "flood",
+    "flood_copies",
 )
 #: topic and claimed sender of each attack (what its alarm must name)
 CLAIMS = {
@@ -72,6 +74,7 @@ CLAIMS = {
     "replay": (names.agent_state(2), "uav2"),
     "stolen_key": (names.agent_state(3), "uav5"),
     "flood": (names.agent_state(4), ""),
+    "flood_copies": (names.agent_state(4), "uav4"),
 }
 REPLAY_DELAY = 5.0  # [s]
 
@@ -88,6 +91,7 @@ class Rogue(Node):
         self.outsider = Signer("ground_station", Ed25519PrivateKey.generate())
         self.fake_vl = Signer("virtual_leader", Ed25519PrivateKey.generate())
         self.latest: dict[int, AgentState] = {}
+        self.four_raw: bytes | None = None  # uav4's latest genuine message, as on the wire (flood_copies)
         self.obstacles: ObstacleArray | None = None
         self.recorded: collections.deque[tuple[float, bytes]] = collections.deque()
         #: signatures of what this rogue sent: its own forgeries must not be taken for genuine
@@ -105,8 +109,13 @@ class Rogue(Node):
                 (names.OBSTACLES, ObstacleArray),
             )
         }
-        for j in range(1, 8):
-            self.create_subscription(AgentState, names.agent_state(j), self.on_state, qos.STREAM, raw=True)
+        # a flooder alone hears only what it floods (uav4's state), not the six other topics
+        heard = (4,) if set(attacks) <= {"flood", "flood_copies"} else range(1, 8)
+        self.state_subs = {
+            j: self.create_subscription(AgentState, names.agent_state(j), self.on_state, qos.STREAM, raw=True)
+            for j in heard
+        }
+        self.four_sub = self.state_subs[4]
         self.create_subscription(AffineTransform, names.AFFINE, self.on_affine, qos.STREAM, raw=True)
         self.create_subscription(VirtualLeaderState, names.VIRTUAL_LEADER, self.on_vl, qos.STREAM, raw=True)
         self.create_subscription(ObstacleArray, names.OBSTACLES, self.on_obstacles, qos.LATCHED)
@@ -119,7 +128,14 @@ class Rogue(Node):
         self.create_timer(0.25, self.obstacle_tick)
         self.create_timer(0.05, self.replay_tick)
         self.flood_batch = max(1, int(flood_rate / 100))
-        self.create_timer(0.01, self.flood_tick)  # 100 Hz x flood_batch messages
+        self.flood_attacks = bool({"flood", "flood_copies"} & set(attacks))
+        # The floods run in their own thread on the monotonic clock, 100 batches a second (a
+        # late batch is caught up, so the rate holds on average): on the executor's timer they
+        # fell to a third of the rate on the loaded machine, the executor busy with the echo of
+        # the flood itself on /uav4/state.
+        self.flooding = threading.Event()
+        self.flood_thread = threading.Thread(target=self.flood_loop, daemon=True)
+        self.flood_thread.start()
 
     # ------------------------------------------------------------------ helpers
     def active(self, attack: str) -> bool:
@@ -146,10 +162,24 @@ class Rogue(Node):
 
     # ------------------------------------------------------------------ genuine streams
     def on_state(self, raw: bytes) -> None:
+        self.on_state_once(raw)
+        if self.flood_attacks:  # the echo of the flood on /uav4/state: drained here, not by the executor
+            for _ in range(1000):
+                with self.four_sub.handle:
+                    taken = self.four_sub.handle.take_message(AgentState, True)
+                if taken is None:
+                    return
+                self.on_state_once(taken[0])
+
+    def on_state_once(self, raw: bytes) -> None:
+        if raw == self.four_raw or signed_part(raw) is None:
+            return  # this rogue's own flood (a copy, or unsigned): not decoded
         msg = deserialize_message(raw, AgentState)
         if not self.genuine(msg, f"uav{msg.agent_id}"):
             return
         self.latest[msg.agent_id] = msg
+        if msg.agent_id == 4:
+            self.four_raw = raw
         if msg.agent_id == 2 and "replay" in self.attacks and self.step >= self.from_step:
             self.recorded.append((time.monotonic(), raw))
         if msg.agent_id == 3 and self.active("state_ahead"):
@@ -235,19 +265,43 @@ class Rogue(Node):
             _, raw = self.recorded.popleft()
             self.publish("replay", raw)
 
+    def flood_loop(self) -> None:
+        period, due = 0.01, time.monotonic()
+        while not self.flooding.is_set():
+            due += period
+            self.flood_tick()
+            delay = due - time.monotonic()
+            if delay > 0.0:
+                time.sleep(delay)
+            elif delay < -1.0:  # more than a second behind: no burst, restart the grid
+                due = time.monotonic()
+
     def flood_tick(self) -> None:
+        self.flood_copies()
         if not self.active("flood"):
             return
         four = self.latest.get(4)
         msg = AgentState()
         msg.agent_id, msg.step = 4, self.step + 1
         if four is not None:
-            msg.position = four.position
+            msg.position.x, msg.position.y, msg.position.z = four.position.x, four.position.y, four.position.z
         msg.position.x += 50.0
+        raw = serialize_message(msg)  # unsigned: no signature at its end
         pub = self.pubs[names.agent_state(4)]
         for _ in range(self.flood_batch):
-            pub.publish(msg)
+            pub.publish(raw)
         self.sent("flood", self.flood_batch)
+        self.log["flood"]["last_wall"] = time.time()
+
+    def flood_copies(self) -> None:
+        """Copies of uav4's latest genuine message, its signature intact (issue 17's flood)."""
+        if not self.active("flood_copies") or self.four_raw is None:
+            return
+        pub = self.pubs[names.agent_state(4)]
+        for _ in range(self.flood_batch):
+            pub.publish(self.four_raw)
+        self.sent("flood_copies", self.flood_batch)
+        self.log["flood_copies"]["last_wall"] = time.time()
 
 
 def main() -> int:
@@ -274,6 +328,8 @@ def main() -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        node.flooding.set()
+        node.flood_thread.join(timeout=2.0)
         args.out.write_text(json.dumps(node.log, indent=1))
         node.destroy_node()
         rclpy.try_shutdown()

@@ -49,11 +49,20 @@ EXPECTED_REASON = {
 }
 
 
-def _fly(tmp_path: Path, domain: int, attacks: list[str], flood_rate: float = 1000.0) -> tuple[dict, dict, Path]:
-    """A signed lockstep flight of contrast.yaml cut to 12 s under ``attacks``: (what the rogue
-    sent, the launcher's metrics.json, the scenario file)."""
+def _fly(
+    tmp_path: Path,
+    domain: int,
+    attacks: list[str],
+    flood_rate: float = 1000.0,
+    duration: float = 12.0,
+    max_rate: float = 12.0,
+    split: bool = False,
+) -> tuple[dict, dict, Path]:
+    """A signed lockstep flight of contrast.yaml cut to ``duration`` [s] at ``max_rate`` steps a
+    second under ``attacks``: (what the rogue sent, the launcher's metrics.json, the scenario file).
+    ``split``: one rogue process per attack (a flood's sender needs a CPU share of its own)."""
     mapping = yaml.safe_load((SCENARIOS / "contrast.yaml").read_text())
-    mapping.update(name="contrast_attacked", duration=12.0)
+    mapping.update(name="contrast_attacked", duration=duration)
     scenario_path = tmp_path / "contrast_attacked.yaml"
     scenario_path.write_text(yaml.safe_dump(mapping, sort_keys=False))
     keys = tmp_path / "keys"
@@ -61,26 +70,36 @@ def _fly(tmp_path: Path, domain: int, attacks: list[str], flood_rate: float = 10
     cli = [sys.executable, "-m", "formation_bringup.cli"]
     made = subprocess.run([*cli, "keys", "create", str(keys), "--scenario", str(scenario_path)], env=env)
     assert made.returncode == 0
-    attacks_out = tmp_path / "attacks.json"
-    rogue_cmd = [sys.executable, str(HERE / "rogue.py"), "--keys", str(keys), "--out", str(attacks_out)]
-    rogue_cmd += ["--attacks", ",".join(attacks), "--flood-rate", str(flood_rate)]
+    groups = [[a] for a in attacks] if split else [attacks]
+    outs = [tmp_path / f"attacks_{i}.json" for i in range(len(groups))]
+    rogues = []
     with (tmp_path / "rogue.log").open("w") as rogue_log:
-        rogue = subprocess.Popen(rogue_cmd, env=env, stdout=rogue_log, stderr=rogue_log, start_new_session=True)
         try:
+            for group, out in zip(groups, outs, strict=True):
+                rogue_cmd = [sys.executable, str(HERE / "rogue.py"), "--keys", str(keys), "--out", str(out)]
+                rogue_cmd += ["--attacks", ",".join(group), "--flood-rate", str(flood_rate)]
+                rogues.append(
+                    subprocess.Popen(rogue_cmd, env=env, stdout=rogue_log, stderr=rogue_log, start_new_session=True)
+                )
             # 12 steps a second: the 120 steps last 10 s, so the 5-s-late replay happens in flight
             launch = [*cli, "launch", str(scenario_path), "--out", str(tmp_path / "run")]
-            launch += ["--domain", env["ROS_DOMAIN_ID"], "--no-figures", "--keys", str(keys), "--max-rate", "12"]
+            launch += ["--domain", env["ROS_DOMAIN_ID"], "--no-figures", "--keys", str(keys)]
+            launch += ["--max-rate", str(max_rate)]
             run = subprocess.run(launch, env=env, capture_output=True, text=True, timeout=240, cwd=ROOT)
             (tmp_path / "launch.log").write_text(run.stdout + run.stderr)  # for a failure's diagnosis
         finally:
-            os.killpg(rogue.pid, signal.SIGTERM)
-            try:
-                rogue.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                os.killpg(rogue.pid, signal.SIGKILL)
-                rogue.wait()
+            for rogue in rogues:
+                os.killpg(rogue.pid, signal.SIGTERM)
+            for rogue in rogues:
+                try:
+                    rogue.wait(timeout=20)
+                except subprocess.TimeoutExpired:
+                    os.killpg(rogue.pid, signal.SIGKILL)
+                    rogue.wait()
     assert run.returncode == 0, run.stderr[-3000:]
-    sent = json.loads(attacks_out.read_text())
+    sent = {}
+    for out in outs:
+        sent.update(json.loads(out.read_text()))
     assert set(sent) == set(attacks)
     for attack, entry in sent.items():
         assert entry["sent"] > 0, f"{attack}: the rogue never attacked ({entry})"
@@ -125,7 +144,7 @@ def _latencies(sent: dict, alarms: list[dict], when: str = "first_heard_wall") -
 def test_every_forgery_is_dropped_and_alarmed_and_the_flight_is_the_unattacked_one(
     tmp_path: Path, ros_domain: int
 ) -> None:
-    attacks = [a for a in ALL if a != "flood"]
+    attacks = [a for a in ALL if a not in ("flood", "flood_copies")]
     sent, metrics, _ = _fly(tmp_path, ros_domain, attacks)
     latencies = _latencies(sent, metrics["alarms"])
     raised = _latencies(sent, metrics["alarms"], "first_raised_wall")

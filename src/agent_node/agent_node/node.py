@@ -100,6 +100,12 @@ from formation_msgs.msg import (
 )
 from formation_ros import auth, names, qos
 
+#: A watch round this many timer periods late means this process was not scheduled (as the
+#: virtual leader's and the planner's own watchdogs: virtual_leader_node.node.STARVED).
+STARVED = 4.0
+#: ... and at least this long [s] (a real-time tick is 0.1 s: a 0.4 s hiccup is not starvation).
+STARVED_MIN = 1.0
+
 if TYPE_CHECKING:
     from formation_ros.convert import AffineMsgSample, AgentSample, NominalPlan, VirtualLeaderMsgSample
 
@@ -218,6 +224,7 @@ class AgentNode(Node):
         self.vl_inbox = StepInbox()
         self.affine_inbox = StepInbox()
         self.vl_heard = time.monotonic()  # the newest virtual-leader message (re-sends too) [monotonic s]
+        self._last_watch = self.vl_heard  # the last watch_virtual_leader round [monotonic s]
         #: with no virtual leader left: the reference this agent flies, and whom the last sample listed
         self.leaderless: LeaderlessReference | None = None
         self.leaderless_listed: list[int] = []
@@ -563,6 +570,11 @@ class AgentNode(Node):
         """No message from any virtual-leader replica for ``vl_timeout``: say so and fly on without
         it (the module's docstring). Lockstep: only while this agent waits for the sample of its
         step (a flight under way, not ended)."""
+        gap, self._last_watch = now - self._last_watch, now
+        if gap > max(STARVED * (self.dt if self.realtime else self.resend_period), STARVED_MIN):
+            # this process was not scheduled (a loaded machine): it could not hear anyone, so the
+            # gap is not the virtual leader's silence; it is counted again from now
+            self.vl_heard = max(self.vl_heard, now)
         if self.leaderless is not None or self.law is None or not self.vl_inbox.latest:
             return
         silent = now - self.vl_heard

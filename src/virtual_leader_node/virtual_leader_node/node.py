@@ -8,8 +8,10 @@ In ``lockstep`` mode it is also the system's clock: it publishes the sample for 
 ``/clock = k dt`` — only once every expected agent has reported its state for step k. An agent
 that stays silent longer than ``agent_timeout`` (``startup_timeout`` for step 0) is dropped
 from the expected set and the swarm goes on without it; the sample lists the agents it counted,
-so the agents know whose states to wait for. In ``realtime`` mode a wall-clock timer ticks at
-1/dt with the freshest forces.
+so the agents know whose states to wait for. Load is not loss: an agent whose re-sends are
+still heard is alive and waiting for an input of its own, and is dropped only after ``BLOCKED``
+timeouts; a watchdog round that came late (this process was not scheduled) restarts the count.
+In ``realtime`` mode a wall-clock timer ticks at 1/dt with the freshest forces.
 
 Replicas (``replicas`` > 1, lockstep): every replica subscribes to the same agent states and to
 ``/formation/virtual_leader``. Rank 0 starts active; a standby (rank r > 0) publishes nothing
@@ -87,6 +89,9 @@ SNAPSHOTS = 200
 #: loaded machine, a flood the executor was busy with): the agents' silence is not counted
 #: for that gap, neither by a standby (the active's) nor in the lockstep agent timeout.
 STARVED = 4.0
+#: Lockstep: an agent still heard (re-sending an earlier step) but with no state of the step in
+#: progress is dropped only after this many agent timeouts.
+BLOCKED = 10.0
 
 
 class VirtualLeaderNode(ReplicaNode, Node):
@@ -123,6 +128,7 @@ class VirtualLeaderNode(ReplicaNode, Node):
         self.snapshots: dict[int, tuple[VirtualLeader | None, set[int], list[int]]] = {}
         self.last_watchdog = time.monotonic()
         self.starved = 0  # watchdog rounds that came STARVED x resend_period late
+        self.waiting_alive = 0  # watchdog rounds past the timeout that waited on agents still heard
         self.core: VirtualLeader | None = None
         self.maneuver: Maneuver | None = None
         self.revision = -1
@@ -366,6 +372,20 @@ class VirtualLeaderNode(ReplicaNode, Node):
                 self.try_tick()  # start as soon as every subscriber has matched
             return
         missing = self.states.missing(self.step_k, sorted(self.expected))
+        waited = time.monotonic() - self.waiting_since
+        # An agent whose re-sends of an earlier step are still heard is alive, waiting for an
+        # input of its own (a neighbour's state its reader lost, on a loaded machine or under a
+        # flood): not lost. Only an agent heard from not at all for the timeout is (or any after
+        # BLOCKED x the timeout, so a swarm never waits forever on one that cannot go on).
+        alive = [a for a in missing if self._heard_within(a, limit) and waited < BLOCKED * limit]
+        if alive:
+            self.waiting_alive += 1
+            self.get_logger().warning(
+                f"step {self.step_k}: no state from uav{', uav'.join(map(str, alive))} for {waited:.1f} s, but "
+                f"its re-sends are heard: alive, waiting (dropped after {BLOCKED * limit:.0f} s)",
+                throttle_duration_sec=5.0,
+            )
+        missing = [a for a in missing if a not in alive]
         if missing:
             for a in missing:
                 self.expected.discard(a)
@@ -375,6 +395,11 @@ class VirtualLeaderNode(ReplicaNode, Node):
                 f"dropped; flying on with {len(self.expected)} agents (watchdog rounds starved so far: {self.starved})"
             )
             self.try_tick()
+
+    def _heard_within(self, agent: int, limit: float) -> bool:
+        """Whether any state of ``agent`` (a re-send included) arrived within ``limit`` s."""
+        latest = self.states.latest.get(agent)
+        return latest is not None and time.monotonic() - latest[1] < limit
 
     def realtime_tick(self) -> None:
         """Real time: tick at 1/dt with the freshest forces. The clock starts (t = 0) once every
