@@ -16,6 +16,7 @@ A caller that chose its own discovery (``ROS_STATIC_PEERS``, a discovery server,
 from __future__ import annotations
 
 import argparse
+import hashlib
 import os
 import tempfile
 from collections.abc import Mapping
@@ -31,6 +32,8 @@ LOOPBACK_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
         <transport_id>formation_loopback_udp</transport_id>
         <type>UDPv4</type>
         <interfaceWhiteList><address>127.0.0.1</address></interfaceWhiteList>
+        <!-- 4 MB (the kernel caps it at net.core.rmem_max): see the note after the profile -->
+        <receiveBufferSize>4194304</receiveBufferSize>
       </transport_descriptor>
     </transport_descriptors>
     <participant profile_name="formation_loopback_udp" is_default_profile="true">
@@ -46,16 +49,35 @@ LOOPBACK_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
         <useBuiltinTransports>false</useBuiltinTransports>
       </rtps>
     </participant>
+    <!-- reliable writers announce what they sent every 0.5 s, not 3 s: see the note after the profile -->
+    <data_writer profile_name="formation_writer" is_default_profile="true">
+      <times>
+        <heartbeatPeriod><sec>0</sec><nanosec>500000000</nanosec></heartbeatPeriod>
+      </times>
+    </data_writer>
   </profiles>
 </dds>
 """
 
 PROFILE_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
 
+# Why the profile sets the participants' UDP receive buffer and the writers' heartbeat period
+# (docs/reliability.md, "Denial of service"): every topic of a participant arrives on its one
+# unicast socket, so a flood on one topic (a rogue's 2 kHz on ``/uav4/state``) filled the
+# kernel's default 208 KB buffer whenever the process was not scheduled for a fraction of a
+# second, and the kernel dropped datagrams of every topic (``RcvbufErrors``). A reliable reader
+# delivers a writer's samples in order, so one lost datagram of the virtual leader held all its
+# later samples back until the writer's next heartbeat let the reader ask again: Fast DDS's
+# default heartbeat period is 3 s, and agents waiting 3.1 s for a virtual-leader sample
+# declared it lost. A 4 MB buffer holds seconds of such a flood; a 0.5 s heartbeat repairs a
+# loss within the lockstep re-send scale.
+
 
 def loopback_profile() -> Path:
-    """The file of :data:`LOOPBACK_PROFILE` (written once into the temporary directory)."""
-    path = Path(tempfile.gettempdir()) / "formation-fastdds" / "loopback_udp.xml"
+    """The file of :data:`LOOPBACK_PROFILE` (written once into the temporary directory; named by
+    its content, so runs of another version of this module on the machine keep their own)."""
+    digest = hashlib.sha256(LOOPBACK_PROFILE.encode()).hexdigest()[:12]
+    path = Path(tempfile.gettempdir()) / "formation-fastdds" / f"loopback_udp-{digest}.xml"
     if not path.exists() or path.read_text() != LOOPBACK_PROFILE:
         path.parent.mkdir(mode=0o1777, parents=True, exist_ok=True)
         tmp = path.with_name(f".{path.name}.{os.getpid()}")
