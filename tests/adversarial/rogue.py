@@ -110,12 +110,14 @@ class Rogue(Node):
             )
         }
         # a flooder alone hears only what it floods (uav4's state), not the six other topics
-        heard = (4,) if set(attacks) <= {"flood", "flood_copies"} else range(1, 8)
+        # (and a flooder of unsigned states alone hears none: its forgeries are refused undecoded
+        # whatever they say, so it does not spend its CPU share on the echo of the flood)
+        heard = () if attacks == ["flood"] else (4,) if set(attacks) <= {"flood", "flood_copies"} else range(1, 8)
         self.state_subs = {
             j: self.create_subscription(AgentState, names.agent_state(j), self.on_state, qos.STREAM, raw=True)
             for j in heard
         }
-        self.four_sub = self.state_subs[4]
+        self.four_sub = self.state_subs.get(4)
         self.create_subscription(AffineTransform, names.AFFINE, self.on_affine, qos.STREAM, raw=True)
         self.create_subscription(VirtualLeaderState, names.VIRTUAL_LEADER, self.on_vl, qos.STREAM, raw=True)
         self.create_subscription(ObstacleArray, names.OBSTACLES, self.on_obstacles, qos.LATCHED)
@@ -163,7 +165,7 @@ class Rogue(Node):
     # ------------------------------------------------------------------ genuine streams
     def on_state(self, raw: bytes) -> None:
         self.on_state_once(raw)
-        if self.flood_attacks:  # the echo of the flood on /uav4/state: drained here, not by the executor
+        if self.flood_attacks and self.four_sub is not None:  # the flood's echo: drained here, not by the executor
             for _ in range(1000):
                 with self.four_sub.handle:
                     taken = self.four_sub.handle.take_message(AgentState, True)
@@ -285,6 +287,8 @@ class Rogue(Node):
         msg.agent_id, msg.step = 4, self.step + 1
         if four is not None:
             msg.position.x, msg.position.y, msg.position.z = four.position.x, four.position.y, four.position.z
+        else:  # not listening: about where the formation is (45 m/s along x, 0.1 s steps)
+            msg.position.x = 4.5 * self.step
         msg.position.x += 50.0
         raw = serialize_message(msg)  # unsigned: no signature at its end
         pub = self.pubs[names.agent_state(4)]

@@ -57,10 +57,13 @@ def _fly(
     duration: float = 12.0,
     max_rate: float = 12.0,
     split: bool = False,
+    rogues: list[list[str]] | None = None,
 ) -> tuple[dict, dict, Path]:
     """A signed lockstep flight of contrast.yaml cut to ``duration`` [s] at ``max_rate`` steps a
     second under ``attacks``: (what the rogue sent, the launcher's metrics.json, the scenario file).
-    ``split``: one rogue process per attack (a flood's sender needs a CPU share of its own)."""
+    ``split``: one rogue process per attack (a flood's sender needs a CPU share of its own);
+    ``rogues``: the attacks of each rogue process (an attack may run in several, each at
+    ``flood_rate``: what they sent is summed)."""
     mapping = yaml.safe_load((SCENARIOS / "contrast.yaml").read_text())
     mapping.update(name="contrast_attacked", duration=duration)
     scenario_path = tmp_path / "contrast_attacked.yaml"
@@ -70,7 +73,7 @@ def _fly(
     cli = [sys.executable, "-m", "formation_bringup.cli"]
     made = subprocess.run([*cli, "keys", "create", str(keys), "--scenario", str(scenario_path)], env=env)
     assert made.returncode == 0
-    groups = [[a] for a in attacks] if split else [attacks]
+    groups = rogues if rogues is not None else [[a] for a in attacks] if split else [attacks]
     outs = [tmp_path / f"attacks_{i}.json" for i in range(len(groups))]
     rogues = []
     with (tmp_path / "rogue.log").open("w") as rogue_log:
@@ -97,9 +100,17 @@ def _fly(
                     os.killpg(rogue.pid, signal.SIGKILL)
                     rogue.wait()
     assert run.returncode == 0, run.stderr[-3000:]
-    sent = {}
+    sent: dict[str, dict] = {}
     for out in outs:
-        sent.update(json.loads(out.read_text()))
+        for attack, entry in json.loads(out.read_text()).items():
+            if attack not in sent:
+                sent[attack] = entry
+                continue
+            total = sent[attack]
+            total["sent"] += entry["sent"]
+            for key, pick in (("first_wall", min), ("last_wall", max)):
+                if key in entry:
+                    total[key] = pick(total[key], entry[key]) if key in total else entry[key]
     assert set(sent) == set(attacks)
     for attack, entry in sent.items():
         assert entry["sent"] > 0, f"{attack}: the rogue never attacked ({entry})"

@@ -16,11 +16,11 @@ reproduces it to 1e-6 m only if no forged sample reached any control law and no 
 dropped (a dropped agent changes the virtual leader's forces and the planner's plan), so the
 flight's accuracy is the no-flood oracle's exactly (the issues ask for 5 points) with 0 collisions.
 
-**Opt-in** (``FORMATION_FLOOD_TEST=1``): on the shared two-core machine (load average 17-30,
-another developer's real-time flight at nice 0 beside these nice-19 processes) it failed every
-run: the rogues reached 360-480 messages a second each, not 1000, and the swarm still lost
-agents or its virtual leader for 3 s (docs/reliability.md, "Denial of service", for the
-numbers). A test that fails there is no test of the suite; it is the measurement's command.
+**Opt-in** (``FORMATION_FLOOD_TEST=1``): on the shared two-core machine (load average 20-44,
+another developer's real-time flight at nice 0 beside these nice-19 processes) the swarm met
+every criterion in 3 runs of 3 (docs/reliability.md, "Denial of service"), but the rogue
+processes sent 660-850 messages a second per flood, never both floods at the 800 this test asserts, and a flight
+took 70-150 s, above this suite's budget. It is the measurement's command, not a test of the suite.
 """
 
 from __future__ import annotations
@@ -56,7 +56,13 @@ def test_a_flood_of_unsigned_states_and_of_genuine_copies_loses_no_agent(tmp_pat
     # 25 s of scenario at 12 steps a second: the flood runs from step 10 to step 250, 20 s of wall
     # clock, longer if the flood slows the swarm down
     sent, metrics, _ = _fly(
-        tmp_path, ros_domain, ["flood", "flood_copies"], FLOOD_RATE, duration=25.0, max_rate=12.0, split=True
+        tmp_path,
+        ros_domain,
+        ["flood", "flood_copies"],
+        FLOOD_RATE,
+        duration=25.0,
+        max_rate=12.0,
+        split=True,  # one rogue process per flood (two per flood, 500/s each, did no better: more load)
     )
     log = (tmp_path / "launch.log").read_text()
     print("sent:", json.dumps(sent))
