@@ -16,11 +16,12 @@ reproduces it to 1e-6 m only if no forged sample reached any control law and no 
 dropped (a dropped agent changes the virtual leader's forces and the planner's plan), so the
 flight's accuracy is the no-flood oracle's exactly (the issues ask for 5 points) with 0 collisions.
 
-**Opt-in** (``FORMATION_FLOOD_TEST=1``): on the shared two-core machine (load average 20-44,
-another developer's real-time flight at nice 0 beside these nice-19 processes) the swarm met
-every criterion in 3 runs of 3 (docs/reliability.md, "Denial of service"), but the rogue
-processes sent 660-850 messages a second per flood, never both floods at the 800 this test asserts, and a flight
-took 70-150 s, above this suite's budget. It is the measurement's command, not a test of the suite.
+**Opt-in** (``FORMATION_FLOOD_TEST=1``): on the shared two-core machine (load average 4-44,
+another developer's real-time flight at nice 0 beside these nice-19 processes at times) the swarm
+met every criterion in 4 runs of 4 (docs/reliability.md, "Denial of service"), but the rogue
+processes reached the 800 messages a second per flood this test asserts in the quietest run only
+(893 / 895), and a flight took 70-150 s, above this suite's budget. It is the measurement's
+command, not a test of the suite.
 """
 
 from __future__ import annotations
