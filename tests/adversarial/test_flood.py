@@ -18,7 +18,7 @@ flight's accuracy is the no-flood oracle's exactly (the issues ask for 5 points)
 
 **Opt-in** (``FORMATION_FLOOD_TEST=1``): on the shared two-core machine (load average 4-44,
 another developer's real-time flight at nice 0 beside these nice-19 processes at times) the swarm
-met every criterion in 4 runs of 4 (docs/reliability.md, "Denial of service"), but the rogue
+met every criterion in 5 runs of 5 (docs/reliability.md, "Denial of service"), but the rogue
 processes reached the 800 messages a second per flood this test asserts in the quietest run only
 (893 / 895), and a flight took 70-150 s, above this suite's budget. It is the measurement's
 command, not a test of the suite.
