@@ -9,8 +9,9 @@ Time modes (docs/architecture.md):
 * ``lockstep`` — step k runs once the virtual leader's sample for k has arrived (it lists the
   agents that reported state k), the states of all those agents for k and, for a leader, the
   affine sample for k. The agent then publishes its state k + 1. While it waits it re-sends
-  its current state every ``resend_period`` s, so a dropped message costs a resend, never a
-  deadlock. Deterministic: the run equals the batch simulator to rounding.
+  its current state, and its state of the step before (which a neighbour one step behind still
+  needs), every ``resend_period`` s, so a dropped message costs a resend, never a deadlock.
+  Deterministic: the run equals the batch simulator to rounding.
 * ``lockstep`` with ``plant: external`` (the MAVLink bridge, ``formation launch --plant
   mavlink``) — step k plans from the aircraft's measured state at k and commands the
   acceleration ``(v_{k+1} - v_k) / dt`` of its plan (eqs. 16-18: the velocity the RK4 step and
@@ -51,6 +52,7 @@ DOI 10.3390/app14062292).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import sys
 import time
@@ -97,6 +99,12 @@ from formation_msgs.msg import (
     VirtualLeaderState,
 )
 from formation_ros import auth, names, qos
+
+#: A watch round this many timer periods late means this process was not scheduled (as the
+#: virtual leader's and the planner's own watchdogs: virtual_leader_node.node.STARVED).
+STARVED = 4.0
+#: ... and at least this long [s] (a real-time tick is 0.1 s: a 0.4 s hiccup is not starvation).
+STARVED_MIN = 1.0
 
 if TYPE_CHECKING:
     from formation_ros.convert import AffineMsgSample, AgentSample, NominalPlan, VirtualLeaderMsgSample
@@ -216,6 +224,7 @@ class AgentNode(Node):
         self.vl_inbox = StepInbox()
         self.affine_inbox = StepInbox()
         self.vl_heard = time.monotonic()  # the newest virtual-leader message (re-sends too) [monotonic s]
+        self._last_watch = self.vl_heard  # the last watch_virtual_leader round [monotonic s]
         #: with no virtual leader left: the reference this agent flies, and whom the last sample listed
         self.leaderless: LeaderlessReference | None = None
         self.leaderless_listed: list[int] = []
@@ -230,6 +239,8 @@ class AgentNode(Node):
         self.pub_state = auth.publisher(self, AgentState, names.agent_state(self.agent_id), qos.STREAM)
         self.pub_cmd = auth.publisher(self, AccelCommand, names.agent_command(self.agent_id), qos.STREAM)
         self._state_msg = AgentState()
+        self._published_step: int | None = None  # lockstep: the step of the last state published
+        self._previous_state: AgentState | None = None  # lockstep: the last state of the step before
         self._cmd_msg = AccelCommand(agent_id=self.agent_id)
         self.inputs = inputs
         if inputs is None:
@@ -559,6 +570,11 @@ class AgentNode(Node):
         """No message from any virtual-leader replica for ``vl_timeout``: say so and fly on without
         it (the module's docstring). Lockstep: only while this agent waits for the sample of its
         step (a flight under way, not ended)."""
+        gap, self._last_watch = now - self._last_watch, now
+        if gap > max(STARVED * (self.dt if self.realtime else self.resend_period), STARVED_MIN):
+            # this process was not scheduled (a loaded machine): it could not hear anyone, so the
+            # gap is not the virtual leader's silence; it is counted again from now
+            self.vl_heard = max(self.vl_heard, now)
         if self.leaderless is not None or self.law is None or not self.vl_inbox.latest:
             return
         silent = now - self.vl_heard
@@ -805,6 +821,8 @@ class AgentNode(Node):
             self.publish_command()
         else:
             self.publish_state()
+            if self._previous_state is not None:
+                self.pub_state.publish(self._previous_state)
 
     # ------------------------------------------------------------------ outputs
     def publish_state(self, degraded: bool = False, t: float | None = None) -> None:
@@ -821,6 +839,14 @@ class AgentNode(Node):
         if t is None:
             t = self.step_k * self.dt if not self.realtime else self.last_stamp
         self.last_stamp = t
+        if not self.realtime and self._published_step is not None and self._published_step != self.step_k:
+            # Lockstep: the state of the step before is re-sent with the current one. A neighbour
+            # still at that step needs it, and this agent, one step ahead, no longer sends it; if
+            # the neighbour's reader history lost it (a flood of forgeries on this keyless topic
+            # pushes genuine samples out), a re-send of the current state alone would never
+            # bring it back and the neighbour would wait until the virtual leader drops it.
+            self._previous_state = copy.deepcopy(self._state_msg)
+        self._published_step = self.step_k
         agent_state_to_msg(
             self._state_msg,
             agent_id=self.agent_id,
