@@ -103,7 +103,7 @@ if __name__ == "__main__":
 
 #: Swarm sizes of the section (each in its own process).
 SIZES = (50, 200, 1000, 2000, 5000, 10000)
-#: Targets of issue 15 (compiled backend at any N).
+#: Targets of the compiled backend at any N (docs/benchmarks.md, section kernels).
 PER_AGENT_RATIO_MAX = 2.0
 STEP_1000_MAX_MS = 10.0
 STEP_10000_MAX_MS = 150.0

@@ -298,7 +298,7 @@ class Rogue(Node):
         self.log["flood"]["last_wall"] = time.time()
 
     def flood_copies(self) -> None:
-        """Copies of uav4's latest genuine message, its signature intact (issue 17's flood)."""
+        """Copies of uav4's latest genuine message, its signature intact (a flood of copies)."""
         if not self.active("flood_copies") or self.four_raw is None:
             return
         pub = self.pubs[names.agent_state(4)]

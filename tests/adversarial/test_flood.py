@@ -3,8 +3,8 @@
 One rogue rclpy participant (``tests/adversarial/rogue.py``) floods ``/uav4/state`` from step 10
 on with both floods of the issues at once, each at 1 kHz (2 kHz on the topic):
 
-* ``flood``: unsigned uav4 states 50 m off (issue 18, "a 1 kHz flood of unsigned states");
-* ``flood_copies``: copies of uav4's latest genuine signed message, signature intact (issue 17,
+* ``flood``: unsigned uav4 states 50 m off ("a 1 kHz flood of unsigned states");
+* ``flood_copies``: copies of uav4's latest genuine signed message, signature intact (the ground-replicas flood,
   "1 kHz copies of one agent's state on its topic from another process").
 
 Every subscriber of the topic (the other agents, the virtual leader, the planner, the launcher's

@@ -367,7 +367,12 @@ class AffinePlannerNode(ReplicaNode, Node):
         self._affine_msg.epoch = self.epoch
         if self.active:
             self.pub_affine.publish(self._affine_msg)
-        elif vl.step > self.answered and self.pending_since is None:
+        elif vl.step >= self.answered and self.pending_since is None:
+            # Every virtual-leader message wants an answer, its lockstep re-sends included: the
+            # active answers each one. A step the active answered counts again when it is re-sent,
+            # because an active killed right after its answer may have reached this standby and
+            # not the leaders (one lost datagram, no writer left to repair it): they wait for that
+            # step's sample for ever, the virtual leader re-sends it, and only silence is left.
             self.pending_since = time.monotonic()
         self.vl_step = max(self.vl_step, vl.step)
         self.publish_metrics(vl.step, vl.t, sample, sorted(listed))

@@ -102,3 +102,46 @@ def test_the_latched_plan_is_the_batch_simulators_detoured_plan(method: str) -> 
     for frame, kf in zip(got, want, strict=True):
         assert frame.t == kf.t
         assert list(frame.a) == np.asarray(kf.A).ravel().tolist() and list(frame.b) == np.asarray(kf.b).tolist()
+
+
+@pytest.mark.ros
+def test_a_standby_takes_over_when_the_re_sent_step_it_saw_answered_goes_unanswered() -> None:
+    """Lockstep, two replicas: the active answered step 5 (this standby heard it), then died
+    before the leaders got that answer. The virtual leader re-sends step 5; while the active
+    answers each re-send the standby stays one, once the re-sends go unanswered for
+    ``takeover_timeout`` it takes over and publishes step 5's sample in a newer term."""
+    from affine_planner_node.node import AffinePlannerNode
+
+    params = {
+        "scenario": str(SCENARIO), "mode": "lockstep", "contingency_max_agents": 0,
+        "replicas": 2, "replica": 1, "takeover_timeout": 0.3,
+    }  # fmt: skip
+    with node_under_test(AffinePlannerNode, params) as (node, probe, spin_until):
+        mine: list[AffineTransform] = []
+        probe.create_subscription(
+            AffineTransform, names.AFFINE, lambda m: mine.append(m) if m.epoch > 0 else None, qos.STREAM
+        )
+        vl = probe.create_publisher(VirtualLeaderState, names.VIRTUAL_LEADER, qos.STREAM)
+        active = probe.create_publisher(AffineTransform, names.AFFINE, qos.STREAM)
+        assert spin_until(lambda: vl.get_subscription_count() >= 1 and active.get_subscription_count() >= 1)
+
+        def answer(step: int) -> None:
+            msg = AffineTransform()
+            msg.step, msg.epoch = step, 0
+            active.publish(msg)
+
+        sample = _vl(5, 0.5, 0.5, 1.0, list(range(1, 8)))
+        vl.publish(sample)
+        answer(5)
+        assert spin_until(lambda: node.answered == 5)
+        for _ in range(6):  # 1.2 s of re-sends, each answered: the active is alive
+            vl.publish(sample)
+            spin_until(lambda: False, timeout=0.1)
+            answer(5)
+            spin_until(lambda: False, timeout=0.1)
+        assert not node.active and not mine
+        for _ in range(8):  # re-sends nobody answers: the active is gone
+            vl.publish(sample)
+            spin_until(lambda: bool(mine), timeout=0.25)
+        assert node.active and mine, "the standby never took over"
+        assert mine[0].step == 5 and mine[0].epoch > 0

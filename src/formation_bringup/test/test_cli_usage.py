@@ -72,8 +72,9 @@ def test_every_command_prints_the_same_labelled_table() -> None:
 
 def test_the_parser_lists_the_figures_without_importing_matplotlib() -> None:
     """``formation --help`` builds every subcommand's parser; the plot parser's figure names are
-    written out (no matplotlib, scipy or numba import for a usage line) and must stay
-    formation_core.figures' names."""
+    written out (no matplotlib or numba import for a usage line; scipy comes with the scenario
+    loader) and must stay formation_core.figures' names. ``formation launch`` builds its own
+    parser alone."""
     import subprocess
     import sys
 
@@ -81,10 +82,13 @@ def test_the_parser_lists_the_figures_without_importing_matplotlib() -> None:
     from formation_core.figures import FIGURES
 
     assert tuple(FIGURES) == FIGURE_NAMES
-    probe = (
-        "import sys; from formation_bringup.cli import build_parser; build_parser(); "
-        "print(sorted(m for m in ('matplotlib', 'scipy', 'numba') if m in sys.modules))"
-    )
-    loaded = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
-    assert loaded.returncode == 0, loaded.stderr
-    assert loaded.stdout.strip() == "[]", loaded.stdout
+    for only in ("None", "'launch'"):
+        probe = (
+            f"import sys; from formation_bringup.cli import build_parser; build_parser({only}); "
+            "watched = ('matplotlib', 'numba', 'formation_bringup.commands.simulate'); "
+            "print(sorted(m for m in watched if m in sys.modules))"
+        )
+        loaded = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
+        assert loaded.returncode == 0, loaded.stderr
+        expected = "['formation_bringup.commands.simulate']" if only == "None" else "[]"
+        assert loaded.stdout.strip() == expected, (only, loaded.stdout)

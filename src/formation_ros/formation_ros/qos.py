@@ -18,7 +18,7 @@
   of every topic cost a few MB.
 * ``STREAM_RECEIVED`` — what lockstep subscribers of the stream topics read with: ``STREAM``
   with a reader history of 1000. The topics are keyless, so a reader's one history holds every
-  writer's samples: a rogue flooding ``/uav4/state`` at 2 kHz (issues 17 and 18) pushed genuine
+  writer's samples: a rogue flooding ``/uav4/state`` at 2 kHz pushed genuine
   samples out of a 100-deep history whenever the receiver was not scheduled for 50 ms, common on
   the loaded two-core machine; 1000 is half a second of such a flood (the receivers drain the
   history in one callback, formation_ros.auth.DRAIN, so it empties whenever they run). The

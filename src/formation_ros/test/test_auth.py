@@ -290,7 +290,7 @@ def test_only_the_agent_may_command_its_aircraft(store: Path) -> None:
 
 
 def test_copies_of_accepted_messages_and_unsigned_ones_are_refused_undecoded(store: Path, monkeypatch) -> None:
-    """A flood of copies (issue 17) or of unsigned states (issue 18) costs the receiver no
+    """A flood of copies of a genuine message or of unsigned states costs the receiver no
     decoding and no signature check; a copy whose bytes were altered is still verified."""
     g, sink = guard(store, names.agent_state(3))
     uav3 = signer(store, "uav3")
