@@ -116,8 +116,8 @@ def _build(factory: Callable[[], T], prog: str) -> T | int:
     except KeyboardInterrupt:
         status = 0
     except (RuntimeError, NotInitializedException):
-        # Interrupted while building: rclpy's SIGINT handler shut the context down under the
-        # nodes being created (RCLError "context is invalid", NotInitializedException).
+        # The context shut down under the nodes being created (RCLError "context is invalid",
+        # NotInitializedException): by another thread, since a signal only sets STOP now.
         if not shutting_down():
             raise
         status = 0
