@@ -96,9 +96,11 @@ class LocalAgent:
         Formation Maneuver Control for Multi-Agent Based on Optimal Flight System"): the
         position the formation expects, so a neighbour never heard (asymmetric discovery on a
         lossy link) or silent for seconds cannot drag the follower away, until the planner's
-        re-plan removes it from the stress matrix. Without one (a follower whose law needs
-        no affine sample), its last known sample stays, frozen; one never heard stays at the
-        origin. In lockstep every neighbour has its sample: this fallback never applies there.
+        re-plan removes it from the stress matrix. Without one, its last known sample stays,
+        frozen; one never heard stays at the origin. Real-time agents pass the latest affine
+        sample whatever their role. In lockstep only an agent the virtual leader dropped lacks
+        a sample; followers there pass none (frozen, as before, so the run stays the batch
+        run's), and a leader's law reads no neighbour position outside the sensed (alive) set.
         """
         p = np.zeros((self.n, self.dim))
         v = np.zeros((self.n, self.dim))
