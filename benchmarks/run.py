@@ -41,6 +41,7 @@ import json
 import math
 import os
 import platform
+import resource
 import shutil
 import signal
 import subprocess
@@ -54,6 +55,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import auth_cost  # benchmarks/auth_cost.py, section "auth"
+import executor_cost  # benchmarks/executor_cost.py, section "executor"
 import kernel_scaling  # benchmarks/kernel_scaling.py, section "kernels"
 import replica_cost  # benchmarks/replica_cost.py, section "replicas"
 
@@ -377,11 +379,14 @@ def run_launch(
     observe_s: float = 0.0,
     per_process: int = 1,
     extra: Sequence[str] = (),
+    env_extra: dict[str, str] | None = None,
 ) -> dict:
     """Run ``formation launch`` as a subprocess, sampling the agents' memory; optionally observe topics.
 
-    ``per_process``: ``--agents-per-process`` (K agents per OS process); ``extra``: more options."""
-    env = ros_env(domain)
+    ``per_process``: ``--agents-per-process`` (K agents per OS process); ``extra``: more options;
+    ``env_extra``: more environment variables. ``tree_cpu_s`` in the result: user + system CPU of
+    the launcher and every process it waited for (all of the flight's processes)."""
+    env = {**ros_env(domain), **(env_extra or {})}
     out_dir.mkdir(parents=True, exist_ok=True)
     observer = None
     obs_file = out_dir / "observer.json"
@@ -424,6 +429,7 @@ def run_launch(
         *extra,
     ]
     t0 = time.perf_counter()
+    children_before = resource.getrusage(resource.RUSAGE_CHILDREN)
     launch_log = out_dir / "launch.log"
     # A file, not a pipe: a swarm that logs a lot must never block on a full pipe buffer.
     with launch_log.open("wb") as sink:
@@ -452,9 +458,12 @@ def run_launch(
     stop_group(proc, "formation launch", grace=120.0)
     output = launch_log.read_text(errors="replace")
     elapsed = time.perf_counter() - t0
+    children_after = resource.getrusage(resource.RUSAGE_CHILDREN)
     result: dict = {
         "returncode": proc.returncode,
         "elapsed_s": elapsed,
+        "tree_cpu_s": (children_after.ru_utime - children_before.ru_utime)
+        + (children_after.ru_stime - children_before.ru_stime),
         "command": " ".join(cmd),
         "agents_per_process": per_process,
         "load_during": loadavg(),  # at the end of the run: the 1-min figure covers its flight
@@ -1086,6 +1095,8 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
         targets += jsbsim_targets
     if "auth" in res:
         targets += auth_cost.targets(res["auth"])
+    if "executor" in res:
+        targets += executor_cost.targets(res["executor"])
     if "replicas" in res:
         targets += replica_cost.targets(res["replicas"])
     add("## Targets")
@@ -1097,6 +1108,8 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
     add("")
     if "auth" in res:
         lines.extend(auth_cost.report_lines(res["auth"]))
+    if "executor" in res:
+        lines.extend(executor_cost.report_lines(res["executor"]))
     if "replicas" in res:
         lines.extend(replica_cost.report_lines(res["replicas"]))
     add("## Other commands")
@@ -1127,7 +1140,9 @@ def int_list(text: str) -> list[int]:
     return values
 
 
-SECTIONS = ("batch", "scaling", "kernels", "lockstep", "realtime", "sweep", "view", "auth", "jsbsim", "replicas")
+SECTIONS = (
+    "batch", "scaling", "kernels", "lockstep", "realtime", "sweep", "view", "auth", "jsbsim", "replicas", "executor"
+)
 
 
 def keep_sections(res: dict, ran: set[str], previous: Path) -> None:
@@ -1151,7 +1166,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer repeats, steps and agents (about 3 minutes)")
     ap.add_argument(
         "--sections",
-        default="batch,scaling,kernels,lockstep,realtime,sweep,auth,jsbsim,replicas",
+        default="batch,scaling,kernels,lockstep,realtime,sweep,auth,jsbsim,replicas,executor",
         help=f"comma-separated subset of {','.join(SECTIONS)} (default: all but view)",
     )
     ap.add_argument("--out", type=Path, default=DOCS / "benchmarks.md", help="report to write")
@@ -1223,6 +1238,10 @@ def main(argv: list[str] | None = None) -> int:
             res["auth"] = {"messages": auth_cost.bench_messages(500 if quick else 2000)}
             res["auth"]["flights"] = auth_cost.bench_flights(
                 run_launch, write_generated, base + 40, work, 5.0 if quick else 10.0
+            )
+        if "executor" in sections:
+            res["executor"] = executor_cost.bench_flights(
+                run_launch, ROOT / "scenarios" / "phase3.yaml", base + 20, work, 1 if quick else 2, log
             )
         if "replicas" in sections:
             res["replicas"] = replica_cost.bench_replicas(

@@ -45,7 +45,6 @@ Configuration, read once per process from the environment (``formation launch`` 
 
 from __future__ import annotations
 
-import inspect
 import os
 import threading
 import time
@@ -63,6 +62,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from formation_msgs.msg import AgentState, AgentStateArray, Alarm
 from formation_ros import names
 from formation_ros import qos as qos_profiles
+from formation_ros.executor import registered, takes_info
 from formation_ros.keys import ROLE_AGENT, ROLE_BRIDGE, KeystoreError, Roster, load_private_key, load_roster
 
 ENV_ROSTER = "FORMATION_ROSTER"
@@ -528,18 +528,6 @@ def reception_ns(info: Any, now_ns: int | None = None) -> int | None:
     return stamp
 
 
-def _takes_info(callback: Callable[..., Any]) -> bool:
-    try:
-        params = [
-            p
-            for p in inspect.signature(callback).parameters.values()
-            if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD) and p.default is p.empty
-        ]
-    except (TypeError, ValueError):
-        return False
-    return len(params) >= 2
-
-
 def guard(node: Node, topic: str, qos_profile: QoSProfile | None = None, check: Check | None = None) -> Guard | None:
     """The :class:`Guard` a subscription of ``node`` on ``topic`` uses; None when insecure."""
     ctx = context()
@@ -568,7 +556,7 @@ def guarded(
     the loaded test machine); under a flood on a keyless topic, whose one reader history all
     writers share, the receiver took 2-22 % of what arrived and the genuine samples in the
     history were pushed out as often (measured: docs/reliability.md, "Denial of service")."""
-    with_info = _takes_info(callback)
+    with_info = takes_info(callback)
 
     def handle(wire: bytes, info: Any) -> None:
         early = g.refuse_undecoded(wire)
@@ -622,7 +610,7 @@ def _taker(holder: list[Any], msg_type: type) -> Callable[[], Any]:
 
 def guarded_array(callback: Callable[..., None], g: Guard) -> Callable[[Any, Any], None]:
     """The subscription callback of ``/formation/agent_states``: only admitted elements pass."""
-    with_info = _takes_info(callback)
+    with_info = takes_info(callback)
 
     def on_message(msg: AgentStateArray, info: Any) -> None:
         if not g.admit_array(msg, info):
@@ -650,12 +638,12 @@ def subscription(
     whose elements are checked one by one) are passed through."""
     g = guard(node, topic, qos_profile, check) if has_auth(msg_type) or msg_type is AgentStateArray else None
     if g is None:
-        return node.create_subscription(msg_type, topic, callback, qos_profile)
+        return node.create_subscription(msg_type, topic, registered(callback), qos_profile)
     if msg_type is AgentStateArray:
-        return node.create_subscription(msg_type, topic, guarded_array(callback, g), qos_profile)
+        return node.create_subscription(msg_type, topic, registered(guarded_array(callback, g)), qos_profile)
     holder: list[Any] = []
     sub = node.create_subscription(
-        msg_type, topic, guarded(callback, g, msg_type, _taker(holder, msg_type)), qos_profile, raw=True
+        msg_type, topic, registered(guarded(callback, g, msg_type, _taker(holder, msg_type))), qos_profile, raw=True
     )
     holder.append(sub)
     return sub

@@ -26,9 +26,11 @@ import rclpy
 from formation_core.errors import FormationError, InfeasibleFormation
 from rclpy.duration import Duration
 from rclpy.exceptions import NotInitializedException, ParameterException
-from rclpy.executors import Executor, ExternalShutdownException, ShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, ShutdownException
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+
+from formation_ros.executor import executor_kind, make_executor
 
 #: Errors that mean "this node cannot start with this configuration".
 CONFIG_ERRORS: tuple[type[BaseException], ...] = (FormationError, ValueError, OSError, ParameterException)
@@ -54,7 +56,15 @@ def init_ros(args: list[str] | None) -> None:
     KeyboardInterrupt at whatever bytecode the main thread is executing (e.g. half-way through
     the executor building a Task, whose ``__del__`` then prints "Exception ignored ..."). Here
     a signal raises nothing: the spin loop sees :data:`STOP` within ``STOP_POLL`` seconds and
-    the process stops through :func:`flush_publishers`."""
+    the process stops through :func:`flush_publishers`.
+
+    A bad ``FORMATION_EXECUTOR`` (``formation_ros.executor``) ends the process here with status
+    2 and one line naming it."""
+    try:
+        executor_kind()
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
     STOP.clear()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, _request_stop)
@@ -145,7 +155,7 @@ def spin_node(factory: Callable[[], Node], prog: str, args: list[str] | None = N
     node = _build(factory, prog)
     if isinstance(node, int):
         return node
-    executor = SingleThreadedExecutor()
+    executor = make_executor()
     executor.add_node(node)
     try:
         _spin_until_stopped(lambda: spin_until_stop(executor))
@@ -173,19 +183,21 @@ def spin_nodes(
 
     ``factory`` builds every node (after ``rclpy.init``); a configuration error while building
     any of them ends the process with status 2 and one line, as :func:`spin_node` does. The
-    nodes are spun by one SingleThreadedExecutor in this thread, except those ``quiet`` selects:
-    nodes whose only callbacks are parameter services, QoS events and the like go to a second
-    executor in a daemon thread, which sleeps in its wait until one of them is called. rclpy
-    rebuilds an executor's wait set — every entity of every node — before each callback, so a
-    busy executor holding K nodes pays K nodes' worth of entities per message; this keeps it small.
+    nodes are spun by one executor (``formation_ros.executor``) in this thread. With the
+    SingleThreadedExecutor, those ``quiet`` selects (nodes whose only callbacks are parameter
+    services, QoS events and the like) go to a second executor in a daemon thread, which sleeps
+    in its wait until one of them is called: that executor rebuilds its wait set — every entity
+    of every node — before each callback, so a busy one holding K nodes pays K nodes' worth of
+    entities per message. The EventsExecutor builds no wait set, so it holds all of them.
     """
     init_ros(args)
     nodes = _build(factory, prog)
     if isinstance(nodes, int):
         return nodes
-    busy, idle = SingleThreadedExecutor(), SingleThreadedExecutor()
+    split = quiet is not None and executor_kind() == "single"  # the EventsExecutor rebuilds no wait set
+    busy, idle = make_executor(), make_executor("single")
     for node in nodes:
-        (idle if quiet is not None and quiet(node) else busy).add_node(node)
+        (idle if split and quiet(node) else busy).add_node(node)
     background = threading.Thread(target=_spin_in_background, args=(idle,), name="quiet-nodes", daemon=True)
     if idle.get_nodes():
         background.start()

@@ -187,20 +187,13 @@ def make_view_node(
 
 
 def _executor():
-    """rclpy's EventsExecutor (C++, no wait-set rebuild per message) when installed, else the
-    SingleThreadedExecutor; ``FORMATION_VIEW_EXECUTOR=single`` forces the latter."""
+    """The process's executor (``formation_ros.executor``: the EventsExecutor when rclpy has it);
+    ``FORMATION_VIEW_EXECUTOR=single`` forces the SingleThreadedExecutor for the view alone."""
     import os
 
-    from rclpy.executors import SingleThreadedExecutor
+    from formation_ros.executor import make_executor
 
-    if os.environ.get("FORMATION_VIEW_EXECUTOR", "events") != "single":
-        try:
-            from rclpy.experimental.events_executor import EventsExecutor
-
-            return EventsExecutor()
-        except (ImportError, AttributeError):
-            pass
-    return SingleThreadedExecutor()
+    return make_executor("single" if os.environ.get("FORMATION_VIEW_EXECUTOR") == "single" else "events")
 
 
 def serve_live(
