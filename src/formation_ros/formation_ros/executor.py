@@ -2,12 +2,15 @@
 
 rclpy's ``SingleThreadedExecutor`` rebuilds its wait set (every entity of every node it holds)
 and builds a Task in Python before each callback: on this stack's nodes, hundreds of
-microseconds per message, so on 2 cores a real-time swarm of 7 agents with their bridges and
-servers spends both cores in the executors (docs/benchmarks.md, "Executor"). rclpy's
-``EventsExecutor`` (``rclpy.experimental``, C++: middleware listener callbacks queued on an asio
-event loop, no wait set) handles the same messages at a fraction of that.
+microseconds per message. rclpy's ``EventsExecutor`` (``rclpy.experimental``, C++: middleware
+listener callbacks queued on an asio event loop, no wait set) handles the same messages at a
+fraction of that, but in real time it flies worse (docs/architecture.md, "Executors"): phase3
+through MAVLink, 4 alternating pairs on the same loaded machine, median 43.3 % (39.9-64.3) with
+it against 68.4 % (66.6-78.8) with the SingleThreadedExecutor, and its vehicles kept less of
+real time (0.78-0.99 against 0.98-0.99).
 
-``FORMATION_EXECUTOR`` chooses: ``events`` (the default when rclpy has it) or ``single``.
+``FORMATION_EXECUTOR`` chooses: ``single`` (the default) or ``events`` (lockstep: the same
+track to the bit at about 15 % less CPU).
 
 Two limits of the Jazzy EventsExecutor are handled here:
 
@@ -48,7 +51,7 @@ def executor_kind() -> str:
     """The executor this process's nodes are spun by: ``events`` or ``single``.
 
     Raises ValueError naming the variable for any other value of :data:`EXECUTOR_ENV`."""
-    kind = os.environ.get(EXECUTOR_ENV, "events").strip().lower() or "events"
+    kind = os.environ.get(EXECUTOR_ENV, "single").strip().lower() or "single"
     if kind not in EXECUTORS:
         raise ValueError(f"{EXECUTOR_ENV}={kind!r}: expected one of {', '.join(EXECUTORS)}")
     if kind == "events" and _events_class() is None:
