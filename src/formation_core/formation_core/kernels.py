@@ -23,8 +23,10 @@ Any number of agents: the sensed neighbours by brute force up to :data:`BRUTE_FO
 candidate pairs, above by a uniform grid (:func:`_grid`, O(N) at bounded density); the stress
 rows dense or CSR as the law keeps them (:class:`StressRows`). The parameters come from public
 accessors only (:meth:`LawParameters.from_law`, :func:`law_arrays`, :func:`encode_obstacles`).
-What the kernels cannot compute at all (:func:`unsupported`: 3-D states, the
-along-track envelope D19, the followers' recall D22, invalid limits) ``simulate(...,
+2-D and 3-D states alike (d = 3: the agents' terms in space, the obstacle terms horizontal, since
+obstacles are vertical prisms, as in numpy). What the kernels cannot compute at all
+(:func:`unsupported`: the along-track envelope D19, the followers' recall D22, invalid limits)
+``simulate(...,
 backend="compiled")`` refuses by name. Inside a flight, what stays with the numpy code does so
 by design, with its results and errors: a step whose state or result is not finite is refused
 (status ``REFUSED``) and redone by :func:`formation_core.control.step_agents`; a possible
@@ -38,7 +40,9 @@ OpenBLAS, which rounds them with a fused multiply-add in an order that depends o
 rows of the call, which a per-point kernel cannot know; :func:`_polygon_nearest` computes
 ``x0 y0 + x1 y1`` and the results can differ by an ulp (asserted: 1e-10 per step, 1e-9 m per
 flight; observed 3.6e-15 and 5.7e-14 m). No fast-math: the arithmetic stays IEEE and follows numpy's order of
-operations and summation; every sum over the neighbours N_i runs in ascending neighbour index
+operations and summation (in 3-D too: a row's norm is sqrt((x^2 + y^2) + z^2) as
+``np.linalg.norm``, a row's dot product (a0 b0 + a2 b2) + a1 b1 as numpy's einsum, :func:`_dot`);
+every sum over the neighbours N_i runs in ascending neighbour index
 (numpy's brute-force order, and its KD-tree pairs are sorted the same way); CSR rows accumulate
 from zero in stored order as scipy's ``csr_matvecs``; and the matrix products the reference
 hands to BLAS (dense stress rows, the affine targets, the virtual leader's centroid) are BLAS
@@ -245,15 +249,15 @@ def unsupported(law, dim: int, obstacles: Sequence) -> str | None:
     """What the kernels cannot compute for this law, state dimension and obstacles; None: everything.
 
     Any number of agents is supported (brute-force or grid neighbour search, dense or CSR
-    stress rows). The reasons name the field: ``numba`` (not installed), ``dim`` (only d = 2),
+    stress rows). The reasons name the field: ``numba`` (not installed), ``dim`` (only d = 2, 3),
     ``limits`` (limits that :func:`formation_core.control.limits_ok` rejects: the numpy code
     raises for them), ``limits.u_along`` (D19), ``gains.follower_recall`` / ``recall_limit``
     (D22) and ``obstacles`` (a kind other than circle, rectangle and polygon).
     """
     if not AVAILABLE:
         return "numba is not installed"
-    if dim != 2:
-        return f"dim: the kernels fly 2-D states only, got d = {dim}"
+    if dim not in (2, 3):
+        return f"dim: the kernels fly 2-D and 3-D states only, got d = {dim}"
     if not control.limits_ok(law):
         return "limits: u_max >= 0 and 0 <= v_min <= v_max are required (the numpy code raises)"
     if law.u_along is not None:
@@ -383,6 +387,42 @@ def _clip_norm(x: float, y: float, limit: float) -> tuple[float, float]:
     return x, y
 
 
+@_njit
+def _norm(x: float, y: float, z: float, three: bool) -> float:
+    """``potentials._row_norm`` of one row (x, y) or (x, y, z): ``np.linalg.norm``'s sqrt((x^2 + y^2) + z^2).
+
+    numpy reduces the squares of a short row in index order, so d = 2 is sqrt(x^2 + y^2) and
+    d = 3 adds z^2 last (``z`` is not read when ``three`` is False).
+    """
+    s = x * x + y * y
+    if three:
+        s = s + z * z
+    return math.sqrt(s)
+
+
+@_njit
+def _dot(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float, three: bool) -> float:
+    """``np.einsum("ij,ij->i", a, b)`` of one row pair, in numpy's order of operations.
+
+    d = 2: a0 b0 + a1 b1. d = 3: (a0 b0 + a2 b2) + a1 b1, the order numpy 2.x's einsum
+    sum-of-products loop takes for rows of three (observed on every row length and stride
+    ``test_kernels.test_einsum_order`` tries; the 3-D identity tests would show a change).
+    """
+    if three:
+        return (a0 * b0 + a2 * b2) + a1 * b1
+    return a0 * b0 + a1 * b1
+
+
+@_njit
+def _clip_norm3(x: float, y: float, z: float, limit: float, three: bool) -> tuple[float, float, float]:
+    """:func:`_clip_norm` of a row of d = 2 (``z`` ignored, returned as is) or d = 3."""
+    norm = _norm(x, y, z, three)
+    if norm > limit:
+        scale = limit / norm
+        return x * scale, y * scale, z * scale
+    return x, y, z
+
+
 # --------------------------------------------------------------------------- neighbours and stress rows
 
 
@@ -436,6 +476,7 @@ def _sensed_neighbours(
     i: int,
     x: float,
     y: float,
+    z: float,
     wp: np.ndarray,
     alive: np.ndarray,
     radius: float,
@@ -449,14 +490,17 @@ def _sensed_neighbours(
     pairs); returns their number. ``brute``: test every agent, else the 3 x 3 cells of ``grid``
     (:func:`_grid`) round the agent's cell, whose ascending runs are merged (``out`` has
     2 N + 18 entries: the rest is the merge's scratch, so that the search allocates nothing).
+    In 3-D (``wp`` of three columns; ``z`` is read only then) the grid stays horizontal: a
+    neighbour closer than ``radius`` in space is closer in x, y, and the distance test is 3-D.
     """
+    three = wp.shape[1] == 3
     count = 0
     if brute:
         for j in range(wp.shape[0]):
             if j == i or not alive[j]:
                 continue
-            dx, dy = x - wp[j, 0], y - wp[j, 1]
-            if math.sqrt(dx * dx + dy * dy) < radius:
+            dz = z - wp[j, 2] if three else 0.0
+            if _norm(x - wp[j, 0], y - wp[j, 1], dz, three) < radius:
                 out[count] = j
                 count += 1
         return count
@@ -480,8 +524,8 @@ def _sensed_neighbours(
                 j = order[q]
                 if j == i:
                     continue
-                dx, dy = x - wp[j, 0], y - wp[j, 1]
-                if math.sqrt(dx * dx + dy * dy) < radius:
+                dz = z - wp[j, 2] if three else 0.0
+                if _norm(x - wp[j, 0], y - wp[j, 1], dz, three) < radius:
                     scratch[found] = j
                     found += 1
             ends[runs] = found
@@ -521,21 +565,23 @@ def _candidates(
     speeds): the stages then search themselves.
     """
     m, n = idx.shape[0], wp.shape[0]
+    three = wp.shape[1] == 3
     empty = np.zeros(0, dtype=np.int64)
     v_self = v_world = big = 0.0
     for r in range(m):
-        speed = math.sqrt(v0[r, 0] * v0[r, 0] + v0[r, 1] * v0[r, 1])
+        speed = _norm(v0[r, 0], v0[r, 1], v0[r, 2] if three else 0.0, three)
         if not math.isfinite(speed):
             return empty, empty
         v_self = max(v_self, speed)
     for j in range(n):
         if alive[j]:
-            speed = math.sqrt(wv[j, 0] * wv[j, 0] + wv[j, 1] * wv[j, 1])
+            speed = _norm(wv[j, 0], wv[j, 1], wv[j, 2] if three else 0.0, three)
             if not math.isfinite(speed):
                 return empty, empty
             v_world = max(v_world, speed)
-            if math.isfinite(wp[j, 0]) and math.isfinite(wp[j, 1]):
-                big = max(big, abs(wp[j, 0]), abs(wp[j, 1]))
+            if _finite(wp[j]):
+                for c in range(wp.shape[1]):
+                    big = max(big, abs(wp[j, c]))
     margin = h * (v_self + v_world) + 0.5 * h * h * u_max
     margin = margin * (1.0 + 1e-6) + 1e-6 * (1.0 + big)
     if not margin < radius:
@@ -547,7 +593,8 @@ def _candidates(
     nbrs = np.empty(2 * n + 18, dtype=np.int64)
     total = 0
     for r in range(m):
-        count = _sensed_neighbours(idx[r], p0[r, 0], p0[r, 1], wp, alive, reach, False, grid, nbrs)
+        z0 = p0[r, 2] if three else 0.0
+        count = _sensed_neighbours(idx[r], p0[r, 0], p0[r, 1], z0, wp, alive, reach, False, grid, nbrs)
         if total + count > cand.shape[0]:
             grown = np.empty(2 * (total + count), dtype=np.int64)
             grown[:total] = cand[:total]
@@ -611,7 +658,7 @@ def _tracking(
     for r in range(idx.shape[0]):
         i = idx[r]
         if leader[i]:
-            for c in range(2):
+            for c in range(p.shape[1]):
                 a_ref = a_star[i, c]
                 v_ref = v_star[i, c] + a_ref * tau
                 p_ref = p_star[i, c] + v_star[i, c] * tau + (0.5 * a_ref) * tau * tau
@@ -620,7 +667,7 @@ def _tracking(
         else:
             dg = diag[i]
             f = frow[r]
-            for c in range(2):
+            for c in range(p.shape[1]):
                 e_p = dg * p[r, c] + e_off[f, c]
                 e_v = dg * v[r, c] + off_wv[f, c]
                 u_out[r, c] = feed[r, c] - (fp.kp_follower * e_p + fp.kv_follower * e_v) / dg
@@ -628,85 +675,103 @@ def _tracking(
 
 
 @_njit
-def _interagent(dx: float, dy: float, dist: float, fp: LawParameters) -> tuple[float, float]:
+def _interagent(dx: float, dy: float, dz: float, dist: float, fp: LawParameters) -> tuple[float, float, float]:
     """``potentials._interagent`` of one close pair: -lambda_ij phi'(d; d_agent) p_ij / d (eq. 13)."""
     safe = max(dist, D_FLOOR)
     w = -fp.lambda_ij * _barrier_slope(dist, fp.d_agent, fp.apf_a) / safe
-    return w * dx, w * dy
+    return w * dx, w * dy, w * dz
 
 
 @_njit
-def _damping(dx: float, dy: float, dist: float, rvx: float, rvy: float, fp: LawParameters) -> tuple[float, float]:
+def _damping(
+    dx: float, dy: float, dz: float, dist: float, rvx: float, rvy: float, rvz: float, three: bool, fp: LawParameters
+) -> tuple[float, float, float]:
     """``potentials._damping`` of one close pair: the proximity-weighted approach damping."""
     dd = max(dist, D_FLOOR)
-    n0, n1 = dx / dd, dy / dd
-    closing = rvx * n0 + rvy * n1
+    n0, n1, n2 = dx / dd, dy / dd, dz / dd
+    closing = _dot(rvx, rvy, rvz, n0, n1, n2, three)
     weight = min(max(1.0 - dd / fp.d_agent, 0.0), 1.0)
     w = -fp.k_damp * weight * min(closing, 0.0)
-    return w * n0, w * n1
+    return w * n0, w * n1, w * n2
 
 
 @_njit
-def _separation(dx: float, dy: float, rvx: float, rvy: float, fp: LawParameters) -> tuple[float, float]:
-    """``potentials._separation`` of one sensed pair: the predictive separation at closest approach."""
+def _separation(
+    dx: float, dy: float, dz: float, rvx: float, rvy: float, rvz: float, three: bool, fp: LawParameters
+) -> tuple[float, float, float]:
+    """``potentials._separation`` of one sensed pair: the predictive separation at closest approach.
+
+    The head-on fallback direction is horizontal, (-v_ij,y, v_ij,x, 0), as numpy's ``left``.
+    """
     sep_h, sep_d = fp.separation_horizon, fp.separation_distance
-    vv = rvx * rvx + rvy * rvy
-    t_ca = -(dx * rvx + dy * rvy) / max(vv, 1e-12)
+    vv = _dot(rvx, rvy, rvz, rvx, rvy, rvz, three)
+    t_ca = -_dot(dx, dy, dz, rvx, rvy, rvz, three) / max(vv, 1e-12)
     if vv > 1e-12 and t_ca > 0.0 and t_ca < sep_h:
-        mx, my = dx + rvx * t_ca, dy + rvy * t_ca
-        d_ca = math.sqrt(mx * mx + my * my)
+        mx, my, mz = dx + rvx * t_ca, dy + rvy * t_ca, dz + rvz * t_ca
+        d_ca = _norm(mx, my, mz, three)
         if d_ca < sep_d:
             if d_ca > 1e-6:
                 dd = max(d_ca, 1e-12)
-                e0, e1 = mx / dd, my / dd
+                e0, e1, e2 = mx / dd, my / dd, mz / dd
             else:
                 lx, ly = -rvy, rvx
                 ln = max(math.sqrt(lx * lx + ly * ly), 1e-12)
-                e0, e1 = lx / ln, ly / ln
+                e0, e1, e2 = lx / ln, ly / ln, 0.0 / ln
             tc = max(t_ca, 0.05)
             w = (sep_d - d_ca) / (tc * tc)
-            return w * e0, w * e1
-    return 0.0, 0.0
+            return w * e0, w * e1, w * e2
+    return 0.0, 0.0, 0.0
 
 
 @_njit
 def _pair_terms(
     x: float,
     y: float,
+    z: float,
     vx: float,
     vy: float,
+    vz: float,
     nbrs: np.ndarray,
     count: int,
     wp: np.ndarray,
     wv: np.ndarray,
     fp: LawParameters,
-) -> tuple[float, float, float, float, float, float, float, float]:
+) -> tuple[float, float, float, float, float, float, float, float, float, float, float, float]:
     """The pair terms of ``control._accelerations`` over the sensed neighbours N_i (eq. 6), each
     summed in neighbour order: (interagent potential eq. 13, approach damping, predictive
-    separation, velocity consensus sum of eq. 15's f_i^v), x and y of each."""
-    pot0 = pot1 = damp0 = damp1 = sep0 = sep1 = rel0 = rel1 = 0.0
+    separation, velocity consensus sum of eq. 15's f_i^v), x, y and z of each (z: 0 and not read
+    in 2-D, where ``wp`` has two columns)."""
+    three = wp.shape[1] == 3
+    pot0 = pot1 = pot2 = damp0 = damp1 = damp2 = sep0 = sep1 = sep2 = rel0 = rel1 = rel2 = 0.0
     for q in range(count):
         j = nbrs[q]
         dx, dy = x - wp[j, 0], y - wp[j, 1]
-        dist = math.sqrt(dx * dx + dy * dy)
         rvx, rvy = vx - wv[j, 0], vy - wv[j, 1]
+        dz = rvz = 0.0
+        if three:
+            dz, rvz = z - wp[j, 2], vz - wv[j, 2]
+        dist = _norm(dx, dy, dz, three)
         if max(dist, D_FLOOR) < fp.d_agent:
             if fp.lambda_ij != 0.0:
-                f0, f1 = _interagent(dx, dy, dist, fp)
+                f0, f1, f2 = _interagent(dx, dy, dz, dist, fp)
                 pot0 += f0
                 pot1 += f1
+                pot2 += f2
             if fp.k_damp != 0.0:
-                f0, f1 = _damping(dx, dy, dist, rvx, rvy, fp)
+                f0, f1, f2 = _damping(dx, dy, dz, dist, rvx, rvy, rvz, three, fp)
                 damp0 += f0
                 damp1 += f1
+                damp2 += f2
         if fp.separation_horizon > 0.0:
-            f0, f1 = _separation(dx, dy, rvx, rvy, fp)
+            f0, f1, f2 = _separation(dx, dy, dz, rvx, rvy, rvz, three, fp)
             sep0 += f0
             sep1 += f1
+            sep2 += f2
         if dist < fp.sensing_range:
             rel0 += rvx
             rel1 += rvy
-    return pot0, pot1, damp0, damp1, sep0, sep1, rel0, rel1
+            rel2 += rvz
+    return pot0, pot1, pot2, damp0, damp1, damp2, sep0, sep1, sep2, rel0, rel1, rel2
 
 
 @_njit
@@ -767,18 +832,20 @@ def _obstacle_forces(
 
 
 @_njit
-def _virtual_leader_forces(x: float, y: float, vlp0: float, vlp1: float, fp: LawParameters) -> tuple[float, float]:
+def _virtual_leader_forces(
+    x: float, y: float, z: float, vlp0: float, vlp1: float, vlp2: float, three: bool, fp: LawParameters
+) -> tuple[float, float, float]:
     """``potentials.virtual_leader_forces`` of one agent: the attraction beyond d_vl (eq. 15)."""
     if fp.lambda_iv == 0.0:
-        return 0.0, 0.0
-    ex, ey = x - vlp0, y - vlp1
-    d = max(math.sqrt(ex * ex + ey * ey), D_FLOOR)
+        return 0.0, 0.0, 0.0
+    ex, ey, ez = x - vlp0, y - vlp1, z - vlp2
+    d = max(_norm(ex, ey, ez, three), D_FLOOR)
     slope = 0.0
     if d > fp.d_vl:
         dc = min(d, VL_PEAK * fp.d_vl)  # held at the peak beyond sqrt(3) d_vl
         slope = fp.apf_a * (dc * dc - fp.d_vl * fp.d_vl) / (dc * dc * dc)
     w = -fp.lambda_iv * slope / d
-    return w * ex, w * ey
+    return w * ex, w * ey, w * ez
 
 
 @_njit
@@ -839,19 +906,21 @@ def _steering(
 
 
 @_njit
-def _prioritised_saturation(fs0: float, fs1: float, fr0: float, fr1: float, u_max: float) -> tuple[float, float]:
+def _prioritised_saturation(
+    fs0: float, fs1: float, fs2: float, fr0: float, fr1: float, fr2: float, u_max: float, three: bool
+) -> tuple[float, float, float]:
     """The saturation of ``control._accelerations`` (eq. 18 prioritised): the safety command
     ``f_safe`` gets the budget first, the rest ``f_rest`` loses its part against it and shares
-    what is left."""
-    us0, us1 = _clip_norm(fs0, fs1, u_max)
-    safe_norm = math.sqrt(us0 * us0 + us1 * us1)
+    what is left (the third components are 0 and unused in 2-D)."""
+    us0, us1, us2 = _clip_norm3(fs0, fs1, fs2, u_max, three)
+    safe_norm = _norm(us0, us1, us2, three)
     sn = max(safe_norm, 1e-12)
-    sh0, sh1 = us0 / sn, us1 / sn
-    against = min(fr0 * sh0 + fr1 * sh1, 0.0)
-    fr0, fr1 = fr0 - against * sh0, fr1 - against * sh1
+    sh0, sh1, sh2 = us0 / sn, us1 / sn, us2 / sn
+    against = min(_dot(fr0, fr1, fr2, sh0, sh1, sh2, three), 0.0)
+    fr0, fr1, fr2 = fr0 - against * sh0, fr1 - against * sh1, fr2 - against * sh2
     budget = max(u_max - safe_norm, 0.0)
-    fr0, fr1 = _clip_norm(fr0, fr1, budget)
-    return us0 + fr0, us1 + fr1
+    fr0, fr1, fr2 = _clip_norm3(fr0, fr1, fr2, budget, three)
+    return us0 + fr0, us1 + fr1, us2 + fr2
 
 
 # --------------------------------------------------------------------------- control law: one RK4 stage
@@ -899,26 +968,35 @@ def _command(
     term is a helper named after its numpy function (docs/algorithm.md, section 8).
     """
     m = idx.shape[0]
-    n = wp0.shape[0]
+    n, d = wp0.shape
+    three = d == 3
     # The neighbours dead-reckoned over the step from their samples.
-    wp = np.empty((n, 2))
+    wp = np.empty((n, d))
     for j in range(n):
-        wp[j, 0] = wp0[j, 0] + wv[j, 0] * tau
-        wp[j, 1] = wp0[j, 1] + wv[j, 1] * tau
+        for c in range(d):
+            wp[j, c] = wp0[j, c] + wv[j, c] * tau
     off_f, indptr, indices, data, fidx = stress
     e_off = _stress_rows_dot(off_f, indptr, indices, data, fidx, wp)
-    goal = np.empty((m, 2))
+    goal = np.empty((m, d))
     _tracking(idx, p, v, tau, leader, frow, e_off, diag, off_wv, feed, p_star, v_star, a_star, fp, u_out, goal)
     u_max = fp.u_max
     if fp.proposed == 0.0:  # the affine baseline: f_i^d alone, saturated
         for r in range(m):
-            u_out[r, 0], u_out[r, 1] = _clip_norm(u_out[r, 0], u_out[r, 1], u_max)
+            if three:
+                u_out[r, 0], u_out[r, 1], u_out[r, 2] = _clip_norm3(u_out[r, 0], u_out[r, 1], u_out[r, 2], u_max, True)
+            else:
+                u_out[r, 0], u_out[r, 1] = _clip_norm(u_out[r, 0], u_out[r, 1], u_max)
             apf_out[r] = 0.0
         return
 
-    vlv0, vlv1 = vl_v0[0] + vl_a[0] * tau, vl_v0[1] + vl_a[1] * tau
-    vlp0 = vl_p0[0] + vl_v0[0] * tau + (0.5 * vl_a[0]) * tau * tau
-    vlp1 = vl_p0[1] + vl_v0[1] * tau + (0.5 * vl_a[1]) * tau * tau
+    vlv = np.empty(3)  # the virtual leader extrapolated over the step (third entries 0 in 2-D)
+    vlp = np.zeros(3)
+    vlv[2] = 0.0
+    for c in range(d):
+        vlv[c] = vl_v0[c] + vl_a[c] * tau
+        vlp[c] = vl_p0[c] + vl_v0[c] * tau + (0.5 * vl_a[c]) * tau * tau
+    vlv0, vlv1, vlv2 = vlv[0], vlv[1], vlv[2]
+    vlp0, vlp1, vlp2 = vlp[0], vlp[1], vlp[2]
     radius = max(fp.sensing_range, fp.d_agent)
     n_obs = okind.shape[0]
     any_obs = False
@@ -941,42 +1019,49 @@ def _command(
         i = idx[r]
         x, y = p[r, 0], p[r, 1]
         vx, vy = v[r, 0], v[r, 1]
+        z = vz = u2 = 0.0
+        if three:
+            z, vz, u2 = p[r, 2], v[r, 2], u_out[r, 2]
         if listed:
             count = 0
             for q in range(cstart[r], cstart[r + 1]):
                 j = cand[q]
-                dx, dy = x - wp[j, 0], y - wp[j, 1]
-                if math.sqrt(dx * dx + dy * dy) < radius:
+                dz = z - wp[j, 2] if three else 0.0
+                if _norm(x - wp[j, 0], y - wp[j, 1], dz, three) < radius:
                     nbrs[count] = j
                     count += 1
         else:
-            count = _sensed_neighbours(i, x, y, wp, alive, radius, brute, grid, nbrs)
-        pot0, pot1, damp0, damp1, sep0, sep1, rel0, rel1 = _pair_terms(x, y, vx, vy, nbrs, count, wp, wv, fp)
+            count = _sensed_neighbours(i, x, y, z, wp, alive, radius, brute, grid, nbrs)
+        terms = _pair_terms(x, y, z, vx, vy, vz, nbrs, count, wp, wv, fp)
+        pot0, pot1, pot2, damp0, damp1, damp2, sep0, sep1, sep2, rel0, rel1, rel2 = terms
         u0, u1 = u_out[r, 0], u_out[r, 1]
         if any_obs:
             _disc_margins(x, y, odisc, oactive, gap)
-        if push:
+        if push:  # horizontal (obstacles are vertical prisms): numpy adds 0 to the third column
             ob0, ob1 = _obstacle_forces(x, y, vx, vy, u0, u1, okind, ogeom, gap, oactive, fp)
-            pot0, pot1 = pot0 + ob0, pot1 + ob1
-        fv0, fv1 = _virtual_leader_forces(x, y, vlp0, vlp1, fp)
-        q0, q1 = pot0 + fv0, pot1 + fv1
-        apf_out[r] = math.sqrt(q0 * q0 + q1 * q1)
+            pot0, pot1, pot2 = pot0 + ob0, pot1 + ob1, pot2 + 0.0
+        fv0, fv1, fv2 = _virtual_leader_forces(x, y, z, vlp0, vlp1, vlp2, three, fp)
+        q0, q1, q2 = pot0 + fv0, pot1 + fv1, pot2 + fv2
+        apf_out[r] = _norm(q0, q1, q2, three)
         st0 = st1 = 0.0
         if steer:
             st0, st1 = _steering(x, y, vx, vy, vlp0, vlp1, okind, ogeom, gap, oactive, taus, fp)
         if detour:
             st0, st1 = _detour(x, y, vx, vy, goal[r, 0], goal[r, 1], vlv0, vlv1, okind, ogeom, gap, oactive, fp,
                                st0, st1)  # fmt: skip
-        fs0, fs1 = pot0 + st0, pot1 + st1
-        fs0, fs1 = fs0 + damp0, fs1 + damp1
-        fs0, fs1 = fs0 + sep0, fs1 + sep1
+        fs0, fs1, fs2 = pot0 + st0, pot1 + st1, pot2 + 0.0  # the steering is horizontal
+        fs0, fs1, fs2 = fs0 + damp0, fs1 + damp1, fs2 + damp2
+        fs0, fs1, fs2 = fs0 + sep0, fs1 + sep1, fs2 + sep2
         # Consensus with the neighbours and the virtual leader (f_i^v), then eq. 18 prioritised.
         fr0 = u0 + fv0 - fp.c1 * rel0 - fp.c_vl * (vx - vlv0)
         fr1 = u1 + fv1 - fp.c1 * rel1 - fp.c_vl * (vy - vlv1)
-        u0, u1 = _prioritised_saturation(fs0, fs1, fr0, fr1, u_max)
-        if push_brake:
+        fr2 = u2 + fv2 - fp.c1 * rel2 - fp.c_vl * (vz - vlv2)
+        u0, u1, u2 = _prioritised_saturation(fs0, fs1, fs2, fr0, fr1, fr2, u_max, three)
+        if push_brake:  # horizontal: the climb rate is the command's
             u0, u1 = _brake_constraint(x, y, vx, vy, u0, u1, okind, ogeom, gap, oactive, fp)
         u_out[r, 0], u_out[r, 1] = u0, u1
+        if three:
+            u_out[r, 2] = u2
 
 
 @_njit
@@ -1153,13 +1238,14 @@ def _step(
     the step and raises what it raises.
     """
     m = idx.shape[0]
-    p0 = np.empty((m, 2))
-    v0 = np.empty((m, 2))
+    d = wp.shape[1]
+    p0 = np.empty((m, d))
+    v0 = np.empty((m, d))
     frow = np.full(m, -1, dtype=np.int64)
     n_f = 0
     for r in range(m):
         i = idx[r]
-        for c in range(2):
+        for c in range(d):
             p0[r, c] = wp[i, c]
             v0[r, c] = wv[i, c]
             ff[r, c] = 0.0
@@ -1172,7 +1258,7 @@ def _step(
             fidx[frow[r]] = idx[r]
     off_f = dense[fidx] if dense.shape[0] else np.zeros((0, 0))  # law.offdiag_rows (dense: contiguous)
     stress = (off_f, indptr, indices, data, fidx)
-    off_wv = np.zeros((n_f, 2))
+    off_wv = np.zeros((n_f, d))
     if n_f:
         off_wv = _stress_rows_dot(off_f, indptr, indices, data, fidx, wv)
         off_wa = _stress_rows_dot(off_f, indptr, indices, data, fidx, wa)
@@ -1180,14 +1266,14 @@ def _step(
         for r in range(m):
             f = frow[r]
             if f >= 0:
-                for c in range(2):  # control.filtered_feed_forward
+                for c in range(d):  # control.filtered_feed_forward
                     target = -fp.k_ff * off_wa[f, c] / diag[idx[r]]
                     ff[r, c] = ff_prev[r, c] + beta * (target - ff_prev[r, c])
     if not (math.isfinite(h) and _finite(p0) and _finite(v0)):
         return REFUSED
-    k2 = np.empty((m, 2))
-    k3 = np.empty((m, 2))
-    k4 = np.empty((m, 2))
+    k2 = np.empty((m, d))
+    k3 = np.empty((m, d))
+    k4 = np.empty((m, d))
     scratch = np.empty(m)
     cands = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
     if fp.proposed != 0.0 and m * wp.shape[0] > BRUTE_FORCE_PAIRS:
@@ -1210,7 +1296,7 @@ def _step(
              vl_p, vl_v, vl_a, okind, ogeom, odisc, oactive, fp, k4, scratch)
     # fmt: on
     for r in range(m):
-        for c in range(2):
+        for c in range(d):
             sp = (v0[r, c] + 2.0 * v2[r, c] + 2.0 * v3[r, c] + v4[r, c]) / 6.0
             sv = (u0[r, c] + 2.0 * k2[r, c] + 2.0 * k3[r, c] + k4[r, c]) / 6.0
             p1[r, c] = p0[r, c] + h * sp
@@ -1219,16 +1305,20 @@ def _step(
     if not (_finite(p1) and _finite(v1) and _finite(apf0)):
         return REFUSED
     v_min, v_max = fp.v_min, fp.v_max
+    three = d == 3
     for r in range(m):  # integrate.saturate_speed (default zero_tol, fallback direction +x)
-        norm = math.sqrt(v1[r, 0] * v1[r, 0] + v1[r, 1] * v1[r, 1])
+        norm = _norm(v1[r, 0], v1[r, 1], v1[r, 2] if three else 0.0, three)
         if norm <= 1e-9 and v_min > 0.0:  # stalled: no direction left
-            v1[r, 0], v1[r, 1] = v_min * 1.0, v_min * 0.0
+            for c in range(d):
+                v1[r, c] = v_min * (1.0 if c == 0 else 0.0)
         elif norm > 1e-9 and norm < v_min:
             scale = v_min / norm
-            v1[r, 0], v1[r, 1] = v1[r, 0] * scale, v1[r, 1] * scale
+            for c in range(d):
+                v1[r, c] = v1[r, c] * scale
         elif norm > v_max:
             scale = v_max / norm
-            v1[r, 0], v1[r, 1] = v1[r, 0] * scale, v1[r, 1] * scale
+            for c in range(d):
+                v1[r, c] = v1[r, c] * scale
     return OK
 
 
@@ -1293,7 +1383,7 @@ def _reference(
     """One tick of ``VirtualLeader.tick`` (eq. 12) and the planner's targets (eq. 22).
 
     ``vl_state`` = (tau, s) is advanced; ``vlp`` = (s_min, force_ref, rate, join_time, adaptive).
-    The virtual leader's (p, v, a) go to ``cur_vl`` (3, 2), p*, v*, a* to ``cur_ps/vs/as``.
+    The virtual leader's (p, v, a) go to ``cur_vl`` (3, d), p*, v*, a* to ``cur_ps/vs/as`` (N, d).
     """
     found = False
     max_force = 0.0
@@ -1314,18 +1404,23 @@ def _reference(
         d1 = ch[1, c]
         ch[1, c] = d1 * s
         ch[2, c] = ch[2, c] * (s * s) + d1 * 0.0
-    mats = np.empty((3, 2, 2))
-    vecs = np.empty((3, 2))
-    for q in range(3):  # AffineSample (A, dA, ddA) and (b, db, ddb)
-        for r in range(2):
-            mats[q, r, 0], mats[q, r, 1] = ch[q, 2 * r], ch[q, 2 * r + 1]
-            vecs[q, r] = ch[q, 4 + r]
+    d = r_bar.shape[0]
+    mats = np.empty((3, d, d))
+    vecs = np.empty((3, d))
+    for q in range(3):  # AffineSample (A, dA, ddA) and (b, db, ddb): channels A row by row, then b
+        for r in range(d):
+            for c in range(d):
+                mats[q, r, c] = ch[q, d * r + c]
+            vecs[q, r] = ch[q, d * d + r]
     for q in range(3):  # the planned centroid A r_bar + b and its derivatives (BLAS, as numpy)
         cur_vl[q] = np.dot(mats[q], r_bar) + vecs[q]
     join = vlp[3]
-    if join > 0.0 and (offset[0] != 0.0 or offset[1] != 0.0):
+    moved = False
+    for r in range(d):
+        moved = moved or offset[r] != 0.0
+    if join > 0.0 and moved:
         w, dw, ddw = _smoothstep_down(t / join)
-        for r in range(2):
+        for r in range(d):
             cur_vl[0, r] = cur_vl[0, r] + w * offset[r]
             cur_vl[1, r] = cur_vl[1, r] + (dw / join) * offset[r]
             cur_vl[2, r] = cur_vl[2, r] + (ddw / (join * join)) * offset[r]
@@ -1348,9 +1443,10 @@ def _screen(
     ``BRUTE_FORCE_PAIRS``, else over the uniform grid (:func:`_grid`) of cells >= 2 r.
     """
     n = p.shape[0]
+    three = p.shape[1] == 3
     limit = 2.0 * radius * (1.0 + 1e-9)
     for i in range(n):
-        if alive[i] and not (math.isfinite(p[i, 0]) and math.isfinite(p[i, 1])):
+        if alive[i] and not _finite(p[i]):
             return True
     brute = n * n <= BRUTE_FORCE_PAIRS
     grid = _grid(p, alive, limit) if not brute else _grid(p[:0], alive[:0], limit)
@@ -1359,7 +1455,8 @@ def _screen(
         if not alive[i]:
             continue
         x, y = p[i, 0], p[i, 1]
-        if _sensed_neighbours(i, x, y, p, alive, limit, brute, grid, nbrs) > 0:
+        z = p[i, 2] if three else 0.0
+        if _sensed_neighbours(i, x, y, z, p, alive, limit, brute, grid, nbrs) > 0:
             return True
         for k in range(okind.shape[0]):
             if oactive[k] and _signed_distance(okind[k], ogeom[k], x, y) < radius * (1.0 + 1e-9) + 1e-9:
@@ -1425,16 +1522,16 @@ def _fly(
     ``DONE`` at the last tick. The state arrays (p, v, a, force, ff, alive, vl_state, cur_*) are
     updated in place.
     """
-    n = p.shape[0]
+    n, d = p.shape
     n_obs = okind.shape[0]
     oactive = np.zeros(n_obs, dtype=np.bool_)
-    p1 = np.empty((n, 2))
-    v1 = np.empty((n, 2))
-    a1 = np.empty((n, 2))
-    u1 = np.empty((n, 2))
+    p1 = np.empty((n, d))
+    v1 = np.empty((n, d))
+    a1 = np.empty((n, d))
+    u1 = np.empty((n, d))
     apf1 = np.empty(n)
-    ff1 = np.empty((n, 2))
-    ff_prev = np.empty((n, 2))
+    ff1 = np.empty((n, d))
+    ff_prev = np.empty((n, d))
     while True:
         t = rec_t[k]
         for o in range(n_obs):
@@ -1509,13 +1606,13 @@ def step_agents(law, idx, world, ref, dt: float, ff_prev: np.ndarray | None = No
     encoded = encode_obstacles(obstacles) if supported(law, idx.size, wp.shape[0], wp.shape[1], obstacles) else None
     if encoded is None:
         return control.step_agents(law, idx, world, ref, dt, ff_prev)
-    m = idx.size
-    prev = np.zeros((m, 2)) if ff_prev is None else np.ascontiguousarray(ff_prev, dtype=float)
+    m, d = idx.size, wp.shape[1]
+    prev = np.zeros((m, d)) if ff_prev is None else np.ascontiguousarray(ff_prev, dtype=float)
     kind, geom, disc, _ = encoded
     stress = law_arrays(law)
-    out = [np.empty((m, 2)) for _ in range(4)]
+    out = [np.empty((m, d)) for _ in range(4)]
     apf = np.empty(m)
-    ff = np.empty((m, 2))
+    ff = np.empty((m, d))
     f64 = np.ascontiguousarray
     status = _step(
         idx.astype(np.int64),

@@ -142,7 +142,7 @@ def simulate(
             (the kernels do not model sensors; ``meta["sensing"]`` holds the RMS estimation
             errors), ``"numpy (recall)"`` (the proposed law with ``follower_recall`` or
             ``recall_limit``, D22), ``"numpy (along-track envelope)"`` (``limits.u_along``,
-            D19), ``"numpy (dim)"`` (3-D states).
+            D19). 2-D and 3-D states both fly compiled.
     """
     if backend is not None and backend not in BACKENDS:
         raise ValueError(f"backend: must be one of {BACKENDS}, got {backend!r}")
@@ -377,12 +377,12 @@ class _CompiledFlight:
         self.scenario, self.law, self.leaders, self.field = scenario, law, list(leaders), field
         self.state, self.rec_t, self.rec = state, rec_t, rec
         p = state[0]
-        n = p.shape[0]
+        n, d = p.shape
         g = vl.gains
         self.vl_state = np.array([vl.tau, vl.s])
         vlp = np.array([g.vl_s_min, g.vl_force_ref, g.vl_rate, g.vl_join_time, 1.0 if vl.adaptive else 0.0])
         offset = np.ascontiguousarray(vl.offset, dtype=float)
-        self.cur = (np.empty((n, 2)), np.empty((n, 2)), np.empty((n, 2)), np.empty((3, 2)))
+        self.cur = (np.empty((n, d)), np.empty((n, d)), np.empty((n, d)), np.empty((3, d)))
         self.obstacles = kernels.encode_obstacles(field.obstacles)
         self.fp = kernels.law_parameters(law)
         self.law_arrays = kernels.law_arrays(law)

@@ -6,6 +6,8 @@ over the neighbours in index order as numpy lists its pairs, and send the matrix
 the same BLAS; docs/algorithm.md, section 8), and so must generated swarms beyond the
 brute-force neighbour search (N = 65, the grid search; N = 300, CSR stress rows; N = 1000).
 Polygons with edges off the axes are the one exception, within the documented POLYGON_*_ATOL.
+3-D states (d = 3: scenarios/phase3_3d.yaml among the shipped scenarios, and single steps lifted
+to 3-D below) are bit-identical too.
 Single steps with random states, agents near and inside obstacles, saturated commands and speeds
 at and beyond the limits are compared field by field; what the kernels refuse must give exactly
 what the numpy code gives, errors included, and what they cannot fly is refused by name.
@@ -38,6 +40,9 @@ FIELDS = ("p", "v", "a_eff", "u", "apf_force", "ff")
 #: compute x0 y0 + x1 y1. The projection onto an edge differs by an ulp (observed: 3.6e-15 in a
 #: velocity of 18 m/s after one step). Bound per step, any field [m, m/s, m/s^2]:
 POLYGON_STEP_ATOL = 1e-10
+#: ... plus this share of the value: an ulp of the barrier's force on an agent inside a polygon
+#: (floored at D_FLOOR, about 1e6 m/s^2 before the saturation) is 2.3e-10 (seen in a 3-D step).
+POLYGON_STEP_RTOL = 1e-15
 #: ... and per flight [m, m/s, m/s^2] (test_a_polygon_scenario_flies_compiled_and_the_same).
 POLYGON_FLIGHT_ATOL = 1e-9
 
@@ -50,7 +55,7 @@ def phase3():
 def _assert_same_step(fast, slow, name: str, case: str) -> None:
     if case == "polygons":
         a, b = getattr(fast, name), getattr(slow, name)
-        np.testing.assert_allclose(a, b, rtol=0, atol=POLYGON_STEP_ATOL, err_msg=name)
+        np.testing.assert_allclose(a, b, rtol=POLYGON_STEP_RTOL, atol=POLYGON_STEP_ATOL, err_msg=name)
     else:
         np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name), err_msg=name)
 
@@ -323,7 +328,8 @@ def test_invalid_limits_and_unsupported_cases_go_to_numpy(phase3) -> None:
     with pytest.raises(FormationError) as fast:
         kernels.step_agents(bad, idx, world, ref, 0.1)
     assert str(fast.value) == str(slow.value)
-    assert kernels.unsupported(law, 3, ()) == "dim: the kernels fly 2-D states only, got d = 3"
+    assert kernels.unsupported(law, 4, ()) == "dim: the kernels fly 2-D and 3-D states only, got d = 4"
+    assert kernels.unsupported(law, 3, ()) is None
     assert kernels.supported(law, 70, 70, 2, ())  # any N: the grid neighbour search
     square = Polygon([(0.0, 0.0), (5.0, 0.0), (5.0, 5.0), (0.0, 5.0)])
     assert kernels.supported(law, 7, 7, 2, (square,))
@@ -332,3 +338,97 @@ def test_invalid_limits_and_unsupported_cases_go_to_numpy(phase3) -> None:
     slow = control.step_agents(law, idx, world, ref, 0.1, ff_prev[idx])
     for name in FIELDS:
         np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name), err_msg=name)
+
+
+# --------------------------------------------------------------------------- 3-D states
+
+
+@pytest.fixture(scope="module")
+def phase3_3d():
+    return load_scenario(next(p for p in SCENARIOS if p.stem == "phase3_3d"))
+
+
+def test_einsum_order() -> None:
+    """kernels._dot is numpy's einsum("ij,ij->i") bit for bit on rows of 2 and 3, at any row count
+    and stride (numpy 2.x: (a0 b0 + a2 b2) + a1 b1 for three; the plain sum order differs on
+    about a third of random rows, so the test can tell the orders apart)."""
+    rng = np.random.default_rng(4)
+    differs = 0
+    for m in (1, 2, 3, 5, 8, 17, 200):
+        a = rng.normal(size=(m, 5)) * rng.uniform(0.1, 100.0, (m, 5))
+        b = rng.normal(size=(m, 3)) * rng.uniform(0.1, 100.0, (m, 3))
+        for d in (2, 3):
+            ref = np.einsum("ij,ij->i", a[:, :d], b[:, :d])  # a strided view, b contiguous
+            a2 = a[:, 2] if d == 3 else np.zeros(m)
+            b2 = b[:, 2] if d == 3 else np.zeros(m)
+            got = [kernels._dot(a[r, 0], a[r, 1], a2[r], b[r, 0], b[r, 1], b2[r], d == 3) for r in range(m)]
+            np.testing.assert_array_equal(np.array(got), ref)
+        plain = (a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]) + a[:, 2] * b[:, 2]
+        differs += int(np.sum(plain != np.einsum("ij,ij->i", a[:, :3], b)))
+    assert differs > 0
+
+
+def _lift(rng: np.random.Generator, world, ref, ff_prev, case: str):
+    """A 2-D step of :func:`_random_step` lifted to 3-D: altitudes about 100 m (within a few metres
+    of each other, so that the pairs stay close), climb rates, and the speed limits' rows of the
+    "limits" case rescaled to their 3-D speeds."""
+    n = world.p.shape[0]
+
+    def col(xy, z):
+        return np.column_stack((xy, z))
+
+    p = col(world.p, 100.0 + rng.normal(0.0, 2.0 if case == "crowded" else 4.0, n))
+    v = col(world.v, rng.normal(0.0, 6.0, n))
+    if case == "limits":
+        for row, speed in ((0, 15.0), (1, 80.0), (3, 200.0), (4, 1e-10)):
+            v[row] *= speed / np.linalg.norm(v[row])
+        v[2] = 0.0
+    world = control.WorldSample(p=p, v=v, a=col(world.a, rng.normal(0.0, 4.0, n)), alive=world.alive)
+    ref = control.Reference(
+        p_star=col(ref.p_star, p[:, 2] + rng.normal(0.0, 5.0, n)),
+        v_star=col(ref.v_star, rng.normal(0.0, 3.0, n)),
+        a_star=col(ref.a_star, rng.normal(0.0, 1.0, n)),
+        vl_p=np.append(ref.vl_p, 100.0 + rng.normal(0.0, 20.0)),
+        vl_v=np.append(ref.vl_v, rng.normal(0.0, 3.0)),
+        vl_a=np.append(ref.vl_a, rng.normal(0.0, 1.0)),
+        obstacles=ref.obstacles,
+    )
+    return world, ref, col(ff_prev, rng.normal(0.0, 2.0, n))
+
+
+@pytest.mark.parametrize("case", ["free", "obstacles", "polygons", "crowded", "saturated", "limits"])
+@pytest.mark.parametrize("method", ["proposed", "affine"])
+def test_one_3d_step_matches_numpy_step_agents(phase3_3d, method: str, case: str) -> None:
+    """d = 3: the pair terms, the virtual leader, the saturation and the speed limits in space, the
+    obstacle terms (vertical prisms) horizontal, as numpy; braking and detour on for the proposed law."""
+    law = make_plan(phase3_3d, method).law
+    if method == "proposed":
+        law = dataclasses.replace(law, gains=dataclasses.replace(law.gains, obstacle_brake=0.5, detour=1.0))
+    rng = np.random.default_rng(30 + len(case))
+    climbing = 0
+    for _ in range(30):
+        world, ref, ff_prev, idx = _random_step(rng, 8, case)
+        world, ref, ff_prev = _lift(rng, world, ref, ff_prev, case)
+        fast = kernels.step_agents(law, idx, world, ref, 0.1, ff_prev[idx])
+        slow = control.step_agents(law, idx, world, ref, 0.1, ff_prev[idx])
+        for name in FIELDS:
+            _assert_same_step(fast, slow, name, case)
+        climbing += int(np.sum(np.abs(slow.u[:, 2]) > 1.0))
+    assert climbing > 20  # the third axis is commanded, not idle
+
+
+@pytest.mark.parametrize("n", [90, 300])
+def test_one_3d_step_of_a_large_swarm_matches_numpy_step_agents(n: int) -> None:
+    """d = 3 beyond the brute force: the kernels' horizontal grid with the 3-D distance against
+    numpy's 3-D KD-trees (the generated law's stress rows act on each axis alike: dense for 90
+    agents, CSR for 300)."""
+    scenario, stress = generators.load_generated(generators.large_scenario(n, seed=2))
+    law = make_plan(scenario, "proposed", stress).law
+    rng = np.random.default_rng(n + 3)
+    for dt in (0.1, 1.0):
+        world, ref, ff_prev, idx = _random_step(rng, n, "crowded")
+        world, ref, ff_prev = _lift(rng, world, ref, ff_prev, "crowded")
+        fast = kernels.step_agents(law, idx, world, ref, dt, ff_prev[idx])
+        slow = control.step_agents(law, idx, world, ref, dt, ff_prev[idx])
+        for name in FIELDS:
+            np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name), err_msg=name)
