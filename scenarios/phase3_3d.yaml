@@ -8,7 +8,7 @@ description: >
   ones descend about 10 m relative to the centroid while the formation passes, then it
   recovers its shape. Every agent's flight-path angle stays within about 10 deg.
 dt: 0.1
-duration: 40.0
+duration: 24.0
 formation:
   # Nominal units; the maneuver A = 10 * shape sizes it. Agents 1-3 span z = 0, agent 4 is above it.
   nominal:
@@ -24,15 +24,15 @@ formation:
           [4, 6], [4, 7], [5, 6], [5, 7], [5, 8], [6, 7], [6, 8], [7, 8], [4, 8], [1, 6], [1, 7]]
   leaders: [1, 2, 3, 4]
 initial:
-  positions: {random_box: {min: [-830, -30, 90], max: [-770, 30, 110], seed: 11, min_separation: 8.0}}
+  positions: {random_box: {min: [-590, -30, 95], max: [-530, 30, 105], seed: 11, min_separation: 8.0}}
   velocities: {mean: [45.0, 0.0, 0.0], std: 1.0, seed: 11}
 maneuver:
-  - {t: 0.0, A: [[10, 0, 0], [0, 10, 0], [0, 0, 10]], b: [-800.0, 0.0, 100.0]}
-  - {t: 8.0, A: [[10, 0, 0], [0, 10, 0], [0, 0, 10]], b: [-480.0, 0.0, 100.0]}
-  - {t: 16.0, A: [[10, 0, 0], [0, 3.5, 0], [0, 0, 20]], b: [-160.0, 0.0, 130.0]}
-  - {t: 24.0, A: [[10, 0, 0], [0, 3.5, 0], [0, 0, 20]], b: [160.0, 0.0, 130.0]}
-  - {t: 32.0, A: [[10, 0, 0], [0, 10, 0], [0, 0, 10]], b: [480.0, 0.0, 130.0]}
-  - {t: 40.0, A: [[10, 0, 0], [0, 10, 0], [0, 0, 10]], b: [800.0, 0.0, 130.0]}
+  - {t: 0.0, A: [[10, 0, 0], [0, 10, 0], [0, 0, 10]], b: [-560.0, 0.0, 100.0]}
+  - {t: 6.0, A: [[10, 0, 0], [0, 10, 0], [0, 0, 10]], b: [-320.0, 0.0, 100.0]}
+  - {t: 12.0, A: [[10, 0, 0], [0, 3.5, 0], [0, 0, 18]], b: [-80.0, 0.0, 115.0]}
+  - {t: 16.0, A: [[10, 0, 0], [0, 3.5, 0], [0, 0, 18]], b: [80.0, 0.0, 115.0]}
+  - {t: 22.0, A: [[10, 0, 0], [0, 10, 0], [0, 0, 10]], b: [320.0, 0.0, 115.0]}
+  - {t: 24.0, A: [[10, 0, 0], [0, 10, 0], [0, 0, 10]], b: [400.0, 0.0, 115.0]}
 obstacles:
   - {id: wall_north, rect: [-10, 9, 30, 40]}
   - {id: wall_south, rect: [-10, -49, 30, 40]}

@@ -114,6 +114,31 @@ def test_lockstep_processes_reproduce_the_batch_simulator(tmp_path: Path, per_pr
             os.environ["FASTDDS_BUILTIN_TRANSPORTS"] = saved
 
 
+def test_lockstep_flies_the_3d_scenario_as_the_batch_simulator(tmp_path: Path) -> None:
+    """scenarios/phase3_3d.yaml (d = 3, 8 agents, 4 non-coplanar leaders): the messages carry the
+    third axis (states, nominal, maneuver, virtual leader) and the agents' compiled 3-D step gives
+    the batch record (the whole 240 steps: 2.1e-12 m observed). Its first 14 s keep the test
+    short: the gathering from the random start, the 15 m climb and the formation standing up
+    (z extent 20 -> 36 m) up to the walls; the passage itself is the batch tests'."""
+    from formation_core.record_io import load_trajectory
+    from formation_core.scenario import load_scenario
+    from formation_core.simulator import simulate
+
+    mapping = yaml.safe_load((SCENARIOS / "phase3_3d.yaml").read_text())
+    mapping["duration"] = 14.0
+    path = _write(tmp_path, "phase3_3d", mapping)
+    run = _launch(path, tmp_path / "run", _domain(5))
+    assert run.returncode == 0, run.stderr[-3000:]
+    record = load_trajectory(tmp_path / "run" / "trajectory.npz")
+    batch = simulate(load_scenario(path), "proposed")
+    assert record.p.shape == batch.p.shape == (141, 8, 3)
+    np.testing.assert_allclose(record.p, batch.p, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(record.p_star, batch.p_star, rtol=0, atol=1e-6)
+    assert np.ptp(record.p[-1, :, 2]) > 30.0  # the third axis flown, not dropped
+    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert metrics["steps"] == 140 and metrics["collisions"] == 0
+
+
 EXPECTED_TOPICS = {
     "/formation/nominal": "formation_msgs/msg/NominalFormation",
     "/formation/maneuver": "formation_msgs/msg/ManeuverPlan",
