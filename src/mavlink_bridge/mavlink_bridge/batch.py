@@ -140,13 +140,22 @@ class PlantSpec:
             ),
         }
 
+    @staticmethod
+    def vertical(dim: int) -> str:
+        """The bridges' ``vertical`` mode for a scenario of dimension ``dim``: "hold" (the start
+        altitude) for the planar ones, "command" (fly u_h, the climb of eq. 4) for 3-D ones."""
+        return "command" if dim == 3 else "hold"
+
     def vehicle_options(self, i: int, p0: Sequence[float], v0: Sequence[float], lockstep: bool = True) -> list[str]:
         """``formation vehicle`` options of aircraft ``i`` (1-based), as the launcher passes them
-        (lockstep; real time: frozen until the first setpoint, telemetry at 20 Hz)."""
+        (lockstep; real time: frozen until the first setpoint, telemetry at 20 Hz). A planar
+        scenario's aircraft start at :attr:`altitude`, a 3-D one's at its own z (the scenario's
+        z is the altitude); all start level (the vehicle's ``--initial`` has no climb angle)."""
         x, y = (float(c) for c in p0[:2])
+        h = float(p0[2]) if len(p0) == 3 else self.altitude
         vx, vy = (float(c) for c in v0[:2])
         speed, chi = math.hypot(vx, vy), math.atan2(vy, vx)
-        options = ["--sysid", str(i), f"--initial={x},{y},{self.altitude},{speed},{chi}", "--fdm", self.fdm]
+        options = ["--sysid", str(i), f"--initial={x},{y},{h},{speed},{chi}", "--fdm", self.fdm]
         if lockstep:
             options += ["--lockstep", "--physics-rate", str(self.physics_rate)]
         else:
@@ -162,11 +171,12 @@ class PlantSpec:
             options += ["--airframe", self.airframe]
         return options
 
-    def bridge_parameters(self) -> dict[str, object]:
-        """The bridge node's parameters (``-p name:=value``) for this plant, lockstep excluded."""
+    def bridge_parameters(self, dim: int = 2) -> dict[str, object]:
+        """The bridge node's parameters (``-p name:=value``) for this plant and a scenario of
+        dimension ``dim`` (:meth:`vertical`), lockstep excluded."""
         return {
             "airframe": self.airframe,
-            "vertical": "hold",
+            "vertical": self.vertical(dim),
             "mismatch_ki": self.mismatch_ki,
             "mismatch_ki_along": self.mismatch_ki_along,
             "mismatch_ki_vertical": self.mismatch_ki_vertical,
@@ -257,7 +267,7 @@ class _Aircraft:
             ki_vertical=None if spec.mismatch_ki_vertical < 0.0 else spec.mismatch_ki_vertical,
         )
         self.solver = SetpointSolver(
-            airframe, Limits.from_airframe(airframe), "hold", corrector, throttle_map=throttle_map
+            airframe, Limits.from_airframe(airframe), spec.vertical(len(p0)), corrector, throttle_map=throttle_map
         )
         self.latest: dict[str, object] = {}
         self.sample: VehicleSample | None = None

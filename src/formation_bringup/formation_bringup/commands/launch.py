@@ -474,12 +474,14 @@ def mavlink_specs(
 
     Each vehicle listens on its own loopback UDP port (20000 + 100 (domain mod 100) + id, so
     parallel runs do not collide) and waits frozen at the scenario's initial position and
-    velocity at 300 m until it is armed and flies its first GUIDED setpoint. Its bridge sets
-    GUIDED and arms it at start-up (the agent reports OK, and so lets the virtual leader start
-    the clock, only once its aircraft is armed in GUIDED) but sends the first setpoint only on
-    the agent's first flight command, which the agent sends as soon as it hears the clock start:
-    the aircraft leave their start points within milliseconds of t = 0 and of each other, as the
-    ideal plant's agents do. The bridges hold the altitude (the scenarios are planar).
+    velocity (at 300 m, a 3-D scenario's at its own altitude) until it is armed and flies its
+    first GUIDED setpoint. Its bridge sets GUIDED and arms it at start-up (the agent reports
+    OK, and so lets the virtual leader start the clock, only once its aircraft is armed in
+    GUIDED) but sends the first setpoint only on the agent's first flight command, which the
+    agent sends as soon as it hears the clock start: the aircraft leave their start points
+    within milliseconds of t = 0 and of each other, as the ideal plant's agents do. The bridges
+    hold the altitude of a planar scenario and fly the climb a 3-D one commands (``vertical``
+    command).
 
     ``vehicles_per_process`` K: the simulated vehicles of K aircraft share one process
     (``mavlink_bridge.fleet``, named ``vehicles<a>-<b>``; 0 = all in one, 1 = ``vehicle<i>``
@@ -490,7 +492,8 @@ def mavlink_specs(
     py = sys.executable
     base = 20000 + 100 * (domain % 100)
     n = scenario.num_agents
-    params = [arg for key, value in plant.bridge_parameters().items() for arg in ("-p", f"{key}:={_param(value)}")]
+    bridge = plant.bridge_parameters(scenario.dim)
+    params = [arg for key, value in bridge.items() for arg in ("-p", f"{key}:={_param(value)}")]
     if lockstep:
         params += ["-p", f"lockstep_period:={scenario.dt}", "-p", f"rate:={LOCKSTEP_SUBSTEP_RATE}"]
     else:
