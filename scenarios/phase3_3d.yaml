@@ -1,12 +1,13 @@
 name: phase3_3d
 description: >
-  A 3-D formation (d = 3) of 8 agents led by 4 non-coplanar leaders (agents 1-4: the
-  d + 1 = 4 affinely independent leaders of Lemmas 1-3 in 3-D) climbs 30 m while it flies at
-  40 m/s through an 18 m gap between two walls (vertical prisms, y outside [-9, 9] for
-  x in [-10, 20]) that its 30 m wide nominal shape cannot pass: the maneuver trades width for
-  height (A squeezes y by 0.35 and stretches z by 2), so the upper agents climb and the lower
-  ones descend about 10 m relative to the centroid while the formation passes, then it
-  recovers its shape. Every agent's flight-path angle stays within about 10 deg.
+  A 3-D formation (d = 3) of 8 agents led by 4 non-coplanar leaders (agents 1-4: the d + 1 = 4
+  affinely independent leaders of Lemmas 1-3 in 3-D) stands up from a flat random start, then
+  climbs 15 m while it flies at 40 m/s through an 18 m gap between two walls (vertical prisms:
+  y outside [-9, 9] for x in [-10, 20]) that its 30 m wide nominal shape cannot pass. The
+  maneuver trades width for height (A squeezes y by 0.35 and stretches z by 1.8): relative to
+  the centroid the top agent rises and the bottom one sinks 8 m while the formation passes,
+  then it recovers its width. The planned flight-path angles stay below 10.2 deg, within the
+  default airframe's steady climb (12.8 deg at 40 m/s). docs/scenarios.md, "A 3-D scenario".
 dt: 0.1
 duration: 24.0
 formation:
