@@ -675,40 +675,120 @@ def _tracking(
 
 
 @_njit
-def _interagent(dx: float, dy: float, dz: float, dist: float, fp: LawParameters) -> tuple[float, float, float]:
+def _interagent(dx: float, dy: float, dist: float, fp: LawParameters) -> tuple[float, float]:
     """``potentials._interagent`` of one close pair: -lambda_ij phi'(d; d_agent) p_ij / d (eq. 13)."""
+    safe = max(dist, D_FLOOR)
+    w = -fp.lambda_ij * _barrier_slope(dist, fp.d_agent, fp.apf_a) / safe
+    return w * dx, w * dy
+
+
+@_njit
+def _damping(dx: float, dy: float, dist: float, rvx: float, rvy: float, fp: LawParameters) -> tuple[float, float]:
+    """``potentials._damping`` of one close pair: the proximity-weighted approach damping."""
+    dd = max(dist, D_FLOOR)
+    n0, n1 = dx / dd, dy / dd
+    closing = rvx * n0 + rvy * n1
+    weight = min(max(1.0 - dd / fp.d_agent, 0.0), 1.0)
+    w = -fp.k_damp * weight * min(closing, 0.0)
+    return w * n0, w * n1
+
+
+@_njit
+def _separation(dx: float, dy: float, rvx: float, rvy: float, fp: LawParameters) -> tuple[float, float]:
+    """``potentials._separation`` of one sensed pair: the predictive separation at closest approach."""
+    sep_h, sep_d = fp.separation_horizon, fp.separation_distance
+    vv = rvx * rvx + rvy * rvy
+    t_ca = -(dx * rvx + dy * rvy) / max(vv, 1e-12)
+    if vv > 1e-12 and t_ca > 0.0 and t_ca < sep_h:
+        mx, my = dx + rvx * t_ca, dy + rvy * t_ca
+        d_ca = math.sqrt(mx * mx + my * my)
+        if d_ca < sep_d:
+            if d_ca > 1e-6:
+                dd = max(d_ca, 1e-12)
+                e0, e1 = mx / dd, my / dd
+            else:
+                lx, ly = -rvy, rvx
+                ln = max(math.sqrt(lx * lx + ly * ly), 1e-12)
+                e0, e1 = lx / ln, ly / ln
+            tc = max(t_ca, 0.05)
+            w = (sep_d - d_ca) / (tc * tc)
+            return w * e0, w * e1
+    return 0.0, 0.0
+
+
+@_njit
+def _pair_terms(
+    x: float,
+    y: float,
+    vx: float,
+    vy: float,
+    nbrs: np.ndarray,
+    count: int,
+    wp: np.ndarray,
+    wv: np.ndarray,
+    fp: LawParameters,
+) -> tuple[float, float, float, float, float, float, float, float]:
+    """The pair terms of ``control._accelerations`` over the sensed neighbours N_i (eq. 6), each
+    summed in neighbour order: (interagent potential eq. 13, approach damping, predictive
+    separation, velocity consensus sum of eq. 15's f_i^v), x and y of each."""
+    pot0 = pot1 = damp0 = damp1 = sep0 = sep1 = rel0 = rel1 = 0.0
+    for q in range(count):
+        j = nbrs[q]
+        dx, dy = x - wp[j, 0], y - wp[j, 1]
+        dist = math.sqrt(dx * dx + dy * dy)
+        rvx, rvy = vx - wv[j, 0], vy - wv[j, 1]
+        if max(dist, D_FLOOR) < fp.d_agent:
+            if fp.lambda_ij != 0.0:
+                f0, f1 = _interagent(dx, dy, dist, fp)
+                pot0 += f0
+                pot1 += f1
+            if fp.k_damp != 0.0:
+                f0, f1 = _damping(dx, dy, dist, rvx, rvy, fp)
+                damp0 += f0
+                damp1 += f1
+        if fp.separation_horizon > 0.0:
+            f0, f1 = _separation(dx, dy, rvx, rvy, fp)
+            sep0 += f0
+            sep1 += f1
+        if dist < fp.sensing_range:
+            rel0 += rvx
+            rel1 += rvy
+    return pot0, pot1, damp0, damp1, sep0, sep1, rel0, rel1
+
+
+@_njit
+def _interagent3(dx: float, dy: float, dz: float, dist: float, fp: LawParameters) -> tuple[float, float, float]:
+    """:func:`_interagent` of a 3-D pair (``potentials._interagent`` for d = 3)."""
     safe = max(dist, D_FLOOR)
     w = -fp.lambda_ij * _barrier_slope(dist, fp.d_agent, fp.apf_a) / safe
     return w * dx, w * dy, w * dz
 
 
 @_njit
-def _damping(
-    dx: float, dy: float, dz: float, dist: float, rvx: float, rvy: float, rvz: float, three: bool, fp: LawParameters
+def _damping3(
+    dx: float, dy: float, dz: float, dist: float, rvx: float, rvy: float, rvz: float, fp: LawParameters
 ) -> tuple[float, float, float]:
-    """``potentials._damping`` of one close pair: the proximity-weighted approach damping."""
+    """:func:`_damping` of a 3-D pair: the closing speed in numpy's einsum order (:func:`_dot`)."""
     dd = max(dist, D_FLOOR)
     n0, n1, n2 = dx / dd, dy / dd, dz / dd
-    closing = _dot(rvx, rvy, rvz, n0, n1, n2, three)
+    closing = _dot(rvx, rvy, rvz, n0, n1, n2, True)
     weight = min(max(1.0 - dd / fp.d_agent, 0.0), 1.0)
     w = -fp.k_damp * weight * min(closing, 0.0)
     return w * n0, w * n1, w * n2
 
 
 @_njit
-def _separation(
-    dx: float, dy: float, dz: float, rvx: float, rvy: float, rvz: float, three: bool, fp: LawParameters
+def _separation3(
+    dx: float, dy: float, dz: float, rvx: float, rvy: float, rvz: float, fp: LawParameters
 ) -> tuple[float, float, float]:
-    """``potentials._separation`` of one sensed pair: the predictive separation at closest approach.
-
-    The head-on fallback direction is horizontal, (-v_ij,y, v_ij,x, 0), as numpy's ``left``.
-    """
+    """:func:`_separation` of a 3-D pair; the head-on fallback direction stays horizontal,
+    (-v_ij,y, v_ij,x, 0), as numpy's ``left``."""
     sep_h, sep_d = fp.separation_horizon, fp.separation_distance
-    vv = _dot(rvx, rvy, rvz, rvx, rvy, rvz, three)
-    t_ca = -_dot(dx, dy, dz, rvx, rvy, rvz, three) / max(vv, 1e-12)
+    vv = _dot(rvx, rvy, rvz, rvx, rvy, rvz, True)
+    t_ca = -_dot(dx, dy, dz, rvx, rvy, rvz, True) / max(vv, 1e-12)
     if vv > 1e-12 and t_ca > 0.0 and t_ca < sep_h:
         mx, my, mz = dx + rvx * t_ca, dy + rvy * t_ca, dz + rvz * t_ca
-        d_ca = _norm(mx, my, mz, three)
+        d_ca = _norm(mx, my, mz, True)
         if d_ca < sep_d:
             if d_ca > 1e-6:
                 dd = max(d_ca, 1e-12)
@@ -724,7 +804,7 @@ def _separation(
 
 
 @_njit
-def _pair_terms(
+def _pair_terms3(
     x: float,
     y: float,
     z: float,
@@ -737,33 +817,30 @@ def _pair_terms(
     wv: np.ndarray,
     fp: LawParameters,
 ) -> tuple[float, float, float, float, float, float, float, float, float, float, float, float]:
-    """The pair terms of ``control._accelerations`` over the sensed neighbours N_i (eq. 6), each
-    summed in neighbour order: (interagent potential eq. 13, approach damping, predictive
-    separation, velocity consensus sum of eq. 15's f_i^v), x, y and z of each (z: 0 and not read
-    in 2-D, where ``wp`` has two columns)."""
-    three = wp.shape[1] == 3
+    """:func:`_pair_terms` of a 3-D agent (``wp``, ``wv`` of three columns): x, y and z of each term.
+
+    A separate function so that the 2-D one computes nothing more than it did before 3-D came.
+    """
     pot0 = pot1 = pot2 = damp0 = damp1 = damp2 = sep0 = sep1 = sep2 = rel0 = rel1 = rel2 = 0.0
     for q in range(count):
         j = nbrs[q]
         dx, dy = x - wp[j, 0], y - wp[j, 1]
         rvx, rvy = vx - wv[j, 0], vy - wv[j, 1]
-        dz = rvz = 0.0
-        if three:
-            dz, rvz = z - wp[j, 2], vz - wv[j, 2]
-        dist = _norm(dx, dy, dz, three)
+        dz, rvz = z - wp[j, 2], vz - wv[j, 2]
+        dist = _norm(dx, dy, dz, True)
         if max(dist, D_FLOOR) < fp.d_agent:
             if fp.lambda_ij != 0.0:
-                f0, f1, f2 = _interagent(dx, dy, dz, dist, fp)
+                f0, f1, f2 = _interagent3(dx, dy, dz, dist, fp)
                 pot0 += f0
                 pot1 += f1
                 pot2 += f2
             if fp.k_damp != 0.0:
-                f0, f1, f2 = _damping(dx, dy, dz, dist, rvx, rvy, rvz, three, fp)
+                f0, f1, f2 = _damping3(dx, dy, dz, dist, rvx, rvy, rvz, fp)
                 damp0 += f0
                 damp1 += f1
                 damp2 += f2
         if fp.separation_horizon > 0.0:
-            f0, f1, f2 = _separation(dx, dy, dz, rvx, rvy, rvz, three, fp)
+            f0, f1, f2 = _separation3(dx, dy, dz, rvx, rvy, rvz, fp)
             sep0 += f0
             sep1 += f1
             sep2 += f2
@@ -1032,8 +1109,12 @@ def _command(
                     count += 1
         else:
             count = _sensed_neighbours(i, x, y, z, wp, alive, radius, brute, grid, nbrs)
-        terms = _pair_terms(x, y, z, vx, vy, vz, nbrs, count, wp, wv, fp)
-        pot0, pot1, pot2, damp0, damp1, damp2, sep0, sep1, sep2, rel0, rel1, rel2 = terms
+        if three:
+            terms = _pair_terms3(x, y, z, vx, vy, vz, nbrs, count, wp, wv, fp)
+            pot0, pot1, pot2, damp0, damp1, damp2, sep0, sep1, sep2, rel0, rel1, rel2 = terms
+        else:
+            pot0, pot1, damp0, damp1, sep0, sep1, rel0, rel1 = _pair_terms(x, y, vx, vy, nbrs, count, wp, wv, fp)
+            pot2 = damp2 = sep2 = rel2 = 0.0
         u0, u1 = u_out[r, 0], u_out[r, 1]
         if any_obs:
             _disc_margins(x, y, odisc, oactive, gap)
