@@ -8,7 +8,8 @@ without numpy's per-call overhead (7 agents cost microseconds, not a millisecond
 * :func:`_command` — one RK4 stage of the control law of every "self" agent, assembled from one
   helper per numpy function (docs/algorithm.md, section 8, maps each to its numpy counterpart
   and equation): :func:`_tracking` (the leaders' navigational feedback, eq. 21, and Zhao's stress
-  law for the followers), :func:`_pair_terms` over :func:`_sensed_neighbours` (the potentials of
+  law for the followers), :func:`_pair_terms` (3-D: :func:`_pair_terms3`) over
+  :func:`_sensed_neighbours` (the potentials of
   eq. 13, approach damping, predictive separation, the velocity consensus of eq. 15's f_i^v),
   :func:`_obstacle_forces` (eq. 14), :func:`_virtual_leader_forces` (eq. 15), :func:`_steering`,
   :func:`_detour`, :func:`_prioritised_saturation` (``|u_i| <= u_max``, eq. 18) and
