@@ -31,3 +31,17 @@ def test_external_processes_are_not_started() -> None:
 def test_unknown_names_are_refused(netns: list[str], external: list[str], match: str) -> None:
     with pytest.raises(ValueError, match=match):
         place_specs(_specs(), netns, external)
+
+
+def test_the_launcher_chooses_the_executor_by_mode_unless_told():
+    """Lockstep flights spin the EventsExecutor, real-time ones the SingleThreadedExecutor
+    (docs/architecture.md, "Executors"); a FORMATION_EXECUTOR already in the environment wins."""
+    from formation_bringup.commands.launch import choose_executor
+
+    lockstep, realtime, told = {}, {}, {"FORMATION_EXECUTOR": "single"}
+    choose_executor(lockstep, "lockstep")
+    choose_executor(realtime, "realtime")
+    choose_executor(told, "lockstep")
+    assert lockstep == {"FORMATION_EXECUTOR": "events"}
+    assert realtime == {"FORMATION_EXECUTOR": "single"}
+    assert told == {"FORMATION_EXECUTOR": "single"}

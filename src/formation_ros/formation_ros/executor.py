@@ -5,12 +5,12 @@ and builds a Task in Python before each callback: on this stack's nodes, hundred
 microseconds per message. rclpy's ``EventsExecutor`` (``rclpy.experimental``, C++: middleware
 listener callbacks queued on an asio event loop, no wait set) handles the same messages at a
 fraction of that, but in real time it flies worse (docs/architecture.md, "Executors"): phase3
-through MAVLink, 4 alternating pairs on the same loaded machine, median 43.3 % (39.9-64.3) with
-it against 68.4 % (66.6-78.8) with the SingleThreadedExecutor, and its vehicles kept less of
-real time (0.78-0.99 against 0.98-0.99).
+through MAVLink, 6 alternating pairs on the same loaded machine, median 54.8 % (39.9-80.8) with
+it against 68.4 % (65.4-80.2) with the SingleThreadedExecutor.
 
-``FORMATION_EXECUTOR`` chooses: ``single`` (the default) or ``events`` (lockstep: the same
-track to the bit at about 15 % less CPU).
+``FORMATION_EXECUTOR`` chooses: ``single`` (the default) or ``events``. ``formation launch``
+sets ``events`` for lockstep flights (the same track to the bit, less CPU, more steps per
+second) and ``single`` for real-time ones, unless the variable is already set.
 
 Two limits of the Jazzy EventsExecutor are handled here:
 

@@ -257,6 +257,15 @@ def aggregates_states(mode: str, agents_per_process: int) -> bool:
     return mode == "realtime" and agents_per_process > 1
 
 
+def choose_executor(env: dict[str, str], mode: str) -> None:
+    """The nodes' executor (``formation_ros.executor``) unless ``env`` names one: lockstep the
+    EventsExecutor (the same track, less CPU, more steps per second), real time the
+    SingleThreadedExecutor, which flew it better (docs/architecture.md, "Executors")."""
+    from formation_ros.executor import EXECUTOR_ENV
+
+    env.setdefault(EXECUTOR_ENV, "events" if mode == "lockstep" else "single")
+
+
 def run_environment(domain: int) -> dict[str, str]:
     """Every process's environment: the run's domain, loopback UDP, no shared memory
     (formation_bringup.isolation)."""
@@ -671,6 +680,7 @@ def _prepare(args: argparse.Namespace) -> LaunchRun | int:
     domain_lease = lease_for_run(args.domain, os.getpid() + random.randrange(100))  # one swarm per domain
     domain = args.domain if domain_lease is None else domain_lease.domain
     env = run_environment(domain)
+    choose_executor(env, args.mode)
     isolate_this_process(domain)  # the monitor's participant too
     out_dir = Path(args.out or f"runs/{scenario.name}-{method}-{args.mode}")
     if getattr(args, "sros2", None):
