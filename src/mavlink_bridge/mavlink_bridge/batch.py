@@ -57,6 +57,7 @@ from mavlink_bridge.bridge import (
     StateEstimator,
     VehicleSample,
 )
+from mavlink_bridge.energy import EnergySplit
 from mavlink_bridge.link import ATTITUDE_THRUST_MASK, MavCodec
 from mavlink_bridge.vehicle_model import GUIDED
 
@@ -89,6 +90,9 @@ class PlantSpec:
             ``environment`` and ``sensors`` of the scenario being flown (a sweep's seeded
             variant, ``formation simulate --seed K``) instead of the ``environment`` file's.
         seed: the vehicles' random seed base (vehicle i gets ``seed + i``).
+        energy_split: the bridges fly the altitude hold of planar scenarios by pitch on a
+            demanded path angle, the climb paid by thrust (:class:`mavlink_bridge.energy.EnergySplit`,
+            deviation D22), instead of eq. 4 at the measured path angle.
     """
 
     fdm: str = "point-mass"
@@ -112,6 +116,7 @@ class PlantSpec:
     track_clip_along: bool = False
     track_sep_distance: float = 0.0
     track_sep_lag: float = 0.0
+    energy_split: bool = False
 
     @property
     def tracking(self) -> PlanTracking:
@@ -172,6 +177,7 @@ class PlantSpec:
             "mismatch_ki_vertical": self.mismatch_ki_vertical,
             "mismatch_limit": self.mismatch_limit,
             "estimate_wind": self.estimate_wind,
+            "energy_split": self.energy_split,
         }
 
 
@@ -257,7 +263,12 @@ class _Aircraft:
             ki_vertical=None if spec.mismatch_ki_vertical < 0.0 else spec.mismatch_ki_vertical,
         )
         self.solver = SetpointSolver(
-            airframe, Limits.from_airframe(airframe), "hold", corrector, throttle_map=throttle_map
+            airframe,
+            Limits.from_airframe(airframe),
+            "hold",
+            corrector,
+            throttle_map=throttle_map,
+            energy=EnergySplit() if spec.energy_split else None,
         )
         self.latest: dict[str, object] = {}
         self.sample: VehicleSample | None = None

@@ -41,6 +41,7 @@ from formation_core.flight import (
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mavlink_bridge import frames
+from mavlink_bridge.energy import EnergySplit, VerticalDemand
 from mavlink_bridge.link import GUIDED, MavlinkLink, Message
 
 LogFn = Callable[[str], None]
@@ -112,13 +113,17 @@ def compute_setpoint(
     airframe: Airframe,
     limits: Limits,
     throttle_map: ThrottleMap | None = None,
+    vertical: VerticalDemand | None = None,
 ) -> SetpointResult:
     """Commanded acceleration ``u`` at state (V, gamma, chi, h) -> limited controls and SET_ATTITUDE_TARGET fields.
 
     ``throttle_map(V, T)``: the throttle that gives thrust ``T`` at airspeed ``V`` (an identified
     engine, e.g. ``identified.thrust_map`` of ``formation airframe identify``); None: the
-    point-mass model's ``T / thrust_max``."""
+    point-mass model's ``T / thrust_max``. ``vertical`` (:class:`mavlink_bridge.energy.EnergySplit`'s
+    demand, deviation D22): the pitch is ``gamma_d + alpha(n) + pitch_trim`` and the thrust pays
+    for ``g sin gamma_d`` instead of eq. 4's measured ``gamma`` in both."""
     af = airframe
+    gamma_ref, pitch_trim = (gamma, 0.0) if vertical is None else (vertical.gamma_d, vertical.pitch_trim)
     u = np.asarray(u, dtype=float).reshape(3)
     raw = accel_to_controls(u, V, gamma, chi, af, h)
     sat, report = saturate_controls(raw, af, V=V, h=h)
@@ -131,14 +136,14 @@ def compute_setpoint(
     if not limits.n_min <= n <= limits.n_max:
         n = min(limits.n_max, max(limits.n_min, n))
         clipped.append("bridge_load")
-    pitch = frames.pitch_for_load_factor(n, V, gamma, h, af)
+    pitch = frames.pitch_for_load_factor(n, V, gamma_ref, h, af) + pitch_trim
     if not limits.pitch_min <= pitch <= limits.pitch_max:
         pitch = min(limits.pitch_max, max(limits.pitch_min, pitch))
-        n = frames.load_factor_for_pitch(pitch, V, gamma, h, af)
+        n = frames.load_factor_for_pitch(pitch - pitch_trim, V, gamma_ref, h, af)
         clipped.append("pitch")
     # thrust for the along-track acceleration with the drag at the load factor actually flown
     e_v = path_frame(gamma, chi)[0]
-    thrust = af.mass * (float(u @ e_v) + G * math.sin(gamma)) + float(drag(V, h, n, af))
+    thrust = af.mass * (float(u @ e_v) + G * math.sin(gamma_ref)) + float(drag(V, h, n, af))
     throttle_raw = thrust / af.thrust_max if throttle_map is None else throttle_map(V, thrust)
     throttle = min(limits.throttle_max, max(limits.throttle_min, throttle_raw))
     if throttle != throttle_raw and "thrust" not in clipped:
@@ -259,6 +264,9 @@ class SetpointSolver:
     simulator's MAVLink chain (:mod:`mavlink_bridge.batch`), so both fly the same setpoints:
     ``vertical`` "hold" replaces ``u_h`` by :func:`altitude_hold_accel` around the first sample's
     altitude (planar scenarios), and the :class:`MismatchCorrector` (wind, integrators) applies.
+    With ``energy`` (an :class:`mavlink_bridge.energy.EnergySplit`, deviation D22) the "hold"
+    flies that altitude by pitch on a demanded path angle, the climb paid by thrust, instead of
+    :func:`altitude_hold_accel` through eq. 4's measured path angle ("command" is unaffected).
     Warnings go to ``log`` (None: the reason is in :attr:`last_error`).
     """
 
@@ -270,11 +278,13 @@ class SetpointSolver:
         corrector: MismatchCorrector | None = None,
         log: LogFn | None = None,
         throttle_map: ThrottleMap | None = None,
+        energy: EnergySplit | None = None,
     ) -> None:
         if vertical not in ("command", "hold"):
             raise ValueError(f"vertical: must be command or hold, got {vertical!r}")
         self.airframe, self.limits, self.vertical = airframe, limits, vertical
         self.throttle_map = throttle_map
+        self.energy = energy
         self.corrector = corrector or MismatchCorrector()
         self.log = log
         self.h_ref: float | None = None
@@ -286,13 +296,19 @@ class SetpointSolver:
         if path is None:
             return self._fail("vehicle too slow for eq. 4: no setpoint")
         u = np.array(u_cmd, dtype=float)
+        demand = None
         if self.vertical == "hold":
             if self.h_ref is None:
                 self.h_ref = sample.h
-            u[2] = altitude_hold_accel(sample.h, float(sample.v[2]), self.h_ref)
+            if self.energy is not None:
+                V, gamma = path[0], path[1]
+                demand = self.energy.demand(sample.time_boot_ms, sample.h, float(sample.v[2]), V, gamma, self.h_ref)
+                u[2] = demand.u_h
+            else:
+                u[2] = altitude_hold_accel(sample.h, float(sample.v[2]), self.h_ref)
         u = self.corrector.corrected(u)
         try:
-            return compute_setpoint(u, *path, sample.h, self.airframe, self.limits, self.throttle_map)
+            return compute_setpoint(u, *path, sample.h, self.airframe, self.limits, self.throttle_map, demand)
         except (FormationError, ValueError) as exc:
             return self._fail(f"no setpoint: {exc}")
 

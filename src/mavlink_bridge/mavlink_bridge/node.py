@@ -58,6 +58,7 @@ from mavlink_bridge.bridge import (
     VehicleSample,
     guided_and_armed,
 )
+from mavlink_bridge.energy import EnergySplit
 from mavlink_bridge.link import MavlinkLink, load_signing_key
 from mavlink_bridge.parameters import BridgeParameters, LimitParameters
 
@@ -109,6 +110,7 @@ class BridgeNode(Node):
         self.mismatch_ki, self.mismatch_ki_along = p.mismatch_ki, p.mismatch_ki_along
         self.mismatch_ki_vertical = p.mismatch_ki_vertical
         self.mismatch_limit, self.estimate_wind = p.mismatch_limit, p.estimate_wind
+        self.energy_split = p.energy_split
         self.role = AgentState.ROLE_LEADER if p.role == "leader" else AgentState.ROLE_FOLLOWER
         reject_changes(self)
 
@@ -139,6 +141,7 @@ class BridgeNode(Node):
             ),
             log=lambda text: self.get_logger().warning(text, throttle_duration_sec=5.0),
             throttle_map=self.throttle_map,
+            energy=EnergySplit() if self.energy_split else None,
         )
         self._last_obs_ms: int | None = None
         self.sent = 0

@@ -85,6 +85,11 @@ class BridgeParameters:
         False,
         "solve eq. 4 for the air-relative velocity, the wind estimated from VFR_HUD airspeed and ATTITUDE yaw",
     )
+    energy_split: bool = param(
+        False,
+        "vertical hold: fly the altitude by pitch on a demanded path angle, the climb paid by thrust "
+        "(mavlink_bridge.energy, deviation D22; a real aircraft, e.g. --fdm jsbsim), not eq. 4 at the measured one",
+    )
     role: str = param("follower", "role written into vehicle_state", choices=("follower", "leader"))
 
 

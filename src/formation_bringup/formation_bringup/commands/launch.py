@@ -403,6 +403,7 @@ def plant_spec(args: argparse.Namespace, scenario_path: str):
             track_limit=JSBSIM_TRACK_LIMIT,
             track_sep_distance=JSBSIM_SEP_FACTOR * 2.0 * _agent_radius(scenario_path),
             track_sep_lag=JSBSIM_SEP_LAG,
+            energy_split=True,
         )
     airframe = args.airframe or airframes / "aerobatic.yaml"
     tracking = {}
