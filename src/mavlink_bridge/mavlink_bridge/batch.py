@@ -92,7 +92,7 @@ class PlantSpec:
         seed: the vehicles' random seed base (vehicle i gets ``seed + i``).
         energy_split: the bridges fly the altitude hold of planar scenarios by pitch on a
             demanded path angle, the climb paid by thrust (:class:`mavlink_bridge.energy.EnergySplit`,
-            deviation D22), instead of eq. 4 at the measured path angle.
+            deviation D25), instead of eq. 4 at the measured path angle.
     """
 
     fdm: str = "point-mass"

@@ -120,7 +120,7 @@ def compute_setpoint(
     ``throttle_map(V, T)``: the throttle that gives thrust ``T`` at airspeed ``V`` (an identified
     engine, e.g. ``identified.thrust_map`` of ``formation airframe identify``); None: the
     point-mass model's ``T / thrust_max``. ``vertical`` (:class:`mavlink_bridge.energy.EnergySplit`'s
-    demand, deviation D22): the pitch is ``gamma_d + alpha(n) + pitch_trim`` and the thrust pays
+    demand, deviation D25): the pitch is ``gamma_d + alpha(n) + pitch_trim`` and the thrust pays
     for ``g sin gamma_d`` instead of eq. 4's measured ``gamma`` in both."""
     af = airframe
     gamma_ref, pitch_trim = (gamma, 0.0) if vertical is None else (vertical.gamma_d, vertical.pitch_trim)
@@ -264,7 +264,7 @@ class SetpointSolver:
     simulator's MAVLink chain (:mod:`mavlink_bridge.batch`), so both fly the same setpoints:
     ``vertical`` "hold" replaces ``u_h`` by :func:`altitude_hold_accel` around the first sample's
     altitude (planar scenarios), and the :class:`MismatchCorrector` (wind, integrators) applies.
-    With ``energy`` (an :class:`mavlink_bridge.energy.EnergySplit`, deviation D22) the "hold"
+    With ``energy`` (an :class:`mavlink_bridge.energy.EnergySplit`, deviation D25) the "hold"
     flies that altitude by pitch on a demanded path angle, the climb paid by thrust, instead of
     :func:`altitude_hold_accel` through eq. 4's measured path angle ("command" is unaffected).
     Warnings go to ``log`` (None: the reason is in :attr:`last_error`).

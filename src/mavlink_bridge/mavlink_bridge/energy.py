@@ -22,7 +22,7 @@ the thrust. The eq. 4 load factor of the pull towards the demanded climb rate go
 (``alpha(n)``), so turns and pull-ups keep their feed-forward.
 
 Used by :class:`mavlink_bridge.bridge.SetpointSolver` in its ``vertical`` "hold" mode (planar
-scenarios) when given; deviation D22 of docs/algorithm.md.
+scenarios) when given; deviation D25 of docs/algorithm.md.
 """
 
 from __future__ import annotations

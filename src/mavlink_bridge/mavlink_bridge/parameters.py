@@ -88,7 +88,7 @@ class BridgeParameters:
     energy_split: bool = param(
         False,
         "vertical hold: fly the altitude by pitch on a demanded path angle, the climb paid by thrust "
-        "(mavlink_bridge.energy, deviation D22; a real aircraft, e.g. --fdm jsbsim), not eq. 4 at the measured one",
+        "(mavlink_bridge.energy, deviation D25; a real aircraft, e.g. --fdm jsbsim), not eq. 4 at the measured one",
     )
     role: str = param("follower", "role written into vehicle_state", choices=("follower", "leader"))
 

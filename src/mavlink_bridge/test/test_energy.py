@@ -1,4 +1,4 @@
-"""The bridge's energy split for real aircraft (mavlink_bridge.energy, deviation D22).
+"""The bridge's energy split for real aircraft (mavlink_bridge.energy, deviation D25).
 
 Oracles: the demand written out by hand (climb-rate demand, its path angle, the pull, the
 path-angle integrator over the telemetry's own time stamps); the setpoint's pitch and thrust
