@@ -9,7 +9,7 @@ the only restoring term is ``alpha(n) - alpha(1)``, about 0.6 deg for the whole 
 altitude hold on a c172x at 45 m/s (less at speed: 0.3 deg at 60 m/s), smaller than the
 elevator's 1.4 deg hysteresis, a gust's angle of attack or the lift model's error, and the
 thrust term ``g sin gamma`` closes the throttle in every sink (the dive is "paid" by gravity).
-In moderate turbulence a c172x so flown sinks at idle into a -15 deg dive at 60-70 m/s and hits
+In moderate turbulence a c172x so flown sinks at idle into a -15 to -18 deg dive at 55-74 m/s and hits
 the ground (docs/jsbsim.md, "Weather over 20 seeds").
 
 :class:`EnergySplit` is the split a total-energy controller makes (TECS: ArduPlane's AP_TECS,
