@@ -63,6 +63,7 @@ import math
 import multiprocessing
 import os
 import signal
+import threading
 import uuid
 import zlib
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
@@ -510,6 +511,12 @@ def _local_task(task: Task) -> dict[str, Any]:
     return _WORKER["func"](_WORKER["job"], task)
 
 
+#: Runs submitted to the pool per worker at a time (the rest wait in the runner, not in futures).
+IN_FLIGHT_PER_WORKER = 2
+#: [s] the runner looks at its stop request at least this often.
+STOP_POLL_S = 0.2
+
+
 class LocalRunner:
     """Runs on ``jobs`` local processes (``jobs == 1``: in this process, one after the other).
 
@@ -556,8 +563,14 @@ class LocalRunner:
         for proc in processes:
             proc.join(timeout=5.0)
 
-    def outcomes(self, tasks: Sequence[Task]) -> Iterator[Outcome]:
-        """Outcomes in completion order (task order for ``jobs == 1``)."""
+    def outcomes(self, tasks: Sequence[Task], stop: threading.Event | None = None) -> Iterator[Outcome]:
+        """Outcomes in completion order (task order for ``jobs == 1``).
+
+        With workers, at most :data:`IN_FLIGHT_PER_WORKER` runs per worker are submitted at a
+        time, and ``stop`` (set by the caller's SIGINT handler) raises KeyboardInterrupt here,
+        between waits: a KeyboardInterrupt raised inside ``concurrent.futures.wait`` leaves the
+        futures' locks it was acquiring held, and cancelling them then deadlocks (a 5000-run
+        sweep hung in one suite run)."""
         if self._pool is None:
             for task in tasks:
                 try:
@@ -567,13 +580,26 @@ class LocalRunner:
                     # trim at this variant's start): reported lost, as a worker process's exception is
                     yield Outcome(task, error=_describe(exc))
             return
-        pending: dict[Future, Task] = {self._pool.submit(_local_task, t): t for t in tasks}
+        queued = iter(tasks)
+        pending: dict[Future, Task] = {}
+
+        def submit_more() -> None:
+            while len(pending) < IN_FLIGHT_PER_WORKER * self.jobs:
+                task = next(queued, None)
+                if task is None:
+                    return
+                pending[self._pool.submit(_local_task, task)] = task
+
+        submit_more()
         while pending:
-            done, _ = wait(list(pending), return_when=FIRST_COMPLETED)
+            done, _ = wait(list(pending), timeout=STOP_POLL_S, return_when=FIRST_COMPLETED)
+            if stop is not None and stop.is_set():
+                raise KeyboardInterrupt
             for fut in sorted(done, key=lambda f: pending[f]):
                 task = pending.pop(fut)
                 exc = fut.exception()
                 yield Outcome(task, row=fut.result()) if exc is None else Outcome(task, error=_describe(exc))
+            submit_more()
 
 
 class DaskRunner:

@@ -261,3 +261,22 @@ def test_accuracy_figure_plots_every_run() -> None:
         assert lines[f"sweep_accuracy:{method}"].get_ydata().tolist() == v
     labels = [t.get_text() for t in fig.axes[0].get_xticklabels()]
     assert labels == ["proposed\n(3 runs)", "affine\n(1 runs)\n0 collision-free"]
+
+
+def test_local_workers_hold_a_bounded_window_and_stop_between_waits() -> None:
+    """The pool holds at most IN_FLIGHT_PER_WORKER runs per worker, and a stop request (the
+    CLI's SIGINT handler) ends the outcomes with KeyboardInterrupt outside the futures' locks:
+    the runner then cancels and terminates without deadlocking (a 5000-run sweep once hung)."""
+    import threading
+
+    job = sw.SweepJob.of(load_scenario(tiny()))
+    tasks = sw.tasks_of(list(range(1000, 1040)), ("proposed",))
+    stop = threading.Event()
+    with pytest.raises(KeyboardInterrupt), sw.LocalRunner(job, 2) as runner:
+        for k, _ in enumerate(runner.outcomes(tasks, stop)):
+            queued = len(runner._pool._pending_work_items)  # submitted, not yet finished
+            assert queued <= sw.IN_FLIGHT_PER_WORKER * 2
+            if k == 2:
+                stop.set()
+        pytest.fail("the stop request was not honoured")
+    assert runner._pool is None  # closed (terminated) on the way out

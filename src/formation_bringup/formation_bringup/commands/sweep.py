@@ -35,7 +35,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
+import threading
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -295,9 +297,14 @@ def run(args: argparse.Namespace) -> int:
         raise
     lost = []
     desc = f"sweep {scenario.name} [{args.method}]"
+    stop = threading.Event()
+    if isinstance(runner, LocalRunner) and runner.jobs > 1:
+        # Ctrl-C only asks the runner to stop between its waits (LocalRunner.outcomes)
+        signal.signal(signal.SIGINT, lambda signum, frame: stop.set())
     try:
         with runner, progress_bar(len(tasks), desc, args.quiet, unit="run") as bar:
-            for outcome in runner.outcomes(tasks):
+            outcomes = runner.outcomes(tasks, stop) if isinstance(runner, LocalRunner) else runner.outcomes(tasks)
+            for outcome in outcomes:
                 if outcome.row is not None:
                     writer.append(outcome.row)
                 else:
