@@ -34,14 +34,14 @@ def test_unknown_names_are_refused(netns: list[str], external: list[str], match:
 
 
 def test_the_launcher_chooses_the_executor_by_mode_unless_told():
-    """Lockstep flights spin the EventsExecutor, real-time ones the SingleThreadedExecutor
-    (docs/architecture.md, "Executors"); a FORMATION_EXECUTOR already in the environment wins."""
+    """Both modes spin the SingleThreadedExecutor (docs/architecture.md, "Executors"); a
+    FORMATION_EXECUTOR already in the environment wins."""
     from formation_bringup.commands.launch import choose_executor
 
-    lockstep, realtime, told = {}, {}, {"FORMATION_EXECUTOR": "single"}
+    lockstep, realtime, told = {}, {}, {"FORMATION_EXECUTOR": "events"}
     choose_executor(lockstep, "lockstep")
     choose_executor(realtime, "realtime")
     choose_executor(told, "lockstep")
-    assert lockstep == {"FORMATION_EXECUTOR": "events"}
+    assert lockstep == {"FORMATION_EXECUTOR": "single"}
     assert realtime == {"FORMATION_EXECUTOR": "single"}
-    assert told == {"FORMATION_EXECUTOR": "single"}
+    assert told == {"FORMATION_EXECUTOR": "events"}

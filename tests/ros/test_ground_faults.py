@@ -100,7 +100,8 @@ def test_killed_planner_is_a_reported_fault_and_the_flight_goes_on(tmp_path: Pat
     (silent,) = _faults(metrics, "planner_silent", "planner")
     assert silent["until_s"] is None and abs(silent["t_s"] - KILL_AT) <= 1.0, silent
     filled = metrics["affine_from_scenario_steps"]
-    assert filled.endswith("-80"), filled
+    # the launcher waits for the agents' states to reach the end: the last filled step is 80 or 81
+    assert filled.endswith(("-80", "-81")), filled
     assert "planner silent: steps" in run.stdout
 
     # Every step is scored, the planner's and the filled ones alike, against the batch

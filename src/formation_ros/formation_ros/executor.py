@@ -8,9 +8,9 @@ fraction of that, but in real time it flies worse (docs/architecture.md, "Execut
 through MAVLink, 6 alternating pairs on the same loaded machine, median 54.8 % (39.9-80.8) with
 it against 68.4 % (65.4-80.2) with the SingleThreadedExecutor.
 
-``FORMATION_EXECUTOR`` chooses: ``single`` (the default) or ``events``. ``formation launch``
-sets ``events`` for lockstep flights (the same track to the bit, less CPU, more steps per
-second) and ``single`` for real-time ones, unless the variable is already set.
+``FORMATION_EXECUTOR`` chooses: ``single`` (the default, also ``formation launch``'s) or
+``events`` (lockstep: the same track to the bit, less CPU, more steps per second; a respawned
+standby virtual leader did not rejoin under it once, docs/architecture.md).
 
 Two limits of the Jazzy EventsExecutor are handled here:
 

@@ -258,12 +258,14 @@ def aggregates_states(mode: str, agents_per_process: int) -> bool:
 
 
 def choose_executor(env: dict[str, str], mode: str) -> None:
-    """The nodes' executor (``formation_ros.executor``) unless ``env`` names one: lockstep the
-    EventsExecutor (the same track, less CPU, more steps per second), real time the
-    SingleThreadedExecutor, which flew it better (docs/architecture.md, "Executors")."""
+    """The nodes' executor (``formation_ros.executor``) unless ``env`` names one: the
+    SingleThreadedExecutor in both modes. The EventsExecutor flies lockstep on the same track
+    with less CPU, but a respawned standby virtual leader did not rejoin under it in a clean
+    suite run, and it flew real time worse (docs/architecture.md, "Executors"); it stays
+    ``FORMATION_EXECUTOR=events``, opt-in. ``mode`` is kept for a per-mode choice."""
     from formation_ros.executor import EXECUTOR_ENV
 
-    env.setdefault(EXECUTOR_ENV, "events" if mode == "lockstep" else "single")
+    env.setdefault(EXECUTOR_ENV, "single")
 
 
 def run_environment(domain: int) -> dict[str, str]:
