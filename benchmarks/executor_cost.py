@@ -1,7 +1,7 @@
 """What the executor costs a flight: section ``executor`` of ``benchmarks/run.py``.
 
 Every node process spins the executor ``formation_ros.executor`` chooses: rclpy's
-EventsExecutor (the default) or its SingleThreadedExecutor (``FORMATION_EXECUTOR=single``).
+SingleThreadedExecutor (the default) or its EventsExecutor (``FORMATION_EXECUTOR=events``).
 This flies scenarios/phase3.yaml (7 agents, 400 steps) with each, alternating, ``repeats``
 times: lockstep on the ideal plant (steps per second of the flight) and real time through
 MAVLink on the point-mass vehicle (accuracy, collisions). For each flight it reports the CPU of
