@@ -26,7 +26,7 @@ import rclpy
 from formation_core.errors import FormationError, InfeasibleFormation
 from rclpy.duration import Duration
 from rclpy.exceptions import NotInitializedException, ParameterException
-from rclpy.executors import Executor, ExternalShutdownException, ShutdownException
+from rclpy.executors import Executor, ExternalShutdownException, ShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
@@ -194,8 +194,8 @@ def spin_nodes(
     nodes = _build(factory, prog)
     if isinstance(nodes, int):
         return nodes
-    split = quiet is not None and executor_kind() == "single"  # the EventsExecutor rebuilds no wait set
-    busy, idle = make_executor(), make_executor("single")
+    busy, idle = make_executor(), SingleThreadedExecutor()
+    split = quiet is not None and isinstance(busy, SingleThreadedExecutor)  # the EventsExecutor rebuilds no wait set
     for node in nodes:
         (idle if split and quiet(node) else busy).add_node(node)
     background = threading.Thread(target=_spin_in_background, args=(idle,), name="quiet-nodes", daemon=True)
