@@ -10,7 +10,10 @@ jsbsim`` flies). It reports, per flight, the aircraft's track accuracy (the brid
 ``vehicle_state``) against the ideal plant's, the collisions and the closest approach, and the
 largest difference of every recorded array (``trajectory.npz``: positions, velocities,
 accelerations, targets, crashes, virtual leader) from the first flight and of the positions
-from the batch chain. "Bit-identical" means ``numpy.array_equal``: no tolerance.
+from the batch chain. "Bit-identical" means ``numpy.array_equal``: no tolerance. The faults each
+flight's report lists are kept with it: lockstep is deterministic as long as nobody is declared
+lost, and that decision (the virtual leader's ``agent_timeout``) is taken on the wall clock, so
+a machine loaded enough to starve a process for seconds can change a flight (docs/jsbsim.md).
 
 docs/jsbsim.md ("Lockstep repeatability") cites its output.
 """
@@ -49,6 +52,7 @@ def launch(scenario: Path, out: Path, domain: int, aircraft: str, timeout: float
         "closest": m["min_interagent_distance_m"],
         "steps": m["steps"],
         "wall_time_s": m["wall_time_s"],
+        "faults": m.get("faults", []),  # e.g. agents dropped by the virtual leader's wall-clock timeout
     }
 
 
