@@ -60,7 +60,10 @@ def test_phase3_in_lockstep_meets_the_ideal_plant_through_mavlink(tmp_path: Path
     # (2^-14 m below 1024 m) are allowed for a rounding difference in float64.
     ulp = 2.0**-14
     first = int(np.argmax(gap > 2 * ulp))
-    assert gap.max() <= 2 * ulp, f"launch and batch chain differ by {gap.max():.3g} m (first at step {first})"
+    assert gap.max() <= 2 * ulp, (
+        f"launch and batch chain differ by {gap.max():.3g} m (first at step {first}); "
+        f"faults: {metrics.get('faults')}; launcher stderr: {run.stderr[-2000:]}"
+    )
     assert report.metrics()["accel_realisation_rms_mps2"] < 0.05  # the point mass realises eq. 4 (measured 0.016)
     assert "Traceback" not in run.stderr
 
