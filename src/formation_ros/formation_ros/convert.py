@@ -98,7 +98,11 @@ def _check(field: str, values: np.ndarray, limit: float) -> np.ndarray:
 def _checked_vec(field: str, obj, dim: int, limit: float) -> np.ndarray:
     """:func:`_vec` then :func:`_check`, with the test done on the floats themselves (the hot path of
     every received state: no numpy call unless a value is bad, and then the same error)."""
-    values = (obj.x, obj.y, obj.z)[:dim]
+    return _checked_values(field, (obj.x, obj.y, obj.z)[:dim], limit)
+
+
+def _checked_values(field: str, values: tuple[float, ...], limit: float) -> np.ndarray:
+    """The (d,) array of ``values`` after :func:`_check`'s test, done on the floats themselves."""
     for x in values:
         if not -limit <= x <= limit:  # also false for NaN
             _check(field, np.array(values, dtype=float), limit)  # raises, naming the field
@@ -163,27 +167,64 @@ def agent_state_to_msg(
 
 
 def agent_state_from_msg(msg: AgentState, dim: int, max_id: int | None = None) -> AgentSample:
-    if msg.agent_id < 1 or (max_id is not None and msg.agent_id > max_id):
-        raise BadMessage("agent_id", f"must be in 1..{max_id}, got {msg.agent_id}")
-    if msg.role not in (AgentState.ROLE_LEADER, AgentState.ROLE_FOLLOWER):
-        raise BadMessage("role", f"unknown role {msg.role}")
-    if msg.status not in (AgentState.STATUS_OK, AgentState.STATUS_DEGRADED, AgentState.STATUS_CRASHED):
-        raise BadMessage("status", f"unknown status {msg.status}")
-    p = _checked_vec("position", msg.position, dim, MAX_ABS_POSITION)
-    v = _checked_vec("velocity", msg.velocity, dim, MAX_ABS_VELOCITY)
-    a = _checked_vec("acceleration", msg.acceleration, dim, MAX_ABS_ACCELERATION)
-    force = float(msg.apf_force)
+    stamp = msg.header.stamp
+    p, v, a = msg.position, msg.velocity, msg.acceleration
+    return agent_sample_from_fields(
+        msg.agent_id,
+        msg.role,
+        msg.status,
+        msg.step,
+        stamp.sec,
+        stamp.nanosec,
+        (p.x, p.y, p.z),
+        (v.x, v.y, v.z),
+        (a.x, a.y, a.z),
+        msg.apf_force,
+        dim,
+        max_id,
+    )
+
+
+def agent_sample_from_fields(
+    agent_id: int,
+    role: int,
+    status: int,
+    step: int,
+    sec: int,
+    nanosec: int,
+    p: tuple[float, float, float],
+    v: tuple[float, float, float],
+    a: tuple[float, float, float],
+    apf_force: float,
+    dim: int,
+    max_id: int | None = None,
+) -> AgentSample:
+    """The validated sample of an AgentState given as its field values (:func:`agent_state_from_msg`
+    on a message; ``formation_bringup.view.cdr`` on values read straight from CDR bytes): the same
+    checks and errors either way."""
+    if agent_id < 1 or (max_id is not None and agent_id > max_id):
+        raise BadMessage("agent_id", f"must be in 1..{max_id}, got {agent_id}")
+    if role not in (AgentState.ROLE_LEADER, AgentState.ROLE_FOLLOWER):
+        raise BadMessage("role", f"unknown role {role}")
+    if status not in (AgentState.STATUS_OK, AgentState.STATUS_DEGRADED, AgentState.STATUS_CRASHED):
+        raise BadMessage("status", f"unknown status {status}")
+    pos = _checked_values("position", p[:dim], MAX_ABS_POSITION)
+    vel = _checked_values("velocity", v[:dim], MAX_ABS_VELOCITY)
+    acc = _checked_values("acceleration", a[:dim], MAX_ABS_ACCELERATION)
+    force = float(apf_force)
     if not math.isfinite(force) or force < 0.0:
         raise BadMessage("apf_force", f"must be finite and >= 0, got {force}")
+    if not 0 <= nanosec < 1_000_000_000:
+        raise BadMessage("header.stamp.nanosec", f"must be in [0, 1e9), got {nanosec}")
     return AgentSample(
-        agent_id=int(msg.agent_id),
-        role=int(msg.role),
-        status=int(msg.status),
-        step=int(msg.step),
-        t=_stamp(msg.header.stamp),
-        p=p,
-        v=v,
-        a=a,
+        agent_id=int(agent_id),
+        role=int(role),
+        status=int(status),
+        step=int(step),
+        t=sec + nanosec * 1e-9,
+        p=pos,
+        v=vel,
+        a=acc,
         apf_force=force,
     )
 

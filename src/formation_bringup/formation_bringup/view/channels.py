@@ -180,7 +180,7 @@ class ViewServer:
         The last message of a latched type is kept and sent again when a client subscribes
         (:meth:`resend_latched`), as a transient-local topic gives it to a late subscriber."""
         channel = self._ros_channels.get(topic) or self.add_topic(topic, msgtype)
-        channel.log(raw, log_time=log_time)
+        channel.base.log(raw, log_time, None)  # bytes as they are: the SDK's own call, no Python type dispatch
         self.stats.forwarded += 1
         if msgtype in LATCHED_TYPES:
             with self.lock:

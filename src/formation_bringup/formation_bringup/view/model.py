@@ -74,10 +74,11 @@ class Frame:
 
 @cache
 def _codec() -> tuple:
-    """rclpy's deserializer, the converters and the message classes (imported once, on first use:
-    importing this module needs no rclpy)."""
+    """The CDR reader of agent states, rclpy's deserializer, the converters and the message
+    classes (imported once, on first use: importing this module needs no rclpy)."""
     from rclpy.serialization import deserialize_message
 
+    from formation_bringup.view.cdr import agent_state_sample
     from formation_msgs.msg import (
         AffineTransform,
         AgentState,
@@ -89,6 +90,7 @@ def _codec() -> tuple:
     from formation_ros import convert
 
     return (
+        agent_state_sample,
         deserialize_message,
         convert,
         AffineTransform,
@@ -184,8 +186,8 @@ class SwarmModel:
         return frames
 
     def _ingest(self, topic: str, raw: bytes) -> None:
-        deserialize_message, convert, AffineTransform, AgentState, AgentStateArray = _codec()[:5]
-        NominalFormation, ObstacleArray, VirtualLeaderState = _codec()[5:]
+        agent_state_sample, deserialize_message, convert, AffineTransform, AgentState, AgentStateArray = _codec()[:6]
+        NominalFormation, ObstacleArray, VirtualLeaderState = _codec()[6:]
         if topic == names.CLOCK:  # only lockstep runs publish it
             self.lockstep = True
             return
@@ -211,8 +213,11 @@ class SwarmModel:
             for state in deserialize_message(raw, AgentStateArray).states:
                 self._add_state(convert.agent_state_from_msg(state, dim, max_id))
             return
-        if AGENT_STATE_TOPIC.match(topic):
-            self._add_state(convert.agent_state_from_msg(deserialize_message(raw, AgentState), dim, max_id))
+        if AGENT_STATE_TOPIC.match(topic):  # the hot path: read from the CDR bytes (view.cdr)
+            sample = agent_state_sample(raw, dim, max_id)
+            if sample is None:  # not little-endian plain CDR: rclpy decodes it
+                sample = convert.agent_state_from_msg(deserialize_message(raw, AgentState), dim, max_id)
+            self._add_state(sample)
             return
         if topic == names.VIRTUAL_LEADER:
             sample = convert.virtual_leader_from_msg(deserialize_message(raw, VirtualLeaderState), dim)
