@@ -153,6 +153,29 @@ def test_scene_metrics_and_a_sudden_obstacle():
     assert m["swarm"]["track_accuracy_pct"] == 100.0
 
 
+def test_metrics_counted_without_a_message():
+    """Nobody subscribes to ``/view/metrics``: no message is built, the accuracy so far counts the same."""
+    from formation_bringup.view.metrics import MetricsAccumulator
+    from formation_bringup.view.model import SwarmModel
+
+    model = SwarmModel()
+    model.ingest("/formation/nominal", _plan())
+    frames = []
+    for k in range(4):
+        for i, row in enumerate(NOMINAL, start=1):
+            off = [3.0, 0.0] if i == 3 and k in (1, 2) else [0.0, 0.0]  # 3 m > the 2 m tolerance
+            frames += model.ingest(f"/uav{i}/state", _state(i, k, 2 * row + [k, 0.0] + off))
+        frames += model.ingest("/formation/virtual_leader", _vl(k))
+        frames += model.ingest("/formation/affine", _affine(k, [k, 0.0]))
+    full, counted = MetricsAccumulator(), MetricsAccumulator()
+    for frame in frames:
+        m = full.update(frame)
+        assert counted.update(frame, message=False) is None
+    assert len(frames) == 4
+    assert (counted.within, counted.samples, counted.steps_seen) == (full.within, full.samples, full.steps_seen)
+    assert m["swarm"]["track_accuracy_pct"] == pytest.approx(100.0 * 10 / 12)
+
+
 def _entities(update):
     """SceneUpdate -> its entities (decoded back through the schema's own protobuf)."""
     import sys

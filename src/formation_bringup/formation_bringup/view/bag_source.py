@@ -117,7 +117,7 @@ class BagPlayer:
             if self.types[topic] in LATCHED_TYPES:
                 last_latched[topic] = i
             for frame in self.model.ingest(topic, raw):
-                self.view.metrics.update(frame)  # the accuracy so far includes the skipped steps
+                self.view.metrics.update(frame, message=False)  # the accuracy so far includes the skipped steps
                 self.view.scene_builder.update(frame)
         for i in sorted(last_latched.values()):
             topic, _, raw = self.messages[i]

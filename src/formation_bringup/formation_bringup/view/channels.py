@@ -208,7 +208,7 @@ class ViewServer:
         Over ``max_frame_rate`` the frame is held, not dropped: a newer frame replaces it (the
         replaced one is counted as skipped), and :meth:`flush_held` publishes it once the rate
         allows, so the newest step of a burst (the end of a flight) is always shown."""
-        message = self.metrics.update(frame)
+        message = self.metrics.update(frame, message=self.metrics_channel.has_sinks())
         now = time.monotonic()
         if not force and self.max_frame_rate > 0 and now - self._last_frame_wall < 1.0 / self.max_frame_rate:
             if self._held is not None:
@@ -234,9 +234,14 @@ class ViewServer:
     def _send_frame(self, frame: Frame, log_time: int, message, now: float) -> None:
         self._held = None
         self._last_frame_wall = now
-        self.scene.log(self.scene_builder.update(frame), log_time=log_time)
-        self.transforms.log(self.scene_builder.transforms(frame), log_time=log_time)
-        self.metrics_channel.log(message, log_time=log_time)
+        # a channel nobody subscribes to is not built (the SDK would drop it): the scene's
+        # obstacle deletions then count from the last scene sent, which is what clients saw
+        if self.scene.has_sinks():
+            self.scene.log(self.scene_builder.update(frame), log_time=log_time)
+        if self.transforms.has_sinks():
+            self.transforms.log(self.scene_builder.transforms(frame), log_time=log_time)
+        if message is not None and self.metrics_channel.has_sinks():
+            self.metrics_channel.log(message, log_time=log_time)
         self.stats.frames += 1
 
     def reset_derived(self, log_time: int) -> None:

@@ -95,7 +95,22 @@ class MetricsAccumulator:
     def reset(self) -> None:
         self.within = self.samples = self.steps_seen = 0
 
-    def update(self, frame: Frame) -> dict[str, Any]:
+    def _count(self, errors: list[float], tolerance: float) -> None:
+        self.steps_seen += 1
+        self.samples += len(errors)
+        self.within += sum(1 for e in errors if e <= tolerance)
+
+    def update(self, frame: Frame, message: bool = True) -> dict[str, Any] | None:
+        """Count the frame's samples into the accuracy so far; return its JSON message (``None``
+        when ``message`` is false: nobody subscribes to the metrics, only the count is kept)."""
+        if not message:
+            errors = [
+                float(np.linalg.norm(a.p - a.target))
+                for a in frame.agents
+                if a.target is not None and a.status not in ("CRASHED", "lost")
+            ]
+            self._count([e for e in errors if math.isfinite(e)], frame.tracking_tolerance)
+            return None
         alive = [a for a in frame.agents if a.status not in ("CRASHED", "lost")]
         pos = np.array([a.p for a in alive]).reshape(-1, 3)
         dist = np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=-1) if len(alive) else np.zeros((0, 0))
@@ -129,9 +144,7 @@ class MetricsAccumulator:
                     "speed": float(np.linalg.norm(a.v)),
                 }
             )
-        self.steps_seen += 1
-        self.samples += len(errors)
-        self.within += sum(1 for e in errors if e <= frame.tracking_tolerance)
+        self._count(errors, frame.tracking_tolerance)
         finite_dist = dist[np.isfinite(dist)] if dist.size else np.zeros(0)
         clearances = [x["obstacle_clearance"] for x in agents if x["obstacle_clearance"] is not None]
         statuses = [a.status for a in frame.agents]

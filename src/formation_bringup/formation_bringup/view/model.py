@@ -3,7 +3,8 @@
 A :class:`SwarmModel` is fed ``(topic, raw CDR bytes)`` pairs -- from the live ROS graph or
 from a bag, the same way -- and decodes the few types it draws with the generated rclpy
 classes (``rclpy.serialization.deserialize_message``) and the validating converters of
-``formation_ros.convert``. It emits the :class:`Frame` of step k once the affine planner's
+``formation_ros.convert``; the agent states, most of the traffic, are read straight from their
+CDR bytes (:mod:`.cdr`, the same validation). It emits the :class:`Frame` of step k once the affine planner's
 ``AffineTransform``, the virtual leader's sample and every agent's state of step k have
 arrived (in lockstep they all come; messages of different publishers may arrive in any
 order), or, failing that (a lost agent), when ``lost_after`` seconds of later steps have

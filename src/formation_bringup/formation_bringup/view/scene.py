@@ -23,6 +23,7 @@ scenarios). One ``foxglove.SceneUpdate`` per frame replaces these entities:
 from __future__ import annotations
 
 import math
+from functools import cache
 
 import numpy as np
 from foxglove.messages import (
@@ -59,7 +60,9 @@ def colour_of(agent: AgentView) -> tuple[float, float, float]:
     return STATUS_COLOURS.get(agent.status, ROLE_COLOURS.get(agent.role, (1.0, 1.0, 1.0)))
 
 
+@cache
 def _c(rgb: tuple[float, float, float], a: float = 1.0) -> Color:
+    """The colour (one object per colour: the primitives copy it)."""
     return Color(r=rgb[0], g=rgb[1], b=rgb[2], a=a)
 
 
