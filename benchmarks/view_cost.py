@@ -6,7 +6,7 @@ client, subprotocol ``foxglove.sdk.v1``, subscribed to the channels of the shipp
 agents' states, or to every channel the view advertises), at the agents' rate (10 Hz). Measured: the view
 process's CPU (user + system over all its threads, /proc/<pid>/stat) from the client's first
 scene message + 2 s to its last scene message (steady state: start-up and shutdown excluded),
-as a share of one core; what the client received; the SDK's
+as a share of one core, in total and per thread (/proc/<pid>/task); what the client received; the SDK's
 slow-client reports; and the track accuracy of both flights (metrics.json). Real-time flights
 take the CPU they get on a shared machine: both runs record the load average.
 """
@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import socket
 import subprocess
 import sys
@@ -47,6 +48,34 @@ def _view_pid(domain: int) -> int | None:
         if b"view" in argv and b"--domain" in argv and str(domain).encode() in argv and b"--port" in argv:
             return int(entry.name)
     return None
+
+
+def _thread_cpu(pid: int) -> dict[str, tuple[str, float]]:
+    """thread id -> (thread name, user + system CPU so far [s]) of every thread of ``pid``."""
+    out = {}
+    tick = os.sysconf("SC_CLK_TCK")
+    try:
+        tasks = list(Path(f"/proc/{pid}/task").iterdir())
+    except OSError:
+        return out
+    for task in tasks:
+        try:
+            text = (task / "stat").read_text()
+        except OSError:
+            continue
+        fields = text.rsplit(")", 1)[1].split()
+        out[task.name] = (text[text.index("(") + 1 : text.rindex(")")], (int(fields[11]) + int(fields[12])) / tick)
+    return out
+
+
+def _by_thread_name(first: dict, last: dict, seconds: float) -> dict[str, float]:
+    """% of a core per thread name, its numbers dropped (``dds.udp.7412`` -> ``dds.udp``): threads of
+    one kind summed (the SDK's workers, Fast DDS's receivers)."""
+    out: dict[str, float] = {}
+    for tid, (name, cpu) in last.items():
+        kind = re.sub(r"([.\-]\d+)+$", "", name)
+        out[kind] = out.get(kind, 0.0) + 100.0 * (cpu - first.get(tid, (name, 0.0))[1]) / seconds
+    return dict(sorted(out.items(), key=lambda kv: -kv[1]))
 
 
 def _free_port() -> int:
@@ -104,7 +133,7 @@ def _viewed_flight(cmd, env_of, scenario: Path, run_dir: Path, domain: int, cpu_
     port = _free_port()
     viewed = _launch(cmd, scenario, run_dir, domain, env_of(domain), ["--view", str(port)])
     client = FoxgloveClient(f"ws://127.0.0.1:{port}", wanted)
-    samples: list[tuple[float, float]] = []
+    samples: list[tuple[float, float, dict]] = []
     stop = threading.Event()
 
     def sample() -> None:
@@ -113,7 +142,7 @@ def _viewed_flight(cmd, env_of, scenario: Path, run_dir: Path, domain: int, cpu_
             pid = pid or _view_pid(domain)
             cpu = cpu_of(pid) if pid else None
             if cpu is not None:
-                samples.append((time.monotonic(), cpu))
+                samples.append((time.monotonic(), cpu, _thread_cpu(pid)))
             time.sleep(0.25)
 
     sampler = threading.Thread(target=sample, daemon=True)
@@ -142,10 +171,11 @@ def _viewed_flight(cmd, env_of, scenario: Path, run_dir: Path, domain: int, cpu_
         res.update(_accuracy(run_dir))
     # steady state: from 2 s after the first scene (start-up, discovery, schema building done) to
     # the last scene (the flight's end; the view's and the swarm's shutdown excluded)
-    window = [(t, c) for t, c in samples if first_scene is not None and first_scene + 2.0 <= t <= last_scene]
+    window = [s for s in samples if first_scene is not None and first_scene + 2.0 <= s[0] <= last_scene]
     if len(window) >= 2:
-        (t0, c0), (t1, c1) = window[0], window[-1]
+        (t0, c0, threads0), (t1, c1, threads1) = window[0], window[-1]
         res["view_cpu_pct_of_core"] = 100.0 * (c1 - c0) / (t1 - t0)
+        res["view_threads_pct_of_core"] = _by_thread_name(threads0, threads1, t1 - t0)
         res["window_s"] = t1 - t0
     res["client_messages"] = len(client.messages)
     res["client_scene_messages"] = sum(1 for m in client.messages if m.topic == "/view/scene")
@@ -192,6 +222,13 @@ def report_view(v: dict, fmt) -> tuple[list[str], list[tuple[str, str, bool | No
             f"{fmt(w['load_after'][0], 1)} |"
         )
     lines += [""]
+    for name, w in viewed.items():
+        threads = w.get("view_threads_pct_of_core")
+        if threads:
+            parts = ", ".join(f"`{t}` {fmt(pct, 1)}" for t, pct in list(threads.items())[:4])
+            lines.append(f"View CPU by thread ({name}), % of a core: {parts} (`python`: the main thread, where")
+            lines.append("rclpy's executor calls the view's callbacks; `dds.*`: Fast DDS; `tokio-*`: the SDK.")
+            lines.append("")
     targets = []
     for name, w in viewed.items():
         cpu = w.get("view_cpu_pct_of_core")

@@ -8,7 +8,9 @@ The bag's messages (any bag of ``formation record`` / ``formation launch --recor
 WebSocket client connected (the benchmark's ``layout`` or ``everything`` client); topics the live
 view would not subscribe to (on-demand topics no client watches) are skipped, as live. One frame
 per step (the rate cap off, as a 10 Hz real-time flight). Printed: CPU seconds of the whole process
-(``time.process_time``: the SDK's threads too) per pass over the bag, median of ``--repeats``;
+(``time.process_time``: the SDK's threads too) per pass over the bag, median and minimum of
+``--repeats`` (on a loaded machine a process's CPU time per operation grows too: the minimum is
+the least disturbed);
 ``--profile`` adds a cProfile (timer ``time.process_time``) of the passes. What rclpy and Fast DDS
 cost to receive the topics is not in it (``benchmarks/view_cost.py`` measures the live process).
 """
@@ -85,7 +87,8 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"{args.bag} ({len(messages)} messages, {steps} steps), {args.client} client: "
         f"{statistics.median(cpu):.4f} s CPU per pass (median of {args.repeats}; "
-        f"{1e3 * statistics.median(cpu) / max(steps, 1):.2f} ms per step); client received {len(client.messages)}"
+        f"{1e3 * statistics.median(cpu) / max(steps, 1):.2f} ms per step; least disturbed pass "
+        f"{1e3 * min(cpu) / max(steps, 1):.2f} ms per step); client received {len(client.messages)}"
     )
     client.close()
     view.stop()
