@@ -7,10 +7,11 @@ The bag's messages (any bag of ``formation record`` / ``formation launch --recor
 ``view/ros_source.py``'s subscription callback does per message -- into a server with one
 WebSocket client connected (the benchmark's ``layout`` or ``everything`` client); topics the live
 view would not subscribe to (on-demand topics no client watches) are skipped, as live. One frame
-per step (the rate cap off, as a 10 Hz real-time flight). Printed: CPU seconds of the whole process
-(``time.process_time``: the SDK's threads too) per pass over the bag, median and minimum of
-``--repeats`` (on a loaded machine a process's CPU time per operation grows too: the minimum is
-the least disturbed);
+per step (the rate cap off, as a 10 Hz real-time flight). Printed: CPU seconds of the calling thread
+(``time.thread_time``: the view's own code, as the live view's main thread runs it; not the SDK's
+serving threads nor the test client's, which run in threads of their own) per pass over the bag,
+median and minimum of ``--repeats`` (on a loaded machine CPU time per operation grows too: the
+minimum is the least disturbed);
 ``--profile`` adds a cProfile (timer ``time.process_time``) of the passes. What rclpy and Fast DDS
 cost to receive the topics is not in it (``benchmarks/view_cost.py`` measures the live process).
 """
@@ -73,13 +74,13 @@ def main(argv: list[str] | None = None) -> int:
 
     one_pass()  # warm-up: imports, codecs
     profile = cProfile.Profile(time.process_time) if args.profile else None
-    cpu = []
+    cpu = []  # this thread's CPU: the view's own code, as the live main thread runs it
     for _ in range(args.repeats):
         if profile:
             profile.enable()
-        c0 = time.process_time()
+        c0 = time.thread_time()
         model = one_pass()
-        cpu.append(time.process_time() - c0)
+        cpu.append(time.thread_time() - c0)
         if profile:
             profile.disable()
     time.sleep(0.5)
