@@ -97,6 +97,11 @@ def _launch(cmd: list[str], scenario: Path, out: Path, domain: int, env: dict, e
     )
 
 
+#: a viewed run whose client got fewer scenes than this share of the flight's steps is degraded
+#: (the view handled fewer messages than the flight sent): its CPU is reported, not judged
+DEGRADED_SHARE = 0.95
+
+
 def layout_topics(topic: str) -> bool:
     """What the shipped layout shows (scene, transforms, metrics) and the agents' state channels."""
     return topic.startswith("/view/") or (topic.startswith("/uav") and topic.endswith("/state"))
@@ -229,6 +234,19 @@ def report_view(v: dict, fmt) -> tuple[list[str], list[tuple[str, str, bool | No
             lines.append(f"View CPU by thread ({name}), % of a core: {parts} (`python`: the main thread, where")
             lines.append("rclpy's executor calls the view's callbacks; `dds.*`: Fast DDS; `tokio-*`: the SDK.")
             lines.append("")
+    steps = round(v["duration_s"] / 0.1)  # the 10 Hz flight's steps: one scene each when the view keeps up
+    degraded = {
+        name: w.get("client_scene_messages", 0)
+        for name, w in viewed.items()
+        if w.get("client_scene_messages", 0) < DEGRADED_SHARE * steps
+    }
+    for name, scenes in degraded.items():
+        lines.append(
+            f"The *{name}* run is degraded: its client got {scenes} of the flight's {steps} scenes (the loaded "
+            "machine starved the flight or the view, and best-effort readers dropped the rest), so the view "
+            "handled fewer messages than a 10 Hz flight sends; its CPU figure is not judged against the target."
+        )
+        lines.append("")
     targets = []
     for name, w in viewed.items():
         cpu = w.get("view_cpu_pct_of_core")
@@ -236,8 +254,8 @@ def report_view(v: dict, fmt) -> tuple[list[str], list[tuple[str, str, bool | No
         targets.append(
             (
                 f"view serving 7 aircraft at 10 Hz to one client ({name}): < 5 % of a core",
-                f"{fmt(cpu, 1)} %",
-                None if cpu is None else cpu < 5.0,
+                f"{fmt(cpu, 1)} %" + (f" (degraded: {degraded[name]} of {steps} scenes)" if name in degraded else ""),
+                None if cpu is None or name in degraded else cpu < 5.0,
             )
         )
         targets.append(
