@@ -3,7 +3,8 @@
 A :class:`SwarmModel` is fed ``(topic, raw CDR bytes)`` pairs -- from the live ROS graph or
 from a bag, the same way -- and decodes the few types it draws with the generated rclpy
 classes (``rclpy.serialization.deserialize_message``) and the validating converters of
-``formation_ros.convert``. It emits the :class:`Frame` of step k once the affine planner's
+``formation_ros.convert``; the agent states, most of the traffic, are read straight from their
+CDR bytes (:mod:`.cdr`, the same validation). It emits the :class:`Frame` of step k once the affine planner's
 ``AffineTransform``, the virtual leader's sample and every agent's state of step k have
 arrived (in lockstep they all come; messages of different publishers may arrive in any
 order), or, failing that (a lost agent), when ``lost_after`` seconds of later steps have
@@ -74,10 +75,11 @@ class Frame:
 
 @cache
 def _codec() -> tuple:
-    """rclpy's deserializer, the converters and the message classes (imported once, on first use:
-    importing this module needs no rclpy)."""
+    """The CDR reader of agent states, rclpy's deserializer, the converters and the message
+    classes (imported once, on first use: importing this module needs no rclpy)."""
     from rclpy.serialization import deserialize_message
 
+    from formation_bringup.view.cdr import agent_state_sample
     from formation_msgs.msg import (
         AffineTransform,
         AgentState,
@@ -89,6 +91,7 @@ def _codec() -> tuple:
     from formation_ros import convert
 
     return (
+        agent_state_sample,
         deserialize_message,
         convert,
         AffineTransform,
@@ -184,8 +187,8 @@ class SwarmModel:
         return frames
 
     def _ingest(self, topic: str, raw: bytes) -> None:
-        deserialize_message, convert, AffineTransform, AgentState, AgentStateArray = _codec()[:5]
-        NominalFormation, ObstacleArray, VirtualLeaderState = _codec()[5:]
+        agent_state_sample, deserialize_message, convert, AffineTransform, AgentState, AgentStateArray = _codec()[:6]
+        NominalFormation, ObstacleArray, VirtualLeaderState = _codec()[6:]
         if topic == names.CLOCK:  # only lockstep runs publish it
             self.lockstep = True
             return
@@ -211,8 +214,11 @@ class SwarmModel:
             for state in deserialize_message(raw, AgentStateArray).states:
                 self._add_state(convert.agent_state_from_msg(state, dim, max_id))
             return
-        if AGENT_STATE_TOPIC.match(topic):
-            self._add_state(convert.agent_state_from_msg(deserialize_message(raw, AgentState), dim, max_id))
+        if AGENT_STATE_TOPIC.match(topic):  # the hot path: read from the CDR bytes (view.cdr)
+            sample = agent_state_sample(raw, dim, max_id)
+            if sample is None:  # not little-endian plain CDR: rclpy decodes it
+                sample = convert.agent_state_from_msg(deserialize_message(raw, AgentState), dim, max_id)
+            self._add_state(sample)
             return
         if topic == names.VIRTUAL_LEADER:
             sample = convert.virtual_leader_from_msg(deserialize_message(raw, VirtualLeaderState), dim)
