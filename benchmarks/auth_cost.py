@@ -2,14 +2,18 @@
 
 * per message: signing (``formation_ros.auth.Signer.sign``: serialise, Ed25519 sign, splice) and
   verifying (``Guard.admit`` on the wire bytes: signature, role, sequence, age, then
-  deserialise as the subscription does), for an AgentState and an AffineTransform; also the
-  refusal of an unsigned message (what a flood costs a receiver per message);
+  deserialise as the subscription does), for an AgentState and an AffineTransform; the bare
+  Ed25519 sign and verify of the ``cryptography`` package on the same bytes (the floor); a
+  lockstep re-send of an unchanged message (``SignedPublisher.publish`` with the key of the one
+  before: its bytes again) and a receiver's refusal of that copy; the refusal of an unsigned
+  message (what a flood costs a receiver per message);
 * per flight: ``formation launch`` of the same scenario signed (default) and ``--insecure`` in
   the same run, lockstep steps per second and (real time) the agent processes' CPU.
 """
 
 from __future__ import annotations
 
+import os
 import statistics
 import tempfile
 import time
@@ -29,7 +33,7 @@ def _per_call_us(fn, n: int) -> float:
 
 def bench_messages(n: int = 2000) -> dict:
     """Sign / verify / refuse-unsigned CPU time per message [us]."""
-    from formation_ros.auth import Guard, Signer, signed_part
+    from formation_ros.auth import Guard, SignedPublisher, Signer, guarded, signed_part
     from formation_ros.keys import create_keystore, load_private_key, load_roster, private_key_path, swarm_members
     from rclpy.serialization import deserialize_message, serialize_message
 
@@ -60,8 +64,23 @@ def bench_messages(n: int = 2000) -> dict:
                     [0.0] * 2,
                 )
             wires = [signer.sign(msg) for _ in range(n)]
-            guard = Guard(topic, roster, None)
+            # no age limit: on the loaded machine the last wires are verified seconds after signing
+            guard = Guard(topic, roster, None, max_age=1e9)
             it = iter(wires * 5)
+            key = load_private_key(private_key_path(tmp, sender))  # the bare Ed25519 operations (the floor)
+            part = signed_part(wires[0])
+            signature = wires[0][len(wires[0]) - 64 - (wires[0][3] & 3) : len(wires[0]) - (wires[0][3] & 3)]
+            public = key.public_key()
+
+            class Sink:
+                def publish(self, raw: bytes) -> None:
+                    pass
+
+            resender = SignedPublisher(Sink(), signer)
+            resender.publish(msg, key=1)
+            copy_guard = Guard(topic, roster, None, max_age=1e9)
+            on_copy = guarded(lambda m: None, copy_guard, cls)
+            on_copy(wires[-1], {})  # accepted once; its copies are refused undecoded
 
             def verify(guard=guard, it=it, cls=cls) -> None:
                 wire = next(it)
@@ -75,6 +94,12 @@ def bench_messages(n: int = 2000) -> dict:
                 "deserialize_us": _per_call_us(lambda cls=cls, plain=plain: deserialize_message(plain, cls), n),
                 "sign_us": _per_call_us(lambda signer=signer, msg=msg: signer.sign(msg), n),
                 "verify_us": _per_call_us(verify, n),
+                "ed25519_sign_us": _per_call_us(lambda key=key, part=part: key.sign(part), n),
+                "ed25519_verify_us": _per_call_us(
+                    lambda public=public, signature=signature, part=part: public.verify(signature, part), n
+                ),
+                "resend_unchanged_us": _per_call_us(lambda r=resender, msg=msg: r.publish(msg, key=1), n),
+                "refuse_copy_us": _per_call_us(lambda on_copy=on_copy, w=wires[-1]: on_copy(w, {}), n),
                 "refuse_unsigned_us": _per_call_us(lambda unsigned=unsigned: signed_part(unsigned), n),
             }
     return out
@@ -87,16 +112,25 @@ def bench_flights(run_launch, write_scenario, base_domain: int, workdir: Path, d
     k = 0
     for mode in ("lockstep", "realtime"):
         for label, extra in (("signed", []), ("insecure", ["--insecure"])):
+            load_before = list(os.getloadavg())
             res = run_launch(path, workdir / f"auth-{mode}-{label}", base_domain + k, mode, timeout=300, extra=extra)
             k += 1
             m = res.get("metrics", {})
-            entry = {"returncode": res.get("returncode"), "load_during": res.get("load_during")}
+            entry = {
+                "returncode": res.get("returncode"),
+                "load_before": load_before,
+                "load_during": res.get("load_during"),
+            }
             if m.get("wall_time_s"):
+                entry["steps"] = m["steps"]
                 entry["steps_per_s"] = m["steps"] / m["wall_time_s"]
                 entry["track_accuracy_pct"] = m.get("track_accuracy_pct")
                 entry["collisions"] = m.get("collisions")
             if "agent_cpu" in res:
                 entry["agent_cores"] = res["agent_cpu"]["cores"]
+                entry["agent_cpu_s"] = res["agent_cpu"]["cpu_s"]
+            if res.get("tree_cpu_s") is not None:
+                entry["all_cpu_s"] = res["tree_cpu_s"]  # every process of the flight, start-up included
             out[f"{mode}_{label}"] = entry
     return out
 
@@ -105,35 +139,50 @@ def report_lines(res: dict) -> list[str]:
     """The ``auth`` section of docs/benchmarks.md."""
     lines = ["## Signed messages", ""]
     add = lines.append
-    add("Command: `python benchmarks/run.py --sections auth` (`benchmarks/auth_cost.py`). Per message: CPU time of")
-    add("`Signer.sign` (serialise with a placeholder, Ed25519 sign, splice the signature in) and of a receiver's")
-    add("check (deserialise the wire bytes, `Guard.admit`: signature, role, sequence, age), medians of 5 x 2000.")
+    add(
+        "Command: `python benchmarks/run.py --sections auth --domain 150` (`benchmarks/auth_cost.py`, normal priority)."
+    )
+    add("Per message, CPU time [us], medians of 5 x 2000: `Signer.sign` (serialise with a placeholder, Ed25519")
+    add("sign, splice the signature in); a receiver's check (deserialise the wire bytes, `Guard.admit`: signature,")
+    add("role, sequence, age); the bare Ed25519 sign / verify of `cryptography` on the same bytes (the floor of")
+    add("both); a lockstep re-send of an unchanged message (its bytes again, `auth.REUSE_MAX_AGE`) and a")
+    add("receiver's refusal of that copy (undecoded); the refusal of an unsigned message.")
     add("")
     add(
-        "| message | signed size [B] | serialise [us] | deserialise [us] | sign [us] | verify [us] "
-        "| refuse unsigned [us] |"
+        "| message | signed size [B] | serialise | deserialise | sign | verify | Ed25519 sign | Ed25519 verify "
+        "| re-send unchanged | refuse copy | refuse unsigned |"
     )
-    add("|---|---|---|---|---|---|---|")
+    add("|---|---|---|---|---|---|---|---|---|---|---|")
     for label, e in res.get("messages", {}).items():
         add(
             f"| {label} | {e['bytes_signed']} | {e['serialize_us']:.1f} | {e['deserialize_us']:.1f} | "
-            f"{e['sign_us']:.1f} | {e['verify_us']:.1f} | {e['refuse_unsigned_us']:.2f} |"
+            f"{e['sign_us']:.1f} | {e['verify_us']:.1f} | {e.get('ed25519_sign_us', float('nan')):.1f} | "
+            f"{e.get('ed25519_verify_us', float('nan')):.1f} | {e.get('resend_unchanged_us', float('nan')):.1f} | "
+            f"{e.get('refuse_copy_us', float('nan')):.2f} | {e['refuse_unsigned_us']:.2f} |"
         )
     flights = res.get("flights")
     if flights:
         add("")
-        add("Flights of the same generated 7-agent scenario in the same run, signed (default) and `--insecure`;")
-        add("measured on the shared, loaded two-core machine (load average in the last column).")
+        add("Flights of the same generated 7-agent scenario in the same run, signed (default) and `--insecure`,")
+        add("one after the other; measured on the shared, loaded two-core machine (load average, 1 min, before")
+        add("and after each flight). CPU: the agent processes' user + system seconds over their lifetime")
+        add("(/proc/PID/stat, start-up included; cores = seconds / their span), and every process of the flight.")
         add("")
-        add("| run | steps/s | agent processes' CPU [cores] | accuracy [%] | collisions | load (1 min) |")
-        add("|---|---|---|---|---|---|")
+        add(
+            "| run | steps/s | agents' CPU [s] | agents' CPU [cores] | all processes' CPU [s] | accuracy [%] "
+            "| collisions | load before / after |"
+        )
+        add("|---|---|---|---|---|---|---|---|")
         for key, e in flights.items():
             sps = f"{e['steps_per_s']:.1f}" if "steps_per_s" in e else "-"
             cores = f"{e['agent_cores']:.2f}" if "agent_cores" in e else "-"
-            load = e.get("load_during") or ["-"]
+            agent_s = f"{e['agent_cpu_s']:.1f}" if "agent_cpu_s" in e else "-"
+            all_s = f"{e['all_cpu_s']:.1f}" if "all_cpu_s" in e else "-"
+            before = (e.get("load_before") or ["-"])[0]
+            after = (e.get("load_during") or ["-"])[0]
             add(
-                f"| {key} | {sps} | {cores} | {e.get('track_accuracy_pct', '-')} | {e.get('collisions', '-')} | "
-                f"{load[0]} |"
+                f"| {key} | {sps} | {agent_s} | {cores} | {all_s} | {e.get('track_accuracy_pct', '-')} | "
+                f"{e.get('collisions', '-')} | {before} / {after} |"
             )
     add("")
     return lines

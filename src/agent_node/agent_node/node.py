@@ -821,8 +821,25 @@ class AgentNode(Node):
             self.publish_command()
         else:
             self.publish_state()
-            if self._previous_state is not None:
+            if self._previous_state is not None and self._a_neighbour_may_lag():
                 self.pub_state.publish(self._previous_state)
+
+    def _a_neighbour_may_lag(self) -> bool:
+        """Lockstep: whether an agent may still be at the step before this one and need this
+        agent's state of it (re-sent then, see :meth:`publish_state`). Not once every other agent
+        the latest virtual-leader sample listed has been heard at this agent's step: they are all
+        past it (the virtual leader and the monitor have the state of that step already, since
+        this agent stepped on a virtual-leader sample that counted it). Re-sending it anyway cost
+        every receiver one more signature check per re-send (docs/benchmarks.md, "Signed
+        messages")."""
+        if self.leaderless is not None:
+            listed = self.leaderless_listed
+        else:
+            latest = self.vl_inbox.latest.get("vl")
+            if latest is None:
+                return True
+            listed = latest[2][1]
+        return not self.states.have_all(self.step_k, [a for a in listed if a != self.agent_id])
 
     # ------------------------------------------------------------------ outputs
     def publish_state(self, degraded: bool = False, t: float | None = None) -> None:
@@ -859,7 +876,10 @@ class AgentNode(Node):
             a=c.a,
             apf_force=c.apf_force,
         )
-        self.pub_state.publish(self._state_msg)
+        # Lockstep: a re-send of the same state (the same step, status, role and numbers) goes out
+        # as the bytes signed for it, which receivers that have it refuse undecoded (auth.REUSE_MAX_AGE)
+        key = None if self.realtime else (status, self._state_msg.role, self.step_k, t, *c.p, *c.v, *c.a, c.apf_force)
+        auth.publish(self.pub_state, self._state_msg, key)
         if self.inputs is not None:  # the other agents of this process get it without DDS
             self.inputs.publish_local(self._state_msg)
         if self.realtime or self.plant != "external":  # lockstep external: publish_command only
@@ -877,7 +897,7 @@ class AgentNode(Node):
         u = np.concatenate((u, np.zeros(3 - self.dim)))
         a = self._cmd_msg.acceleration
         a.x, a.y, a.z = (float(x) for x in u)
-        self.pub_cmd.publish(self._cmd_msg)
+        auth.publish(self.pub_cmd, self._cmd_msg, None if self.realtime else (t, a.x, a.y, a.z))
 
 
 def main(args: list[str] | None = None) -> int:

@@ -48,7 +48,7 @@ from __future__ import annotations
 import os
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -206,13 +206,11 @@ def signed_part(wire: bytes) -> bytes | None:
     return wire[: end - SIGNATURE_TAIL] + _length(wire, 0)
 
 
-def sign_wire(msg: Any, key: Ed25519PrivateKey) -> bytes:
-    """Serialise ``msg`` (its ``auth`` filled but for the signature), sign, and return the wire
-    bytes with the signature in place; ``msg.auth.signature`` is set to the same signature.
-
-    rmw_fastrtps sizes a serialised message by its size estimate, so the bytes after the data
-    are undefined too; the end of the data is found by serialising with a fresh random
-    placeholder signature, which ends the data."""
+def _signable(msg: Any) -> tuple[bytes, bytes, int]:
+    """``(body, raw, pad)``: ``msg`` serialised with a fresh random placeholder signature (which
+    ends the data: rmw_fastrtps sizes a serialised message by its size estimate, so the bytes
+    after the data are undefined), and ``body``, the bytes the signature covers without the
+    empty signature's length (the encapsulation's padding bits set for the 64-byte signature)."""
     placeholder = os.urandom(64)
     msg.auth.signature = placeholder
     raw = serialize_message(msg)
@@ -220,10 +218,27 @@ def sign_wire(msg: Any, key: Ed25519PrivateKey) -> bytes:
     if at < 8 or raw[at - 4 : at] != _length(raw, 64):
         raise ValueError(f"{type(msg).__name__}: auth.signature must be the message's last field")
     pad = (-(at + 64)) % 4
-    body = raw[:3] + bytes([(raw[3] & ~0x3) | pad]) + raw[4 : at - 4]
+    return raw[:3] + bytes([(raw[3] & ~0x3) | pad]) + raw[4 : at - 4], raw, pad
+
+
+def sign_wire(msg: Any, key: Ed25519PrivateKey) -> bytes:
+    """Serialise ``msg`` (its ``auth`` filled but for the signature), sign, and return the wire
+    bytes with the signature in place; ``msg.auth.signature`` is set to the same signature."""
+    body, raw, pad = _signable(msg)
     signature = key.sign(body + _length(raw, 0))
     msg.auth.signature = signature
     return body + _length(raw, 64) + signature + bytes(pad)
+
+
+#: A message its publisher marks unchanged (:meth:`SignedPublisher.publish` with the ``key`` of the
+#: one before) goes out within this long of its signature as the very bytes signed then [s]: a
+#: lockstep agent re-sends its current state every resend_period (0.25 s) while it waits, and a
+#: receiver that already accepted those bytes refuses the copy with a dictionary look-up instead
+#: of decoding and verifying it again. A copy is a silent duplicate there, so it does not count
+#: as hearing its sender; the bound keeps a fresh signature at least every REUSE_MAX_AGE +
+#: resend_period (0.55 s) from an agent that waits, below the stack's agent liveness timeouts
+#: (the virtual leader's agent_timeout, 3 s).
+REUSE_MAX_AGE = 0.3
 
 
 class Signer:
@@ -256,12 +271,38 @@ class SignedPublisher:
     def __init__(self, publisher: Any, signer: Signer) -> None:
         self._publisher = publisher
         self._signer = signer
+        #: the last message published: (its key, wire bytes, sequence, stamp_ns, signature)
+        self._last: tuple[Hashable, bytes, int, int, bytes] | None = None
+        self.reused = 0  # messages published as the bytes of the one before
 
-    def publish(self, msg: Any) -> None:
-        self._publisher.publish(self._signer.sign(msg))  # the serialised, signed bytes
+    def publish(self, msg: Any, key: Hashable | None = None) -> None:
+        """Sign ``msg`` and publish it. ``key``: what identifies its content (equal keys: equal
+        messages, the caller's promise; the bytes cannot tell, since CDR alignment padding is
+        left uninitialised). When it equals the last message's key and that one was signed
+        within :data:`REUSE_MAX_AGE`, the last message's bytes go out again and ``msg.auth`` is
+        set to its sender, sequence, stamp and signature: no new signature."""
+        last = self._last
+        if key is not None and last is not None and last[0] == key and time.time_ns() - last[3] <= REUSE_MAX_AGE * 1e9:
+            auth = msg.auth
+            auth.sender, auth.sequence, auth.stamp_ns, auth.signature = self._signer.name, last[2], last[3], last[4]
+            self.reused += 1
+            self._publisher.publish(last[1])
+            return
+        wire = self._signer.sign(msg)
+        auth = msg.auth
+        self._last = None if key is None else (key, wire, int(auth.sequence), int(auth.stamp_ns), bytes(auth.signature))
+        self._publisher.publish(wire)  # the serialised, signed bytes
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._publisher, name)
+
+
+def publish(pub: Any, msg: Any, key: Hashable | None = None) -> None:
+    """``pub.publish(msg)``, with ``key`` (:meth:`SignedPublisher.publish`) when ``pub`` signs."""
+    if key is not None and isinstance(pub, SignedPublisher):
+        pub.publish(msg, key)
+    else:
+        pub.publish(msg)
 
 
 def publisher(node: Node, msg_type: type, topic: str, qos_profile: QoSProfile) -> Any:

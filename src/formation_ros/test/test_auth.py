@@ -339,3 +339,42 @@ def test_a_guarded_callback_drains_the_reader_history_and_finds_the_genuine_samp
     assert len(history) == 10  # at most DRAIN taken per callback: the executor serves the others
     on_message(junk, {})
     assert not history and g.refused_undecoded == auth_module.DRAIN + 11
+
+
+def test_an_unchanged_message_republished_soon_goes_out_as_the_same_bytes(store: Path, monkeypatch) -> None:
+    """A lockstep re-send of an unchanged sample (the same key) within REUSE_MAX_AGE is the very
+    signed message again (no new signature; a receiver that has it refuses it undecoded and
+    silently); a changed sample, one without a key, or one republished later than REUSE_MAX_AGE
+    is signed anew and accepted."""
+
+    class Wire:
+        def __init__(self) -> None:
+            self.sent: list[bytes] = []
+
+        def publish(self, raw: bytes) -> None:
+            self.sent.append(raw)
+
+    out = Wire()
+    pub = auth_module.SignedPublisher(out, signer(store, "uav3"))
+    g, sink = guard(store, names.agent_state(3))
+    got: list[int] = []
+    on_message = auth_module.guarded(lambda m: got.append(int(m.step)), g, AgentState)
+    msg = state(3, step=1)
+    pub.publish(msg, key=1)
+    pub.publish(msg, key=1)  # the re-send, at once
+    assert out.sent[0] == out.sent[1] and pub.reused == 1
+    assert bytes(msg.auth.signature) == out.sent[0][-64:]
+    msg.step = 2
+    pub.publish(msg, key=2)  # changed: signed anew
+    pub.publish(msg)  # no key: signed anew
+    assert len(set(out.sent)) == 3 and pub.reused == 1
+    pub.publish(msg, key=2)
+    real_ns = time.time_ns
+    later = real_ns() + int((auth_module.REUSE_MAX_AGE + 0.1) * 1e9)  # within MAX_FUTURE of the receiver
+    monkeypatch.setattr(time, "time_ns", lambda: later)
+    pub.publish(msg, key=2)  # unchanged, but its last signature is older than REUSE_MAX_AGE: a fresh one
+    monkeypatch.setattr(time, "time_ns", real_ns)
+    assert len(out.sent) == 6 and len(set(out.sent)) == 5 and pub.reused == 1
+    for raw in out.sent:
+        on_message(raw, {})
+    assert got == [1, 2, 2, 2, 2] and sink.reports == [] and g.refused_undecoded == 1
