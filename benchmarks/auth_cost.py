@@ -178,39 +178,69 @@ def report_lines(res: dict) -> list[str]:
             cores = f"{e['agent_cores']:.2f}" if "agent_cores" in e else "-"
             agent_s = f"{e['agent_cpu_s']:.1f}" if "agent_cpu_s" in e else "-"
             all_s = f"{e['all_cpu_s']:.1f}" if "all_cpu_s" in e else "-"
-            before = (e.get("load_before") or ["-"])[0]
-            after = (e.get("load_during") or ["-"])[0]
+            before, after = _load(e.get("load_before")), _load(e.get("load_during"))
+            acc = e.get("track_accuracy_pct")
+            acc_s = f"{acc:.1f}" if isinstance(acc, (int, float)) else "-"
             add(
-                f"| {key} | {sps} | {agent_s} | {cores} | {all_s} | {e.get('track_accuracy_pct', '-')} | "
+                f"| {key} | {sps} | {agent_s} | {cores} | {all_s} | {acc_s} | "
                 f"{e.get('collisions', '-')} | {before} / {after} |"
             )
     add("")
     return lines
 
 
+def _load(load: list[float] | None) -> str:
+    return f"{load[0]:.1f}" if load else "-"
+
+
+#: A real-time flight that stepped slower than this share of its 10 Hz kept no real-time loop:
+#: its CPU is no measure of the signing cost (the machine was starved).
+REALTIME_KEPT = 0.9
+#: Two flights whose 1-min load averages before them differ by more than this factor flew on
+#: different machines, in effect: their ratio is not judged.
+LOAD_SPREAD = 1.25
+
+
+def _comparable(a: dict, b: dict) -> bool:
+    la, lb = (a.get("load_before") or [0.0])[0], (b.get("load_before") or [0.0])[0]
+    return min(la, lb) > 0 and max(la, lb) / min(la, lb) <= LOAD_SPREAD
+
+
 def targets(res: dict) -> list[tuple[str, str, bool | None]]:
     """The targets of signed messages (the same run's signed and ``--insecure`` flights):
-    < 10 % more agent CPU in real time, < 10 % fewer lockstep steps per second."""
+    < 10 % more agent CPU in real time, < 10 % fewer lockstep steps per second. Not judged
+    (None) when a real-time flight did not keep its rate or the two flights' loads differ by
+    more than LOAD_SPREAD."""
     flights = res.get("flights") or {}
     out: list[tuple[str, str, bool | None]] = []
     rt_s, rt_i = flights.get("realtime_signed", {}), flights.get("realtime_insecure", {})
     if "agent_cores" in rt_s and rt_i.get("agent_cores"):
         more = rt_s["agent_cores"] / rt_i["agent_cores"] - 1.0
+        kept = min(rt_s.get("steps_per_s", 0.0), rt_i.get("steps_per_s", 0.0)) >= REALTIME_KEPT * 10.0
+        why = (
+            ""
+            if kept and _comparable(rt_s, rt_i)
+            else "; not judged: " + ("a flight did not keep 10 Hz" if not kept else "loads differ")
+        )
         out.append(
             (
                 "signed real-time 7-agent flight: < 10 % more agent CPU than --insecure, same run",
-                f"{100 * more:+.0f} % ({rt_s['agent_cores']:.2f} vs {rt_i['agent_cores']:.2f} cores)",
-                more < 0.10,
+                f"{100 * more:+.0f} % ({rt_s['agent_cores']:.2f} vs {rt_i['agent_cores']:.2f} cores, "
+                f"{rt_s.get('steps_per_s', 0):.1f} vs {rt_i.get('steps_per_s', 0):.1f} steps/s, "
+                f"load {_load(rt_s.get('load_before'))} vs {_load(rt_i.get('load_before'))}{why})",
+                (more < 0.10) if not why else None,
             )
         )
     ls_s, ls_i = flights.get("lockstep_signed", {}), flights.get("lockstep_insecure", {})
     if "steps_per_s" in ls_s and ls_i.get("steps_per_s"):
-        fewer = 1.0 - ls_s["steps_per_s"] / ls_i["steps_per_s"]
+        change = ls_s["steps_per_s"] / ls_i["steps_per_s"] - 1.0
+        why = "" if _comparable(ls_s, ls_i) else "; not judged: loads differ"
         out.append(
             (
                 "signed lockstep 7-agent flight: < 10 % fewer steps/s than --insecure, same run",
-                f"{100 * fewer:.0f} % fewer ({ls_s['steps_per_s']:.1f} vs {ls_i['steps_per_s']:.1f} steps/s)",
-                fewer < 0.10,
+                f"{100 * change:+.0f} % steps/s ({ls_s['steps_per_s']:.1f} vs {ls_i['steps_per_s']:.1f}, "
+                f"load {_load(ls_s.get('load_before'))} vs {_load(ls_i.get('load_before'))}{why})",
+                (change > -0.10) if not why else None,
             )
         )
     return out
