@@ -8,9 +8,10 @@ obstacles on its flanks, stress built directly). Measured:
 * ``step_ms`` (wall) and ``step_cpu_ms`` (``time.process_time``): one control step of all N
   agents, ``kernels.step_agents`` (the compiled RK4 step of eqs. 16-18 with the proposed law,
   eq. 19, every obstacle active) from the initial state, median over ``REPEATS`` calls after one
-  warm-up. The law is built from the generated stress by ``simulator.build_law`` without the
-  Lemma 2 check, which the N = 10,000 grid fails (its smallest nontrivial stress eigenvalue, 8e-8
-  of the diagonal, is below ``affine.PSD_TOL``; ``simulate`` refuses it on either backend);
+  warm-up. The law is built from the generated stress by ``simulator.build_law`` (no Lemma 2
+  check; ``simulate`` checks it, with a tolerance that scales with N,
+  ``affine.eigenvalue_tolerance``, which the N = 10,000 grid, smallest nontrivial eigenvalue 8e-8
+  of the diagonal, passes);
 * ``tick_ms``, ``tick_cpu_ms``: ``simulate(..., backend="compiled")`` per step (the whole tick
   loop: virtual leader, targets, collision screen, step, recording), median from the
   ``progress`` callback after 2 warm-up steps, where ``simulate`` accepts the formation
@@ -167,10 +168,10 @@ def report_lines(res: dict, cmd: str) -> list[str]:
         "proposed law, every obstacle active). *Step*: one `kernels.step_agents` call for all N agents from",
         "the initial state (the compiled RK4 step, eqs. 16-18), median of 9 after a warm-up. *Tick*:",
         '`simulate(..., backend="compiled")` per step from the `progress` callback (virtual leader,',
-        "targets, collision screen, step, recording); `-` where `simulate` refuses the formation: the",
-        "N = 10,000 grid's stress fails the Lemma 2 check (smallest nontrivial eigenvalue 8e-8 of the",
-        "diagonal, below `affine.PSD_TOL`) on either backend, so its step is timed on the law built",
-        "from the generated stress without the check. *numpy step*: `control.step_agents`, once. Peak",
+        "targets, collision screen, step, recording); `-` where `simulate` refuses the formation (the",
+        "Lemma 2 check's tolerance scales with N, `affine.eigenvalue_tolerance`, so the N = 10,000 grid,",
+        "smallest nontrivial eigenvalue 8e-8 of the diagonal, now flies; the step is timed on the law",
+        "built from the generated stress without the check). *numpy step*: `control.step_agents`, once. Peak",
         "RSS: `ru_maxrss` of the process (numba and LLVM included, hence the memory per agent is the",
         "difference between the largest and smallest N over their difference).",
         "",

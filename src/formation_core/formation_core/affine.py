@@ -42,6 +42,7 @@ from formation_core.errors import InfeasibleFormation
 __all__ = [
     "FormationReport",
     "check_formation",
+    "eigenvalue_tolerance",
     "follower_targets",
     "followers_of",
     "select_leaders",
@@ -53,8 +54,10 @@ __all__ = [
 RANK_TOL = 1e-9
 #: Relative tolerance on singular values of the equilibrium map (null-space dimension).
 NULLSPACE_TOL = 1e-9
-#: Smallest acceptable nontrivial eigenvalue of Omega relative to the mean
-#: nontrivial eigenvalue (Lemma 2); below it the stress counts as rank deficient.
+#: Smallest acceptable nontrivial eigenvalue of a stress built by :func:`stress_matrix`, relative
+#: to the mean nontrivial eigenvalue (Lemma 2): below it the SDP's solution (accurate to its
+#: solver's tolerance, not to rounding) counts as rank deficient. A *given* stress is judged by
+#: :func:`eigenvalue_tolerance` instead.
 PSD_TOL = 1e-7
 #: Largest acceptable condition number of Omega_ff (Lemma 3).
 COND_LIMIT = 1e12
@@ -442,12 +445,33 @@ def followers_of(n: int, leaders: Sequence[int]) -> list[int]:
     return [i for i in range(int(n)) if i not in lead]
 
 
+def eigenvalue_tolerance(n: int, norm: float) -> float:
+    """Rounding error bound of a computed eigenvalue of an n x n symmetric matrix of 2-norm ``norm``.
+
+    A backward-stable symmetric eigensolver (LAPACK's, ``numpy.linalg.eigvalsh``) returns the
+    exact eigenvalues of Omega + E with ||E||_2 <= c n eps ||Omega||_2 for a modest constant c,
+    so (Weyl) each computed eigenvalue is within that of the exact one; ``numpy.linalg.matrix_rank``
+    takes c = 1, and so does this: ``n * eps * norm``. The smallest nontrivial eigenvalue of a
+    stress (Lemma 2) must exceed it to count as positive. It scales with the problem: the
+    generated grids' smallest nontrivial eigenvalue falls about as 1 / N^2 of the diagonal
+    (7.2e-4 at N = 100, 7.9e-8 at N = 10,000), which any fixed relative tolerance such as
+    :data:`PSD_TOL` eventually refuses, while n eps ||Omega|| is 2.2e-12 ||Omega|| at N = 10,000.
+    """
+    return float(n) * float(np.finfo(float).eps) * float(norm)
+
+
 def _lemma2_metrics(omega: np.ndarray, r: np.ndarray) -> tuple[float, int]:
+    """(smallest nontrivial eigenvalue, rank) of a given stress whose Omega [r, 1] = 0 was checked.
+
+    With [r, 1] in its null space (eq. 9, :func:`_check_stress_fits`), Omega's rank is that of
+    its nontrivial block Q^T Omega Q: the number of its eigenvalues above
+    :func:`eigenvalue_tolerance` of that block's size and 2-norm.
+    """
     _, q = _whitened(r)
     nontrivial = np.linalg.eigvalsh(q.T @ omega @ q) if q.shape[1] else np.zeros(0)
-    eig = np.linalg.eigvalsh(omega)
-    top = float(np.abs(eig).max())
-    rank = int(np.count_nonzero(np.abs(eig) > PSD_TOL * top)) if top > 0.0 else 0
+    top = float(np.abs(nontrivial).max()) if nontrivial.size else 0.0
+    tol = eigenvalue_tolerance(nontrivial.size, top)
+    rank = int(np.count_nonzero(nontrivial > tol)) if top > 0.0 else 0
     return (float(nontrivial.min()) if nontrivial.size else math.inf), rank
 
 
@@ -507,8 +531,7 @@ def check_formation(nominal: Any, edges: Any, leaders: Any, stress: Any = None) 
         _check_stress_fits(omega, r, edge_list)
     min_eig, rank2 = _lemma2_metrics(omega, r)
     need = n - d - 1
-    scale = float(np.abs(np.diag(omega)).max())
-    if rank2 != need or (need > 0 and min_eig <= PSD_TOL * scale):
+    if rank2 != need:  # a nontrivial eigenvalue at or below the rounding error (or negative)
         raise InfeasibleFormation(
             "lemma2",
             f"stress has rank {rank2} and smallest nontrivial eigenvalue {min_eig:.3g}; Lemma 2 needs a PSD "
@@ -663,7 +686,10 @@ def _check_sparse(r: np.ndarray, edges: list[tuple[int, int]], lead: list[int], 
     op = scipy.sparse.linalg.LinearOperator((n, n), matvec=pseudo_inverse, dtype=float)
     top = scipy.sparse.linalg.eigsh(op, k=1, which="LA", tol=SPARSE_EIG_TOL, return_eigenvectors=False)
     min_eig = 1.0 / float(top[0])
-    if min_eig <= PSD_TOL * diag_scale:
+    # ||Omega||_2 <= its largest absolute row sum (symmetric): the rounding error of the pivots'
+    # eigenvalue estimate is below eigenvalue_tolerance of that bound.
+    row_sum = float(np.abs(omega).sum(axis=1).max())
+    if min_eig <= eigenvalue_tolerance(n, row_sum):
         raise InfeasibleFormation(
             "lemma2",
             f"stress has smallest nontrivial eigenvalue {min_eig:.3g}; Lemma 2 needs a PSD stress of rank "

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 import yaml
-from formation_core.affine import check_formation
+from formation_core.affine import PSD_TOL, check_formation, eigenvalue_tolerance
 from formation_core.generators import (
     grid_formation,
     grid_layout,
@@ -94,6 +94,53 @@ def test_sparse_check_agrees_with_dense():
     assert sparse.lemma2_min_nontrivial_eigenvalue == pytest.approx(dense.lemma2_min_nontrivial_eigenvalue, rel=1e-6)
     assert sparse.lemma3_condition_number == pytest.approx(dense.lemma3_condition_number, rel=1e-6)
     assert sparse.followers == dense.followers
+
+
+def test_lemma2_tolerance_scales_with_the_problem():
+    """The grids' smallest nontrivial stress eigenvalue falls as 1 / N^2 of the diagonal: the
+    Lemma 2 check compares it with the rounding error of an eigenvalue, N eps ||Omega||
+    (affine.eigenvalue_tolerance), so N = 10,000 passes, which the fixed PSD_TOL of the diagonal
+    refused (its eigenvalue is below 1e-7 of the diagonal)."""
+    ratios = {}
+    for n in (100, 10000):
+        nominal, edges, leaders, stress = _parts(grid_formation(n, spacing=10.0))
+        report = check_formation(nominal, edges, leaders, stress=stress)  # 100: dense, 10,000: sparse path
+        assert report.lemma2_rank == n - 3
+        ratios[n] = report.lemma2_min_nontrivial_eigenvalue / np.abs(stress.diagonal()).max()
+        if n == 100:  # the oracle: every eigenvalue of the dense matrix, 3 trivial ones first
+            eig = np.linalg.eigvalsh(stress.toarray())
+            assert np.abs(eig[:3]).max() < 1e-12 * eig.max()
+            assert report.lemma2_min_nontrivial_eigenvalue == pytest.approx(eig[3], rel=1e-9)
+    assert ratios[10000] < PSD_TOL < ratios[100]
+    assert 0.5 < (ratios[10000] * 10000**2) / (ratios[100] * 100**2) < 2.0  # about 1 / N^2
+
+
+@pytest.mark.parametrize("half", [50, 200])  # N = 100: dense check; N = 400: sparse check
+def test_lemma2_refuses_a_stress_singular_to_rounding(half):
+    """Two grids side by side, each with its own stress: an equilibrium stress of the union whose
+    nontrivial block has d + 1 eigenvalues that are zero but for rounding: refused (lemma2)."""
+    from formation_core.errors import InfeasibleFormation
+
+    nominal, edges, leaders, stress = _parts(grid_formation(half, spacing=10.0))
+    both = np.vstack([nominal, nominal + np.array([10.0 * half, 3.0])])
+    edges2 = edges + [(i + half, j + half) for i, j in edges]
+    omega = sp.block_diag([stress, stress], format="csr")
+    exact = np.linalg.eigvalsh(omega.toarray())  # oracle: 2 (d + 1) = 6 zero eigenvalues
+    assert np.abs(exact[:6]).max() < 1e-12 * exact.max() < exact[6]
+    with pytest.raises(InfeasibleFormation) as err:
+        check_formation(both, edges2, leaders, stress=omega)
+    assert err.value.condition == "lemma2"
+
+
+def test_eigenvalue_tolerance_is_matrix_ranks():
+    """N eps ||Omega||_2 is numpy.linalg.matrix_rank's default threshold: both count the same rank."""
+    rng = np.random.default_rng(4)
+    for n, k in ((30, 12), (200, 150)):
+        b = rng.normal(size=(n, k))
+        a = b @ b.T  # PSD of rank k, the other eigenvalues zero but for rounding
+        eig = np.linalg.eigvalsh(a)
+        tol = eigenvalue_tolerance(n, np.abs(eig).max())
+        assert np.count_nonzero(np.abs(eig) > tol) == np.linalg.matrix_rank(a) == k
 
 
 def test_sparse_check_rejects_bad_stress():
