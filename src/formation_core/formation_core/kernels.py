@@ -532,14 +532,55 @@ def _sensed_neighbours(
             ends[runs] = found
             if found > heads[runs]:
                 runs += 1
-    for count in range(found):  # merge the runs into ascending j
-        best = -1
-        for q in range(runs):
-            if heads[q] < ends[q] and (best < 0 or scratch[heads[q]] < scratch[heads[best]]):
-                best = q
-        out[count] = scratch[heads[best]]
-        heads[best] += 1
+    _merge_runs(out, n, scratch, heads, ends, runs, found)
     return found
+
+
+@_njit
+def _merge_runs(
+    out: np.ndarray, n: int, scratch: np.ndarray, heads: np.ndarray, ends: np.ndarray, runs: int, found: int
+) -> None:
+    """Merge the ascending runs ``scratch[heads[q]:ends[q]]`` (q < ``runs``, adjacent, together
+    ``scratch[:found]``) into ``out[:found]``, ascending: pairwise two-way merges, ping-ponging
+    between ``scratch`` and ``out[:n]``, about log2(runs) passes of ``found`` entries (the runs'
+    values are distinct agent indices, so the result is that of any stable merge)."""
+    src, dst = scratch, out[:n]
+    in_out = False  # whether the runs are in ``out`` (``src`` is ``out``)
+    while runs > 1:
+        merged = 0
+        for q in range(0, runs, 2):
+            a, a_end = heads[q], ends[q]
+            w = a
+            if q + 1 < runs:
+                b, b_end = heads[q + 1], ends[q + 1]
+                while a < a_end and b < b_end:
+                    if src[b] < src[a]:
+                        dst[w] = src[b]
+                        b += 1
+                    else:
+                        dst[w] = src[a]
+                        a += 1
+                    w += 1
+                while b < b_end:
+                    dst[w] = src[b]
+                    b += 1
+                    w += 1
+                end = b_end
+            else:
+                end = a_end
+            while a < a_end:
+                dst[w] = src[a]
+                a += 1
+                w += 1
+            heads[merged] = heads[q]
+            ends[merged] = end
+            merged += 1
+        runs = merged
+        src, dst = dst, src
+        in_out = not in_out
+    if not in_out:
+        for q in range(found):
+            out[q] = scratch[q]
 
 
 @_njit
@@ -556,11 +597,14 @@ def _candidates(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Candidate neighbours of every self agent for all four RK4 stages of a step, ascending.
 
-    Over a step of ``h`` an agent's stage position moves at most ``h |v0| + h^2 u_max / 2`` from
-    p0 (every stage command is within u_max, eq. 18) and a neighbour's dead-reckoned one
-    ``h |v_j|``: whoever is sensed (closer than ``radius``) at any stage is within ``radius +
-    margin`` at the start, with margin = h (max |v0| + max |v_j|) + h^2 u_max / 2 (plus a rounding
-    slack). One grid search per step then leaves each stage a filter of an already sorted list.
+    At stage time tau <= h an agent's stage position is p0 + tau v0 + e with |e| <= h^2 u_max / 2
+    (every stage command is within u_max, eq. 18) and a neighbour's dead-reckoned one
+    p_j + tau v_j, so their distance differs from the initial one by at most
+    h |v0 - v_j| + h^2 u_max / 2, and |v0 - v_j| <= |v0 - c| + |v_j - c| for any velocity c
+    (here the first self agent's): whoever is sensed (closer than ``radius``) at any stage is
+    within ``radius + margin`` at the start, with margin = h (max |v0 - c| + max |v_j - c|) +
+    h^2 u_max / 2 (plus a rounding slack); a swarm flying in formation has a margin of about
+    h^2 u_max / 2. One grid search per step then leaves each stage a filter of an already sorted list.
     Returns (start (M + 1,), candidates): agent r's are ``candidates[start[r]:start[r + 1]]``;
     both empty when the margin is not below ``radius`` (fast agents, u_max = inf, non-finite
     speeds): the stages then search themselves.
@@ -569,14 +613,17 @@ def _candidates(
     three = wp.shape[1] == 3
     empty = np.zeros(0, dtype=np.int64)
     v_self = v_world = big = 0.0
+    c0 = v0[0, 0] if m else 0.0
+    c1 = v0[0, 1] if m else 0.0
+    c2 = v0[0, 2] if m and three else 0.0
     for r in range(m):
-        speed = _norm(v0[r, 0], v0[r, 1], v0[r, 2] if three else 0.0, three)
+        speed = _norm(v0[r, 0] - c0, v0[r, 1] - c1, (v0[r, 2] - c2) if three else 0.0, three)
         if not math.isfinite(speed):
             return empty, empty
         v_self = max(v_self, speed)
     for j in range(n):
         if alive[j]:
-            speed = _norm(wv[j, 0], wv[j, 1], wv[j, 2] if three else 0.0, three)
+            speed = _norm(wv[j, 0] - c0, wv[j, 1] - c1, (wv[j, 2] - c2) if three else 0.0, three)
             if not math.isfinite(speed):
                 return empty, empty
             v_world = max(v_world, speed)
@@ -699,8 +746,11 @@ def _separation(dx: float, dy: float, rvx: float, rvy: float, fp: LawParameters)
     """``potentials._separation`` of one sensed pair: the predictive separation at closest approach."""
     sep_h, sep_d = fp.separation_horizon, fp.separation_distance
     vv = rvx * rvx + rvy * rvy
-    t_ca = -(dx * rvx + dy * rvy) / max(vv, 1e-12)
-    if vv > 1e-12 and t_ca > 0.0 and t_ca < sep_h:
+    closing = -(dx * rvx + dy * rvy)
+    if not (vv > 1e-12 and closing > 0.0):  # numpy's t_ca = closing / max(vv, 1e-12) is not > 0
+        return 0.0, 0.0
+    t_ca = closing / vv
+    if t_ca > 0.0 and t_ca < sep_h:
         mx, my = dx + rvx * t_ca, dy + rvy * t_ca
         d_ca = math.sqrt(mx * mx + my * my)
         if d_ca < sep_d:
@@ -724,19 +774,28 @@ def _pair_terms(
     vx: float,
     vy: float,
     nbrs: np.ndarray,
-    count: int,
+    lo: int,
+    hi: int,
+    radius: float,
     wp: np.ndarray,
     wv: np.ndarray,
     fp: LawParameters,
 ) -> tuple[float, float, float, float, float, float, float, float]:
     """The pair terms of ``control._accelerations`` over the sensed neighbours N_i (eq. 6), each
     summed in neighbour order: (interagent potential eq. 13, approach damping, predictive
-    separation, velocity consensus sum of eq. 15's f_i^v), x and y of each."""
+    separation, velocity consensus sum of eq. 15's f_i^v), x and y of each.
+
+    ``nbrs[lo:hi]``: ascending candidates, of which those closer than ``radius`` are N_i (the
+    test of :func:`_sensed_neighbours`, on the same distance the terms use: a candidate list of
+    :func:`_candidates` is filtered here, in the same pass; an already sensed list passes whole).
+    """
     pot0 = pot1 = damp0 = damp1 = sep0 = sep1 = rel0 = rel1 = 0.0
-    for q in range(count):
+    for q in range(lo, hi):
         j = nbrs[q]
         dx, dy = x - wp[j, 0], y - wp[j, 1]
         dist = math.sqrt(dx * dx + dy * dy)
+        if not dist < radius:
+            continue
         rvx, rvy = vx - wv[j, 0], vy - wv[j, 1]
         if max(dist, D_FLOOR) < fp.d_agent:
             if fp.lambda_ij != 0.0:
@@ -786,8 +845,11 @@ def _separation3(
     (-v_ij,y, v_ij,x, 0), as numpy's ``left``."""
     sep_h, sep_d = fp.separation_horizon, fp.separation_distance
     vv = _dot(rvx, rvy, rvz, rvx, rvy, rvz, True)
-    t_ca = -_dot(dx, dy, dz, rvx, rvy, rvz, True) / max(vv, 1e-12)
-    if vv > 1e-12 and t_ca > 0.0 and t_ca < sep_h:
+    closing = -_dot(dx, dy, dz, rvx, rvy, rvz, True)
+    if not (vv > 1e-12 and closing > 0.0):  # numpy's t_ca = closing / max(vv, 1e-12) is not > 0
+        return 0.0, 0.0, 0.0
+    t_ca = closing / vv
+    if t_ca > 0.0 and t_ca < sep_h:
         mx, my, mz = dx + rvx * t_ca, dy + rvy * t_ca, dz + rvz * t_ca
         d_ca = _norm(mx, my, mz, True)
         if d_ca < sep_d:
@@ -813,7 +875,9 @@ def _pair_terms3(
     vy: float,
     vz: float,
     nbrs: np.ndarray,
-    count: int,
+    lo: int,
+    hi: int,
+    radius: float,
     wp: np.ndarray,
     wv: np.ndarray,
     fp: LawParameters,
@@ -823,12 +887,15 @@ def _pair_terms3(
     A separate function so that the 2-D one computes nothing more than it did before 3-D came.
     """
     pot0 = pot1 = pot2 = damp0 = damp1 = damp2 = sep0 = sep1 = sep2 = rel0 = rel1 = rel2 = 0.0
-    for q in range(count):
+    for q in range(lo, hi):
         j = nbrs[q]
         dx, dy = x - wp[j, 0], y - wp[j, 1]
-        rvx, rvy = vx - wv[j, 0], vy - wv[j, 1]
-        dz, rvz = z - wp[j, 2], vz - wv[j, 2]
+        dz = z - wp[j, 2]
         dist = _norm(dx, dy, dz, True)
+        if not dist < radius:
+            continue
+        rvx, rvy = vx - wv[j, 0], vy - wv[j, 1]
+        rvz = vz - wv[j, 2]
         if max(dist, D_FLOOR) < fp.d_agent:
             if fp.lambda_ij != 0.0:
                 f0, f1, f2 = _interagent3(dx, dy, dz, dist, fp)
@@ -1100,21 +1167,16 @@ def _command(
         z = vz = u2 = 0.0
         if three:
             z, vz, u2 = p[r, 2], v[r, 2], u_out[r, 2]
-        if listed:
-            count = 0
-            for q in range(cstart[r], cstart[r + 1]):
-                j = cand[q]
-                dz = z - wp[j, 2] if three else 0.0
-                if _norm(x - wp[j, 0], y - wp[j, 1], dz, three) < radius:
-                    nbrs[count] = j
-                    count += 1
+        if listed:  # the step's candidates, filtered by the pair terms themselves
+            lst, lo, hi = cand, cstart[r], cstart[r + 1]
         else:
-            count = _sensed_neighbours(i, x, y, z, wp, alive, radius, brute, grid, nbrs)
+            lst, lo, hi = nbrs, 0, _sensed_neighbours(i, x, y, z, wp, alive, radius, brute, grid, nbrs)
         if three:
-            terms = _pair_terms3(x, y, z, vx, vy, vz, nbrs, count, wp, wv, fp)
+            terms = _pair_terms3(x, y, z, vx, vy, vz, lst, lo, hi, radius, wp, wv, fp)
             pot0, pot1, pot2, damp0, damp1, damp2, sep0, sep1, sep2, rel0, rel1, rel2 = terms
         else:
-            pot0, pot1, damp0, damp1, sep0, sep1, rel0, rel1 = _pair_terms(x, y, vx, vy, nbrs, count, wp, wv, fp)
+            terms2 = _pair_terms(x, y, vx, vy, lst, lo, hi, radius, wp, wv, fp)
+            pot0, pot1, damp0, damp1, sep0, sep1, rel0, rel1 = terms2
             pot2 = damp2 = sep2 = rel2 = 0.0
         u0, u1 = u_out[r, 0], u_out[r, 1]
         if any_obs:
