@@ -178,9 +178,11 @@ def report_lines(res: dict, cmd: str) -> list[str]:
     ]
     if "load" in res:
         before, after = res["load"]["before"], res["load"]["after"]
+        steps = [res["runs"][str(n)] for n in res["sizes"]]
+        inflation = max(e["step_ms"] / e["step_cpu_ms"] for e in steps if e["step_cpu_ms"] > 0.0)
         lines += [
             f"Measured on the shared 2-core machine at a 1-minute load of {before[0]:.1f} before and "
-            f"{after[0]:.1f} after: wall times are inflated by the other jobs (up to 8x here), so the",
+            f"{after[0]:.1f} after: wall times are inflated by the other jobs (up to {inflation:.0f}x here), so the",
             "verdicts below use CPU time, itself slowed by the contention for caches and cores.",
             "",
         ]
