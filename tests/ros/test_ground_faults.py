@@ -3,7 +3,9 @@
 * ``--kill virtual_leader@T`` (lockstep): the launcher ends the flight once the virtual leader
   has been silent for ``--vl-silence`` seconds, exits 1, and metrics.json says the flight was
   cut short, when and why; the window it reports is the batch simulator's (to 1e-6 m), and the
-  steps after it are reported as missing, not left out.
+  steps after it are reported as missing, not left out. Killed before its first sample
+  (``--kill-at-start virtual_leader@0``) with no replica, the flight cannot start: it ends at once,
+  cut short with that reason, exit 1.
 * ``--kill planner@T`` (real time): the flight goes on to the scenario's end on the last affine
   sample; metrics.json lists the planner's death near T and its silence, and scores the steps
   it never published against the batch simulator's reference.
@@ -80,6 +82,16 @@ def test_killed_virtual_leader_cuts_the_flight_short_and_says_so(tmp_path: Path)
     batch = _batch(path)
     np.testing.assert_allclose(record.p, batch.p[:k], rtol=0, atol=1e-6)
     assert "FLIGHT CUT SHORT" in run.stdout and f"{k} of 81 samples" in run.stdout
+
+    # Killed before its first sample, with no replica (--replicas 1): the flight cannot start; the
+    # launcher ends it at once, cut short with the reason and the death, not at the wall-clock limit.
+    early_kill = ("--kill-at-start", "virtual_leader@0")
+    early = launch(path, tmp_path / "early", domain_for(61), *extra[:4], *early_kill, timeout=240)
+    said = early.stdout + early.stderr
+    assert early.returncode == 1, said[-3000:]
+    cut = "FLIGHT CUT SHORT at t = 0.00 s: no virtual-leader replica left before the first sample"
+    assert cut in said, said[-3000:]
+    assert "virtual_leader exited with signal 9 (--kill)" in said and "wall-clock limit" not in said
 
 
 @pytest.mark.realtime

@@ -65,6 +65,37 @@ def test_killed_planner_and_paused_virtual_leader_are_replaced_without_split_bra
     np.testing.assert_allclose(record.p, batch.p, rtol=0, atol=1e-6)
 
 
+def test_a_virtual_leader_killed_before_its_first_sample_is_replaced_by_the_standby_batch_track(
+    tmp_path: Path,
+) -> None:
+    """``--kill-at-start virtual_leader@0``: the active virtual leader dies before it ever
+    published (right after the processes started). The standby counts the active's silence from
+    when it could itself have taken step 0 (every agent's state of step 0 in), takes over in term 1
+    from step 0, and the flight is the no-fault batch run's to 1e-6 m, complete, exit 0."""
+    from formation_core.record_io import load_trajectory
+    from formation_core.scenario import load_scenario
+    from formation_core.simulator import simulate
+
+    path = _short_contrast(tmp_path)
+    out = tmp_path / "run"
+    extra = ("--max-rate", "10", "--agents-per-process", "7", "--replicas", "2")
+    run = launch(path, out, domain_for(76), *extra, "--kill-at-start", "virtual_leader@0", timeout=300)
+    assert run.returncode == 0, run.stderr[-3000:]
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["complete"] is True and metrics["cut_short"] is None
+    assert metrics["samples_reported"] == metrics["samples_expected"] == 81
+    (died,) = [f for f in metrics["faults"] if f["kind"] == "process_exited"]
+    assert died["who"] == "virtual_leader" and "signal 9 (--kill)" in died["detail"], metrics["faults"]
+    lines = run.stderr.splitlines()
+    took_over = [line for line in lines if "[virtual_leader_b] [" in line and "takeover:" in line]
+    assert took_over and "active in term 1 from step 0 " in took_over[0], run.stderr[-3000:]
+
+    record = load_trajectory(out / "trajectory.npz")
+    batch = simulate(load_scenario(path), "proposed")
+    assert record.p.shape == batch.p.shape
+    np.testing.assert_allclose(record.p, batch.p, rtol=0, atol=1e-6)
+
+
 def test_no_replica_left_the_agents_fly_on_to_the_safe_end_and_the_report_says_so(tmp_path: Path) -> None:
     """``--replicas 1``, the virtual leader killed mid-flight (lockstep): the agents say so (a log
     line naming the silent topic), fly the last plan dead-reckoned for ``dead_reckon_time`` (3 s),

@@ -13,14 +13,21 @@ which the leaders track, and ``/formation/metrics`` for the step. When agents cr
 dropped it re-plans over the survivors (formation_core.replan: new stress, promoted leaders)
 and re-latches the plan. ``/formation/set_maneuver`` replaces the maneuver at run time.
 
-Replicas (``replicas`` > 1): rank 0 starts active; a standby (rank r > 0) subscribes to the same
-virtual-leader samples, agent states and obstacles and runs the same deterministic computation
-(losses, re-plans, the affine sample and the metrics of every step) without publishing. It hears
-the active's ``/formation/affine`` and its maneuver revisions; when a virtual-leader step has
-gone unanswered by the active for ``k x takeover_timeout`` (k = 1, 2, ...: the standby's place
-after the active's rank, :func:`formation_ros.epoch.takeover_rank`) it takes over: it latches
-the plan and the maneuver it holds (the active's, by construction), publishes the pending step's
-sample and serves ``/formation/set_maneuver`` from then on. Terms (``epoch``,
+Replicas (``replicas`` > 1): rank 0 starts active; a standby (rank r > 0) follows the active's
+state at low cost: it adopts the active's latched plan (``/formation/nominal``: stress, leaders,
+edges, who is alive) and maneuver revisions instead of re-planning, computes no stress at start
+(no Lemma check, no contingency re-plans: the active did them) and nothing per step but which
+step is pending; the agents' states reach it undecoded and unverified, only the newest per
+publisher kept (:class:`formation_ros.auth.Deferral`). It hears the active's
+``/formation/affine``; when a virtual-leader step has gone unanswered by the active for ``k x
+takeover_timeout`` (k = 1, 2, ...: the standby's place after the active's rank,
+:func:`formation_ros.epoch.takeover_rank`) it takes over: it checks and decodes the states it
+held (a crash, who was heard when), computes the scenario's plan only if it never heard the
+active's, latches the plan and the maneuver, answers the pending step as the active would have
+(the losses of that step, re-planned if any, the affine sample and the metrics) and serves
+``/formation/set_maneuver`` from then on. A loss after a takeover is solved when it happens (no
+contingency cache: the same plan, an SDP solve later), and the cumulative accuracy of
+``/formation/metrics`` counts from the takeover. Terms (``epoch``,
 :mod:`formation_ros.epoch`) as the virtual leader's: the affine samples carry the publisher's
 term, a takeover publishes above every term heard, older terms are ignored and logged
 (virtual-leader samples too), and an active that hears a newer term stands down.
@@ -105,16 +112,17 @@ class AffinePlannerNode(ReplicaNode, Node):
         self.answered_at = time.monotonic()
         self.pending_since: float | None = None  # standby: when the oldest unanswered step arrived
         self.vl_step = -1
-        self._metrics_msg: FormationMetrics | None = None
         self.affine_gate = self.epoch_gate(names.AFFINE)
         self.vl_gate = self.epoch_gate(names.VIRTUAL_LEADER)
         if not scenario_path:
             raise FormationError("parameter scenario: a scenario file is required")
         self.scenario = load_scenario(scenario_path)
         sc = self.scenario
-        report = check_formation(sc.nominal, sc.edges, sc.leaders)  # raises InfeasibleFormation, lemma named
         self.n, self.dim = sc.nominal.shape
-        self.stress = report.stress
+        # A standby takes the active's latched plan; it checks the scenario's itself only if it
+        # must take over without having heard one (check_formation: the SDP, seconds of CPU).
+        report = check_formation(sc.nominal, sc.edges, sc.leaders) if self.active else None  # lemma named
+        self.stress: np.ndarray | None = None if report is None else report.stress
         self.leaders = list(sc.leaders)
         self.edges = list(sc.edges)
         self.alive = np.ones(self.n, dtype=bool)
@@ -126,6 +134,9 @@ class AffinePlannerNode(ReplicaNode, Node):
         self.revision = 0
         self.obstacles = ObstacleField(sc.obstacles)
         self.states = StepInbox()
+        self._last_vl: VirtualLeaderState | None = None  # standby: the newest sample, answered at a takeover
+        # standby: the agents' states held undecoded until a takeover (replicated only)
+        self.deferral = auth.Deferral(deferring=not self.active) if self.replicas > 1 else None
         self.collisions = 0
         self.samples = 0
         self.accurate = 0
@@ -140,21 +151,22 @@ class AffinePlannerNode(ReplicaNode, Node):
         self._affine_msg = AffineTransform()
         auth.subscription(self, VirtualLeaderState, names.VIRTUAL_LEADER, self.on_virtual_leader, stream_in)
         auth.subscription(self, ObstacleArray, names.OBSTACLES, self.on_obstacles, qos.LATCHED)
-        subscribe_agent_states(self, self.n, self.on_state, stream_in, self.aggregate_states, self.realtime)
+        subscribe_agent_states(
+            self, self.n, self.on_state, stream_in, self.aggregate_states, self.realtime, defer=self.deferral
+        )
         self.service = (
             self.create_service(SetManeuver, names.SET_MANEUVER, self.on_set_maneuver) if self.active else None
         )
         if self.replicas > 1:
             auth.subscription(self, AffineTransform, names.AFFINE, self.on_replica, stream_in)
             auth.subscription(self, ManeuverPlan, names.MANEUVER, self.on_replica_maneuver, qos.LATCHED)
-            if self.rejoining:
-                auth.subscription(self, NominalFormation, names.NOMINAL, self.on_replica_plan, qos.LATCHED)
+            auth.subscription(self, NominalFormation, names.NOMINAL, self.on_replica_plan, qos.LATCHED)
             # a steady-clock timer: it must fire while sim time (/clock) stands still in lockstep
             wall = RosClock(clock_type=ClockType.STEADY_TIME)
             self.create_timer(min(0.25, self.takeover_timeout / 4), self.take_over_if_silent, clock=wall)
         self.contingency = ContingencyPlans(sc.nominal, sc.edges)
-        # restarted: back as a standby at once; a loss is then solved when it happens (no cache)
-        if 0 < self.n <= precompute_max and not self.rejoining:
+        # a standby (restarted or not) re-plans nothing ahead: a loss after a takeover is solved when it happens
+        if 0 < self.n <= precompute_max and self.active:
             t0 = time.monotonic()
             feasible = self.contingency.precompute(self.leaders, self.alive)
             self.get_logger().info(
@@ -164,12 +176,25 @@ class AffinePlannerNode(ReplicaNode, Node):
         self.publish_plan()
         self.publish_maneuver()
         role = f"{self.replica_banner()}, " if self.replicas > 1 else ""
+        if report is None:
+            self.get_logger().info(f"{role}plan '{sc.name}': {self.n} agents: following the active's latched plan")
+        else:
+            self._log_lemmas(role, report)
+
+    def _log_lemmas(self, role: str, report) -> None:
         self.get_logger().info(
-            f"{role}plan '{sc.name}': {self.n} agents, leaders {[i + 1 for i in self.leaders]}, "
+            f"{role}plan '{self.scenario.name}': {self.n} agents, leaders {[i + 1 for i in self.leaders]}, "
             f"Lemma 1 rank {report.lemma1_rank}, Lemma 2 rank {report.lemma2_rank} "
             f"(min nontrivial eigenvalue {report.lemma2_min_nontrivial_eigenvalue:.3g}), "
             f"Lemma 3 cond(Omega_ff) {report.lemma3_condition_number:.3g}"
         )
+
+    def _plan_from_scenario(self) -> None:
+        """A standby taking over that never heard the active's plan: the scenario's, as rank 0 at start."""
+        sc = self.scenario
+        report = check_formation(sc.nominal, sc.edges, sc.leaders)
+        self.stress, self.leaders, self.edges = report.stress, list(sc.leaders), list(sc.edges)
+        self._log_lemmas(f"{self.replica_banner()}, no plan heard from the active: ", report)
 
     # ------------------------------------------------------------------ replicas
     def on_replica(self, msg: AffineTransform) -> None:
@@ -182,6 +207,8 @@ class AffinePlannerNode(ReplicaNode, Node):
         if self.active:
             self.active = False
             self.pending_since = None
+            if self.deferral is not None:
+                self.deferral.hold_again()
             self.get_logger().warning(
                 f"replica term {msg.epoch} is active (step {msg.step}), above this replica's term {self.epoch}: "
                 f"standing down to standby (wall clock {time.time():.3f})"
@@ -203,8 +230,9 @@ class AffinePlannerNode(ReplicaNode, Node):
         self.revision = msg.revision
 
     def on_replica_plan(self, msg: NominalFormation) -> None:
-        """Restarted: the active's current plan (latched), instead of the scenario's."""
-        if self.active or not self.rejoining:
+        """Standby: the active's current plan (latched, re-latched on every re-plan), instead of
+        re-planning itself; restarted, instead of the scenario's."""
+        if self.active:
             return
         try:
             plan = nominal_from_msg(msg)
@@ -217,6 +245,8 @@ class AffinePlannerNode(ReplicaNode, Node):
         self.leaders = [index[r] for r in plan.leaders]
         self.edges = [(index[a], index[b]) for a, b in plan.edges]
         self.alive = np.any(self.stress != 0.0, axis=1)
+        if not self.rejoining:
+            return
         self.rejoining = False
         self.get_logger().warning(
             f"rejoined as a standby: the active's plan, leaders {[i + 1 for i in self.leaders]}, alive "
@@ -237,17 +267,20 @@ class AffinePlannerNode(ReplicaNode, Node):
         self._affine_msg.epoch = self.epoch
         if self.service is None:
             self.service = self.create_service(SetManeuver, names.SET_MANEUVER, self.on_set_maneuver)
-        self.publish_plan()
-        self.publish_maneuver()
-        self.pub_affine.publish(self._affine_msg)
-        if self._metrics_msg is not None:
-            self.pub_metrics.publish(self._metrics_msg)
         self.get_logger().warning(
             f"takeover: step {self.vl_step} unanswered for {silent:.2f} s (the active's last sample: step "
             f"{self.answered}); replica {self.replica} active in term {self.epoch}, "
             f"leaders {[i + 1 for i in self.leaders]} "
             f"(wall clock {time.time():.3f})"
         )
+        if self.stress is None:
+            self._plan_from_scenario()
+        held = self.deferral.release() if self.deferral is not None else 0  # crashes, who was heard when
+        self.publish_plan()
+        self.publish_maneuver()
+        if self._last_vl is not None:  # the pending step, as the active would have answered it
+            self._answer(self._last_vl)
+        self.get_logger().info(f"takeover: {held} held state message(s) checked and decoded")
 
     # ------------------------------------------------------------------ latched plan
     def publish_plan(self) -> None:
@@ -300,7 +333,8 @@ class AffinePlannerNode(ReplicaNode, Node):
         except BadMessage as exc:
             self.get_logger().warning(f"dropped state message: {exc}", throttle_duration_sec=5.0)
             return
-        self.states.put(sample.step, sample.agent_id, sample, time.monotonic())
+        arrival = self.deferral.arrival_time() if self.deferral is not None else time.monotonic()
+        self.states.put(sample.step, sample.agent_id, sample, arrival)
         if sample.crashed and not self.crashed[sample.agent_id - 1]:
             self.crashed[sample.agent_id - 1] = True
             if self.alive[sample.agent_id - 1]:
@@ -350,6 +384,24 @@ class AffinePlannerNode(ReplicaNode, Node):
     def on_virtual_leader(self, msg: VirtualLeaderState) -> None:
         if not self.vl_gate.accept(msg.epoch):
             return  # a stale virtual-leader replica: logged by the gate
+        if self.active:
+            self._answer(msg)
+            return
+        # Standby: only which step waits for the active's answer (answered at a takeover).
+        step = int(msg.step)
+        self._last_vl = msg
+        self.last_tau = float(msg.maneuver_time)
+        if step >= self.answered and self.pending_since is None:
+            # Every virtual-leader message wants an answer, its lockstep re-sends included: the
+            # active answers each one. A step the active answered counts again when it is re-sent,
+            # because an active killed right after its answer may have reached this standby and
+            # not the leaders (one lost datagram, no writer left to repair it): they wait for that
+            # step's sample for ever, the virtual leader re-sends it, and only silence is left.
+            self.pending_since = time.monotonic()
+        self.vl_step = max(self.vl_step, step)
+
+    def _answer(self, msg: VirtualLeaderState) -> None:
+        """The active's answer to a virtual-leader sample: losses (re-planned), the affine sample, the metrics."""
         try:
             vl = virtual_leader_from_msg(msg, self.dim)
         except BadMessage as exc:
@@ -365,15 +417,7 @@ class AffinePlannerNode(ReplicaNode, Node):
         self.last_tau = vl.tau
         affine_to_msg(self._affine_msg, step=vl.step, t=vl.t, tau=vl.tau, speed_scale=vl.speed_scale, sample=sample)
         self._affine_msg.epoch = self.epoch
-        if self.active:
-            self.pub_affine.publish(self._affine_msg)
-        elif vl.step >= self.answered and self.pending_since is None:
-            # Every virtual-leader message wants an answer, its lockstep re-sends included: the
-            # active answers each one. A step the active answered counts again when it is re-sent,
-            # because an active killed right after its answer may have reached this standby and
-            # not the leaders (one lost datagram, no writer left to repair it): they wait for that
-            # step's sample for ever, the virtual leader re-sends it, and only silence is left.
-            self.pending_since = time.monotonic()
+        self.pub_affine.publish(self._affine_msg)
         self.vl_step = max(self.vl_step, vl.step)
         self.publish_metrics(vl.step, vl.t, sample, sorted(listed))
 
@@ -406,9 +450,7 @@ class AffinePlannerNode(ReplicaNode, Node):
         msg.min_obstacle_clearance = float(np.min(clearance)) if clearance.size else math.inf
         msg.collisions = int((~self.alive).sum())
         msg.agents_alive = len(got)
-        self._metrics_msg = msg
-        if self.active:
-            self.pub_metrics.publish(msg)
+        self.pub_metrics.publish(msg)
 
     # ------------------------------------------------------------------ services
     def on_set_maneuver(self, request: SetManeuver.Request, response: SetManeuver.Response) -> SetManeuver.Response:

@@ -46,13 +46,15 @@ def subscribe_agent_states(
     aggregate: bool = False,
     realtime: bool = True,
     aggregate_qos: QoSProfile = qos.AGGREGATE_FRESHEST,
+    defer: auth.Deferral | None = None,
 ) -> None:
     """Subscribe ``node`` so that ``on_state`` gets every agent's AgentState.
 
     ``aggregate`` and ``realtime``: one subscription to ``/formation/agent_states``
     (``aggregate_qos``, default :data:`formation_ros.qos.AGGREGATE_FRESHEST`), each element of each message passed to
     ``on_state`` in order; otherwise one subscription per ``/uav<i>/state``, i = 1..num_agents,
-    with ``per_agent_qos``.
+    with ``per_agent_qos``. ``defer``: held undecoded while it defers (:class:`formation_ros.auth.Deferral`:
+    a standby replica).
     """
     if aggregate and realtime:
 
@@ -60,7 +62,7 @@ def subscribe_agent_states(
             for state in msg.states:
                 on_state(state)
 
-        auth.subscription(node, AgentStateArray, names.AGENT_STATES, on_states, aggregate_qos)
+        auth.subscription(node, AgentStateArray, names.AGENT_STATES, on_states, aggregate_qos, defer=defer)
         return
     for j in range(1, num_agents + 1):
-        auth.subscription(node, AgentState, names.agent_state(j), on_state, per_agent_qos)
+        auth.subscription(node, AgentState, names.agent_state(j), on_state, per_agent_qos, defer=defer)

@@ -623,6 +623,96 @@ def guarded_array(callback: Callable[..., None], g: Guard) -> Callable[[Any, Any
     return on_message
 
 
+class Deferral:
+    """Receive now, check and decode later: what a standby replica does with inputs it needs only
+    once it takes over (docs/reliability.md, "What a standby costs").
+
+    While :attr:`deferring`, a subscription made with this deferral (:func:`subscription`'s
+    ``defer``) keeps only the newest raw (serialised) message of each of its publishers: no
+    deserialisation, no signature check, no callback; a delivery costs the executor's round and a
+    dictionary store. :meth:`release` stops deferring and hands the held messages, oldest arrival
+    first, to their subscription's ordinary path (the :class:`Guard`, then the callback), so
+    nothing unverified ever reaches the node's logic; meanwhile :meth:`arrival_time` is the held
+    message's arrival (monotonic), not the time of the release. :meth:`hold_again` defers anew (a
+    replica that stands down)."""
+
+    def __init__(self, deferring: bool = False) -> None:
+        self.deferring = deferring
+        self.held_total = 0  # messages held (and so neither decoded nor verified) so far
+        self._arrival: float | None = None
+        self._held: dict[tuple[str, str], tuple[float, Callable[[bytes, Any], None], bytes, Any]] = {}
+
+    def hold(self, key: tuple[str, str], handle: Callable[[bytes, Any], None], wire: bytes, info: Any) -> None:
+        """Keep ``wire`` as the newest of ``key`` (topic, publisher GID) in place of the one before."""
+        self._held[key] = (time.monotonic(), handle, wire, info)
+        self.held_total += 1
+
+    def release(self) -> int:
+        """Stop deferring; pass the held messages through their subscriptions (oldest first). Returns how many."""
+        self.deferring = False
+        held = sorted(self._held.values(), key=lambda entry: entry[0])
+        self._held.clear()
+        for arrival, handle, wire, info in held:
+            self._arrival = arrival
+            try:
+                handle(wire, info)
+            finally:
+                self._arrival = None
+        return len(held)
+
+    def hold_again(self) -> None:
+        """Defer from now on (held messages of before, if any, are dropped)."""
+        self._held.clear()
+        self.deferring = True
+
+    def arrival_time(self) -> float:
+        """When the message being handled arrived (monotonic s): a released one's arrival, else now."""
+        return time.monotonic() if self._arrival is None else self._arrival
+
+
+def _decoding(callback: Callable[..., None], g: Guard | None, msg_type: type) -> Callable[[bytes, Any], None]:
+    """A raw subscription's handler: deserialise, check (``g``; none when insecure) and call ``callback``."""
+    if g is not None and msg_type is not AgentStateArray:
+        return guarded(callback, g, msg_type)
+    checked = guarded_array(callback, g) if g is not None else None
+    with_info = takes_info(callback)
+
+    def handle(wire: bytes, info: Any) -> None:
+        try:
+            msg = deserialize_message(wire, msg_type)
+        except Exception:  # an undecodable message is dropped, as the guard does
+            return
+        if checked is not None:
+            checked(msg, info)
+        elif with_info:
+            callback(msg, info)
+        else:
+            callback(msg)
+
+    return handle
+
+
+def _deferred_subscription(
+    node: Node,
+    msg_type: type,
+    topic: str,
+    callback: Callable[..., None],
+    qos_profile: QoSProfile,
+    g: Guard | None,
+    defer: Deferral,
+) -> Any:
+    """:func:`subscription` with a :class:`Deferral`: raw, held while deferring, else handled at once."""
+    handle = _decoding(callback, g, msg_type)
+
+    def on_raw(wire: bytes, info: Any) -> None:
+        if defer.deferring:
+            defer.hold((topic, gid_hex(info)), handle, wire, info)
+        else:
+            handle(wire, info)
+
+    return node.create_subscription(msg_type, topic, registered(on_raw), qos_profile, raw=True)
+
+
 def subscription(
     node: Node,
     msg_type: type,
@@ -630,13 +720,17 @@ def subscription(
     callback: Callable[..., None],
     qos_profile: QoSProfile,
     check: Check | None = None,
+    defer: Deferral | None = None,
 ) -> Any:
     """``node.create_subscription`` whose callback sees only admitted messages (module docstring).
 
     ``callback`` takes ``(msg)`` or ``(msg, info)`` as rclpy's own; ``check`` adds a plausibility
     test of validly signed messages. Types without an ``auth`` field (except AgentStateArray,
-    whose elements are checked one by one) are passed through."""
+    whose elements are checked one by one) are passed through. ``defer``: while it is deferring,
+    messages are held undecoded and unchecked (:class:`Deferral`)."""
     g = guard(node, topic, qos_profile, check) if has_auth(msg_type) or msg_type is AgentStateArray else None
+    if defer is not None:
+        return _deferred_subscription(node, msg_type, topic, callback, qos_profile, g, defer)
     if g is None:
         return node.create_subscription(msg_type, topic, registered(callback), qos_profile)
     if msg_type is AgentStateArray:

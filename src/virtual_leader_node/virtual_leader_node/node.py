@@ -23,7 +23,10 @@ x takeover_timeout`` (k = 1, 2, ...: the standby's place after the active's rank
 :func:`formation_ros.epoch.takeover_rank`) (the active re-sends every ``resend_period`` while it
 waits), the standby takes over: it continues from the last completed step, publishing step k
 (and ``/clock``) once every agent's state of step k is in, exactly as the dead active would
-have.
+have. Before step 0 the active is legitimately silent (it waits for every agent): a standby
+counts its silence from when it could itself have taken step 0 (every subscriber matched and,
+lockstep, every agent's state of step 0 in; real time, every agent ready), so an active that
+dies before its first sample is replaced as well.
 
 No split brain: every sample carries the publisher's replica term (``epoch``,
 :mod:`formation_ros.epoch`); the replica that takes over publishes in a term above every term it
@@ -31,10 +34,14 @@ heard. A message of an older term is ignored and logged, and an active that hear
 stands down to standby (a paused or partitioned active that comes back).
 
 In real time a standby cannot shadow by ticking (the active ticks on the freshest forces, which
-no other process sees alike): it copies the active's state from each sample as a restarted one
-does (below), with the active's clock (``started_at`` = arrival - t), and takes over when no
+no other process sees alike): it keeps the active's newest sample and its arrival, and when no
 sample came for ``takeover_rank x takeover_timeout`` (``formation launch`` passes 0.3 s in real
-time), continuing the clock from the step that is due.
+time) it copies the active's state from that sample as a restarted one does (below), with the
+active's clock (``started_at`` = arrival - t), and continues the clock from the step that is
+due. Once the active's samples come, the agents' states reach a real-time standby undecoded and
+unverified, only the newest per publisher kept (:class:`formation_ros.auth.Deferral`); a
+takeover checks and decodes them first (the forces of its first tick). Its cost is so the
+executor's rounds, not the conversions (docs/reliability.md, "What a standby costs").
 
 Restarted (``rejoin``: ``formation launch --respawn``, or by hand with ``-p rejoin:=true``), a
 replica starts as a standby whatever its rank and takes the current state from the active's
@@ -136,6 +143,9 @@ class VirtualLeaderNode(ReplicaNode, Node):
         self.started_at = 0.0  # real time: the monotonic time of step 0
         self.waiting_since = time.monotonic()
         self.states = StepInbox()
+        # real-time standby: the states held undecoded while the active's samples come; its newest one
+        self.deferral = auth.Deferral() if self.replicas > 1 and self.realtime else None
+        self._newest: tuple[VirtualLeaderState, float] | None = None
         self.status: dict[int, int] = {}  # real time: each agent's latest reported status (ready or not)
         self.dropped = 0
         self._msg = VirtualLeaderState()
@@ -144,7 +154,9 @@ class VirtualLeaderNode(ReplicaNode, Node):
         self.pub_clock = self.create_publisher(Clock, names.CLOCK, qos.CLOCK) if not self.realtime else None
         auth.subscription(self, ManeuverPlan, names.MANEUVER, self.on_maneuver, qos.LATCHED)
         stream_in = qos.stream_subscription(self.realtime)
-        subscribe_agent_states(self, n, self.on_state, stream_in, self.aggregate_states, self.realtime)
+        subscribe_agent_states(
+            self, n, self.on_state, stream_in, self.aggregate_states, self.realtime, defer=self.deferral
+        )
         if self.replicas > 1:
             auth.subscription(self, VirtualLeaderState, names.VIRTUAL_LEADER, self.on_replica, stream_in)
         if self.realtime:
@@ -182,13 +194,22 @@ class VirtualLeaderNode(ReplicaNode, Node):
         if self.active:
             self.active = False
             self.followed.clear()
+            if self.deferral is not None:
+                self.deferral.hold_again()
             at = self.step_k
             self._rewind(int(msg.step))
             self.get_logger().warning(
                 f"replica term {msg.epoch} is active (step {msg.step}), above this replica's term {self.epoch}: "
                 f"standing down to standby at step {at}, rewound to step {self.step_k} (wall clock {time.time():.3f})"
             )
-        if (self.rejoining or self.realtime) and not self._rejoin_from(msg):
+        if self.realtime and not (self.rejoining and self.synced == 0):
+            # the state is copied from the newest sample only when this replica takes over
+            if self.maneuver is None:
+                return
+            self._newest = (msg, time.monotonic())
+            if self.deferral is not None and not self.deferral.deferring:
+                self.deferral.hold_again()  # the active is heard: its inputs wait until a takeover
+        elif (self.rejoining or self.realtime) and not self._rejoin_from(msg):
             return  # no maneuver yet, or an old sample of the active's history
         self.heard_at = time.monotonic()
         step = int(msg.step)
@@ -196,7 +217,7 @@ class VirtualLeaderNode(ReplicaNode, Node):
             self.followed[step] = sorted(int(a) for a in msg.agents)
             self.try_tick()
 
-    def _rejoin_from(self, msg: VirtualLeaderState) -> bool:
+    def _rejoin_from(self, msg: VirtualLeaderState, arrival: float | None = None) -> bool:
         """Restarted: take the active's state after its sample ``msg`` (see the module's docstring);
         False while the latched maneuver has not arrived yet (the next sample or re-send retries)."""
         if self.maneuver is None or (not self.realtime and int(msg.step) < self.step_k - 1):
@@ -220,7 +241,8 @@ class VirtualLeaderNode(ReplicaNode, Node):
         )
         self.last_agents = sorted(self.expected)
         self.step_k = vl.step + 1
-        self.started_at = time.monotonic() - vl.t  # real time: the active's clock, as heard here
+        # real time: the active's clock, as heard here
+        self.started_at = (time.monotonic() if arrival is None else arrival) - vl.t
         self.followed = {k: v for k, v in self.followed.items() if k > vl.step}
         self.synced += 1
         if self.synced > 1 or not self.rejoining:
@@ -257,7 +279,8 @@ class VirtualLeaderNode(ReplicaNode, Node):
                 f"dropped state message ({self.dropped} so far): {exc}", throttle_duration_sec=5.0
             )
             return
-        self.states.put(sample.step, sample.agent_id, sample, time.monotonic())
+        arrival = self.deferral.arrival_time() if self.deferral is not None else time.monotonic()
+        self.states.put(sample.step, sample.agent_id, sample, arrival)
         self.status[sample.agent_id] = sample.status  # the inbox keeps the first sample of a step
         if not self.realtime and sample.step == self.step_k:
             self.try_tick()
@@ -300,7 +323,7 @@ class VirtualLeaderNode(ReplicaNode, Node):
         followed = self.followed.pop(k, None) if not self.active else None
         if not self.active and followed is None:
             return False  # a standby never runs ahead of the active
-        if self.active and k == 0 and self.pub.get_subscription_count() < self.wait_for_subscribers:
+        if self.active and k == 0 and self.pub.get_subscription_count() < self.subscribers_needed():
             return False  # the watchdog calls again
         if self.active and self.max_rate > 0.0 and time.monotonic() - self.last_tick < 0.999 / self.max_rate:
             return False  # the rate timer calls again
@@ -330,12 +353,18 @@ class VirtualLeaderNode(ReplicaNode, Node):
 
     def take_over_if_silent(self) -> bool:
         """Standby: become active once the active has been silent for k x ``takeover_timeout`` (k: ``takeover_rank``)
-        (only after its first sample: before step 0 the active legitimately waits)."""
+        (counted from its newest sample, or before the first from when this replica could itself
+        have taken step 0, :meth:`_ready_to_start`: an active dead before its first sample is replaced too)."""
         if self.active or self.heard_at is None:
             return False
         silent = time.monotonic() - self.heard_at
         if not self.takeover_due(self.gate.newest, silent):
             return False
+        if self._newest is not None:  # real time: the active's state after its newest sample
+            self._rejoin_from(*self._newest)
+            self._newest = None
+        if self.deferral is not None:
+            self.deferral.release()  # the agents' newest states, checked and decoded: the forces
         self.gate.accept(self.become_active(self.gate.newest))
         self.rejoining = False  # from now on it ticks on its own
         self.followed.clear()
@@ -359,6 +388,8 @@ class VirtualLeaderNode(ReplicaNode, Node):
             if self.heard_at is not None:
                 self.heard_at = now
         if not self.active:
+            if self.heard_at is None and self._ready_to_start(now):
+                self.heard_at = now  # the active would have taken step 0 by now: its silence counts
             if not self.take_over_if_silent():
                 return
             self.try_tick()
@@ -401,6 +432,30 @@ class VirtualLeaderNode(ReplicaNode, Node):
         latest = self.states.latest.get(agent)
         return latest is not None and time.monotonic() - latest[1] < limit
 
+    def subscribers_needed(self) -> int:
+        """Subscriptions of ``/formation/virtual_leader`` to wait for before step 0: all of
+        ``wait_for_subscribers`` for the first active; a standby (and one that took over) does
+        not count the other virtual-leader replicas' (one of them may be dead: killed before it
+        subscribed)."""
+        if self.replicas == 1 or (self.replica == 0 and self.epoch == 0 and not self.rejoining):
+            return self.wait_for_subscribers
+        return max(0, self.wait_for_subscribers - (self.replicas - 1))
+
+    def _ready_to_start(self, now: float) -> bool:
+        """Whether step 0 may be taken: every subscriber matched and, lockstep, every expected
+        agent's state of step 0 in (and the maneuver); real time, every agent heard reporting OK
+        (it reports DEGRADED until it holds the plan and has heard the other agents,
+        agent_node.node.AgentNode.ready_to_fly), or ``startup_timeout`` passed. A standby asks it
+        too: from then on, the active's silence before its first sample is a death (it would
+        have published)."""
+        if self.step_k != 0 or self.pub.get_subscription_count() < self.subscribers_needed():
+            return False
+        if not self.realtime:
+            return self.maneuver is not None and self.states.have_all(0, sorted(self.expected))
+        fresh = self.states.fresh(now, self.neighbour_timeout)
+        everyone = all(a in fresh and self.status.get(a) == AgentState.STATUS_OK for a in self.expected)
+        return bool(fresh) and (everyone or now - self.waiting_since > self.startup_timeout)
+
     def realtime_tick(self) -> None:
         """Real time: tick at 1/dt with the freshest forces. The clock starts (t = 0) once every
         agent is heard reporting OK, i.e. ready (or ``startup_timeout`` has passed), so no
@@ -418,17 +473,13 @@ class VirtualLeaderNode(ReplicaNode, Node):
             self.last_watchdog = now
             if starved and self.heard_at is not None:  # this process was not scheduled: nobody was silent
                 self.heard_at = now
+            if not self.active and self.heard_at is None and self._ready_to_start(now):
+                self.heard_at = now  # the active would have started the clock by now: its silence counts
             if not self.active and not self.take_over_if_silent():
                 return  # a standby copies the active's state from its samples (on_replica)
         fresh = self.states.fresh(now, self.neighbour_timeout)
-        if self.step_k == 0:
-            if self.pub.get_subscription_count() < self.wait_for_subscribers:
-                return
-            # Every agent heard, and ready: it reports DEGRADED until it holds the plan and has
-            # heard the other agents (agent_node.node.AgentNode.ready_to_fly).
-            everyone = all(a in fresh and self.status.get(a) == AgentState.STATUS_OK for a in self.expected)
-            if not fresh or not (everyone or now - self.waiting_since > self.startup_timeout):
-                return
+        if self.step_k == 0 and not self._ready_to_start(now):
+            return
         if not self._ensure_core(fresh.values()):
             return
         forces = np.asarray([s.apf_force for s in fresh.values() if not s.crashed], dtype=float)

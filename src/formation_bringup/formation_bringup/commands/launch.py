@@ -147,6 +147,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "flight starts (testing); the flight goes on, and the report lists the death",
     )
     p.add_argument(
+        "--kill-at-start",
+        action="append",
+        default=[],
+        metavar="NAME@SECONDS",
+        help="kill process NAME with SIGKILL that many wall seconds after the processes were started, before the "
+        "flight's first step or during the flight (testing: e.g. a virtual leader dead before its first sample)",
+    )
+    p.add_argument(
         "--pause",
         action="append",
         default=[],
@@ -575,19 +583,19 @@ def signal_events(
     return sorted(events, key=lambda e: e[1])
 
 
-def _parse_kills(kills: list[str], known: list[str] | None = None) -> list[tuple[str, float]]:
-    """``--kill NAME@SECONDS`` items; with ``known`` (the run's process names), NAME must be one."""
+def _parse_kills(kills: list[str], known: list[str] | None = None, option: str = "--kill") -> list[tuple[str, float]]:
+    """``--kill NAME@SECONDS`` (or ``option``'s) items; with ``known`` (the run's process names), NAME must be one."""
     out = []
     for item in kills:
         name, _, when = item.partition("@")
         try:
             seconds = float(when)
         except ValueError:
-            raise ValueError(f"--kill: expected NAME@SECONDS, got {item!r}") from None
+            raise ValueError(f"{option}: expected NAME@SECONDS, got {item!r}") from None
         if not seconds >= 0.0:
-            raise ValueError(f"--kill: SECONDS must be >= 0, got {item!r}")
+            raise ValueError(f"{option}: SECONDS must be >= 0, got {item!r}")
         if known is not None and name not in known:
-            raise ValueError(f"--kill: no process {name!r} in this run; known: {', '.join(known)}")
+            raise ValueError(f"{option}: no process {name!r} in this run; known: {', '.join(known)}")
         out.append((name, seconds))
     return out
 
@@ -609,11 +617,17 @@ class LaunchRun:
     timeout: float
     began: float = field(default_factory=time.time)  # wall clock [s]: the run's segments are newer
     respawnable: dict[str, ProcessSpec] = field(default_factory=dict)  # --respawn: name -> how to restart it
+    early_kills: list[tuple[str, float]] = field(default_factory=list)  # --kill-at-start: (name, s after the start)
 
     @property
     def planners(self) -> list[str]:
         """The run's planner processes (``--replicas``)."""
         return [replica_name("planner", r) for r in range(getattr(self.args, "replicas", 1))]
+
+    @property
+    def virtual_leaders(self) -> list[str]:
+        """The run's virtual-leader processes (``--replicas``)."""
+        return [replica_name("virtual_leader", r) for r in range(getattr(self.args, "replicas", 1))]
 
     def release(self) -> None:
         """The keys, the monitor's rclpy context and the domain lease (after the swarm stopped)."""
@@ -671,6 +685,7 @@ def _prepare(args: argparse.Namespace) -> LaunchRun | int:
     scenario = load_scenario(scenario_path)
     method = args.method or scenario.method_default
     _parse_kills(args.kill)  # the syntax, before anything starts (the names once the specs exist)
+    _parse_kills(getattr(args, "kill_at_start", []), option="--kill-at-start")
     _parse_pauses(getattr(args, "pause", []))
     if getattr(args, "respawn", False) and getattr(args, "replicas", 1) < 2:
         why = "--respawn: needs --replicas >= 2 (a restarted replica takes the current state from an active one)"
@@ -774,6 +789,7 @@ def _start_swarm(ctx: LaunchRun):
     try:
         known = [s.name for s in specs]
         kills = signal_events(_parse_kills(args.kill, known), _parse_pauses(getattr(args, "pause", []), known))
+        ctx.early_kills = _parse_kills(getattr(args, "kill_at_start", []), known, "--kill-at-start")
     except ValueError as exc:
         print(f"formation launch: error: {exc}", file=sys.stderr)
         monitor.destroy_node()
@@ -827,7 +843,23 @@ def _fly_one_round(ctx: LaunchRun, monitor, group, kills, flight: Flight, bar, s
         elif code not in (0, -9):
             print(f"formation launch: {name} failed to start: stopping", file=sys.stderr)
             flight.status = 2
+        else:  # killed before the first step (--kill-at-start, or by hand): a fault all the same
+            watch.process_exited(name, code, None, None)
     if flight.status:
+        return True
+    for event in list(ctx.early_kills):
+        name, when = event
+        if time.monotonic() - flight.started >= when:
+            print(f"formation launch: killing {name} (--kill-at-start)", file=sys.stderr)
+            watch.kill(name)
+            group.signal(name, signal.SIGKILL)
+            ctx.early_kills.remove(event)
+    if flight.flight_started is None and all(v in watch.dead() for v in ctx.virtual_leaders) and not flight.respawns:
+        # nobody can start the clock: no sample will come (a standby replaces an active that dies
+        # before its first sample, virtual_leader_node; with none left the flight never starts)
+        reason = "no virtual-leader replica left before the first sample"
+        print(f"formation launch: {reason}: ending the flight", file=sys.stderr)
+        flight.end(1, reason)
         return True
     _respawn_due(ctx, monitor, group, flight)
     # Signed runs refuse every message not signed with this run's roster, so another swarm (or a
