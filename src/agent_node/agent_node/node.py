@@ -547,7 +547,7 @@ class AgentNode(Node):
                 along = self.law.u_along if self.track_clip_along else None
                 u_sep = None
                 if measured is not None:
-                    sep = dataclasses.replace(self.separation, u_max=float(self.law.u_max))
+                    sep = dataclasses.replace(self.separation, u_max=float(self.law.u_max), u_along=self.law.u_along)
                     u_sep = sep.command(*self.measured, measured, self.obstacles, k * self.dt)
                 u = self.tracking.command(u, p_k, v_k, *self.measured, along, u_sep, float(self.law.u_max))
             self._command = (u, k * self.dt)
@@ -793,7 +793,7 @@ class AgentNode(Node):
         self.step_k += 1
         if self.tracking.active and self._plan_before is not None and self.law is not None and not self.core.crashed:
             along = self.law.u_along if self.track_clip_along else None
-            sep = dataclasses.replace(self.separation, u_max=float(self.law.u_max))
+            sep = dataclasses.replace(self.separation, u_max=float(self.law.u_max), u_along=self.law.u_along)
             neighbours = self._neighbour_aircraft(step.t) if sep.active else []
             self._tracked_u = realtime_tracking.tracking_command(
                 self.tracking,

@@ -60,12 +60,16 @@ class MeasuredSeparation:
             two agent radii (the collision distance of the record's count).
         lag: the aircraft's acceleration lag the braking allows for [s] (>= 0).
         u_max: bound on the term's norm [m/s^2] (> 0): eq. 18's u_max.
+        u_along: the aircraft's along-track envelope (brake < 0 < accelerate) [m/s^2] (the
+            scenario's ``limits.u_along``, D19): a push beyond it is turned sideways (see the
+            module docstring); None: the push as it is.
     """
 
     d_act: float = 0.0
     d_min: float = 1.0
     lag: float = 0.0
     u_max: float = 1.0
+    u_along: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         for name, strict in (("d_act", False), ("d_min", True), ("lag", False), ("u_max", True)):
@@ -78,6 +82,12 @@ class MeasuredSeparation:
             raise ValueError(
                 f"measured separation: d_act ({self.d_act:g} m) must exceed d_min ({self.d_min:g} m), or be 0 (off)"
             )
+        if self.u_along is not None:
+            ok = len(self.u_along) == 2 and all(isinstance(x, (int, float)) and math.isfinite(x) for x in self.u_along)
+            if not ok or not self.u_along[0] < 0.0 < self.u_along[1]:
+                raise ValueError(
+                    f"measured separation: u_along must be (brake < 0, accelerate > 0) m/s^2, got {self.u_along!r}"
+                )
 
     @property
     def active(self) -> bool:
@@ -136,10 +146,34 @@ class MeasuredSeparation:
             else:
                 n_hat = r / d
             out = out + push * n_hat
+        if self.u_along is not None and out.any():
+            out = self._turned(out, v)
         if obstacles is not None and len(obstacles) and out.any():
             out = self._off_obstacles(out, p, obstacles, t)
         norm = float(np.linalg.norm(out))
         return out * (self.u_max / norm) if norm > self.u_max else out
+
+    def _turned(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``u`` with its along-track part clipped to :attr:`u_along` and turned sideways,
+        keeping its norm (see the module docstring); ``u`` itself within the envelope."""
+        speed = float(np.linalg.norm(v[:2]))
+        if speed < 1e-9:
+            return u
+        e = np.zeros_like(u)
+        e[:2] = v[:2] / speed
+        brake, accelerate = self.u_along  # type: ignore[misc]
+        along = float(u @ e)
+        clipped = min(max(along, brake), accelerate)
+        if clipped == along:
+            return u
+        left = np.zeros_like(u)
+        left[0], left[1] = -e[1], e[0]
+        a_sym = max(-brake, accelerate)
+        side = (u - along * e) + math.copysign(max(abs(along) - a_sym, 0.0), along) * left
+        norm = float(np.linalg.norm(side))
+        side = side / norm if norm > 1e-9 else math.copysign(1.0, along) * left
+        lateral = math.sqrt(max(float(u @ u) - clipped * clipped, 0.0))
+        return clipped * e + lateral * side
 
     def _off_obstacles(self, u: np.ndarray, p: np.ndarray, obstacles: ObstacleField, t: float) -> np.ndarray:
         """``u`` without its component into the nearest obstacle within reach (see :meth:`command`)."""

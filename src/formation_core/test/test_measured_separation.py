@@ -6,6 +6,13 @@ h = d - d_min - w lag), the symmetry of the rule (the neighbour gets the opposit
 a physical one: two aircraft whose acceleration follows the command through a first-order lag
 ``tau a' + a = u`` (integrated exactly, scipy.linalg.expm), closing head-on, commanded by the
 term alone, stop before contact (two agent radii), where without it they would collide.
+
+The along-track authority (``u_along``): the turned push written out by hand for an in-line
+overtaking pair (its along-track part the envelope's edge, its norm kept, the rest sideways,
+the two aircraft to opposite sides), and a physical oracle: the same lagging pair whose
+along-track acceleration the aircraft cannot take beyond the envelope (-0.9 .. +0.45 m/s^2, the
+c172x's, clipped after the command as the engine and drag clip it) overtaking at 5.5 m/s from
+30 m comes within two agent radii with the push along the track and stays clear with it turned.
 """
 
 from __future__ import annotations
@@ -96,9 +103,18 @@ def test_a_neighbour_never_pushes_an_aircraft_into_a_nearby_obstacle() -> None:
     np.testing.assert_allclose(SEP.command(far, v, [(far - 18.0 * n, v)], wall, 0.0), free, rtol=0, atol=1e-12)
 
 
-def _closest_approach(sep: MeasuredSeparation | None, tau: float, w: float, d0: float) -> float:
+def _closest_approach(
+    sep: MeasuredSeparation | None,
+    tau: float,
+    w: float,
+    d0: float,
+    envelope: tuple[float, float] | None = None,
+    seconds: float = 20.0,
+) -> float:
     """Two aircraft on the x axis closing head-on at w from d0, each acceleration a first-order
-    lag of its command (exact between 10 ms commands); the minimum distance over 20 s."""
+    lag of its command (exact between 10 ms commands); the minimum distance over ``seconds``.
+    ``envelope``: the command's component along each aircraft's velocity clipped to it before
+    the lag (what the aircraft can realise along its path)."""
     h = 0.01
     a_c = np.array(((0.0, 1.0, 0.0), (0.0, 0.0, 1.0), (0.0, 0.0, -1.0 / tau)))
     b_c = np.array((0.0, 0.0, 1.0 / tau))
@@ -109,10 +125,15 @@ def _closest_approach(sep: MeasuredSeparation | None, tau: float, w: float, d0: 
         np.array(((d0, 0.0), (45.0 - w / 2.0, 0.0), (0.0, 0.0))),
     ]
     closest = d0
-    for _ in range(2000):
+    for _ in range(round(seconds / h)):
         u = [np.zeros(2), np.zeros(2)]
         if sep is not None:
             u = [sep.command(x[i][0], x[i][1], [(x[1 - i][0], x[1 - i][1])]) for i in (0, 1)]
+        if envelope is not None:
+            for i in (0, 1):
+                e = x[i][1] / np.linalg.norm(x[i][1])
+                along = float(u[i] @ e)
+                u[i] = u[i] + (min(max(along, envelope[0]), envelope[1]) - along) * e
         x = [ad @ x[i] + np.outer(bd, u[i]) for i in (0, 1)]
         closest = min(closest, float(np.linalg.norm(x[1][0] - x[0][0])))
     return closest
@@ -125,6 +146,48 @@ def test_two_lagging_aircraft_closing_head_on_stop_before_contact(w: float) -> N
     assert _closest_approach(SEP, tau, w, 40.0) >= SEP.d_min
 
 
+ENVELOPE = (-0.9, 0.45)
+TURN = MeasuredSeparation(d_act=24.0, d_min=12.0, lag=0.9, u_max=3.0, u_along=ENVELOPE)
+
+
+def test_an_overtaking_push_beyond_the_along_track_envelope_is_turned_sideways() -> None:
+    # in line along x, 14 m apart, closing at 5 m/s: the bound, along the track (n = -x for
+    # the trailer i); turned: along part at the envelope's edge, norm kept, the rest sideways
+    # by the rule (in line: the one pushed back to the right, -y; the one pushed ahead left)
+    p_i, v_i = np.array((0.0, 0.0)), np.array((50.0, 0.0))
+    p_j, v_j = np.array((14.0, 0.0)), np.array((45.0, 0.0))
+    assert SEP.pair(p_i - p_j, v_i - v_j) == 3.0
+    np.testing.assert_allclose(SEP.command(p_i, v_i, [(p_j, v_j)]), (-3.0, 0.0), rtol=0, atol=1e-12)
+    u_i = TURN.command(p_i, v_i, [(p_j, v_j)])
+    u_j = TURN.command(p_j, v_j, [(p_i, v_i)])
+    np.testing.assert_allclose(u_i, (-0.9, -math.sqrt(9.0 - 0.81)), rtol=1e-12, atol=0)
+    np.testing.assert_allclose(u_j, (0.45, math.sqrt(9.0 - 0.45**2)), rtol=1e-12, atol=0)
+    # head-on (opposite velocities): both brake, both turn to their own right
+    u_a = TURN.command(np.zeros(2), np.array((45.0, 0.0)), [(np.array((14.0, 0.0)), np.array((-45.0, 0.0)))])
+    u_b = TURN.command(np.array((14.0, 0.0)), np.array((-45.0, 0.0)), [(np.zeros(2), np.array((45.0, 0.0)))])
+    np.testing.assert_allclose(u_a, (-0.9, -math.sqrt(9.0 - 0.81)), rtol=1e-12, atol=0)
+    np.testing.assert_allclose(u_b, (0.9, math.sqrt(9.0 - 0.81)), rtol=1e-12, atol=0)
+    # offset sideways by 10 m: the geometry's side, away from the neighbour (+y for i, below j)
+    p_j = np.array((14.0, -10.0))
+    u_i = TURN.command(p_i, v_i, [(p_j, v_j)])
+    assert u_i[0] == pytest.approx(-0.9, rel=1e-12) and u_i[1] > 0.0
+    assert float(np.linalg.norm(u_i)) == pytest.approx(float(np.linalg.norm(SEP.command(p_i, v_i, [(p_j, v_j)]))))
+
+
+def test_a_push_within_the_envelope_is_left_as_it_is_bit_for_bit() -> None:
+    # side by side (the push across the track, along-track part 0): unchanged
+    v = np.array((45.0, 0.0))
+    p_i, p_j = np.array((0.0, 0.0)), np.array((0.0, -18.0))
+    assert TURN.command(p_i, v, [(p_j, v)]).tobytes() == SEP.command(p_i, v, [(p_j, v)]).tobytes()
+    assert not TURN.command(p_i, v, [(np.array((0.0, -60.0)), v)]).any()
+
+
+def test_an_overtaking_pair_the_envelope_cannot_brake_stays_clear_when_the_push_turns() -> None:
+    tau, w, d0 = 0.9, 5.5, 30.0  # seed 1015 of the weather sweep: 50 against 44.5 m/s, 30 m apart
+    assert _closest_approach(SEP, tau, w, d0, ENVELOPE, 15.0) < SEP.d_min  # braking along the track
+    assert _closest_approach(TURN, tau, w, d0, ENVELOPE, 15.0) >= SEP.d_min
+
+
 def test_bad_fields_are_named() -> None:
     for kwargs, field in (
         ({"d_act": -1.0}, "d_act"),
@@ -132,6 +195,8 @@ def test_bad_fields_are_named() -> None:
         ({"lag": math.nan}, "lag"),
         ({"u_max": math.inf}, "u_max"),
         ({"d_act": 10.0, "d_min": 12.0}, "d_act"),
+        ({"u_along": (0.5, 0.45)}, "u_along"),
+        ({"u_along": (-0.9, math.nan)}, "u_along"),
     ):
         with pytest.raises(ValueError, match=field):
             MeasuredSeparation(**kwargs)

@@ -123,11 +123,15 @@ class PlantSpec:
         """The agents' plan tracking (D20) of this plant."""
         return PlanTracking(self.track_kp, self.track_kv, self.track_limit)
 
-    def separation(self, agent_radius: float, u_max: float) -> MeasuredSeparation:
-        """The aircraft-on-aircraft separation (D21) of this plant for a scenario's agent radius
-        and eq. 18's ``u_max`` (off unless plan tracking is on and ``track_sep_distance`` > 0)."""
+    def separation(
+        self, agent_radius: float, u_max: float, u_along: tuple[float, float] | None = None
+    ) -> MeasuredSeparation:
+        """The aircraft-on-aircraft separation (D21) of this plant for a scenario's agent radius,
+        eq. 18's ``u_max`` and D19's along-track envelope ``u_along`` (its push turned sideways
+        beyond it; off unless plan tracking is on and ``track_sep_distance`` > 0)."""
         on = self.tracking.active and self.track_sep_distance > 0.0
-        return MeasuredSeparation(self.track_sep_distance if on else 0.0, 2.0 * agent_radius, self.track_sep_lag, u_max)
+        distance = self.track_sep_distance if on else 0.0
+        return MeasuredSeparation(distance, 2.0 * agent_radius, self.track_sep_lag, u_max, u_along)
 
     def agent_parameters(self) -> dict[str, object]:
         """The agent nodes' parameters for this plant: plan tracking when it is on, else none."""
@@ -446,7 +450,7 @@ def simulate_plant(
     rec_vl_v = np.empty((k_total, d))
     rec_scale = np.empty(k_total)
     tracking = spec.tracking
-    separation = spec.separation(float(scenario.agent_radius), float(law.u_max))
+    separation = spec.separation(float(scenario.agent_radius), float(law.u_max), law.u_along)
     # The aircraft's measured states, from their first telemetry on (with plan tracking the
     # agents' own states are their plans; without, the scenario's start is state 0, as an agent
     # node publishes it).
