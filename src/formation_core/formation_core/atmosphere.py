@@ -62,6 +62,12 @@ def _check_altitude(h: ArrayLike, field: str) -> NDArray[np.float64]:
         h_arr = np.asarray(h, dtype=float)
     except (TypeError, ValueError) as exc:
         raise FormationError(f"{field}: altitude must be a real number or array ({exc})") from None
+    if h_arr.ndim == 0:  # one altitude (the common case): plain float checks, same verdicts, no reductions
+        value = h_arr.item()
+        if not math.isfinite(value):
+            raise FormationError(f"{field}: altitude must be finite (got NaN or inf)")
+        if H_MIN <= value <= H_MAX:
+            return h_arr
     if not np.all(np.isfinite(h_arr)):
         raise FormationError(f"{field}: altitude must be finite (got NaN or inf)")
     if np.any(h_arr < H_MIN) or np.any(h_arr > H_MAX):

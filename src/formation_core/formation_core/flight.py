@@ -247,26 +247,37 @@ def default_airframe() -> Airframe:
 # --------------------------------------------------------------------------- validation helpers
 
 
+def _any(mask: np.ndarray) -> bool:
+    """``np.any`` of a boolean array; a 0-d one (a scalar argument) without numpy's reduction
+    machinery (several microseconds a call, and the bridge's eq. 4 runs dozens per setpoint)."""
+    return bool(mask.item()) if mask.ndim == 0 else bool(mask.any())
+
+
+def _all_finite(arr: FloatArray) -> bool:
+    """``np.all(np.isfinite(arr))``; a 0-d array by :func:`math.isfinite` (same answer, no reduction)."""
+    return math.isfinite(arr.item()) if arr.ndim == 0 else bool(np.isfinite(arr).all())
+
+
 def _array(value: ArrayLike, field: str) -> FloatArray:
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
         raise FormationError(f"{field}: must be a real number or array ({exc})") from None
-    if not np.all(np.isfinite(arr)):
+    if not _all_finite(arr):
         raise FormationError(f"{field}: must be finite (got NaN or inf)")
     return arr
 
 
 def _speed(V: ArrayLike, field: str = "V") -> FloatArray:
     arr = _array(V, field)
-    if np.any(arr <= 0.0):
+    if _any(arr <= 0.0):
         raise FormationError(f"{field}: airspeed must be > 0 (got {arr[arr <= 0.0].ravel()[0]:g} m/s)")
     return arr
 
 
 def _flight_path_angle(gamma: ArrayLike, field: str = "gamma") -> FloatArray:
     arr = _array(gamma, field)
-    if np.any(np.abs(arr) >= math.pi / 2):
+    if _any(np.abs(arr) >= math.pi / 2):
         bad = arr[np.abs(arr) >= math.pi / 2].ravel()[0]
         raise FormationError(
             f"{field}: |flight-path angle| must be < 90 deg (got {math.degrees(bad):g} deg; eq. 2 divides by cos gamma)"
@@ -319,7 +330,7 @@ def angle_of_attack(V: ArrayLike, h: ArrayLike, n: ArrayLike, airframe: Airframe
 def stall_speed(airframe: Airframe, h: ArrayLike = 0.0, n: ArrayLike = 1.0) -> FloatArray:
     """Lowest airspeed at which load factor ``n`` (> 0) is reachable below CL_max [m/s]."""
     n = _array(n, "n")
-    if np.any(n <= 0.0):
+    if _any(n <= 0.0):
         raise FormationError("n: stall speed needs a positive load factor")
     return np.sqrt(2.0 * n * airframe.weight / (density(h) * airframe.wing_area * airframe.cl_max))
 
@@ -350,9 +361,9 @@ def velocity_to_path(v: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
     vh = v[..., 2] if v.shape[-1] == 3 else np.zeros(v.shape[:-1])
     v_xy = np.hypot(v[..., 0], v[..., 1])
     V = np.hypot(v_xy, vh)
-    if np.any(V <= 0.0):
+    if _any(V <= 0.0):
         raise FormationError("v: zero velocity (V <= 0); a fixed-wing path frame needs airspeed > 0")
-    if np.any(v_xy <= 1e-12 * V):
+    if _any(v_xy <= 1e-12 * V):
         raise FormationError("v: vertical velocity (|gamma| = 90 deg); heading chi is undefined")
     return V, np.arctan2(vh, v_xy), np.arctan2(v[..., 1], v[..., 0])
 
