@@ -66,6 +66,12 @@ from mavlink_bridge.parameters import BridgeParameters, LimitParameters
 TELEMETRY_TIMEOUT = 0.5
 #: Lockstep: before the first step, the vehicle's state (armed in GUIDED: ready) is published this often [s].
 READY_PERIOD = 0.5
+#: Longest wait of the MAVLink thread for a datagram [s]. Telemetry and COMMAND_ACKs end the wait
+#: as they arrive and a lockstep command through :meth:`MavlinkLink.wake`, so this only paces the
+#: timed work: the 1 Hz heartbeat, the start-up's 2 s ACK timeouts, the lockstep re-send after
+#: 0.2 s and the 0.5 s ready state. (It was 10 ms: 100 idle wake-ups a second per bridge, seven
+#: threads contending for one interpreter's lock in a bridge host.)
+IO_WAIT = 0.05
 
 
 class BridgeNode(Node):
@@ -174,7 +180,7 @@ class BridgeNode(Node):
     def _io_loop(self) -> None:
         while self._running:
             try:
-                for msg in self.link.poll(0.01):
+                for msg in self.link.poll(IO_WAIT):
                     sample = self.estimator.update(msg, time.monotonic())
                     if sample is not None:
                         self._observe(sample)

@@ -20,6 +20,8 @@ its services. It publishes:
   first whenever the set of markers changes (obstacle added / removed, new agent heard), so
   RViz / Foxglove never keep a stale shape. Published at once when the obstacle set changes
   and at most ``marker_rate`` Hz (wall clock) when agents move or a window opens / closes.
+  With ``marker_rate`` > 0 the agents' states are subscribed only once the markers have a
+  subscriber (checked at each marker tick): a flight nobody watches costs no state traffic here.
 
 Run time, the clock the windows are evaluated against (scenario times are seconds from the
 start of the run):
@@ -145,7 +147,14 @@ class ObstacleServer(Node):
         self.create_service(AddObstacle, names.ADD_OBSTACLE, self.on_add)
         self.create_service(RemoveObstacle, names.REMOVE_OBSTACLE, self.on_remove)
         self.create_service(ListObstacles, names.LIST_OBSTACLES, self.on_list)
-        subscribe_agent_states(self, self.num_agents, self.on_state, qos.STREAM_FRESHEST, aggregate)
+        # The agents' states only draw their spheres in the markers: with a marker rate, they are
+        # subscribed once someone subscribes the markers (a viewer, a recorder; checked at each
+        # marker tick), not in every flight: 7 signed states per tick verified and decoded for
+        # nobody cost this process most of its CPU in a real-time flight (docs/mavlink.md).
+        self._aggregate_states = aggregate
+        self._states_subscribed = False
+        if self.marker_rate <= 0.0:
+            self._subscribe_states()
         # Windows follow run time (the node clock: /clock under use_sim_time); markers are for
         # people watching, so they follow the wall clock even when the simulation pauses.
         self.create_timer(self.publish_period, self.check_windows)
@@ -192,7 +201,15 @@ class ObstacleServer(Node):
         self.publish_obstacles()
         self._markers_dirty = True
 
+    def _subscribe_states(self) -> None:
+        subscribe_agent_states(self, self.num_agents, self.on_state, qos.STREAM_FRESHEST, self._aggregate_states)
+        self._states_subscribed = True
+
     def marker_tick(self) -> None:
+        """Re-publish the markers if anything changed; subscribe the agents' states once the
+        markers have a subscriber."""
+        if not self._states_subscribed and self.pub_markers.get_subscription_count() > 0:
+            self._subscribe_states()
         if self._markers_dirty:
             self.publish_markers()
 
