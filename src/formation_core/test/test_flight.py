@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from formation_core.atmosphere import isa
+from formation_core.atmosphere import density, isa
 from formation_core.errors import FormationError, ScenarioError
 from formation_core.flight import (
     Airframe,
@@ -30,6 +30,8 @@ from formation_core.flight import (
     velocity_to_path,
 )
 from scipy.integrate import solve_ivp
+
+from formation_core import flight
 
 G = 9.80665
 AF = default_airframe()
@@ -405,3 +407,44 @@ def test_float_density_equals_the_isa_table_function() -> None:
 
     for h in np.linspace(-500.0, 20000.0, 411):
         assert density_unchecked(float(h)) == pytest.approx(float(isa(h)[2]), rel=1e-13)
+
+
+# ------------------------------------------------------------------ field checks: scalars and arrays alike
+
+
+@pytest.mark.parametrize(
+    ("call", "words"),
+    [
+        (lambda af, x: flight.drag(x, 100.0, 1.0, af), ("V", "finite")),
+        (lambda af, x: flight.drag(40.0, x, 1.0, af), ("h", "finite")),
+        (lambda af, x: flight.drag(40.0, 100.0, x, af), ("n", "finite")),
+    ],
+)
+def test_a_non_finite_field_is_named_as_a_scalar_and_in_an_array(call, words) -> None:
+    """The scalar fast path of the field checks gives the array path's verdict and message."""
+    af = flight.default_airframe()
+    for bad in (math.nan, math.inf, np.array([1.0, math.nan])):
+        with pytest.raises(FormationError) as err:
+            call(af, bad)
+        assert all(w in str(err.value) for w in words), str(err.value)
+
+
+def test_out_of_range_scalars_are_refused_like_arrays() -> None:
+    af = flight.default_airframe()
+    for V in (0.0, -3.0, np.array([40.0, -3.0])):
+        with pytest.raises(FormationError, match="V: airspeed must be > 0"):
+            flight.drag(V, 100.0, 1.0, af)
+    for h in (-1000.0, 30000.0, np.array([0.0, 30000.0])):
+        with pytest.raises(FormationError, match="outside the ISA model range"):
+            density(h, field="h")
+    with pytest.raises(FormationError, match="flight-path angle"):
+        flight.path_to_velocity(40.0, math.pi / 2, 0.0)
+    with pytest.raises(FormationError, match="zero velocity"):
+        flight.velocity_to_path(np.zeros(3))
+    with pytest.raises(FormationError, match="vertical velocity"):
+        flight.velocity_to_path(np.array([0.0, 0.0, 5.0]))
+    # and accepted values give the array path's numbers, element for element
+    hs = np.array([0.0, 150.0, 12000.0])
+    assert [float(density(h)) for h in hs] == density(hs).tolist()
+    Vs = np.array([20.0, 40.0, 70.0])
+    assert [float(flight.drag(V, 300.0, 1.5, af)) for V in Vs] == flight.drag(Vs, 300.0, 1.5, af).tolist()
