@@ -139,49 +139,38 @@ def leftovers() -> tuple[list[str], list[int]]:
     return sorted(new), _session_processes()
 
 
-#: Test files that fly multi-process swarms or depend on wall-clock timing, in two xdist groups
-#: (``--dist loadgroup``): each group runs on one worker, its files one after the other, so at most
-#: two flights run at once (a ``realtime`` test always alone: :func:`machine_share`). "lockstep"
-#: holds the long deterministic MAVLink and ground-fault flights, "flights" the rest; the
-#: split balances the two workers (in one loaded run the flights' calls, then one group, summed to
-#: 1850 s among the 120 slowest tests against 1400 s for all the others, and the suite took over 15 min).
-FLIGHT_GROUPS = {
-    "lockstep": (
-        "tests/mavlink/",
-        "tests/ros/test_ground_replicas.py",
-        "tests/ros/test_leader_loss.py",
-        "tests/ros/test_ground_faults.py",
-    ),
-    "flights": (
-        "tests/ros/test_distributed.py",
-        "tests/ros/test_introspection.py",
-        "tests/ros/test_agent_host.py",
-        "tests/bags/",
-        "tests/netns/",
-        "tests/view/",
-        "tests/adversarial/",
-        "src/formation_bringup/test/test_cli_sweep.py",
-        "src/mavlink_bridge/test/test_bridge_node.py",
-        "src/mavlink_bridge/test/test_sitl.py",
-        "src/mavlink_bridge/test/test_fleet.py",
-        "src/obstacle_server/test/test_obstacle_server.py",
-        "src/formation_ros/test/test_run.py",
-    ),
-}
+#: Test files that fly multi-process swarms or depend on wall-clock timing: with pytest-xdist
+#: (``--dist loadgroup``) they all run on one worker, one after the other, never beside each other.
+FLIGHT_FILES = (
+    "tests/ros/test_distributed.py",
+    "tests/ros/test_leader_loss.py",
+    "tests/ros/test_ground_faults.py",
+    "tests/ros/test_introspection.py",
+    "tests/ros/test_agent_host.py",
+    "tests/mavlink/",
+    "tests/bags/",
+    "tests/netns/",
+    "tests/view/",
+    "tests/adversarial/",
+    "src/formation_bringup/test/test_cli_sweep.py",
+    "src/mavlink_bridge/test/test_bridge_node.py",
+    "src/mavlink_bridge/test/test_sitl.py",
+    "src/mavlink_bridge/test/test_fleet.py",
+    "src/obstacle_server/test/test_obstacle_server.py",
+    "src/formation_ros/test/test_run.py",
+)
 ROOT = Path(__file__).resolve().parent
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Put the :data:`FLIGHT_GROUPS` tests into their xdist groups."""
+    """Put the :data:`FLIGHT_FILES` tests into one xdist group ("flights")."""
     for item in items:
         try:
             rel = Path(str(item.path)).resolve().relative_to(ROOT).as_posix()
         except ValueError:
             continue
-        for group, files in FLIGHT_GROUPS.items():
-            if rel.startswith(files):
-                item.add_marker(pytest.mark.xdist_group(group))
-                break
+        if rel.startswith(FLIGHT_FILES):
+            item.add_marker(pytest.mark.xdist_group("flights"))
 
 
 @contextlib.contextmanager
