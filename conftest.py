@@ -145,6 +145,7 @@ FLIGHT_FILES = (
     "tests/ros/test_distributed.py",
     "tests/ros/test_leader_loss.py",
     "tests/ros/test_ground_faults.py",
+    "tests/ros/test_ground_replicas.py",
     "tests/ros/test_introspection.py",
     "tests/ros/test_agent_host.py",
     "tests/mavlink/",
