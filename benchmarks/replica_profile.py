@@ -26,9 +26,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from run import formation_cmd, ros_env
-
-TICK = os.sysconf("SC_CLK_TCK")
+from run import formation_cmd, proc_cpu, ros_env
 
 
 def process_name(argv: list[str]) -> str | None:
@@ -50,14 +48,6 @@ def process_name(argv: list[str]) -> str | None:
     if "launch" in argv:
         return "launcher"
     return None
-
-
-def cpu_of(pid: int) -> float | None:
-    try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except (OSError, IndexError):
-        return None
-    return (int(fields[11]) + int(fields[12])) / TICK
 
 
 def flight_processes(marker: str) -> dict[int, str]:
@@ -93,7 +83,7 @@ def profile(scenario: Path, domain: int, replicas: int, mode: str, extra: list[s
         for pid, name in flight_processes(str(scenario)).items():
             names[pid] = name  # a fork of the launcher is named again once it has exec'd
         for pid, name in list(names.items()):
-            cpu = cpu_of(pid)
+            cpu = proc_cpu(pid)
             if cpu is not None:
                 series.setdefault(f"{name}[{pid}]", []).append((time.monotonic() - t0, cpu))
         time.sleep(0.2)
