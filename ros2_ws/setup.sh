@@ -16,7 +16,7 @@
 #   4. colcon build of src/ into ros2_ws/{build,install,log}
 #   5. write ros2_ws/activate.sh
 #   6. load the compiled control law, compiling it once if numba's cache is stale (warm_kernels.py)
-# A second run with nothing changed skips 2-4 by content stamps and takes a few seconds.
+# A second run with nothing changed skips 2-4 by content stamps and takes a few seconds (step 6 then only loads numba's cache).
 # Environment: FORMATION_PYTHON (interpreter to use), FORMATION_FORCE_BUILD=1 (rebuild anyway).
 set -euo pipefail
 

@@ -1,4 +1,4 @@
-"""Load the compiled control law once, compiling it if numba's cache is stale (ros2_ws/setup.sh, step 5).
+"""Load the compiled control law once, compiling it if numba's cache is stale (ros2_ws/setup.sh, step 6).
 
 formation_core.kernels is compiled by numba with ``cache=True``: the machine code is kept in
 ``src/formation_core/formation_core/__pycache__`` and loaded by every later process in about a
