@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from run import formation_cmd, proc_cpu, ros_env
+from run import formation_cmd, proc_cpu, processes_mentioning, ros_env
 
 
 def process_name(argv: list[str]) -> str | None:
@@ -51,19 +51,8 @@ def process_name(argv: list[str]) -> str | None:
 
 
 def flight_processes(marker: str) -> dict[int, str]:
-    found = {}
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            argv = (entry / "cmdline").read_bytes().decode(errors="replace").split("\0")
-        except OSError:
-            continue
-        if marker in " ".join(argv):
-            name = process_name(argv)
-            if name is not None:
-                found[int(entry.name)] = name
-    return found
+    named = {pid: process_name(argv) for pid, argv in processes_mentioning(marker).items()}
+    return {pid: name for pid, name in named.items() if name is not None}
 
 
 def profile(scenario: Path, domain: int, replicas: int, mode: str, extra: list[str], out: Path) -> dict:

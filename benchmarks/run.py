@@ -306,9 +306,8 @@ def ros_env(domain: int) -> dict[str, str]:
     return env
 
 
-def agent_processes(marker: str) -> dict[int, str]:
-    """PIDs of agent processes (``agent_node.node``: one agent; ``agent_node.host``: K agents) whose
-    command line mentions ``marker`` (the run's scenario file), named as the launcher names them."""
+def processes_mentioning(marker: str) -> dict[int, list[str]]:
+    """PID -> argv of every process whose command line mentions ``marker``."""
     found = {}
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():
@@ -317,13 +316,21 @@ def agent_processes(marker: str) -> dict[int, str]:
             argv = (entry / "cmdline").read_bytes().decode(errors="replace").split("\0")
         except OSError:
             continue
-        if marker not in " ".join(argv):
-            continue
+        if marker in " ".join(argv):
+            found[int(entry.name)] = argv
+    return found
+
+
+def agent_processes(marker: str) -> dict[int, str]:
+    """PIDs of agent processes (``agent_node.node``: one agent; ``agent_node.host``: K agents) whose
+    command line mentions ``marker`` (the run's scenario file), named as the launcher names them."""
+    found = {}
+    for pid, argv in processes_mentioning(marker).items():
         if "agent_node.node" in argv:
             name = next((p.split("/uav")[1] for p in argv if p.startswith("__ns:=/uav")), "?")
-            found[int(entry.name)] = f"uav{name}"
+            found[pid] = f"uav{name}"
         elif "agent_node.host" in argv and "--agents" in argv[:-1]:
-            found[int(entry.name)] = f"agents{argv[argv.index('--agents') + 1]}"
+            found[pid] = f"agents{argv[argv.index('--agents') + 1]}"
     return found
 
 
@@ -1141,7 +1148,17 @@ def int_list(text: str) -> list[int]:
 
 
 SECTIONS = (
-    "batch", "scaling", "kernels", "lockstep", "realtime", "sweep", "view", "auth", "jsbsim", "replicas", "executor"
+    "batch",
+    "scaling",
+    "kernels",
+    "lockstep",
+    "realtime",
+    "sweep",
+    "view",
+    "auth",
+    "jsbsim",
+    "replicas",
+    "executor",
 )
 
 
