@@ -8,6 +8,11 @@ one process, no ROS, no sockets), which must give the same track at every step (
 identical to the last bit). uav4 starts 18 m from uav2, inside the 24 m at which the separation
 between the aircraft on their measured states (deviation D21) acts, so the agents' use of their
 neighbours' ``vehicle_state`` is part of what must agree.
+
+Load is not loss: the fleet process is paused (SIGSTOP) for 4.5 s, longer than the virtual
+leader's 3 s agent timeout, one second into the flight. Every agent then waits on its aircraft;
+it re-sends its state meanwhile, so the virtual leader hears it alive and drops no one, and the
+track stays the batch chain's.
 """
 
 from __future__ import annotations
@@ -33,9 +38,12 @@ def test_lockstep_jsbsim_swarm_equals_the_batch_chain(tmp_path: Path) -> None:
     mapping["initial"]["positions"][3] = [10.2, 31.6]  # 18 m from uav2 at [28.2, 32.1]: D21 acts
     scenario_path = write_scenario(tmp_path, "c172x_short", mapping)
     out = tmp_path / "run"
-    run = launch(scenario_path, out, domain_for(17), "--plant", "mavlink", "--fdm", "jsbsim", "--no-figures")
+    pause = ("--pause", "vehicles1-7@1+4.5")  # a starved plant: longer than agent_timeout (3 s)
+    run = launch(scenario_path, out, domain_for(17), "--plant", "mavlink", "--fdm", "jsbsim", "--no-figures", *pause)
     assert run.returncode == 0, run.stderr[-3000:]
+    assert "pausing vehicles1-7" in run.stderr and "resuming vehicles1-7" in run.stderr
     metrics = json.loads((out / "metrics.json").read_text())
+    assert [f for f in metrics["faults"] if f["kind"] == "agent_dropped"] == [], metrics["faults"]
     assert (metrics["plant"], metrics["fdm"], metrics["aircraft"], metrics["mode"]) == (
         "mavlink",
         "jsbsim",

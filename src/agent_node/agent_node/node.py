@@ -18,7 +18,9 @@ Time modes (docs/architecture.md):
   the speed limits arrive at) on ``cmd_accel`` stamped k dt; the bridge flies that step on the
   vehicle in lockstep and answers with the aircraft's state at k + 1, which the agent then
   publishes as its state k + 1. Its one-step prediction is never published: the swarm sees the
-  aircraft.
+  aircraft. While the aircraft flies the step it re-sends the command and its state k, so a
+  starved or paused vehicle or bridge process delays the swarm but does not get this agent
+  dropped as silent.
 * ``realtime`` — a wall-clock timer at 1/dt steps with the freshest data; a neighbour whose
   last message is older than ``neighbour_timeout`` s is dropped until it speaks again. With
   ``plant: external`` the agent plans one step from its aircraft's measured state, dead-reckoned
@@ -240,6 +242,7 @@ class AgentNode(Node):
         self.pub_cmd = auth.publisher(self, AccelCommand, names.agent_command(self.agent_id), qos.STREAM)
         self._state_msg = AgentState()
         self._published_step: int | None = None  # lockstep: the step of the last state published
+        self._state_key: tuple | None = None  # lockstep: the re-use key of the last state published (auth.publish)
         self._previous_state: AgentState | None = None  # lockstep: the last state of the step before
         self._cmd_msg = AccelCommand(agent_id=self.agent_id)
         self.inputs = inputs
@@ -819,6 +822,11 @@ class AgentNode(Node):
         self.watch_virtual_leader(time.monotonic())
         if self._command is not None:
             self.publish_command()
+            # Its state of this step too, while the aircraft's next state has not come back: the
+            # virtual leader (and a standby) then hears this agent alive, waiting on its plant (a
+            # starved or paused vehicle or bridge process), and does not drop it as silent
+            # ("load is not loss"; the wait is bounded by its BLOCKED x agent_timeout).
+            self.resend_state()
         else:
             self.publish_state()
             if self._previous_state is not None and self._a_neighbour_may_lag():
@@ -879,12 +887,21 @@ class AgentNode(Node):
         # Lockstep: a re-send of the same state (the same step, status, role and numbers) goes out
         # as the bytes signed for it, which receivers that have it refuse undecoded (auth.REUSE_MAX_AGE)
         key = None if self.realtime else (status, self._state_msg.role, self.step_k, t, *c.p, *c.v, *c.a, c.apf_force)
+        self._state_key = key
         auth.publish(self.pub_state, self._state_msg, key)
         if self.inputs is not None:  # the other agents of this process get it without DDS
             self.inputs.publish_local(self._state_msg)
         if self.realtime or self.plant != "external":  # lockstep external: publish_command only
             # real time with plan tracking (D20): the tracking command of the latest tick
             self._send_command(c.u if self._tracked_u is None else self._tracked_u, t)
+
+    def resend_state(self) -> None:
+        """Lockstep: the state last published, unchanged (its signed bytes again while
+        ``auth.REUSE_MAX_AGE`` allows, then re-signed). Not :meth:`publish_state`: with
+        ``plant: external`` the core already holds the plan's prediction of the next step,
+        which the swarm never sees."""
+        if self._published_step is not None and self.vehicle_ready:
+            auth.publish(self.pub_state, self._state_msg, self._state_key)
 
     def publish_command(self) -> None:
         """Lockstep, plant: external: the command of the step being flown, stamped with its start."""
