@@ -36,6 +36,7 @@ import math
 import sys
 import threading
 import time
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -74,6 +75,30 @@ READY_PERIOD = 0.5
 IO_WAIT = 0.05
 
 
+@dataclass
+class RateGate:
+    """At most ``rate`` events a second on average, each at the first chance at or after its
+    due time (``rate`` 0: every chance). Real time: the bridge publishes ``vehicle_state`` on
+    the first telemetry sample after each due time, so the sample published is always the one
+    just received. Every agent with separation on the measured aircraft (deviation D21)
+    subscribes to every neighbour's stream, so at the vehicle's 50 Hz telemetry seven
+    aircraft cost each agent 350 receptions (deserialise, verify, a callback) a second; at
+    the agents' 10 Hz control rate, 70. A late chance (a starved thread) restarts the schedule
+    from then, so no burst follows."""
+
+    rate: float
+    _due: float = -math.inf
+
+    def due(self, now: float) -> bool:
+        if self.rate <= 0.0:
+            return True
+        if now < self._due:
+            return False
+        period = 1.0 / self.rate
+        self._due = self._due + period if now - self._due < period else now + period
+        return True
+
+
 class BridgeNode(Node):
     """cmd_accel -> SET_ATTITUDE_TARGET; telemetry -> vehicle_state."""
 
@@ -86,6 +111,7 @@ class BridgeNode(Node):
             raise ValueError(f"parameter sysid: agent_id {self.agent_id} > 255; set sysid explicitly")
         self.connection = p.connection or f"udpout:127.0.0.1:{14550 + self.agent_id}"
         self.rate = p.rate
+        self.state_gate = RateGate(p.state_rate)
         self.throttle_map = None
         if p.airframe:
             from mavlink_bridge.airframe_id import load_bridge_airframe
@@ -186,7 +212,7 @@ class BridgeNode(Node):
                         self._observe(sample)
                         with self._lock:
                             self._sample = sample
-                        if self.stepper is None:
+                        if self.stepper is None and self.state_gate.due(time.monotonic()):
                             self.publish_vehicle_state(sample)
                 if self._mission:
                     self.startup.tick(time.monotonic())

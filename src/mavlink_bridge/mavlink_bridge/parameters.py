@@ -27,6 +27,13 @@ class BridgeParameters:
     )
     connection: str = param("", "MAVLink URL: udpout:HOST:PORT or udpin:HOST:PORT; '' = udpout:127.0.0.1:<14550+id>")
     rate: float = param(50.0, "SET_ATTITUDE_TARGET / AttitudeSetpoint rate [Hz]", min_value=1.0, max_value=500.0)
+    state_rate: float = param(
+        0.0,
+        "real time: publish vehicle_state at most at this rate, the newest telemetry sample each time [Hz]; "
+        "0 = every telemetry sample (formation launch passes the agents' control rate)",
+        min_value=0.0,
+        max_value=500.0,
+    )
     airframe: str = param(
         "",
         "airframe YAML; '' = formation_core's default airframe; an identified one (formation airframe identify) "

@@ -96,7 +96,8 @@ def test_bridge_flies_the_vehicle(ros_env, tmp_path):
     args = ["--sysid", str(AGENT), "--initial", "0,0,1200,40,90deg", "--signing-key", str(key)]
     vehicle = VehicleProcess(args, duration=60, env=ros_env)
     with vehicle:
-        params = ("setpoint_timeout:=0.3", "rate:=50.0", f"signing_key:={key}")
+        # vehicle_state at 20 Hz from the vehicle's 50 Hz telemetry (RateGate)
+        params = ("setpoint_timeout:=0.3", "rate:=50.0", "state_rate:=20.0", f"signing_key:={key}")
         bridge = LoggedProcess(bridge_cmd(vehicle.port, *params), env=ros_env)
         rclpy.init()
         try:
@@ -129,7 +130,11 @@ def test_bridge_flies_the_vehicle(ros_env, tmp_path):
                 accel = np.array(
                     [(m.acceleration.x, m.acceleration.y, m.acceleration.z) for t, m in probe.states if t > t_cmd + 1.5]
                 )
-                assert len(accel) > 40
+                assert len(accel) > 25
+                # at most state_rate vehicle states a second, each the telemetry sample just received
+                window = [t for t, _ in probe.states if t_cmd + 0.5 < t <= t_cmd + 3.5]
+                assert len(window) <= 20.0 * 3.0 * 1.1 + 1, f"{len(window)} vehicle states in 3 s at state_rate 20 Hz"
+                assert len(window) >= 20.0 * 3.0 * 0.5, f"only {len(window)} vehicle states in 3 s"
                 mean = accel.mean(axis=0)
                 assert np.max(np.abs(mean - u)) < 0.15, f"mean acceleration {mean} vs commanded {u}"
                 assert all(m.status == AgentState.STATUS_OK for t, m in probe.states if t > t_cmd + 1.5)

@@ -517,7 +517,9 @@ def mavlink_specs(
     if lockstep:
         params += ["-p", f"lockstep_period:={scenario.dt}", "-p", f"rate:={LOCKSTEP_SUBSTEP_RATE}"]
     else:
+        # vehicle_state at the agents' control rate, not every 50 Hz telemetry sample (RateGate)
         params += ["-p", "setpoints_on_mission:=true", "-p", "rate:=20.0"]
+        params += ["-p", f"state_rate:={_param(1.0 / scenario.dt)}"]
     if signing_key:
         params += ["-p", f"signing_key:={signing_key}"]
 
