@@ -114,6 +114,9 @@ class AffinePlannerNode(ReplicaNode, Node):
         self.vl_step = -1
         self.affine_gate = self.epoch_gate(names.AFFINE)
         self.vl_gate = self.epoch_gate(names.VIRTUAL_LEADER)
+        # the latched plan and maneuver: a stale replica's copy (an older term) is ignored
+        self.nominal_gate = self.epoch_gate(names.NOMINAL)
+        self.maneuver_gate = self.epoch_gate(names.MANEUVER)
         if not scenario_path:
             raise FormationError("parameter scenario: a scenario file is required")
         self.scenario = load_scenario(scenario_path)
@@ -219,8 +222,12 @@ class AffinePlannerNode(ReplicaNode, Node):
             self.pending_since = None
 
     def on_replica_maneuver(self, msg: ManeuverPlan) -> None:
-        """Standby: adopt a newer maneuver revision the active latched (``set_maneuver``)."""
-        if self.active or msg.revision <= self.revision:
+        """Standby: adopt a newer maneuver revision the active latched (``set_maneuver``), or the
+        maneuver a replica that took over latched (a newer term); an older term's is ignored."""
+        newer_term = int(msg.epoch) > self.maneuver_gate.newest
+        if self.active or not self.maneuver_gate.accept(msg.epoch):
+            return
+        if msg.revision <= self.revision and not newer_term:
             return
         try:
             self.maneuver = Maneuver(keyframes_from_msgs(msg.keyframes, self.dim))
@@ -231,8 +238,8 @@ class AffinePlannerNode(ReplicaNode, Node):
 
     def on_replica_plan(self, msg: NominalFormation) -> None:
         """Standby: the active's current plan (latched, re-latched on every re-plan), instead of
-        re-planning itself; restarted, instead of the scenario's."""
-        if self.active:
+        re-planning itself; restarted, instead of the scenario's. An older term's is ignored."""
+        if self.active or not self.nominal_gate.accept(msg.epoch):
             return
         try:
             plan = nominal_from_msg(msg)
@@ -300,6 +307,7 @@ class AffinePlannerNode(ReplicaNode, Node):
             dt=self.scenario.dt,
             t=self.last_tau,
         )
+        msg.epoch = self.epoch
         self.pub_nominal.publish(msg)
 
     def publish_maneuver(self) -> None:
@@ -309,6 +317,7 @@ class AffinePlannerNode(ReplicaNode, Node):
         msg.header.stamp = to_time(self.last_tau)
         msg.header.frame_id = "map"
         msg.revision = self.revision
+        msg.epoch = self.epoch
         msg.dimension = self.dim
         frames = []
         for kf in self.maneuver.keyframes:

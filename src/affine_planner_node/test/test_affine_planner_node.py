@@ -18,7 +18,7 @@ from formation_core.scenario import load_scenario
 from formation_ros.convert import affine_from_msg, nominal_from_msg, to_time
 from formation_ros.testing import node_under_test
 
-from formation_msgs.msg import AffineTransform, ManeuverPlan, NominalFormation, VirtualLeaderState
+from formation_msgs.msg import AffineKeyframe, AffineTransform, ManeuverPlan, NominalFormation, VirtualLeaderState
 from formation_ros import names, qos
 
 SCENARIO = Path(__file__).resolve().parents[3] / "scenarios" / "phase1.yaml"
@@ -145,3 +145,58 @@ def test_a_standby_takes_over_when_the_re_sent_step_it_saw_answered_goes_unanswe
             spin_until(lambda: bool(mine), timeout=0.25)
         assert node.active and mine, "the standby never took over"
         assert mine[0].step == 5 and mine[0].epoch > 0
+
+
+@pytest.mark.ros
+def test_a_stale_replicas_latched_plan_and_maneuver_are_ignored_by_a_late_joiner() -> None:
+    """Terms on the latched topics (message level, no flight): a replica that took over latched
+    its plan (uav7 lost) and maneuver in term 1; the stale replica of term 0 still holds its own
+    latched copies, which a late joiner receives too, in any order. A standby keeps the newest
+    term's: the term-0 plan (uav7 alive) and its higher maneuver revision are ignored and counted."""
+    from affine_planner_node.node import AffinePlannerNode
+    from formation_ros.convert import nominal_to_msg
+
+    sc = load_scenario(SCENARIO)
+    params = {"scenario": str(SCENARIO), "mode": "lockstep", "contingency_max_agents": 0, "replicas": 2, "replica": 1}
+    alive = np.ones(sc.num_agents, dtype=bool)
+    alive[6] = False
+    replanned = ContingencyPlans(sc.nominal, sc.edges).replan(list(sc.leaders), alive)
+    start = check_formation(sc.nominal, sc.edges, sc.leaders)
+
+    def plan(epoch: int, stress, leaders, edges) -> NominalFormation:
+        msg = nominal_to_msg(
+            NominalFormation(), scenario=sc.name, method="proposed", agent_ids=range(1, sc.num_agents + 1),
+            nominal=sc.nominal, edges=edges, leaders=leaders, stress=stress, agent_radius=sc.agent_radius,
+            tracking_tolerance=sc.tracking_tolerance, dt=sc.dt, t=1.0,
+        )  # fmt: skip
+        msg.epoch = epoch
+        return msg
+
+    def maneuver(epoch: int, revision: int, shift: float) -> ManeuverPlan:
+        msg = ManeuverPlan()
+        msg.epoch, msg.revision, msg.dimension = epoch, revision, sc.dim
+        frames = []
+        for kf in sc.keyframes:
+            frame = AffineKeyframe()
+            frame.t, frame.a = float(kf.t), np.asarray(kf.A, dtype=float).ravel().tolist()
+            frame.b = (np.asarray(kf.b, dtype=float) + shift).tolist()
+            frames.append(frame)
+        msg.keyframes = frames
+        return msg
+
+    with node_under_test(AffinePlannerNode, params) as (node, probe, spin_until):
+        current = probe.create_publisher(NominalFormation, names.NOMINAL, qos.LATCHED)
+        stale = probe.create_publisher(NominalFormation, names.NOMINAL, qos.LATCHED)  # a second writer
+        current_m = probe.create_publisher(ManeuverPlan, names.MANEUVER, qos.LATCHED)
+        stale_m = probe.create_publisher(ManeuverPlan, names.MANEUVER, qos.LATCHED)
+        current.publish(plan(1, replanned.stress, replanned.leaders, replanned.edges))
+        current_m.publish(maneuver(1, 1, 5.0))
+        assert spin_until(lambda: not node.alive[6] and node.revision == 1)
+        stale.publish(plan(0, start.stress, list(sc.leaders), list(sc.edges)))
+        stale_m.publish(maneuver(0, 7, -5.0))
+        assert spin_until(lambda: node.nominal_gate.stale >= 1 and node.maneuver_gate.stale >= 1)
+        # the stale copies changed nothing
+        assert not node.alive[6] and node.leaders == list(replanned.leaders)
+        np.testing.assert_allclose(node.stress, replanned.stress, atol=1e-12)
+        assert node.revision == 1
+        np.testing.assert_allclose(node.maneuver.keyframes[0].b, np.asarray(sc.keyframes[0].b) + 5.0)

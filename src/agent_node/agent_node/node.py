@@ -233,6 +233,7 @@ class AgentNode(Node):
         # replica terms (formation_ros.epoch): a sample of an older term than heard is a stale replica's
         self.vl_gate = EpochGate(names.VIRTUAL_LEADER, self._warn_stale)
         self.affine_gate = EpochGate(names.AFFINE, self._warn_stale)
+        self.nominal_gate = EpochGate(names.NOMINAL, self._warn_stale)
         self.realtime = self.mode == "realtime"
         stream_in = qos.stream_subscription(self.realtime)
 
@@ -302,6 +303,8 @@ class AgentNode(Node):
         )
 
     def on_nominal(self, msg: NominalFormation) -> None:
+        if not self.nominal_gate.accept(msg.epoch):
+            return  # a stale planner replica's latched plan (a late joiner gets every latched copy)
         try:
             plan = nominal_from_msg(msg)
             law = law_from_plan(plan, self.scenario, msg.method or self.method)

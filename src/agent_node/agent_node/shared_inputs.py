@@ -126,6 +126,7 @@ class SharedInputs:
         self.dropped: dict[str, int] = {}
         self._vl_gate = EpochGate(names.VIRTUAL_LEADER, self._warn_stale)  # replica terms (formation_ros.epoch)
         self._affine_gate = EpochGate(names.AFFINE, self._warn_stale)
+        self._nominal_gate = EpochGate(names.NOMINAL, self._warn_stale)
         self.latest_local: dict[int, AgentSample] = {}
         self._nominal: NominalFormation | None = None
         self._obstacles: ObstacleField | None = None
@@ -298,6 +299,8 @@ class SharedInputs:
 
     # ------------------------------------------------------------------ DDS inputs
     def on_nominal(self, msg: NominalFormation) -> None:
+        if not self._nominal_gate.accept(msg.epoch):
+            return  # a stale planner replica's latched plan (a late joiner gets every latched copy)
         self._nominal = msg
         self._nominal_to(self.agents, msg)
 

@@ -76,6 +76,7 @@ class FlightMonitor(Node):
         self.replicas = 1  # publishers of each singleton topic this swarm has (formation launch --replicas)
         # replica terms (formation_ros.epoch): messages of a stale replica stay out of the log
         self.vl_gate, self.affine_gate = EpochGate(names.VIRTUAL_LEADER), EpochGate(names.AFFINE)
+        self.nominal_gate = EpochGate(names.NOMINAL)
         self.takeovers: list[Fault] = []  # a replica's first sample in a newer term, for the report
         # The recorder wants every message, in either time mode: reliable, with the publishers'
         # transient-local history (qos.STREAM), never the freshest-only real-time profile.
@@ -112,6 +113,8 @@ class FlightMonitor(Node):
             self.get_logger().warning(f"ignored malformed message: {exc}", throttle_duration_sec=5.0)
 
     def _on_nominal(self, msg: NominalFormation) -> None:
+        if not self.nominal_gate.accept(msg.epoch):
+            return  # a stale planner replica's latched plan
         self._guard(lambda m: self.log.add_plan(nominal_from_msg(m)), msg)
 
     def _on_obstacles(self, msg: ObstacleArray) -> None:

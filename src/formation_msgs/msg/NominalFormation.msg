@@ -14,4 +14,6 @@ float64 agent_radius         # collision radius of one agent [m]
 float64 tracking_tolerance   # e_xmax for the track-accuracy metric [m]
 float64 dt                   # control step [s]
 string method                # "proposed" or "affine"
+uint32 epoch                 # replica term of the planner that latched it (formation launch --replicas): receivers
+                             # keep the newest term's, so a stale replica's latched copy is ignored by late joiners
 Auth auth                    # sender, sequence, stamp and Ed25519 signature (formation_ros.auth); empty signature = unsigned

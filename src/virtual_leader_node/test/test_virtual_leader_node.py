@@ -120,3 +120,32 @@ def test_real_time_late_tick_publishes_the_due_step_on_the_wall_clock(monkeypatc
     got = published[-1][1]
     assert got.t == pytest.approx(3 * sc.dt, abs=1e-12) and got.tau == pytest.approx(want.tau, abs=1e-12)
     np.testing.assert_allclose(got.p, want.p, atol=1e-9)
+
+
+@pytest.mark.ros
+def test_a_stale_planner_replicas_latched_maneuver_is_ignored() -> None:
+    """Terms on the latched maneuver (message level, no flight): a planner replica that took over
+    latched its maneuver in term 1; a stale replica's term-0 copy (another writer, a higher
+    revision, other keyframes) reaches the virtual leader after it, as it may reach a late joiner.
+    The virtual leader keeps the term-1 maneuver and counts the stale copy."""
+    from virtual_leader_node.node import VirtualLeaderNode
+
+    sc = load_scenario(SCENARIO)
+
+    def maneuver(epoch: int, revision: int, shift: float) -> ManeuverPlan:
+        msg = _maneuver_msg(sc)
+        msg.epoch, msg.revision = epoch, revision
+        for frame in msg.keyframes:
+            frame.b = (np.asarray(frame.b) + shift).tolist()
+        return msg
+
+    params = {"scenario": str(SCENARIO), "mode": "lockstep", "method": "proposed"}
+    with node_under_test(VirtualLeaderNode, params) as (node, probe, spin_until):
+        current = probe.create_publisher(ManeuverPlan, names.MANEUVER, qos.LATCHED)
+        stale = probe.create_publisher(ManeuverPlan, names.MANEUVER, qos.LATCHED)  # a second writer
+        current.publish(maneuver(1, 1, 5.0))
+        assert spin_until(lambda: node.revision == 1)
+        stale.publish(maneuver(0, 7, -5.0))
+        assert spin_until(lambda: node.maneuver_gate.stale >= 1)
+        assert node.revision == 1 and node.maneuver_gate.newest == 1
+        np.testing.assert_allclose(node.maneuver.keyframes[0].b, np.ravel(sc.keyframes[0].b) + 5.0)

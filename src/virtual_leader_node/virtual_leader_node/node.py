@@ -131,6 +131,7 @@ class VirtualLeaderNode(ReplicaNode, Node):
         self.followed: dict[int, list[int]] = {}  # standby: the active's steps heard, and whom each listed
         self.heard_at: float | None = None  # standby: monotonic time of the active's last sample
         self.gate = self.epoch_gate(names.VIRTUAL_LEADER)
+        self.maneuver_gate = self.epoch_gate(names.MANEUVER)
         # replicated: the state before each recent step, to rewind a replica that stands down
         self.snapshots: dict[int, tuple[VirtualLeader | None, set[int], list[int]]] = {}
         self.last_watchdog = time.monotonic()
@@ -173,6 +174,8 @@ class VirtualLeaderNode(ReplicaNode, Node):
 
     # ------------------------------------------------------------------ inputs
     def on_maneuver(self, msg: ManeuverPlan) -> None:
+        if not self.maneuver_gate.accept(msg.epoch):
+            return  # a stale planner replica's latched maneuver: logged by the gate
         try:
             maneuver = Maneuver(keyframes_from_msgs(msg.keyframes, self.dim))
         except (BadMessage, FormationError) as exc:
