@@ -164,9 +164,14 @@ class AffinePlannerNode(ReplicaNode, Node):
             auth.subscription(self, AffineTransform, names.AFFINE, self.on_replica, stream_in)
             auth.subscription(self, ManeuverPlan, names.MANEUVER, self.on_replica_maneuver, qos.LATCHED)
             auth.subscription(self, NominalFormation, names.NOMINAL, self.on_replica_plan, qos.LATCHED)
-            # a steady-clock timer: it must fire while sim time (/clock) stands still in lockstep
+            # a steady-clock timer: it must fire while sim time (/clock) stands still in lockstep;
+            # armed only while a step waits for the active's answer (a standby that follows a live
+            # active is not woken by it: see _arm_takeover)
             wall = RosClock(clock_type=ClockType.STEADY_TIME)
-            self.create_timer(min(0.25, self.takeover_timeout / 4), self.take_over_if_silent, clock=wall)
+            self.takeover_timer = self.create_timer(
+                min(0.25, self.takeover_timeout / 4), self.take_over_if_silent, clock=wall
+            )
+            self.takeover_timer.cancel()
         self.contingency = ContingencyPlans(sc.nominal, sc.edges)
         # a standby (restarted or not) re-plans nothing ahead: a loss after a takeover is solved when it happens
         if 0 < self.n <= precompute_max and self.active:
@@ -220,6 +225,7 @@ class AffinePlannerNode(ReplicaNode, Node):
         self.answered_at = time.monotonic()
         if self.answered >= self.vl_step:
             self.pending_since = None
+            self.takeover_timer.cancel()  # nothing waits for an answer: no silence to time
 
     def on_replica_maneuver(self, msg: ManeuverPlan) -> None:
         """Standby: adopt a newer maneuver revision the active latched (``set_maneuver``), or the
@@ -264,7 +270,10 @@ class AffinePlannerNode(ReplicaNode, Node):
     def take_over_if_silent(self) -> None:
         """Standby: a virtual-leader step unanswered by the active for k x ``takeover_timeout`` (k: ``takeover_rank``)
         (measured from the later of the step's arrival and the active's last sample): take over."""
-        if self.active or self.pending_since is None or self.rejoining:
+        if self.active or self.pending_since is None:
+            self.takeover_timer.cancel()  # re-armed by the next step that waits (_arm_takeover)
+            return
+        if self.rejoining:
             return
         now = time.monotonic()
         silent = now - max(self.pending_since, self.answered_at)
@@ -407,7 +416,18 @@ class AffinePlannerNode(ReplicaNode, Node):
             # not the leaders (one lost datagram, no writer left to repair it): they wait for that
             # step's sample for ever, the virtual leader re-sends it, and only silence is left.
             self.pending_since = time.monotonic()
+            self._arm_takeover()
         self.vl_step = max(self.vl_step, step)
+
+    def _arm_takeover(self) -> None:
+        """Standby: a step now waits for the active's answer; time its silence from here.
+
+        The takeover timer runs only while a step is pending (it is cancelled when the active's
+        answer comes, usually milliseconds after the step): a standby that follows a live active
+        spends no timer wake-ups (13 a second in real time, 4 in lockstep), and a dead active is
+        detected at the same instants as by a free-running timer, its periods counted from the
+        step's arrival (docs/reliability.md, "What a standby costs")."""
+        self.takeover_timer.reset()
 
     def _answer(self, msg: VirtualLeaderState) -> None:
         """The active's answer to a virtual-leader sample: losses (re-planned), the affine sample, the metrics."""

@@ -7,6 +7,7 @@ expected agent reported its state of step k.
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +15,7 @@ import pytest
 from formation_core.maneuver import Maneuver
 from formation_core.scenario import load_scenario
 from formation_core.virtual_leader import VirtualLeader
-from formation_ros.convert import agent_state_to_msg
+from formation_ros.convert import agent_state_to_msg, to_time
 from formation_ros.testing import node_under_test
 from rosgraph_msgs.msg import Clock
 
@@ -149,3 +150,59 @@ def test_a_stale_planner_replicas_latched_maneuver_is_ignored() -> None:
         assert spin_until(lambda: node.maneuver_gate.stale >= 1)
         assert node.revision == 1 and node.maneuver_gate.newest == 1
         np.testing.assert_allclose(node.maneuver.keyframes[0].b, np.ravel(sc.keyframes[0].b) + 5.0)
+
+
+@pytest.mark.ros
+def test_a_real_time_standby_is_not_woken_while_the_active_publishes_and_takes_over_when_it_stops(
+    monkeypatch,
+) -> None:
+    """What a standby costs (message level, no flight): a real-time standby's tick timer is reset
+    by every sample of the active, so while the active publishes every dt it does not fire (a
+    free-running timer fired once per sample); once the samples stop it fires every
+    takeover_timeout / 10 (the largest fraction not above 2 dt) and takes over in the next term,
+    then ticks at dt as an active. takeover_timeout is 2 s, not the launcher's real-time 0.3 s,
+    so that this process stalling on a loaded machine is not a dead active to the standby."""
+    from virtual_leader_node.node import VirtualLeaderNode
+
+    ticks: list[float] = []
+    tick = VirtualLeaderNode.realtime_tick
+
+    def counted(self) -> None:
+        ticks.append(time.monotonic())
+        tick(self)
+
+    monkeypatch.setattr(VirtualLeaderNode, "realtime_tick", counted)
+    sc = load_scenario(SCENARIO)
+    params = {
+        "scenario": str(SCENARIO), "mode": "realtime", "method": "proposed",
+        "replicas": 2, "replica": 1, "takeover_timeout": 2.0,
+    }  # fmt: skip
+    with node_under_test(VirtualLeaderNode, params) as (node, probe, spin_until):
+        assert node.tick_timer.timer_period_ns == round(0.2e9)  # 2.0 s / 10: the largest not above 2 dt
+        probe.create_publisher(ManeuverPlan, names.MANEUVER, qos.LATCHED).publish(_maneuver_msg(sc))
+        assert spin_until(lambda: node.maneuver is not None)
+        active = probe.create_publisher(VirtualLeaderState, names.VIRTUAL_LEADER, qos.STREAM)
+        assert spin_until(lambda: node.count_publishers(names.VIRTUAL_LEADER) >= 2)
+        samples = 20
+        first = None
+        for k in range(samples):
+            msg = VirtualLeaderState()
+            msg.header.stamp = to_time(k * sc.dt)
+            msg.step, msg.maneuver_time, msg.speed_scale, msg.epoch = k, k * sc.dt, 1.0, 0
+            msg.agents = list(range(1, sc.num_agents + 1))
+            active.publish(msg)
+            assert spin_until(lambda k=k: node._newest is not None and node._newest[0].step == k)
+            first = len(ticks) if first is None else first
+            deadline = time.monotonic() + sc.dt
+            while time.monotonic() < deadline:
+                spin_until(lambda: False, timeout=deadline - time.monotonic())
+        following = len(ticks) - first
+        assert not node.active
+        assert spin_until(lambda: node.active, timeout=10.0), "the standby never took over"
+        silent = ticks[-1] - node.heard_at
+        period = node.tick_timer.timer_period_ns
+
+    assert following <= samples // 4, f"the standby's timer fired {following} times in {samples} samples"
+    assert node.epoch == 1 and node.step_k >= samples
+    assert silent >= 2.0 - 1e-6  # its turn (rank 1 after rank 0's term 0) x takeover_timeout
+    assert period == round(sc.dt * 1e9)  # an active ticks every dt

@@ -60,6 +60,7 @@ DOI 10.3390/app14062292).
 from __future__ import annotations
 
 import copy
+import math
 import sys
 import time
 
@@ -161,7 +162,7 @@ class VirtualLeaderNode(ReplicaNode, Node):
         if self.replicas > 1:
             auth.subscription(self, VirtualLeaderState, names.VIRTUAL_LEADER, self.on_replica, stream_in)
         if self.realtime:
-            self.create_timer(self.dt, self.realtime_tick, clock=self.wall)
+            self.tick_timer = self.create_timer(self.tick_period(), self.realtime_tick, clock=self.wall)
         else:
             self.create_timer(self.resend_period, self.watchdog, clock=self.wall)
             if self.max_rate > 0.0:
@@ -187,6 +188,22 @@ class VirtualLeaderNode(ReplicaNode, Node):
             self.core.maneuver = maneuver
         self.try_tick()
 
+    def tick_period(self) -> float:
+        """Real time: the period of ``realtime_tick``: dt for an active; for a standby the largest
+        fraction ``takeover_timeout / m`` not above 2 dt. A real-time standby's timer is reset by
+        every sample of the active (:meth:`on_replica`), so it fires only once the active has been
+        silent that long: a standby that follows a live active is not woken by it, and a dead one
+        is detected ``m`` firings after its last sample, at the takeover time itself (the 2 dt
+        bound keeps the firings well inside the starvation check's ``STARVED`` dt)."""
+        if self.active or self.replicas == 1:
+            return self.dt
+        return self.takeover_timeout / math.ceil(self.takeover_timeout / (2.0 * self.dt) - 1e-9)
+
+    def _retime_ticks(self) -> None:
+        """Real time: the tick period of this replica's role (after a takeover or a stand-down)."""
+        if self.realtime:
+            self.tick_timer.timer_period_ns = round(self.tick_period() * 1e9)
+
     def on_replica(self, msg: VirtualLeaderState) -> None:
         """The active's sample of a step (and whom it counted), for a standby; an active ignores its
         own echo and stands down on hearing a newer term; any replica ignores an older term."""
@@ -201,6 +218,7 @@ class VirtualLeaderNode(ReplicaNode, Node):
                 self.deferral.hold_again()
             at = self.step_k
             self._rewind(int(msg.step))
+            self._retime_ticks()
             self.get_logger().warning(
                 f"replica term {msg.epoch} is active (step {msg.step}), above this replica's term {self.epoch}: "
                 f"standing down to standby at step {at}, rewound to step {self.step_k} (wall clock {time.time():.3f})"
@@ -212,6 +230,8 @@ class VirtualLeaderNode(ReplicaNode, Node):
             self._newest = (msg, time.monotonic())
             if self.deferral is not None and not self.deferral.deferring:
                 self.deferral.hold_again()  # the active is heard: its inputs wait until a takeover
+            self.last_watchdog = self._newest[1]  # this process is scheduled (the starvation check)
+            self.tick_timer.reset()  # the silence check fires only once the active is silent (tick_period)
         elif (self.rejoining or self.realtime) and not self._rejoin_from(msg):
             return  # no maneuver yet, or an old sample of the active's history
         self.heard_at = time.monotonic()
@@ -369,6 +389,7 @@ class VirtualLeaderNode(ReplicaNode, Node):
         if self.deferral is not None:
             self.deferral.release()  # the agents' newest states, checked and decoded: the forces
         self.gate.accept(self.become_active(self.gate.newest))
+        self._retime_ticks()  # real time: from now on at dt
         self.rejoining = False  # from now on it ticks on its own
         self.followed.clear()
         self.waiting_since = time.monotonic()
