@@ -60,6 +60,7 @@ DOI 10.3390/app14062292).
 from __future__ import annotations
 
 import copy
+import math
 import sys
 import time
 
@@ -131,6 +132,7 @@ class VirtualLeaderNode(ReplicaNode, Node):
         self.followed: dict[int, list[int]] = {}  # standby: the active's steps heard, and whom each listed
         self.heard_at: float | None = None  # standby: monotonic time of the active's last sample
         self.gate = self.epoch_gate(names.VIRTUAL_LEADER)
+        self.maneuver_gate = self.epoch_gate(names.MANEUVER)
         # replicated: the state before each recent step, to rewind a replica that stands down
         self.snapshots: dict[int, tuple[VirtualLeader | None, set[int], list[int]]] = {}
         self.last_watchdog = time.monotonic()
@@ -160,7 +162,7 @@ class VirtualLeaderNode(ReplicaNode, Node):
         if self.replicas > 1:
             auth.subscription(self, VirtualLeaderState, names.VIRTUAL_LEADER, self.on_replica, stream_in)
         if self.realtime:
-            self.create_timer(self.dt, self.realtime_tick, clock=self.wall)
+            self.tick_timer = self.create_timer(self.tick_period(), self.realtime_tick, clock=self.wall)
         else:
             self.create_timer(self.resend_period, self.watchdog, clock=self.wall)
             if self.max_rate > 0.0:
@@ -173,6 +175,8 @@ class VirtualLeaderNode(ReplicaNode, Node):
 
     # ------------------------------------------------------------------ inputs
     def on_maneuver(self, msg: ManeuverPlan) -> None:
+        if not self.maneuver_gate.accept(msg.epoch):
+            return  # a stale planner replica's latched maneuver: logged by the gate
         try:
             maneuver = Maneuver(keyframes_from_msgs(msg.keyframes, self.dim))
         except (BadMessage, FormationError) as exc:
@@ -183,6 +187,22 @@ class VirtualLeaderNode(ReplicaNode, Node):
         if self.core is not None:
             self.core.maneuver = maneuver
         self.try_tick()
+
+    def tick_period(self) -> float:
+        """Real time: the period of ``realtime_tick``: dt for an active; for a standby the largest
+        fraction ``takeover_timeout / m`` not above 2 dt. A real-time standby's timer is reset by
+        every sample of the active (:meth:`on_replica`), so it fires only once the active has been
+        silent that long: a standby that follows a live active is not woken by it, and a dead one
+        is detected ``m`` firings after its last sample, at the takeover time itself (the 2 dt
+        bound keeps the firings well inside the starvation check's ``STARVED`` dt)."""
+        if self.active or self.replicas == 1:
+            return self.dt
+        return self.takeover_timeout / math.ceil(self.takeover_timeout / (2.0 * self.dt) - 1e-9)
+
+    def _retime_ticks(self) -> None:
+        """Real time: the tick period of this replica's role (after a takeover or a stand-down)."""
+        if self.realtime:
+            self.tick_timer.timer_period_ns = round(self.tick_period() * 1e9)
 
     def on_replica(self, msg: VirtualLeaderState) -> None:
         """The active's sample of a step (and whom it counted), for a standby; an active ignores its
@@ -198,6 +218,7 @@ class VirtualLeaderNode(ReplicaNode, Node):
                 self.deferral.hold_again()
             at = self.step_k
             self._rewind(int(msg.step))
+            self._retime_ticks()
             self.get_logger().warning(
                 f"replica term {msg.epoch} is active (step {msg.step}), above this replica's term {self.epoch}: "
                 f"standing down to standby at step {at}, rewound to step {self.step_k} (wall clock {time.time():.3f})"
@@ -209,6 +230,8 @@ class VirtualLeaderNode(ReplicaNode, Node):
             self._newest = (msg, time.monotonic())
             if self.deferral is not None and not self.deferral.deferring:
                 self.deferral.hold_again()  # the active is heard: its inputs wait until a takeover
+            self.last_watchdog = self._newest[1]  # this process is scheduled (the starvation check)
+            self.tick_timer.reset()  # the silence check fires only once the active is silent (tick_period)
         elif (self.rejoining or self.realtime) and not self._rejoin_from(msg):
             return  # no maneuver yet, or an old sample of the active's history
         self.heard_at = time.monotonic()
@@ -366,6 +389,7 @@ class VirtualLeaderNode(ReplicaNode, Node):
         if self.deferral is not None:
             self.deferral.release()  # the agents' newest states, checked and decoded: the forces
         self.gate.accept(self.become_active(self.gate.newest))
+        self._retime_ticks()  # real time: from now on at dt
         self.rejoining = False  # from now on it ticks on its own
         self.followed.clear()
         self.waiting_since = time.monotonic()
