@@ -158,9 +158,11 @@ EXPECTED_NODES = {("affine_planner", "/"), ("virtual_leader", "/"), ("obstacle_s
 }
 
 
-def _graph_and_injection(domain: int, stop: threading.Event, found: dict) -> None:
-    """Runs in the test process next to the swarm: checks the graph, injects an obstacle."""
+def _graph_and_injection(domain: int, stop: threading.Event, found: dict, keys: Path) -> None:
+    """Runs in the test process next to the swarm: checks the graph, injects an obstacle (a call
+    signed with the operator key of the run's keystore ``keys``, as ``formation obstacle --keys``)."""
     import rclpy
+    from formation_ros.signed_services import operator_signer, sign_request
     from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
     from formation_msgs.msg import AgentState, Obstacle
@@ -207,6 +209,7 @@ def _graph_and_injection(domain: int, stop: threading.Event, found: dict) -> Non
             vanish_at=float("inf"),
         )
         assert client.wait_for_service(timeout_sec=20.0)
+        sign_request(req, "/formation/add_obstacle", operator_signer(str(keys)))
         future = client.call_async(req)
         while not future.done():
             executor.spin_once(timeout_sec=0.1)
@@ -238,13 +241,19 @@ def test_graph_sudden_obstacle_and_killed_follower(tmp_path: Path) -> None:
         obstacles=[],
     )
     path = _write(tmp_path, "injection", mapping)
+    from formation_ros.keys import create_keystore, swarm_members
+
+    keys = tmp_path / "keys"  # the run's keystore: the test holds its operator key
+    create_keystore(keys, swarm_members(7), scenario="injection")
     domain = _domain(2)
     stop = threading.Event()
     found: dict = {}
-    checker = threading.Thread(target=_graph_and_injection, args=(domain, stop, found))
+    checker = threading.Thread(target=_graph_and_injection, args=(domain, stop, found, keys))
     checker.start()
     try:
-        run = _launch(path, tmp_path / "run", domain, "--max-rate", "10", "--kill", "uav6@12", timeout=300)
+        run = _launch(
+            path, tmp_path / "run", domain, "--max-rate", "10", "--kill", "uav6@12", "--keys", str(keys), timeout=300
+        )
     finally:
         stop.set()
         checker.join(timeout=60)

@@ -11,7 +11,8 @@ For every virtual-leader sample (maneuver time tau_k, speed scale s_k) it broadc
 ``/formation/affine``: A(tau_k), b(tau_k) and their time derivatives scaled by s_k (eq. 22),
 which the leaders track, and ``/formation/metrics`` for the step. When agents crash or are
 dropped it re-plans over the survivors (formation_core.replan: new stress, promoted leaders)
-and re-latches the plan. ``/formation/set_maneuver`` replaces the maneuver at run time.
+and re-latches the plan. ``/formation/set_maneuver`` replaces the maneuver at run time (in a
+signed run only for a call the roster's operator signed: ``formation_ros.signed_services``).
 
 Replicas (``replicas`` > 1): rank 0 starts active; a standby (rank r > 0) follows the active's
 state at low cost: it adopts the active's latched plan (``/formation/nominal``: stress, leaders,
@@ -92,7 +93,7 @@ from formation_msgs.msg import (
     VirtualLeaderState,
 )
 from formation_msgs.srv import SetManeuver
-from formation_ros import auth, names, qos
+from formation_ros import auth, names, qos, signed_services
 
 
 class AffinePlannerNode(ReplicaNode, Node):
@@ -155,7 +156,9 @@ class AffinePlannerNode(ReplicaNode, Node):
             self, self.n, self.on_state, stream_in, self.aggregate_states, self.realtime, defer=self.deferral
         )
         self.service = (
-            self.create_service(SetManeuver, names.SET_MANEUVER, self.on_set_maneuver) if self.active else None
+            signed_services.service(self, SetManeuver, names.SET_MANEUVER, self.on_set_maneuver)
+            if self.active
+            else None
         )
         if self.replicas > 1:
             auth.subscription(self, AffineTransform, names.AFFINE, self.on_replica, stream_in)
@@ -266,7 +269,7 @@ class AffinePlannerNode(ReplicaNode, Node):
         self.affine_gate.accept(self.become_active(self.affine_gate.newest))
         self._affine_msg.epoch = self.epoch
         if self.service is None:
-            self.service = self.create_service(SetManeuver, names.SET_MANEUVER, self.on_set_maneuver)
+            self.service = signed_services.service(self, SetManeuver, names.SET_MANEUVER, self.on_set_maneuver)
         self.get_logger().warning(
             f"takeover: step {self.vl_step} unanswered for {silent:.2f} s (the active's last sample: step "
             f"{self.answered}); replica {self.replica} active in term {self.epoch}, "

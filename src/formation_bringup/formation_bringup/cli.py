@@ -20,6 +20,7 @@ SUBCOMMANDS: tuple[str, ...] = (
     "tune",
     "launch",
     "keys",
+    "obstacle",
     "vehicle",
     "airframe",
     "record",

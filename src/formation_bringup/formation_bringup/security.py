@@ -6,7 +6,8 @@ temporary directory, gives every process ``FORMATION_ROSTER`` (the public roster
 its own monitor with the same roster, copies the roster next to the report (``roster.yaml``:
 public keys only, so ``formation analyze`` can verify a bag) and deletes the private keys when
 the run ends. ``--keys DIR`` flies with an existing keystore (``formation keys create``; needed
-when processes run on other machines, ``--external``); ``--insecure`` signs and verifies nothing
+when processes run on other machines, ``--external``, and for ``formation obstacle``, which signs
+with its operator key); ``--insecure`` signs and verifies nothing
 and says so loudly; ``--sros2 DIR`` asks for DDS Security, which this build cannot do.
 """
 
@@ -22,6 +23,7 @@ from pathlib import Path
 
 from formation_ros.auth import ENV_INSECURE, ENV_KEYS, ENV_ROSTER
 from formation_ros.keys import (
+    OPERATOR,
     ROSTER_FILE,
     KeystoreError,
     create_keystore,
@@ -118,7 +120,8 @@ def prepare(args: argparse.Namespace, num_agents: int, scenario_name: str, domai
     if getattr(args, "keys", None):
         directory = Path(args.keys).resolve()
         roster = load_roster(directory)
-        needed = {m.name for m in swarm_members(num_agents, bridges)}
+        # the operator is optional: a keystore without one lets nobody call the swarm's services
+        needed = {m.name for m in swarm_members(num_agents, bridges) if m.name != OPERATOR}
         missing = sorted(needed - set(roster.members))
         if missing:
             raise KeystoreError(f"--keys {directory}: roster lacks {', '.join(missing)} (made for another swarm?)")

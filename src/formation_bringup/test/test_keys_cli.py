@@ -19,7 +19,15 @@ from formation_ros.keys import load_roster, swarm_members
 def test_keys_create_writes_roster_and_0600_keys_and_refuses_misuse(tmp_path: Path, capsys) -> None:
     assert main(["keys", "create", str(tmp_path / "ks"), "--agents", "3"]) == 0
     roster = load_roster(tmp_path / "ks")
-    assert set(roster.members) == {"affine_planner", "virtual_leader", "obstacle_server", "uav1", "uav2", "uav3"}
+    assert set(roster.members) == {
+        "affine_planner",
+        "virtual_leader",
+        "obstacle_server",
+        "operator",
+        "uav1",
+        "uav2",
+        "uav3",
+    }
     for key in (tmp_path / "ks" / "private").iterdir():
         assert stat.S_IMODE(key.stat().st_mode) == 0o600
     assert main(["keys", "create", str(tmp_path / "ks"), "--agents", "3"]) == 2  # never overwrites

@@ -253,16 +253,28 @@ class Signer:
         self._sequence = time.time_ns() // 1000
         self._lock = threading.Lock()  # a bridge publishes from its ROS and its MAVLink thread
 
+    def _stamp(self, auth: Any) -> None:
+        """Fill ``auth``'s sender, next sequence and now (the caller holds the lock)."""
+        self._sequence = max(self._sequence + 1, time.time_ns() // 1000)
+        auth.sender = self.name
+        auth.sequence = self._sequence
+        auth.stamp_ns = time.time_ns()
+
     def sign(self, msg: Any) -> bytes:
         """Fill ``msg.auth`` in place (sender, next sequence, now, signature) and return the
         serialised signed message to publish."""
         with self._lock:
-            self._sequence = max(self._sequence + 1, time.time_ns() // 1000)
-            auth = msg.auth
-            auth.sender = self.name
-            auth.sequence = self._sequence
-            auth.stamp_ns = time.time_ns()
+            self._stamp(msg.auth)
             return sign_wire(msg, self._key)
+
+    def sign_detached(self, msg: Any, signed_bytes: Callable[[Any], bytes]) -> None:
+        """Fill ``msg.auth`` in place: sender, next sequence, now, and the signature of
+        ``signed_bytes(msg)`` (computed with the signature empty). For what is not published as
+        signed wire bytes: service requests (``formation_ros.signed_services``)."""
+        with self._lock:
+            self._stamp(msg.auth)
+            msg.auth.signature = b""
+            msg.auth.signature = self._key.sign(signed_bytes(msg))
 
 
 class SignedPublisher:

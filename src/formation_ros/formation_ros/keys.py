@@ -3,7 +3,7 @@
 A keystore is a directory written by ``formation keys create DIR`` (and by ``formation launch``
 for every run unless ``--insecure``)::
 
-    DIR/roster.yaml              public: every node's Ed25519 public key, role and topics
+    DIR/roster.yaml              public: every node's Ed25519 public key, role, topics and services
     DIR/private/<name>.pem       one PKCS#8 private key per node, mode 0600 (directory 0700)
 
 Each node signs what it publishes with its own private key (``formation_ros.auth``); every
@@ -13,7 +13,10 @@ that agent, on that agent's topics. Ed25519 (RFC 8032) through the ``cryptograph
 
 The roster is derived from the launcher's node specs (:func:`swarm_members`): the planner,
 the virtual leader, the obstacle server, one agent per UAV and, with ``--plant mavlink``, one
-bridge per UAV, each with exactly the topics it publishes (``formation_ros.names``).
+bridge per UAV, each with exactly the topics it publishes (``formation_ros.names``), and the
+``operator``, the only member that may call the services the swarm acts on (add / remove
+obstacle, set maneuver: ``formation_ros.signed_services``); the launcher gives its key to no
+process (``formation obstacle --keys DIR`` loads it).
 """
 
 from __future__ import annotations
@@ -40,7 +43,15 @@ ROLE_VIRTUAL_LEADER = "virtual_leader"
 ROLE_OBSTACLE_SERVER = "obstacle_server"
 ROLE_AGENT = "agent"
 ROLE_BRIDGE = "bridge"
-ROLES = (ROLE_PLANNER, ROLE_VIRTUAL_LEADER, ROLE_OBSTACLE_SERVER, ROLE_AGENT, ROLE_BRIDGE)
+#: Whoever edits the flying swarm through its services (``formation obstacle``): publishes nothing.
+ROLE_OPERATOR = "operator"
+ROLES = (ROLE_PLANNER, ROLE_VIRTUAL_LEADER, ROLE_OBSTACLE_SERVER, ROLE_AGENT, ROLE_BRIDGE, ROLE_OPERATOR)
+#: The roster name and ROS node of the operator (the CLI's node when it calls a service).
+OPERATOR = "operator"
+OPERATOR_NODE = "/formation_operator"
+#: The services the swarm acts on: a call must be signed by a member whose ``calls`` lists it
+#: (``formation_ros.signed_services``). ``list_obstacles`` only reads and stays unsigned.
+SIGNED_SERVICES = (names.ADD_OBSTACLE, names.REMOVE_OBSTACLE, names.SET_MANEUVER)
 
 
 class KeystoreError(ValueError):
@@ -58,6 +69,9 @@ class Member:
         publishes: the topics this node may publish on.
         subscribes: the topics it reads (the SROS2 permissions need them).
         agent_id: the UAV an agent or bridge speaks for (0 for the swarm-wide nodes).
+        serves: the services this node offers (the SROS2 permissions need them).
+        calls: the services this node may call; a signed call from a member that may not is
+            refused (role violation).
     """
 
     name: str
@@ -67,14 +81,20 @@ class Member:
     subscribes: tuple[str, ...] = ()
     agent_id: int = 0
     public_key: bytes = field(default=b"", repr=False)  # 32 raw bytes
+    serves: tuple[str, ...] = ()
+    calls: tuple[str, ...] = ()
 
     def may_publish(self, topic: str) -> bool:
         return topic in self.publishes
 
+    def may_call(self, service: str) -> bool:
+        return service in self.calls
+
 
 def swarm_members(num_agents: int, bridges: bool = False) -> list[Member]:
     """The nodes ``formation launch`` starts for ``num_agents`` UAVs (with ``bridges``: ``--plant
-    mavlink``), with the topics each publishes and reads — no keys yet."""
+    mavlink``), with the topics each publishes and reads and the services each offers, and the
+    operator, who may call the swarm's services (its key goes to no launched process) — no keys yet."""
     if num_agents < 1:
         raise KeystoreError(f"num_agents: need at least 1 agent, got {num_agents}")
     states = [names.agent_state(j) for j in range(1, num_agents + 1)]
@@ -86,6 +106,7 @@ def swarm_members(num_agents: int, bridges: bool = False) -> list[Member]:
             f"/{names.PLANNER_NODE}",
             (names.NOMINAL, names.MANEUVER, names.AFFINE, names.METRICS, names.ALARMS),
             (names.VIRTUAL_LEADER, names.OBSTACLES, *swarm_in),
+            serves=(names.SET_MANEUVER,),
         ),
         Member(
             "virtual_leader",
@@ -100,6 +121,15 @@ def swarm_members(num_agents: int, bridges: bool = False) -> list[Member]:
             f"/{names.OBSTACLE_SERVER_NODE}",
             (names.OBSTACLES, names.MARKERS, names.ALARMS),
             tuple(swarm_in),
+            serves=(names.ADD_OBSTACLE, names.REMOVE_OBSTACLE, names.LIST_OBSTACLES),
+        ),
+        Member(
+            OPERATOR,
+            ROLE_OPERATOR,
+            OPERATOR_NODE,
+            (),
+            (names.OBSTACLES, names.ALARMS),
+            calls=(*SIGNED_SERVICES, names.LIST_OBSTACLES),
         ),
     ]
     for i in range(1, num_agents + 1):
@@ -228,6 +258,8 @@ def write_roster(path: str | os.PathLike, roster: Roster) -> None:
                 "public_key": base64.b64encode(m.public_key).decode(),
                 "publishes": list(m.publishes),
                 "subscribes": list(m.subscribes),
+                "serves": list(m.serves),
+                "calls": list(m.calls),
             }
             for m in roster.members.values()
         ],
@@ -268,6 +300,8 @@ def parse_roster(text: str, p: str = "roster") -> Roster:
                 subscribes=tuple(str(t) for t in entry.get("subscribes") or ()),
                 agent_id=int(entry.get("agent_id", 0)),
                 public_key=key,
+                serves=tuple(str(t) for t in entry.get("serves") or ()),
+                calls=tuple(str(t) for t in entry.get("calls") or ()),
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise KeystoreError(f"{where}: {exc!r} (need name, role, node, public_key)") from None

@@ -80,7 +80,7 @@ def guard(store: Path, topic: str, **kw) -> tuple[Guard, Sink]:
 
 def test_keystore_has_one_private_key_per_node_mode_0600_and_a_roster_of_their_public_keys(store: Path) -> None:
     roster = load_roster(store)
-    expected = {"affine_planner", "virtual_leader", "obstacle_server"} | {f"uav{i}" for i in range(1, 8)}
+    expected = {"affine_planner", "virtual_leader", "obstacle_server", "operator"} | {f"uav{i}" for i in range(1, 8)}
     expected |= {f"bridge{i}" for i in range(1, 8)}
     assert set(roster.members) == expected
     assert stat.S_IMODE(os.stat(store / "private").st_mode) == 0o700
@@ -95,6 +95,10 @@ def test_keystore_has_one_private_key_per_node_mode_0600_and_a_roster_of_their_p
     assert names.AFFINE in roster.get("affine_planner").publishes
     assert names.OBSTACLES not in roster.get("affine_planner").publishes
     assert names.vehicle_state(4) in roster.get("bridge4").publishes
+    # only the operator may call the services the swarm acts on; it publishes nothing
+    callers = {m.name for m in roster.members.values() if m.may_call(names.ADD_OBSTACLE)}
+    assert callers == {"operator"} and roster.get("operator").publishes == ()
+    assert names.SET_MANEUVER in roster.get("affine_planner").serves
 
 
 def test_private_key_readable_by_others_is_refused(store: Path, tmp_path: Path) -> None:
@@ -125,6 +129,8 @@ def test_each_launcher_process_gets_only_its_own_keys() -> None:
     assert keys_for_process("obstacles", 7) == ["obstacle_server"]
     assert keys_for_process("recorder", 7) == []
     assert keys_for_process("vehicles1-7", 7) == []
+    # no launched process holds the operator's key
+    assert not any("operator" in keys_for_process(p, 7) for p in ("planner", "obstacles", "agents1-7", "monitor"))
 
 
 def test_signature_covers_the_wire_bytes_with_the_signature_empty(store: Path) -> None:

@@ -37,6 +37,9 @@ and a message naming the field — never an exception. The request's ``active`` 
 (activity follows ``appear_at`` / ``vanish_at``: -inf / +inf for now / never).
 ``/formation/remove_obstacle`` removes any obstacle by id, scenario ones included (an unknown
 id is refused, listing the known ids). ``/formation/list_obstacles`` returns the current set.
+In a signed run add and remove serve only calls signed by the roster's operator (any other is
+refused with ``message`` "refused (<reason>): ..." and alarmed: ``formation_ros.signed_services``);
+list only reads and is unsigned.
 At most ``max_obstacles`` obstacles are kept: each agent checks every obstacle every step.
 """
 
@@ -70,7 +73,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from formation_msgs.msg import AgentState, Obstacle, ObstacleArray
 from formation_msgs.srv import AddObstacle, ListObstacles, RemoveObstacle
-from formation_ros import auth, names, qos
+from formation_ros import auth, names, qos, signed_services
 from obstacle_server.parameters import ObstacleServerParameters
 
 FRAME_ID = "map"
@@ -144,8 +147,9 @@ class ObstacleServer(Node):
 
         self.pub_obstacles = auth.publisher(self, ObstacleArray, names.OBSTACLES, qos.LATCHED)
         self.pub_markers = self.create_publisher(MarkerArray, names.MARKERS, qos.LATCHED)
-        self.create_service(AddObstacle, names.ADD_OBSTACLE, self.on_add)
-        self.create_service(RemoveObstacle, names.REMOVE_OBSTACLE, self.on_remove)
+        # signed calls only (the operator's), unless insecure: formation_ros.signed_services
+        self.srv_add = signed_services.service(self, AddObstacle, names.ADD_OBSTACLE, self.on_add)
+        self.srv_remove = signed_services.service(self, RemoveObstacle, names.REMOVE_OBSTACLE, self.on_remove)
         self.create_service(ListObstacles, names.LIST_OBSTACLES, self.on_list)
         # The agents' states only draw their spheres in the markers: with a marker rate, they are
         # subscribed once someone subscribes the markers (a viewer, a recorder; checked at each
