@@ -59,6 +59,9 @@ class ProcessGroup:
         env: base environment of every process.
         log: where prefixed output goes (None: discard).
         quiet_patterns: substrings of lines not to echo (still counted).
+
+    ``prepare`` (set after construction, None by default): applied to every spec before it starts
+    (``formation launch --sros2``: each process's enclave, formation_bringup.security.Sros2Run).
     """
 
     def __init__(self, env: dict[str, str], log: TextIO | None = sys.stderr, echo: Callable[[str], bool] | None = None):
@@ -68,6 +71,7 @@ class ProcessGroup:
         self.procs: list[Managed] = []
         self._lock = threading.Lock()
         self.deaths: list[tuple[str, int]] = []
+        self.prepare: Callable[[ProcessSpec], ProcessSpec] | None = None
 
     def _pump(self, name: str, stream) -> None:
         for raw in iter(stream.readline, b""):
@@ -78,6 +82,8 @@ class ProcessGroup:
         stream.close()
 
     def start(self, spec: ProcessSpec) -> Managed:
+        if self.prepare is not None:
+            spec = self.prepare(spec)
         env = dict(self.env)
         env.update(spec.env)
         proc = subprocess.Popen(

@@ -13,7 +13,10 @@ Fast DDS built with ``-DSECURITY=ON``::
 One CA (ECDSA P-256, as sros2) signs each enclave's identity certificate and, as S/MIME
 (PKCS#7, detached, text), the governance and every permissions document. Each enclave — one
 per node of the roster — may publish exactly the topics the roster gives it and subscribe to
-the ones it reads (``formation_ros.keys.swarm_members``), plus the ROS graph's own topics.
+the ones it reads (``formation_ros.keys.swarm_members``), plus the ROS graph's own topics; a
+service's server reads its requests (``rq/<service>Request``) and writes its replies
+(``rr/<service>Reply``), and only the enclaves allowed to call it (the operator) may write its
+requests.
 """
 
 from __future__ import annotations
@@ -36,6 +39,10 @@ DOMAIN_ID_ANY = "0-232"
 #: topics every ROS 2 node uses (parameter events, rosout) besides its own
 ROS_GRAPH_TOPICS = ("/parameter_events", "/rosout")
 VALID_DAYS = 3650
+#: Enclaves of the processes that only watch the swarm: the launcher's monitor, the recorder and
+#: the view (formation_bringup.security.Sros2Run): each may read every topic the roster's nodes
+#: publish and publish none but the graph's.
+OBSERVERS = ("/formation_monitor", "/formation_recorder", "/formation_view")
 
 
 def _name(common: str) -> x509.Name:
@@ -112,17 +119,32 @@ def dds_topic(ros_topic: str) -> str:
     return "rt" + ros_topic
 
 
-def permissions_xml(enclave: str, publishes: Sequence[str], subscribes: Sequence[str]) -> str:
-    """Grant of one enclave: publish exactly ``publishes``, subscribe ``subscribes`` (+ graph topics)."""
+def service_topics(service: str) -> tuple[str, str]:
+    """The DDS topics of a ROS 2 service: its requests and its replies (``rq``/``rr``, as rmw maps them)."""
+    return f"rq{service}Request", f"rr{service}Reply"
+
+
+def permissions_xml(
+    enclave: str,
+    publishes: Sequence[str],
+    subscribes: Sequence[str],
+    serves: Sequence[str] = (),
+    calls: Sequence[str] = (),
+) -> str:
+    """Grant of one enclave: publish exactly ``publishes``, subscribe ``subscribes`` (+ graph
+    topics); a server of ``serves`` reads their requests and writes their replies, a client of
+    ``calls`` the other way round."""
     now = dt.datetime.now(dt.UTC)
     start = now.strftime("%Y-%m-%dT%H:%M:%S")
     end = (now + dt.timedelta(days=VALID_DAYS)).strftime("%Y-%m-%dT%H:%M:%S")
 
-    def topics(items: Sequence[str]) -> str:
-        return "".join(f"<topic>{escape(dds_topic(t))}</topic>" for t in items)
+    def topics(items: Sequence[str], raw: Sequence[str] = ()) -> str:
+        return "".join(f"<topic>{escape(t)}</topic>" for t in [*map(dds_topic, items), *raw])
 
     pub = [*publishes, *ROS_GRAPH_TOPICS]
     sub = [*subscribes, "/parameter_events"]
+    pub_raw = [*(service_topics(s)[1] for s in serves), *(service_topics(s)[0] for s in calls)]
+    sub_raw = [*(service_topics(s)[0] for s in serves), *(service_topics(s)[1] for s in calls)]
     return f"""<?xml version="1.0" encoding="UTF-8"?>
 <dds xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance"
      xsi:noNamespaceSchemaLocation="http://www.omg.org/spec/DDS-SECURITY/20170901/omg_shared_ca_permissions.xsd">
@@ -132,8 +154,8 @@ def permissions_xml(enclave: str, publishes: Sequence[str], subscribes: Sequence
       <validity><not_before>{start}</not_before><not_after>{end}</not_after></validity>
       <allow_rule>
         <domains><id_range><min>0</min><max>232</max></id_range></domains>
-        <publish><topics>{topics(pub)}</topics></publish>
-        <subscribe><topics>{topics(sub)}</topics></subscribe>
+        <publish><topics>{topics(pub, pub_raw)}</topics></publish>
+        <subscribe><topics>{topics(sub, sub_raw)}</topics></subscribe>
       </allow_rule>
       <default>DENY</default>
     </grant>
@@ -143,7 +165,8 @@ def permissions_xml(enclave: str, publishes: Sequence[str], subscribes: Sequence
 
 
 def write_sros2_keystore(directory: str | os.PathLike, members: Sequence[Member]) -> Path:
-    """Write the keystore for ``members`` (one enclave each, named by its ROS node) into ``directory``."""
+    """Write the keystore for ``members`` (one enclave each, named by its ROS node) and the
+    :data:`OBSERVERS` into ``directory``."""
     root = Path(directory)
     for sub in ("public", "private", "enclaves"):
         (root / sub).mkdir(parents=True, exist_ok=True)
@@ -158,17 +181,20 @@ def write_sros2_keystore(directory: str | os.PathLike, members: Sequence[Member]
     (root / "enclaves" / "governance.xml").write_bytes(governance)
     governance_p7s = smime_sign(governance, ca, ca_key)
     (root / "enclaves" / "governance.p7s").write_bytes(governance_p7s)
-    for m in members:
-        enclave = root / "enclaves" / m.node.strip("/")
+    heard = tuple(dict.fromkeys(t for m in members for t in m.publishes))
+    grants = [(m.node, m.publishes, m.subscribes, m.serves, m.calls) for m in members]
+    grants += [(observer, (), heard, (), ()) for observer in OBSERVERS]
+    for node, publishes, subscribes, serves, calls in grants:
+        enclave = root / "enclaves" / node.strip("/")
         enclave.mkdir(parents=True, exist_ok=True)
         key = ec.generate_private_key(ec.SECP256R1())
-        cert = _cert(m.node, key, ca, ca_key, ca=False)
+        cert = _cert(node, key, ca, ca_key, ca=False)
         (enclave / "cert.pem").write_bytes(cert.public_bytes(serialization.Encoding.PEM))
         _write_private(enclave / "key.pem", key)
         for name in ("identity_ca", "permissions_ca"):
             shutil.copyfile(root / "public" / f"{name}.cert.pem", enclave / f"{name}.cert.pem")
         (enclave / "governance.p7s").write_bytes(governance_p7s)
-        perms = permissions_xml(m.node, m.publishes, m.subscribes).encode()
+        perms = permissions_xml(node, publishes, subscribes, serves, calls).encode()
         (enclave / "permissions.xml").write_bytes(perms)
         (enclave / "permissions.p7s").write_bytes(smime_sign(perms, ca, ca_key))
     return root

@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 from cryptography import x509
 from formation_bringup.cli import main
+from formation_bringup.sros2 import OBSERVERS
 from formation_ros.keys import load_roster, swarm_members
 
 
@@ -46,7 +47,7 @@ def test_sros2_keystore_chains_to_its_ca_verifies_with_openssl_and_grants_exactl
     ca = x509.load_pem_x509_certificate(ca_pem.read_bytes())
     members = {m.node: m for m in swarm_members(3, bridges=True)}
     enclaves = sorted(p.parent for p in (root / "enclaves").rglob("cert.pem"))
-    assert {"/" + str(e.relative_to(root / "enclaves")) for e in enclaves} == set(members)
+    assert {"/" + str(e.relative_to(root / "enclaves")) for e in enclaves} == set(members) | set(OBSERVERS)
     for enclave in enclaves:
         cert = x509.load_pem_x509_certificate((enclave / "cert.pem").read_bytes())
         cert.verify_directly_issued_by(ca)  # raises if the chain is broken
@@ -67,7 +68,24 @@ def test_sros2_keystore_chains_to_its_ca_verifies_with_openssl_and_grants_exactl
         xml = (enclave / "permissions.xml").read_text()
         publish = re.search(r"<publish><topics>(.*?)</topics></publish>", xml).group(1)
         granted = set(re.findall(r"<topic>rt(.*?)</topic>", publish)) - {"/parameter_events", "/rosout"}
+        if node in OBSERVERS:  # the monitor, recorder and view publish nothing of the swarm's
+            assert granted == set(), node
+            continue
         assert granted == set(members[node].publishes), node
+        # services: a server reads requests and writes replies, a caller the other way round
+        subscribe = re.search(r"<subscribe><topics>(.*?)</topics></subscribe>", xml).group(1)
+        m = members[node]
+        assert set(re.findall(r"<topic>rq(.*?)Request</topic>", publish)) == set(m.calls), node
+        assert set(re.findall(r"<topic>rr(.*?)Reply</topic>", publish)) == set(m.serves), node
+        assert set(re.findall(r"<topic>rq(.*?)Request</topic>", subscribe)) == set(m.serves), node
+        assert set(re.findall(r"<topic>rr(.*?)Reply</topic>", subscribe)) == set(m.calls), node
+
+    def publishes(node: str) -> str:
+        xml = (root / "enclaves" / node.strip("/") / "permissions.xml").read_text()
+        return re.search(r"<publish>(.*?)</publish>", xml)[1]
+
+    writers = {node for node in members if "<topic>rq/formation/add_obstacleRequest</topic>" in publishes(node)}
+    assert writers == {"/formation_operator"}  # only the operator may call add_obstacle
     # a tampered permissions document no longer verifies
     victim = enclaves[0] / "permissions.p7s"
     victim.write_text(victim.read_text().replace("<default>DENY</default>", "<default>ALLOW</default>"))

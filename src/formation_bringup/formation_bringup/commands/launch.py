@@ -615,6 +615,7 @@ class LaunchRun:
     keys: security.RunKeys
     realtime: bool
     timeout: float
+    sros2: security.Sros2Run | None = None  # --sros2 on a full install: every process's enclave
     began: float = field(default_factory=time.time)  # wall clock [s]: the run's segments are newer
     respawnable: dict[str, ProcessSpec] = field(default_factory=dict)  # --respawn: name -> how to restart it
     early_kills: list[tuple[str, float]] = field(default_factory=list)  # --kill-at-start: (name, s after the start)
@@ -636,6 +637,9 @@ class LaunchRun:
         self.keys.close()
         security.forget(self.keys)
         rclpy.try_shutdown()
+        if self.sros2 is not None:
+            for name in self.sros2.monitor_environment():
+                os.environ.pop(name, None)
         if self.domain_lease is not None:
             self.domain_lease.release()
 
@@ -701,11 +705,20 @@ def _prepare(args: argparse.Namespace) -> LaunchRun | int:
     choose_executor(env, args.mode)
     isolate_this_process(domain)  # the monitor's participant too
     out_dir = Path(args.out or f"runs/{scenario.name}-{method}-{args.mode}")
+    sros2 = None
     if getattr(args, "sros2", None):
         why = security.refuse_sros2(args.sros2)
         if why:
             print(f"formation launch: error: {why}", file=sys.stderr)
             return 2
+        try:
+            sros2 = security.sros2_run(args.sros2)
+            monitor_env = sros2.monitor_environment()
+        except ValueError as exc:
+            print(f"formation launch: error: {exc}", file=sys.stderr)
+            return 2
+        env.update(sros2.environment())  # every process; each one's enclave: _start_swarm
+        os.environ.update(monitor_env)  # the monitor's participant, before rclpy.init
     try:  # signed messages: a keystore per run unless --insecure / --keys
         keys = security.prepare(args, scenario.num_agents, scenario.name, domain, args.plant)
     except ValueError as exc:
@@ -732,7 +745,9 @@ def _prepare(args: argparse.Namespace) -> LaunchRun | int:
     # the swarm the same way.
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, _interrupt)
-    return LaunchRun(args, scenario_path, scenario, method, domain, domain_lease, env, out_dir, keys, realtime, timeout)
+    return LaunchRun(
+        args, scenario_path, scenario, method, domain, domain_lease, env, out_dir, keys, realtime, timeout, sros2=sros2
+    )
 
 
 def _start_swarm(ctx: LaunchRun):
@@ -784,6 +799,14 @@ def _start_swarm(ctx: LaunchRun):
         )
         specs = vehicles + specs
     specs = ctx.keys.give_keys(place_specs(specs, args.netns, args.external))
+    if ctx.sros2 is not None:  # each process its enclave; the recorder and the view too (group.prepare)
+        try:
+            specs = [ctx.sros2.apply(s) for s in specs]
+        except ValueError as exc:
+            print(f"formation launch: error: {exc}", file=sys.stderr)
+            monitor.destroy_node()
+            return 2
+        group.prepare = ctx.sros2.apply
     if getattr(args, "respawn", False):
         ctx.respawnable = {s.name: s for s in specs if s.name.startswith(RESPAWNED)}
     try:
