@@ -3,6 +3,9 @@
 * Dockerfile: ``FROM ros:jazzy-ros-base``; installs setup.sh's prerequisites; copies the repo
   and runs ``ros2_ws/setup.sh`` with ``/opt/ros/jazzy`` sourced; its entry point sources
   ``ros2_ws/activate.sh``; the ignore file keeps host build outputs out of the context.
+* compose.secure.yaml: the same swarm with signed messages and SROS2 (full installs): each
+  container runs what ``formation launch --sros2`` starts for its process and mounts only its own
+  keys and enclave, which the one-shot ``keys`` service writes.
 * compose.yaml: services = planner + virtual_leader + obstacles + one per agent of the default
   scenario (7), each a separate container on the same user-defined network, all in one ROS
   domain taken from ``ROS_DOMAIN_ID``, real-time mode, distinct ``agent_id`` 1..7 and
@@ -224,4 +227,100 @@ def test_readme_documents_build_run_and_record():
         "formation record",
         "ROS_DOMAIN_ID",
     ):
+        assert needle in text, needle
+
+
+# ---------------------------------------------------------------- compose.secure.yaml
+SECURE_ENV = {"ROS_SECURITY_KEYSTORE": "/keys/sros2", "ROS_SECURITY_ENABLE": "true", "ROS_SECURITY_STRATEGY": "Enforce"}
+
+
+@pytest.fixture(scope="module")
+def secure() -> dict:
+    return yaml.safe_load((DOCKER / "compose.secure.yaml").read_text())
+
+
+@pytest.fixture(scope="module")
+def keystore(tmp_path_factory) -> Path:
+    """What the one-shot keys service writes (the same command, run here): the oracle of the mounts."""
+    from formation_bringup.cli import main
+
+    ks = tmp_path_factory.mktemp("secure") / "keys"
+    assert main(["keys", "create", str(ks), "--scenario", str(ROOT / DEFAULT_SCENARIO), "--sros2"]) == 0
+    return ks
+
+
+def _mounts(svc: dict) -> dict[str, tuple[str, str]]:
+    """target -> (host path relative to docker/, mode) of a service's bind mounts."""
+    out = {}
+    for v in svc.get("volumes", []):
+        host, target, *mode = v.split(":")
+        out[target] = (host, mode[0] if mode else "rw")
+    return out
+
+
+def test_secure_compose_is_the_swarm_of_launch_sros2(secure, compose, keystore):
+    """Each swarm container runs what ``formation launch --sros2`` starts for its process: the
+    node's command with ``--enclave /<node>`` in its --ros-args, the security variables, and
+    only its own node's key (FORMATION_KEYS) and enclave mounted, read-only."""
+    from formation_bringup.commands.launch import node_specs
+    from formation_bringup.security import Sros2Run
+    from formation_ros.keys import keys_for_process, load_roster
+
+    assert set(swarm_services(secure)) == set(swarm_services(compose))
+    roster = load_roster(keystore)
+    run = Sros2Run(keystore / "sros2")  # the enclaves must exist in what the keys service writes
+    specs = {s.name: run.apply(s) for s in node_specs("/formation/" + DEFAULT_SCENARIO, 7, "proposed", "realtime")}
+    nets = set()
+    for name, svc in swarm_services(secure).items():
+        argv = [expand(a) for a in svc["command"]]
+        assert argv[0] == "python" and argv[1:] == specs[name].argv[1:], f"{name}: drifted from Sros2Run.apply"
+        env = {k: expand(str(v)) for k, v in svc["environment"].items()}
+        for key, value in SECURE_ENV.items():
+            assert env[key] == value, (name, key)
+        assert env["FORMATION_ROSTER"] == "/keys/roster.yaml" and env["FORMATION_INSECURE"] == "0"
+        (member,) = keys_for_process(name, 7)
+        assert env["FORMATION_KEYS"] == f"/keys/private/{member}.pem", name
+        enclave = roster.get(member).node.strip("/")
+        mounts = _mounts(svc)
+        assert set(mounts) == {"/keys/roster.yaml", env["FORMATION_KEYS"], f"/keys/sros2/enclaves/{enclave}"}, name
+        for target, (host, mode) in mounts.items():
+            assert mode == "ro" and host == "./keys" + target[len("/keys") :], (name, target, host)
+            assert (keystore / target[len("/keys/") :]).exists(), (name, target)  # written by the keys service
+        nets.add(tuple(svc["networks"]))
+        assert _VAR.fullmatch(svc["environment"]["ROS_DOMAIN_ID"]).group(1) == "ROS_DOMAIN_ID"
+    assert len(nets) == 1
+
+
+def test_secure_compose_keys_operator_and_recorder(secure, keystore):
+    from formation_bringup.cli import build_parser
+    from formation_bringup.security import ENV_SROS2_ENCLAVE
+    from formation_bringup.sros2 import OBSERVERS
+    from formation_ros.keys import OPERATOR_NODE
+
+    services = secure["services"]
+    keys = services["keys"]
+    assert keys["profiles"] == ["keys"]
+    argv = [expand(a) for a in keys["command"]]
+    assert argv[:3] == ["formation", "keys", "create"] and "--sros2" in argv
+    build_parser().parse_args(argv[1:])
+    assert _mounts(keys) == {"/keys": ("./keys", "rw")} and argv[3] == "/keys"
+    operator = services["operator"]
+    assert operator["profiles"] == ["operator"]
+    assert operator["environment"][ENV_SROS2_ENCLAVE] == OPERATOR_NODE
+    assert "/keys/private/operator.pem" in _mounts(operator)
+    build_parser().parse_args([expand(a) for a in operator["command"]][1:])
+    recorder = services["recorder"]
+    assert recorder["profiles"] == ["record"] and recorder["environment"][ENV_SROS2_ENCLAVE] in OBSERVERS
+    for name in ("operator", "recorder"):
+        for target, (_host, mode) in _mounts(services[name]).items():
+            if target.startswith("/keys"):
+                assert mode == "ro" and (keystore / target[len("/keys/") :]).exists(), (name, target)
+                assert "private" not in target or target.endswith("operator.pem"), (name, target)
+    ignored = {line.strip() for line in (DOCKER / "Dockerfile.dockerignore").read_text().splitlines()}
+    assert "docker/keys" in ignored  # private keys never reach the image
+
+
+def test_readme_documents_the_secured_swarm_and_that_it_was_not_run():
+    text = " ".join((DOCKER / "README.md").read_text().split())
+    for needle in ("docker compose -f docker/compose.secure.yaml run --rm keys", "no Docker daemon", "--enclave"):
         assert needle in text, needle
