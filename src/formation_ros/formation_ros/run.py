@@ -15,11 +15,13 @@ catching up (a lagging recorder lost a lockstep agent's last re-send; the view h
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
 import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import TypeVar
 
 import rclpy
@@ -43,6 +45,10 @@ SHUTDOWN_SETTLE = 1.0
 FLUSH_TIMEOUT = 0.5
 #: [s] the spin loop looks at the stop request at least this often.
 STOP_POLL = 0.1
+
+#: Environment variable naming a directory: every spin loop runs under cProfile and writes its
+#: statistics there (profiling only; unset in normal runs).
+PROFILE_ENV = "FORMATION_PROFILE_DIR"
 
 #: Set by SIGINT / SIGTERM: the spin loops end at their next turn (the context stays up).
 STOP = threading.Event()
@@ -94,7 +100,28 @@ def flush_publishers(nodes: Sequence[Node], timeout: float = FLUSH_TIMEOUT) -> N
 
 
 def spin_until_stop(executor: Executor) -> None:
-    """Spin ``executor`` until :data:`STOP` is set or the context shuts down."""
+    """Spin ``executor`` until :data:`STOP` is set or the context shuts down.
+
+    With :data:`PROFILE_ENV` naming a directory, the spin runs under ``cProfile`` and its
+    statistics go to ``<dir>/<node names>-<pid>.prof`` when it ends (benchmarks/lockstep_budget.py)."""
+    profile_dir = os.environ.get(PROFILE_ENV, "")
+    if not profile_dir:
+        _spin_loop(executor)
+        return
+    import cProfile
+
+    profiler = cProfile.Profile(time.process_time)  # CPU, not wall: the machine is shared
+    try:
+        profiler.runcall(_spin_loop, executor)
+    finally:
+        names = "+".join(sorted(n.get_name() for n in executor.get_nodes())) or "process"
+        path = Path(profile_dir) / f"{names[:80]}-{os.getpid()}.prof"
+        with contextlib.suppress(OSError):
+            path.parent.mkdir(parents=True, exist_ok=True)
+            profiler.dump_stats(str(path))
+
+
+def _spin_loop(executor: Executor) -> None:
     while not STOP.is_set() and executor.context.ok():
         executor.spin_once(timeout_sec=STOP_POLL)
 

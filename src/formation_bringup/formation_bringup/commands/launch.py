@@ -996,6 +996,8 @@ def _report(ctx: LaunchRun, monitor, flight: Flight, codes: dict[str, int]) -> i
     if not truth["complete"] and status == 0:
         status = 1  # a flight cut short is never a success
     extra = {"mode": args.mode, "processes": len(codes), "plant": args.plant}
+    if flight.flight_started is not None:  # the processes' start to the first step [wall s]
+        extra["startup_wall_s"] = flight.flight_started - flight.started
     if args.plant == "mavlink":
         extra["fdm"] = args.fdm
         if args.fdm == "jsbsim":
