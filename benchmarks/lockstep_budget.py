@@ -210,6 +210,117 @@ def fly(scenario: Path, domain: int, env_extra: dict[str, str], profile: bool, p
     return res
 
 
+#: Messages one lockstep step of phase3 (7 agents, K = 1, 3 leaders, ideal plant) puts on the wire,
+#: from the subscriptions the nodes create (docs/architecture.md, topic table): topic ->
+#: (publishers, receivers per message, Ed25519 verifications per message).
+HOPS = {
+    "/uav<i>/state": (7, 10, 10),  # 6 other agents, virtual leader, planner, obstacle server, monitor
+    "/formation/virtual_leader": (1, 9, 9),  # 7 agents, planner, monitor
+    "/formation/affine": (1, 8, 8),  # every agent subscribes (followers ignore it), monitor
+    "/clock": (1, 10, 0),  # every node under use_sim_time (unsigned)
+    "/uav<i>/cmd_accel": (7, 0, 0),  # signed; nobody subscribes with the ideal plant
+}
+TARGET_STEPS_PER_S = 60.0
+
+
+def bench(base_domain: int, runs: int, log) -> dict:
+    """Section ``budget`` of benchmarks/run.py: the executors alternating, ``runs`` flights each."""
+    variants = {"single": {"FORMATION_EXECUTOR": "single"}, "events": {"FORMATION_EXECUTOR": "events"}}
+    out: dict[str, list[dict]] = {name: [] for name in variants}
+    k = 0
+    for _ in range(runs):
+        for name, env in variants.items():
+            res = fly(ROOT / "scenarios" / "phase3.yaml", base_domain + k % 10, env, False, 0.2)
+            k += 1
+            out[name].append(res)
+            log(f"budget {name}: {res}")
+    return out
+
+
+def _ok(runs: list[dict]) -> list[dict]:
+    return [x for x in runs if "error" not in x and x.get("steps_per_s")]
+
+
+def report_lines(res: dict) -> list[str]:
+    """The ``budget`` section of docs/benchmarks.md."""
+    lines = ["## Lockstep step budget", ""]
+    add = lines.append
+    add("Command: `python benchmarks/run.py --sections budget` (or `python benchmarks/lockstep_budget.py")
+    add("--variant single=FORMATION_EXECUTOR=single --variant events=FORMATION_EXECUTOR=events [--profile]`):")
+    add("scenarios/phase3.yaml, 7 agents, K = 1, ideal plant, `formation launch --mode lockstep`, executors")
+    add("alternating. CPU per step: user + system of each process (`/proc/PID/stat`) from step 0 to the")
+    add("processes' exit, divided by the steps; start-up: the processes' start to the first virtual-leader")
+    add("sample (`startup_wall_s` of metrics.json) and the CPU spent before it. Measured on the shared")
+    add("two-core machine (load in the table); steps/s and wall times depend on it, CPU per step much less.")
+    add("")
+    add(
+        "| executor | flights | steps/s | start-up [s] | command [s] | agents (7) [ms/step] | virtual leader | planner "
+        "| obstacle server | launcher + monitor | all [ms/step] | start-up CPU [s] | load (1 min) |"
+    )
+    add("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    med = statistics.median
+    for name, runs in res.items():
+        ok = _ok(runs)
+        if not ok:
+            continue
+        cpu = {kind: med(x["flight_cpu_ms_per_step"].get(kind, 0.0) for x in ok) for _, kind in KINDS}
+        start_cpu = med(sum(x["startup_cpu_s"].values()) for x in ok)
+        loads = "/".join(f"{x['load_before']:.0f}-{x['load_after']:.0f}" for x in ok)
+        add(
+            f"| {name} | {len(ok)} | {med(x['steps_per_s'] for x in ok):.1f} | "
+            f"{med(x['startup_wall_s'] for x in ok):.1f} | {med(x['command_wall_s'] for x in ok):.1f} | "
+            f"{cpu['agent']:.1f} | {cpu['virtual leader']:.1f} | {cpu['planner']:.1f} | {cpu['obstacle server']:.1f} | "
+            f"{cpu['launcher + monitor']:.1f} | {sum(cpu.values()):.1f} | {start_cpu:.1f} | {loads} |"
+        )
+    add("")
+    add("Per message hop, one step (from the nodes' subscriptions; re-sends come on top, see below):")
+    add("")
+    add("| topic | publishers | receivers per message | Ed25519 verifications per message | receptions per step |")
+    add("|---|---|---|---|---|")
+    total_rx = total_verify = 0
+    for topic, (pubs, rx, ver) in HOPS.items():
+        total_rx += pubs * rx
+        total_verify += pubs * ver
+        add(f"| `{topic}` | {pubs} | {rx} | {ver} | {pubs * rx} |")
+    add(f"| **all** | | | **{total_verify} verifications** | **{total_rx}** |")
+    add("")
+    add("Re-sends, at about 10 steps/s: every agent's timer re-sends its state every `resend_period` (0.25 s)")
+    add("whether or not a step waits (`agent_node.node.on_timer`): 7 x 10 receptions per 2.5 steps, 28 per")
+    add("step, as bytes the receivers refuse undecoded (no verification, but one executor round each). The")
+    add("virtual leader's watchdog re-sent its sample, newly signed, and `/clock` on the same period, and the")
+    add("planner answered each re-send with a newly signed affine sample: about 7 more verifications and 11")
+    add("receptions per step. Since this section's measurement the virtual leader re-sends only a sample")
+    add("older than half a `resend_period`, as the bytes signed for it, without `/clock`, and the planner's")
+    add("answer to a re-send reuses its bytes too.")
+    add("")
+    add("Reading: about 125 receptions per step cost 145 ms of CPU with the SingleThreadedExecutor (1.2 ms")
+    add("each, node logic included) and 90 ms with the EventsExecutor; the 87 Ed25519 verifications alone")
+    add("are about 10 ms (auth section: 0.11-0.15 ms each). 60 steps/s on two cores allows at most 33 ms")
+    add("of CPU per step in all, about 0.27 ms per reception: not reachable with K = 1 (ten processes each")
+    add("receiving and verifying every state) by trimming per-message overhead; it takes fewer receptions:")
+    add("K > 1 (`--agents-per-process`, inputs received and verified once per process; section 3: N = 20,")
+    add("K = 20 at 6x the steps/s of K = 1). With the EventsExecutor the processes did not end on SIGINT")
+    add("(`formation launch` SIGTERMed them after its grace period), hence its longer command time.")
+    add("")
+    return lines
+
+
+def targets(res: dict) -> list[tuple[str, str, bool | None]]:
+    """Lockstep phase3 (7 agents, K = 1) at >= 60 steps/s with the executor formation launch uses."""
+    ok = _ok(res.get("single", []))
+    if not ok:
+        return []
+    rate = statistics.median(x["steps_per_s"] for x in ok)
+    loads = ", ".join(f"{x['load_before']:.0f}" for x in ok)
+    return [
+        (
+            f"lockstep phase3, 7 agents, K = 1: >= {TARGET_STEPS_PER_S:.0f} steps/s",
+            f"{rate:.1f} steps/s (load {loads})",
+            rate >= TARGET_STEPS_PER_S,
+        )
+    ]
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("scenario", nargs="?", default=str(ROOT / "scenarios" / "phase3.yaml"))

@@ -57,6 +57,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import auth_cost  # benchmarks/auth_cost.py, section "auth"
 import executor_cost  # benchmarks/executor_cost.py, section "executor"
 import kernel_scaling  # benchmarks/kernel_scaling.py, section "kernels"
+import lockstep_budget  # benchmarks/lockstep_budget.py, section "budget"
 import replica_cost  # benchmarks/replica_cost.py, section "replicas"
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -1106,6 +1107,8 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
         targets += executor_cost.targets(res["executor"])
     if "replicas" in res:
         targets += replica_cost.targets(res["replicas"])
+    if "budget" in res:
+        targets += lockstep_budget.targets(res["budget"])
     add("## Targets")
     add("")
     add("| target | measured | |")
@@ -1119,6 +1122,8 @@ def write_report(res: dict, path: Path, argv: list[str]) -> None:
         lines.extend(executor_cost.report_lines(res["executor"]))
     if "replicas" in res:
         lines.extend(replica_cost.report_lines(res["replicas"]))
+    if "budget" in res:
+        lines.extend(lockstep_budget.report_lines(res["budget"]))
     add("## Other commands")
     add("")
     add("* `python benchmarks/check_identical.py --save before.npz` on the old code, then `--check before.npz`")
@@ -1159,6 +1164,7 @@ SECTIONS = (
     "jsbsim",
     "replicas",
     "executor",
+    "budget",
 )
 
 
@@ -1260,6 +1266,8 @@ def main(argv: list[str] | None = None) -> int:
             res["executor"] = executor_cost.bench_flights(
                 run_launch, ROOT / "scenarios" / "phase3.yaml", base + 20, work, 1 if quick else 2, log
             )
+        if "budget" in sections:
+            res["budget"] = lockstep_budget.bench(base + 60, 1 if quick else 2, log)
         if "replicas" in sections:
             res["replicas"] = replica_cost.bench_replicas(
                 run_launch, write_generated, base + 45, work, 8.0 if quick else 20.0
