@@ -290,8 +290,9 @@ def report_lines(res: dict) -> list[str]:
     add("virtual leader's watchdog re-sent its sample, newly signed, and `/clock` on the same period, and the")
     add("planner answered each re-send with a newly signed affine sample: about 7 more verifications and 11")
     add("receptions per step. Since this section's measurement the virtual leader re-sends only a sample")
-    add("older than half a `resend_period`, as the bytes signed for it, without `/clock`, and the planner's")
-    add("answer to a re-send reuses its bytes too.")
+    add("published at least half a `resend_period` before (at more than 8 steps/s: none) and no `/clock`")
+    add("with it; a re-send is still signed anew, since a receiver refuses a copy of bytes it has without")
+    add("counting it as hearing the sender, and a standby replica takes over from an active it does not hear.")
     add("")
     add("Reading: about 125 receptions per step cost 145 ms of CPU with the SingleThreadedExecutor (1.2 ms")
     add("each, node logic included) and 90 ms with the EventsExecutor; the 87 Ed25519 verifications alone")
@@ -301,6 +302,9 @@ def report_lines(res: dict) -> list[str]:
     add("K > 1 (`--agents-per-process`, inputs received and verified once per process; section 3: N = 20,")
     add("K = 20 at 6x the steps/s of K = 1). With the EventsExecutor the processes did not end on SIGINT")
     add("(`formation launch` SIGTERMed them after its grace period), hence its longer command time.")
+    add("Start-up: ten Python processes, about 1 CPU s each before step 0 (`python -X importtime -c 'import")
+    add("agent_node.node'`: 0.7 s, scipy.sparse / scipy.spatial through formation_core.control about 0.3 s of")
+    add("it), so on two cores a flight spends its first 6-9 s before step 0 whatever the step rate.")
     add("")
     return lines
 
