@@ -55,6 +55,18 @@ def process_table() -> dict[int, tuple[int, int]]:
     return out
 
 
+def descendants(root: int, table: dict[int, tuple[int, int]]) -> set[int]:
+    """``root`` and every process below it in ``table`` (pid -> (parent pid, CPU ticks))."""
+    tree, grown = {root}, True
+    while grown:
+        grown = False
+        for pid, (parent, _) in table.items():
+            if parent in tree and pid not in tree:
+                tree.add(pid)
+                grown = True
+    return tree
+
+
 def label(pid: int) -> str:
     """``module [uavN]`` of a process's command line (``-m module`` and its ``__ns``)."""
     try:
@@ -77,13 +89,7 @@ def sample(root: int, period: float) -> dict[int, dict]:
     while read_stat(root) is not None:
         now = time.monotonic()
         table = process_table()
-        tree, grown = {root}, True
-        while grown:
-            grown = False
-            for pid, (parent, _) in table.items():
-                if parent in tree and pid not in tree:
-                    tree.add(pid)
-                    grown = True
+        tree = descendants(root, table)
         for pid in tree:
             if pid in table:
                 entry = procs.setdefault(pid, {"name": label(pid), "samples": []})

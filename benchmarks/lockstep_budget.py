@@ -42,7 +42,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from flight_cpu import TICKS, label, process_table  # noqa: E402
+from flight_cpu import TICKS, descendants, label, process_table  # noqa: E402
 
 KINDS = (
     ("agent_node", "agent"),
@@ -95,13 +95,7 @@ def sample_flight(root: int, out_dir: Path, period: float) -> list[tuple[float, 
         table = process_table()
         if root not in table:
             break
-        tree, grown = {root}, True
-        while grown:
-            grown = False
-            for pid, (parent, _) in table.items():
-                if parent in tree and pid not in tree:
-                    tree.add(pid)
-                    grown = True
+        tree = descendants(root, table)
         snap = {}
         for pid in tree:
             if pid in table:
