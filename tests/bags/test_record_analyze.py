@@ -10,7 +10,9 @@ launcher times the flight with its own monotonic clock from the moment its monit
 first virtual-leader sample, the analysis can only take the recorder's log times of the first
 and last virtual-leader samples. Both come from different processes receiving the same
 messages at slightly different instants, so they agree to milliseconds, not to 1e-9 (checked
-below with a loose bound). Every other key depends on the recorded data only.
+below with a loose bound). ``startup_wall_s`` (the processes' start-up before the first step)
+is the launcher's alone: the bag begins with the flight, so the analysis has no such key. Every
+other key depends on the recorded data only.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from bag_support import formation_cmd, ros_env
 pytestmark = pytest.mark.ros
 
 WALL_CLOCK_KEYS = {"wall_time_s"}
+LAUNCH_ONLY_KEYS = {"startup_wall_s"}  # the launcher's own start-up: not in a bag
 
 
 def test_analyze_reproduces_the_run_metrics(recorded_flight, tmp_path):
@@ -46,11 +49,12 @@ def test_analyze_reproduces_the_run_metrics(recorded_flight, tmp_path):
     assert "mode lockstep (bag metadata)" in res.stderr
     run = json.loads((recorded_flight.run_dir / "metrics.json").read_text())
     got = json.loads((out_dir / "metrics.json").read_text())
-    assert set(got) == set(run), f"keys differ: {set(got) ^ set(run)}"
+    assert set(got) == set(run) - LAUNCH_ONLY_KEYS, f"keys differ: {set(got) ^ (set(run) - LAUNCH_ONLY_KEYS)}"
+    assert run["startup_wall_s"] > 0.0
     assert run["steps"] == 30 and run["mode"] == "lockstep"
     numeric = [k for k, v in run.items() if isinstance(v, (int, float)) and not isinstance(v, bool)]
     assert {"track_accuracy_pct", "rms_tracking_error_m", "steps", "processes", "collisions"} <= set(numeric)
-    for key in sorted(set(run) - WALL_CLOCK_KEYS):
+    for key in sorted(set(run) - WALL_CLOCK_KEYS - LAUNCH_ONLY_KEYS):
         if key in numeric:
             assert isinstance(got[key], (int, float)), key
             assert math.isclose(got[key], run[key], rel_tol=0.0, abs_tol=1e-9), f"{key}: {got[key]} != {run[key]}"

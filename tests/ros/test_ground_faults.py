@@ -121,4 +121,8 @@ def test_killed_planner_is_a_reported_fault_and_the_flight_goes_on(tmp_path: Pat
     record = load_trajectory(out / "trajectory.npz")
     batch = _batch(path)
     steps = np.rint(record.t / 0.1).astype(int)
-    np.testing.assert_allclose(record.p_star, batch.p_star[steps], rtol=0, atol=1e-6)
+    # the record may end one step past the batch's 8 s (the last filled step 81, above): the
+    # batch has no reference there, every other step is compared
+    inside = steps < len(batch.p_star)
+    assert np.count_nonzero(~inside) <= 1 and (steps[~inside] == len(batch.p_star)).all(), steps[~inside]
+    np.testing.assert_allclose(record.p_star[inside], batch.p_star[steps[inside]], rtol=0, atol=1e-6)

@@ -34,7 +34,7 @@ from formation_ros import names, qos  # noqa: E402
 pytestmark = pytest.mark.ros
 
 DOMAIN_ID = int(os.environ["ROS_DOMAIN_ID"])
-WAIT = 15.0  # s, longest wait for any one event (discovery of two processes on a loaded machine)
+WAIT = 60.0  # s, longest wait for any one event (start-up and discovery on a loaded machine; 15 s was too short)
 ROOT = Path(__file__).resolve().parents[3]
 SCENARIO = """\
 name: signed_calls_test
