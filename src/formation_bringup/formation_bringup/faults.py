@@ -141,8 +141,9 @@ def faults_from_log(log: FlightLog, vl_agents: Mapping[int, list[int]], last_ste
 
     * ``virtual_leader_silent``: runs of steps 0..``last_step`` with no virtual-leader sample
       (from the first missing step's time; ``until_s`` None when the run reaches the end);
-    * ``planner_silent``: runs of virtual-leader steps with no affine sample (call this before
-      :func:`fill_affine_from_maneuver`);
+    * ``planner_silent``: runs of virtual-leader steps up to ``last_step`` with no affine sample
+      (call this before :func:`fill_affine_from_maneuver`); the steps a real-time virtual leader
+      publishes while the launcher ends the flight are past the flight, and so is an answer to them;
     * ``agent_dropped`` / ``agent_listed_again``: an agent the virtual leader's sample stops
       (or starts again) listing among those it counted (``vl_agents``: step -> ids);
     * ``leader_promoted``: an agent whose states switch from the follower to the leader role.
@@ -152,8 +153,9 @@ def faults_from_log(log: FlightLog, vl_agents: Mapping[int, list[int]], last_ste
         until = None if b == last_step else (b + 1) * dt
         steps = f"step {a}" if a == b else f"steps {a}-{b}"
         out.append(Fault("virtual_leader_silent", "virtual_leader", a * dt, f"published no sample ({steps})", until))
-    for a, b in ranges(set(log.vl) - set(log.affine)):
-        until = None if b == max(log.vl) else log.vl[b + 1].t if b + 1 in log.vl else (b + 1) * dt
+    flown = {k for k in log.vl if k <= last_step}  # a real-time virtual leader ticks on past the end
+    for a, b in ranges(flown - set(log.affine)):
+        until = None if b == max(flown) else log.vl[b + 1].t if b + 1 in log.vl else (b + 1) * dt
         steps = f"step {a}" if a == b else f"steps {a}-{b}"
         detail = f"published no affine sample ({steps}); the leaders flew on their last one"
         out.append(Fault("planner_silent", "planner", log.vl[a].t, detail, until))

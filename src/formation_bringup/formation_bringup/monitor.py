@@ -27,6 +27,7 @@ from rclpy.node import Node
 
 from formation_bringup.alarms import alarm_report
 from formation_bringup.faults import Fault
+from formation_bringup.spin_drain import drain
 from formation_msgs.msg import AffineTransform, AgentState, Alarm, NominalFormation, ObstacleArray, VirtualLeaderState
 from formation_ros import auth, names, qos
 
@@ -52,6 +53,11 @@ class WallToScenario:
         return None if self.offset is None else wall - self.offset
 
 
+#: [s] the longest the monitor drains its readers after the swarm stopped (drain_backlog); the
+#: attack suite's alarm backlog on a loaded two-core machine was up to 18 s of alarms
+BACKLOG_LIMIT = 30.0
+
+
 class FlightMonitor(Node):
     """Feeds a :class:`formation_ros.flight_log.FlightLog` from the swarm's topics."""
 
@@ -69,6 +75,7 @@ class FlightMonitor(Node):
         # real time, the aircraft's track: vehicle_state is stamped on the wall clock
         self.wall_clock = WallToScenario() if realtime and vehicle_states else None
         self.bad = 0
+        self.taken = 0  # messages handed to a callback (drain_backlog's progress)
         self.vl_agents: dict[int, list[int]] = {}
         self.vl_heard: float | None = None  # monotonic time of the newest virtual-leader message (re-sends too)
         self.newest_state_step = -1  # the newest step of any agent's state
@@ -106,6 +113,7 @@ class FlightMonitor(Node):
         self._executor.add_node(self)
 
     def _guard(self, fn, msg) -> None:
+        self.taken += 1
         try:
             fn(msg)
         except BadMessage as exc:
@@ -176,6 +184,7 @@ class FlightMonitor(Node):
         self._guard(add, msg)
 
     def _on_alarm(self, msg: Alarm) -> None:
+        self.taken += 1
         key = (msg.receiver, msg.topic, msg.sender, int(msg.reason))
         self.alarms[key] = msg
         self.first_heard.setdefault(key, time.time())
@@ -233,6 +242,19 @@ class FlightMonitor(Node):
         the wait set — every subscription — to run a single callback; the executor's own
         ``spin_once`` runs all the callbacks one wait found ready before it waits again."""
         self._executor.spin_once(timeout_sec=seconds)
+
+    def drain_backlog(self, limit: float = BACKLOG_LIMIT) -> int:
+        """Take what is still queued in the monitor's readers once the swarm has stopped; returns
+        how many messages that was.
+
+        The executor takes one message per ready reader and wait, so a busy reader falls behind
+        the others: in the attack suite nine kinds of alarm from twenty receivers (360 a second)
+        queued up seconds of alarms behind the states, and a flight that ended before the monitor
+        reached them reported an attack without its alarm. The readers' histories
+        (``qos.ALARMS_OBSERVED``, ``qos.STREAM_OBSERVED``) keep those samples after their writers
+        exit, so nothing the swarm published is lost to the report. Progress is what reaches a
+        callback: forgeries a rogue still sends are refused (and counted) without delaying the end."""
+        return drain(self._executor, lambda: self.taken, quiet=0.5, limit=limit)
 
     def destroy_node(self) -> None:
         self._executor.remove_node(self)

@@ -117,6 +117,22 @@ def test_a_complete_flight_says_so() -> None:
     assert "CUT SHORT" not in "\n".join(report_lines(truth))
 
 
+def test_virtual_leader_samples_past_the_last_step_ask_no_answer_of_the_planner() -> None:
+    """Real time: the virtual leader ticks on while the launcher ends the flight. Its samples
+    past the scenario's last step (here 11 and 12 of a 10-step flight), which the planner has no
+    reason to answer, are no planner silence (a suite run failed on "step 402" of 400)."""
+    maneuver = _maneuver()
+    log, _ = _log(maneuver)
+    for k in (VL_LAST + 1, VL_LAST + 2):
+        t = k * DT
+        log.add_virtual_leader(
+            VirtualLeaderMsgSample(step=k, t=t, tau=t, speed_scale=1.0, p=np.zeros(2), v=np.zeros(2), a=np.zeros(2))
+        )
+    truth, _ = truth_report(log, {}, FaultWatch(), VL_LAST, DT, maneuver, None)
+    planner = [f for f in truth["faults"] if f["kind"] == "planner_silent"]
+    assert len(planner) == 1 and planner[0]["until_s"] == pytest.approx(0.8)  # only the real gap, steps 5-7
+
+
 def test_kill_names_must_be_processes_of_the_run() -> None:
     from formation_bringup.commands.launch import _parse_kills
 

@@ -93,3 +93,40 @@ def test_states_behind_names_the_flying_agents_whose_last_states_are_still_on_th
         assert monitor.states_behind(40.0, silent_after=3.0) == [2]
     finally:
         monitor.destroy_node()
+
+
+def test_drain_backlog_takes_the_alarms_a_stopped_swarm_left_queued(default_context) -> None:
+    """A swarm that stops before the monitor took its alarms (a reader one take per wait behind
+    the others, the attack suite's missing alarm) still has every alarm in the report."""
+    import time
+
+    import rclpy
+    from formation_bringup.monitor import FlightMonitor
+
+    from formation_msgs.msg import Alarm
+    from formation_ros import names, qos
+
+    monitor = FlightMonitor(2, 2, realtime=False)
+    receiver = rclpy.create_node("alarm_raiser")
+    try:
+        pub = receiver.create_publisher(Alarm, names.ALARMS, qos.ALARMS)
+        deadline = time.monotonic() + 10.0
+        while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert pub.get_subscription_count() == 1, "the monitor never matched the alarm writer"
+        kinds = 40
+        for k in range(kinds):  # 40 distinct alarm keys, never taken by the monitor while published
+            msg = Alarm(receiver="/uav1", topic=f"/uav{k}/state", sender=f"uav{k}", reason=1, count=1)
+            pub.publish(msg)
+        time.sleep(0.5)  # delivered into the monitor's reader history
+        receiver.destroy_node()  # the writer is gone, as after ProcessGroup.stop
+        receiver = None
+        assert monitor.alarms == {}  # nothing taken yet: the monitor never spun
+        taken = monitor.drain_backlog(limit=10.0)
+        assert taken == kinds
+        assert sorted(key[2] for key in monitor.alarms) == sorted(f"uav{k}" for k in range(kinds))
+        assert monitor.drain_backlog(limit=2.0) == 0  # the readers are empty
+    finally:
+        if receiver is not None:
+            receiver.destroy_node()
+        monitor.destroy_node()

@@ -928,7 +928,8 @@ def _fly_one_round(ctx: LaunchRun, monitor, group, kills, flight: Flight, bar, s
             # would show a planner silent at the end of a flight without fault
             flight.reached_end = flight.reached_end or time.monotonic()
             planners_dead = all(p in watch.dead() for p in ctx.planners)
-            answered = max(monitor.log.affine, default=-1) >= last or planners_dead
+            # the planner's answer up to the flight's last step (the virtual leader ticks on past it)
+            answered = max(monitor.log.affine, default=-1) >= min(last, scenario.steps) or planners_dead
             waited = time.monotonic() - flight.reached_end
             # every flying agent's states up to the end, repaired if lost (END_STATES_GRACE)
             behind = monitor.states_behind(scenario.duration, STATES_SILENT_AFTER) if waited <= END_STATES_GRACE else []
@@ -969,6 +970,7 @@ def _stop(ctx: LaunchRun, monitor, group: ProcessGroup, flight: Flight) -> dict[
     if ctx.args.record and flight.status == 0:
         recorder_grace(monitor)
     codes = group.stop(last=SPECTATORS)
+    monitor.drain_backlog()  # what the swarm sent and the monitor has not yet taken: alarms, states
     if flight.flight_started is not None:  # the public roster beside the report (not for a run refused at start)
         ctx.keys.keep_roster(ctx.out_dir)
     monitor.destroy_node()
