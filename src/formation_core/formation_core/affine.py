@@ -30,14 +30,15 @@ import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import scipy.linalg
-import scipy.sparse
-import scipy.sparse.linalg
 
 from formation_core.errors import InfeasibleFormation
+from formation_core.lazy_scipy import is_sparse
+
+if TYPE_CHECKING:
+    import scipy.sparse
 
 __all__ = [
     "FormationReport",
@@ -246,6 +247,8 @@ def _whitened(r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     (sum_j w_ij (A r_j + b - A r_i - b) = A sum_j w_ij (r_j - r_i)), and so is
     span[r, 1]; whitening only improves the conditioning of the numerics.
     """
+    import scipy.linalg
+
     n, d = r.shape
     u, _, _ = np.linalg.svd(r - r.mean(axis=0), full_matrices=False)
     white = math.sqrt(n) * u[:, :d]
@@ -371,6 +374,8 @@ def stress_matrix(nominal: Any, edges: Any) -> np.ndarray:
             rank N - d - 1 exists (the message gives the best rank / smallest
             nontrivial eigenvalue achieved).
     """
+    import scipy.linalg
+
     r = _as_nominal(nominal)
     n, d = r.shape
     edge_list = _as_edges(edges, n)
@@ -520,7 +525,7 @@ def check_formation(nominal: Any, edges: Any, leaders: Any, stress: Any = None) 
     n, d = r.shape
     edge_list = _as_edges(edges, n)
     lead = _as_leaders(leaders, n)
-    if stress is not None and scipy.sparse.issparse(stress):
+    if stress is not None and is_sparse(stress):
         return _check_sparse(r, edge_list, lead, stress)
     if stress is None:
         rank1 = _check_lemma1(r)
@@ -583,6 +588,8 @@ def _check_stress_fits(omega: np.ndarray, r: np.ndarray, edges: list[tuple[int, 
 
 def _as_sparse_stress(stress: Any, n: int) -> scipy.sparse.csr_matrix:
     """A sparse stress as symmetric CSR, with the checks of :func:`_as_stress`."""
+    import scipy.sparse
+
     omega = scipy.sparse.csr_matrix(stress, dtype=float)
     if omega.shape != (n, n):
         raise _input_error(f"stress: shape {omega.shape} does not match N = {n} agents")
@@ -616,6 +623,9 @@ def _check_sparse(r: np.ndarray, edges: list[tuple[int, int]], lead: list[int], 
 
     Up to :data:`DENSE_CHECK_MAX_AGENTS` agents the dense checks run instead (on a dense copy).
     """
+    import scipy.sparse
+    import scipy.sparse.linalg
+
     n, d = r.shape
     omega = _as_sparse_stress(stress, n)
     if n <= DENSE_CHECK_MAX_AGENTS:  # small: the dense checks, exact eigenvalues
@@ -729,6 +739,8 @@ def follower_targets(stress: Any, leaders: Any, leader_positions: Any) -> np.nda
         InfeasibleFormation: ``"input"`` malformed arguments, ``"lemma3"``
             Omega_ff not positive definite / numerically singular.
     """
+    import scipy.linalg
+
     omega = _as_stress(stress)
     n = omega.shape[0]
     lead = _as_leaders(leaders, n)

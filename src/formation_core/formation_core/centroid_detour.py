@@ -46,7 +46,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
 
 from formation_core.errors import ScenarioError
 from formation_core.maneuver import Keyframe, Maneuver
@@ -129,6 +128,8 @@ def _profile(req: np.ndarray, ts: np.ndarray, accel: float, smooth: float, margi
         bumps = lifted[start : start + 256, None] - 0.5 * accel * (ts[None, :] - ts[part, None]) ** 2
         env = np.maximum(env, bumps.max(axis=0))
     step = float(ts[1] - ts[0]) if ts.size > 1 else 1.0
+    from scipy.ndimage import gaussian_filter1d  # here, not at import (formation_core.lazy_scipy)
+
     prof = gaussian_filter1d(env, smooth / step, mode="nearest") if smooth > 0.0 else env
     if active.size:  # the smoothing lowered a peak: scale the whole bump up (keeps it smooth)
         prof = prof * max(1.0, float(np.max(req[active] / np.maximum(prof[active], 1e-12))))

@@ -32,8 +32,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.sparse
-from scipy.spatial import cKDTree
 
 from formation_core.gains import ControllerGains
 from formation_core.integrate import (
@@ -44,6 +42,7 @@ from formation_core.integrate import (
     saturate_norm,
     saturate_speed,
 )
+from formation_core.lazy_scipy import is_sparse
 from formation_core.potentials import (
     D_FLOOR,
     _add_detour,
@@ -108,7 +107,9 @@ class FormationLaw:
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ValueError(f"method: must be one of {METHODS}, got {self.method!r}")
-        if scipy.sparse.issparse(self.stress):
+        if is_sparse(self.stress):
+            import scipy.sparse
+
             stress = scipy.sparse.csr_matrix(self.stress, dtype=float)
             diag = stress.diagonal().copy()
             if stress.shape[0] > _SPARSE_MIN_AGENTS:
@@ -123,6 +124,8 @@ class FormationLaw:
             offdiag = stress.copy()
             np.fill_diagonal(offdiag, 0.0)
             if stress.shape[0] > _SPARSE_MIN_AGENTS:
+                import scipy.sparse
+
                 offdiag = scipy.sparse.csr_matrix(offdiag)
         object.__setattr__(self, "stress", stress)
         object.__setattr__(self, "leader_mask", np.asarray(self.leader_mask, dtype=bool))
@@ -219,6 +222,8 @@ def sensed_pairs(
         mask[np.arange(m), idx] = False
         pi, pj = np.nonzero(mask)
         return pi, pj
+    from scipy.spatial import cKDTree  # here, not at import (formation_core.lazy_scipy)
+
     alive_idx = np.flatnonzero(alive)
     tree_world = cKDTree(p_world[alive_idx])
     tree_self = cKDTree(p_self)

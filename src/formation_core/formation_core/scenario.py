@@ -22,7 +22,6 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from formation_core.environment import MAX_WIND, SEVERITIES, TURBULENCE_MODELS, Environment, Gust, Turbulence
 from formation_core.errors import ScenarioError
@@ -365,6 +364,27 @@ def _parse_obstacles(data: Mapping[str, Any]) -> list[Obstacle]:
     return out
 
 
+#: up to this many agents the start check compares every pair (no k-d tree, no SciPy import)
+_BRUTE_FORCE_AGENTS = 512
+
+
+def _close_pairs(p0: np.ndarray, reach: float) -> np.ndarray:
+    """The pairs (i, j), i < j, of start positions at most ``reach`` apart, as
+    ``cKDTree.query_pairs(reach, output_type="ndarray")`` gives them (in another order, which
+    the caller sorts). ValueError when the distances overflow, as cKDTree raises it."""
+    n = p0.shape[0]
+    if n > _BRUTE_FORCE_AGENTS:
+        from scipy.spatial import cKDTree  # here, not at import (formation_core.lazy_scipy)
+
+        return cKDTree(p0).query_pairs(reach, output_type="ndarray")
+    with np.errstate(over="ignore", invalid="ignore"):
+        gaps = np.sqrt(((p0[:, None, :] - p0[None, :, :]) ** 2).sum(axis=2))
+    if not np.isfinite(gaps).all():
+        raise ValueError("distances overflow")
+    i, j = np.nonzero(np.triu(gaps <= reach, k=1))
+    return np.stack([i, j], axis=1).astype(np.intp)
+
+
 def _check_positions(p0: np.ndarray, where: str, field_: ObstacleField, radius: float) -> None:
     """Explicit initial positions: no agent in (or within radius of) an obstacle, none closer than 2 r."""
     dist = field_.distances(p0, 0.0)
@@ -378,7 +398,7 @@ def _check_positions(p0: np.ndarray, where: str, field_: ObstacleField, radius: 
                 f"{field_.obstacles[k].id!r} active at t = 0 (signed distance {dist[i, k]:.3g} m)",
             )
     try:
-        pairs = cKDTree(p0).query_pairs(2.0 * radius, output_type="ndarray")
+        pairs = _close_pairs(p0, 2.0 * radius)
     except ValueError:  # squared distances overflow (|coordinates| above about 1e154 m)
         i = int(np.argmax(np.abs(p0).max(axis=1)))
         raise ScenarioError(f"{where}[{i}]", f"coordinates {p0[i].tolist()} too large: distances overflow") from None

@@ -39,7 +39,6 @@ from dataclasses import asdict, dataclass
 from functools import lru_cache
 
 import numpy as np
-import scipy.linalg
 
 __all__ = [
     "DESIGN_ACCEL_NOISE",
@@ -149,6 +148,8 @@ def _gain(spec: SensorSpec, dt: float) -> np.ndarray:
     q = max(float(spec.accel_sigma_mps2), DESIGN_ACCEL_NOISE)
     F, Q = _period(_steps_per_fix(spec, dt), dt, q)
     R = np.diag([spec.position_sigma_m**2, spec.velocity_sigma_mps**2])
+    import scipy.linalg  # here, not at import (formation_core.lazy_scipy)
+
     try:  # the prior covariance P- of the filter's algebraic Riccati equation (H = I)
         with warnings.catch_warnings():  # a degenerate case warns, then raises: handled below
             warnings.simplefilter("ignore", RuntimeWarning)
@@ -191,6 +192,8 @@ def predicted_error(spec: SensorSpec, dt: float) -> tuple[float, float]:
     # error covariance at the fix instants after the (delayed) correction: P = A P A^T + W
     A = I_K @ F
     W = I_K @ Q @ I_K.T + K @ R @ K.T
+    import scipy.linalg  # here, not at import (formation_core.lazy_scipy)
+
     P = scipy.linalg.solve_discrete_lyapunov(A, W)
     # The correction of a fix taken at step 0 reaches the estimate at step `lag` and holds until
     # the next fix's correction at step m + lag: the estimate at step n in [lag, lag + m) has the

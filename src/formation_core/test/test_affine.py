@@ -17,8 +17,6 @@ from formation_core.affine import (
 )
 from formation_core.errors import FormationError, InfeasibleFormation
 
-from formation_core import affine
-
 
 def complete(n: int) -> list[tuple[int, int]]:
     return list(itertools.combinations(range(n), 2))
@@ -87,7 +85,7 @@ def test_one_dimensional_stress_sign_is_fixed(monkeypatch: pytest.MonkeyPatch) -
     r, edges, _ = zhao_example()
     reference = stress_matrix(r, edges)
     original = scipy.linalg.null_space
-    monkeypatch.setattr(affine.scipy.linalg, "null_space", lambda a, rcond=None: -original(a, rcond=rcond))
+    monkeypatch.setattr(scipy.linalg, "null_space", lambda a, rcond=None: -original(a, rcond=rcond))
     np.testing.assert_allclose(stress_matrix(r, edges), reference, atol=1e-12)
 
 
