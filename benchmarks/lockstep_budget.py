@@ -297,9 +297,12 @@ def report_lines(res: dict) -> list[str]:
     add("K > 1 (`--agents-per-process`, inputs received and verified once per process; section 3: N = 20,")
     add("K = 20 at 6x the steps/s of K = 1). With the EventsExecutor the processes did not end on SIGINT")
     add("(`formation launch` SIGTERMed them after its grace period), hence its longer command time.")
-    add("Start-up: ten Python processes, about 1 CPU s each before step 0 (`python -X importtime -c 'import")
-    add("agent_node.node'`: 0.7 s, scipy.sparse / scipy.spatial through formation_core.control about 0.3 s of")
-    add("it), so on two cores a flight spends its first 6-9 s before step 0 whatever the step rate.")
+    add("Start-up: ten Python processes, each importing its node before step 0. `python -c 'import")
+    add("agent_node.node'` took 1.1 s, 0.4 s of it SciPy; SciPy is now imported where it is used")
+    add("(formation_core.lazy_scipy), and the agents, the virtual leader and the obstacle server fly")
+    add("without it: 0.74 s (measured 2026-12-21 on an idle machine). The planner still loads SciPy and")
+    add("cvxpy for its contingency plans. On two cores a flight spends its first 6-8 s before step 0")
+    add("(contrast.yaml in lockstep: `startup_wall_s` 7.5 s before, 6.9 s after, one flight each).")
     add("")
     return lines
 

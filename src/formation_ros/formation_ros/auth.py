@@ -54,6 +54,7 @@ from pathlib import Path
 from typing import Any
 
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
@@ -353,6 +354,16 @@ class Drop:
     logged: float = -1e18
     alarmed: float = -1e18
     pending: bool = False
+    detail: str = ""  # of the last alarm
+    gid: str = ""  # the publishers the last alarm named
+
+
+#: rclpy's node name for an endpoint whose participant's node list has not been discovered yet
+UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
+#: [s] an alarm that could name only UNKNOWN_NODE is published again once the graph knows the
+#: node, re-asked at this period, RENAME_TRIES times at most
+RENAME_PERIOD = 0.25
+RENAME_TRIES = 40
 
 
 class AlarmSink:
@@ -367,6 +378,8 @@ class AlarmSink:
         # alarm by as much (the attack suite's alarm latencies were 1.0-2.5 s).
         self._pub = node.create_publisher(Alarm, names.ALARMS, qos_profiles.ALARMS)
         self._msg = Alarm()
+        self._renames: dict[tuple[str, str, int], Any] = {}  # alarm key -> its renaming timer
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)  # fires while /clock stands still
 
     def total(self) -> int:
         return sum(d.count for d in self.drops.values())
@@ -375,12 +388,13 @@ class AlarmSink:
         """``"topic sender reason" -> count`` (the node's ``dropped`` figures)."""
         return {f"{t} {s or '?'} {REASON_NAMES[r]}": d.count for (t, s, r), d in self.drops.items()}
 
-    def suspects(self, topic: str, expected: frozenset[str]) -> str:
+    def suspects(self, topic: str, expected: frozenset[str], no_mangle: bool = False) -> str:
         """The publishers of ``topic`` the roster does not list for it, as ``node gid=<hex>``
         (``;``-separated; rclpy's message info on this build carries no publisher GID, so the
-        graph names the candidates)."""
+        graph names the candidates). ``no_mangle``: ``topic`` is a DDS topic name (a service's
+        ``rq<service>Request``)."""
         try:
-            infos = self.node.get_publishers_info_by_topic(topic)
+            infos = self.node.get_publishers_info_by_topic(topic, no_mangle=no_mangle)
         except Exception:
             return ""
         out = []
@@ -391,8 +405,19 @@ class AlarmSink:
         return "; ".join(out)
 
     def report(
-        self, topic: str, sender: str, reason: int, detail: str, gid: str, expected: frozenset[str] = frozenset()
+        self,
+        topic: str,
+        sender: str,
+        reason: int,
+        detail: str,
+        gid: str,
+        expected: frozenset[str] = frozenset(),
+        resolve: Callable[[], str] | None = None,
     ) -> None:
+        """Count a refused message; log and alarm it (throttled). ``gid``: the publishers to
+        name, or empty for :meth:`suspects` of ``topic``; ``resolve``: how to ask again (default
+        :meth:`suspects`) when the graph does not know a publisher's node yet
+        (:meth:`_rename_later`)."""
         key = (topic, sender, reason)
         drop = self.drops.get(key)
         if drop is None:
@@ -409,11 +434,39 @@ class AlarmSink:
             )
         if now - drop.alarmed >= ALARM_PERIOD:
             drop.alarmed = now
-            m = self._msg
-            m.header.stamp.sec, m.header.stamp.nanosec = divmod(time.time_ns(), 1_000_000_000)
-            m.receiver, m.topic, m.sender, m.publisher_gid = self.receiver, topic, sender, gid
-            m.reason, m.detail, m.count = reason, detail, drop.count
-            self._pub.publish(m)
+            drop.detail, drop.gid = detail, gid
+            self._publish(key, drop)
+            if UNKNOWN_NODE in gid:
+                self._rename_later(key, resolve or (lambda: self.suspects(topic, expected)))
+
+    def _publish(self, key: tuple[str, str, int], drop: Drop) -> None:
+        m = self._msg
+        m.header.stamp.sec, m.header.stamp.nanosec = divmod(time.time_ns(), 1_000_000_000)
+        m.receiver, (m.topic, m.sender, m.reason) = self.receiver, key
+        m.publisher_gid, m.detail, m.count = drop.gid, drop.detail, drop.count
+        self._pub.publish(m)
+
+    def _rename_later(self, key: tuple[str, str, int], resolve: Callable[[], str]) -> None:
+        """The alarm of ``key`` named a publisher whose node the graph did not know yet (its
+        endpoint was discovered before its participant's node list, seen under load for a new
+        service client): ask ``resolve`` again every RENAME_PERIOD and publish the alarm once
+        more when it names the node (the monitor and the recorder keep the latest of a key)."""
+        if key in self._renames:
+            return
+        tries = [RENAME_TRIES]
+
+        def again() -> None:
+            tries[0] -= 1
+            gid = resolve()
+            if UNKNOWN_NODE in gid and tries[0] > 0:
+                return
+            self.node.destroy_timer(self._renames.pop(key))
+            drop = self.drops[key]
+            if gid and gid != drop.gid:
+                drop.gid = gid
+                self._publish(key, drop)
+
+        self._renames[key] = self.node.create_timer(RENAME_PERIOD, again, clock=self._steady)
 
 
 _SINKS: dict[int, AlarmSink] = {}

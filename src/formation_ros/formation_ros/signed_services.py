@@ -175,19 +175,10 @@ class ServiceGuard:
 
     def callers(self) -> str:
         """The service's clients the roster does not list for it, as ``node gid=<hex>`` (the
-        request writers of the graph: ``rq/<service>Request``)."""
+        request writers of the graph: ``rq<service>Request``)."""
         if self.sink is None:
             return ""
-        try:
-            infos = self.sink.node.get_publishers_info_by_topic(f"rq{self.service}Request", no_mangle=True)
-        except Exception:
-            return ""
-        out = []
-        for i in infos:
-            fqn = f"{i.node_namespace.rstrip('/')}/{i.node_name}"
-            if fqn not in self.expected:
-                out.append(f"{fqn} gid={bytes(i.endpoint_gid).hex()}")
-        return "; ".join(out)
+        return self.sink.suspects(f"rq{self.service}Request", self.expected, no_mangle=True)
 
     def admit(self, request: Any, response: Any) -> bool:
         """Whether the call may reach the server's logic; if not, ``response`` says why and the
@@ -199,7 +190,9 @@ class ServiceGuard:
         response.success = False
         response.message = f"refused ({auth.REASON_NAMES[reason]}): {detail}"
         if self.sink is not None:
-            self.sink.report(self.service, request.auth.sender, reason, detail, self.callers() or "", self.expected)
+            self.sink.report(
+                self.service, request.auth.sender, reason, detail, self.callers(), self.expected, self.callers
+            )
         return False
 
 

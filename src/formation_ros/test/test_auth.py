@@ -384,3 +384,42 @@ def test_an_unchanged_message_republished_soon_goes_out_as_the_same_bytes(store:
     for raw in out.sent:
         on_message(raw, {})
     assert got == [1, 2, 2, 2, 2] and sink.reports == [] and g.refused_undecoded == 1
+
+
+def test_an_alarm_naming_an_unknown_node_is_published_again_once_the_graph_knows_it() -> None:
+    """The graph may list a forger's endpoint before its node's name (a new service client under
+    load): the alarm goes out at once with rclpy's unknown-node name and again, with the same
+    count, once ``resolve`` names the node; an alarm that named its publisher is not repeated."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from formation_ros import qos
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=int(os.environ.get("ROS_DOMAIN_ID", "0")))
+    try:
+        node = rclpy.create_node("receiver", context=context)
+        heard: list[Alarm] = []
+        node.create_subscription(Alarm, names.ALARMS, heard.append, qos.ALARMS_OBSERVED)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        sink = auth_module.AlarmSink(node)
+        unknown = f"_NODE_NAMESPACE_UNKNOWN_/{auth_module.UNKNOWN_NODE} gid=01"
+        answers = iter([unknown, unknown, "/intruder gid=01"])
+        sink.report("/formation/add_obstacle", "uav3", Alarm.REASON_ROLE, "no", unknown, resolve=lambda: next(answers))
+        sink.report("/uav1/state", "uav9", Alarm.REASON_UNKNOWN_SENDER, "no", "/rogue gid=02")
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline and len(heard) < 3:
+            executor.spin_once(timeout_sec=0.05)
+        for _ in range(20):  # nothing more comes
+            executor.spin_once(timeout_sec=0.05)
+        by_topic = {}
+        for a in heard:
+            by_topic.setdefault(a.topic, []).append(a.publisher_gid)
+        assert by_topic == {"/formation/add_obstacle": [unknown, "/intruder gid=01"], "/uav1/state": ["/rogue gid=02"]}
+        assert [a.count for a in heard if a.topic == "/formation/add_obstacle"] == [1, 1]
+        assert not sink._renames  # the renaming timer is gone
+        executor.shutdown()
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)

@@ -29,7 +29,7 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 
 from formation_msgs.msg import AffineKeyframe, Alarm, Obstacle  # noqa: E402
 from formation_msgs.srv import AddObstacle, ListObstacles, RemoveObstacle, SetManeuver  # noqa: E402
-from formation_ros import names, qos  # noqa: E402
+from formation_ros import auth, names, qos  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -104,10 +104,18 @@ class Harness:
     def signer(self, name: str) -> Signer:
         return Signer(name, load_private_key(private_key_path(self.store, name)))
 
-    def alarm(self, service: str, reason: int, sender: str) -> Alarm:
+    def alarm(self, service: str, reason: int, sender: str, naming: str = "") -> Alarm:
+        """The first alarm of ``service``, ``reason`` and ``sender`` whose publishers include
+        ``naming`` (an alarm is published again once the graph knows a caller's node name)."""
+
         def seen() -> Alarm | None:
             return next(
-                (a for a in self.alarms if a.topic == service and a.reason == reason and a.sender == sender), None
+                (
+                    a
+                    for a in self.alarms
+                    if a.topic == service and a.reason == reason and a.sender == sender and naming in a.publisher_gid
+                ),
+                None,
             )
 
         assert self.spin_until(lambda: seen() is not None), [(a.topic, a.sender, a.reason) for a in self.alarms]
@@ -215,8 +223,12 @@ def test_a_swarm_members_key_may_not_call_and_the_alarm_names_the_caller(harness
     assert not res.success, res.message
     assert res.message == f"refused (role violation): uav3 (agent) may not call {names.ADD_OBSTACLE}"
     assert "stolen" not in harness.ids()
-    alarm = harness.alarm(names.ADD_OBSTACLE, Alarm.REASON_ROLE, "uav3")
-    assert "/intruder gid=" in alarm.publisher_gid, alarm.publisher_gid
+    first = harness.alarm(names.ADD_OBSTACLE, Alarm.REASON_ROLE, "uav3")
+    # the caller is named at once, or (its node not yet discovered by the server) in the same
+    # alarm published again (formation_ros.auth.AlarmSink._rename_later)
+    assert "/intruder gid=" in first.publisher_gid or auth.UNKNOWN_NODE in first.publisher_gid, first.publisher_gid
+    alarm = harness.alarm(names.ADD_OBSTACLE, Alarm.REASON_ROLE, "uav3", naming="/intruder gid=")
+    assert alarm.count == first.count
 
 
 def test_set_maneuver_serves_the_operator_only(harness: Harness) -> None:
