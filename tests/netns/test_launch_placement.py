@@ -34,8 +34,8 @@ def test_unknown_names_are_refused(netns: list[str], external: list[str], match:
 
 
 def test_the_launcher_chooses_the_executor_by_mode_unless_told():
-    """Both modes spin the SingleThreadedExecutor (docs/architecture.md, "Executors"); a
-    FORMATION_EXECUTOR already in the environment wins."""
+    """Real time spins the EventsExecutor, lockstep the SingleThreadedExecutor
+    (docs/architecture.md, "Executors"); a FORMATION_EXECUTOR already in the environment wins."""
     from formation_bringup.commands.launch import choose_executor
 
     lockstep, realtime, told = {}, {}, {"FORMATION_EXECUTOR": "events"}
@@ -43,5 +43,5 @@ def test_the_launcher_chooses_the_executor_by_mode_unless_told():
     choose_executor(realtime, "realtime")
     choose_executor(told, "lockstep")
     assert lockstep == {"FORMATION_EXECUTOR": "single"}
-    assert realtime == {"FORMATION_EXECUTOR": "single"}
+    assert realtime == {"FORMATION_EXECUTOR": "events"}
     assert told == {"FORMATION_EXECUTOR": "events"}

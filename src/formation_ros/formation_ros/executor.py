@@ -4,13 +4,14 @@ rclpy's ``SingleThreadedExecutor`` rebuilds its wait set (every entity of every 
 and builds a Task in Python before each callback: on this stack's nodes, hundreds of
 microseconds per message. rclpy's ``EventsExecutor`` (``rclpy.experimental``, C++: middleware
 listener callbacks queued on an asio event loop, no wait set) handles the same messages at a
-fraction of that, but in real time it flies worse (docs/architecture.md, "Executors"): phase3
-through MAVLink, 6 alternating pairs on the same loaded machine, median 54.8 % (39.9-80.8) with
-it against 68.4 % (65.4-80.2) with the SingleThreadedExecutor.
+fraction of that. In real time it flew worse on a loaded machine and better on a quiet one
+(docs/architecture.md, "Executors").
 
-``FORMATION_EXECUTOR`` chooses: ``single`` (the default, also ``formation launch``'s) or
-``events`` (lockstep: the same track to the bit, less CPU, more steps per second; a respawned
-standby virtual leader did not rejoin under it once, docs/architecture.md).
+``FORMATION_EXECUTOR`` chooses: ``single`` (the default, and ``formation launch``'s in
+lockstep) or ``events`` (``formation launch``'s in real time, where on a quiet machine it flew
+better in 8 of 9 alternating pairs; lockstep: the same track to the bit, less CPU, more steps
+per second, but a respawned standby virtual leader did not rejoin under it once;
+docs/architecture.md, "Executors").
 
 Two limits of the Jazzy EventsExecutor are handled here:
 

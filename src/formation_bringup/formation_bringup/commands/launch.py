@@ -267,13 +267,16 @@ def aggregates_states(mode: str, agents_per_process: int) -> bool:
 
 def choose_executor(env: dict[str, str], mode: str) -> None:
     """The nodes' executor (``formation_ros.executor``) unless ``env`` names one: the
-    SingleThreadedExecutor in both modes. The EventsExecutor flies lockstep on the same track
-    with less CPU, but a respawned standby virtual leader did not rejoin under it in a clean
-    suite run, and it flew real time worse (docs/architecture.md, "Executors"); it stays
-    ``FORMATION_EXECUTOR=events``, opt-in. ``mode`` is kept for a per-mode choice."""
+    EventsExecutor in real time, the SingleThreadedExecutor in lockstep.
+
+    Real time: on a quiet machine the EventsExecutor flew better in 8 of 9 alternating pairs
+    (c172x_contrast through JSBSim, median 65.8 % against 49.2 %, collision-free 3 of 6 against
+    1 of 6; phase3 through MAVLink, median 86.2 % against 80.7 %) (docs/architecture.md,
+    "Executors"). Lockstep flies the same track under either; a respawned standby virtual leader
+    did not rejoin under the EventsExecutor once, so lockstep keeps the SingleThreadedExecutor."""
     from formation_ros.executor import EXECUTOR_ENV
 
-    env.setdefault(EXECUTOR_ENV, "single")
+    env.setdefault(EXECUTOR_ENV, "events" if mode == "realtime" else "single")
 
 
 def run_environment(domain: int) -> dict[str, str]:
