@@ -139,53 +139,39 @@ def leftovers() -> tuple[list[str], list[int]]:
     return sorted(new), _session_processes()
 
 
-#: Test files that fly multi-process swarms or depend on wall-clock timing, in two xdist groups
-#: (``--dist loadgroup``): the tests of one group run on one worker, one after the other.
-#: "flights": every swarm whose checks or fault timing depend on the wall clock (kills, pauses,
-#: takeovers, rates, recorders) and the real-time flights (which hold the machine alone anyway,
-#: marker ``realtime``). "flights_lockstep": lockstep MAVLink swarms whose oracle is the batch
-#: chain's track to the bit, which no scheduling changes; they run beside the first group
-#: (the suite's critical path was the one group of all flights: 872 of its 877 s).
-FLIGHT_GROUPS = {
-    "flights": (
-        "tests/ros/test_distributed.py",
-        "tests/ros/test_leader_loss.py",
-        "tests/ros/test_ground_faults.py",
-        "tests/ros/test_ground_replicas.py",
-        "tests/ros/test_introspection.py",
-        "tests/ros/test_agent_host.py",
-        "tests/mavlink/test_mavproxy.py",
-        "tests/mavlink/test_mavsdk.py",
-        "tests/bags/",
-        "tests/netns/",
-        "tests/view/",
-        "tests/adversarial/",
-        "src/formation_bringup/test/test_cli_sweep.py",
-        "src/mavlink_bridge/test/test_bridge_node.py",
-        "src/mavlink_bridge/test/test_sitl.py",
-        "src/mavlink_bridge/test/test_fleet.py",
-        "src/obstacle_server/test/test_obstacle_server.py",
-        "src/formation_ros/test/test_run.py",
-    ),
-    "flights_lockstep": (
-        "tests/mavlink/test_mavlink_swarm.py",
-        "tests/mavlink/test_jsbsim_swarm.py",
-    ),
-}
+#: Test files that fly multi-process swarms or depend on wall-clock timing: with pytest-xdist
+#: (``--dist loadgroup``) they all run on one worker, one after the other, never beside each other.
+FLIGHT_FILES = (
+    "tests/ros/test_distributed.py",
+    "tests/ros/test_leader_loss.py",
+    "tests/ros/test_ground_faults.py",
+    "tests/ros/test_ground_replicas.py",
+    "tests/ros/test_introspection.py",
+    "tests/ros/test_agent_host.py",
+    "tests/mavlink/",
+    "tests/bags/",
+    "tests/netns/",
+    "tests/view/",
+    "tests/adversarial/",
+    "src/formation_bringup/test/test_cli_sweep.py",
+    "src/mavlink_bridge/test/test_bridge_node.py",
+    "src/mavlink_bridge/test/test_sitl.py",
+    "src/mavlink_bridge/test/test_fleet.py",
+    "src/obstacle_server/test/test_obstacle_server.py",
+    "src/formation_ros/test/test_run.py",
+)
 ROOT = Path(__file__).resolve().parent
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Put the :data:`FLIGHT_GROUPS` tests into their xdist groups."""
+    """Put the :data:`FLIGHT_FILES` tests into one xdist group ("flights")."""
     for item in items:
         try:
             rel = Path(str(item.path)).resolve().relative_to(ROOT).as_posix()
         except ValueError:
             continue
-        for group, files in FLIGHT_GROUPS.items():
-            if rel.startswith(files):
-                item.add_marker(pytest.mark.xdist_group(group))
-                break
+        if rel.startswith(FLIGHT_FILES):
+            item.add_marker(pytest.mark.xdist_group("flights"))
 
 
 @contextlib.contextmanager

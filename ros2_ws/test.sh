@@ -26,9 +26,8 @@ if ((paths == 0)); then
   set -- "${PKG_TESTS[@]}" tests "$@"
 fi
 # FORMATION_TEST_WORKERS=N: N pytest-xdist workers (default: 2 on a machine with 2 or more cores, else 1;
-# 1 = serial), each in its own slice of ROS domains (conftest.py); the multi-process flights run in two
-# groups (conftest.FLIGHT_GROUPS, --dist loadgroup): wall-clock flights one after the other on one worker,
-# lockstep MAVLink swarms (tracks checked to the bit) beside them on the other.
+# 1 = serial), each in its own slice of ROS domains (conftest.py); the multi-process flights stay on
+# one worker (conftest.FLIGHT_FILES, --dist loadgroup), so they never run beside each other.
 CORES="$(nproc 2>/dev/null || echo 1)"
 WORKERS="${FORMATION_TEST_WORKERS:-$((CORES >= 2 ? 2 : 1))}"
 if [ "$WORKERS" -gt 1 ]; then
