@@ -74,6 +74,7 @@ class Harness:
     node: object
     executor: SingleThreadedExecutor
     alarms: list[Alarm] = field(default_factory=list)
+    clients: dict[str, object] = field(default_factory=dict)
 
     def spin_until(self, done: Callable[[], bool], timeout: float = WAIT) -> bool:
         deadline = time.monotonic() + timeout
@@ -86,17 +87,19 @@ class Harness:
         return done()
 
     def call(self, srv_type, name: str, request, signer: Signer | None = None):
-        """Call ``name`` with ``request`` (signed by ``signer`` right before, when given)."""
-        client = self.node.create_client(srv_type, name)
-        try:
-            assert self.spin_until(client.service_is_ready), f"service {name} not available"
-            if signer is not None:
-                sign_request(request, name, signer)
-            future = client.call_async(request)
-            assert self.spin_until(future.done), f"no response from {name}"
-            return future.result()
-        finally:
-            self.node.destroy_client(client)
+        """Call ``name`` with ``request`` (signed by ``signer`` right before, when given). One
+        client per service for the module, as a caller keeps it: an alarm that names a caller
+        the server's graph did not yet know is completed once it does, which needs the caller's
+        request writer still there."""
+        client = self.clients.get(name)
+        if client is None:
+            client = self.clients[name] = self.node.create_client(srv_type, name)
+        assert self.spin_until(client.service_is_ready), f"service {name} not available"
+        if signer is not None:
+            sign_request(request, name, signer)
+        future = client.call_async(request)
+        assert self.spin_until(future.done), f"no response from {name}"
+        return future.result()
 
     def ids(self) -> list[str]:
         return [o.id for o in self.call(ListObstacles, names.LIST_OBSTACLES, ListObstacles.Request()).obstacles]
