@@ -203,7 +203,8 @@ class AgentNode(Node):
         #: command of the latest tick (agent_node.realtime_tracking)
         self._plan_before: tuple[np.ndarray, np.ndarray] | None = None
         self._tracked_u: np.ndarray | None = None
-        self._held_at: np.ndarray | None = None  # ... and the position its vehicle holds before it flies
+        #: ... and the state (p, v) its vehicle holds before it flies
+        self._held_at: tuple[np.ndarray, np.ndarray] | None = None
         #: D21: the separation between the aircraft, on the neighbours' measured vehicle_state
         #: (u_max: the law's, set with the plan); their samples by step
         radius = float(self.scenario.agent_radius)
@@ -219,6 +220,7 @@ class AgentNode(Node):
         self.step_k = 0
         self.last_stamp = 0.0
         self.started = False
+        self.clock_start = 0.0  # real time: the scenario time of the first virtual-leader sample heard
         self.waiting_since = time.monotonic()  # real time: see ready_to_fly()
         self.undiscovered: list[str] | None = None  # topics whose publishers are still unknown
         self.dropped: dict[str, int] = {}
@@ -679,6 +681,7 @@ class AgentNode(Node):
         t_now = vl.t + (now - vl_arrival)
         if not self.started:
             self.started = True
+            self.clock_start = vl.t
             late = max(0.0, vl.t - self.last_stamp)
             if self.plant != "external":
                 # The clock started before this agent heard it (its first samples lost or late):
@@ -758,14 +761,20 @@ class AgentNode(Node):
         (received ``age`` s ago) extrapolated to the plan's time as ``self.measured``."""
         p, v, a = (np.array(x[: self.dim], dtype=float) for x in (meas.p, meas.v, meas.a))
         if self._plan_before is None:
-            self._held_at = p
-        if self._held_at is not None and np.array_equal(p, self._held_at):
+            self._held_at = (p, v)
+        if self._held_at is not None and np.array_equal(p, self._held_at[0]):
             # The vehicle holds its initial state until it flies its first setpoint (docs/mavlink.md,
             # "Start (real time)"): until its telemetry shows it moving the plan starts over from it,
             # not extrapolated (it stands still whatever its velocity says).
             self.core.p, self.core.v = p, v
             self.last_stamp = t_now
-        else:
+        elif self._held_at is not None:
+            # The first sample of the aircraft flying: it left when its bridge released it, before
+            # this sample (and before this agent's ticks that still saw it held): the plan starts
+            # over from the held state at that time, estimated from how far it has flown since.
+            held_p, held_v = self._held_at
+            self.core.p, self.core.v = held_p.copy(), held_v.copy()
+            self.last_stamp = realtime_tracking.release_time(held_p, held_v, p, t_now - age, self.clock_start)
             self._held_at = None
         h = realtime_tracking.plan_step(self.last_stamp, t_now, self.dt)
         if h is None:

@@ -11,6 +11,9 @@ In real time nothing waits: the agent's timer ticks at about 1/dt and the aircra
 (``vehicle_state``, 20 Hz from the bridge) arrives when it arrives. This module holds what the
 agent node does on each tick, with no ROS in it:
 
+* **the plan's start**: while the telemetry shows the vehicle held at its start point the plan
+  starts over from it on every tick; on the first sample that shows it flying, from the held
+  state at the time it left (:func:`release_time`), not at the tick that saw it move;
 * **the plan's step** (:func:`plan_step`): the plan is held at its own time ``t_plan`` and, on a
   tick at scenario time ``t_now``, integrated by ``h = t_now + dt - t_plan`` (at most
   ``MAX_CATCH_UP`` dt; none when ``h`` is under ``MIN_STEP`` dt), so that after the tick it is one
@@ -53,6 +56,17 @@ def plan_step(t_plan: float, t_now: float, dt: float) -> float | None:
     is already a step ahead)."""
     h = min(t_now + dt - t_plan, MAX_CATCH_UP * dt)
     return None if h < MIN_STEP * dt else h
+
+
+def release_time(held_p: np.ndarray, held_v: np.ndarray, p: np.ndarray, t_sample: float, t_earliest: float) -> float:
+    """When an aircraft held at ``held_p`` (its telemetry's velocity ``held_v``) left, from its
+    first sample ``p`` that shows it moving, taken at scenario time ``t_sample``: the distance
+    flown at the held speed back from that sample (a trimmed aircraft released into straight
+    flight), within [``t_earliest`` (the clock's start: no release before it), ``t_sample``]."""
+    speed = float(np.linalg.norm(held_v))
+    flown = float(np.linalg.norm(np.asarray(p, dtype=float) - held_p))
+    back = flown / speed if speed > 0.0 else 0.0
+    return min(t_sample, max(t_earliest, t_sample - back))
 
 
 def measured_at(

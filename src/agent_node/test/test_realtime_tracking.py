@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from agent_node.realtime_tracking import MAX_CATCH_UP, measured_at, plan_step, tracking_command
+from agent_node.realtime_tracking import MAX_CATCH_UP, measured_at, plan_step, release_time, tracking_command
 from formation_core.measured_separation import MeasuredSeparation, prioritised
 from formation_core.tracking import PlanTracking
 
@@ -19,6 +19,17 @@ def test_the_plan_steps_to_one_control_step_ahead_of_the_clock() -> None:
     assert plan_step(5.0, 9.0, DT) == pytest.approx(MAX_CATCH_UP * DT)  # a stall: caught up over ticks
     assert plan_step(5.1, 5.0, DT) is None  # a second tick within the step: the plan is ahead already
     assert plan_step(5.1, 5.02, DT) is None
+
+
+def test_the_release_is_dated_by_the_distance_flown_since() -> None:
+    """A trimmed c172x released at t = 0.13 s into straight flight at 45 m/s, first seen moving
+    in the sample of t = 0.2 s: it left at 0.13 s (the plan starts from its held state then, not
+    at the tick that saw it move); never before the clock's start, never after the sample."""
+    held_p, held_v = np.array([61.5, 0.9]), np.array([45.0, 0.0])
+    moved = held_p + held_v * (0.2 - 0.13)
+    assert release_time(held_p, held_v, moved, 0.2, 0.0) == pytest.approx(0.13, abs=1e-12)
+    assert release_time(held_p, held_v, held_p + np.array([45.0, 0.0]), 0.2, 0.0) == 0.0  # clock start bound
+    assert release_time(held_p, np.zeros(2), moved, 0.2, 0.0) == 0.2  # no speed to date it by: the sample's time
 
 
 def test_a_measured_state_is_extrapolated_exactly_at_constant_acceleration() -> None:

@@ -22,7 +22,7 @@ import signal
 import sys
 from collections.abc import Sequence
 
-from mavlink_bridge.vehicle import VehicleServer, build_parser, run_fleet
+from mavlink_bridge.vehicle import VehicleServer, build_parser, claim_priority, run_fleet
 
 
 class _VehicleOptionsError(Exception):
@@ -52,9 +52,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     args = ap.parse_args(argv)
     servers: list[VehicleServer] = []
+    options = []
     for k, text in enumerate(args.vehicle, start=1):
         try:
-            servers.append(VehicleServer(parse_vehicle(text)))
+            options.append(parse_vehicle(text))
+            servers.append(VehicleServer(options[-1]))
         except (_VehicleOptionsError, ValueError, OSError) as exc:
             print(f"fleet: error: vehicle {k} ({text!r}): {exc}", file=sys.stderr)
             for server in servers:
@@ -71,6 +73,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
+    claim_priority(options[0])  # the fleet's vehicles share one process: the first one's --nice
     return run_fleet(servers)
 
 

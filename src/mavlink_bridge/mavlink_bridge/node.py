@@ -47,7 +47,7 @@ from formation_ros.run import spin_node
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from rclpy.node import Node
 
-from formation_msgs.msg import AccelCommand, AgentState, AttitudeSetpoint
+from formation_msgs.msg import AccelCommand, AgentState, AttitudeSetpoint, VirtualLeaderState
 from formation_ros import auth, names, qos
 from mavlink_bridge.bridge import (
     LockstepStepper,
@@ -185,6 +185,14 @@ class BridgeNode(Node):
         self._sp_msg = AttitudeSetpoint()
         self._state_msg = AgentState()
         self.create_timer(1.0 / self.rate, self.tick)
+        # Real time: the aircraft leave their start points when the swarm's clock starts (the
+        # virtual leader's first sample), all of them together, not each when its agent's first
+        # command has made it through a loaded machine (measured: 0-130 ms apart, 0-6 m along
+        # track at a c172x's 45 m/s, which its along-track authority takes ~15 s to work off)
+        if self.stepper is None and self.setpoints_on_mission:
+            auth.subscription(
+                self, VirtualLeaderState, names.VIRTUAL_LEADER, self.on_clock_start, qos.stream_subscription(True)
+            )
         timing = (
             f"lockstep {self.lockstep_period:g} s in {self.lockstep_period * 1000 / self.stepper.sub_ms:g} substeps"
             if self.stepper is not None
@@ -288,6 +296,25 @@ class BridgeNode(Node):
                 self._mission = True  # the swarm's clock runs: arm and fly
         # A new command goes out at once (not at the next tick: up to 1 / rate less latency).
         self.send_setpoint(time.monotonic())
+
+    def on_clock_start(self, msg: VirtualLeaderState) -> None:
+        """Real time: the first virtual-leader sample heard (the swarm's clock runs): fly now, on a
+        zero-acceleration setpoint until the agent's first command arrives (eq. 4 at u = 0: the
+        trimmed straight flight the vehicle holds at its start), so every aircraft leaves its
+        start point at t = 0 as the ideal plant's do. Later samples are ignored; the subscription
+        stays (destroying a DDS reader blocked this process's executor for about 50 ms each: with
+        seven bridges in one host, the later ones heard the clock 0.1-0.4 s late)."""
+        now = time.monotonic()
+        with self._lock:
+            started = self._flying
+            if not started:
+                self._flying = self._mission = True
+                if self._cmd is None:
+                    self._cmd = (np.zeros(3), now)
+        if not started:
+            self.send_setpoint(now)
+            t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+            self.get_logger().info(f"uav{self.agent_id}: the swarm's clock runs (virtual-leader t = {t:.2f} s): flying")
 
     def on_lockstep_command(self, u: np.ndarray, stamp: float) -> None:
         """Lockstep: the agent's command for the step its stamp names, handed to the MAVLink thread."""

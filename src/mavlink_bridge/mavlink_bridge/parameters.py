@@ -59,8 +59,10 @@ class BridgeParameters:
     )
     setpoints_on_mission: bool = param(
         False,
-        "send no setpoint before the agent's first flight step (cmd_accel stamp > 0): with a vehicle frozen "
-        "until its first setpoint, armed aircraft leave their start points on the swarm's first commands",
+        "send no setpoint before the swarm's clock starts (real time: the first /formation/virtual_leader "
+        "sample, flown at zero acceleration until the agent's first command; lockstep: the agent's first flight "
+        "step, cmd_accel stamp > 0): with a vehicle frozen until its first setpoint, the armed aircraft leave "
+        "their start points together at t = 0",
     )
     lockstep_period: float = param(
         0.0,

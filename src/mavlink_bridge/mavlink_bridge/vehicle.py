@@ -35,6 +35,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
+import os
 import select
 import signal
 import socket
@@ -78,6 +79,12 @@ LOCKSTEP_TELEMETRY = ("GLOBAL_POSITION_INT", "ATTITUDE", "VFR_HUD", "HIGHRES_IMU
 FDMS = ("point-mass", "jsbsim")
 #: --lockstep: a SYSTEM_TIME further ahead of the model than this is refused [ms].
 LOCKSTEP_MAX_ADVANCE_MS = 10_000
+#: Scheduling priority (nice) a real-time vehicle asks for by default (``--nice``): it stands for
+#: an aircraft and its flight controller, hardware with a CPU of its own, so the flight software
+#: it shares an emulating machine with must not starve its physics (a starved real-time vehicle
+#: skips physics time: its aircraft then flies the wrong distance, docs/mavlink.md, "kept"). As
+#: the netemu switch's (formation_bringup.netemu.SWITCH_NICE); without the privilege it keeps its own.
+REALTIME_NICE = -10
 #: The COMMAND_LONG parameters each executed command reads: NaN or inf there is refused (MAV_RESULT_DENIED).
 COMMAND_PARAMS = {
     mavlink.MAV_CMD_DO_SET_MODE: ("param1", "param2"),
@@ -261,7 +268,43 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument(
         "--duration", type=float, default=0.0, help="exit after this many seconds (0 = run until killed)"
     )
+    parser.add_argument(
+        "--nice",
+        type=_nice,
+        default=None,
+        help=f"scheduling priority to ask for, -20..19 (default {REALTIME_NICE} in real time: the aircraft's own "
+        "hardware must not be starved by the flight software on the same machine; unchanged with --lockstep)",
+    )
     return parser
+
+
+def _nice(text: str) -> int:
+    """``--nice``: an integer in -20..19."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--nice: an integer in -20..19, got {text!r}") from None
+    if not -20 <= value <= 19:
+        raise argparse.ArgumentTypeError(f"--nice: must be in -20..19, got {value}")
+    return value
+
+
+def claim_priority(args: argparse.Namespace, out: Any = sys.stdout) -> int | None:
+    """Set this process's nice to ``--nice`` (default :data:`REALTIME_NICE` without ``--lockstep``,
+    nothing in lockstep, where the vehicle waits for the companion's clock anyway). Returns the
+    nice asked for, or None; a refusal (no privilege to raise the priority) is one line on ``out``:
+    the vehicle keeps its priority and serves on."""
+    nice = getattr(args, "nice", None)
+    if nice is None and not getattr(args, "lockstep", False):
+        nice = REALTIME_NICE
+    if nice is None:
+        return None
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, nice)
+    except OSError as exc:
+        why = f"vehicle: could not set nice {nice} ({exc.strerror}): its physics competes with the flight software"
+        print(why, file=out, flush=True)
+    return nice
 
 
 def build_parser(prog: str = "python -m mavlink_bridge.vehicle") -> argparse.ArgumentParser:
@@ -874,6 +917,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     signal.signal(signal.SIGTERM, server.stop)
     signal.signal(signal.SIGINT, server.stop)
+    claim_priority(args)
     return server.run()
 
 

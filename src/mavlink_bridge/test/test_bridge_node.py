@@ -19,7 +19,7 @@ rclpy = pytest.importorskip("rclpy", reason="needs the sourced ROS workspace (so
 
 from mavlink_bridge.process import LoggedProcess, VehicleProcess  # noqa: E402
 
-from formation_msgs.msg import AccelCommand, AgentState, AttitudeSetpoint  # noqa: E402
+from formation_msgs.msg import AccelCommand, AgentState, AttitudeSetpoint, VirtualLeaderState  # noqa: E402
 from formation_ros import names, qos  # noqa: E402
 
 pytestmark = pytest.mark.ros
@@ -163,3 +163,40 @@ def test_bridge_rejects_bad_parameters(ros_env):
         bad.proc.wait(20)
         assert bad.proc.returncode == 2
         bad.wait_for(r"bridge: error: connection 'tcp:127.0.0.1:5760'", 5.0)
+
+
+@pytest.mark.realtime
+def test_the_aircraft_leaves_its_start_when_the_swarm_clock_starts(ros_env):
+    """``setpoints_on_mission`` in real time: the frozen vehicle stays at its start until the
+    virtual leader's first sample, then flies at once on a zero-acceleration setpoint, before
+    any command of its agent (so all aircraft of a swarm leave together at t = 0)."""
+    vehicle = VehicleProcess(
+        ["--sysid", str(AGENT), "--initial", "0,0,1200,40,90deg", "--freeze-until-setpoint"], duration=60, env=ros_env
+    )
+    with vehicle:
+        bridge = LoggedProcess(bridge_cmd(vehicle.port, "setpoints_on_mission:=true"), env=ros_env)
+        rclpy.init()
+        try:
+            with bridge:
+                probe = Probe()
+                clock = probe.node.create_publisher(VirtualLeaderState, names.VIRTUAL_LEADER, qos.STREAM)
+                bridge.wait_for("arming acknowledged", 15.0)  # (a frozen vehicle logs its events once released)
+                probe.spin(1.5)  # armed in GUIDED, the clock not started: no setpoint, still frozen
+                assert not probe.setpoints and "released from the start point" not in vehicle.output
+                assert probe.states and probe.states[-1][1].position.y == pytest.approx(0.0, abs=1e-6)
+                start = VirtualLeaderState()
+                start.header.frame_id = "map"
+                t_clock = time.monotonic()
+                clock.publish(start)
+                assert probe.spin_until(lambda: bool(probe.setpoints), 5.0), bridge.output
+                vehicle.wait_for("released from the start point", 3.0)
+                first = probe.setpoints[0][1]
+                a = first.commanded_acceleration
+                assert (a.x, a.y, a.z) == (0.0, 0.0, 0.0)  # no agent command yet: straight and level
+                assert probe.spin_until(lambda: probe.states[-1][1].position.y > 20.0, 5.0)
+                moving = next(t for t, m in probe.states if m.position.y > 1e-3)
+                assert moving - t_clock < 1.0, f"the aircraft left {moving - t_clock:.2f} s after the clock started"
+                probe.node.destroy_node()
+        finally:
+            rclpy.try_shutdown()
+    assert "Traceback" not in bridge.output, bridge.output

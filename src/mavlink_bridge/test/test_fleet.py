@@ -7,6 +7,7 @@ flying one leaves the other disarmed where it started; invalid options name the 
 from __future__ import annotations
 
 import math
+import os
 import re
 import subprocess
 import sys
@@ -14,6 +15,7 @@ import sys
 import pytest
 from mavlink_bridge.link import MavlinkLink
 from mavlink_bridge.process import LoggedProcess
+from mavlink_bridge.vehicle import REALTIME_NICE
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from mavlink_bridge import frames
@@ -82,3 +84,40 @@ def test_duplicate_system_ids_are_refused() -> None:
         timeout=30,
     )
     assert run.returncode == 2 and "duplicate system ids" in run.stderr
+
+
+@pytest.mark.parametrize(
+    ("options", "expected"),
+    [
+        ("", REALTIME_NICE),  # real time: the aircraft's hardware must not be starved
+        (" --lockstep", None),  # lockstep: unchanged (the vehicle waits for the bridge's clock)
+        (" --nice 7", 7),
+    ],
+    ids=["realtime", "lockstep", "explicit"],
+)
+def test_a_fleet_asks_for_its_scheduling_priority(options: str, expected: int | None) -> None:
+    """The real-time fleet stands for aircraft with their own CPUs: it raises its priority above
+    the flight software's (or says it could not); lockstep leaves it alone; ``--nice`` sets it."""
+    own = os.getpriority(os.PRIO_PROCESS, 0)
+    vehicle = f"--sysid 1 --listen udp:127.0.0.1:0 --duration 30{options}"
+    with LoggedProcess([*FLEET, "--vehicle", vehicle]) as fleet:
+        _ports(fleet, 1)  # the start line comes after the priority claim
+        nice = os.getpriority(os.PRIO_PROCESS, fleet.proc.pid)
+        refused = fleet.count(r"could not set nice") > 0
+    if expected is None:
+        assert nice == own and not refused
+    elif expected < own and refused:  # no privilege to raise it: kept, and said so
+        assert nice == own
+    else:
+        assert nice == expected and not refused
+
+
+def test_an_out_of_range_nice_is_refused_naming_the_option() -> None:
+    run = subprocess.run(
+        [*FLEET, "--vehicle", "--sysid 1 --listen udp:127.0.0.1:0 --nice 42"],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    assert run.returncode == 2
+    assert "--nice" in run.stderr and "-20..19" in run.stderr and "Traceback" not in run.stderr
