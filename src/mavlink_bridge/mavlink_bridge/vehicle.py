@@ -289,22 +289,21 @@ def _nice(text: str) -> int:
     return value
 
 
-def claim_priority(args: argparse.Namespace, out: Any = sys.stdout) -> int | None:
+def claim_priority(args: argparse.Namespace, out: Any = sys.stdout) -> None:
     """Set this process's nice to ``--nice`` (default :data:`REALTIME_NICE` without ``--lockstep``,
-    nothing in lockstep, where the vehicle waits for the companion's clock anyway). Returns the
-    nice asked for, or None; a refusal (no privilege to raise the priority) is one line on ``out``:
-    the vehicle keeps its priority and serves on."""
+    nothing in lockstep, where the vehicle waits for the companion's clock anyway). A refusal (no
+    privilege to raise the priority) is one line on ``out``: the vehicle keeps its priority and
+    serves on."""
     nice = getattr(args, "nice", None)
     if nice is None and not getattr(args, "lockstep", False):
         nice = REALTIME_NICE
     if nice is None:
-        return None
+        return
     try:
         os.setpriority(os.PRIO_PROCESS, 0, nice)
     except OSError as exc:
         why = f"vehicle: could not set nice {nice} ({exc.strerror}): its physics competes with the flight software"
         print(why, file=out, flush=True)
-    return nice
 
 
 def build_parser(prog: str = "python -m mavlink_bridge.vehicle") -> argparse.ArgumentParser:
