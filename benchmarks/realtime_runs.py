@@ -4,14 +4,18 @@
     python benchmarks/realtime_runs.py scenarios/c172x_obstacles.yaml --runs 10 --fdm jsbsim --aircraft c172x
 
 Flies ``formation launch SCENARIO --plant mavlink --mode realtime`` (with ``--fdm``/``--aircraft``
-and any ``--launch-arg``) ``runs`` times, one flight at a time, each in its own ROS domain and
-output directory, and reads each run's ``metrics.json``: the aircraft's track accuracy (the
+and any ``--launch-arg``) ``runs`` times, one flight at a time, in ROS domain ``--domain``, each
+in its own output directory, and reads each run's ``metrics.json``: the aircraft's track accuracy (the
 bridges' measured ``vehicle_state``), the ideal plant's on the same scenario, the collisions and
 the closest approach. The machine's 1-minute load (``os.getloadavg``) before and after each run
 is printed with it: a real-time flight shares the cores with everything else running, so its
-numbers are only comparable between runs at like loads. The summary gives the accuracy's median,
+numbers are only comparable between runs at like loads. So is the speed of one core just before
+the run (:func:`cpu_probe`, the seconds of a fixed loop): on a virtual machine it changes with
+what the neighbours do, unseen in the load. The summary gives the accuracy's median,
 p10 and minimum, the median's gap to the ideal plant, the collision-free runs and the smallest
-closest approach; ``--json FILE`` also writes every run.
+closest approach; ``--json FILE`` also writes every run. ``--keep DIR`` keeps each run's output
+directory, with the launcher's output in ``launch.log`` (``--launch-arg=--verbose`` for every
+node's log lines: the bridges' "the swarm's clock runs" line dates each aircraft's release).
 
 Each run takes about a minute on 2 cores (the flight's 40 s, the swarm's start and the ideal
 plant's 20 perturbed batch runs of the launcher's report).
@@ -25,6 +29,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -45,16 +50,37 @@ def kept_time(trajectory: Path) -> float:
     return float(moved / said) if said > 0 else float("nan")
 
 
+#: Iterations of :func:`cpu_probe`'s loop: 0.6-1.0 s on this machine.
+PROBE_LOOPS = 5_000_000
+
+
+def cpu_probe() -> float:
+    """Seconds one core takes for a fixed pure-Python loop, just before a flight: the machine's
+    speed as the flight will find it. A virtual machine's cores are not always as fast: measured
+    here 2.31 s and, minutes later with nothing else running (load 2, no steal time reported),
+    3.5-4.1 s for four times this loop; a batch's flights fell behind real time at the slower.
+    The 1-minute load cannot show that; this can."""
+    namespace: dict = {}  # module-level names (dictionary lookups), as most of a node's Python does
+    start = time.perf_counter()
+    exec(f"total = 0\nfor i in range({PROBE_LOOPS}):\n    total += i", namespace)
+    return time.perf_counter() - start
+
+
 def flight(scenario: str, out: Path, domain: int, extra: list[str], timeout: float) -> dict:
-    """One real-time flight; its metrics with the machine's load around it (``error`` on failure)."""
+    """One real-time flight; its metrics with the machine's load and speed (:func:`cpu_probe`)
+    around it (``error`` on failure)."""
     cmd = [sys.executable, "-m", "formation_bringup.cli", "launch", scenario, "--plant", "mavlink"]
     cmd += ["--mode", "realtime", "--out", str(out), "--domain", str(domain), "--no-figures", *extra]
+    probe = cpu_probe()
     load_before = os.getloadavg()[0]
     try:
         run = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
     except subprocess.TimeoutExpired:
-        return {"error": f"timed out after {timeout:g} s", "load_before": load_before}
+        return {"error": f"timed out after {timeout:g} s", "load_before": load_before, "cpu_probe_s": probe}
     row: dict = {"load_before": load_before, "load_after": os.getloadavg()[0], "returncode": run.returncode}
+    row["cpu_probe_s"] = probe
+    if out.is_dir():  # kept (``--keep``) or not, the launcher's output goes with the run's files
+        (out / "launch.log").write_text(run.stdout + run.stderr)
     metrics_file = out / "metrics.json"
     if run.returncode != 0 or not metrics_file.exists():
         row["error"] = (run.stderr or run.stdout)[-800:]
@@ -90,6 +116,7 @@ def summary(rows: list[dict]) -> dict:
         "closest_min_m": float(min(r["closest"] for r in ok)),
         "load_median": float(np.median([r["load_before"] for r in ok])),
         "kept_time_min": float(min(r["kept_time"] for r in ok)),
+        "cpu_probe_s": [float(min(r["cpu_probe_s"] for r in ok)), float(max(r["cpu_probe_s"] for r in ok))],
     }
 
 
@@ -103,7 +130,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "150")), help="ROS domain")
     ap.add_argument("--timeout", type=float, default=600.0, help="wall-clock limit of one flight [s]")
     ap.add_argument("--json", type=Path, default=None, help="also write every run and the summary here")
-    ap.add_argument("--keep", type=Path, default=None, help="keep each run's output directory under this one")
+    ap.add_argument(
+        "--keep",
+        type=Path,
+        default=None,
+        help="keep each run's output directory (its launch.log included) under this one",
+    )
     args = ap.parse_args(argv)
     if args.runs < 1:
         ap.error("--runs: must be >= 1")
@@ -122,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
             print(
                 f"run {i + 1}: {row['accuracy']:.2f} % (ideal {row['ideal']:.2f} %), {row['collisions']} collision(s), "
                 f"closest {row['closest']:.2f} m, vehicles kept {row['kept_time']:.3f} of real time, "
-                f"load {row['load_before']:.1f} -> {row['load_after']:.1f}",
+                f"load {row['load_before']:.1f} -> {row['load_after']:.1f}, cpu probe {row['cpu_probe_s']:.2f} s",
                 flush=True,
             )
     s = summary(rows)
@@ -132,7 +164,8 @@ def main(argv: list[str] | None = None) -> int:
             f"accuracy median {s['median_pct']:.2f} %, p10 {s['p10_pct']:.2f} %, min {s['min_pct']:.2f} % "
             f"(ideal plant {s['ideal_pct']:.2f} %, median gap {s['median_gap_pts']:.2f} points); "
             f"collision-free {s['collision_free']} of {s['flown']}; closest approach min {s['closest_min_m']:.2f} m; "
-            f"vehicles kept >= {s['kept_time_min']:.3f} of real time; load median {s['load_median']:.1f}"
+            f"vehicles kept >= {s['kept_time_min']:.3f} of real time; load median {s['load_median']:.1f}; "
+            f"cpu probe {s['cpu_probe_s'][0]:.2f}-{s['cpu_probe_s'][1]:.2f} s"
         )
     if args.json is not None:
         record = {"scenario": args.scenario, "extra": extra, "runs": rows, "summary": s}

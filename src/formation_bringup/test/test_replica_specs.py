@@ -59,3 +59,23 @@ def test_pause_is_a_stop_then_a_continue_and_bad_items_name_the_option() -> None
             _parse_pauses([bad], known)
     with pytest.raises(ValueError, match="--pause: no process 'uav9'"):
         _parse_pauses(["uav9@1+1"], known)
+
+
+def test_real_time_through_mavlink_the_clock_also_waits_for_every_bridge_process() -> None:
+    """Each bridge process releases its aircraft on the clock's first sample (one subscription per
+    process, mavlink_bridge.clock_start): the clock must not start before all of them match, or
+    one hears it late and its aircraft leave late. Lockstep bridges do not subscribe; nothing
+    does on the ideal plant."""
+
+    def waited(mode: str, plant: str, bridges_per_process: int = 0) -> str | None:
+        specs = node_specs(
+            "s.yaml", 7, "proposed", mode, plant=plant, observers=1, bridges_per_process=bridges_per_process
+        )
+        return _param({s.name: s.argv for s in specs}["virtual_leader"], "wait_for_subscribers")
+
+    # 7 agents + the planner + the monitor, + 1 bridge host of 7 / 7 bridges / 3 hosts (3 + 3 + 1)
+    assert waited("realtime", "mavlink") == "10"
+    assert waited("realtime", "mavlink", bridges_per_process=1) == "16"
+    assert waited("realtime", "mavlink", bridges_per_process=3) == "12"
+    assert waited("lockstep", "mavlink") == "9"
+    assert waited("realtime", "ideal") == "9"

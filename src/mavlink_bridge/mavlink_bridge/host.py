@@ -5,6 +5,8 @@ Runs one :class:`mavlink_bridge.node.BridgeNode` per id given with ``--agents`` 
 ``python -m mavlink_bridge.node`` — in one executor (each bridge keeps its own MAVLink I/O
 thread). Bridge ``i`` talks to ``udpout:ADDRESS:(PORT_BASE + i)``; the ``--ros-args``
 parameters (airframe, rate, limits, signing_key, ...) apply to every bridge of the process.
+In real time the host hears the swarm's clock start once, for all its bridges
+(:mod:`mavlink_bridge.clock_start`), so its aircraft leave their start points together.
 ``formation launch --plant mavlink`` starts its bridges this way, so 7 aircraft cost one
 interpreter, not seven::
 
@@ -48,13 +50,17 @@ def connection_args(opts: argparse.Namespace, agent_id: int) -> list[str]:
 def main(args: list[str] | None = None) -> int:
     from formation_ros.run import spin_nodes
 
+    from mavlink_bridge.clock_start import ClockStart
     from mavlink_bridge.node import BridgeNode
 
     argv = list(sys.argv if args is None else args)
     opts = build_parser().parse_args(remove_ros_args(argv)[1:])
 
     def build() -> list[BridgeNode]:
-        return [BridgeNode(cli_args=connection_args(opts, i)) for i in opts.agents]
+        nodes = [BridgeNode(clock_subscription=False, cli_args=connection_args(opts, i)) for i in opts.agents]
+        if nodes[0].hears_clock_start:  # one subscription releases every aircraft of the host at once
+            nodes[0].clock_start = ClockStart(nodes[0], [node.on_clock_start for node in nodes])
+        return nodes
 
     return spin_nodes(build, f"bridge_host [{format_ids(opts.agents)}]", argv)
 

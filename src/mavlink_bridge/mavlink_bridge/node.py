@@ -36,6 +36,7 @@ import math
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -59,6 +60,7 @@ from mavlink_bridge.bridge import (
     VehicleSample,
     guided_and_armed,
 )
+from mavlink_bridge.clock_start import ClockStart
 from mavlink_bridge.energy import EnergySplit
 from mavlink_bridge.link import MavlinkLink, load_signing_key
 from mavlink_bridge.parameters import BridgeParameters, LimitParameters
@@ -102,7 +104,9 @@ class RateGate:
 class BridgeNode(Node):
     """cmd_accel -> SET_ATTITUDE_TARGET; telemetry -> vehicle_state."""
 
-    def __init__(self, **node_args: Any) -> None:
+    def __init__(self, clock_subscription: bool = True, **node_args: Any) -> None:
+        """``clock_subscription`` False: the caller hands this bridge the clock's start (the
+        bridge host's one :class:`mavlink_bridge.clock_start.ClockStart` for all its bridges)."""
         super().__init__(names.BRIDGE_NODE, **node_args)
         p = self.params = declare_all(self, BridgeParameters)
         self.agent_id = p.agent_id
@@ -188,11 +192,11 @@ class BridgeNode(Node):
         # Real time: the aircraft leave their start points when the swarm's clock starts (the
         # virtual leader's first sample), all of them together, not each when its agent's first
         # command has made it through a loaded machine (measured: 0-130 ms apart, 0-6 m along
-        # track at a c172x's 45 m/s, which its along-track authority takes ~15 s to work off)
-        if self.stepper is None and self.setpoints_on_mission:
-            auth.subscription(
-                self, VirtualLeaderState, names.VIRTUAL_LEADER, self.on_clock_start, qos.stream_subscription(True)
-            )
+        # track at a c172x's 45 m/s, which its along-track authority takes ~15 s to work off).
+        # A bridge host hears the clock once for all its bridges (mavlink_bridge.clock_start).
+        self.clock_start: ClockStart | None = None
+        if self.hears_clock_start and clock_subscription:
+            self.clock_start = ClockStart(self, [self.on_clock_start])
         timing = (
             f"lockstep {self.lockstep_period:g} s in {self.lockstep_period * 1000 / self.stepper.sub_ms:g} substeps"
             if self.stepper is not None
@@ -297,24 +301,38 @@ class BridgeNode(Node):
         # A new command goes out at once (not at the next tick: up to 1 / rate less latency).
         self.send_setpoint(time.monotonic())
 
-    def on_clock_start(self, msg: VirtualLeaderState) -> None:
+    @property
+    def hears_clock_start(self) -> bool:
+        """Whether this bridge releases its aircraft on the clock's first sample (real time,
+        ``setpoints_on_mission``; lockstep bridges step on their agent's commands)."""
+        return self.stepper is None and self.setpoints_on_mission
+
+    def on_clock_start(self, msg: VirtualLeaderState) -> Callable[[], None] | None:
         """Real time: the first virtual-leader sample heard (the swarm's clock runs): fly now, on a
         zero-acceleration setpoint until the agent's first command arrives (eq. 4 at u = 0: the
         trimmed straight flight the vehicle holds at its start), so every aircraft leaves its
-        start point at t = 0 as the ideal plant's do. Later samples are ignored; the subscription
-        stays (destroying a DDS reader blocked this process's executor for about 50 ms each: with
-        seven bridges in one host, the later ones heard the clock 0.1-0.4 s late)."""
+        start point at t = 0 as the ideal plant's do. Called once, by this bridge's
+        :class:`mavlink_bridge.clock_start.ClockStart` or its host's.
+
+        Only the release itself is done here (eq. 4 and SET_ATTITUDE_TARGET); the rest (the
+        AttitudeSetpoint publication, the log line) is returned, for the caller to run once
+        every aircraft of the process is released (None: released already)."""
         now = time.monotonic()
         with self._lock:
-            started = self._flying
-            if not started:
-                self._flying = self._mission = True
-                if self._cmd is None:
-                    self._cmd = (np.zeros(3), now)
-        if not started:
-            self.send_setpoint(now)
+            if self._flying:
+                return None
+            self._flying = self._mission = True
+            if self._cmd is None:
+                self._cmd = (np.zeros(3), now)
+        result = self._send_attitude(now)
+
+        def report() -> None:
+            if result is not None:
+                self._publish_setpoint(result, self.get_clock().now().nanoseconds * 1e-9)
             t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
             self.get_logger().info(f"uav{self.agent_id}: the swarm's clock runs (virtual-leader t = {t:.2f} s): flying")
+
+        return report
 
     def on_lockstep_command(self, u: np.ndarray, stamp: float) -> None:
         """Lockstep: the agent's command for the step its stamp names, handed to the MAVLink thread."""
@@ -381,18 +399,25 @@ class BridgeNode(Node):
 
     def send_setpoint(self, now: float) -> None:
         """Eq. 4 at the latest telemetry for the latest command -> SET_ATTITUDE_TARGET and AttitudeSetpoint."""
+        result = self._send_attitude(now)
+        if result is not None:
+            self._publish_setpoint(result, self.get_clock().now().nanoseconds * 1e-9)
+
+    def _send_attitude(self, now: float) -> SetpointResult | None:
+        """Eq. 4 at the latest telemetry for the latest command -> SET_ATTITUDE_TARGET; the
+        setpoint (None: none sent: no fresh command or telemetry, or eq. 4 gave none)."""
         with self._lock:
             sample, cmd = self._sample, self._cmd
         if sample is None or cmd is None or (self.setpoints_on_mission and not self._flying):
-            return
+            return None
         if now - cmd[1] > self.setpoint_timeout or now - sample.received > TELEMETRY_TIMEOUT:
-            return  # no fresh command or telemetry: let the vehicle's failsafe hold
+            return None  # no fresh command or telemetry: let the vehicle's failsafe hold
         result = self._setpoint_at(sample, cmd[0])
         if result is None:
-            return
+            return None
         if self.link.send_attitude_target(result.command.q, result.command.thrust):
             self.sent += 1
-        self._publish_setpoint(result, self.get_clock().now().nanoseconds * 1e-9)
+        return result
 
     def _setpoint_at(self, sample: VehicleSample, u_cmd: np.ndarray) -> SetpointResult | None:
         """Eq. 4 for the commanded acceleration at one telemetry sample (None: no setpoint, logged)."""

@@ -200,3 +200,56 @@ def test_the_aircraft_leaves_its_start_when_the_swarm_clock_starts(ros_env):
         finally:
             rclpy.try_shutdown()
     assert "Traceback" not in bridge.output, bridge.output
+
+
+@pytest.mark.realtime
+def test_a_bridge_host_hears_the_clock_once_and_releases_all_its_aircraft(ros_env):
+    """A host of K bridges holds one clock subscription, not K (mavlink_bridge.clock_start): its
+    first sample releases every aircraft of the host, and later samples release nothing more."""
+    ids = (AGENT, AGENT + 1)
+    base = 20000 + 100 * (int(os.environ["ROS_DOMAIN_ID"]) % 100)  # as formation launch numbers its ports
+    vehicles = [
+        VehicleProcess(
+            [
+                *("--sysid", str(i), "--initial", f"{100 * i},0,1200,40,90deg", "--freeze-until-setpoint"),
+                *("--listen", f"udp:127.0.0.1:{base + i}"),
+            ],
+            duration=60,
+            env=ros_env,
+        )
+        for i in ids
+    ]
+    host_cmd = [sys.executable, "-m", "mavlink_bridge.host", "--agents", f"{ids[0]}-{ids[1]}"]
+    host_cmd += ["--port-base", str(base), "--ros-args", "-p", "setpoints_on_mission:=true"]
+    with vehicles[0], vehicles[1]:
+        host = LoggedProcess(host_cmd, env=ros_env)
+        rclpy.init()
+        try:
+            with host:
+                node = rclpy.create_node("clock_probe")
+                clock = node.create_publisher(VirtualLeaderState, names.VIRTUAL_LEADER, qos.STREAM)
+                deadline = time.monotonic() + 20.0
+                while host.output.count("arming acknowledged") < 2 and time.monotonic() < deadline:
+                    rclpy.spin_once(node, timeout_sec=0.05)
+                assert host.output.count("arming acknowledged") == 2, host.output
+                while node.count_subscribers(names.VIRTUAL_LEADER) == 0 and time.monotonic() < deadline:
+                    rclpy.spin_once(node, timeout_sec=0.05)
+                end = time.monotonic() + 1.0  # discovery of a second reader, if any, comes within this
+                while time.monotonic() < end:
+                    rclpy.spin_once(node, timeout_sec=0.05)
+                assert node.count_subscribers(names.VIRTUAL_LEADER) == 1  # the host's one, for both bridges
+                for k in range(3):
+                    sample = VirtualLeaderState()
+                    sample.header.frame_id = "map"
+                    sample.header.stamp.nanosec = k * 100_000_000
+                    clock.publish(sample)
+                    rclpy.spin_once(node, timeout_sec=0.1)
+                for vehicle in vehicles:
+                    vehicle.wait_for("released from the start point", 5.0)
+                time.sleep(0.5)
+                heard = [line for line in host.output.splitlines() if "the swarm's clock runs" in line]
+                assert len(heard) == 2 and all("virtual-leader t = 0.00 s" in line for line in heard), heard
+                node.destroy_node()
+        finally:
+            rclpy.try_shutdown()
+    assert "Traceback" not in host.output, host.output

@@ -299,6 +299,7 @@ def node_specs(
     aggregate: bool | None = None,
     agent_parameters: dict[str, object] | None = None,
     replicas: int = 1,
+    bridges_per_process: int = 0,
 ) -> list[ProcessSpec]:
     """The processes of one swarm: planner, virtual leader, obstacle server, one per agent.
 
@@ -310,7 +311,9 @@ def node_specs(
     leader and the obstacle server then read (:func:`aggregates_states`). ``agent_parameters``:
     further parameters of every agent (the plant's, :meth:`mavlink_bridge.batch.PlantSpec.agent_parameters`).
     ``replicas`` > 1: that many planners and virtual leaders (``planner``, ``planner_b``, ...; rank 0
-    active, the others standbys, see the nodes' docstrings); 1: the single nodes, exactly as before."""
+    active, the others standbys, see the nodes' docstrings); 1: the single nodes, exactly as before.
+    ``bridges_per_process``: as :func:`mavlink_specs`'s (``plant`` mavlink, real time: the clock
+    also waits for each bridge process's subscription)."""
     py = sys.executable
     sim_time = "true" if mode == "lockstep" else "false"
     groups = agent_groups(n, agents_per_process) if agents_per_process > 1 else []
@@ -319,9 +322,12 @@ def node_specs(
     aggregate = aggregates_states(mode, agents_per_process) if aggregate is None else aggregate
     swarm = ["-p", "aggregate_states:=true"] if aggregate else []  # the nodes that hear every agent
     mm = ["-p", f"method:={method}", "-p", f"mode:={mode}"]
-    # of /formation/virtual_leader besides the agents: every planner, the observers and, replicated,
-    # every virtual leader (each hears the others)
-    listeners = subscribers + replicas + observers + (replicas if replicas > 1 else 0)
+    # of /formation/virtual_leader besides the agents: every planner, the observers, replicated,
+    # every virtual leader (each hears the others) and, real time through MAVLink, every bridge
+    # process (it releases its aircraft on the clock's first sample, mavlink_bridge.clock_start: one
+    # not yet matched would hear the clock late, and its aircraft would leave late)
+    bridges = len(agent_groups(n, bridges_per_process or n)) if plant == "mavlink" and mode == "realtime" else 0
+    listeners = subscribers + replicas + observers + (replicas if replicas > 1 else 0) + bridges
     planners, leaders = [], []
     for rank in range(replicas):
         rep = [] if replicas == 1 else ["-p", f"replicas:={replicas}", "-p", f"replica:={rank}"]
@@ -790,6 +796,7 @@ def _start_swarm(ctx: LaunchRun):
         aggregate,
         agent_parameters,
         getattr(args, "replicas", 1),
+        getattr(args, "bridges_per_process", 0),
     )
     if plant is not None:
         key = str(Path(args.signing_key).resolve()) if args.signing_key else None
