@@ -52,11 +52,6 @@ class ClockStart:
             defer=self._gate,
         )
 
-    @property
-    def ignored(self) -> int:
-        """Samples received after the first one (held undecoded, then dropped)."""
-        return self._gate.held_total
-
     def _on_sample(self, msg: VirtualLeaderState) -> None:
         if self.heard is not None:
             return
