@@ -7,10 +7,10 @@ Multi-Agent Based on Optimal Flight System" (Appl. Sci. 2024, 14(6), 2292,
 doi:10.3390/app14062292). A bridge host of K bridges hears that sample through one
 subscription, not K: K readers of the one best-effort, depth-1 topic are served one per
 executor round, and on a loaded machine each later one may find the first sample already
-replaced by the second. Measured on ``scenarios/c172x_obstacles.yaml`` in real time (9 runs,
+replaced by the second. Measured on ``scenarios/c172x_obstacles.yaml`` in real time (10 runs,
 seven bridges in one host, one subscription each): the aircraft left 66-204 ms apart; the
-closest approach, always between the pair released furthest apart, fell with their lag, to
-11.97 m against a collision distance of 12 m at 169 ms. One callback releases every aircraft of
+closest approach, always between uav5 and the uav7 22 m behind it at the start, fell with uav5's
+lag, to 11.97 m against a collision distance of 12 m at 169 ms. One callback releases every aircraft of
 the process one after the other (eq. 4 and one SET_ATTITUDE_TARGET each, back to back), and only
 then publishes their setpoints and logs.
 
