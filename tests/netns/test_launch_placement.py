@@ -33,15 +33,13 @@ def test_unknown_names_are_refused(netns: list[str], external: list[str], match:
         place_specs(_specs(), netns, external)
 
 
-def test_the_launcher_chooses_the_executor_by_mode_unless_told():
-    """Real time spins the EventsExecutor, lockstep the SingleThreadedExecutor
-    (docs/architecture.md, "Executors"); a FORMATION_EXECUTOR already in the environment wins."""
+def test_the_launcher_spins_the_events_executor_unless_told():
+    """Both modes spin the EventsExecutor (docs/architecture.md, "Executors"); a
+    FORMATION_EXECUTOR already in the environment wins."""
     from formation_bringup.commands.launch import choose_executor
 
-    lockstep, realtime, told = {}, {}, {"FORMATION_EXECUTOR": "events"}
-    choose_executor(lockstep, "lockstep")
-    choose_executor(realtime, "realtime")
-    choose_executor(told, "lockstep")
-    assert lockstep == {"FORMATION_EXECUTOR": "single"}
-    assert realtime == {"FORMATION_EXECUTOR": "events"}
-    assert told == {"FORMATION_EXECUTOR": "events"}
+    default, told = {}, {"FORMATION_EXECUTOR": "single"}
+    choose_executor(default)
+    choose_executor(told)
+    assert default == {"FORMATION_EXECUTOR": "events"}
+    assert told == {"FORMATION_EXECUTOR": "single"}

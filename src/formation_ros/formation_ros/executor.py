@@ -7,11 +7,10 @@ listener callbacks queued on an asio event loop, no wait set) handles the same m
 fraction of that. In real time it flew worse on a loaded machine and better on a quiet one
 (docs/architecture.md, "Executors").
 
-``FORMATION_EXECUTOR`` chooses: ``single`` (the default, and ``formation launch``'s in
-lockstep) or ``events`` (``formation launch``'s in real time, where on a quiet machine it flew
-better in 8 of 9 alternating pairs; lockstep: the same track to the bit, less CPU, more steps
-per second, but a respawned standby virtual leader did not rejoin under it once;
-docs/architecture.md, "Executors").
+``FORMATION_EXECUTOR`` chooses: ``single`` (the default of a node started by hand) or
+``events`` (``formation launch``'s in both modes: in real time on a quiet machine it flew better
+in 8 of 9 alternating pairs; in lockstep it flies the same track to the bit on about 30 % less
+CPU; docs/architecture.md, "Executors").
 
 Two limits of the Jazzy EventsExecutor are handled here:
 

@@ -265,18 +265,20 @@ def aggregates_states(mode: str, agents_per_process: int) -> bool:
     return mode == "realtime" and agents_per_process > 1
 
 
-def choose_executor(env: dict[str, str], mode: str) -> None:
+def choose_executor(env: dict[str, str]) -> None:
     """The nodes' executor (``formation_ros.executor``) unless ``env`` names one: the
-    EventsExecutor in real time, the SingleThreadedExecutor in lockstep.
+    EventsExecutor, in both modes.
 
     Real time: on a quiet machine the EventsExecutor flew better in 8 of 9 alternating pairs
     (c172x_contrast through JSBSim, median 65.8 % against 49.2 %, collision-free 3 of 6 against
-    1 of 6; phase3 through MAVLink, median 86.2 % against 80.7 %) (docs/architecture.md,
-    "Executors"). Lockstep flies the same track under either; a respawned standby virtual leader
-    did not rejoin under the EventsExecutor once, so lockstep keeps the SingleThreadedExecutor."""
+    1 of 6; phase3 through MAVLink, median 86.2 % against 80.7 %). Lockstep flies the same track
+    to the bit under either, on about 30 % less CPU (81-88 against 117-122 CPU s for phase3):
+    the whole suite took 19:10 under it against 23:34, on the same (slowed) machine. A respawned
+    standby virtual leader did not rejoin under it once in an earlier suite run; not seen since
+    in 9 runs of that test and one suite (docs/architecture.md, "Executors")."""
     from formation_ros.executor import EXECUTOR_ENV
 
-    env.setdefault(EXECUTOR_ENV, "events" if mode == "realtime" else "single")
+    env.setdefault(EXECUTOR_ENV, "events")
 
 
 def run_environment(domain: int) -> dict[str, str]:
@@ -713,7 +715,7 @@ def _prepare(args: argparse.Namespace) -> LaunchRun | int:
     domain_lease = lease_for_run(args.domain, os.getpid() + random.randrange(100))  # one swarm per domain
     domain = args.domain if domain_lease is None else domain_lease.domain
     env = run_environment(domain)
-    choose_executor(env, args.mode)
+    choose_executor(env)
     isolate_this_process(domain)  # the monitor's participant too
     out_dir = Path(args.out or f"runs/{scenario.name}-{method}-{args.mode}")
     sros2 = None
