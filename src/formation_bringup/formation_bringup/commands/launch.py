@@ -258,6 +258,12 @@ def agent_groups(n: int, per_process: int) -> list[list[int]]:
     return [list(range(a, min(a + per_process, n + 1))) for a in range(1, n + 1, per_process)]
 
 
+def mavlink_groups(n: int, per_process: int) -> list[list[int]]:
+    """The aircraft ids of each vehicle or bridge process (:func:`mavlink_specs`): groups of
+    ``per_process``, 0 = all ``n`` in one."""
+    return agent_groups(n, per_process or n)
+
+
 def aggregates_states(mode: str, agents_per_process: int) -> bool:
     """Whether the run's agent hosts publish ``/formation/agent_states`` and the swarm-wide nodes
     (planner, virtual leader, obstacle server, the monitor) read it instead of every
@@ -328,7 +334,7 @@ def node_specs(
     # every virtual leader (each hears the others) and, real time through MAVLink, every bridge
     # process (it releases its aircraft on the clock's first sample, mavlink_bridge.clock_start: one
     # not yet matched would hear the clock late, and its aircraft would leave late)
-    bridges = len(agent_groups(n, bridges_per_process or n)) if plant == "mavlink" and mode == "realtime" else 0
+    bridges = len(mavlink_groups(n, bridges_per_process)) if plant == "mavlink" and mode == "realtime" else 0
     listeners = subscribers + replicas + observers + (replicas if replicas > 1 else 0) + bridges
     planners, leaders = [], []
     for rank in range(replicas):
@@ -540,7 +546,7 @@ def mavlink_specs(
         return options + (["--signing-key", signing_key] if signing_key else [])
 
     specs = []
-    for ids in agent_groups(n, vehicles_per_process or n):
+    for ids in mavlink_groups(n, vehicles_per_process):
         if vehicles_per_process == 1:
             specs.append(
                 ProcessSpec(f"vehicle{ids[0]}", [py, "-m", "mavlink_bridge.vehicle", *vehicle_options(ids[0])])
@@ -550,7 +556,7 @@ def mavlink_specs(
         for i in ids:
             fleet += ["--vehicle", shlex.join(vehicle_options(i))]
         specs.append(ProcessSpec(f"vehicles{ids[0]}-{ids[-1]}", fleet))
-    for ids in agent_groups(n, bridges_per_process or n):
+    for ids in mavlink_groups(n, bridges_per_process):
         if bridges_per_process == 1:
             i = ids[0]
             bridge = [py, "-m", "mavlink_bridge.node", *uav_cli_args(i)]
