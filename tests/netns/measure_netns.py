@@ -90,16 +90,17 @@ def recovery(case: Case, flight) -> str:
     """The recovery times that apply to this case, as text."""
     parts = []
     if any(f.changes.get("partition") for f in case.faults):
-        gone = first_listing(flight, 6, False, CUT)
-        back = first_listing(flight, 6, True, HEAL)
-        track = track_recovery(flight, 6, HEAL)
-        parts.append(f"uav6 aged out {gone['t'] - CUT:.1f} s after the cut" if gone else "uav6 never aged out")
-        parts.append(f"counted again {back['t'] - HEAL:.1f} s after the heal" if back else "never counted again")
+        cut, heal = (t for _, t, _ in flight.applied)  # when the switch had them (netns_flight.ScenarioClock)
+        gone = first_listing(flight, 6, False, cut)
+        back = first_listing(flight, 6, True, heal)
+        track = track_recovery(flight, 6, heal)
+        parts.append(f"uav6 aged out {gone['t'] - cut:.1f} s after the cut" if gone else "uav6 never aged out")
+        parts.append(f"counted again {back['t'] - heal:.1f} s after the heal" if back else "never counted again")
         t, err = agent_error(flight, 6)
-        worst = float(err[t >= CUT].max())
-        back_in = t[(t >= HEAL) & (err <= TOLERANCE)]
+        worst = float(err[t >= cut].max())
+        back_in = t[(t >= heal) & (err <= TOLERANCE)]
         if track is None and back_in.size:
-            parts.append(f"worst error {worst:.0f} m, within tolerance {back_in[0] - HEAL:.1f} s after the heal")
+            parts.append(f"worst error {worst:.0f} m, within tolerance {back_in[0] - heal:.1f} s after the heal")
         elif track is None:
             parts.append(f"worst error {worst:.0f} m, still {err[-1]:.1f} m off at the end")
         else:

@@ -8,6 +8,10 @@ a Fast DDS discovery server in the ground namespace (``ROS_DISCOVERY_SERVER``). 
 observer (netns_observer.py) logs the virtual leader's samples, which gives the scenario time:
 link faults are scheduled in scenario time and applied through the switch's control socket
 while the swarm flies.
+
+Scenario time is read from the wall clock (:class:`ScenarioClock`), not from the newest sample
+the observer wrote: on a loaded machine the observer can fall a second or more behind the
+swarm, and a fault scheduled by its newest sample would land that much late in the flight.
 """
 
 from __future__ import annotations
@@ -48,7 +52,8 @@ class Flight:
     log: str
     metrics: dict
     observed: list[dict]
-    applied: list[tuple[float, float, Fault]] = field(default_factory=list)  # (wall, scenario t, fault)
+    #: (wall, scenario t, fault): when the switch had it, by the wall clock (ScenarioClock)
+    applied: list[tuple[float, float, Fault]] = field(default_factory=list)
     wall_s: float = 0.0
     switch: dict = field(default_factory=dict)
     switch_trace: list[dict] = field(default_factory=list)  # (wall s, scenario t, per-port counters) each second
@@ -102,6 +107,34 @@ def _stop(proc: subprocess.Popen, grace: float = 15.0) -> None:
             continue
 
 
+class ScenarioClock:
+    """The virtual leader's scenario time read from the wall clock (one monotonic clock for all
+    namespaces of a machine).
+
+    In real time the virtual leader stamps step k with t = k dt on its own wall grid, so
+    ``wall - t`` of a sample is the clock's start plus that sample's delay on its way through
+    DDS and the observer. The smallest one seen is the best estimate of the start: a sample the
+    observer handled late (a backlog, or the history a late subscription brings) only has a
+    larger one.
+    """
+
+    def __init__(self) -> None:
+        self.offset: float | None = None
+        self._seen = 0
+
+    def note(self, observed: list[dict]) -> None:
+        """Take the virtual-leader samples appended to ``observed`` since the last call."""
+        for e in observed[self._seen :]:
+            if e["topic"] == "vl":
+                lag = e["wall"] - e["t"]
+                self.offset = lag if self.offset is None else min(self.offset, lag)
+        self._seen = len(observed)
+
+    def at(self, wall: float) -> float:
+        """Scenario time at monotonic time ``wall`` (-1 before the first sample)."""
+        return -1.0 if self.offset is None else wall - self.offset
+
+
 def _read_new(path: Path, pos: int, into: list[dict]) -> int:
     """Append the complete JSON lines written to ``path`` since byte ``pos``; the new position."""
     try:
@@ -144,7 +177,7 @@ def fly(
     """``formation launch SCENARIO --mode realtime`` across the namespaces, faults on schedule.
 
     Args:
-        faults: link changes in scenario time (applied as soon as the observer sees that time).
+        faults: link changes in scenario time (applied when the wall clock reaches that time, ScenarioClock).
         watch: agent ids whose states the observer logs too.
         extra: more ``formation launch`` arguments (e.g. ``--kill uav7@30``).
         separate: start the agents here, each on its host, and the launcher with ``--external``
@@ -208,6 +241,7 @@ def _fly(
     pending = sorted(faults, key=lambda f: f.at)
     observed: list[dict] = []
     applied: list[tuple[float, float, Fault]] = []
+    clock = ScenarioClock()
     pos = 0
     started = time.monotonic()
     trace: list[dict] = []  # the switch's counters once a second: when did a link misbehave?
@@ -221,11 +255,13 @@ def _fly(
                 if time.monotonic() - started > timeout:
                     raise TimeoutError(f"flight did not end within {timeout:.0f} s (log: {log_path})")
                 pos = _read_new(observed_path, pos, observed)
-                t_now = max((e["t"] for e in observed if e["topic"] == "vl"), default=-1.0)
+                clock.note(observed)
+                t_now = clock.at(time.monotonic())
                 while pending and t_now >= pending[0].at:
                     fault = pending.pop(0)
                     topo.impair(fault.host, **fault.changes)
-                    applied.append((time.monotonic(), t_now, fault))
+                    done = time.monotonic()  # the switch has it: the scenario time it took effect
+                    applied.append((done, clock.at(done), fault))
                 if time.monotonic() >= next_sample:
                     next_sample += 1.0
                     _sample_switch(topo, trace, time.monotonic() - started, t_now)

@@ -81,7 +81,11 @@ def test_delay_loss_partition_and_kill_across_namespaces(topology_factory, tmp_p
     assert metrics["sim_time_s"] >= 39.0 and metrics["collisions"] == 0, metrics
     _check_links(flight, 0.1)
     assert all(p["multicast_in"] == 0 for p in flight.switch["ports"].values())  # peers: unicast only
-    assert [round(t) for _, t, _ in flight.applied] == [round(cut), round(heal)], flight.applied
+    assert [f.at for _, _, f in flight.applied] == [cut, heal], flight.applied
+    assert all(abs(t - f.at) < 1.0 for _, t, f in flight.applied), flight.applied  # on schedule
+    # The windows below start when the switch had each change (the harness's own delay is not
+    # the swarm's: on a loaded machine it can be a few tenths of a second).
+    cut, heal = (t for _, t, _ in flight.applied)
 
     # Aged out: the virtual leader stops counting uav6 within its 1 s neighbour timeout (+ a tick
     # and the link's delay), and counts it again soon after the link heals.
