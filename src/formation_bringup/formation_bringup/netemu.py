@@ -51,6 +51,8 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 
+from formation_core import priority
+
 ETH_P_ALL = 0x0003
 SOL_PACKET = 263
 PACKET_ADD_MEMBERSHIP = 1
@@ -544,13 +546,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
     print(f"netemu: switching {', '.join(f'{n}={i}' for n, i in ports.items())}", flush=True)
-    try:
-        os.setpriority(os.PRIO_PROCESS, 0, SWITCH_NICE)
-    except OSError:
-        print(
-            f"netemu: could not raise the switch's priority to nice {SWITCH_NICE}: it competes with the hosts",
-            flush=True,
-        )
+    why = priority.claim_priority(SWITCH_NICE, "netemu")  # the session's autogroup too (formation_core.priority)
+    if why is not None:
+        print(f"{why}; the switch competes with the hosts", flush=True)
     try:
         switch.serve_forever()
     finally:

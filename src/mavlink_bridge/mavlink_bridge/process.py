@@ -27,10 +27,19 @@ class ProcessError(RuntimeError):
 class LoggedProcess:
     """A child process whose combined stdout/stderr lines are collected by a reader thread."""
 
-    def __init__(self, cmd: Sequence[str], *, env: dict[str, str] | None = None, cwd: str | None = None) -> None:
+    def __init__(
+        self,
+        cmd: Sequence[str],
+        *,
+        env: dict[str, str] | None = None,
+        cwd: str | None = None,
+        new_session: bool = False,
+    ) -> None:
+        """``new_session``: start the child in a session of its own, as ``formation launch`` does."""
         self.cmd = list(cmd)
         self.env = env
         self.cwd = cwd
+        self.new_session = new_session
         self.proc: subprocess.Popen[str] | None = None
         self.lines: list[str] = []
         self._cond = threading.Condition()
@@ -46,6 +55,7 @@ class LoggedProcess:
             bufsize=1,
             env=self.env,
             cwd=self.cwd,
+            start_new_session=self.new_session,
         )
         self._reader = threading.Thread(target=self._read, name=f"reader-{self.proc.pid}", daemon=True)
         self._reader.start()

@@ -49,6 +49,7 @@ import numpy as np
 from formation_core.flight import Airframe, default_airframe
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from formation_core import priority
 from mavlink_bridge import frames
 from mavlink_bridge.link import MavCodec, load_signing_key, parse_url, source_of, target_of
 from mavlink_bridge.vehicle_model import CRUISE, GUIDED, MODES, VehicleModel
@@ -290,19 +291,18 @@ def _nice(text: str) -> int:
 
 
 def claim_priority(args: argparse.Namespace, out: Any = sys.stdout) -> None:
-    """Set this process's nice to ``--nice`` (default :data:`REALTIME_NICE` without ``--lockstep``,
-    nothing in lockstep, where the vehicle waits for the companion's clock anyway). A refusal (no
-    privilege to raise the priority) is one line on ``out``: the vehicle keeps its priority and
-    serves on."""
+    """Set this process's priority to ``--nice`` (default :data:`REALTIME_NICE` without
+    ``--lockstep``, nothing in lockstep, where the vehicle waits for the companion's clock anyway),
+    its session's autogroup nice with it (:func:`formation_core.priority.claim_priority`: on a
+    kernel with autogroups the process nice alone orders it only inside its session). A refusal
+    is one line on ``out``: the vehicle keeps its priority and serves on."""
     nice = getattr(args, "nice", None)
     if nice is None and not getattr(args, "lockstep", False):
         nice = REALTIME_NICE
     if nice is None:
         return
-    try:
-        os.setpriority(os.PRIO_PROCESS, 0, nice)
-    except OSError as exc:
-        why = f"vehicle: could not set nice {nice} ({exc.strerror}): its physics competes with the flight software"
+    why = priority.claim_priority(nice, "vehicle")
+    if why is not None:
         print(why, file=out, flush=True)
 
 
@@ -320,8 +320,6 @@ def build_parser(prog: str = "python -m mavlink_bridge.vehicle") -> argparse.Arg
 def default_autopilot_gains(aircraft: str) -> Path:
     """``scenarios/airframes/<aircraft>_autopilot.yaml`` of the checkout (``FORMATION_ROOT``, else
     the source tree this module lives in)."""
-    import os
-
     root = os.environ.get("FORMATION_ROOT")
     base = Path(root) if root else Path(__file__).resolve().parents[3]
     return base / "scenarios" / "airframes" / f"{aircraft.lower()}_autopilot.yaml"

@@ -13,6 +13,7 @@ import subprocess
 import sys
 
 import pytest
+from formation_core.priority import autogroup_nice, autogroups_enabled
 from mavlink_bridge.link import MavlinkLink
 from mavlink_bridge.process import LoggedProcess
 from mavlink_bridge.vehicle import REALTIME_NICE
@@ -97,19 +98,25 @@ def test_duplicate_system_ids_are_refused() -> None:
 )
 def test_a_fleet_asks_for_its_scheduling_priority(options: str, expected: int | None) -> None:
     """The real-time fleet stands for aircraft with their own CPUs: it raises its priority above
-    the flight software's (or says it could not); lockstep leaves it alone; ``--nice`` sets it."""
+    the flight software's (or says it could not); lockstep leaves it alone; ``--nice`` sets it.
+    Started in a session of its own (as ``formation launch`` starts it), the session's autogroup
+    nice is set too: with autogroups the process nice alone orders it only inside its session
+    (formation_core.priority, whose test measures the CPU share)."""
     own = os.getpriority(os.PRIO_PROCESS, 0)
     vehicle = f"--sysid 1 --listen udp:127.0.0.1:0 --duration 30{options}"
-    with LoggedProcess([*FLEET, "--vehicle", vehicle]) as fleet:
+    with LoggedProcess([*FLEET, "--vehicle", vehicle], new_session=True) as fleet:
         _ports(fleet, 1)  # the start line comes after the priority claim
         nice = os.getpriority(os.PRIO_PROCESS, fleet.proc.pid)
-        refused = fleet.count(r"could not set nice") > 0
+        group = autogroup_nice(fleet.proc.pid)
+        refused = fleet.count(r"could not set") > 0
     if expected is None:
         assert nice == own and not refused
+        assert group in (None, 0)  # a new session's autogroup starts at nice 0
     elif expected < own and refused:  # no privilege to raise it: kept, and said so
         assert nice == own
     else:
         assert nice == expected and not refused
+        assert group == expected or not autogroups_enabled()
 
 
 def test_an_out_of_range_nice_is_refused_naming_the_option() -> None:
