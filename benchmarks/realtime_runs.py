@@ -11,7 +11,9 @@ the closest approach. The machine's 1-minute load (``os.getloadavg``) before and
 is printed with it: a real-time flight shares the cores with everything else running, so its
 numbers are only comparable between runs at like loads. So is the speed of one core just before
 the run (:func:`cpu_probe`, the seconds of a fixed loop): on a virtual machine it changes with
-what the neighbours do, unseen in the load. The summary gives the accuracy's median,
+what the neighbours do, unseen in the load; and so is the share of the machine's CPU time the
+hypervisor gave to other guests during the flight (:func:`steal_share`, "steal" in
+``/proc/stat``: 1 % idle here, 11-33 % with both cores busy at the slow times). The summary gives the accuracy's median,
 p10 and minimum, the median's gap to the ideal plant, the collision-free runs and the smallest
 closest approach; ``--json FILE`` also writes every run. ``--keep DIR`` keeps each run's output
 directory, with the launcher's output in ``launch.log`` (``--launch-arg=--verbose`` for every
@@ -66,6 +68,25 @@ def cpu_probe() -> float:
     return time.perf_counter() - start
 
 
+def cpu_times() -> list[int]:
+    """The machine's CPU times so far (``/proc/stat``'s ``cpu`` line: user, nice, system, idle,
+    iowait, irq, softirq, steal, in clock ticks); empty where there is no ``/proc/stat``."""
+    try:
+        with open("/proc/stat") as f:
+            return [int(x) for x in f.readline().split()[1:9]]
+    except (OSError, ValueError):
+        return []
+
+
+def steal_share(before: list[int], after: list[int]) -> float | None:
+    """Percent of the machine's CPU time between two :func:`cpu_times` that the hypervisor gave
+    to other guests (steal): a flight then runs on slower cores than the load shows."""
+    if len(before) < 8 or len(after) < 8:
+        return None
+    total = sum(after) - sum(before)
+    return 100.0 * (after[7] - before[7]) / total if total > 0 else None
+
+
 def flight(scenario: str, out: Path, domain: int, extra: list[str], timeout: float) -> dict:
     """One real-time flight; its metrics with the machine's load and speed (:func:`cpu_probe`)
     around it (``error`` on failure)."""
@@ -73,12 +94,14 @@ def flight(scenario: str, out: Path, domain: int, extra: list[str], timeout: flo
     cmd += ["--mode", "realtime", "--out", str(out), "--domain", str(domain), "--no-figures", *extra]
     probe = cpu_probe()
     load_before = os.getloadavg()[0]
+    times = cpu_times()
     try:
         run = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
     except subprocess.TimeoutExpired:
         return {"error": f"timed out after {timeout:g} s", "load_before": load_before, "cpu_probe_s": probe}
     row: dict = {"load_before": load_before, "load_after": os.getloadavg()[0], "returncode": run.returncode}
     row["cpu_probe_s"] = probe
+    row["steal_pct"] = steal_share(times, cpu_times())
     if out.is_dir():  # kept (``--keep``) or not, the launcher's output goes with the run's files
         (out / "launch.log").write_text(run.stdout + run.stderr)
     metrics_file = out / "metrics.json"
@@ -117,7 +140,12 @@ def summary(rows: list[dict]) -> dict:
         "load_median": float(np.median([r["load_before"] for r in ok])),
         "kept_time_min": float(min(r["kept_time"] for r in ok)),
         "cpu_probe_s": [float(min(r["cpu_probe_s"] for r in ok)), float(max(r["cpu_probe_s"] for r in ok))],
+        "steal_pct_max": max((r["steal_pct"] for r in ok if r.get("steal_pct") is not None), default=None),
     }
+
+
+def _pct(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.0f} %"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -154,7 +182,8 @@ def main(argv: list[str] | None = None) -> int:
             print(
                 f"run {i + 1}: {row['accuracy']:.2f} % (ideal {row['ideal']:.2f} %), {row['collisions']} collision(s), "
                 f"closest {row['closest']:.2f} m, vehicles kept {row['kept_time']:.3f} of real time, "
-                f"load {row['load_before']:.1f} -> {row['load_after']:.1f}, cpu probe {row['cpu_probe_s']:.2f} s",
+                f"load {row['load_before']:.1f} -> {row['load_after']:.1f}, cpu probe {row['cpu_probe_s']:.2f} s, "
+                f"steal {_pct(row['steal_pct'])}",
                 flush=True,
             )
     s = summary(rows)
@@ -165,7 +194,7 @@ def main(argv: list[str] | None = None) -> int:
             f"(ideal plant {s['ideal_pct']:.2f} %, median gap {s['median_gap_pts']:.2f} points); "
             f"collision-free {s['collision_free']} of {s['flown']}; closest approach min {s['closest_min_m']:.2f} m; "
             f"vehicles kept >= {s['kept_time_min']:.3f} of real time; load median {s['load_median']:.1f}; "
-            f"cpu probe {s['cpu_probe_s'][0]:.2f}-{s['cpu_probe_s'][1]:.2f} s"
+            f"cpu probe {s['cpu_probe_s'][0]:.2f}-{s['cpu_probe_s'][1]:.2f} s; steal at most {_pct(s['steal_pct_max'])}"
         )
     if args.json is not None:
         record = {"scenario": args.scenario, "extra": extra, "runs": rows, "summary": s}

@@ -31,6 +31,7 @@ import numpy as np
 
 from formation_core.errors import FormationError
 from formation_core.obstacles import ObstacleField
+from formation_core.pairs import BRUTE_FORCE_MAX_POINTS, close_pairs
 from formation_core.result import FlightRecord
 
 __all__ = ["METRIC_KEYS", "compute_metrics", "detect_collisions", "metrics_json"]
@@ -50,9 +51,9 @@ METRIC_KEYS: tuple[str, ...] = (
 Collision = tuple[str, int, Any]
 """``("agent", i, j)`` with i < j, or ``("obstacle", i, obstacle_id)``; 0-based agent indices."""
 
-_BRUTE_FORCE_MAX_AGENTS = 64  # above this, agent-agent geometry goes through a KD-tree per sample
+#: above this, agent-agent geometry goes through a KD-tree per sample (as formation_core.pairs)
+_BRUTE_FORCE_MAX_AGENTS = BRUTE_FORCE_MAX_POINTS
 _CHUNK_ELEMENTS = 2_000_000  # bound on temporary array sizes (elements)
-_KD_SLACK = 1e-9  # query_pairs radius slack; the exact strict test is applied afterwards
 
 
 # --------------------------------------------------------------------------- helpers
@@ -73,42 +74,6 @@ def _radius(agent_radius: Any, where: str) -> float:
     if not (math.isfinite(r) and r > 0.0):
         raise FormationError(f"{where}: must be finite and > 0, got {agent_radius!r}")
     return r
-
-
-_UPPER_PAIRS: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-
-
-def _upper_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """``np.triu_indices(n, 1)``, cached (read-only)."""
-    pairs = _UPPER_PAIRS.get(n)
-    if pairs is None:
-        a, b = np.triu_indices(n, 1)
-        a.setflags(write=False)
-        b.setflags(write=False)
-        pairs = _UPPER_PAIRS[n] = (a, b)
-    return pairs
-
-
-def _close_pairs(points: np.ndarray, limit: float) -> tuple[np.ndarray, np.ndarray]:
-    """Pairs (a < b, row indices of ``points``) with distance < limit, and their distances."""
-    if points.shape[0] < 2:
-        return np.empty((0, 2), dtype=int), np.empty(0)
-    if points.shape[0] <= _BRUTE_FORCE_MAX_AGENTS:
-        # Every pair a < b, with the exact test below: the same pairs as the KD-tree finds.
-        a, b = _upper_pairs(points.shape[0])
-        diff = points[a] - points[b]
-        gaps = np.sqrt(np.add.reduce(diff * diff, axis=-1))  # np.linalg.norm(diff, axis=-1)
-        keep = (gaps < limit).nonzero()[0]
-        return np.stack((a[keep], b[keep]), axis=1), gaps[keep]
-    from scipy.spatial import cKDTree  # here, not at import: every `formation` command imports this module
-
-    pairs = cKDTree(points).query_pairs(limit * (1.0 + _KD_SLACK), output_type="ndarray")
-    if pairs.size == 0:
-        return np.empty((0, 2), dtype=int), np.empty(0)
-    pairs = np.sort(pairs, axis=1)
-    gaps = np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=-1)
-    keep = gaps < limit
-    return pairs[keep], gaps[keep]
 
 
 def _active_over_time(obstacle: Any, t: np.ndarray) -> np.ndarray:
@@ -159,7 +124,7 @@ def detect_collisions(
         bad = int(idx[np.flatnonzero(~np.all(np.isfinite(live), axis=1))[0]])
         raise FormationError(f"p: agent {bad} has a non-finite position {pos[bad].tolist()}")
     events: list[Collision] = []
-    pairs, _ = _close_pairs(live, 2.0 * r)
+    pairs, _ = close_pairs(live, 2.0 * r)
     for a, b in sorted((int(idx[a]), int(idx[b])) for a, b in pairs):
         events.append(("agent", a, b))
     if len(field) and idx.size:
@@ -232,7 +197,7 @@ def _interagent(p: np.ndarray, present: np.ndarray, r: float) -> tuple[float, se
         tree = cKDTree(pts)
         dist, _ = tree.query(pts, k=2)
         best = min(best, float(np.min(dist[:, 1])))
-        pairs, _ = _close_pairs(pts, 2.0 * r)
+        pairs, _ = close_pairs(pts, 2.0 * r)
         hits.update((int(idx[a]), int(idx[b])) for a, b in pairs)
     return best, hits
 

@@ -27,6 +27,7 @@ from formation_core.environment import MAX_WIND, SEVERITIES, TURBULENCE_MODELS, 
 from formation_core.errors import ScenarioError
 from formation_core.gains import ControllerGains
 from formation_core.obstacles import Obstacle, ObstacleField, obstacle_from_spec
+from formation_core.pairs import close_pairs
 from formation_core.safe_end import KINDS as SAFE_END_KINDS
 from formation_core.safe_end import TURNS as SAFE_END_TURNS
 from formation_core.safe_end import SafeEnd
@@ -364,25 +365,11 @@ def _parse_obstacles(data: Mapping[str, Any]) -> list[Obstacle]:
     return out
 
 
-#: up to this many agents the start check compares every pair (no k-d tree, no SciPy import)
+#: up to this many agents the start check compares every pair (no k-d tree, no SciPy import:
+#: every node checks its scenario at start-up, formation_core.lazy_scipy)
 _BRUTE_FORCE_AGENTS = 512
-
-
-def _close_pairs(p0: np.ndarray, reach: float) -> np.ndarray:
-    """The pairs (i, j), i < j, of start positions at most ``reach`` apart, as
-    ``cKDTree.query_pairs(reach, output_type="ndarray")`` gives them (in another order, which
-    the caller sorts). ValueError when the distances overflow, as cKDTree raises it."""
-    n = p0.shape[0]
-    if n > _BRUTE_FORCE_AGENTS:
-        from scipy.spatial import cKDTree  # here, not at import (formation_core.lazy_scipy)
-
-        return cKDTree(p0).query_pairs(reach, output_type="ndarray")
-    with np.errstate(over="ignore", invalid="ignore"):
-        gaps = np.sqrt(((p0[:, None, :] - p0[None, :, :]) ** 2).sum(axis=2))
-    if not np.isfinite(gaps).all():
-        raise ValueError("distances overflow")
-    i, j = np.nonzero(np.triu(gaps <= reach, k=1))
-    return np.stack([i, j], axis=1).astype(np.intp)
+#: start coordinates above this [m] are refused: their squared distances would overflow
+MAX_COORDINATE = 1e150
 
 
 def _check_positions(p0: np.ndarray, where: str, field_: ObstacleField, radius: float) -> None:
@@ -397,21 +384,18 @@ def _check_positions(p0: np.ndarray, where: str, field_: ObstacleField, radius: 
                 f"agent {i + 1} at {p0[i].tolist()} is inside or within agent_radius = {radius:g} m of obstacle "
                 f"{field_.obstacles[k].id!r} active at t = 0 (signed distance {dist[i, k]:.3g} m)",
             )
-    try:
-        pairs = _close_pairs(p0, 2.0 * radius)
-    except ValueError:  # squared distances overflow (|coordinates| above about 1e154 m)
-        i = int(np.argmax(np.abs(p0).max(axis=1)))
-        raise ScenarioError(f"{where}[{i}]", f"coordinates {p0[i].tolist()} too large: distances overflow") from None
+    reach = np.abs(p0).max(axis=1)
+    if np.any(reach > MAX_COORDINATE):  # their squared distances would overflow
+        i = int(np.argmax(reach))
+        raise ScenarioError(f"{where}[{i}]", f"coordinates {p0[i].tolist()} too large: distances overflow")
+    pairs, gaps = close_pairs(p0, 2.0 * radius, _BRUTE_FORCE_AGENTS)
     if pairs.size:
-        gaps = np.linalg.norm(p0[pairs[:, 0]] - p0[pairs[:, 1]], axis=1)
-        close = np.flatnonzero(gaps < 2.0 * radius)
-        if close.size:
-            k = close[np.lexsort((pairs[close, 0], pairs[close, 1]))[0]]
-            i, j = sorted((int(pairs[k, 0]), int(pairs[k, 1])))
-            raise ScenarioError(
-                f"{where}[{j}]",
-                f"agent {j + 1} is {gaps[k]:.3g} m from agent {i + 1} (< 2 * agent_radius = {2.0 * radius:g} m)",
-            )
+        k = int(np.lexsort((pairs[:, 0], pairs[:, 1]))[0])  # the first offender by its later agent
+        i, j = int(pairs[k, 0]), int(pairs[k, 1])
+        raise ScenarioError(
+            f"{where}[{j}]",
+            f"agent {j + 1} is {gaps[k]:.3g} m from agent {i + 1} (< 2 * agent_radius = {2.0 * radius:g} m)",
+        )
 
 
 def _sample_box(

@@ -35,16 +35,18 @@ def test_is_sparse_tells_a_sparse_matrix_from_an_array() -> None:
     assert not is_sparse([[1.0]])
 
 
-def test_start_pairs_brute_force_equals_the_k_d_tree() -> None:
-    from formation_core.scenario import _close_pairs
-    from scipy.spatial import cKDTree
+def test_close_pairs_brute_force_and_k_d_tree_equal_every_pair_checked_one_by_one() -> None:
+    """formation_core.pairs.close_pairs, both searches, against the plain double loop (math.dist)."""
+    import math
+
+    from formation_core.pairs import close_pairs
 
     rng = np.random.default_rng(7)
-    for n in (2, 7, 60, 300):
+    for n in (0, 1, 2, 7, 64, 65, 300):
         p0 = rng.uniform(-50.0, 50.0, size=(n, 2))
-        reach = 12.0
-        tree = {tuple(sorted(map(int, pair))) for pair in cKDTree(p0).query_pairs(reach, output_type="ndarray")}
-        brute = {tuple(map(int, pair)) for pair in _close_pairs(p0, reach)}
-        assert brute == tree, n
-    with pytest.raises(ValueError):
-        _close_pairs(np.array([[1e200, 0.0], [-1e200, 0.0]]), 1.0)
+        limit = 12.0
+        expected = [(a, b) for a in range(n) for b in range(a + 1, n) if math.dist(p0[a], p0[b]) < limit]
+        for brute_force_max in (0, 512):  # the KD-tree, then the brute force
+            pairs, gaps = close_pairs(p0, limit, brute_force_max)
+            assert [tuple(map(int, pair)) for pair in pairs] == expected, (n, brute_force_max)
+            np.testing.assert_allclose(gaps, [math.dist(p0[a], p0[b]) for a, b in expected], rtol=1e-12)

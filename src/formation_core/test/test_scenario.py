@@ -232,6 +232,12 @@ def test_errors_name_the_field_for_types_ranges_and_non_finite() -> None:
         (with_("formation.nominal", [[0, 0], [1, 1], [2, "x"]]), "formation.nominal[2][1]", "number"),
         (with_("initial.positions", POSITIONS[:6]), "initial.positions", "expected 7 positions"),
         (with_("initial.positions", [[0, 0, 0]] * 7), "initial.positions[0]", "2 components"),
+        (with_("initial.positions", [*POSITIONS[:3], [1e200, 0], *POSITIONS[4:]]), "initial.positions[3]", "overflow"),
+        (
+            with_("initial.positions", [*POSITIONS[:5], [POSITIONS[1][0] + 1, POSITIONS[1][1]], POSITIONS[6]]),
+            "initial.positions[5]",
+            "from agent 2",
+        ),
         (with_("initial.velocities", [[1, 0]] * 8), "initial.velocities", "expected 7 velocities"),
         (with_("initial.velocities", {"speed": -1}), "initial.velocities.speed", ">= 0"),
         (with_("initial.velocities", {"speed": 5, "heading_range": [1, 0]}), "initial.velocities.heading_range", "lo"),
