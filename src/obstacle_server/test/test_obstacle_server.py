@@ -21,7 +21,7 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from formation_ros.testing import ProcessProbe, probe_processes, start_logged  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
@@ -75,39 +75,31 @@ def start_server(scenario: Path, log: Path, *extra: str) -> subprocess.Popen:
     cmd = [sys.executable, "-m", "obstacle_server.node", "--ros-args", "-p", f"scenario:={scenario}"]
     for param in extra:
         cmd += ["-p", param]
-    with log.open("wb") as out:
-        return subprocess.Popen(cmd, env=ros_env(), stdout=out, stderr=subprocess.STDOUT)
+    return start_logged(cmd, ros_env(), log)
 
 
 @dataclass
-class Harness:
-    proc: subprocess.Popen
-    log: Path
-    node: object
-    executor: SingleThreadedExecutor
+class Harness(ProcessProbe):
     obstacles: list[ObstacleArray] = field(default_factory=list)
     markers: list[MarkerArray] = field(default_factory=list)
 
+    @property
+    def proc(self) -> subprocess.Popen:
+        """The server process (one; a test may replace it with :meth:`restart`)."""
+        return self.procs[0][0]
+
+    @property
+    def log(self) -> Path:
+        return self.procs[0][1]
+
+    def restart(self, proc: subprocess.Popen, log: Path) -> None:
+        self.procs[0] = (proc, log)
+
     def spin_until(self, done: Callable[[], bool], timeout: float = WAIT, every: Callable[[], None] | None = None):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if done():
-                return True
-            assert self.proc.poll() is None, f"server died (rc {self.proc.returncode}):\n{self.log.read_text()}"
-            if every is not None:
-                every()
-            self.executor.spin_once(timeout_sec=0.05)
-        return done()
+        return super().spin_until(done, timeout, every)
 
     def call(self, srv_type, name: str, request):
-        client = self.node.create_client(srv_type, name)
-        try:
-            assert self.spin_until(client.service_is_ready), f"service {name} not available"
-            future = client.call_async(request)
-            assert self.spin_until(future.done), f"no response from {name}"
-            return future.result()
-        finally:
-            self.node.destroy_client(client)
+        return super().call(srv_type, name, request, WAIT)
 
     def ids(self, msg: ObstacleArray) -> list[str]:
         return [o.id for o in msg.obstacles]
@@ -133,25 +125,8 @@ def harness(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Harness]:
             if key.startswith(("ROS_", "FASTDDS_", "RMW_")):
                 mp.setenv(key, value)
         proc = start_server(scenario, log, "publish_period:=0.1", "marker_rate:=10.0")
-        context = rclpy.Context()
-        rclpy.init(context=context, domain_id=DOMAIN_ID)
-        node = rclpy.create_node("obstacle_server_test", context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        h = Harness(proc=proc, log=log, node=node, executor=executor)
-        try:
-            yield h
-        finally:
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-                try:
-                    proc.wait(timeout=5)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait()
-            executor.shutdown()
-            node.destroy_node()
-            rclpy.try_shutdown(context=context)
+        with probe_processes([(proc, log)], DOMAIN_ID, "obstacle_server_test") as probe:
+            yield Harness(probe.procs, probe.node, probe.executor)
 
 
 def circle(ident: str, cx: float, cy: float, r: float) -> AddObstacle.Request:
@@ -323,8 +298,8 @@ def test_sim_time_follows_clock(harness: Harness, tmp_path: Path) -> None:
         harness.proc.wait(timeout=5)
     scenario = tmp_path / "scenario.yaml"
     scenario.write_text(SCENARIO)
-    harness.log = tmp_path / "sim_server.log"
-    harness.proc = start_server(scenario, harness.log, "use_sim_time:=true", "publish_period:=0.1")
+    log = tmp_path / "sim_server.log"
+    harness.restart(start_server(scenario, log, "use_sim_time:=true", "publish_period:=0.1"), log)
     got: list[ObstacleArray] = []
     sub = harness.node.create_subscription(ObstacleArray, names.OBSTACLES, got.append, LATCHED_DEEP)
     pub = harness.node.create_publisher(Clock, names.CLOCK, qos.CLOCK)

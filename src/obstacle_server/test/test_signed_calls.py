@@ -10,10 +10,7 @@ gives them; the test process calls through DDS like ``formation obstacle`` does.
 from __future__ import annotations
 
 import os
-import signal
-import subprocess
 import sys
-import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,7 +22,7 @@ rclpy = pytest.importorskip("rclpy")
 from formation_ros.auth import Signer  # noqa: E402
 from formation_ros.keys import create_keystore, key_paths, load_private_key, private_key_path, swarm_members  # noqa: E402
 from formation_ros.signed_services import sign_request  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from formation_ros.testing import ProcessProbe, probe_processes, start_logged  # noqa: E402
 
 from formation_msgs.msg import AffineKeyframe, Alarm, Obstacle  # noqa: E402
 from formation_msgs.srv import AddObstacle, ListObstacles, RemoveObstacle, SetManeuver  # noqa: E402
@@ -68,38 +65,20 @@ def secure_env(store: Path, member: str) -> dict[str, str]:
 
 
 @dataclass
-class Harness:
-    store: Path
-    procs: list[tuple[subprocess.Popen, Path]]
-    node: object
-    executor: SingleThreadedExecutor
+class Harness(ProcessProbe):
+    store: Path = Path()
     alarms: list[Alarm] = field(default_factory=list)
-    clients: dict[str, object] = field(default_factory=dict)
 
-    def spin_until(self, done: Callable[[], bool], timeout: float = WAIT) -> bool:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if done():
-                return True
-            for proc, log in self.procs:
-                assert proc.poll() is None, f"server died (rc {proc.returncode}):\n{log.read_text()}"
-            self.executor.spin_once(timeout_sec=0.05)
-        return done()
+    def spin_until(self, done: Callable[[], bool], timeout: float = WAIT, every=None) -> bool:
+        return super().spin_until(done, timeout, every)
 
     def call(self, srv_type, name: str, request, signer: Signer | None = None):
         """Call ``name`` with ``request`` (signed by ``signer`` right before, when given). One
         client per service for the module, as a caller keeps it: an alarm that names a caller
         the server's graph did not yet know is completed once it does, which needs the caller's
         request writer still there."""
-        client = self.clients.get(name)
-        if client is None:
-            client = self.clients[name] = self.node.create_client(srv_type, name)
-        assert self.spin_until(client.service_is_ready), f"service {name} not available"
-        if signer is not None:
-            sign_request(request, name, signer)
-        future = client.call_async(request)
-        assert self.spin_until(future.done), f"no response from {name}"
-        return future.result()
+        sign = None if signer is None else (lambda: sign_request(request, name, signer))
+        return super().call(srv_type, name, request, WAIT, before=sign)
 
     def ids(self) -> list[str]:
         return [o.id for o in self.call(ListObstacles, names.LIST_OBSTACLES, ListObstacles.Request()).obstacles]
@@ -125,12 +104,6 @@ class Harness:
         return seen()
 
 
-def start(module: str, scenario: Path, env: dict[str, str], log: Path) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", module, "--ros-args", "-p", f"scenario:={scenario}"]
-    with log.open("wb") as out:
-        return subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT)
-
-
 @pytest.fixture(scope="module")
 def harness(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Harness]:
     tmp = tmp_path_factory.mktemp("signed_calls")
@@ -138,36 +111,16 @@ def harness(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Harness]:
     create_keystore(store, swarm_members(7), scenario="signed_calls_test")
     scenario = tmp / "scenario.yaml"
     scenario.write_text(SCENARIO)
-    procs = [
-        (start(module, scenario, secure_env(store, member), tmp / f"{member}.log"), tmp / f"{member}.log")
-        for module, member in (
-            ("obstacle_server.node", "obstacle_server"),
-            ("affine_planner_node.node", "affine_planner"),
-        )
-    ]
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=DOMAIN_ID)
+    procs = []
+    for module, member in (("obstacle_server.node", "obstacle_server"), ("affine_planner_node.node", "affine_planner")):
+        cmd = [sys.executable, "-m", module, "--ros-args", "-p", f"scenario:={scenario}"]
+        log = tmp / f"{member}.log"
+        procs.append((start_logged(cmd, secure_env(store, member), log), log))
     # not the operator's node name: an alarm names the callers the roster does not list
-    node = rclpy.create_node("intruder", context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    h = Harness(store=store, procs=procs, node=node, executor=executor)
-    node.create_subscription(Alarm, names.ALARMS, h.alarms.append, qos.ALARMS_OBSERVED)
-    try:
+    with probe_processes(procs, DOMAIN_ID, "intruder") as probe:
+        h = Harness(probe.procs, probe.node, probe.executor, store=store)
+        probe.node.create_subscription(Alarm, names.ALARMS, h.alarms.append, qos.ALARMS_OBSERVED)
         yield h
-    finally:
-        for proc, _ in procs:
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-        for proc, _ in procs:
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
 
 
 def disc(ident: str, x: float) -> AddObstacle.Request:
