@@ -22,7 +22,7 @@ import signal
 import sys
 from collections.abc import Sequence
 
-from mavlink_bridge.vehicle import VehicleServer, build_parser, claim_priority, run_fleet
+from mavlink_bridge.vehicle import VehicleServer, build_parser, claim_priority, requested_nice, run_fleet
 
 
 class _VehicleOptionsError(Exception):
@@ -52,11 +52,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     args = ap.parse_args(argv)
     servers: list[VehicleServer] = []
-    options = []
+    nices: list[int | None] = []  # what each vehicle asks for (vehicle.requested_nice)
     for k, text in enumerate(args.vehicle, start=1):
         try:
-            options.append(parse_vehicle(text))
-            servers.append(VehicleServer(options[-1]))
+            options = parse_vehicle(text)
+            nices.append(requested_nice(options))
+            if nices[-1] != nices[0]:  # one process has one priority
+                raise _VehicleOptionsError(
+                    f"asks for nice {nices[-1]}, vehicle 1 for {nices[0]}: one fleet, one priority"
+                )
+            servers.append(VehicleServer(options))
         except (_VehicleOptionsError, ValueError, OSError) as exc:
             print(f"fleet: error: vehicle {k} ({text!r}): {exc}", file=sys.stderr)
             for server in servers:
@@ -73,7 +78,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
-    claim_priority(options[0])  # the fleet's vehicles share one process: the first one's --nice
+    claim_priority(nices[0])  # the fleet's vehicles share one process, and asked for one priority
     return run_fleet(servers)
 
 

@@ -290,15 +290,20 @@ def _nice(text: str) -> int:
     return value
 
 
-def claim_priority(args: argparse.Namespace, out: Any = sys.stdout) -> None:
-    """Set this process's priority to ``--nice`` (default :data:`REALTIME_NICE` without
-    ``--lockstep``, nothing in lockstep, where the vehicle waits for the companion's clock anyway),
-    its session's autogroup nice with it (:func:`formation_core.priority.claim_priority`: on a
-    kernel with autogroups the process nice alone orders it only inside its session). A refusal
-    is one line on ``out``: the vehicle keeps its priority and serves on."""
+def requested_nice(args: argparse.Namespace) -> int | None:
+    """The priority a vehicle's options ask for: ``--nice``, by default :data:`REALTIME_NICE`
+    without ``--lockstep`` and none in lockstep (the vehicle waits for the companion's clock)."""
     nice = getattr(args, "nice", None)
     if nice is None and not getattr(args, "lockstep", False):
         nice = REALTIME_NICE
+    return nice
+
+
+def claim_priority(nice: int | None, out: Any = sys.stdout) -> None:
+    """Set this process's priority to ``nice`` (:func:`requested_nice`; None: leave it), its
+    session's autogroup nice with it (:func:`formation_core.priority.claim_priority`: on a
+    kernel with autogroups the process nice alone orders it only inside its session). A refusal
+    is one line on ``out``: the vehicle keeps its priority and serves on."""
     if nice is None:
         return
     why = priority.claim_priority(nice, "vehicle")
@@ -914,7 +919,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     signal.signal(signal.SIGTERM, server.stop)
     signal.signal(signal.SIGINT, server.stop)
-    claim_priority(args)
+    claim_priority(requested_nice(args))
     return server.run()
 
 

@@ -128,3 +128,22 @@ def test_an_out_of_range_nice_is_refused_naming_the_option() -> None:
     )
     assert run.returncode == 2
     assert "--nice" in run.stderr and "-20..19" in run.stderr and "Traceback" not in run.stderr
+
+
+def test_vehicles_asking_for_different_priorities_are_refused_naming_the_vehicle() -> None:
+    """One process has one priority: a fleet whose vehicles ask for different ones (here a
+    real-time vehicle's default and a lockstep one's none) does not start."""
+    run = subprocess.run(
+        [
+            *FLEET,
+            "--vehicle",
+            "--sysid 1 --listen udp:127.0.0.1:0",
+            "--vehicle",
+            "--sysid 2 --listen udp:127.0.0.1:0 --lockstep",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    assert run.returncode == 2 and "Traceback" not in run.stderr
+    assert "vehicle 2" in run.stderr and "one fleet, one priority" in run.stderr, run.stderr
