@@ -6,7 +6,9 @@ in one executor, with one :class:`agent_node.shared_inputs.SharedInputs` for the
 input topic is subscribed and each message converted once for all local agents, and the local
 agents' own states are passed in-process. The ``--ros-args`` parameters (scenario, method,
 mode, plant, use_sim_time, ...) apply to every agent of the process; namespace and ``agent_id``
-are set per agent.
+are set per agent. The host claims the CPU share of as many processes
+(:func:`formation_core.priority.claim_shares`): on a contended machine K agents in one process
+would otherwise get what one agent process gets.
 
 Usage::
 
@@ -18,6 +20,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from formation_core.priority import claim_shares
 from formation_ros.ids import format_ids, parse_ids
 from formation_ros.ids import uav_cli_args as agent_cli_args
 from rclpy.utilities import remove_ros_args
@@ -61,12 +64,16 @@ def main(args: list[str] | None = None) -> int:
     opts = build_parser().parse_args(remove_ros_args(argv)[1:])
     ids: list[int] = opts.agents
 
+    name = f"agent_host [{format_ids(ids)}]"
+    why = claim_shares(len(ids), name)  # the CPU share of as many agent processes
+    if why is not None:
+        print(why, flush=True)
     inputs = SharedInputs(ids, timers=opts.timers, stepping=opts.stepping, aggregate=opts.aggregate_states)
 
     def build() -> list[AgentNode]:
         return [AgentNode(inputs, cli_args=agent_cli_args(i)) for i in ids]
 
-    return spin_nodes(build, f"agent_host [{format_ids(ids)}]", argv, quiet=inputs.is_quiet)
+    return spin_nodes(build, name, argv, quiet=inputs.is_quiet)
 
 
 if __name__ == "__main__":

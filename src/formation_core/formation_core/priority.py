@@ -14,12 +14,27 @@ others 1.7 s each. The priority that counts across sessions is the session's aut
 :func:`claim_priority` therefore sets both when this process leads its own session (as the
 launcher starts it), and only the process nice otherwise (started from a terminal, the session
 is the terminal's: raising it would raise the shell and everything started from it), saying so.
+
+A process that hosts K nodes (``mavlink_bridge.host``'s bridges, ``agent_node.host``'s agents)
+would, as K processes, get K shares of a contended machine; as one process at nice 0 it gets
+one, and on a slow machine it falls K times behind its peers. :func:`claim_shares` gives it the
+nice whose weight is K nice-0 processes' (the kernel's weight table, :data:`WEIGHTS`).
 """
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
+
+#: The kernel's CPU weight of each nice value -20..19 (``sched_prio_to_weight`` in
+#: kernel/sched/core.c): each step is about 1.25x; nice 0 weighs 1024.
+WEIGHTS = (
+    88761, 71755, 56483, 46273, 36291, 29154, 23254, 18705, 14949, 11916,
+    9548, 7620, 6100, 4904, 3906, 3121, 2501, 1991, 1586, 1277,
+    1024, 820, 655, 526, 423, 335, 272, 215, 172, 137,
+    110, 87, 70, 56, 45, 36, 29, 23, 18, 15,
+)  # fmt: skip
 
 AUTOGROUP_SWITCH = Path("/proc/sys/kernel/sched_autogroup_enabled")
 OWN_AUTOGROUP = Path("/proc/self/autogroup")
@@ -80,3 +95,19 @@ def claim_priority(nice: int, who: str) -> str | None:
             "inside its session (sched(7) autogroup)"
         )
     return None
+
+
+def nice_for_shares(shares: int) -> int:
+    """The nice whose weight is nearest (as a ratio) to ``shares`` nice-0 processes' (0 for one;
+    -9 for 7: 7620 against 7168; at most -20, 86.7 shares)."""
+    if shares < 1:
+        raise ValueError(f"shares: must be >= 1, got {shares}")
+    target = math.log(shares * WEIGHTS[20])
+    return min(range(-20, 20), key=lambda nice: abs(math.log(WEIGHTS[nice + 20]) - target))
+
+
+def claim_shares(shares: int, who: str) -> str | None:
+    """:func:`claim_priority` of :func:`nice_for_shares` (``shares`` nodes in this process);
+    nothing to do for one."""
+    nice = nice_for_shares(shares)
+    return None if nice == 0 else claim_priority(nice, who)

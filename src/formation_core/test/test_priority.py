@@ -78,3 +78,17 @@ def test_inside_a_shared_session_only_the_process_nice_changes_and_the_claim_say
     why, nice, group, _ = _result(_start(5, 0.0, False, _cpu()))
     assert nice == 5 and group == before == autogroup_nice()
     assert why is not None and "only against the processes of its own session" in why and "setsid" in why
+
+
+def test_a_host_of_k_nodes_claims_the_weight_of_k_processes() -> None:
+    """nice_for_shares against the kernel's weight table: the chosen nice's weight is the
+    nearest (as a ratio) to K nice-0 weights, within the table's 1.25x step."""
+    from formation_core.priority import WEIGHTS, nice_for_shares
+
+    assert nice_for_shares(1) == 0 and nice_for_shares(7) == -9 and nice_for_shares(1000) == -20
+    for k in range(1, 80):
+        nice = nice_for_shares(k)
+        ratio = WEIGHTS[nice + 20] / (k * WEIGHTS[20])
+        assert 1 / 1.13 < ratio < 1.13, (k, nice, ratio)
+    with pytest.raises(ValueError, match="shares"):
+        nice_for_shares(0)

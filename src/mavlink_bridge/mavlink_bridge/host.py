@@ -8,7 +8,9 @@ parameters (airframe, rate, limits, signing_key, ...) apply to every bridge of t
 In real time the host hears the swarm's clock start once, for all its bridges
 (:mod:`mavlink_bridge.clock_start`), so its aircraft leave their start points together.
 ``formation launch --plant mavlink`` starts its bridges this way, so 7 aircraft cost one
-interpreter, not seven::
+interpreter, not seven; the host claims the CPU share of as many processes
+(:func:`formation_core.priority.claim_shares`), so that on a contended machine its bridges are
+not served as one process among a dozen::
 
     python -m mavlink_bridge.host --agents 1-7 --port-base 14550 --ros-args -p rate:=20.0
 """
@@ -18,6 +20,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from formation_core.priority import claim_shares
 from formation_ros.ids import format_ids, parse_ids, uav_cli_args
 from rclpy.utilities import remove_ros_args
 
@@ -55,6 +58,10 @@ def main(args: list[str] | None = None) -> int:
 
     argv = list(sys.argv if args is None else args)
     opts = build_parser().parse_args(remove_ros_args(argv)[1:])
+    name = f"bridge_host [{format_ids(opts.agents)}]"
+    why = claim_shares(len(opts.agents), name)  # the CPU share of as many bridge processes
+    if why is not None:
+        print(why, flush=True)
 
     def build() -> list[BridgeNode]:
         nodes = [BridgeNode(clock_subscription=False, cli_args=connection_args(opts, i)) for i in opts.agents]
@@ -62,7 +69,7 @@ def main(args: list[str] | None = None) -> int:
             nodes[0].clock_start = ClockStart(nodes[0], [node.on_clock_start for node in nodes])
         return nodes
 
-    return spin_nodes(build, f"bridge_host [{format_ids(opts.agents)}]", argv)
+    return spin_nodes(build, name, argv)
 
 
 if __name__ == "__main__":

@@ -19,6 +19,7 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy", reason="needs the sourced ROS workspace (source ros2_ws/activate.sh)")
 
+from formation_core.priority import autogroup_nice, autogroups_enabled, nice_for_shares  # noqa: E402
 from mavlink_bridge.process import LoggedProcess, VehicleProcess  # noqa: E402
 
 from formation_msgs.msg import AccelCommand, AgentState, AttitudeSetpoint, VirtualLeaderState  # noqa: E402
@@ -96,12 +97,13 @@ def flying(
     vehicles: list[VehicleProcess], bridge: Callable[[], list[str]], env: dict[str, str]
 ) -> Iterator[tuple[LoggedProcess, Probe]]:
     """The vehicles, then the bridge (or bridge host) process of command ``bridge()`` (built once
-    the vehicles run: their ports are known then) and a :class:`Probe`, all running; afterwards
-    the bridge's output must hold no traceback."""
+    the vehicles run: their ports are known then; in a session of its own, as ``formation
+    launch`` starts it) and a :class:`Probe`, all running; afterwards the bridge's output must
+    hold no traceback."""
     with contextlib.ExitStack() as running:
         for vehicle in vehicles:
             running.enter_context(vehicle)
-        process = LoggedProcess(bridge(), env=env)
+        process = LoggedProcess(bridge(), env=env, new_session=True)
         rclpy.init()
         try:
             with process:
@@ -194,8 +196,10 @@ def test_the_aircraft_leaves_its_start_when_the_swarm_clock_starts(ros_env):
         clock = probe.node.create_publisher(VirtualLeaderState, names.VIRTUAL_LEADER, qos.STREAM)
         bridge.wait_for("arming acknowledged", 15.0)  # (a frozen vehicle logs its events once released)
         probe.spin(1.5)  # armed in GUIDED, the clock not started: no setpoint, still frozen
+        # (the probe's reader may match the bridge's vehicle_state writer later than that)
+        assert probe.spin_until(lambda: bool(probe.states), 20.0), bridge.output
         assert not probe.setpoints and "released from the start point" not in vehicle.output
-        assert probe.states and probe.states[-1][1].position.y == pytest.approx(0.0, abs=1e-6)
+        assert probe.states[-1][1].position.y == pytest.approx(0.0, abs=1e-6)
         start = VirtualLeaderState()
         start.header.frame_id = "map"
         t_clock = time.monotonic()
@@ -252,3 +256,5 @@ def test_a_bridge_host_hears_the_clock_once_and_releases_all_its_aircraft(ros_en
         time.sleep(0.5)
         heard = [line for line in host.output.splitlines() if "the swarm's clock runs" in line]
         assert len(heard) == 2 and all("virtual-leader t = 0.00 s" in line for line in heard), heard
+        # two bridges in one process: the CPU weight of two processes (formation_core.priority)
+        assert autogroup_nice(host.proc.pid) == nice_for_shares(2) or not autogroups_enabled(), host.output
