@@ -95,6 +95,9 @@ from formation_msgs.msg import (
 from formation_msgs.srv import SetManeuver
 from formation_ros import auth, names, qos, signed_services
 
+#: Real time, before the flight: how often the active publishes the start's transform [s].
+PREFLIGHT_PERIOD = 0.5
+
 
 class AffinePlannerNode(ReplicaNode, Node):
     def __init__(self) -> None:
@@ -186,6 +189,12 @@ class AffinePlannerNode(ReplicaNode, Node):
             )
         self.publish_plan()
         self.publish_maneuver()
+        if self.realtime:
+            # Before the flight the leaders must hear the transform stream itself, not only know
+            # its writer (agent_node's ready_to_fly): until the virtual leader's first sample the
+            # active publishes the start's A(0), b(0) (step 0, t = 0), which a leader also flies
+            # on, extrapolated, should the answers to the first steps come late.
+            self.preflight_timer = self.create_timer(PREFLIGHT_PERIOD, self.publish_preflight)
         role = f"{self.replica_banner()}, " if self.replicas > 1 else ""
         if report is None:
             self.get_logger().info(f"{role}plan '{sc.name}': {self.n} agents: following the active's latched plan")
@@ -431,6 +440,19 @@ class AffinePlannerNode(ReplicaNode, Node):
         detected at the same instants as by a free-running timer, its periods counted from the
         step's arrival (docs/reliability.md, "What a standby costs")."""
         self.takeover_timer.reset()
+
+    def publish_preflight(self) -> None:
+        """Real time, before the virtual leader's first sample: the start's transform (step 0,
+        t = 0, maneuver time 0 at full speed); once a sample is heard the timer is cancelled."""
+        if self.vl_step >= 0:
+            self.preflight_timer.cancel()
+            return
+        if not self.active:
+            return
+        sample = self.maneuver.time_warped(0.0, 1.0)
+        affine_to_msg(self._affine_msg, step=0, t=0.0, tau=0.0, speed_scale=1.0, sample=sample)
+        self._affine_msg.epoch = self.epoch
+        self.pub_affine.publish(self._affine_msg)
 
     def _answer(self, msg: VirtualLeaderState) -> None:
         """The active's answer to a virtual-leader sample: losses (re-planned), the affine sample, the metrics."""

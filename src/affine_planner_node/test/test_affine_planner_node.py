@@ -80,6 +80,45 @@ def test_plan_out_affine_per_sample_and_a_replan_without_a_dropped_agent() -> No
 
 
 @pytest.mark.ros
+@pytest.mark.ros
+def test_real_time_the_start_transform_goes_out_before_the_flight_and_stops_at_the_first_sample() -> None:
+    """Real time: until the virtual leader's first sample the planner publishes the start's
+    A(0), b(0) as step 0, twice a second (a leader waits to hear the stream before the flight:
+    agent_node's ready_to_fly); from the first sample on it only answers samples."""
+    import time
+
+    from affine_planner_node.node import PREFLIGHT_PERIOD, AffinePlannerNode
+
+    sc = load_scenario(SCENARIO)
+    params = {"scenario": str(SCENARIO), "mode": "realtime", "contingency_max_agents": 0}
+    with node_under_test(AffinePlannerNode, params) as (_node, probe, spin_until):
+        got: list[tuple[float, AffineTransform]] = []
+        probe.create_subscription(
+            AffineTransform, names.AFFINE, lambda m: got.append((time.monotonic(), m)), qos.STREAM_FRESHEST
+        )
+        vl = probe.create_publisher(VirtualLeaderState, names.VIRTUAL_LEADER, qos.STREAM)
+        assert spin_until(lambda: len(got) >= 3, 20.0)
+        gaps = np.diff([t for t, _ in got])
+        assert np.all(gaps > 0.5 * PREFLIGHT_PERIOD), gaps  # periodic, not a burst
+        want = Maneuver(sc.keyframes).time_warped(0.0, 1.0)
+        for _, msg in got:
+            sample = affine_from_msg(msg, sc.dim)
+            assert msg.step == 0 and msg.header.stamp.sec == 0 and msg.header.stamp.nanosec == 0
+            np.testing.assert_allclose(sample.A, want.A, atol=1e-12)
+            np.testing.assert_allclose(sample.b, want.b, atol=1e-12)
+        assert spin_until(lambda: vl.get_subscription_count() >= 1)
+
+        def answered() -> bool:
+            vl.publish(_vl(5, 0.5, 0.5, 1.0, list(range(1, 8))))  # (best effort: until one arrives)
+            return any(m.step == 5 for _, m in got)
+
+        assert spin_until(answered)
+        first_answer = next(t for t, m in got if m.step == 5)
+        end = time.monotonic() + 3 * PREFLIGHT_PERIOD
+        spin_until(lambda: time.monotonic() > end)
+    assert not [m.step for t, m in got if t > first_answer and m.step == 0], "pre-flight samples after the flight began"
+
+
 @pytest.mark.parametrize("method", ["proposed", "affine"])
 def test_the_latched_plan_is_the_batch_simulators_detoured_plan(method: str) -> None:
     """phase2 (``vl_detour``, D23): the planner latches the keyframes of the centroid path round the

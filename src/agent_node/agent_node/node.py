@@ -137,6 +137,26 @@ class ProcessInputs(Protocol):
 
 #: plant: external — without telemetry for this long the agent stops commanding [s].
 VEHICLE_TIMEOUT = 3.0
+#: Real time, plant: external — a vehicle_state stamped more than STAMP_MAX_AGE before now, or
+#: more than STAMP_MAX_AHEAD after it (a vehicle's model runs up to a step ahead of the wall
+#: clock), is dated by its arrival instead: the clocks disagree (as mavlink_bridge.node's) [s].
+STAMP_MAX_AGE = 2.0
+STAMP_MAX_AHEAD = 0.05
+
+
+def measured_monotonic(stamp: float, arrival: float, wall_now: float | None = None, now: float | None = None) -> float:
+    """The monotonic time at which a real-time vehicle_state stamped ``stamp`` (ROS system time
+    of its measurement, mavlink_bridge.node's ``_measured_at``) was measured: its age on the
+    system clock taken from the monotonic clock now, so that the telemetry's way through the
+    bridge, DDS and this process counts as age. ``arrival`` (its monotonic arrival) when the
+    stamp is further ahead than :data:`STAMP_MAX_AHEAD` or older than :data:`STAMP_MAX_AGE`. ``wall_now`` / ``now``: the
+    system and monotonic clocks now (tests)."""
+    wall_now = time.time() if wall_now is None else wall_now
+    now = time.monotonic() if now is None else now
+    age = wall_now - stamp
+    if not -STAMP_MAX_AHEAD <= age <= STAMP_MAX_AGE:
+        return arrival
+    return now - age
 
 
 @dataclasses.dataclass(frozen=True)
@@ -263,7 +283,8 @@ class AgentNode(Node):
             for j in range(1, n + 1):
                 if j != self.agent_id:
                     auth.subscription(self, AgentState, names.agent_state(j), state_cb, stream_in, check=state_check)
-        self.vehicle: tuple[float, object] | None = None  # (arrival, AgentSample) for plant: external
+        #: plant: external: (monotonic time measured (real time) or received, AgentSample)
+        self.vehicle: tuple[float, object] | None = None
         # lockstep, plant: external: the step whose measured state the agent waits for, and the
         # command of the step being flown (re-sent while it waits)
         self.awaiting_vehicle: int | None = None
@@ -413,7 +434,8 @@ class AgentNode(Node):
 
     def on_vehicle_state(self, msg: AgentState, arrival: float | None = None) -> None:
         """plant: external — the aircraft's measured state (from the MAVLink bridge), received at
-        monotonic time ``arrival`` (default now): the agent dead-reckons it from then."""
+        monotonic time ``arrival`` (default now). Real time: the agent dead-reckons it from when
+        it was measured, its stamp (:func:`measured_monotonic`), not from its arrival."""
         try:
             sample = agent_state_from_msg(msg, self.dim, self.scenario.num_agents)
         except BadMessage as exc:
@@ -422,9 +444,11 @@ class AgentNode(Node):
         if sample.agent_id != self.agent_id:
             self._drop("vehicle_state", BadMessage("agent_id", f"{sample.agent_id} is not this agent"))
             return
-        self.vehicle = (time.monotonic() if arrival is None else arrival, sample)
+        arrival = time.monotonic() if arrival is None else arrival
         if self.realtime:
+            self.vehicle = (measured_monotonic(sample.t, arrival), sample)
             return
+        self.vehicle = (arrival, sample)
         if not self.vehicle_ready and sample.status == AgentState.STATUS_OK and self.step_k == 0:
             self.vehicle_ready = True
             if self.tracking.active:  # D20: the aircraft's state at the start, as the telemetry has it
@@ -634,7 +658,10 @@ class AgentNode(Node):
         """Real time, before the flight: can this agent fly yet? (It reports DEGRADED until then.)
 
         Only once it holds the plan, has discovered the publishers of the virtual leader and (a
-        leader) of the affine stream, and has received a state from every other agent. The
+        leader) of the affine stream, (a leader) has received a sample of that stream (the
+        planner's pre-flight A(0), b(0): a writer known is not yet a writer that sends to this
+        reader; leaders without it started up to 0.6 s late in real time through MAVLink, flying
+        straight while the formation turned), and has received a state from every other agent. The
         virtual leader starts the clock once every agent reports OK. On a lossy link DDS
         discovery takes seconds and is not symmetric (an agent's reader may know a writer that
         does not send to it yet): an agent flying before it hears the others would start late
@@ -648,10 +675,12 @@ class AgentNode(Node):
             self.undiscovered = [t for t in self.undiscovered if self.count_publishers(t) == 0]
         others = range(1, self.scenario.num_agents + 1)
         unheard = [j for j in others if j != self.agent_id and j not in self.states.latest]
-        if self.law is not None and not self.undiscovered and not unheard:
+        # a leader also needs the transform stream to reach it (the planner's pre-flight samples)
+        no_affine = [names.AFFINE] if self.uses_affine and self.affine_inbox.latest.get("affine") is None else []
+        if self.law is not None and not self.undiscovered and not unheard and not no_affine:
             return True
         if now - self.waiting_since > READY_TIMEOUT:
-            missing = self.undiscovered + [names.agent_state(j) for j in unheard]
+            missing = sorted(set(self.undiscovered + no_affine)) + [names.agent_state(j) for j in unheard]
             missing += [] if self.law is not None else [names.NOMINAL]
             self.get_logger().warning(f"still missing {missing} after {READY_TIMEOUT:g} s: flying anyway", once=True)
             return True
@@ -697,7 +726,7 @@ class AgentNode(Node):
                 return
             stale = stale or now - self.vehicle[0] > self.neighbour_timeout
             # The aircraft's measured state replaces the integrated one, dead-reckoned to now.
-            arrival, meas = self.vehicle
+            measured, meas = self.vehicle
             if meas.crashed:
                 if not self.core.crashed:
                     self.get_logger().error(f"uav{self.agent_id}: the aircraft reports a crash")
@@ -705,11 +734,11 @@ class AgentNode(Node):
                 self.publish_state()
                 return
             if self.tracking.active:  # D20 in real time: the plan flies on, the aircraft tracks it
-                h = self._realtime_plan_step(meas, now - arrival, t_now)
+                h = self._realtime_plan_step(meas, now - measured, t_now)
                 if h is None:
                     return
             else:
-                self.core.p, self.core.v = advance_point(meas.p, meas.v, meas.a, now - arrival)
+                self.core.p, self.core.v = advance_point(meas.p, meas.v, meas.a, now - measured)
                 self.last_stamp, h = t_now, self.dt  # plan one step ahead from the measured state
         else:
             h = min(t_now - self.last_stamp, 3.0 * self.dt)

@@ -346,17 +346,29 @@ class VehicleSample:
 
 
 class StateEstimator:
-    """LOCAL_POSITION_NED (+ GLOBAL_POSITION_INT altitude) -> :class:`VehicleSample`."""
+    """LOCAL_POSITION_NED (+ GLOBAL_POSITION_INT altitude) -> :class:`VehicleSample`; SYSTEM_TIME
+    -> the vehicle's clock on the Unix time line (:meth:`unix_time`)."""
 
     def __init__(self) -> None:
         self.alt: float | None = None
         self.last: VehicleSample | None = None
+        #: Unix time minus time_boot_ms of the vehicle's latest SYSTEM_TIME [s] (None: none yet)
+        self.unix_minus_boot: float | None = None
+
+    def unix_time(self, time_boot_ms: int) -> float | None:
+        """The Unix time of the vehicle's instant ``time_boot_ms`` (when a sample stamped with it
+        was measured), from the vehicle's SYSTEM_TIME; None before one with a Unix time."""
+        return None if self.unix_minus_boot is None else self.unix_minus_boot + time_boot_ms / 1000.0
 
     def update(self, msg: Message, now: float) -> VehicleSample | None:
         """Feed one accepted message; returns a new sample for each LOCAL_POSITION_NED."""
         mtype = msg.get_type()
         if mtype == "GLOBAL_POSITION_INT":
             self.alt = float(msg.alt) / 1000.0
+            return None
+        if mtype == "SYSTEM_TIME":
+            if msg.time_unix_usec > 0:  # 0: the sender's Unix time is not set
+                self.unix_minus_boot = msg.time_unix_usec / 1e6 - msg.time_boot_ms / 1000.0
             return None
         if mtype != "LOCAL_POSITION_NED":
             return None

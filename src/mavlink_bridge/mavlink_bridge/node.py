@@ -67,6 +67,11 @@ from mavlink_bridge.parameters import BridgeParameters, LimitParameters
 
 #: Telemetry older than this makes the vehicle state DEGRADED and stops the setpoints [s].
 TELEMETRY_TIMEOUT = 0.5
+#: Real time: a telemetry sample dated (by the vehicle's SYSTEM_TIME) more than this before its
+#: arrival, or more than STAMP_MAX_AHEAD after it, means two clocks that disagree, not a delay:
+#: its vehicle_state is then stamped on arrival [s].
+STAMP_MAX_AGE = 2.0
+STAMP_MAX_AHEAD = 0.05
 #: Lockstep: before the first step, the vehicle's state (armed in GUIDED: ready) is published this often [s].
 READY_PERIOD = 0.5
 #: Longest wait of the MAVLink thread for a datagram [s]. Telemetry and COMMAND_ACKs end the wait
@@ -389,13 +394,34 @@ class BridgeNode(Node):
             role=self.role,
             status=self._status(sample, now),
             step=sample.seq if step is None else step,
-            t=self.get_clock().now().nanoseconds * 1e-9 if step is None else sample.time_boot_ms / 1000.0,
+            t=self._measured_at(sample) if step is None else sample.time_boot_ms / 1000.0,
             p=sample.p,
             v=sample.v,
             a=a,
             apf_force=0.0,
         )
         self.pub_state.publish(self._state_msg)
+
+    def _measured_at(self, sample: VehicleSample) -> float:
+        """Real time: the ROS (system) time ``sample`` was measured at, the header's stamp by ROS
+        convention: its time_boot_ms on the vehicle's clock as its SYSTEM_TIME maps it
+        (StateEstimator.unix_time), so that receivers dead-reckon from the measurement, not from
+        its arrival (on the loaded two-core machine telemetry reached the agents 30-140 ms after
+        it was sent: 1.5-6 m at 45 m/s). Now, when the vehicle sent no SYSTEM_TIME or its clock
+        disagrees with this computer's by more than :data:`STAMP_MAX_AGE` (said once)."""
+        now = self.get_clock().now().nanoseconds * 1e-9
+        at = self.estimator.unix_time(sample.time_boot_ms)
+        if at is None:
+            return now
+        age = now - at
+        if -STAMP_MAX_AHEAD <= age <= STAMP_MAX_AGE:  # (ahead: the model integrates up to a step ahead)
+            return at
+        self.get_logger().warning(
+            f"vehicle clock: telemetry dated {age:+.3f} s from this computer's clock by the vehicle's SYSTEM_TIME "
+            f"(accepted {-STAMP_MAX_AHEAD:g}..{STAMP_MAX_AGE:g} s): vehicle_state stamped on arrival",
+            throttle_duration_sec=10.0,
+        )
+        return now
 
     def send_setpoint(self, now: float) -> None:
         """Eq. 4 at the latest telemetry for the latest command -> SET_ATTITUDE_TARGET and AttitudeSetpoint."""

@@ -574,6 +574,17 @@ class VehicleServer:
             )
         raise KeyError(name)
 
+    def system_time(self) -> Any:
+        """SYSTEM_TIME: the model time and the Unix time of the instant it stands for, as an
+        autopilot sends its clock (ArduPilot at 1 Hz). The telemetry is stamped with the model
+        time, so the companion can date each sample on its own clock: when it was measured, not
+        when it arrived (:meth:`mavlink_bridge.bridge.StateEstimator.unix_time`). In real time
+        the model has integrated up to the wall instant of its next due step (``next_physics``,
+        up to one step ahead of now; after a dropped backlog the two clocks part, and the next
+        SYSTEM_TIME says so)."""
+        lead = 0.0 if self.lockstep else self.next_physics - time.monotonic()
+        return self.mav.system_time_encode(int((time.time() + lead) * 1e6), round(self.model.t * 1000.0) & 0xFFFFFFFF)
+
     def send_counters(self) -> None:
         """Broadcast each of :meth:`stats` as a NAMED_VALUE_INT (names cut to 10 characters)."""
         t_ms = self.time_boot_ms()
@@ -844,6 +855,8 @@ class VehicleServer:
             self.next_slow = now + 1.0
             self.send(self.heartbeat())
             self.send_sys_status()
+            if not self.lockstep:  # lockstep: the companion's SYSTEM_TIME sets the model's clock
+                self.send(self.system_time())
             self.send_counters()
             line = self.stats_line()
             if line != self._last_stats:

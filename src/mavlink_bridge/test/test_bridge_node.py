@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import signal
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -134,6 +135,23 @@ def test_bridge_flies_the_vehicle(ros_env, tmp_path):
         assert s.position.z == pytest.approx(1200.0, abs=60.0)
         v = np.array((s.velocity.x, s.velocity.y, s.velocity.z))
         assert abs(v[0]) < 3.0 and v[1] == pytest.approx(40.0, abs=3.0), v  # heading north (+y)
+
+        # vehicle_state is stamped when the vehicle measured it (its SYSTEM_TIME dates the
+        # telemetry), not when the bridge got it: a bridge stopped for 0.4 s publishes the oldest
+        # telemetry queued meanwhile, dated 0.4 s back (stamped on arrival: 16 m off across the
+        # stop and 0.1-0.25 m between the other states; dated by the vehicle's clock: 0.00 m)
+        probe.spin(1.2)  # the vehicle's SYSTEM_TIME comes once a second
+        before = len(probe.states)
+        os.kill(bridge.proc.pid, signal.SIGSTOP)
+        time.sleep(0.4)
+        os.kill(bridge.proc.pid, signal.SIGCONT)
+        probe.spin(1.0)
+        straight = [m for _, m in probe.states[before - 3 :]]
+        stamps = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in straight])
+        y, vy = (np.array([getattr(m, f).y for m in straight]) for f in ("position", "velocity"))
+        assert np.diff(stamps).max() > 0.3, np.diff(stamps)  # the stop is in the stamps
+        flown = np.abs(np.diff(y) - 0.5 * (vy[1:] + vy[:-1]) * np.diff(stamps))
+        assert flown.max() < 0.05, f"distance flown between states against their stamps: {flown.round(2)}"
 
         # command a left turn with a gentle climb: u = west + up
         u = np.array((-1.5, 0.0, 0.4))

@@ -162,6 +162,20 @@ def test_state_estimator_world_frame_and_acceleration():
     assert chi == pytest.approx(math.atan2(10.02, 5.04)) and gamma > 0.0
 
 
+def test_state_estimator_dates_samples_by_the_vehicles_system_time():
+    """SYSTEM_TIME pairs the vehicle's time_boot_ms with a Unix time: a sample's time_boot_ms then
+    dates it on the Unix time line; a SYSTEM_TIME without a Unix time (0) is no clock."""
+    codec = MavCodec(1, 1)
+    est = StateEstimator()
+    assert est.unix_time(2500) is None
+    est.update(codec.mav.system_time_encode(0, 2000), 0.0)
+    assert est.unix_time(2500) is None
+    est.update(codec.mav.system_time_encode(1_700_000_000_500_000, 2000), 0.0)
+    assert est.unix_time(2500) == pytest.approx(1_700_000_001.0, abs=1e-6)
+    est.update(codec.mav.system_time_encode(1_700_000_001_600_000, 3000), 0.0)  # the clocks parted by 0.1 s
+    assert est.unix_time(3500) == pytest.approx(1_700_000_002.1, abs=1e-6)
+
+
 def test_altitude_hold_for_planar_scenarios():
     assert altitude_hold_accel(100.0, 0.0, 100.0) == 0.0
     assert altitude_hold_accel(90.0, 0.0, 100.0) > 0.0 > altitude_hold_accel(110.0, 0.0, 100.0)
