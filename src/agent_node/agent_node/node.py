@@ -463,7 +463,8 @@ class AgentNode(Node):
 
     def on_neighbour_vehicle(self, msg: AgentState, arrival: float | None = None) -> None:
         """D21: a neighbour's aircraft as its bridge measures it (``vehicle_state``: lockstep step
-        k; real time its newest sample, received at monotonic time ``arrival``)."""
+        k; real time its newest sample, received at monotonic time ``arrival``, kept with the
+        monotonic time it was measured at)."""
         try:
             sample = agent_state_from_msg(msg, self.dim, self.scenario.num_agents)
         except BadMessage as exc:
@@ -473,6 +474,8 @@ class AgentNode(Node):
             self._drop("neighbour vehicle_state", BadMessage("agent_id", "this agent's own aircraft"))
             return
         arrival = time.monotonic() if arrival is None else arrival
+        if self.realtime:  # dated by its measurement, as the agent's own aircraft (measured_monotonic)
+            arrival = measured_monotonic(sample.t, arrival)
         self.neighbour_vehicles.put(sample.step, sample.agent_id, sample, arrival)
         if self.realtime:  # the newest sample of each neighbour is all a tick reads (its latest)
             self.neighbour_vehicles.forget_before(sample.step)
