@@ -408,7 +408,7 @@ class BridgeNode(Node):
         (StateEstimator.unix_time), so that receivers dead-reckon from the measurement, not from
         its arrival (on the loaded two-core machine telemetry reached the agents 30-140 ms after
         it was sent: 1.5-6 m at 45 m/s). Now, when the vehicle sent no SYSTEM_TIME or its clock
-        disagrees with this computer's by more than :data:`STAMP_MAX_AGE` (said once)."""
+        disagrees with this computer's by more than :data:`STAMP_MAX_AGE` (said at most every 10 s)."""
         now = self.get_clock().now().nanoseconds * 1e-9
         at = self.estimator.unix_time(sample.time_boot_ms)
         if at is None:
