@@ -112,8 +112,9 @@ def test_killed_planner_is_a_reported_fault_and_the_flight_goes_on(tmp_path: Pat
     (silent,) = _faults(metrics, "planner_silent", "planner")
     assert silent["until_s"] is None and abs(silent["t_s"] - KILL_AT) <= 1.0, silent
     filled = metrics["affine_from_scenario_steps"]
-    # the launcher waits for the agents' states to reach the end: the last filled step is 80 or 81
-    assert filled.endswith(("-80", "-81")), filled
+    # the launcher waits for the agents' states to reach the end; the steps the virtual leader
+    # ticks past it (one to a few, as the processes are scheduled) are not the flight's
+    assert filled.endswith("-80"), filled
     assert "planner silent: steps" in run.stdout
 
     # Every step is scored, the planner's and the filled ones alike, against the batch
@@ -121,8 +122,7 @@ def test_killed_planner_is_a_reported_fault_and_the_flight_goes_on(tmp_path: Pat
     record = load_trajectory(out / "trajectory.npz")
     batch = _batch(path)
     steps = np.rint(record.t / 0.1).astype(int)
-    # the record may end one step past the batch's 8 s (the last filled step 81, above): the
-    # batch has no reference there, every other step is compared
+    # the record ends with the scenario's 8 s (FlightLog.end_at): every step has the batch's reference
     inside = steps < len(batch.p_star)
-    assert np.count_nonzero(~inside) <= 1 and (steps[~inside] == len(batch.p_star)).all(), steps[~inside]
+    assert inside.all(), steps[~inside]
     np.testing.assert_allclose(record.p_star[inside], batch.p_star[steps[inside]], rtol=0, atol=1e-6)

@@ -145,7 +145,7 @@ def faults_from_log(log: FlightLog, vl_agents: Mapping[int, list[int]], last_ste
       (call this before :func:`fill_affine_from_maneuver`); the steps a real-time virtual leader
       publishes while the launcher ends the flight are past the flight, and so is an answer to them;
     * ``agent_dropped`` / ``agent_listed_again``: an agent the virtual leader's sample stops
-      (or starts again) listing among those it counted (``vl_agents``: step -> ids);
+      (or starts again) listing among those it counted (``vl_agents``: step -> ids), up to ``last_step``;
     * ``leader_promoted``: an agent whose states switch from the follower to the leader role.
     """
     out: list[Fault] = []
@@ -160,7 +160,7 @@ def faults_from_log(log: FlightLog, vl_agents: Mapping[int, list[int]], last_ste
         detail = f"published no affine sample ({steps}); the leaders flew on their last one"
         out.append(Fault("planner_silent", "planner", log.vl[a].t, detail, until))
     previous: set[int] | None = None
-    for k in sorted(vl_agents):
+    for k in sorted(k for k in vl_agents if k <= last_step):
         listed = set(vl_agents[k])
         if previous is not None:
             t = log.vl[k].t if k in log.vl else k * dt
@@ -254,13 +254,16 @@ def truth_report(
 ) -> tuple[dict[str, Any], list[int]]:
     """Faults and cut-short verdict of a flight; fills the planner's missing affine samples into
     ``log`` (:func:`fill_affine_from_maneuver`) so that ``log.record()`` then covers every step
-    the virtual leader published. ``cut_reason``: why the launcher ended the flight early (None:
-    it ended normally; a flight whose last virtual-leader step is before ``last_step`` is cut
-    short all the same); ``maneuver`` None (not known): the planner's missing steps stay missing.
-    ``agent_radius`` given: a flight cut short also reports what the agents flew after the last
-    virtual-leader sample (``leaderless``, :func:`leaderless_flight`, and a ``leaderless`` fault).
-    Returns the report's part and the filled steps; complete it with
-    :func:`coverage` once the metrics are known."""
+    the virtual leader published up to ``last_step`` (later ones are dropped: FlightLog.end_at).
+
+    ``cut_reason``: why the launcher ended the flight early (None: it ended normally; a flight
+    whose last virtual-leader step is before ``last_step`` is cut short all the same).
+    ``maneuver`` None (not known): the planner's missing steps stay missing. ``agent_radius``
+    given: a flight cut short also reports what the agents flew after the last virtual-leader
+    sample (``leaderless``, :func:`leaderless_flight`, and a ``leaderless`` fault). Returns the
+    report's part and the filled steps; complete it with :func:`coverage` once the metrics are
+    known."""
+    log.end_at(last_step)  # the steps a real-time virtual leader ticks past the end are not the flight's
     seen = faults_from_log(log, vl_agents, last_step, dt)
     filled = fill_affine_from_maneuver(log, maneuver) if log.vl and maneuver is not None else []
     newest = max(log.vl) if log.vl else -1

@@ -128,9 +128,11 @@ def test_virtual_leader_samples_past_the_last_step_ask_no_answer_of_the_planner(
         log.add_virtual_leader(
             VirtualLeaderMsgSample(step=k, t=t, tau=t, speed_scale=1.0, p=np.zeros(2), v=np.zeros(2), a=np.zeros(2))
         )
-    truth, _ = truth_report(log, {}, FaultWatch(), VL_LAST, DT, maneuver, None)
+    truth, filled = truth_report(log, {}, FaultWatch(), VL_LAST, DT, maneuver, None)
     planner = [f for f in truth["faults"] if f["kind"] == "planner_silent"]
     assert len(planner) == 1 and planner[0]["until_s"] == pytest.approx(0.8)  # only the real gap, steps 5-7
+    # nor are they the flight's: the log, the filled steps and so the record end at its last step
+    assert max(log.vl) == VL_LAST and max(filled) <= VL_LAST and max(log.steps()) == VL_LAST
 
 
 def test_kill_names_must_be_processes_of_the_run() -> None:

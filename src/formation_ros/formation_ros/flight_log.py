@@ -70,6 +70,15 @@ class FlightLog:
     def add_affine(self, sample: AffineMsgSample) -> None:
         self.affine.setdefault(sample.step, sample)
 
+    def end_at(self, last_step: int) -> None:
+        """Forget the virtual-leader and affine samples of steps after ``last_step`` (the
+        scenario's last): a real-time virtual leader ticks on while the launcher ends the flight,
+        one to a few steps depending on how the processes are scheduled, and those steps are
+        past the flight (its report and record cover the scenario's steps, no more)."""
+        for steps in (self.vl, self.affine, self.vl_agents):
+            for k in [k for k in steps if k > last_step]:
+                del steps[k]
+
     @property
     def last_complete_step(self) -> int:
         """Largest k such that steps 0..k all have a virtual-leader and an affine sample."""
