@@ -263,10 +263,12 @@ def truth_report(
     sample (``leaderless``, :func:`leaderless_flight`, and a ``leaderless`` fault). Returns the
     report's part and the filled steps; complete it with :func:`coverage` once the metrics are
     known."""
+    # Before the steps past the end are dropped: a real-time virtual leader that skipped the last
+    # step (a late tick publishes only its own) but ticked past it has reached the end.
+    newest = max(log.vl) if log.vl else -1
     log.end_at(last_step)  # the steps a real-time virtual leader ticks past the end are not the flight's
     seen = faults_from_log(log, vl_agents, last_step, dt)
     filled = fill_affine_from_maneuver(log, maneuver) if log.vl and maneuver is not None else []
-    newest = max(log.vl) if log.vl else -1
     if cut_reason is None and newest < last_step:
         cut_reason = f"the virtual leader's last sample is step {newest} of {last_step}"
     t_cut = (log.vl[newest].t if log.vl else 0.0) if cut_reason else None

@@ -135,6 +135,20 @@ def test_virtual_leader_samples_past_the_last_step_ask_no_answer_of_the_planner(
     assert max(log.vl) == VL_LAST and max(filled) <= VL_LAST and max(log.steps()) == VL_LAST
 
 
+def test_a_flight_whose_virtual_leader_skipped_the_last_step_but_ticked_past_it_is_complete() -> None:
+    """Real time: a late tick of the virtual leader publishes only its own step, so the last one
+    may be missing while a later one (past the end) arrives: the flight reached its end."""
+    maneuver = _maneuver()
+    log, _ = _log(maneuver)
+    del log.vl[VL_LAST]
+    k, zero = VL_LAST + 1, np.zeros(2)
+    vl = VirtualLeaderMsgSample(step=k, t=k * DT, tau=k * DT, speed_scale=1.0, p=zero, v=zero, a=zero)
+    log.add_virtual_leader(vl)
+    truth, _ = truth_report(log, {}, FaultWatch(), VL_LAST, DT, maneuver, None)
+    assert truth["complete"] is True and truth["cut_short"] is None, truth["cut_short"]
+    assert max(log.vl) < VL_LAST  # the step past the end is still not the flight's
+
+
 def test_kill_names_must_be_processes_of_the_run() -> None:
     from formation_bringup.commands.launch import _parse_kills
 
