@@ -109,30 +109,27 @@ def _stop(proc: subprocess.Popen, grace: float = 15.0) -> None:
 
 class ScenarioClock:
     """The virtual leader's scenario time read from the wall clock (one monotonic clock for all
-    namespaces of a machine).
-
-    In real time the virtual leader stamps step k with t = k dt on its own wall grid, so
-    ``wall - t`` of a sample is the clock's start plus that sample's delay on its way through
-    DDS and the observer. The smallest one seen is the best estimate of the start: a sample the
-    observer handled late (a backlog, or the history a late subscription brings) only has a
-    larger one.
-    """
+    namespaces of a machine), from the observer's virtual-leader lines: the launcher monitor's
+    estimate (:class:`formation_bringup.monitor.WallToScenario`, the smallest ``wall - t`` seen:
+    a sample the observer handled late only has a larger one)."""
 
     def __init__(self) -> None:
-        self.offset: float | None = None
+        from formation_bringup.monitor import WallToScenario
+
+        self._clock = WallToScenario()
         self._seen = 0
 
     def note(self, observed: list[dict]) -> None:
         """Take the virtual-leader samples appended to ``observed`` since the last call."""
         for e in observed[self._seen :]:
             if e["topic"] == "vl":
-                lag = e["wall"] - e["t"]
-                self.offset = lag if self.offset is None else min(self.offset, lag)
+                self._clock.observe(e["wall"], e["t"])
         self._seen = len(observed)
 
     def at(self, wall: float) -> float:
         """Scenario time at monotonic time ``wall`` (-1 before the first sample)."""
-        return -1.0 if self.offset is None else wall - self.offset
+        t = self._clock.scenario_time(wall)
+        return -1.0 if t is None else t
 
 
 def _read_new(path: Path, pos: int, into: list[dict]) -> int:

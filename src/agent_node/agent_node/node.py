@@ -70,6 +70,8 @@ from formation_core.safe_end import LeaderlessReference
 from formation_core.scenario import load_scenario
 from formation_core.tracking import PlanTracking
 from formation_ros.convert import (
+    STAMP_MAX_AGE,
+    STAMP_MAX_AHEAD,
     BadMessage,
     affine_from_msg,
     agent_state_from_msg,
@@ -137,11 +139,6 @@ class ProcessInputs(Protocol):
 
 #: plant: external — without telemetry for this long the agent stops commanding [s].
 VEHICLE_TIMEOUT = 3.0
-#: Real time, plant: external — a vehicle_state stamped more than STAMP_MAX_AGE before now, or
-#: more than STAMP_MAX_AHEAD after it (a vehicle's model runs up to a step ahead of the wall
-#: clock), is dated by its arrival instead: the clocks disagree (as mavlink_bridge.node's) [s].
-STAMP_MAX_AGE = 2.0
-STAMP_MAX_AHEAD = 0.05
 
 
 def measured_monotonic(stamp: float, arrival: float, wall_now: float | None = None, now: float | None = None) -> float:

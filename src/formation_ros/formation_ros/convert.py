@@ -32,6 +32,12 @@ MAX_ABS_POSITION = 1.0e7
 #: Largest speed / acceleration accepted from the network [m/s], [m/s^2].
 MAX_ABS_VELOCITY = 1.0e4
 MAX_ABS_ACCELERATION = 1.0e4
+#: Real time: a ``vehicle_state`` stamped (with its measurement time, mavlink_bridge.node) more
+#: than STAMP_MAX_AGE before the receiver's clock, or more than STAMP_MAX_AHEAD after it (a
+#: vehicle's model runs up to a step ahead of the wall clock), means two clocks that disagree,
+#: not a delay: the bridge then stamps it on arrival and an agent dates it by its arrival [s].
+STAMP_MAX_AGE = 2.0
+STAMP_MAX_AHEAD = 0.05
 #: Most vertices accepted in a polygon obstacle (its simplicity check is quadratic in them).
 MAX_POLYGON_VERTICES = 1000
 

@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 from formation_core.flight import default_airframe
-from formation_ros.convert import agent_state_to_msg, to_time
+from formation_ros.convert import STAMP_MAX_AGE, STAMP_MAX_AHEAD, agent_state_to_msg, to_time
 from formation_ros.params import declare_all, reject_changes
 from formation_ros.run import spin_node
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -67,11 +67,6 @@ from mavlink_bridge.parameters import BridgeParameters, LimitParameters
 
 #: Telemetry older than this makes the vehicle state DEGRADED and stops the setpoints [s].
 TELEMETRY_TIMEOUT = 0.5
-#: Real time: a telemetry sample dated (by the vehicle's SYSTEM_TIME) more than this before its
-#: arrival, or more than STAMP_MAX_AHEAD after it, means two clocks that disagree, not a delay:
-#: its vehicle_state is then stamped on arrival [s].
-STAMP_MAX_AGE = 2.0
-STAMP_MAX_AHEAD = 0.05
 #: Lockstep: before the first step, the vehicle's state (armed in GUIDED: ready) is published this often [s].
 READY_PERIOD = 0.5
 #: Longest wait of the MAVLink thread for a datagram [s]. Telemetry and COMMAND_ACKs end the wait
