@@ -153,16 +153,16 @@ def _viewed_flight(cmd, env_of, scenario: Path, run_dir: Path, domain: int, cpu_
     sampler = threading.Thread(target=sample, daemon=True)
     sampler.start()
     first_scene = last_scene = None
-    scenes = 0
+    seen = 0  # the client's messages looked at so far
     try:
         client.connect(timeout=60)
         while viewed.poll() is None:
             with client.lock:
-                now_scenes = sum(1 for m in client.messages[-200:] if m.topic == "/view/scene")
-            if now_scenes != scenes:  # a scene came since the last look (counted over the newest 200)
+                arrived = client.messages[seen:]
+            seen += len(arrived)
+            if any(m.topic == "/view/scene" for m in arrived):  # a scene came since the last look
                 last_scene = time.monotonic()
                 first_scene = first_scene or last_scene
-                scenes = now_scenes
             time.sleep(0.1)
         viewed.communicate()
     finally:
@@ -207,8 +207,8 @@ def report_view(v: dict, fmt) -> tuple[list[str], list[tuple[str, str, bool | No
         "*everything* to every advertised channel (all formation topics: the view then also reads the commands,",
         "`/formation/metrics`, the markers). View CPU: user + system time of the view process (all threads) from",
         f"2 s after the client's first scene message to its last one (steady state, >= {fmt(window, 1)} s), in % of",
-        "one core. **Measured on the shared, loaded machine** (load average after each run in the table):",
-        "real-time accuracy moves with the load from run to run, so the accuracy gap is noise-dominated.",
+        "one core. Measured on the shared machine (load average after each run in the table): on a loaded",
+        "machine real-time accuracy moves with the load from run to run, and the accuracy gap is noise-dominated.",
         "",
         "| flight | status | track accuracy [%] | collisions | view CPU [% of a core] | client messages (scene) "
         "| load after |",
