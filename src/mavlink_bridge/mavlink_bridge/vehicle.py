@@ -439,7 +439,11 @@ class VehicleServer:
             omode, ohost, oport = parse_url(url)
             if omode != "udpout":
                 raise ValueError(f"--out {url!r}: must be udpout:HOST:PORT")
-            self.outs.append((ohost, oport))
+            try:  # once: a host name left in the address is looked up again for every datagram
+                oaddr = socket.gethostbyname(ohost)
+            except OSError as exc:
+                raise ValueError(f"--out {url!r}: cannot resolve {ohost!r} ({exc})") from None
+            self.outs.append((oaddr, oport))
         self.peers: dict[tuple[str, int], float] = {}
         self.t0 = time.monotonic()
         self.counters = {"setpoints": 0, "ignored": 0}

@@ -9,6 +9,7 @@ agent's plan asks of the aircraft), and the vehicle model stepped directly in-pr
 from __future__ import annotations
 
 import io
+import socket
 from pathlib import Path
 
 import numpy as np
@@ -75,6 +76,19 @@ def lockstep_server(state: str, *extra: str) -> VehicleServer:
     return VehicleServer(args, out=io.StringIO())
 
 
+def test_out_addresses_are_resolved_once_and_an_unresolvable_one_is_named() -> None:
+    """``--out`` host names are looked up when the vehicle starts, not for every datagram it
+    sends (a look-up per datagram cost 94 ms each here); one that does not resolve is an error
+    naming the option."""
+    server = lockstep_server("0,0,300,38,0", "--out", "udpout:localhost:14999")
+    try:
+        assert server.outs == [("127.0.0.1", 14999)]
+    finally:
+        server.sock.close()
+    with pytest.raises(ValueError, match=r"--out 'udpout:no-such-host\.invalid:14999': cannot resolve"):
+        lockstep_server("0,0,300,38,0", "--out", "udpout:no-such-host.invalid:14999")
+
+
 def test_one_step_through_the_substeps_realises_the_held_acceleration() -> None:
     """The aircraft, re-linearised (eq. 4) at each 20 ms substep's state, ends one 0.1 s step
     where the double integrator does under the commanded acceleration: p0 + v0 h + u h^2 / 2."""
@@ -112,12 +126,16 @@ def test_a_substep_asked_again_does_not_change_the_flight() -> None:
     start = "10,-20,300,38,0.7"
     once, twice = (lockstep_server(start, "--armed", "--mode", str(GUIDED)) for _ in range(2))
     companion = MavCodec(1, mavlink.MAV_COMP_ID_ONBOARD_COMPUTER, key=None, link_id=1)
+    # the companion's address: a bound loopback socket that takes the vehicles' answers (a host
+    # name here costs a resolver look-up per datagram: 94 ms each, 100 s for this test)
+    answers = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    answers.bind(("127.0.0.1", 0))
     rng = np.random.default_rng(3)
 
     def deliver(server: VehicleServer, *msgs) -> None:
         for msg in msgs:
             for decoded in server.codec.decode_datagram(companion.encode(msg)):
-                server.handle(decoded, ("companion", 1), 0.0)
+                server.handle(decoded, answers.getsockname(), 0.0)
 
     try:
         last = None
@@ -137,6 +155,7 @@ def test_a_substep_asked_again_does_not_change_the_flight() -> None:
     finally:
         once.sock.close()
         twice.sock.close()
+        answers.close()
 
 
 # --------------------------------------------------------------------------- the vehicle on loopback
