@@ -63,6 +63,18 @@ class EpochGate:
         return False
 
 
+#: A standby's shortest turn before the active's first sample [s]. Its silence is then counted
+#: from when the standby could itself have started, which it judges by what it has heard, not
+#: by what the active has: the active starts at its own next tick, once its own readiness
+#: (its subscriptions matched, every agent heard OK) holds. With the real-time timeout (0.3 s)
+#: a healthy active was replaced before its first sample in 5 of 18 quiet-machine flights
+#: (2026-12-22, docs/reliability.md, "Real-time acceptance"); with this floor in 1 of 12, the
+#: active starting 5 ms after the 1.5 s: its readiness can lag the standby's by more (the
+#: active also waits for the standby's own subscription to match, which the standby does not
+#: count). A dead active now costs the flight's start this much more, nothing in flight.
+FIRST_SAMPLE_TAKEOVER = 1.5
+
+
 class ReplicaNode:
     """What a replicated ground node (planner, virtual leader) adds to its :class:`rclpy.node.Node`:
     its rank among ``replicas``, whether it is active, the term it publishes in, the stale-term
@@ -100,10 +112,15 @@ class ReplicaNode:
     def _warn_stale(self, line: str) -> None:
         self.get_logger().warning(line, throttle_duration_sec=2.0)  # type: ignore[attr-defined]
 
-    def takeover_due(self, newest_heard: int, silent: float) -> bool:
+    def takeover_due(self, newest_heard: int, silent: float, first_sample: bool = False) -> bool:
         """Standby: has the active (of term ``newest_heard``) been silent ``silent`` seconds long
-        enough for this replica's turn (:func:`takeover_rank` x ``takeover_timeout``)?"""
-        return silent >= takeover_rank(newest_heard, self.replicas, self.replica) * self.takeover_timeout
+        enough for this replica's turn (:func:`takeover_rank` x ``takeover_timeout``)?
+
+        ``first_sample``: the silence is the wait for the active's very first sample, counted
+        from when this replica could itself have started; each turn then lasts at least
+        :data:`FIRST_SAMPLE_TAKEOVER` (see there)."""
+        turn = max(self.takeover_timeout, FIRST_SAMPLE_TAKEOVER) if first_sample else self.takeover_timeout
+        return silent >= takeover_rank(newest_heard, self.replicas, self.replica) * turn
 
     def become_active(self, newest_heard: int) -> int:
         """Take over in the next term of this rank above ``newest_heard`` (:func:`next_epoch`)."""

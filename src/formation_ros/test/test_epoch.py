@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 from formation_core.errors import FormationError
-from formation_ros.epoch import EpochGate, ReplicaNode, next_epoch, takeover_rank
+from formation_ros.epoch import FIRST_SAMPLE_TAKEOVER, EpochGate, ReplicaNode, next_epoch, takeover_rank
 
 
 @pytest.mark.parametrize("replicas", [1, 2, 3, 5])
@@ -68,6 +68,18 @@ def test_replica_node_ranks_takes_over_in_its_own_turn_and_term() -> None:
     assert node.replica_banner() == "replica 2 of 3 (standby)"
     # active rank 0 (term 0): rank 2 waits two timeouts, as takeover_rank says
     assert not node.takeover_due(0, 1.9) and node.takeover_due(0, 2.0)
+    # before the active's first sample each turn lasts at least FIRST_SAMPLE_TAKEOVER
+    quick = _Replica()
+    quick.init_replica(3, 1, 0.3)
+    assert quick.takeover_due(-1, 0.3) and not quick.takeover_due(-1, 0.3, first_sample=True)
+    assert not quick.takeover_due(-1, FIRST_SAMPLE_TAKEOVER - 0.01, first_sample=True)
+    assert quick.takeover_due(-1, FIRST_SAMPLE_TAKEOVER, first_sample=True)
+    # the later rank waits its turns of it; a longer timeout stands
+    assert not node.takeover_due(-1, 2 * FIRST_SAMPLE_TAKEOVER - 0.01, first_sample=True)
+    assert node.takeover_due(-1, 2 * FIRST_SAMPLE_TAKEOVER, first_sample=True)
+    slow = _Replica()
+    slow.init_replica(2, 1, 2.0)
+    assert not slow.takeover_due(-1, 1.9, first_sample=True) and slow.takeover_due(-1, 2.0, first_sample=True)
     assert node.become_active(4) == next_epoch(4, 3, 2) == 5 and node.active and node.role == "active"
     gate = node.epoch_gate("/formation/affine")
     assert gate.accept(5) and not gate.accept(3)

@@ -381,7 +381,10 @@ class VirtualLeaderNode(ReplicaNode, Node):
         if self.active or self.heard_at is None:
             return False
         silent = time.monotonic() - self.heard_at
-        if not self.takeover_due(self.gate.newest, silent):
+        # real time, before any replica's first sample: the wait for the active's first tick
+        # (lockstep keeps its timeout: its takeover before step 0 is a tested batch track)
+        first_sample = self.realtime and self.gate.newest < 0
+        if not self.takeover_due(self.gate.newest, silent, first_sample):
             return False
         if self._newest is not None:  # real time: the active's state after its newest sample
             self._rejoin_from(*self._newest)
