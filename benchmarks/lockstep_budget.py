@@ -253,11 +253,13 @@ def report_lines(res: dict) -> list[str]:
     )
     add("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     med = statistics.median
+    step_cpu: dict[str, float] = {}  # executor -> all processes' CPU per step [ms], for the reading below
     for name, runs in res.items():
         ok = _ok(runs)
         if not ok:
             continue
         cpu = {kind: med(x["flight_cpu_ms_per_step"].get(kind, 0.0) for x in ok) for _, kind in KINDS}
+        step_cpu[name] = sum(cpu.values())
         start_cpu = med(sum(x["startup_cpu_s"].values()) for x in ok)
         loads = "/".join(f"{x['load_before']:.0f}-{x['load_after']:.0f}" for x in ok)
         add(
@@ -289,8 +291,10 @@ def report_lines(res: dict) -> list[str]:
     add("signed anew, since a receiver refuses a copy of bytes it has without counting it as hearing the")
     add("sender, and a standby replica takes over from an active it does not hear.")
     add("")
-    add("Reading: about 125 receptions per step cost 145 ms of CPU with the SingleThreadedExecutor (1.2 ms")
-    add("each, node logic included) and 90 ms with the EventsExecutor; the 87 Ed25519 verifications alone")
+    single, events = step_cpu.get("single", float("nan")), step_cpu.get("events", float("nan"))
+    add(f"Reading: about 125 receptions per step cost {single:.0f} ms of CPU with the SingleThreadedExecutor")
+    add(f"({single / 125:.2f} ms each, node logic included) and {events:.0f} ms with the EventsExecutor in this run")
+    add("(145 and 90 ms at load 15-27, 2026-12-21); the 87 Ed25519 verifications alone")
     add("are about 10 ms (auth section: 0.11-0.15 ms each). 60 steps/s on two cores allows at most 33 ms")
     add("of CPU per step in all, about 0.27 ms per reception: not reachable with K = 1 (ten processes each")
     add("receiving and verifying every state) by trimming per-message overhead; it takes fewer receptions:")
@@ -308,8 +312,9 @@ def report_lines(res: dict) -> list[str]:
 
 
 def targets(res: dict) -> list[tuple[str, str, bool | None]]:
-    """Lockstep phase3 (7 agents, K = 1) at >= 60 steps/s with the executor formation launch uses."""
-    ok = _ok(res.get("single", []))
+    """Lockstep phase3 (7 agents, K = 1) at >= 60 steps/s with the executor formation launch uses
+    (``events``: formation_bringup.commands.launch sets ``FORMATION_EXECUTOR`` so)."""
+    ok = _ok(res.get("events", []))
     if not ok:
         return []
     rate = statistics.median(x["steps_per_s"] for x in ok)
