@@ -123,6 +123,6 @@ def test_killed_planner_is_a_reported_fault_and_the_flight_goes_on(tmp_path: Pat
     batch = _batch(path)
     steps = np.rint(record.t / 0.1).astype(int)
     # the record ends with the scenario's 8 s (FlightLog.end_at): every step has the batch's reference
-    inside = steps < len(batch.p_star)
-    assert inside.all(), steps[~inside]
-    np.testing.assert_allclose(record.p_star[inside], batch.p_star[steps[inside]], rtol=0, atol=1e-6)
+    past = steps >= len(batch.p_star)
+    assert not past.any(), steps[past]
+    np.testing.assert_allclose(record.p_star, batch.p_star[steps], rtol=0, atol=1e-6)

@@ -76,7 +76,6 @@ class FlightMonitor(Node):
         self.wall_clock = WallToScenario() if realtime and vehicle_states else None
         self.bad = 0
         self.taken = 0  # messages handed to a callback (drain_backlog's progress)
-        self.vl_agents: dict[int, list[int]] = {}
         self.vl_heard: float | None = None  # monotonic time of the newest virtual-leader message (re-sends too)
         self.newest_state_step = -1  # the newest step of any agent's state
         self.state_progress: float | None = None  # monotonic time that step was first heard
@@ -142,8 +141,7 @@ class FlightMonitor(Node):
 
         def add(m: VirtualLeaderState) -> None:
             sample = virtual_leader_from_msg(m, self.dim)
-            self.vl_agents.setdefault(sample.step, [int(a) for a in m.agents])
-            self.log.vl_agents.setdefault(sample.step, self.vl_agents[sample.step])
+            self.log.vl_agents.setdefault(sample.step, [int(a) for a in m.agents])
             self.log.add_virtual_leader(sample)
             self.vl_heard = time.monotonic()
             if self.wall_clock is not None:
@@ -218,7 +216,7 @@ class FlightMonitor(Node):
 
     def lockstep_done(self, steps: int) -> bool:
         """True once every agent the virtual leader counted at the last step reported it."""
-        listed = self.vl_agents.get(steps)
+        listed = self.log.vl_agents.get(steps)
         if listed is None:
             return False
         got = self.log.states.get(steps, {})

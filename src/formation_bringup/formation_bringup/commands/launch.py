@@ -1022,7 +1022,7 @@ def _report(ctx: LaunchRun, monitor, flight: Flight, codes: dict[str, int]) -> i
     flight.watch.faults.extend(monitor.takeovers)  # --replicas: who took over, when, from which step
     truth, filled = truth_report(
         monitor.log,
-        monitor.vl_agents,
+        monitor.log.vl_agents,
         flight.watch,
         scenario.steps,
         scenario.dt,
